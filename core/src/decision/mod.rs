@@ -1,0 +1,1 @@
+//! Decision (paper 2.4): grasp type, size and wrist angle from the fitted primitive.

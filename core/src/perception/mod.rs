@@ -1,0 +1,4 @@
+//! The perception pipeline (paper 2.3): crop box, voxel grid, normals, supervoxels, LCCP
+//! segmentation, target selection, RANSAC primitive fitting, and the aimed cuboid face (2.4).
+
+pub mod aimed_face;

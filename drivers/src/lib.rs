@@ -1,0 +1,8 @@
+//! # dorsal-drivers
+//!
+//! Everything that touches the outside world, and the simulators that stand in for it when no
+//! device is attached: the simulated D435 depth camera and the paper's scenes, point-cloud files
+//! (PCD, PLY), the hand link and the EMG.
+
+pub mod formats;
+pub mod sim;
