@@ -40,7 +40,7 @@ impl Intrinsics {
 
     /// The pixel coordinates of a camera-frame point; `None` behind or on the image plane.
     pub fn project(&self, p_m: Vec3) -> Option<(f32, f32)> {
-        if !(p_m.z > 0.0) || !p_m.is_finite() {
+        if !p_m.is_finite() || p_m.z <= 0.0 {
             return None;
         }
         Some((p_m.x / p_m.z * self.fx_px + self.ppx_px, p_m.y / p_m.z * self.fy_px + self.ppy_px))
