@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Dorsal's test command: installs what the tests need on a fresh Debian 12 machine with Rust
+# (headless GUI tests run on Mesa's lavapipe Vulkan driver), then builds, lints and tests the
+# whole workspace. CI (`.ci/run`) calls exactly this.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
+
+# System packages for the headless GUI tests (software Vulkan, X libraries winit loads).
+packages=(mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri libx11-6 libx11-xcb1
+  libxcursor1 libxi6 libxrandr2 libxkbcommon0 libxkbcommon-x11-0 libwayland-client0 xvfb xauth)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+  echo "== installing: ${missing[*]}"
+  as_root apt-get update -qq
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
+
+# Pin the GPU tests to lavapipe so pictures do not depend on the machine.
+export WGPU_BACKEND=vulkan
+if [ -f /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ]; then
+  export VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json
+fi
+export CARGO_TERM_COLOR=never
+
+echo "== build"
+cargo build --workspace --all-targets --locked
+echo "== clippy"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== tests"
+cargo test --workspace --locked
