@@ -1,0 +1,191 @@
+//! The whole perception pipeline for one frame (paper 2.3, Figure 3A-B): crop box, voxel grid,
+//! normals, supervoxels and LCCP segmentation, target selection, RANSAC primitives in parallel,
+//! the best model, and the aimed cuboid face (2.4).
+//!
+//! `perceive` is a pure function of the cloud, the camera pose in the socket frame and the
+//! parameters (including the RANSAC seed): the same inputs give the same result, serial or
+//! parallel. Stage timings are measured and reported but never influence the result.
+
+use std::time::Instant;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Isometry3;
+use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
+use crate::perception::fit::{FitParams, ModelFit, fit_primitives};
+use crate::perception::segmentation::{Segmentation, SegmentationParams, segment};
+use crate::perception::target::{TargetParams, select_target};
+use crate::point_cloud::PointCloud;
+use crate::shapes::Primitive;
+use crate::time::Timestamp;
+
+/// Every stage's parameters. Defaults are the paper's and robin's (see each stage).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PipelineParams {
+    /// Crop, voxel grid, normals, supervoxels, LCCP.
+    pub segmentation: SegmentationParams,
+    /// Which segment is the target.
+    pub target: TargetParams,
+    /// RANSAC primitives and the model choice.
+    pub fit: FitParams,
+    /// Ray casting of the aimed cuboid face.
+    pub face: AimedFaceParams,
+    /// Seed of the RANSAC samplers (each model forks its own stream from it).
+    pub seed: u64,
+    /// Fit the three models on parallel threads (the paper did); results are identical either way.
+    pub parallel_fit: bool,
+}
+
+/// One segment, summarised.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentSummary {
+    /// LCCP label.
+    pub label: u32,
+    /// Voxels in the segment.
+    pub points: usize,
+    /// Centroid, metres, camera frame.
+    pub centroid_m: Vec3,
+}
+
+/// The chosen target segment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetSummary {
+    /// Index into [`PerceptionResult::segments`].
+    pub segment: usize,
+    /// LCCP label.
+    pub label: u32,
+    /// Voxels in the segment.
+    pub points: usize,
+    /// Centroid, metres, camera frame.
+    pub centroid_m: Vec3,
+    /// Distance of the centroid from the aim point on the camera X'Y' plane, metres.
+    pub aim_distance_m: f32,
+}
+
+/// Wall time per stage, milliseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimings {
+    /// Crop box.
+    pub crop_ms: f32,
+    /// Voxel grid.
+    pub voxel_ms: f32,
+    /// Normals, supervoxels, LCCP.
+    pub segment_ms: f32,
+    /// Target selection.
+    pub target_ms: f32,
+    /// RANSAC fits, model choice and aimed face.
+    pub fit_ms: f32,
+    /// Everything, crop to chosen model.
+    pub total_ms: f32,
+}
+
+/// What the pipeline made of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PerceptionResult {
+    /// The frame's timestamp.
+    pub timestamp: Timestamp,
+    /// The segmentation (voxels, normals, labels), for display and inspection.
+    pub segmentation: Segmentation,
+    /// Segments above the minimum size.
+    pub segments: Vec<SegmentSummary>,
+    /// The target, or `None` ("no target").
+    pub target: Option<TargetSummary>,
+    /// One fit per model kind that could be fitted on the target.
+    pub fits: Vec<ModelFit>,
+    /// Index into `fits` of the chosen model.
+    pub best: Option<usize>,
+    /// The aimed face when the chosen model is a cuboid.
+    pub face: Option<AimedFace>,
+    /// Stage timings.
+    pub timings: StageTimings,
+}
+
+impl PerceptionResult {
+    /// The chosen model's fit.
+    pub fn model(&self) -> Option<&ModelFit> {
+        self.best.and_then(|i| self.fits.get(i))
+    }
+
+    /// The chosen primitive.
+    pub fn primitive(&self) -> Option<&Primitive> {
+        self.model().map(|m| &m.primitive)
+    }
+
+    /// The target segment's points (voxel centroids), metres, camera frame.
+    pub fn target_points_m(&self) -> Vec<Vec3> {
+        self.target
+            .and_then(|t| self.segmentation.segments.get(t.segment))
+            .map(|s| s.indices.iter().filter_map(|&i| self.segmentation.voxels_m.get(i as usize).copied()).collect())
+            .unwrap_or_default()
+    }
+}
+
+fn ms_since(t: Instant) -> f32 {
+    t.elapsed().as_secs_f32() * 1e3
+}
+
+/// Runs the pipeline on one cloud (camera frame, metres). `socket_from_camera` places the
+/// camera in the socket frame (from the wrist angle, see [`crate::frames::socket_from_camera`]);
+/// it is used for the aimed face's ray along the socket z axis.
+pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &PipelineParams) -> PerceptionResult {
+    let start = Instant::now();
+    let segmentation = segment(cloud, &params.segmentation);
+    let t_target = Instant::now();
+    let target = select_target(&segmentation, &params.target);
+    let target_ms = ms_since(t_target);
+    let segments: Vec<SegmentSummary> = segmentation
+        .segments
+        .iter()
+        .map(|s| SegmentSummary { label: s.label, points: s.indices.len(), centroid_m: s.centroid_m })
+        .collect();
+    let target_summary = target.and_then(|t| {
+        segments.get(t.segment).map(|s| TargetSummary {
+            segment: t.segment,
+            label: s.label,
+            points: s.points,
+            centroid_m: s.centroid_m,
+            aim_distance_m: t.aim_distance_m,
+        })
+    });
+
+    let t_fit = Instant::now();
+    let (fits, best, face) = match target_summary.and_then(|t| segmentation.segments.get(t.segment)) {
+        Some(seg) => {
+            let points: Vec<Vec3> =
+                seg.indices.iter().filter_map(|&i| segmentation.voxels_m.get(i as usize).copied()).collect();
+            let normals: Vec<Vec3> = seg
+                .indices
+                .iter()
+                .map(|&i| segmentation.normals.get(i as usize).copied().unwrap_or(Vec3::NAN))
+                .collect();
+            let report = fit_primitives(&points, &normals, &params.fit, params.seed, params.parallel_fit);
+            let face = match report.best.and_then(|i| report.fits.get(i)).map(|f| f.primitive) {
+                Some(Primitive::Cuboid(cuboid)) => aimed_face(&cuboid, socket_from_camera, &params.face),
+                _ => None,
+            };
+            (report.fits, report.best, face)
+        }
+        None => (Vec::new(), None, None),
+    };
+    let fit_ms = ms_since(t_fit);
+    let timings = StageTimings {
+        crop_ms: segmentation.timings.crop_ms,
+        voxel_ms: segmentation.timings.voxel_ms,
+        segment_ms: segmentation.timings.segment_ms,
+        target_ms,
+        fit_ms,
+        total_ms: ms_since(start),
+    };
+    PerceptionResult {
+        timestamp: cloud.timestamp,
+        segmentation,
+        segments,
+        target: target_summary,
+        fits,
+        best,
+        face,
+        timings,
+    }
+}
