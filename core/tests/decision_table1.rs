@@ -114,10 +114,11 @@ fn seen_at(ideal: &Ideal, wrist_deg: f32) -> (Primitive, Option<AimedFace>, Isom
     let s_from_c = socket_from_camera(wrist_deg.to_radians(), &WristRange::default(), &CameraMount::default());
     let c_from_s = s_from_c.inverse();
     let p = |v: Vec3| c_from_s.transform_point(v);
-    let u = |v: Vec3| UnitVec3::new(c_from_s.transform_vector(v)).unwrap();
+    let u = |v: Vec3| UnitVec3::new(c_from_s.transform_vector(v)).unwrap_or_else(|| panic!("degenerate axis {v}"));
     match *ideal {
         Ideal::Sphere { d_mm } => {
-            (Primitive::Sphere(Sphere::new(p(OBJECT_CENTRE_M), d_mm * 0.0005).unwrap()), None, s_from_c)
+            let s = Sphere::new(p(OBJECT_CENTRE_M), d_mm * 0.0005).unwrap_or_else(|| panic!("bad sphere {d_mm}"));
+            (Primitive::Sphere(s), None, s_from_c)
         }
         Ideal::Cylinder { d_mm, l_mm, axis } => (
             Primitive::Cylinder(Cylinder {
