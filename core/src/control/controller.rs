@@ -260,8 +260,10 @@ impl Controller {
             Some(h) if !age_ok(now, h.timestamp, p.max_hand_age_secs) => (None, ControlStatus::StaleHand),
             Some(h) => (Some(h), ControlStatus::Tracking),
         };
-        let activity =
-            inputs.emg.filter(|e| age_ok(now, e.timestamp, p.max_emg_age_secs)).map(|e| self.detector.push(&e));
+        let activity = inputs
+            .emg
+            .filter(|e| age_ok(now, e.timestamp, p.max_emg_age_secs))
+            .map(|e| self.detector.push(&e));
         let step = self.modes.step(now, inputs.stop, hand.as_ref(), activity.as_ref());
         if !step.events.is_empty() {
             self.thumb.reset();
@@ -273,7 +275,9 @@ impl Controller {
             Mode::Autonomous => match (hand, inputs.reference) {
                 (None, _) => (VelocityCommand::stop(now), hand_status),
                 (Some(_), None) => (VelocityCommand::stop(now), ControlStatus::NoReference),
-                (Some(_), Some(r)) if !r.is_finite() => (VelocityCommand::stop(now), ControlStatus::InvalidReference),
+                (Some(_), Some(r)) if !r.is_finite() => {
+                    (VelocityCommand::stop(now), ControlStatus::InvalidReference)
+                }
                 (Some(_), Some(r)) if !age_ok(now, r.timestamp, p.max_reference_age_secs) => {
                     (VelocityCommand::stop(now), ControlStatus::StaleReference)
                 }
@@ -300,7 +304,12 @@ impl Controller {
     }
 
     /// `u = K (x_REF - x)` on both axes; returns the command, the status and the errors.
-    fn autonomous(&mut self, now: Timestamp, h: &HandState, r: &Reference) -> (VelocityCommand, ControlStatus, [f32; 2]) {
+    fn autonomous(
+        &mut self,
+        now: Timestamp,
+        h: &HandState,
+        r: &Reference,
+    ) -> (VelocityCommand, ControlStatus, [f32; 2]) {
         let p = &self.params;
         let range = &p.wrist_range;
         let span = range.span_rad();

@@ -76,7 +76,13 @@ pub struct EmgCalibrationParams {
 
 impl Default for EmgCalibrationParams {
     fn default() -> Self {
-        Self { rest_secs: 3.0, contraction_secs: 3.0, min_coverage: 0.9, smoothing_window: 10, min_range_counts: 20.0 }
+        Self {
+            rest_secs: 3.0,
+            contraction_secs: 3.0,
+            min_coverage: 0.9,
+            smoothing_window: 10,
+            min_range_counts: 20.0,
+        }
     }
 }
 
@@ -114,7 +120,8 @@ impl std::fmt::Display for EmgCalibrationError {
             Self::Empty { recording } => write!(f, "EMG calibration: the {recording} recording is empty"),
             Self::TooShort { recording, span_secs, required_secs } => write!(
                 f,
-                "EMG calibration: the {recording} recording spans {span_secs:.2} s, at least {required_secs:.2} s needed"
+                "EMG calibration: the {recording} recording spans {span_secs:.2} s, \
+                 at least {required_secs:.2} s needed"
             ),
             Self::NoContraction { channel, range_counts, min_range_counts } => write!(
                 f,
@@ -223,7 +230,10 @@ pub struct EmgProcessor {
 impl EmgProcessor {
     /// A processor smoothing over `smoothing_window` samples (robin: 10).
     pub fn new(calibration: EmgCalibration, smoothing_window: usize) -> Self {
-        Self { calibration, smooth: [MovingAverage::new(smoothing_window), MovingAverage::new(smoothing_window)] }
+        Self {
+            calibration,
+            smooth: [MovingAverage::new(smoothing_window), MovingAverage::new(smoothing_window)],
+        }
     }
 
     /// Smooths and normalises one sample.
@@ -500,7 +510,13 @@ mod tests {
     fn co_contraction_is_detected_once_and_gives_no_command() {
         let mut d = EmgDetector::new(EmgParams::default());
         // Extensor first, flexor 80 ms later: within 150 ms.
-        let out = run(&mut d, |i| [if (18..60).contains(&i) { 0.5 } else { 0.0 }, if (10..60).contains(&i) { 0.5 } else { 0.0 }], 80);
+        let out = run(
+            &mut d,
+            |i| {
+                [if (18..60).contains(&i) { 0.5 } else { 0.0 }, if (10..60).contains(&i) { 0.5 } else { 0.0 }]
+            },
+            80,
+        );
         assert_eq!(out.iter().filter(|a| a.co_contraction).count(), 1);
         assert!(out[18].co_contraction);
         assert!(out.iter().all(|a| !a.command[EXTENSOR] && !a.command[FLEXOR]));

@@ -21,8 +21,8 @@ pub mod trial;
 
 pub use controller::{ControlInputs, ControlOutput, ControlStatus, Controller, ControllerParams, Reference};
 pub use emg::{
-    EXTENSOR, EmgActivity, EmgCalibration, EmgCalibrationError, EmgCalibrationParams, EmgDetector, EmgNormalised,
-    EmgParams, EmgProcessor, EmgSample, FLEXOR,
+    EXTENSOR, EmgActivity, EmgCalibration, EmgCalibrationError, EmgCalibrationParams, EmgDetector,
+    EmgNormalised, EmgParams, EmgProcessor, EmgSample, FLEXOR,
 };
 pub use mode::{Intent, Mode, ModeCause, ModeEvent, ModeMachine, ModeParams, VolitionalDof};
 pub use thumb::{GripAction, ThumbParams, ThumbPhase, ThumbTransition};

@@ -179,7 +179,12 @@ pub struct ModeParams {
 
 impl Default for ModeParams {
     fn default() -> Self {
-        Self { hold_force_n: 5.0, contact_lost_force_n: 2.5, release_open_fraction: 0.8, release_open_secs: 0.5 }
+        Self {
+            hold_force_n: 5.0,
+            contact_lost_force_n: 2.5,
+            release_open_fraction: 0.8,
+            release_open_secs: 0.5,
+        }
     }
 }
 
@@ -238,7 +243,14 @@ impl ModeMachine {
         self.contact_lost_at
     }
 
-    fn go(&mut self, now: Timestamp, to: Mode, cause: ModeCause, hand: Option<&HandState>, events: &mut Vec<ModeEvent>) {
+    fn go(
+        &mut self,
+        now: Timestamp,
+        to: Mode,
+        cause: ModeCause,
+        hand: Option<&HandState>,
+        events: &mut Vec<ModeEvent>,
+    ) {
         events.push(ModeEvent { timestamp: now, from: self.mode, to, cause, hand: hand.copied() });
         self.mode = to;
         if to != Mode::Holding {
@@ -251,7 +263,9 @@ impl ModeMachine {
     }
 
     fn opened(&self, hand: Option<&HandState>) -> bool {
-        hand.is_some_and(|h| h.aperture_mm >= self.params.release_open_fraction * h.grasp_type.max_aperture_mm())
+        hand.is_some_and(|h| {
+            h.aperture_mm >= self.params.release_open_fraction * h.grasp_type.max_aperture_mm()
+        })
     }
 
     fn opening_for(&self, now: Timestamp, from: Option<Timestamp>) -> bool {
@@ -343,7 +357,13 @@ impl ModeMachine {
                         && h.grip_force_n < self.params.contact_lost_force_n
                         && (self.opened(hand) || self.opening_for(now, Some(lost)))
                     {
-                        self.go(now, Mode::Released, ModeCause::ContactReleased { contact_lost_at: lost }, hand, &mut events);
+                        self.go(
+                            now,
+                            Mode::Released,
+                            ModeCause::ContactReleased { contact_lost_at: lost },
+                            hand,
+                            &mut events,
+                        );
                     }
                 }
             }

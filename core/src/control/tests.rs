@@ -327,14 +327,41 @@ fn stale_or_missing_inputs_stop_autonomous_motion() {
     assert!(!out.command.is_stop());
     assert_eq!(out.status, ControlStatus::Tracking);
     let cases = [
-        (ControlInputs { reference: Some(reference(t(89), 40.0, 80.0, GraspType::Palmar)), ..fresh }, ControlStatus::StaleReference),
-        (ControlInputs { reference: Some(reference(t(111), 40.0, 80.0, GraspType::Palmar)), ..fresh }, ControlStatus::StaleReference),
+        (
+            ControlInputs { reference: Some(reference(t(89), 40.0, 80.0, GraspType::Palmar)), ..fresh },
+            ControlStatus::StaleReference,
+        ),
+        (
+            ControlInputs { reference: Some(reference(t(111), 40.0, 80.0, GraspType::Palmar)), ..fresh },
+            ControlStatus::StaleReference,
+        ),
         (ControlInputs { hand: Some(far_hand(t(89))), ..fresh }, ControlStatus::StaleHand),
         (ControlInputs { hand: None, ..fresh }, ControlStatus::NoHand),
         (ControlInputs { reference: None, ..fresh }, ControlStatus::NoReference),
-        (ControlInputs { reference: Some(Reference { wrist_rad: f32::NAN, ..reference(now, 0.0, 80.0, GraspType::Palmar) }), ..fresh }, ControlStatus::InvalidReference),
-        (ControlInputs { reference: Some(Reference { size_mm: f32::INFINITY, ..reference(now, 0.0, 80.0, GraspType::Palmar) }), ..fresh }, ControlStatus::InvalidReference),
-        (ControlInputs { hand: Some(HandState { aperture_mm: f32::NAN, ..far_hand(now) }), ..fresh }, ControlStatus::NoHand),
+        (
+            ControlInputs {
+                reference: Some(Reference {
+                    wrist_rad: f32::NAN,
+                    ..reference(now, 0.0, 80.0, GraspType::Palmar)
+                }),
+                ..fresh
+            },
+            ControlStatus::InvalidReference,
+        ),
+        (
+            ControlInputs {
+                reference: Some(Reference {
+                    size_mm: f32::INFINITY,
+                    ..reference(now, 0.0, 80.0, GraspType::Palmar)
+                }),
+                ..fresh
+            },
+            ControlStatus::InvalidReference,
+        ),
+        (
+            ControlInputs { hand: Some(HandState { aperture_mm: f32::NAN, ..far_hand(now) }), ..fresh },
+            ControlStatus::NoHand,
+        ),
     ];
     for (inputs, status) in cases {
         let out = c.step(now, &inputs);
@@ -450,8 +477,17 @@ fn output_is_never_nan() {
             let out = c.step(
                 now,
                 &ControlInputs {
-                    hand: Some(HandState { wrist_rad: a, aperture_mm: b, ..hand_at(now, 0.0, 0.0, GraspType::Lateral, b) }),
-                    reference: Some(Reference { wrist_rad: b, size_mm: a, grasp_type: GraspType::Palmar, timestamp: now }),
+                    hand: Some(HandState {
+                        wrist_rad: a,
+                        aperture_mm: b,
+                        ..hand_at(now, 0.0, 0.0, GraspType::Lateral, b)
+                    }),
+                    reference: Some(Reference {
+                        wrist_rad: b,
+                        size_mm: a,
+                        grasp_type: GraspType::Palmar,
+                        timestamp: now,
+                    }),
                     emg: Some(EmgNormalised { timestamp: now, values: [a, b] }),
                     stop: false,
                 },

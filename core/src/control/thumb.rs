@@ -95,7 +95,13 @@ impl ThumbTransition {
     }
 
     /// One step towards `target` given the hand's reported state.
-    pub fn step(&mut self, now: Timestamp, hand: &HandState, target: GraspType, params: &ThumbParams) -> GripAction {
+    pub fn step(
+        &mut self,
+        now: Timestamp,
+        hand: &HandState,
+        target: GraspType,
+        params: &ThumbParams,
+    ) -> GripAction {
         if hand.thumb_in_transition {
             self.phase = ThumbPhase::Switching { target };
             return GripAction::Open(target);
@@ -109,7 +115,8 @@ impl ThumbTransition {
             ThumbPhase::Opening { target: t, since } if t == target => since,
             _ => now,
         };
-        let fully_open = hand.aperture_mm >= hand.grasp_type.max_aperture_mm() - params.fully_open_tolerance_mm;
+        let fully_open =
+            hand.aperture_mm >= hand.grasp_type.max_aperture_mm() - params.fully_open_tolerance_mm;
         let timed_out = now.as_ns().saturating_sub(since.as_ns()) >= secs_to_ns(params.open_timeout_secs);
         if fully_open || timed_out {
             self.phase = ThumbPhase::Switching { target };
@@ -146,18 +153,36 @@ mod tests {
     fn change_goes_open_switch_settle() {
         let p = ThumbParams::default();
         let mut th = ThumbTransition::new();
-        assert_eq!(th.step(t(0), &hand(GraspType::Palmar, 50.0, false), GraspType::Palmar, &p), GripAction::Track(GraspType::Palmar));
+        assert_eq!(
+            th.step(t(0), &hand(GraspType::Palmar, 50.0, false), GraspType::Palmar, &p),
+            GripAction::Track(GraspType::Palmar)
+        );
         // Target lateral: open palmar first.
-        assert_eq!(th.step(t(10), &hand(GraspType::Palmar, 50.0, false), GraspType::Lateral, &p), GripAction::Open(GraspType::Palmar));
+        assert_eq!(
+            th.step(t(10), &hand(GraspType::Palmar, 50.0, false), GraspType::Lateral, &p),
+            GripAction::Open(GraspType::Palmar)
+        );
         assert!(matches!(th.phase(), ThumbPhase::Opening { target: GraspType::Lateral, .. }));
         // Fully open: open in lateral, which moves the thumb.
-        assert_eq!(th.step(t(20), &hand(GraspType::Palmar, 108.0, false), GraspType::Lateral, &p), GripAction::Open(GraspType::Lateral));
+        assert_eq!(
+            th.step(t(20), &hand(GraspType::Palmar, 108.0, false), GraspType::Lateral, &p),
+            GripAction::Open(GraspType::Lateral)
+        );
         assert_eq!(th.phase(), ThumbPhase::Switching { target: GraspType::Lateral });
         // The hand has not started moving yet: keep switching.
-        assert_eq!(th.step(t(30), &hand(GraspType::Palmar, 108.0, false), GraspType::Lateral, &p), GripAction::Open(GraspType::Lateral));
-        assert_eq!(th.step(t(40), &hand(GraspType::Palmar, 108.0, true), GraspType::Lateral, &p), GripAction::Open(GraspType::Lateral));
+        assert_eq!(
+            th.step(t(30), &hand(GraspType::Palmar, 108.0, false), GraspType::Lateral, &p),
+            GripAction::Open(GraspType::Lateral)
+        );
+        assert_eq!(
+            th.step(t(40), &hand(GraspType::Palmar, 108.0, true), GraspType::Lateral, &p),
+            GripAction::Open(GraspType::Lateral)
+        );
         // Arrived.
-        assert_eq!(th.step(t(50), &hand(GraspType::Lateral, 69.0, false), GraspType::Lateral, &p), GripAction::Track(GraspType::Lateral));
+        assert_eq!(
+            th.step(t(50), &hand(GraspType::Lateral, 69.0, false), GraspType::Lateral, &p),
+            GripAction::Track(GraspType::Lateral)
+        );
         assert_eq!(th.phase(), ThumbPhase::Settled);
     }
 

@@ -106,10 +106,18 @@ mod tests {
             main_drive_raw: 20,
             emg_counts: [0; 8],
         };
-        timer.observe(&ModeEvent { hand: Some(hand), ..ev(4.0, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand) });
+        timer.observe(&ModeEvent {
+            hand: Some(hand),
+            ..ev(4.0, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand)
+        });
         timer.observe(&ev(5.0, Mode::Volitional, Mode::Holding, ModeCause::GripForce));
         let lost = Timestamp::from_secs(8.25);
-        timer.observe(&ev(8.5, Mode::Holding, Mode::Released, ModeCause::ContactReleased { contact_lost_at: lost }));
+        timer.observe(&ev(
+            8.5,
+            Mode::Holding,
+            Mode::Released,
+            ModeCause::ContactReleased { contact_lost_at: lost },
+        ));
         let s = timer.summary();
         assert!(!timer.running());
         assert!((s.takeover_secs.unwrap() - 3.0).abs() < 1e-9);

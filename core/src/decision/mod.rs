@@ -219,10 +219,8 @@ pub fn decide(
                 direction_source = DirectionSource::SocketX;
             }
             // The socket X axis always projects to unit length.
-            wrist_for_direction(socket_x, range, 0.0).ok_or(DecisionError {
-                field: "decision_params.wrist_range",
-                problem: "must be finite",
-            })?
+            wrist_for_direction(socket_x, range, 0.0)
+                .ok_or(DecisionError { field: "decision_params.wrist_range", problem: "must be finite" })?
         }
     };
     let max_mm = grasp_type.max_aperture_mm();

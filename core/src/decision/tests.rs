@@ -157,12 +157,8 @@ fn cuboid_follows_the_face_length_axis_and_falls_back_near_the_optical_axis() {
 #[test]
 fn bad_input_names_the_field() {
     let t = pose(0.0);
-    let mut c = Cylinder {
-        center_m: Vec3::new(0.0, 0.0, 0.2),
-        axis: UnitVec3::Y,
-        radius_m: f32::NAN,
-        length_m: 0.1,
-    };
+    let mut c =
+        Cylinder { center_m: Vec3::new(0.0, 0.0, 0.2), axis: UnitVec3::Y, radius_m: f32::NAN, length_m: 0.1 };
     let e = decide(&Primitive::Cylinder(c), None, &t, &params()).unwrap_err();
     assert_eq!(e.field, "cylinder.radius_m");
     assert!(e.to_string().contains("cylinder.radius_m"));
@@ -171,7 +167,10 @@ fn bad_input_names_the_field() {
     assert_eq!(decide(&Primitive::Cylinder(c), None, &t, &params()).unwrap_err().field, "cylinder.length_m");
     let bad_pose = Isometry3 { translation_m: Vec3::NAN, ..t };
     c.length_m = 0.1;
-    assert_eq!(decide(&Primitive::Cylinder(c), None, &bad_pose, &params()).unwrap_err().field, "socket_from_camera");
+    assert_eq!(
+        decide(&Primitive::Cylinder(c), None, &bad_pose, &params()).unwrap_err().field,
+        "socket_from_camera"
+    );
     let b = Cuboid {
         center_m: Vec3::ZERO,
         axes: [UnitVec3::X, UnitVec3::Y, UnitVec3::Z],

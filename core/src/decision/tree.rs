@@ -105,12 +105,14 @@ fn length_and_size(
     params: &DecisionParams,
     path: &mut Vec<RuleFired>,
 ) -> GraspType {
-    let short = RuleFired::evaluate(length_rule, length_m, Comparison::Less, params.length_threshold_m, Unit::Metre);
+    let short =
+        RuleFired::evaluate(length_rule, length_m, Comparison::Less, params.length_threshold_m, Unit::Metre);
     path.push(short);
     if !short.outcome {
         return GraspType::Palmar;
     }
-    let thin = RuleFired::evaluate(size_rule, size_m, Comparison::Less, params.grasp_size_threshold_m, Unit::Metre);
+    let thin =
+        RuleFired::evaluate(size_rule, size_m, Comparison::Less, params.grasp_size_threshold_m, Unit::Metre);
     path.push(thin);
     type_if(thin.outcome)
 }
@@ -118,7 +120,13 @@ fn length_and_size(
 /// The sphere tree.
 pub fn sphere_tree(sphere: &Sphere, params: &DecisionParams) -> TreeOutcome {
     let d = sphere.diameter_m();
-    let r = RuleFired::evaluate(Rule::SphereDiameter, d, Comparison::Less, params.grasp_size_threshold_m, Unit::Metre);
+    let r = RuleFired::evaluate(
+        Rule::SphereDiameter,
+        d,
+        Comparison::Less,
+        params.grasp_size_threshold_m,
+        Unit::Metre,
+    );
     TreeOutcome {
         grasp_type: type_if(r.outcome),
         grasp_dim_m: d,
@@ -152,7 +160,8 @@ pub fn cylinder_tree(cylinder: &Cylinder, params: &DecisionParams) -> TreeOutcom
     let mut path = vec![approach_rule];
     if approach_rule.outcome {
         let l = cylinder.length_m;
-        let grasp_type = length_and_size(Rule::CylinderLength, l, Rule::CylinderDiameter, d, params, &mut path);
+        let grasp_type =
+            length_and_size(Rule::CylinderLength, l, Rule::CylinderDiameter, d, params, &mut path);
         TreeOutcome {
             grasp_type,
             grasp_dim_m: d,
@@ -164,8 +173,13 @@ pub fn cylinder_tree(cylinder: &Cylinder, params: &DecisionParams) -> TreeOutcom
             fallbacks: Vec::new(),
         }
     } else {
-        let cap =
-            RuleFired::evaluate(Rule::CapDiameter, d, Comparison::Less, params.grasp_size_threshold_m, Unit::Metre);
+        let cap = RuleFired::evaluate(
+            Rule::CapDiameter,
+            d,
+            Comparison::Less,
+            params.grasp_size_threshold_m,
+            Unit::Metre,
+        );
         path.push(cap);
         TreeOutcome {
             grasp_type: type_if(cap.outcome),
@@ -285,7 +299,11 @@ mod tests {
         let rules: Vec<_> = t.path.iter().map(|r| (r.rule, r.outcome)).collect();
         assert_eq!(
             rules,
-            vec![(Rule::CylinderApproach, true), (Rule::CylinderLength, true), (Rule::CylinderDiameter, true)]
+            vec![
+                (Rule::CylinderApproach, true),
+                (Rule::CylinderLength, true),
+                (Rule::CylinderDiameter, true)
+            ]
         );
         // Short and thick -> palmar.
         let t = cylinder_tree(&cylinder(63.0, 55.0, Vec3::Y), &params());
