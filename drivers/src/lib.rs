@@ -4,5 +4,7 @@
 //! device is attached: the simulated D435 depth camera and the paper's scenes, point-cloud files
 //! (PCD, PLY), the hand link and the EMG.
 
+pub mod emg;
 pub mod formats;
+pub mod hand;
 pub mod sim;
