@@ -52,6 +52,9 @@ const RAW_FULL_SCALE: f32 = 255.0;
 const STALL_BISECTION_STEPS: usize = 30;
 /// Distance below which a drive counts as at its target, raw counts / radians.
 const AT_TARGET: f32 = 1e-4;
+/// Speed below which a decelerating drive with no demand counts as stopped, raw/s and rad/s
+/// (the lag decays exponentially and would never reach zero; this is 1e-5 of full speed).
+const STOPPED_SPEED: f32 = 1e-3;
 
 /// Parameters of [`SimHand`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -339,11 +342,14 @@ impl SimHand {
 
     /// Advances the simulation to `now` in whole ticks (the remainder carries over), then, if
     /// `command` is given, takes it as arriving at `now`: it drives the hand from the next tick
-    /// on and resets the watchdog. The first call only sets the clock. Returns the newest state.
+    /// on and resets the watchdog. The first call only sets the clock (and samples the EMG).
+    /// Returns the newest state.
     pub fn step(&mut self, now: Timestamp, command: Option<&HandCommand>) -> HandState {
         match self.sim_time {
             None => {
                 self.sim_time = Some(now);
+                // The first state carries an EMG sample too, as every real state does.
+                self.sample_emg();
                 self.report(now);
             }
             Some(mut t) => {
@@ -356,6 +362,7 @@ impl SimHand {
                         t = t.plus_ns(skipped * tick_ns);
                         self.wrist_vel = 0.0;
                         self.drive_vel = 0.0;
+                        self.report(t);
                         break;
                     }
                     t = t.plus_ns(tick_ns);
@@ -463,7 +470,7 @@ impl SimHand {
 
         // Wrist.
         let (w_cmd, w_target) = self.wrist_demand();
-        self.wrist_vel += (w_cmd - self.wrist_vel) * alpha;
+        self.wrist_vel = lag(self.wrist_vel, w_cmd, alpha);
         let (lo, hi) = (-p.wrist_range.supination_max_rad, p.wrist_range.pronation_max_rad);
         let mut w = self.wrist_rad + self.wrist_vel * dt;
         let mut stop = false;
@@ -491,7 +498,7 @@ impl SimHand {
             .filter(|(target, _)| (target - raw).abs() > AT_TARGET)
             .map(|(target, speed)| speed * p.main_drive_full_speed_raw_per_s * (target - raw).signum())
             .sum();
-        self.drive_vel += (v_cmd - self.drive_vel) * alpha;
+        self.drive_vel = lag(self.drive_vel, v_cmd, alpha);
         let bound = drive_bound(raw, self.drive_vel, &targets);
         let mut next = raw + self.drive_vel * dt;
         if (self.drive_vel > 0.0 && next >= bound) || (self.drive_vel < 0.0 && next <= bound) {
@@ -514,12 +521,16 @@ impl SimHand {
             self.last_release_at = Some(t);
         }
 
+        self.sample_emg();
+        self.ticks += 1;
+        self.report(t);
+    }
+
+    fn sample_emg(&mut self) {
         if let Some(emg) = self.emg.as_mut() {
             let counts = emg.sample(self.activation);
             self.emg_counts[..counts.len()].copy_from_slice(&counts);
         }
-        self.ticks += 1;
-        self.report(t);
     }
 
     /// Commanded wrist velocity and, for position commands, the target to stop at.
@@ -592,6 +603,7 @@ impl SimHand {
         let max_force = grip.max_force_n();
         let stall_aperture = width - max_force / k;
         let mut out = to;
+        let mut stalled = false;
         if aperture < stall_aperture && DriveRegion::of(from) == region {
             // Closing past the stall point: find where the aperture equals it.
             let (mut a, mut b) = (from, to);
@@ -604,9 +616,14 @@ impl SimHand {
                 }
             }
             out = a;
+            stalled = true;
             self.drive_vel = 0.0;
         }
         self.update_contact_force(out);
+        if stalled {
+            // The bisection stops a hair short of the stall point; the motor pushes at its limit.
+            self.force_n = max_force;
+        }
         out
     }
 
@@ -669,6 +686,12 @@ fn drive_bound(raw: f32, vel: f32, targets: &[(f32, f32)]) -> f32 {
             targets.iter().map(|&(t, _)| t).filter(|&t| t < raw - AT_TARGET).fold(f32::NEG_INFINITY, f32::max);
         if t.is_finite() { t } else { ENDS.into_iter().filter(|&e| e < raw - AT_TARGET).fold(LATERAL_OPEN_RAW, f32::max) }
     }
+}
+
+/// One step of the first-order velocity lag; snaps to zero when stopping and slow enough.
+fn lag(v: f32, v_cmd: f32, alpha: f32) -> f32 {
+    let next = v + (v_cmd - v) * alpha;
+    if v_cmd == 0.0 && next.abs() < STOPPED_SPEED { 0.0 } else { next }
 }
 
 fn to_byte(v: f32) -> u8 {
