@@ -9,7 +9,8 @@ fn t(k: u64) -> Timestamp {
 }
 
 fn link() -> SimHandLink {
-    SimHandLink::new(SimHand::new(SimHandParams::default()).unwrap(), SimHandLinkParams::default()).unwrap()
+    let hand = SimHand::new(SimHandParams::default()).expect("default parameters are valid");
+    SimHandLink::new(hand, SimHandLinkParams::default()).expect("default parameters are valid")
 }
 
 #[test]

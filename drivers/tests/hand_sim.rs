@@ -1,5 +1,10 @@
 //! The simulated Michelangelo: speeds, grip transition, contact, watchdog, position commands.
 
+#![allow(
+    clippy::float_cmp,
+    reason = "drives stop exactly at their ends and targets: exactness is under test"
+)]
+
 use dorsal_core::hand::{GraspType, HandState, VelocityCommand};
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::Timestamp;
@@ -14,7 +19,7 @@ fn t(k: u64) -> Timestamp {
 }
 
 fn hand() -> SimHand {
-    SimHand::new(SimHandParams::default()).unwrap()
+    SimHand::new(SimHandParams::default()).expect("default parameters are valid")
 }
 
 fn vel(f: impl FnOnce(&mut VelocityCommand)) -> VelocityCommand {
@@ -24,7 +29,12 @@ fn vel(f: impl FnOnce(&mut VelocityCommand)) -> VelocityCommand {
 }
 
 /// Steps ticks `from..to` sending `cmd` every tick; returns (tick, state, truth) per tick.
-fn drive(h: &mut SimHand, from: u64, to: u64, cmd: Option<VelocityCommand>) -> Vec<(u64, HandState, SimHandTruth)> {
+fn drive(
+    h: &mut SimHand,
+    from: u64,
+    to: u64,
+    cmd: Option<VelocityCommand>,
+) -> Vec<(u64, HandState, SimHandTruth)> {
     (from..to)
         .map(|k| {
             let s = match cmd {
@@ -85,7 +95,8 @@ fn wrist_stops_at_the_paper_range() {
 fn other_grip_command_moves_the_thumb_through_the_transition() {
     let mut h = hand();
     let trace = drive(&mut h, 0, 150, Some(vel(|c| c.lateral_open = 1.0)));
-    let first_transition = trace.iter().position(|(_, s, _)| s.thumb_in_transition).expect("passes the transition");
+    let first_transition =
+        trace.iter().position(|(_, s, _)| s.thumb_in_transition).expect("passes the transition");
     let first_lateral =
         trace.iter().position(|(_, s, _)| s.grasp_type == GraspType::Lateral).expect("reaches lateral");
     assert!(first_transition < first_lateral);
@@ -166,10 +177,7 @@ fn watchdog_stops_the_hand_100_ms_after_the_last_command() {
     h.step(t(0), None);
     h.step_velocity(t(0), &vel(|c| c.palmar_close = 1.0));
     let trace = drive(&mut h, 1, 100, None);
-    let stopped = trace
-        .iter()
-        .find(|(_, _, tr)| tr.watchdog_tripped)
-        .expect("the watchdog trips");
+    let stopped = trace.iter().find(|(_, _, tr)| tr.watchdog_tripped).expect("the watchdog trips");
     assert_eq!(stopped.0, 11, "first tick more than 100 ms after the command");
     let end = trace.last().unwrap().2;
     assert_eq!(end.main_drive_velocity_raw_per_s, 0.0);
@@ -209,10 +217,15 @@ fn position_commands_move_to_targets() {
 #[test]
 fn reported_state_is_the_quantised_truth() {
     let mut h = hand();
-    let trace = drive(&mut h, 0, 60, Some(vel(|c| {
-        c.pronation = 0.7;
-        c.palmar_close = 0.3;
-    })));
+    let trace = drive(
+        &mut h,
+        0,
+        60,
+        Some(vel(|c| {
+            c.pronation = 0.7;
+            c.palmar_close = 0.3;
+        })),
+    );
     for (_, s, tr) in &trace {
         assert!((s.wrist_rad - tr.wrist_rad).abs() <= 0.8f32.to_radians() + 1e-5);
         assert_eq!(s.main_drive_raw, tr.main_drive_raw.round() as u8);
@@ -226,7 +239,10 @@ fn attached_emg_fills_channels_0_and_1_deterministically() {
         let mut h = hand();
         h.attach_emg(EmgSimulator::new(EmgSimParams::default(), SeededRng::new(3)).unwrap());
         h.set_activation(EmgActivation::new(0.0, 1.0));
-        drive(&mut h, 0, 50, Some(VelocityCommand::default())).into_iter().map(|(_, s, _)| s).collect::<Vec<_>>()
+        drive(&mut h, 0, 50, Some(VelocityCommand::default()))
+            .into_iter()
+            .map(|(_, s, _)| s)
+            .collect::<Vec<_>>()
     };
     let a = run();
     assert_eq!(a, run());
@@ -259,7 +275,9 @@ fn long_gaps_and_bad_parameters_do_not_panic() {
         assert!(SimHand::new(params).is_err());
     }
     assert!(h.set_contact(ContactModel::object(-1.0)).is_err());
-    assert!(h.set_contact(ContactModel { object_width_mm: Some(50.0), stiffness_n_per_mm: f32::NAN }).is_err());
+    assert!(
+        h.set_contact(ContactModel { object_width_mm: Some(50.0), stiffness_n_per_mm: f32::NAN }).is_err()
+    );
     // NaN command channels count as zero.
     let mut h = hand();
     drive(&mut h, 0, 20, Some(vel(|c| c.palmar_close = f32::NAN)));

@@ -1,6 +1,11 @@
 //! The UDP bridge link against the simulated hand server, over loopback, in real time. Every
 //! test picks its own free ports (bind to port 0), so the tests run in parallel.
 
+#![allow(
+    clippy::float_cmp,
+    reason = "drives stop exactly at their ends and targets: exactness is under test"
+)]
+
 use std::net::UdpSocket;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,21 +20,31 @@ use dorsal_drivers::hand::{
 };
 
 fn server(state_port: u16, command_port: u16) -> HandSimServer {
-    HandSimServer::start(HandSimServerConfig { state_port, command_port, ..HandSimServerConfig::default() }).unwrap()
+    HandSimServer::start(HandSimServerConfig { state_port, command_port, ..HandSimServerConfig::default() })
+        .expect("the server starts")
 }
 
 /// A server and a link wired to each other on free loopback ports.
 fn pair(auto_reconnect_secs: Option<f64>) -> (HandSimServer, UdpBridgeLink) {
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let state_port = socket.local_addr().unwrap().port();
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("a free loopback port");
+    let state_port = socket.local_addr().expect("bound").port();
     let srv = server(state_port, 0);
-    let config = UdpBridgeConfig { command_port: srv.command_port(), auto_reconnect_secs, ..UdpBridgeConfig::default() };
-    let link = UdpBridgeLink::with_socket(config, socket, Arc::new(MonotonicClock::new())).unwrap();
+    let config = UdpBridgeConfig {
+        command_port: srv.command_port(),
+        auto_reconnect_secs,
+        ..UdpBridgeConfig::default()
+    };
+    let link =
+        UdpBridgeLink::with_socket(config, socket, Arc::new(MonotonicClock::new())).expect("the link opens");
     (srv, link)
 }
 
 /// Polls every 5 ms until `done` holds or `secs` pass; returns the newest state seen.
-fn poll_until(link: &mut UdpBridgeLink, secs: f64, mut done: impl FnMut(&UdpBridgeLink, Option<&HandState>) -> bool) -> Option<HandState> {
+fn poll_until(
+    link: &mut UdpBridgeLink,
+    secs: f64,
+    mut done: impl FnMut(&UdpBridgeLink, Option<&HandState>) -> bool,
+) -> Option<HandState> {
     let start = Instant::now();
     let mut newest = None;
     while start.elapsed().as_secs_f64() < secs {
@@ -74,7 +89,12 @@ fn commands_round_trip_through_the_server_and_move_the_hand() {
     assert!(ls.sent >= 10 && ls.packets_received >= 30 && ls.malformed == 0, "{ls:?}");
 
     // A position command goes through too.
-    let p = PositionCommand { grasp_type: GraspType::Palmar, closure_percent: 0, pronation_percent: 0, flexion_percent: 0 };
+    let p = PositionCommand {
+        grasp_type: GraspType::Palmar,
+        closure_percent: 0,
+        pronation_percent: 0,
+        flexion_percent: 0,
+    };
     let start = Instant::now();
     while start.elapsed() < Duration::from_millis(150) {
         link.send_command(&HandCommand::Position(p)).unwrap();
@@ -99,7 +119,8 @@ fn malformed_states_are_counted_and_dropped() {
     for junk in [&[1u8, 2, 3][..], &bad_grasp[..], &bad_emg[..], &[0u8; 100][..], &[][..]] {
         intruder.send_to(junk, to).unwrap();
     }
-    let s = poll_until(&mut link, 0.5, |l, _| l.stats().malformed >= 5 && l.stats().packets_received > before);
+    let s =
+        poll_until(&mut link, 0.5, |l, _| l.stats().malformed >= 5 && l.stats().packets_received > before);
     let st = link.stats();
     assert_eq!(st.malformed, 5, "{st:?}");
     assert!(st.link_up);

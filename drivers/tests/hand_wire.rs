@@ -1,10 +1,16 @@
 //! The bridge's wire format: layout, polynomials, round trips, and garbage that must not panic.
 
+#![allow(
+    clippy::float_cmp,
+    reason = "drives stop exactly at their ends and targets: exactness is under test"
+)]
+
 use dorsal_core::hand::{GraspType, VelocityCommand};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::hand::wire::{
-    self, ByteOrder, DriveRegion, HandCommand, PositionCommand, STATE_LEN, StateDatagram, StateLayout, WireError,
-    WireParams, aperture_from_main_drive, decode_command, decode_state, decode_velocity, encode_velocity,
+    self, ByteOrder, DriveRegion, HandCommand, PositionCommand, STATE_LEN, StateDatagram, StateLayout,
+    WireError, WireParams, aperture_from_main_drive, decode_command, decode_state, decode_velocity,
+    encode_velocity,
 };
 use proptest::prelude::*;
 
@@ -149,7 +155,12 @@ fn velocity_command_bytes() {
     let t = Timestamp::from_ns(5);
     let stop = encode_velocity(&VelocityCommand::stop(t));
     assert_eq!(stop, [1, 0, 0, 0, 0, 0, 0, 0, 0]);
-    let cmd = VelocityCommand { palmar_close: 1.0, supination: 0.5, extension: f32::NAN, ..VelocityCommand::stop(t) };
+    let cmd = VelocityCommand {
+        palmar_close: 1.0,
+        supination: 0.5,
+        extension: f32::NAN,
+        ..VelocityCommand::stop(t)
+    };
     let b = encode_velocity(&cmd);
     assert_eq!(b, [1, 255, 0, 0, 0, 0, 128, 0, 0]);
     let back = decode_velocity(&b, t).unwrap();
@@ -177,7 +188,10 @@ fn position_command_bytes() {
     for (at, v) in [(1usize, 2u8), (2, 101), (2, (-1i8) as u8), (3, (-101i8) as u8), (4, 101)] {
         let mut bad = b;
         bad[at] = v;
-        assert!(matches!(PositionCommand::decode(&bad), Err(WireError::OutOfRange { .. })), "byte {at} = {v}");
+        assert!(
+            matches!(PositionCommand::decode(&bad), Err(WireError::OutOfRange { .. })),
+            "byte {at} = {v}"
+        );
     }
     assert!(PositionCommand { closure_percent: 101, ..p }.encode().is_err());
     assert!(matches!(PositionCommand::decode(&b[..4]), Err(WireError::Length { .. })));
@@ -235,7 +249,10 @@ proptest! {
     }
 
     #[test]
-    fn state_sized_garbage_never_panics(bytes in prop::array::uniform32(any::<u8>()), tail in prop::array::uniform3(any::<u8>())) {
+    fn state_sized_garbage_never_panics(
+        bytes in prop::array::uniform32(any::<u8>()),
+        tail in prop::array::uniform3(any::<u8>()),
+    ) {
         let mut b = bytes.to_vec();
         b.extend_from_slice(&tail);
         let r = StateDatagram::decode(&b, &StateLayout::DORSAL);

@@ -82,7 +82,12 @@ impl EmgSimParams {
         let fs = self.internal_rate_hz;
         let fo = self.output_rate_hz;
         check_param("internal_rate_hz", fs, fs > 0.0, "must be positive")?;
-        check_param("output_rate_hz", fo, fo > 0.0 && fo <= fs, "must be positive and at most the internal rate")?;
+        check_param(
+            "output_rate_hz",
+            fo,
+            fo > 0.0 && fo <= fs,
+            "must be positive and at most the internal rate",
+        )?;
         let ratio = fs / fo;
         check_param(
             "output_rate_hz",

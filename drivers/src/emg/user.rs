@@ -64,7 +64,9 @@ impl Segment {
             return EmgActivation::REST;
         }
         let shape = if ramp_secs > 0.0 {
-            ((t_secs - self.t_start_secs) / ramp_secs).min((self.t_end_secs - t_secs) / ramp_secs).clamp(0.0, 1.0)
+            ((t_secs - self.t_start_secs) / ramp_secs)
+                .min((self.t_end_secs - t_secs) / ramp_secs)
+                .clamp(0.0, 1.0)
         } else {
             1.0
         } as f32;

@@ -145,10 +145,8 @@ impl HandSimServer {
         let hand = build_hand(&config)?;
         let addr = SocketAddr::new(config.bind_ip, config.command_port);
         let socket = UdpSocket::bind(addr).map_err(|source| LinkError::Bind { addr, source })?;
-        let command_port = socket
-            .local_addr()
-            .map_err(|source| LinkError::Socket { what: "local address", source })?
-            .port();
+        let command_port =
+            socket.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?.port();
         let state_addr = SocketAddr::new(config.host, config.state_port);
         let shared = Arc::new(Shared::default());
         let period = Duration::from_secs_f64(1.0 / config.rate_hz);

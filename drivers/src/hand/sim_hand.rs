@@ -41,7 +41,8 @@ use serde::{Deserialize, Serialize};
 
 use super::wire::{
     self, DriveRegion, EMG_CHANNELS, HandCommand, LATERAL_CLOSED_RAW, LATERAL_OPEN_RAW, PALMAR_CLOSED_RAW,
-    PALMAR_OPEN_RAW, PERCENT_FULL_SCALE, PositionCommand, StateDatagram, WireParams, aperture_from_main_drive,
+    PALMAR_OPEN_RAW, PERCENT_FULL_SCALE, PositionCommand, StateDatagram, WireParams,
+    aperture_from_main_drive,
 };
 use crate::emg::{EmgActivation, EmgSimulator};
 
@@ -273,7 +274,8 @@ impl SimHand {
     /// A hand at its initial position with nothing to grasp.
     pub fn new(params: SimHandParams) -> Result<Self, SimHandError> {
         params.validate()?;
-        let grip_type = DriveRegion::of(params.initial_main_drive_raw).grasp_type().unwrap_or(GraspType::Palmar);
+        let grip_type =
+            DriveRegion::of(params.initial_main_drive_raw).grasp_type().unwrap_or(GraspType::Palmar);
         let mut hand = Self {
             params,
             contact: ContactModel::default(),
@@ -386,7 +388,9 @@ impl SimHand {
     fn latch(&mut self, now: Timestamp, cmd: &HandCommand) {
         self.demand = match cmd {
             HandCommand::Velocity(v) if v.is_stop() => Demand::Stop,
-            HandCommand::Velocity(v) => Demand::Velocity(VelocityCommand::from_channels(v.timestamp, v.channels())),
+            HandCommand::Velocity(v) => {
+                Demand::Velocity(VelocityCommand::from_channels(v.timestamp, v.channels()))
+            }
             HandCommand::Position(p) => Demand::Position(*p),
         };
         self.last_command_at = Some(now);
@@ -568,7 +572,9 @@ impl SimHand {
                 let closure = f32::from(pc.closure_percent) / f32::from(PERCENT_FULL_SCALE);
                 let target = match pc.grasp_type {
                     GraspType::Palmar => PALMAR_OPEN_RAW - closure * (PALMAR_OPEN_RAW - PALMAR_CLOSED_RAW),
-                    GraspType::Lateral => LATERAL_OPEN_RAW + closure * (LATERAL_CLOSED_RAW - LATERAL_OPEN_RAW),
+                    GraspType::Lateral => {
+                        LATERAL_OPEN_RAW + closure * (LATERAL_CLOSED_RAW - LATERAL_OPEN_RAW)
+                    }
                 };
                 vec![(target, self.params.position_speed)]
             }
@@ -679,12 +685,24 @@ impl SimHand {
 fn drive_bound(raw: f32, vel: f32, targets: &[(f32, f32)]) -> f32 {
     const ENDS: [f32; 4] = [LATERAL_OPEN_RAW, LATERAL_CLOSED_RAW, PALMAR_CLOSED_RAW, PALMAR_OPEN_RAW];
     if vel > 0.0 {
-        let t = targets.iter().map(|&(t, _)| t).filter(|&t| t > raw + AT_TARGET).fold(f32::INFINITY, f32::min);
-        if t.is_finite() { t } else { ENDS.into_iter().filter(|&e| e > raw + AT_TARGET).fold(PALMAR_OPEN_RAW, f32::min) }
-    } else {
         let t =
-            targets.iter().map(|&(t, _)| t).filter(|&t| t < raw - AT_TARGET).fold(f32::NEG_INFINITY, f32::max);
-        if t.is_finite() { t } else { ENDS.into_iter().filter(|&e| e < raw - AT_TARGET).fold(LATERAL_OPEN_RAW, f32::max) }
+            targets.iter().map(|&(t, _)| t).filter(|&t| t > raw + AT_TARGET).fold(f32::INFINITY, f32::min);
+        if t.is_finite() {
+            t
+        } else {
+            ENDS.into_iter().filter(|&e| e > raw + AT_TARGET).fold(PALMAR_OPEN_RAW, f32::min)
+        }
+    } else {
+        let t = targets
+            .iter()
+            .map(|&(t, _)| t)
+            .filter(|&t| t < raw - AT_TARGET)
+            .fold(f32::NEG_INFINITY, f32::max);
+        if t.is_finite() {
+            t
+        } else {
+            ENDS.into_iter().filter(|&e| e < raw - AT_TARGET).fold(LATERAL_OPEN_RAW, f32::max)
+        }
     }
 }
 

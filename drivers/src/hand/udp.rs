@@ -126,10 +126,17 @@ impl UdpBridgeLink {
 
     /// Opens the link on a socket the caller has already bound (its port becomes the state
     /// port): lets a caller learn the port before starting the other side.
-    pub fn with_socket(config: UdpBridgeConfig, socket: UdpSocket, clock: Arc<dyn Clock>) -> Result<Self, LinkError> {
+    pub fn with_socket(
+        config: UdpBridgeConfig,
+        socket: UdpSocket,
+        clock: Arc<dyn Clock>,
+    ) -> Result<Self, LinkError> {
         config.validate()?;
-        socket.set_nonblocking(true).map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
-        let local = socket.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?;
+        socket
+            .set_nonblocking(true)
+            .map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
+        let local =
+            socket.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?;
         let now = clock.now();
         Ok(Self {
             config: UdpBridgeConfig { bind_ip: local.ip(), state_port: local.port(), ..config },
