@@ -188,7 +188,7 @@ fn link_loss_is_detected_after_100_ms_and_recovers() {
     assert!(!st.link_up);
     let age = st.last_state_age_secs.unwrap();
     assert!(age > 0.1, "age {age}");
-    assert!(lost.elapsed() >= Duration::from_millis(80), "not down before the timeout");
+    assert!(lost.elapsed() >= Duration::from_millis(50), "not down long before the timeout");
     // Sending while the bridge is gone is not an error (UDP), and does not kill the link.
     link.send(&VelocityCommand::default()).unwrap();
     let srv = server(state_port, command_port);

@@ -17,6 +17,10 @@
 //!    so a steady full activation reads `g_i * C_full` counts on average.
 //!
 //! Deterministic: the same parameters and seed give the same counts.
+//!
+//! Not modelled: Furui's random (inverse-gamma) fluctuation of the variance itself; here the
+//! variance follows the activation exactly, and the envelope's spread comes from the finite
+//! 100 ms window alone.
 
 use std::collections::VecDeque;
 
@@ -43,7 +47,7 @@ pub struct EmgSimParams {
     /// Shaping filter centre frequency, Hz. Default 80 Hz: the surface-EMG power spectrum peaks
     /// between about 50 and 150 Hz (De Luca 1997).
     pub shaping_centre_hz: f64,
-    /// Shaping filter quality factor. Default 0.7: a broad band (about 40-160 Hz at -3 dB).
+    /// Shaping filter quality factor. Default 0.7: a broad band (37-151 Hz at -3 dB around 80 Hz).
     pub shaping_q: f64,
     /// Fraction of the other muscle's signal each electrode picks up. Default 0.1: forearm
     /// cross-talk is commonly 5-20 %; 0.1 keeps a full single contraction below robin's 0.15

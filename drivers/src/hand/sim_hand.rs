@@ -30,6 +30,14 @@
 //!   object is removed and a release is counted) when the hand opens until the fingers leave it.
 //! - **Watchdog**: no command for [`SimHandParams::watchdog_secs`] (100 ms) stops both drives.
 //!
+//! Datagram bytes the sim fills beyond the documented fields: thumb drive (byte 1) 0 in lateral,
+//! 255 in palmar, linear through the transition; rotation drive (byte 2) the wrist mapped
+//! linearly from -160..160 deg onto 0..255; force raw (byte 4) the force as a fraction of the
+//! grip's maximum times 255; flexion (bytes 3, 8) 0, as the paper's hand has no flexion unit
+//! (2.1: two degrees of freedom), so flexion and extension commands are ignored; controller state
+//! and overhead 0. During the transition the reported grasp type (byte 5) stays the grip the
+//! thumb was last fully in.
+//!
 //! The reported [`HandState`] is what the real hand would report: it is decoded from the state
 //! datagram the sim builds ([`SimHand::datagram`]), so the wrist is quantised to byte 7's 1.6 deg
 //! and the force to byte 9's 1 %. [`SimHand::truth`] gives the unquantised simulation.
