@@ -29,8 +29,16 @@ fn wall(z_m: f32) -> ScenePart {
 }
 
 fn render(params: D435SimParams, scene: &Scene) -> DepthFrame {
-    D435Sim::new(params, 11).unwrap().render(scene, &Isometry3::IDENTITY, Timestamp::ZERO, 0)
+    D435Sim::new(params, 11).expect("valid parameters").render(scene, &Isometry3::IDENTITY, Timestamp::ZERO, 0)
 }
+
+/// Number of pixels with depth.
+fn valid(frame: &DepthFrame) -> usize {
+    frame.z16.iter().filter(|&&c| c != 0).count()
+}
+
+/// Pixels in a 424 x 240 frame.
+const ALL: usize = 424 * 240;
 
 fn noise_only() -> D435SimParams {
     D435SimParams { noise_enabled: true, depth_unit_m: 0.0001, ..D435SimParams::ideal() }
@@ -88,11 +96,11 @@ fn minimum_depth_gives_no_depth_or_ghosts() {
     let scene = Scene::custom(vec![wall(0.07)], None);
     let p = D435SimParams { min_depth: MinDepthBehaviour::NoDepth, ..D435SimParams::ideal() };
     assert!((p.min_depth_m() - 0.0839).abs() < 0.0005);
-    assert_eq!(render(p, &scene).valid_fraction(), 0.0);
+    assert_eq!(valid(&render(p, &scene)), 0);
     // Just beyond the minimum the wall is seen.
-    assert_eq!(render(p, &Scene::custom(vec![wall(0.09)], None)).valid_fraction(), 1.0);
+    assert_eq!(valid(&render(p, &Scene::custom(vec![wall(0.09)], None))), ALL);
     let ghost = render(D435SimParams { min_depth: MinDepthBehaviour::Ghost, ..p }, &scene);
-    assert_eq!(ghost.valid_fraction(), 1.0);
+    assert_eq!(valid(&ghost), ALL);
     // Disparity 151.1 px wraps to 25.1 px: about 0.42 m, far from the true 70 mm.
     let z = ghost.depth_m(200, 120).unwrap();
     assert!((z - 0.421).abs() < 0.005, "ghost depth {z}");
@@ -123,7 +131,7 @@ fn transparent_parts_read_through_or_give_no_depth() {
     let i = 118 * 424 + 212;
     assert!((ideal.clear_z_m[i] - 0.19).abs() < 1e-4);
     assert!(ideal.clear_z_m[10].is_infinite(), "no glass at the image corner");
-    assert_eq!(frame.valid_fraction(), 1.0);
+    assert_eq!(valid(&frame), ALL);
     // With certainty of no depth, exactly the glass's pixels go dark.
     let dark = D435Sim::new(D435SimParams { transparent_no_depth_probability: 1.0, ..D435SimParams::ideal() }, 1)
         .unwrap()
@@ -149,7 +157,7 @@ fn flying_pixels_and_halos_sit_on_depth_edges() {
     };
     let clean = render(D435SimParams::ideal(), &scene);
     assert_eq!(between(&clean), 0);
-    assert_eq!(clean.valid_fraction(), 1.0);
+    assert_eq!(valid(&clean), ALL);
     let flying = render(D435SimParams { flying_pixel_probability: 1.0, ..D435SimParams::ideal() }, &scene);
     // The box outline is 4 x 106 px long with edge pixels on both sides (about 850); most of
     // them land well between the two depths.
@@ -227,8 +235,8 @@ fn bad_parameters_and_poses_are_refused_or_harmless() {
     let nan_pose = Isometry3::from_translation(Vec3::NAN);
     let frame = sim.render(&scene, &nan_pose, Timestamp::ZERO, 0);
     assert_eq!(frame.z16.len(), 424 * 240);
-    assert_eq!(frame.valid_fraction(), 0.0);
+    assert_eq!(valid(&frame), 0);
     // Camera above the table looking up (camera z = world z): nothing in range.
     let up = Isometry3::from_translation(Vec3::new(0.0, 0.4, 0.3));
-    assert_eq!(sim.render(&scene, &up, Timestamp::ZERO, 0).valid_fraction(), 0.0);
+    assert_eq!(valid(&sim.render(&scene, &up, Timestamp::ZERO, 0)), 0);
 }

@@ -35,6 +35,35 @@ use dorsal_core::rng::SeededRng;
 use super::camera::{D435SimParams, MinDepthBehaviour};
 use super::raycast::RayCastImage;
 
+/// Standard normal deviates by the Box-Muller transform, using both numbers of each pair and
+/// `f32` maths (the per-pixel noise is the simulator's hottest path; `SeededRng::gaussian`
+/// draws a full `f64` pair per number). One 64-bit draw gives the two 24-bit uniforms; the
+/// largest deviate is `sqrt(-2 ln 2^-24)` = 5.8 sigma.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct NormalPairs {
+    spare: Option<f32>,
+}
+
+/// 2^-24: the spacing of the 24-bit uniforms.
+const UNIFORM24_STEP: f32 = 1.0 / 16_777_216.0;
+
+impl NormalPairs {
+    /// The next N(0, 1) deviate.
+    pub(crate) fn next(&mut self, rng: &mut SeededRng) -> f32 {
+        if let Some(s) = self.spare.take() {
+            return s;
+        }
+        let bits = rng.next_u64();
+        // u1 in (0, 1] so that the logarithm is finite; u2 in [0, 1).
+        let u1 = (((bits >> 40) as u32 + 1) as f32) * UNIFORM24_STEP;
+        let u2 = (((bits >> 8) & 0x00FF_FFFF) as u32 as f32) * UNIFORM24_STEP;
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (sin, cos) = (std::f32::consts::TAU * u2).sin_cos();
+        self.spare = Some(r * sin);
+        r * cos
+    }
+}
+
 /// Per-frame constants derived from the parameters.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Derived {
@@ -63,6 +92,7 @@ pub(crate) fn artefact_row(
     let z_row = &ideal.z_m[row..row + w];
     // Occlusion in the right imager: scan right to left keeping the smallest right-image column
     // u' - d(u') seen so far.
+    let mut normals = NormalPairs::default();
     let mut occluded = vec![false; w];
     if p.occlusion_shadow_enabled {
         let mut min_right = f32::INFINITY;
@@ -140,7 +170,7 @@ pub(crate) fn artefact_row(
             }
         }
         if p.noise_enabled {
-            let noisy = d + p.subpixel_rms_px * rng.gaussian() as f32;
+            let noisy = d + p.subpixel_rms_px * normals.next(rng);
             if noisy <= 0.0 {
                 continue;
             }
@@ -156,5 +186,26 @@ pub(crate) fn artefact_row(
         if counts >= 1.0 && counts <= f32::from(u16::MAX) {
             out[u] = counts as u16;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_pairs_have_unit_variance_and_symmetric_tails() {
+        let mut rng = SeededRng::new(5);
+        let mut normals = NormalPairs::default();
+        let n = 200_000;
+        let xs: Vec<f64> = (0..n).map(|_| f64::from(normals.next(&mut rng))).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.02, "mean {mean}, variance {var}");
+        // About 4.55 % beyond 2 sigma, split evenly.
+        let hi = xs.iter().filter(|&&x| x > 2.0).count() as f64 / n as f64;
+        let lo = xs.iter().filter(|&&x| x < -2.0).count() as f64 / n as f64;
+        assert!((hi - 0.02275).abs() < 0.002 && (lo - 0.02275).abs() < 0.002, "tails {lo} {hi}");
+        assert!(xs.iter().all(|x| x.abs() < 5.8));
     }
 }

@@ -151,6 +151,9 @@ impl RayCast for RoundedSlab {
             let t = t_far - hit.time_of_impact;
             return (t <= max_time_of_impact).then(|| RayIntersection::new(t, -hit.normal, FeatureId::Unknown));
         }
+        // The bounding box first: most rays of the slab's pixel rectangle miss it.
+        let bounds = Cuboid::new(Vec3::new(self.radius_m, self.half_y_m + self.radius_m, self.half_z_m + self.radius_m));
+        bounds.cast_local_ray(ray, max_time_of_impact, true)?;
         let (core, caps) = self.pieces();
         let mut best = core.cast_local_ray_and_get_normal(ray, max_time_of_impact, true);
         for cap in &caps {
