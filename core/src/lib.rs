@@ -31,6 +31,7 @@ pub mod perception;
 pub mod point_cloud;
 pub mod rng;
 pub mod shapes;
+pub mod stats;
 pub mod time;
 
 pub use camera::Intrinsics;
