@@ -487,6 +487,7 @@ pub fn analyse(trials: &[TrialRecord], params: &AnalysisParams) -> Analysis {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
     use crate::hand::GraspType;

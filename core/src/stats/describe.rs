@@ -91,6 +91,7 @@ pub fn describe(values: &[f64]) -> Result<Summary, StatsError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
 

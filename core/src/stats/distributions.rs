@@ -93,13 +93,29 @@ pub fn erf(x: f64) -> f64 {
     }
 }
 
+/// Terms of the `erf` series kept: at `x = 2.5` the terms fall below 1e-17 of the sum by
+/// `n = 60`, so 80 is a safe bound (the loop stops earlier on the tolerance).
+const ERF_SERIES_TERMS: usize = 80;
+
+/// `1/(2n + 1)`, so the series multiplies instead of dividing (it runs in the studentized
+/// range's inner loop).
+const INV_ODD: [f64; ERF_SERIES_TERMS] = {
+    let mut t = [0.0; ERF_SERIES_TERMS];
+    let mut n = 0;
+    while n < ERF_SERIES_TERMS {
+        t[n] = 1.0 / (2 * n + 1) as f64;
+        n += 1;
+    }
+    t
+};
+
 /// `erf(x)` for `0 <= x < 2.5` by the positive series (A&S 7.1.6).
 fn erf_series(x: f64) -> f64 {
     let two_x2 = 2.0 * x * x;
     let mut term = x;
     let mut sum = x;
-    for n in 1..MAX_ITERATIONS {
-        term *= two_x2 / (2 * n + 1) as f64;
+    for inv in &INV_ODD[1..] {
+        term *= two_x2 * inv;
         sum += term;
         if term < SERIES_TOLERANCE * sum {
             break;
@@ -143,7 +159,7 @@ pub fn ln_gamma(x: f64) -> f64 {
 
 /// Regularised lower incomplete gamma `P(a, x) = γ(a, x)/Γ(a)`, `a > 0`, `x >= 0`; NaN outside.
 pub fn gamma_p(a: f64, x: f64) -> f64 {
-    if !(a > 0.0) || x.is_nan() || x < 0.0 {
+    if a.is_nan() || a <= 0.0 || x.is_nan() || x < 0.0 {
         return f64::NAN;
     }
     if x == 0.0 {
@@ -154,7 +170,7 @@ pub fn gamma_p(a: f64, x: f64) -> f64 {
 
 /// Regularised upper incomplete gamma `Q(a, x) = 1 - P(a, x)`, `a > 0`, `x >= 0`; NaN outside.
 pub fn gamma_q(a: f64, x: f64) -> f64 {
-    if !(a > 0.0) || x.is_nan() || x < 0.0 {
+    if a.is_nan() || a <= 0.0 || x.is_nan() || x < 0.0 {
         return f64::NAN;
     }
     if x == 0.0 {
@@ -217,7 +233,7 @@ fn gamma_q_fraction(a: f64, x: f64) -> f64 {
 /// Chi-square survival function `P(X > x)` with `df > 0` degrees of freedom:
 /// `Q(df/2, x/2)` (`scipy.stats.chi2.sf`). 1 for `x <= 0`, NaN for NaN or `df <= 0`.
 pub fn chi2_sf(x: f64, df: f64) -> f64 {
-    if x.is_nan() || !(df > 0.0) {
+    if x.is_nan() || df.is_nan() || df <= 0.0 {
         return f64::NAN;
     }
     if x <= 0.0 {
@@ -294,6 +310,7 @@ fn legendre_with_derivative(n: usize, x: f64) -> (f64, f64) {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
 
@@ -304,8 +321,8 @@ mod tests {
         assert!((erf(0.5) - 0.520_499_877_813_046_5).abs() < 1e-15);
         assert!((erf(1.0) - 0.842_700_792_949_714_9).abs() < 1e-15);
         assert!((erfc(3.0) / 2.209_049_699_858_544e-5 - 1.0).abs() < 1e-13);
-        assert!((erfc(-1.0) - 1.842_700_792_949_714_9).abs() < 1e-15);
-        assert!((erfc(2.5) - 4.069_520_174_449_589_7e-4).abs() < 1e-16);
+        assert!((erfc(-1.0) - 1.842_700_792_949_715).abs() < 1e-15);
+        assert!((erfc(2.5) - 4.069_520_174_449_59e-4).abs() < 1e-16);
         // Continuity across the series / continued-fraction switch: the difference over 2e-6
         // is the derivative 2/√π e^{-6.25} times 2e-6.
         let slope = 2.0 * FRAC_1_SQRT_PI * (-6.25f64).exp();

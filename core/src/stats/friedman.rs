@@ -66,6 +66,7 @@ pub fn friedman(rows: &[Vec<f64>]) -> Result<Friedman, StatsError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
 

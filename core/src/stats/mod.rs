@@ -118,6 +118,7 @@ pub(crate) fn average_ranks(values: &[f64]) -> (Vec<f64>, Vec<usize>) {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
 

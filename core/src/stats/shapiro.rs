@@ -189,6 +189,7 @@ pub fn shapiro_wilk(values: &[f64]) -> Result<ShapiroWilk, StatsError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
 

@@ -175,6 +175,7 @@ fn exact_two_sided_p(weights: &[usize], observed: usize) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
     use super::*;
 
