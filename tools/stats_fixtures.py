@@ -111,7 +111,9 @@ def wilcoxon_path(d):
 
 def ref_tukey(groups):
     groups = [np.asarray(g, dtype=float) for g in groups]
-    res = stats.tukey_hsd(*groups)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.tukey_hsd(*groups)
     se = np.broadcast_to(np.asarray(res._stand_err, dtype=float), res.pvalue.shape)
     mse_zero = not np.all(se > 0)
     pairs = []
@@ -361,9 +363,38 @@ def analyse_phase(phase, trials):
     }
 
 
-def analysis_fixture(rng):
-    rows = synthetic_trials(rng)
-    csv_path = os.path.join(OUT, "analysis_trials.csv")
+def degenerate_trials():
+    """A small table hitting every undefined case of the analysis (see analysis.rs)."""
+    rows = []
+    def add(subject, phase, block, trial, obj, tat, success=True):
+        rows.append({
+            "subject": subject, "phase": phase, "block": block, "trial": trial,
+            "object": f"{obj:02d}", "scene": "" if phase == 1 else "A", "tat_s": tat,
+            "takeover_s": "", "grasp_at_takeover": "", "expected_grasp": "palmar",
+            "success": "true" if success else "false", "recording": "",
+            "t_start_s": 10.0 * trial, "t_end_s": 10.0 * trial + tat,
+        })
+    varied = {"S01": 6.1, "S02": 8.4, "S03": 7.2}
+    for s in ["S01", "S02", "S03"]:
+        # Phase I, 2 blocks (Friedman needs 3): object 01 always 5.0 s (Wilcoxon across blocks
+        # has only zero differences), object 02 varies in block 1 and is 7.0 s in block 2, so
+        # every block-2 median is 6.0 s (Shapiro-Wilk on a constant sample).
+        add(s, 1, 1, 1, 1, 5.0)
+        add(s, 1, 1, 2, 2, varied[s])
+        add(s, 1, 2, 1, 1, 5.0)
+        add(s, 1, 2, 2, 2, 7.0)
+        add(s, 1, 2, 3, 3, 30.0, success=False)
+        # Phase II, one block: objects 01 and 02 constant over subjects (Tukey: zero pooled
+        # variance); object 01 equals its Phase I value (phase comparison: zero differences).
+        add(s, 2, 1, 1, 1, 5.0)
+        add(s, 2, 1, 2, 2, 8.0)
+    # Object 03 seen by one subject only (left out of Tukey).
+    add("S01", 1, 2, 3, 3, 6.0)
+    return rows
+
+
+def write_analysis(rows, stem):
+    csv_path = os.path.join(OUT, f"{stem}_trials.csv")
     with open(csv_path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, lineterminator="\n")
         w.writeheader()
@@ -375,7 +406,9 @@ def analysis_fixture(rng):
                   for r in csv.DictReader(f)]
     used = [t for t in trials if t["success"] == "true" and math.isfinite(t["tat_s"])]
     phases = sorted({t["phase"] for t in used})
-    result = {"phases": [analyse_phase(p, [t for t in used if t["phase"] == p]) for p in phases]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = {"phases": [analyse_phase(p, [t for t in used if t["phase"] == p]) for p in phases]}
     comparison = []
     if len(phases) >= 2:
         a = subject_medians([t for t in used if t["phase"] == phases[0]], lambda t: t["object"])
@@ -388,7 +421,7 @@ def analysis_fixture(rng):
     result["phase_comparison"] = comparison
     result["trials_total"] = len(trials)
     result["trials_used"] = len(used)
-    write("analysis_expected.json", {"csv": "analysis_trials.csv", "expected": result})
+    write(f"{stem}_expected.json", {"csv": f"{stem}_trials.csv", "expected": result})
 
 
 def main():
@@ -399,7 +432,8 @@ def main():
     friedman_fixture(np.random.default_rng(20220103))
     wilcoxon_fixture(np.random.default_rng(20220104))
     tukey_fixture(np.random.default_rng(20220105))
-    analysis_fixture(np.random.default_rng(20220106))
+    write_analysis(synthetic_trials(np.random.default_rng(20220106)), "analysis")
+    write_analysis(degenerate_trials(), "analysis_degenerate")
 
 
 if __name__ == "__main__":

@@ -6,3 +6,4 @@
 
 pub mod formats;
 pub mod sim;
+pub mod trials;

@@ -1,6 +1,5 @@
 //! Distribution functions the tests need: the standard normal, the regularised incomplete gamma
-//! (hence chi-square), `ln Γ`, and Gauss-Legendre rules for the numerical integrals of
-//! [`crate::stats::tukey`].
+//! (hence chi-square) and `ln Γ`. The studentized range is in [`crate::stats::tukey`].
 //!
 //! Methods (all standard numerical analysis, written for this crate):
 //! - `erfc`: for `x < 2.5` the everywhere-positive series
@@ -11,7 +10,6 @@
 //! - `ln Γ`: Lanczos approximation, g = 7, 9 terms (relative error about 1e-15 for x > 0).
 //! - `P(a, x)`, `Q(a, x)`: power series for `x < a + 1`, Legendre's continued fraction otherwise
 //!   (A&S 6.5.29 and 6.5.31), so each is computed where it does not cancel.
-//! - Gauss-Legendre nodes: Newton's method on the three-term recurrence of `P_n` (A&S 25.4.29).
 
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
 
@@ -242,73 +240,6 @@ pub fn chi2_sf(x: f64, df: f64) -> f64 {
     gamma_q(df / 2.0, x / 2.0)
 }
 
-/// An `n`-point Gauss-Legendre rule on `[-1, 1]`: exact for polynomials of degree `2n - 1`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct GaussLegendre {
-    /// Nodes, ascending, in `(-1, 1)`.
-    pub nodes: Vec<f64>,
-    /// Weights, positive, summing to 2.
-    pub weights: Vec<f64>,
-}
-
-impl GaussLegendre {
-    /// Newton iterations per root; the Chebyshev-like first guess converges in 3-5.
-    const NEWTON_STEPS: usize = 100;
-
-    /// The rule with `n >= 1` points (`n = 0` gives an empty rule).
-    pub fn new(n: usize) -> Self {
-        let mut nodes = vec![0.0; n];
-        let mut weights = vec![0.0; n];
-        let nf = n as f64;
-        for i in 0..n.div_ceil(2) {
-            // i-th largest root, first guess from Tricomi's asymptotic form.
-            let mut x = (PI * (i as f64 + 0.75) / (nf + 0.5)).cos();
-            let mut derivative = 1.0;
-            for _ in 0..Self::NEWTON_STEPS {
-                let (p, dp) = legendre_with_derivative(n, x);
-                derivative = dp;
-                let step = p / dp;
-                x -= step;
-                if step.abs() < 1e-16 {
-                    let (_, dp) = legendre_with_derivative(n, x);
-                    derivative = dp;
-                    break;
-                }
-            }
-            let w = 2.0 / ((1.0 - x * x) * derivative * derivative);
-            nodes[n - 1 - i] = x;
-            nodes[i] = -x;
-            weights[n - 1 - i] = w;
-            weights[i] = w;
-        }
-        Self { nodes, weights }
-    }
-
-    /// `∫_a^b f` by this rule mapped onto `[a, b]`.
-    pub fn integrate(&self, a: f64, b: f64, mut f: impl FnMut(f64) -> f64) -> f64 {
-        let half = 0.5 * (b - a);
-        let mid = 0.5 * (a + b);
-        half * self.nodes.iter().zip(&self.weights).map(|(x, w)| w * f(mid + half * x)).sum::<f64>()
-    }
-}
-
-/// `(P_n(x), P_n'(x))` by the recurrence `k P_k = (2k-1) x P_{k-1} - (k-1) P_{k-2}`.
-fn legendre_with_derivative(n: usize, x: f64) -> (f64, f64) {
-    let mut p0 = 1.0;
-    let mut p1 = x;
-    if n == 0 {
-        return (1.0, 0.0);
-    }
-    for k in 2..=n {
-        let kf = k as f64;
-        let p2 = ((2.0 * kf - 1.0) * x * p1 - (kf - 1.0) * p0) / kf;
-        p0 = p1;
-        p1 = p2;
-    }
-    let nf = n as f64;
-    (p1, nf * (x * p1 - p0) / (x * x - 1.0))
-}
-
 #[cfg(test)]
 #[allow(clippy::float_cmp)] // reason: the values compared exactly are exact (small integers, 0, 1).
 mod tests {
@@ -355,17 +286,11 @@ mod tests {
     }
 
     #[test]
-    fn gauss_legendre_is_exact_for_polynomials() {
-        for n in [1, 2, 5, 12, 20] {
-            let rule = GaussLegendre::new(n);
-            assert!((rule.weights.iter().sum::<f64>() - 2.0).abs() < 1e-14);
-            let degree = 2 * n - 1;
-            let integral = rule.integrate(0.0, 1.0, |x| x.powi(degree as i32));
-            assert!((integral - 1.0 / (degree as f64 + 1.0)).abs() < 1e-14, "n={n}");
-        }
-        // Composite rule: 16 panels of 10 points integrate φ over [-8, 8] to 1 - 2(1 - Φ(8)).
-        let rule = GaussLegendre::new(10);
-        let gauss: f64 = (0..16).map(|i| rule.integrate(-8.0 + i as f64, -7.0 + i as f64, normal_pdf)).sum();
-        assert!((gauss - (1.0 - 2.0 * normal_sf(8.0))).abs() < 1e-14, "{gauss}");
+    fn normal_pdf_integrates_to_one() {
+        // Trapezoid on [-9, 9], step 0.05 (spectrally accurate for the Gaussian).
+        let h = 0.05;
+        let total: f64 = (0..=360).map(|i| h * normal_pdf(-9.0 + i as f64 * h)).sum();
+        assert!((total - 1.0).abs() < 1e-14, "{total}");
+        assert!((normal_cdf(1.3) + normal_sf(1.3) - 1.0).abs() < 1e-16);
     }
 }

@@ -13,7 +13,7 @@
 //! | [`friedman`] | `scipy.stats.friedmanchisquare` |
 //! | [`wilcoxon`] | `scipy.stats.wilcoxon` (two-sided, `zero_method="wilcox"`, `method="auto"`) |
 //! | [`tukey`] | `scipy.stats.tukey_hsd` and `scipy.stats.studentized_range` |
-//! | [`distributions`] | `scipy.special.ndtr`, `scipy.stats.chi2.sf`, Gauss-Legendre rules |
+//! | [`distributions`] | `scipy.special.ndtr`, `scipy.stats.chi2.sf` |
 //!
 //! [`analysis`] turns a trial table ([`TrialRecord`]) into the paper's numbers.
 //!
