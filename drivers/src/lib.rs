@@ -8,3 +8,4 @@ pub mod emg;
 pub mod formats;
 pub mod hand;
 pub mod sim;
+pub mod trials;
