@@ -6,7 +6,7 @@
 //! pixel rectangle its bounding box projects to, with the running depth as the cast's limit.
 //! The ray of pixel `(u, v)` has direction `((u - ppx) / fx, (v - ppy) / fy, 1)` in the camera
 //! frame, so its time of impact *is* the camera-frame depth Z (no division per pixel).
-//! Rows are independent, so [`cast_rows_parallel`] gives the same image as [`cast_rows`].
+//! Rows are independent, so the parallel cast gives the same image as the serial one.
 
 use glam::{Mat3, Vec3};
 use parry3d::query::Ray;

@@ -22,6 +22,10 @@ use dorsal_core::geometry::UnitVec3;
 /// the cylinder axis); far below any direction the camera produces (components are >= 1e-3).
 const PARALLEL_EPS: f32 = 1e-9;
 
+/// A box-face normal with |x| above this is one of the core's flat faces (normals of box faces
+/// are axis vectors, so any threshold in (0, 1) separates them).
+const FLAT_FACE_NORMAL_MIN: f32 = 0.5;
+
 /// Half thickness of the inner box of the parry3d stand-in for a [`RoundedSlab`], metres.
 const SLAB_CORE_HALF_THICKNESS_M: f32 = 1e-4;
 
@@ -155,7 +159,15 @@ impl RayCast for RoundedSlab {
         let bounds = Cuboid::new(Vec3::new(self.radius_m, self.half_y_m + self.radius_m, self.half_z_m + self.radius_m));
         bounds.cast_local_ray(ray, max_time_of_impact, true)?;
         let (core, caps) = self.pieces();
-        let mut best = core.cast_local_ray_and_get_normal(ray, max_time_of_impact, true);
+        // A hit on one of the core's two flat faces (x = +-r) is the entry: the slab lies
+        // within |x| <= r, so the ray was outside it until then. Any other entry is on an edge
+        // capsule (the core's other faces are inside the capsules).
+        if let Some(hit) = core.cast_local_ray_and_get_normal(ray, max_time_of_impact, true)
+            && hit.normal.x.abs() > FLAT_FACE_NORMAL_MIN
+        {
+            return Some(hit);
+        }
+        let mut best: Option<RayIntersection> = None;
         for cap in &caps {
             let limit = best.map_or(max_time_of_impact, |b| b.time_of_impact);
             if let Some(hit) = cap.cast_local_ray_and_get_normal(ray, limit, true) {
