@@ -26,8 +26,9 @@
 //! position where that hash was seen; if the bytes there match and lie within the 8192-byte
 //! window, the match is extended as far as it goes (up to 264 bytes) and emitted as a back
 //! reference, otherwise the byte joins the pending literal run (flushed in runs of at most 32).
-//! Every position inside an emitted match is entered in the table too, so repeated structure
-//! (point records, colour columns) keeps matching. The output is always valid LZF and is never
+//! Of the positions inside an emitted match only the last two are entered in the table: on the
+//! PCL captures this was both faster and 0.4 % smaller than entering all of them (older entries
+//! survive and keep matching; own measurement). The output is always valid LZF and is never
 //! longer than `n + ceil(n / 32)` bytes (all literals).
 //!
 //! Format facts from the LZF description by Marc Lehmann (liblzf, `lzf_d.c` and its README); the
@@ -46,9 +47,15 @@ const MAX_DISTANCE: usize = 1 << 13;
 /// Largest output per input byte of any valid stream: a 3-byte reference giving 264 bytes.
 pub const MAX_EXPANSION: usize = MAX_MATCH / 3;
 /// log2 of the hash-table size of the compressor: 2^14 entries (128 KiB of `usize`). Own
-/// measurement, re-encoding `data/pcl/milk_cartoon_all_small_clorox.pcd`: 2^14 gives 2,520,174
-/// bytes (PCL's own file: 2,547,006), 2^16 only 0.4 % less, 2^12 1.7 % more.
+/// measurement, re-encoding `data/pcl/milk_cartoon_all_small_clorox.pcd`: 2^14 gives 2,508,872
+/// bytes (PCL's own file: 2,547,006), 2^16 only 0.4 % less, 2^12 1.6 % more, at the same speed.
 const HASH_LOG: u32 = 14;
+/// Positions at the end of each match entered in the compressor's hash table (see the module
+/// docs).
+const HASHED_AT_MATCH_END: usize = 2;
+/// Fixed block the decoder moves for short back references (most are 3 to 16 bytes: on the PCL
+/// captures the mean is 7.5; own measurement).
+const SHORT_COPY: usize = 16;
 /// Marks an empty hash-table slot.
 const NO_POSITION: usize = usize::MAX;
 
@@ -117,10 +124,36 @@ impl LzfError {
     }
 }
 
-/// Hash of the three bytes starting at `i` into `0..2^HASH_LOG` (Fibonacci hashing).
-fn hash3(input: &[u8], i: usize) -> usize {
-    let v = u32::from(input[i]) << 16 | u32::from(input[i + 1]) << 8 | u32::from(input[i + 2]);
+/// The three bytes starting at `i` as one number (`i + 3 <= input.len()`).
+fn read3(input: &[u8], i: usize) -> u32 {
+    u32::from(input[i]) << 16 | u32::from(input[i + 1]) << 8 | u32::from(input[i + 2])
+}
+
+/// Hash of a 3-byte value into `0..2^HASH_LOG` (Fibonacci hashing).
+fn hash(v: u32) -> usize {
     (v.wrapping_mul(0x9E37_79B1) >> (32 - HASH_LOG)) as usize
+}
+
+/// Length of the common prefix of `input[a..]` and `input[b..]`, at most `max` (with `a < b` and
+/// `b + max <= input.len()`), compared eight bytes at a time.
+fn common_prefix(input: &[u8], a: usize, b: usize, max: usize) -> usize {
+    let mut len = 0;
+    while len + 8 <= max {
+        let word = |at: usize| {
+            let mut w = [0u8; 8];
+            w.copy_from_slice(&input[at..at + 8]);
+            u64::from_le_bytes(w)
+        };
+        let diff = word(a + len) ^ word(b + len);
+        if diff != 0 {
+            return len + (diff.trailing_zeros() / 8) as usize;
+        }
+        len += 8;
+    }
+    while len < max && input[a + len] == input[b + len] {
+        len += 1;
+    }
+    len
 }
 
 /// Appends `literals` as literal-run tokens of at most 32 bytes each.
@@ -157,26 +190,22 @@ pub fn compress(input: &[u8]) -> Vec<u8> {
     let mut literal_start = 0;
     let mut i = 0;
     while i + MIN_MATCH <= n {
-        let h = hash3(input, i);
+        let v = read3(input, i);
+        let h = hash(v);
         let candidate = table[h];
         table[h] = i;
-        let usable = candidate != NO_POSITION
-            && i - candidate <= MAX_DISTANCE
-            && input[candidate..candidate + MIN_MATCH] == input[i..i + MIN_MATCH];
+        let usable = candidate != NO_POSITION && i - candidate <= MAX_DISTANCE && read3(input, candidate) == v;
         if !usable {
             i += 1;
             continue;
         }
         let max_len = MAX_MATCH.min(n - i);
-        let mut len = MIN_MATCH;
-        while len < max_len && input[candidate + len] == input[i + len] {
-            len += 1;
-        }
+        let len = MIN_MATCH + common_prefix(input, candidate + MIN_MATCH, i + MIN_MATCH, max_len - MIN_MATCH);
         push_literals(&mut out, &input[literal_start..i]);
         push_reference(&mut out, len, i - candidate);
         let end = i + len;
-        for j in i + 1..end.min(n.saturating_sub(MIN_MATCH - 1)) {
-            table[hash3(input, j)] = j;
+        for j in (i + 1).max(end.saturating_sub(HASHED_AT_MATCH_END))..end.min(n.saturating_sub(MIN_MATCH - 1)) {
+            table[hash(read3(input, j))] = j;
         }
         i = end;
         literal_start = end;
@@ -188,24 +217,37 @@ pub fn compress(input: &[u8]) -> Vec<u8> {
 /// Decompresses an LZF stream that must decode to exactly `expected_len` bytes.
 ///
 /// The output is allocated once with `expected_len` bytes; callers bound `expected_len` (for
-/// example by [`MAX_EXPANSION`] times the stream length) before calling. Never panics.
+/// example by [`MAX_EXPANSION`] times the stream length) before calling. Never panics: every
+/// token is checked against the stream end, the output start and the announced size first.
 pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError> {
-    let mut out: Vec<u8> = Vec::with_capacity(expected_len);
+    let mut out = vec![0u8; expected_len];
+    let mut op = 0;
     let mut ip = 0;
     while let Some(&ctrl) = input.get(ip) {
         let offset = ip;
         ip += 1;
         if usize::from(ctrl) < MAX_LITERAL {
             let needed = usize::from(ctrl) + 1;
+            // Fast path away from both ends: copy a whole 32-byte block; the bytes past `needed`
+            // are overwritten by the tokens that follow (checked at the end: `op == expected_len`).
+            if let (Some(run), Some(target)) =
+                (input.get(ip..ip + MAX_LITERAL), out.get_mut(op..op + MAX_LITERAL))
+            {
+                target.copy_from_slice(run);
+                ip += needed;
+                op += needed;
+                continue;
+            }
             let available = input.len() - ip;
             let run = input
                 .get(ip..ip + needed)
                 .ok_or(LzfError::TruncatedLiteral { offset, needed, available })?;
-            if out.len() + needed > expected_len {
-                return Err(LzfError::OutputOverflow { offset, expected: expected_len });
-            }
-            out.extend_from_slice(run);
+            let target = out
+                .get_mut(op..op + needed)
+                .ok_or(LzfError::OutputOverflow { offset, expected: expected_len })?;
+            target.copy_from_slice(run);
             ip += needed;
+            op += needed;
             continue;
         }
         let mut len = usize::from(ctrl >> 5);
@@ -218,26 +260,34 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
         ip += 1;
         let distance = (usize::from(ctrl & 0x1f) << 8 | usize::from(*low)) + 1;
         len += 2;
-        let produced = out.len();
-        if distance > produced {
-            return Err(LzfError::ReferenceBeforeStart { offset, distance, produced });
+        if distance > op {
+            return Err(LzfError::ReferenceBeforeStart { offset, distance, produced: op });
         }
-        if produced + len > expected_len {
+        if op + len > expected_len {
             return Err(LzfError::OutputOverflow { offset, expected: expected_len });
         }
-        let start = produced - distance;
-        if distance >= len {
-            out.extend_from_within(start..start + len);
+        // In range: `start + distance == op` and `op + len <= out.len()`.
+        let start = op - distance;
+        if len <= SHORT_COPY && len <= distance && op + SHORT_COPY <= expected_len {
+            // Fast path for the common short reference: move a fixed block (the bytes past `len`
+            // are overwritten by the tokens that follow, as for literals).
+            out.copy_within(start..start + SHORT_COPY, op);
+        } else if distance >= len {
+            out.copy_within(start..start + len, op);
         } else {
-            // Overlapping copy: each byte may be one this very token produced.
-            for k in start..start + len {
-                let byte = out.get(k).copied().unwrap_or_default();
-                out.push(byte);
+            // Overlapping reference: the output repeats the `distance` bytes before `op`. Copy
+            // whole periods from `start`, doubling each time (the copied prefix stays periodic).
+            let mut done = 0;
+            while done < len {
+                let n = (len - done).min(distance + done);
+                out.copy_within(start..start + n, op + done);
+                done += n;
             }
         }
+        op += len;
     }
-    if out.len() != expected_len {
-        return Err(LzfError::OutputShort { offset: input.len(), produced: out.len(), expected: expected_len });
+    if op != expected_len {
+        return Err(LzfError::OutputShort { offset: input.len(), produced: op, expected: expected_len });
     }
     Ok(out)
 }

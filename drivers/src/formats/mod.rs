@@ -159,19 +159,21 @@ impl ScalarType {
         }
     }
 
-    /// Reads one value from exactly `size_bytes` bytes.
+    /// Reads one value from exactly `size_bytes` bytes (0 when the slice has another length).
     fn decode(self, bytes: &[u8], big_endian: bool) -> u64 {
-        let mut bits = 0u64;
-        if big_endian {
-            for &b in bytes {
-                bits = bits << 8 | u64::from(b);
-            }
-        } else {
-            for &b in bytes.iter().rev() {
-                bits = bits << 8 | u64::from(b);
-            }
-        }
-        bits & self.mask()
+        let value = match self.size_bytes {
+            1 => bytes.first().map(|&b| u64::from(b)),
+            2 => <[u8; 2]>::try_from(bytes)
+                .ok()
+                .map(|a| u64::from(if big_endian { u16::from_be_bytes(a) } else { u16::from_le_bytes(a) })),
+            4 => <[u8; 4]>::try_from(bytes)
+                .ok()
+                .map(|a| u64::from(if big_endian { u32::from_be_bytes(a) } else { u32::from_le_bytes(a) })),
+            _ => <[u8; 8]>::try_from(bytes)
+                .ok()
+                .map(|a| if big_endian { u64::from_be_bytes(a) } else { u64::from_le_bytes(a) }),
+        };
+        value.unwrap_or(0)
     }
 
     /// Appends one value, little endian.

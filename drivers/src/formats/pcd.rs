@@ -494,37 +494,62 @@ fn decode_binary(
     file: &str,
 ) -> Result<Vec<Vec3>, FormatError> {
     let n = header.points;
-    let mut points_m = vec![Vec3::ZERO; n];
-    for field in &header.fields {
-        let size = field.scalar.size_bytes();
-        let field_bytes = size * field.count;
-        // Element `k` of point `p` starts at `base + p * stride + k * size`.
+    let lost = |name: &str| FormatError::Inconsistent {
+        file: file.to_owned(),
+        problem: format!("field {name:?} lies outside the data"),
+    };
+    // The bytes of each point's elements of `field`: one record slice per point, or consecutive
+    // pieces of the field's column.
+    let per_point = |field: &Field| {
+        let field_bytes = field.scalar.size_bytes() * field.count;
         let (base, stride) = match layout {
             Layout::Records => (field.offset, header.record_bytes),
             Layout::Columns => (n * field.offset, field_bytes),
         };
-        let lost = || FormatError::Inconsistent {
-            file: file.to_owned(),
-            problem: format!("field {:?} lies outside the data", field.name),
-        };
-        match field.role {
-            Role::Skip => {}
-            Role::Coordinate(axis) => {
-                for (p, point) in points_m.iter_mut().enumerate() {
-                    let start = base + p * stride;
-                    let bytes = data.get(start..start + size).ok_or_else(lost)?;
-                    point[axis] = coordinate(field.scalar, field.scalar.decode(bytes, false));
+        data.get(base..)
+            .unwrap_or_default()
+            .chunks(stride)
+            .map(move |chunk| chunk.get(..field_bytes).unwrap_or_default())
+            .take(n)
+    };
+    let axis_field = |axis: usize| {
+        header.fields.iter().find(|f| f.role == Role::Coordinate(axis)).ok_or_else(|| lost(["x", "y", "z"][axis]))
+    };
+    let coordinates = |field: &Field| {
+        let scalar = field.scalar;
+        per_point(field).map(move |bytes| coordinate(scalar, scalar.decode(bytes, false)))
+    };
+    let (x, y, z) = (axis_field(0)?, axis_field(1)?, axis_field(2)?);
+    let points_m: Vec<Vec3> = coordinates(x)
+        .zip(coordinates(y))
+        .zip(coordinates(z))
+        .map(|((x, y), z)| Vec3::new(x, y, z))
+        .collect();
+    if points_m.len() != n {
+        return Err(lost("x"));
+    }
+    for field in &header.fields {
+        let Role::Extra(index) = field.role else { continue };
+        let extra = extras.get_mut(index).ok_or_else(|| lost(&field.name))?;
+        let size = field.scalar.size_bytes();
+        let values = n * field.count;
+        let decode = |bytes: &[u8]| field.scalar.decode(bytes, false);
+        match layout {
+            Layout::Columns => {
+                // The column holds the values in the order they are kept: point-major.
+                let start = n * field.offset;
+                let column = data.get(start..start + values * size).ok_or_else(|| lost(&field.name))?;
+                extra.bits = column.chunks_exact(size).map(decode).collect();
+            }
+            Layout::Records => {
+                extra.bits.reserve_exact(values);
+                for bytes in per_point(field) {
+                    extra.bits.extend(bytes.chunks_exact(size).map(decode));
                 }
             }
-            Role::Extra(index) => {
-                let extra = extras.get_mut(index).ok_or_else(lost)?;
-                extra.bits.reserve_exact(n * field.count);
-                for p in 0..n {
-                    let start = base + p * stride;
-                    let bytes = data.get(start..start + field_bytes).ok_or_else(lost)?;
-                    extra.bits.extend(bytes.chunks_exact(size).map(|b| field.scalar.decode(b, false)));
-                }
-            }
+        }
+        if extra.bits.len() != values {
+            return Err(lost(&field.name));
         }
     }
     Ok(points_m)
