@@ -56,6 +56,9 @@ const HASHED_AT_MATCH_END: usize = 2;
 /// Fixed block the decoder moves for short back references (most are 3 to 16 bytes: on the PCL
 /// captures the mean is 7.5; own measurement).
 const SHORT_COPY: usize = 16;
+/// 2654435761, a prime close to 2^32 divided by the golden ratio: multiplying by it spreads
+/// nearby keys over the whole table (Knuth's multiplicative hashing).
+const FIBONACCI_MULTIPLIER: u32 = 0x9E37_79B1;
 /// Marks an empty hash-table slot.
 const NO_POSITION: usize = usize::MAX;
 
@@ -131,7 +134,7 @@ fn read3(input: &[u8], i: usize) -> u32 {
 
 /// Hash of a 3-byte value into `0..2^HASH_LOG` (Fibonacci hashing).
 fn hash(v: u32) -> usize {
-    (v.wrapping_mul(0x9E37_79B1) >> (32 - HASH_LOG)) as usize
+    (v.wrapping_mul(FIBONACCI_MULTIPLIER) >> (32 - HASH_LOG)) as usize
 }
 
 /// Length of the common prefix of `input[a..]` and `input[b..]`, at most `max` (with `a < b` and

@@ -54,6 +54,18 @@ pub const MAX_POINTS: u64 = 1 << 31;
 
 /// Comment line the writers put into headers.
 const WRITER_COMMENT: &str = "written by dorsal-drivers";
+/// Fewest bytes one ASCII value takes (a digit and a separator): bounds allocations by the data
+/// size before the data is parsed.
+const MIN_ASCII_BYTES_PER_VALUE: usize = 2;
+/// Typical bytes per ASCII value written (e.g. `-0.1316076 `), to size the output buffer once.
+const TYPICAL_ASCII_BYTES_PER_VALUE: usize = 11;
+/// Longest excerpt of file content quoted in an error message.
+const MAX_EXCERPT: usize = 40;
+
+/// Output buffer size for `points` ASCII lines of `values_per_point` values.
+fn ascii_capacity(points: usize, values_per_point: usize) -> usize {
+    points.saturating_mul(values_per_point).saturating_mul(TYPICAL_ASCII_BYTES_PER_VALUE)
+}
 
 /// A point cloud read from a file, with its other per-point fields.
 #[derive(Clone, Debug, PartialEq)]
@@ -415,7 +427,6 @@ fn next_line(bytes: &[u8], start: usize) -> Option<(&[u8], usize)> {
 
 /// A short quoted excerpt of possibly binary text, for error messages.
 fn excerpt(bytes: &[u8]) -> String {
-    const MAX_EXCERPT: usize = 40;
     let text = String::from_utf8_lossy(&bytes[..bytes.len().min(MAX_EXCERPT)]).into_owned();
     if bytes.len() > MAX_EXCERPT { format!("{text:?}...") } else { format!("{text:?}") }
 }

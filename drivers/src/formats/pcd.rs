@@ -37,7 +37,7 @@
 //! * **binary**: `POINTS` records back to back, each the concatenation of its fields' elements,
 //!   little endian, no padding between records (the record size is the sum of `SIZE * COUNT`).
 //! * **binary_compressed**: a little-endian `u32` with the compressed size, a `u32` with the
-//!   uncompressed size, then that many bytes of [`lzf`](super::lzf) data. Decompressed, the data
+//!   uncompressed size, then that many bytes of [`lzf`] data. Decompressed, the data
 //!   is stored **by field**, not by point: all `x` values, then all `y`, then every further field's
 //!   `SIZE * COUNT` bytes for each point in turn. The uncompressed size must equal
 //!   `POINTS * record size`.
@@ -56,8 +56,8 @@ use glam::Vec3;
 
 use super::error::{EncodeError, FormatError};
 use super::{
-    CloudFile, ExtraField, MAX_POINTS, ScalarKind, ScalarType, WRITER_COMMENT, excerpt, lzf, next_line,
-    read_file, validate_extras, write_file,
+    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
+    ascii_capacity, excerpt, lzf, next_line, read_file, validate_extras, write_file,
 };
 
 /// How the point data of a PCD file is stored (the `DATA` line).
@@ -84,6 +84,8 @@ impl PcdEncoding {
 
 /// Bytes of the two size words in front of `binary_compressed` data.
 const COMPRESSED_PREFIX_BYTES: usize = 8;
+/// Bytes of `x y z` as written (three `F 4`).
+const XYZ_BYTES: usize = 3 * 4;
 /// Values accepted on the `VERSION` line.
 const ACCEPTED_VERSIONS: [&str; 6] = ["0.7", ".7", "0.6", ".6", "0.5", ".5"];
 
@@ -563,15 +565,14 @@ fn decode_ascii(
     file: &str,
 ) -> Result<Vec<Vec3>, FormatError> {
     let values_per_point: usize = header.fields.iter().map(|f| f.count).sum();
-    // Every value takes at least two bytes (a digit and a separator): bounds the allocation.
-    let capacity = header.points.min(data.len() / values_per_point.max(1).saturating_mul(2) + 1);
+    let capacity = header.points.min(data.len() / values_per_point.max(1).saturating_mul(MIN_ASCII_BYTES_PER_VALUE) + 1);
     let mut points_m = Vec::with_capacity(capacity);
     for (extra, field) in extras.iter_mut().zip(header.fields.iter().filter(|f| matches!(f.role, Role::Extra(_)))) {
-        extra.bits.reserve(capacity.saturating_mul(field.count).min(data.len() / 2 + 1));
+        extra.bits.reserve(capacity.saturating_mul(field.count).min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
     }
     let mut pos = 0;
     let mut line_no = header.header_lines;
-    let mut tokens: Vec<&str> = Vec::with_capacity(values_per_point.min(data.len() / 2 + 1));
+    let mut tokens: Vec<&str> = Vec::with_capacity(values_per_point.min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
     while points_m.len() < header.points {
         let Some((line, next)) = next_line(data, pos) else {
             return Err(FormatError::Truncated {
@@ -678,14 +679,15 @@ pub fn encode_pcd(
         "\nWIDTH {width}\nHEIGHT {height}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {}\n",
         encoding.keyword()
     ));
-    let record_bytes = 12 + extras.iter().map(|f| f.scalar.size_bytes() * f.count).sum::<usize>();
+    let record_bytes = XYZ_BYTES + extras.iter().map(|f| f.scalar.size_bytes() * f.count).sum::<usize>();
     let data_bytes = n.checked_mul(record_bytes).ok_or_else(|| EncodeError::TooLarge {
         problem: format!("{n} points of {record_bytes} bytes overflow"),
     })?;
     let mut out = header.into_bytes();
     match encoding {
         PcdEncoding::Ascii => {
-            let mut text = String::with_capacity(n * (3 * 10 + extras.len() * 12));
+            let values_per_point = 3 + extras.iter().map(|f| f.count).sum::<usize>();
+            let mut text = String::with_capacity(ascii_capacity(n, values_per_point));
             for (p, point) in cloud.points_m.iter().enumerate() {
                 for (axis, v) in point.to_array().into_iter().enumerate() {
                     if axis > 0 {
@@ -826,6 +828,31 @@ mod tests {
         assert_eq!(e, "t.pcd: line 7: expected 4 values, found 3");
         let e = parse_err(&format!("{head}1 2 3 4\n"));
         assert_eq!(e, "t.pcd: data ends after 1 of 2 points");
+    }
+
+    #[test]
+    fn double_coordinates_and_multi_count_binary() {
+        let mut bytes =
+            b"VERSION 0.7\nFIELDS h x y z\nSIZE 1 8 8 8\nTYPE U F F F\nCOUNT 2 1 1 1\nWIDTH 2\nHEIGHT 2\nDATA binary\n"
+                .to_vec();
+        for p in 0..4u8 {
+            bytes.extend_from_slice(&[p, 200 + p]);
+            for v in [f64::from(p) * 0.5, -1.25, f64::NAN] {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let f = parse_pcd(&bytes, "d.pcd").unwrap();
+        assert_eq!(f.cloud.layout, dorsal_core::CloudLayout::Organized { width: 2, height: 2 });
+        assert_eq!(f.cloud.points_m[3].x.to_bits(), 1.5f32.to_bits());
+        assert_eq!(f.cloud.points_m[3].y.to_bits(), (-1.25f32).to_bits());
+        assert!(f.cloud.points_m.iter().all(|p| p.z.is_nan()));
+        let h = f.field("h").unwrap();
+        assert_eq!((h.scalar, h.count), (ScalarType::U8, 2));
+        assert_eq!(h.bits, vec![0, 200, 1, 201, 2, 202, 3, 203]);
+        assert_eq!(h.value_f64(2, 1), Some(202.0));
+        assert_eq!(h.value_f64(2, 2), None);
+        let e = parse_err("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 2 1\nPOINTS 1\nDATA ascii\n");
+        assert!(e.contains("header field y: TYPE F SIZE 4 COUNT 2"), "{e}");
     }
 
     #[test]

@@ -54,8 +54,8 @@ use glam::Vec3;
 
 use super::error::{EncodeError, FormatError};
 use super::{
-    CloudFile, ExtraField, MAX_POINTS, ScalarKind, ScalarType, WRITER_COMMENT, excerpt, next_line, read_file,
-    validate_extras, write_file,
+    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
+    ascii_capacity, excerpt, next_line, read_file, validate_extras, write_file,
 };
 
 /// How PLY data is written.
@@ -453,8 +453,7 @@ fn read_ascii(data: &[u8], elements: &[Element], sink: &mut VertexSink, file: &s
         }
         let is_vertex = element.name == "vertex";
         if is_vertex {
-            // Every value takes at least two bytes (a digit and a separator).
-            let bound = data.len() as u64 / (2 * element.properties.len() as u64);
+            let bound = data.len() as u64 / (MIN_ASCII_BYTES_PER_VALUE * element.properties.len()) as u64;
             sink.reserve(element.count.min(bound) as usize);
         }
         for instance in 0..element.count {
@@ -554,7 +553,8 @@ pub fn encode_ply(
     let mut out = header.into_bytes();
     match encoding {
         PlyEncoding::Ascii => {
-            let mut text = String::with_capacity(finite.len() * (3 * 10 + extras.len() * 12));
+            let values_per_point = 3 + extras.iter().map(|f| f.count).sum::<usize>();
+            let mut text = String::with_capacity(ascii_capacity(finite.len(), values_per_point));
             for &p in &finite {
                 for (axis, v) in cloud.points_m[p].to_array().into_iter().enumerate() {
                     if axis > 0 {
