@@ -2,3 +2,5 @@
 //! segmentation, target selection, RANSAC primitive fitting, and the aimed cuboid face (2.4).
 
 pub mod aimed_face;
+pub mod crop;
+pub mod voxel;

@@ -1,0 +1,431 @@
+//! Exact voxel grid down-sampling (paper 2.3: 2 mm voxels) and the voxel neighbourhoods the
+//! later stages use (26-adjacency for supervoxels, cubic windows for normals).
+//!
+//! ## Grid
+//! Voxel `(i, j, k)` with integer key `i = floor(x / leaf)` (likewise `j` from y, `k` from z)
+//! holds the points of `[i*leaf, (i+1)*leaf) x ...`. The grid emits exactly one point per occupied
+//! voxel, at the centroid of its points. (PCL's `ApproximateVoxelGrid`, which the paper names,
+//! hashes voxels into a small table and emits a voxel again when a collision evicts it, so it
+//! can output the same voxel twice; this grid never does.)
+//!
+//! Voxels are sorted by key in `(k, j, i)` order (z slowest, x fastest), so the voxels of one
+//! grid row `(j, k)` are contiguous and sorted by `i`. The sort is an LSD radix sort on a dense
+//! linear key over the occupied key range (two 10-bit passes for the default crop box): O(n),
+//! no hashing, deterministic.
+//!
+//! ## Neighbourhoods
+//! Because of that order, the voxels whose keys lie within Chebyshev distance `r` of a voxel are,
+//! in each of the `(2r+1)^2` neighbouring rows, one contiguous run. [`for_each_window`] walks all
+//! voxels in order and keeps one monotone pointer per neighbouring row, so finding every voxel's
+//! windows costs O(1) amortised per row instead of a search per neighbour cell.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the voxel grid.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VoxelGridParams {
+    /// Voxel edge, metres.
+    pub leaf_m: f32,
+}
+
+impl Default for VoxelGridParams {
+    /// 2 mm voxels (paper 2.3, robin's voxel resolution).
+    fn default() -> Self {
+        Self { leaf_m: 0.002 }
+    }
+}
+
+/// An occupied voxel's integer key `[i, j, k]` (`floor(p / leaf)` per axis).
+pub type VoxelKey = [i32; 3];
+
+/// One point per occupied voxel, sorted by key in `(k, j, i)` order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VoxelGrid {
+    /// Voxel edge, metres.
+    pub leaf_m: f32,
+    /// Integer keys, strictly increasing in `(k, j, i)` order (no duplicates).
+    pub keys: Vec<VoxelKey>,
+    /// Centroid of each voxel's points, metres.
+    pub centroids_m: Vec<Vec3>,
+    /// Number of input points in each voxel (at least 1).
+    pub point_counts: Vec<u32>,
+}
+
+impl VoxelGrid {
+    /// Number of occupied voxels.
+    pub fn len(&self) -> usize {
+        self.keys.len()
+    }
+
+    /// True when no voxel is occupied.
+    pub fn is_empty(&self) -> bool {
+        self.keys.is_empty()
+    }
+}
+
+/// Largest radix digit, bits (2048 buckets keep the histogram in L1).
+const RADIX_MAX_DIGIT_BITS: u32 = 11;
+
+/// Down-samples the finite points of `points_m` to one centroid per occupied voxel. A non-finite
+/// or non-positive leaf, or more than `u32::MAX` points, gives an empty grid.
+pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
+    let leaf = params.leaf_m;
+    let empty = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    if !(leaf.is_finite() && leaf > 0.0) || u32::try_from(points_m.len()).is_err() {
+        return empty;
+    }
+    let inv = 1.0 / leaf;
+    let mut point_keys: Vec<(VoxelKey, u32)> = Vec::with_capacity(points_m.len());
+    let mut lo = [i32::MAX; 3];
+    let mut hi = [i32::MIN; 3];
+    for (i, p) in points_m.iter().enumerate() {
+        if !p.is_finite() {
+            continue;
+        }
+        // `as` saturates, so points beyond +-2^31 voxels share the outermost key instead of wrapping.
+        let k = [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32];
+        for a in 0..3 {
+            lo[a] = lo[a].min(k[a]);
+            hi[a] = hi[a].max(k[a]);
+        }
+        point_keys.push((k, i as u32));
+    }
+    if point_keys.is_empty() {
+        return empty;
+    }
+    let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
+    let cells = dims[0].checked_mul(dims[1]).and_then(|xy| xy.checked_mul(dims[2]));
+    // Positions in `point_keys`, grouped by voxel, voxels in (k, j, i) order.
+    let order: Vec<u32> = match cells {
+        Some(c) if c <= 1u64 << 32 => {
+            let bits = 64 - (c - 1).leading_zeros();
+            let off = |k: &VoxelKey, a: usize| (i64::from(k[a]) - i64::from(lo[a])) as u64;
+            let mut packed: Vec<u64> = point_keys
+                .iter()
+                .enumerate()
+                .map(|(t, (k, _))| {
+                    let lin = (off(k, 2) * dims[1] + off(k, 1)) * dims[0] + off(k, 0);
+                    (lin << 32) | t as u64
+                })
+                .collect();
+            radix_sort_high(&mut packed, bits);
+            packed.iter().map(|&x| x as u32).collect()
+        }
+        _ => {
+            let mut idx: Vec<u32> = (0..point_keys.len() as u32).collect();
+            idx.sort_unstable_by_key(|&t| {
+                let k = point_keys[t as usize].0;
+                (k[2], k[1], k[0], t)
+            });
+            idx
+        }
+    };
+    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    let mut run_key: Option<VoxelKey> = None;
+    let mut sum = Vec3::ZERO;
+    let mut count = 0u32;
+    for &t in &order {
+        let (k, i) = point_keys[t as usize];
+        if run_key != Some(k) {
+            if let Some(rk) = run_key {
+                grid.keys.push(rk);
+                grid.centroids_m.push(sum / count as f32);
+                grid.point_counts.push(count);
+            }
+            run_key = Some(k);
+            sum = Vec3::ZERO;
+            count = 0;
+        }
+        sum += points_m[i as usize];
+        count += 1;
+    }
+    if let Some(rk) = run_key {
+        grid.keys.push(rk);
+        grid.centroids_m.push(sum / count as f32);
+        grid.point_counts.push(count);
+    }
+    grid
+}
+
+/// Stable LSD radix sort of `v` by bits `32 .. 32 + key_bits` (the payload in the low 32 bits
+/// keeps its order among equal keys).
+fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
+    if key_bits == 0 || v.len() < 2 {
+        return;
+    }
+    let passes = key_bits.div_ceil(RADIX_MAX_DIGIT_BITS);
+    let digit_bits = key_bits.div_ceil(passes);
+    let buckets = 1usize << digit_bits;
+    let mask = (buckets - 1) as u64;
+    let mut scratch = vec![0u64; v.len()];
+    let mut counts = vec![0usize; buckets];
+    for pass in 0..passes {
+        let shift = 32 + pass * digit_bits;
+        counts.iter_mut().for_each(|c| *c = 0);
+        for &x in v.iter() {
+            counts[((x >> shift) & mask) as usize] += 1;
+        }
+        let mut total = 0;
+        for c in counts.iter_mut() {
+            let n = *c;
+            *c = total;
+            total += n;
+        }
+        for &x in v.iter() {
+            let d = ((x >> shift) & mask) as usize;
+            scratch[counts[d]] = x;
+            counts[d] += 1;
+        }
+        std::mem::swap(v, &mut scratch);
+    }
+}
+
+/// The grid rows `(j, k)` of a [`VoxelGrid`]: `keys[r]` packs `(k, j)` so that packed order is
+/// `(k, j)` order; the voxels of row `r` are `starts[r] .. starts[r + 1]`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub(crate) struct GridRows {
+    keys: Vec<u64>,
+    starts: Vec<u32>,
+}
+
+/// Packs `(k, j)` into a `u64` that sorts like the pair; `None` outside the i32 range.
+fn pack_row(k: i64, j: i64) -> Option<u64> {
+    let off = -i64::from(i32::MIN);
+    let (k, j) = (k + off, j + off);
+    let range = 0..=(u32::MAX as i64);
+    (range.contains(&k) && range.contains(&j)).then_some(((k as u64) << 32) | j as u64)
+}
+
+impl GridRows {
+    /// The rows of `grid`.
+    pub(crate) fn of(grid: &VoxelGrid) -> Self {
+        let mut rows = GridRows::default();
+        for (v, key) in grid.keys.iter().enumerate() {
+            let packed = pack_row(i64::from(key[2]), i64::from(key[1])).unwrap_or(0);
+            if rows.keys.last() != Some(&packed) {
+                rows.keys.push(packed);
+                rows.starts.push(v as u32);
+            }
+        }
+        rows.starts.push(grid.len() as u32);
+        rows
+    }
+}
+
+/// Calls `f(v, windows)` for every voxel `v` in order, where `windows` are the index ranges
+/// `(start, end)` of the voxels whose keys are within Chebyshev distance `radius` of `v`'s key
+/// (including `v` itself), one range per non-empty neighbouring row, in increasing index order.
+pub(crate) fn for_each_window(
+    grid: &VoxelGrid,
+    rows: &GridRows,
+    radius: u32,
+    mut f: impl FnMut(usize, &[(u32, u32)]),
+) {
+    let r = i64::from(radius.min(i32::MAX as u32 / 4));
+    let offsets: Vec<(i64, i64)> = (-r..=r).flat_map(|dk| (-r..=r).map(move |dj| (dk, dj))).collect();
+    let mut row_ptr = vec![0usize; offsets.len()];
+    // Per offset: present, x-window lower and upper pointers, row end.
+    let mut present = vec![false; offsets.len()];
+    let mut lo = vec![0u32; offsets.len()];
+    let mut hi = vec![0u32; offsets.len()];
+    let mut end = vec![0u32; offsets.len()];
+    let mut windows: Vec<(u32, u32)> = Vec::with_capacity(offsets.len());
+    let n_rows = rows.keys.len();
+    for ri in 0..n_rows {
+        let (start, stop) = (rows.starts[ri], rows.starts[ri + 1]);
+        let key0 = grid.keys[start as usize];
+        for (o, &(dk, dj)) in offsets.iter().enumerate() {
+            present[o] = false;
+            let Some(target) = pack_row(i64::from(key0[2]) + dk, i64::from(key0[1]) + dj) else {
+                continue;
+            };
+            let p = &mut row_ptr[o];
+            while *p < n_rows && rows.keys[*p] < target {
+                *p += 1;
+            }
+            if *p < n_rows && rows.keys[*p] == target {
+                present[o] = true;
+                lo[o] = rows.starts[*p];
+                hi[o] = rows.starts[*p];
+                end[o] = rows.starts[*p + 1];
+            }
+        }
+        for v in start..stop {
+            let x = i64::from(grid.keys[v as usize][0]);
+            windows.clear();
+            for o in 0..offsets.len() {
+                if !present[o] {
+                    continue;
+                }
+                let (mut a, mut b, e) = (lo[o], hi[o], end[o]);
+                while a < e && i64::from(grid.keys[a as usize][0]) < x - r {
+                    a += 1;
+                }
+                b = b.max(a);
+                while b < e && i64::from(grid.keys[b as usize][0]) <= x + r {
+                    b += 1;
+                }
+                lo[o] = a;
+                hi[o] = b;
+                if a < b {
+                    windows.push((a, b));
+                }
+            }
+            f(v as usize, &windows);
+        }
+    }
+}
+
+/// The 26-adjacency of the occupied voxels (keys within Chebyshev distance 1), compressed
+/// sparse rows: the neighbours of voxel `v` are `neighbours[offsets[v] .. offsets[v + 1]]`, in
+/// increasing index order, without `v` itself.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct VoxelAdjacency {
+    /// Row offsets, `len() == voxel count + 1`.
+    pub offsets: Vec<u32>,
+    /// Neighbour indices.
+    pub neighbours: Vec<u32>,
+}
+
+impl VoxelAdjacency {
+    /// The neighbours of voxel `v` (empty when out of range).
+    pub fn of(&self, v: usize) -> &[u32] {
+        match (self.offsets.get(v), self.offsets.get(v + 1)) {
+            (Some(&a), Some(&b)) => &self.neighbours[a as usize..b as usize],
+            _ => &[],
+        }
+    }
+}
+
+/// Builds the 26-adjacency of `grid`.
+pub fn voxel_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
+    let rows = GridRows::of(grid);
+    let mut adj = VoxelAdjacency { offsets: Vec::with_capacity(grid.len() + 1), neighbours: Vec::new() };
+    adj.offsets.push(0);
+    for_each_window(grid, &rows, 1, |v, windows| {
+        for &(a, b) in windows {
+            for w in a..b {
+                if w as usize != v {
+                    adj.neighbours.push(w);
+                }
+            }
+        }
+        adj.offsets.push(adj.neighbours.len() as u32);
+    });
+    adj
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SeededRng;
+
+    fn random_points(rng: &mut SeededRng, n: usize, half_m: f64) -> Vec<Vec3> {
+        (0..n)
+            .map(|_| {
+                Vec3::new(
+                    rng.uniform_range(-half_m, half_m) as f32,
+                    rng.uniform_range(-half_m, half_m) as f32,
+                    rng.uniform_range(0.1, 0.1 + 2.0 * half_m) as f32,
+                )
+            })
+            .collect()
+    }
+
+    fn key(p: Vec3, leaf: f32) -> VoxelKey {
+        let inv = 1.0 / leaf;
+        [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]
+    }
+
+    #[test]
+    fn grid_is_exact_one_voxel_per_distinct_key_with_correct_centroids() {
+        let mut rng = SeededRng::new(3);
+        let points = random_points(&mut rng, 20_000, 0.02);
+        let params = VoxelGridParams::default();
+        let grid = voxel_grid(&points, &params);
+        // Reference: a BTreeMap keyed on (k, j, i).
+        let mut reference = std::collections::BTreeMap::<(i32, i32, i32), (glam::DVec3, u32)>::new();
+        for p in &points {
+            let k = key(*p, params.leaf_m);
+            let e = reference.entry((k[2], k[1], k[0])).or_insert((glam::DVec3::ZERO, 0));
+            e.0 += p.as_dvec3();
+            e.1 += 1;
+        }
+        assert_eq!(grid.len(), reference.len());
+        assert!(grid.keys.windows(2).all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0])));
+        for (v, ((kk, kj, ki), (sum, n))) in reference.iter().enumerate() {
+            assert_eq!(grid.keys[v], [*ki, *kj, *kk]);
+            assert_eq!(grid.point_counts[v], *n);
+            let c = (*sum / f64::from(*n)).as_vec3();
+            assert!((grid.centroids_m[v] - c).length() < 1e-6, "voxel {v}");
+            // The centroid lies in its own voxel.
+            let lo = Vec3::new(*ki as f32, *kj as f32, *kk as f32) * params.leaf_m;
+            assert!(grid.centroids_m[v].cmpge(lo - 1e-6).all());
+            assert!(grid.centroids_m[v].cmple(lo + params.leaf_m + 1e-6).all());
+        }
+        assert_eq!(grid.point_counts.iter().sum::<u32>() as usize, points.len());
+    }
+
+    #[test]
+    fn huge_extent_uses_the_fallback_sort_and_stays_exact() {
+        // 2^40 cells: too many for the 32-bit radix key.
+        let points = vec![
+            Vec3::new(1000.0, -1000.0, 500.0),
+            Vec3::new(-1000.0, 1000.0, 0.1),
+            Vec3::new(1000.0, -1000.0, 500.0),
+            Vec3::new(0.0, 0.0, 0.0),
+        ];
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        assert_eq!(grid.len(), 3);
+        assert_eq!(grid.point_counts.iter().sum::<u32>(), 4);
+        assert!(grid.keys.windows(2).all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0])));
+    }
+
+    #[test]
+    fn degenerate_inputs_give_empty_grids() {
+        let p = vec![Vec3::new(0.0, 0.0, 0.2)];
+        assert!(voxel_grid(&[], &VoxelGridParams::default()).is_empty());
+        assert!(voxel_grid(&[Vec3::NAN], &VoxelGridParams::default()).is_empty());
+        assert!(voxel_grid(&p, &VoxelGridParams { leaf_m: 0.0 }).is_empty());
+        assert!(voxel_grid(&p, &VoxelGridParams { leaf_m: f32::NAN }).is_empty());
+        assert_eq!(voxel_grid(&p, &VoxelGridParams::default()).len(), 1);
+    }
+
+    #[test]
+    fn adjacency_matches_brute_force_26_neighbourhood() {
+        let mut rng = SeededRng::new(9);
+        let points = random_points(&mut rng, 3_000, 0.01);
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        let adj = voxel_adjacency(&grid);
+        assert_eq!(adj.offsets.len(), grid.len() + 1);
+        for v in 0..grid.len() {
+            let expected: Vec<u32> = (0..grid.len() as u32)
+                .filter(|&w| {
+                    w as usize != v
+                        && (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 1)
+                })
+                .collect();
+            assert_eq!(adj.of(v), expected.as_slice(), "voxel {v}");
+        }
+        assert!(adj.of(grid.len()).is_empty());
+    }
+
+    #[test]
+    fn windows_match_brute_force_for_radius_two() {
+        let mut rng = SeededRng::new(11);
+        let points = random_points(&mut rng, 1_500, 0.012);
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        let rows = GridRows::of(&grid);
+        let mut seen = 0;
+        for_each_window(&grid, &rows, 2, |v, windows| {
+            let got: Vec<u32> = windows.iter().flat_map(|&(a, b)| a..b).collect();
+            let expected: Vec<u32> = (0..grid.len() as u32)
+                .filter(|&w| (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 2))
+                .collect();
+            assert_eq!(got, expected, "voxel {v}");
+            seen += 1;
+        });
+        assert_eq!(seen, grid.len());
+    }
+}
