@@ -4,3 +4,6 @@
 pub mod aimed_face;
 pub mod crop;
 pub mod voxel;
+pub mod normals;
+pub mod supervoxel;
+pub mod lccp;

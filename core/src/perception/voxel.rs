@@ -76,57 +76,26 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
         return empty;
     }
     let inv = 1.0 / leaf;
-    let mut point_keys: Vec<(VoxelKey, u32)> = Vec::with_capacity(points_m.len());
-    let mut lo = [i32::MAX; 3];
-    let mut hi = [i32::MIN; 3];
+    let mut keys: Vec<VoxelKey> = Vec::with_capacity(points_m.len());
+    let mut sources: Vec<u32> = Vec::with_capacity(points_m.len());
     for (i, p) in points_m.iter().enumerate() {
         if !p.is_finite() {
             continue;
         }
         // `as` saturates, so points beyond +-2^31 voxels share the outermost key instead of wrapping.
-        let k = [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32];
-        for a in 0..3 {
-            lo[a] = lo[a].min(k[a]);
-            hi[a] = hi[a].max(k[a]);
-        }
-        point_keys.push((k, i as u32));
+        keys.push([(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]);
+        sources.push(i as u32);
     }
-    if point_keys.is_empty() {
+    if keys.is_empty() {
         return empty;
     }
-    let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
-    let cells = dims[0].checked_mul(dims[1]).and_then(|xy| xy.checked_mul(dims[2]));
-    // Positions in `point_keys`, grouped by voxel, voxels in (k, j, i) order.
-    let order: Vec<u32> = match cells {
-        Some(c) if c <= 1u64 << 32 => {
-            let bits = 64 - (c - 1).leading_zeros();
-            let off = |k: &VoxelKey, a: usize| (i64::from(k[a]) - i64::from(lo[a])) as u64;
-            let mut packed: Vec<u64> = point_keys
-                .iter()
-                .enumerate()
-                .map(|(t, (k, _))| {
-                    let lin = (off(k, 2) * dims[1] + off(k, 1)) * dims[0] + off(k, 0);
-                    (lin << 32) | t as u64
-                })
-                .collect();
-            radix_sort_high(&mut packed, bits);
-            packed.iter().map(|&x| x as u32).collect()
-        }
-        _ => {
-            let mut idx: Vec<u32> = (0..point_keys.len() as u32).collect();
-            idx.sort_unstable_by_key(|&t| {
-                let k = point_keys[t as usize].0;
-                (k[2], k[1], k[0], t)
-            });
-            idx
-        }
-    };
+    let order = sort_by_key3(&keys);
     let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
     let mut run_key: Option<VoxelKey> = None;
     let mut sum = Vec3::ZERO;
     let mut count = 0u32;
     for &t in &order {
-        let (k, i) = point_keys[t as usize];
+        let (k, i) = (keys[t as usize], sources[t as usize]);
         if run_key != Some(k) {
             if let Some(rk) = run_key {
                 grid.keys.push(rk);
@@ -146,6 +115,49 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
         grid.point_counts.push(count);
     }
     grid
+}
+
+/// The indices `0..keys.len()` sorted by key in `(k, j, i)` order, equal keys in index order
+/// (so runs of equal keys are contiguous). A radix sort on a dense linear key over the keys'
+/// bounding range when it has at most 2^32 cells, else a comparison sort.
+pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
+    let mut lo = [i32::MAX; 3];
+    let mut hi = [i32::MIN; 3];
+    for k in keys {
+        for a in 0..3 {
+            lo[a] = lo[a].min(k[a]);
+            hi[a] = hi[a].max(k[a]);
+        }
+    }
+    if keys.is_empty() || u32::try_from(keys.len()).is_err() {
+        return Vec::new();
+    }
+    let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
+    let cells = dims[0].checked_mul(dims[1]).and_then(|xy| xy.checked_mul(dims[2]));
+    match cells {
+        Some(c) if c <= 1u64 << 32 => {
+            let bits = 64 - (c - 1).leading_zeros();
+            let off = |k: &VoxelKey, a: usize| (i64::from(k[a]) - i64::from(lo[a])) as u64;
+            let mut packed: Vec<u64> = keys
+                .iter()
+                .enumerate()
+                .map(|(t, k)| {
+                    let lin = (off(k, 2) * dims[1] + off(k, 1)) * dims[0] + off(k, 0);
+                    (lin << 32) | t as u64
+                })
+                .collect();
+            radix_sort_high(&mut packed, bits);
+            packed.iter().map(|&x| x as u32).collect()
+        }
+        _ => {
+            let mut idx: Vec<u32> = (0..keys.len() as u32).collect();
+            idx.sort_unstable_by_key(|&t| {
+                let k = keys[t as usize];
+                (k[2], k[1], k[0], t)
+            });
+            idx
+        }
+    }
 }
 
 /// Stable LSD radix sort of `v` by bits `32 .. 32 + key_bits` (the payload in the low 32 bits

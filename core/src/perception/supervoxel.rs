@@ -1,0 +1,501 @@
+//! Supervoxels: Voxel Cloud Connectivity Segmentation (VCCS; Papon, Abramov, Schoeler,
+//! Woergoetter, CVPR 2013), the over-segmentation LCCP works on (paper 2.3).
+//!
+//! ## Seeding (VCCS section 3.2)
+//! The voxels are binned into seed cells of `s = round(R_seed / R_voxel)` voxels per edge
+//! (cell key `floor(voxel key / s)`). Each occupied cell gives one seed: the voxel whose centroid
+//! is nearest the cell's centre. A seed with fewer than `min_seed_neighbours` 26-neighbours is
+//! dropped (VCCS drops seeds in sparse regions; PCL requires 5 % of the voxels a full ball of
+//! radius `R_seed / 2` would hold, under 2 voxels at the defaults).
+//!
+//! ## Flow-constrained clustering (VCCS section 3.3)
+//! Starting from the seeds, every supervoxel grows one breadth-first layer at a time over the
+//! 26-adjacency graph of the voxels, so a supervoxel only ever holds voxels connected to its
+//! seed. A voxel `w` reached from supervoxel `c` is claimed when its distance
+//!
+//! `D^2 = w_s * |x_w - x_c|^2 / (3 R_seed^2) + w_n * D_n^2`,  `D_n = 1 - |n_w . n_c|`
+//!
+//! (VCCS eq. 2 without the colour term: the clouds carry no colour, and robin sets the colour
+//! importance to 0) is smaller than the distance of its current owner (taken when that owner
+//! claimed it); a voxel without a normal has `D_n = 1`. Supervoxels are processed in seed order
+//! within a layer. After every layer each centre is updated to the centroid of its voxels and
+//! the normalised mean of their normals (PCL's `SupervoxelHelper::updateCentroid`). The number of
+//! layers is `floor(1.8 R_seed / R_voxel) - 1` (PCL's `expandSupervoxels(max_depth)` loop), so a
+//! supervoxel reaches about 1.8 seed radii from its seed.
+//!
+//! `refine_iterations` more passes re-seed each supervoxel at its voxel nearest its centroid,
+//! release all voxels and grow again from the current centres (PCL's `refineSupervoxels`).
+//! Voxels that no supervoxel reaches stay unlabelled (`u32::MAX`).
+//!
+//! ## Adjacency
+//! Two supervoxels are adjacent when any of their voxels are 26-neighbours.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelKey, sort_by_key3};
+
+/// Parameters of VCCS.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SupervoxelParams {
+    /// Seed spacing `R_seed`, metres.
+    pub seed_resolution_m: f32,
+    /// Weight `w_s` of the spatial distance.
+    pub spatial_importance: f32,
+    /// Weight `w_n` of the normal distance.
+    pub normal_importance: f32,
+    /// Fewest 26-neighbours a seed voxel needs to be kept.
+    pub min_seed_neighbours: u32,
+    /// Re-seed and re-grow passes after the first clustering.
+    pub refine_iterations: u32,
+}
+
+impl Default for SupervoxelParams {
+    /// robin's VCCS settings (facts.md "Perception pipeline"): seed resolution 4 x the 2 mm voxel
+    /// = 8 mm, spatial importance 1, normal importance 4 (colour importance 0, hence no colour
+    /// term). `min_seed_neighbours = 2` matches PCL's seed filter (at least 2 voxels near the
+    /// seed) on the 26-neighbourhood and drops isolated voxels and bare strands' ends.
+    /// `refine_iterations = 0`: PCL's `extract()` does not refine; per-layer centre updates
+    /// already move the centres.
+    fn default() -> Self {
+        Self {
+            seed_resolution_m: 0.008,
+            spatial_importance: 1.0,
+            normal_importance: 4.0,
+            min_seed_neighbours: 2,
+            refine_iterations: 0,
+        }
+    }
+}
+
+/// PCL's reach of the flow-constrained expansion: `max_depth = floor(1.8 R_seed / R_voxel)`
+/// (`SupervoxelClustering::extract`), expanding `max_depth - 1` layers.
+const EXPANSION_REACH_SEED_RADII: f32 = 1.8;
+
+/// Supervoxels of a voxel grid.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Supervoxels {
+    /// Voxel edge the supervoxels were built on, metres.
+    pub voxel_resolution_m: f32,
+    /// Seed spacing, metres.
+    pub seed_resolution_m: f32,
+    /// Supervoxel of each voxel, `u32::MAX` for unlabelled voxels.
+    pub voxel_labels: Vec<u32>,
+    /// Centroid of each supervoxel's voxels, metres.
+    pub centroids_m: Vec<Vec3>,
+    /// Normalised mean of each supervoxel's voxel normals (NaN when none of them has one).
+    pub normals: Vec<Vec3>,
+    /// Member voxels of supervoxel `s`: `members[member_offsets[s] .. member_offsets[s + 1]]`,
+    /// increasing.
+    pub member_offsets: Vec<u32>,
+    /// See `member_offsets`.
+    pub members: Vec<u32>,
+    /// Neighbours of supervoxel `s`: `adjacent[adjacent_offsets[s] .. adjacent_offsets[s + 1]]`,
+    /// increasing, without `s`.
+    pub adjacent_offsets: Vec<u32>,
+    /// See `adjacent_offsets`.
+    pub adjacent: Vec<u32>,
+}
+
+impl Supervoxels {
+    /// Number of supervoxels.
+    pub fn len(&self) -> usize {
+        self.centroids_m.len()
+    }
+
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.centroids_m.is_empty()
+    }
+
+    /// The voxels of supervoxel `s`.
+    pub fn members_of(&self, s: usize) -> &[u32] {
+        csr_row(&self.member_offsets, &self.members, s)
+    }
+
+    /// The supervoxels adjacent to `s`.
+    pub fn neighbours_of(&self, s: usize) -> &[u32] {
+        csr_row(&self.adjacent_offsets, &self.adjacent, s)
+    }
+}
+
+fn csr_row<'a>(offsets: &[u32], items: &'a [u32], s: usize) -> &'a [u32] {
+    match (offsets.get(s), offsets.get(s + 1)) {
+        (Some(&a), Some(&b)) => &items[a as usize..b as usize],
+        _ => &[],
+    }
+}
+
+/// A growing supervoxel's centre.
+#[derive(Clone, Copy, Debug)]
+struct Centre {
+    xyz_m: Vec3,
+    normal: Vec3,
+}
+
+/// Runs VCCS on `grid` with its `adjacency` and voxel `normals` (same length as the grid).
+/// Mismatched lengths, an invalid seed resolution or an empty grid give no supervoxels.
+pub fn supervoxels(
+    grid: &VoxelGrid,
+    adjacency: &VoxelAdjacency,
+    normals: &[Vec3],
+    params: &SupervoxelParams,
+) -> Supervoxels {
+    let n = grid.len();
+    let leaf = grid.leaf_m;
+    let seed_m = params.seed_resolution_m;
+    let empty = Supervoxels {
+        voxel_resolution_m: leaf,
+        seed_resolution_m: seed_m,
+        voxel_labels: vec![u32::MAX; n],
+        member_offsets: vec![0],
+        adjacent_offsets: vec![0],
+        ..Supervoxels::default()
+    };
+    if n == 0
+        || normals.len() != n
+        || adjacency.offsets.len() != n + 1
+        || !(seed_m.is_finite() && seed_m > 0.0 && leaf.is_finite() && leaf > 0.0)
+    {
+        return empty;
+    }
+    let seeds = select_seeds(grid, adjacency, params);
+    if seeds.is_empty() {
+        return empty;
+    }
+    let mut centres: Vec<Centre> =
+        seeds.iter().map(|&v| Centre { xyz_m: grid.centroids_m[v as usize], normal: normals[v as usize] }).collect();
+    let seed_voxels = seed_m / leaf;
+    let layers = ((EXPANSION_REACH_SEED_RADII * seed_voxels).floor() as u32).saturating_sub(1).max(1);
+    let spatial_scale = params.spatial_importance / (3.0 * seed_m * seed_m);
+    let wn = params.normal_importance;
+    let distance2 = |v: usize, c: &Centre| {
+        let ds2 = (grid.centroids_m[v] - c.xyz_m).length_squared();
+        let cos = normals[v].dot(c.normal).abs();
+        let dn = if cos.is_finite() { 1.0 - cos } else { 1.0 };
+        spatial_scale * ds2 + wn * dn * dn
+    };
+
+    let mut owner = vec![u32::MAX; n];
+    let mut dist = vec![f32::INFINITY; n];
+    let mut frontier: Vec<(u32, u32)> = Vec::with_capacity(n);
+    let mut next: Vec<(u32, u32)> = Vec::with_capacity(n);
+    let mut current_seeds = seeds;
+    for pass in 0..=params.refine_iterations {
+        if pass > 0 {
+            current_seeds = nearest_voxels_to_centres(grid, &owner, &centres);
+            owner.iter_mut().for_each(|o| *o = u32::MAX);
+            dist.iter_mut().for_each(|d| *d = f32::INFINITY);
+        }
+        frontier.clear();
+        for (s, &v) in current_seeds.iter().enumerate() {
+            if v != u32::MAX && owner[v as usize] == u32::MAX {
+                owner[v as usize] = s as u32;
+                dist[v as usize] = 0.0;
+                frontier.push((s as u32, v));
+            }
+        }
+        for _ in 0..layers {
+            next.clear();
+            for &(s, v) in &frontier {
+                if owner[v as usize] != s {
+                    continue; // Taken over by a nearer supervoxel since it was reached.
+                }
+                let c = centres[s as usize];
+                for &w in adjacency.of(v as usize) {
+                    let w = w as usize;
+                    if owner[w] == s {
+                        continue;
+                    }
+                    let d = distance2(w, &c);
+                    if d < dist[w] {
+                        owner[w] = s;
+                        dist[w] = d;
+                        next.push((s, w as u32));
+                    }
+                }
+            }
+            std::mem::swap(&mut frontier, &mut next);
+            update_centres(grid, normals, &owner, &mut centres);
+            if frontier.is_empty() {
+                break;
+            }
+        }
+    }
+    finish(grid, adjacency, &owner, &centres, leaf, seed_m)
+}
+
+/// One seed voxel per occupied seed cell (nearest the cell centre), in cell order, without the
+/// seeds with too few neighbours.
+fn select_seeds(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &SupervoxelParams) -> Vec<u32> {
+    let cell_voxels = ((params.seed_resolution_m / grid.leaf_m).round() as i32).max(1);
+    let cells: Vec<VoxelKey> = grid.keys.iter().map(|k| k.map(|c| c.div_euclid(cell_voxels))).collect();
+    let order = sort_by_key3(&cells);
+    let cell_m = cell_voxels as f32 * grid.leaf_m;
+    let mut seeds = Vec::new();
+    let mut i = 0;
+    while i < order.len() {
+        let cell = cells[order[i] as usize];
+        let centre = Vec3::new(cell[0] as f32 + 0.5, cell[1] as f32 + 0.5, cell[2] as f32 + 0.5) * cell_m;
+        let mut best = (f32::INFINITY, u32::MAX);
+        while i < order.len() && cells[order[i] as usize] == cell {
+            let v = order[i];
+            let d = (grid.centroids_m[v as usize] - centre).length_squared();
+            if d < best.0 {
+                best = (d, v);
+            }
+            i += 1;
+        }
+        if adjacency.of(best.1 as usize).len() >= params.min_seed_neighbours as usize {
+            seeds.push(best.1);
+        }
+    }
+    seeds
+}
+
+/// Centroid and normalised mean normal of every supervoxel's voxels; a supervoxel without voxels
+/// keeps its centre.
+fn update_centres(grid: &VoxelGrid, normals: &[Vec3], owner: &[u32], centres: &mut [Centre]) {
+    let mut sums = vec![(Vec3::ZERO, Vec3::ZERO, 0u32); centres.len()];
+    for (v, &o) in owner.iter().enumerate() {
+        if o == u32::MAX {
+            continue;
+        }
+        let e = &mut sums[o as usize];
+        e.0 += grid.centroids_m[v];
+        if normals[v].is_finite() {
+            e.1 += normals[v];
+        }
+        e.2 += 1;
+    }
+    for (c, (xyz, nrm, count)) in centres.iter_mut().zip(sums) {
+        if count > 0 {
+            c.xyz_m = xyz / count as f32;
+            let len = nrm.length();
+            c.normal = if len > 0.0 { nrm / len } else { Vec3::NAN };
+        }
+    }
+}
+
+/// For each supervoxel, its voxel nearest its centre (`u32::MAX` when it has none).
+fn nearest_voxels_to_centres(grid: &VoxelGrid, owner: &[u32], centres: &[Centre]) -> Vec<u32> {
+    let mut best = vec![(f32::INFINITY, u32::MAX); centres.len()];
+    for (v, &o) in owner.iter().enumerate() {
+        if o == u32::MAX {
+            continue;
+        }
+        let d = (grid.centroids_m[v] - centres[o as usize].xyz_m).length_squared();
+        if d < best[o as usize].0 {
+            best[o as usize] = (d, v as u32);
+        }
+    }
+    best.into_iter().map(|(_, v)| v).collect()
+}
+
+/// Drops empty supervoxels and builds the outputs.
+fn finish(
+    grid: &VoxelGrid,
+    adjacency: &VoxelAdjacency,
+    owner: &[u32],
+    centres: &[Centre],
+    leaf: f32,
+    seed_m: f32,
+) -> Supervoxels {
+    let n = grid.len();
+    let mut sizes = vec![0u32; centres.len()];
+    for &o in owner {
+        if o != u32::MAX {
+            sizes[o as usize] += 1;
+        }
+    }
+    let mut remap = vec![u32::MAX; centres.len()];
+    let mut out = Supervoxels { voxel_resolution_m: leaf, seed_resolution_m: seed_m, ..Supervoxels::default() };
+    for (s, &size) in sizes.iter().enumerate() {
+        if size > 0 {
+            remap[s] = out.centroids_m.len() as u32;
+            out.centroids_m.push(centres[s].xyz_m);
+            out.normals.push(centres[s].normal);
+        }
+    }
+    let m = out.centroids_m.len();
+    out.voxel_labels = owner.iter().map(|&o| if o == u32::MAX { u32::MAX } else { remap[o as usize] }).collect();
+    // Members by counting sort (voxel order kept within each supervoxel).
+    out.member_offsets = vec![0u32; m + 1];
+    for &l in &out.voxel_labels {
+        if l != u32::MAX {
+            out.member_offsets[l as usize + 1] += 1;
+        }
+    }
+    for s in 0..m {
+        out.member_offsets[s + 1] += out.member_offsets[s];
+    }
+    let mut fill: Vec<u32> = out.member_offsets[..m].to_vec();
+    out.members = vec![0u32; out.member_offsets[m] as usize];
+    for (v, &l) in out.voxel_labels.iter().enumerate() {
+        if l != u32::MAX {
+            out.members[fill[l as usize] as usize] = v as u32;
+            fill[l as usize] += 1;
+        }
+    }
+    // Adjacency: walk each supervoxel's voxels; `mark[t] == s` means t is already listed for s.
+    let mut mark = vec![u32::MAX; m];
+    out.adjacent_offsets = Vec::with_capacity(m + 1);
+    out.adjacent_offsets.push(0);
+    for s in 0..m {
+        let start = out.adjacent.len();
+        for &v in csr_row(&out.member_offsets, &out.members, s) {
+            for &w in adjacency.of(v as usize) {
+                let t = out.voxel_labels[w as usize];
+                if t != u32::MAX && t != s as u32 && mark[t as usize] != s as u32 {
+                    mark[t as usize] = s as u32;
+                    out.adjacent.push(t);
+                }
+            }
+        }
+        out.adjacent[start..].sort_unstable();
+        out.adjacent_offsets.push(out.adjacent.len() as u32);
+    }
+    debug_assert_eq!(out.voxel_labels.len(), n);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::normals::{NormalParams, estimate_normals};
+    use crate::perception::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid};
+    use crate::rng::SeededRng;
+
+    fn plane_grid(half_m: f32, rng: &mut SeededRng) -> VoxelGrid {
+        let mut points = Vec::new();
+        let step = 0.0007;
+        let steps = (2.0 * half_m / step) as i32;
+        for i in 0..=steps {
+            for j in 0..=steps {
+                let x = -half_m + i as f32 * step;
+                let y = -half_m + j as f32 * step;
+                points.push(Vec3::new(x, y, 0.25 + 0.2 * y + (rng.gaussian() * 0.0003) as f32));
+            }
+        }
+        voxel_grid(&points, &VoxelGridParams::default())
+    }
+
+    fn run(grid: &VoxelGrid, params: &SupervoxelParams) -> Supervoxels {
+        let adj = voxel_adjacency(grid);
+        let normals = estimate_normals(grid, &NormalParams::default());
+        supervoxels(grid, &adj, &normals, params)
+    }
+
+    #[test]
+    fn plane_supervoxels_are_about_seed_sized_connected_and_adjacent() {
+        let mut rng = SeededRng::new(4);
+        let grid = plane_grid(0.05, &mut rng);
+        let params = SupervoxelParams::default();
+        let sv = run(&grid, &params);
+        assert_eq!(sv.voxel_labels.len(), grid.len());
+        let labelled = sv.voxel_labels.iter().filter(|&&l| l != u32::MAX).count();
+        assert_eq!(labelled, grid.len(), "every voxel of a plane is reached");
+        // At most one supervoxel per occupied seed cell, and at least the plane's area over the
+        // seed cell's cross-section (a tilted plane crosses more cells than its area suggests).
+        let cells: std::collections::BTreeSet<[i32; 3]> =
+            grid.keys.iter().map(|k| k.map(|c| c.div_euclid(4))).collect();
+        let area_m2 = 0.1 * 0.1 * (1.0f32 + 0.04).sqrt();
+        let minimum = area_m2 / (params.seed_resolution_m * params.seed_resolution_m);
+        let count = sv.len() as f32;
+        assert!(count >= 0.9 * minimum && count <= cells.len() as f32, "{count} supervoxels, {minimum} .. {}", cells.len());
+        // Sizes near the seed resolution: median extent of a supervoxel's voxels.
+        let mut extents: Vec<f32> = (0..sv.len())
+            .map(|s| {
+                let m = sv.members_of(s);
+                let c = sv.centroids_m[s];
+                let rms = (m.iter().map(|&v| (grid.centroids_m[v as usize] - c).length_squared()).sum::<f32>()
+                    / m.len() as f32)
+                    .sqrt();
+                // RMS radius of a uniform square of side a is a / sqrt(6).
+                rms * 6f32.sqrt()
+            })
+            .collect();
+        extents.sort_by(f32::total_cmp);
+        let median = extents[extents.len() / 2];
+        assert!(median > 0.6 * params.seed_resolution_m && median < 1.6 * params.seed_resolution_m, "median side {median}");
+        // Each supervoxel is connected in the voxel adjacency (flow constraint).
+        let adj = voxel_adjacency(&grid);
+        for s in 0..sv.len() {
+            let members = sv.members_of(s);
+            let mut seen = vec![false; grid.len()];
+            let mut stack = vec![members[0]];
+            seen[members[0] as usize] = true;
+            let mut reached = 0;
+            while let Some(v) = stack.pop() {
+                reached += 1;
+                for &w in adj.of(v as usize) {
+                    if sv.voxel_labels[w as usize] == s as u32 && !seen[w as usize] {
+                        seen[w as usize] = true;
+                        stack.push(w);
+                    }
+                }
+            }
+            assert_eq!(reached, members.len(), "supervoxel {s} is connected");
+        }
+        // Adjacency is symmetric, and interior supervoxels have several neighbours.
+        for s in 0..sv.len() {
+            for &t in sv.neighbours_of(s) {
+                assert!(sv.neighbours_of(t as usize).contains(&(s as u32)));
+            }
+        }
+        let mean_degree = sv.adjacent.len() as f32 / sv.len() as f32;
+        assert!(mean_degree > 4.0 && mean_degree < 10.0, "mean degree {mean_degree}");
+    }
+
+    #[test]
+    fn refinement_keeps_a_valid_partition_and_is_deterministic() {
+        let mut rng = SeededRng::new(8);
+        let grid = plane_grid(0.03, &mut rng);
+        let params = SupervoxelParams { refine_iterations: 2, ..SupervoxelParams::default() };
+        let a = run(&grid, &params);
+        let b = run(&grid, &params);
+        assert_eq!(a, b);
+        assert_eq!(a.members.len(), grid.len());
+        assert_eq!(*a.member_offsets.last().unwrap() as usize, grid.len());
+        for s in 0..a.len() {
+            assert!(!a.members_of(s).is_empty());
+            assert!(a.members_of(s).iter().all(|&v| a.voxel_labels[v as usize] == s as u32));
+        }
+    }
+
+    #[test]
+    fn two_separate_patches_are_not_adjacent() {
+        let mut rng = SeededRng::new(6);
+        let mut points = Vec::new();
+        for _ in 0..20_000 {
+            let x = rng.uniform_range(-0.02, 0.02) as f32;
+            let y = rng.uniform_range(-0.02, 0.02) as f32;
+            points.push(Vec3::new(x, y, 0.2));
+            points.push(Vec3::new(x + 0.05, y, 0.2));
+        }
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        let sv = run(&grid, &SupervoxelParams::default());
+        for s in 0..sv.len() {
+            let left = sv.centroids_m[s].x < 0.025;
+            for &t in sv.neighbours_of(s) {
+                assert_eq!(sv.centroids_m[t as usize].x < 0.025, left);
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_inputs_give_no_supervoxels() {
+        let grid = voxel_grid(&[Vec3::new(0.0, 0.0, 0.2)], &VoxelGridParams::default());
+        let adj = voxel_adjacency(&grid);
+        let params = SupervoxelParams::default();
+        // A lone voxel has no neighbours: its seed is dropped.
+        let sv = supervoxels(&grid, &adj, &[Vec3::Z], &params);
+        assert!(sv.is_empty());
+        assert_eq!(sv.voxel_labels, vec![u32::MAX]);
+        assert!(supervoxels(&grid, &adj, &[], &params).is_empty());
+        let bad = SupervoxelParams { seed_resolution_m: 0.0, ..params };
+        assert!(supervoxels(&grid, &adj, &[Vec3::Z], &bad).is_empty());
+        let empty = VoxelGrid::default();
+        assert!(supervoxels(&empty, &voxel_adjacency(&empty), &[], &params).is_empty());
+    }
+}
