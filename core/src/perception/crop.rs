@@ -80,9 +80,17 @@ pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
     if !params.is_valid() || u32::try_from(cloud.len()).is_err() {
         return CroppedCloud::default();
     }
-    let mut out = CroppedCloud::default();
+    // Room for every point: no regrowth in the loop (untouched capacity costs no page faults).
+    let mut out = CroppedCloud {
+        points_m: Vec::with_capacity(cloud.len()),
+        source_indices: Vec::with_capacity(cloud.len()),
+    };
+    let (lo, hi) = (params.min_m, params.max_m);
     for (i, &p) in cloud.points_m.iter().enumerate() {
-        if params.contains(p) {
+        // The bounds are finite, so NaN and infinite coordinates fail these comparisons; the
+        // non-short-circuit `&` keeps the loop free of data-dependent branches but one.
+        let inside = (p.x >= lo.x) & (p.x <= hi.x) & (p.y >= lo.y) & (p.y <= hi.y) & (p.z >= lo.z) & (p.z <= hi.z);
+        if inside {
             out.points_m.push(p);
             out.source_indices.push(i as u32);
         }

@@ -78,7 +78,7 @@ impl Default for LccpParams {
             concavity_tolerance_rad: 10f32.to_radians(),
             smoothness_check: true,
             smoothness_threshold: 0.1,
-            k_factor: 1,
+            k_factor: 0,
             use_sanity_criterion: true,
             sanity_max_angle_rad: 60f32.to_radians(),
             sanity_offset_rad: 25f32.to_radians(),
@@ -120,29 +120,35 @@ pub fn is_convex_connection(
         return false;
     }
     let d = delta / len;
-    let beta = n_i.dot(n_j).clamp(-1.0, 1.0).acos();
+    let cos_beta = n_i.dot(n_j).clamp(-1.0, 1.0);
+    let convex = (n_i - n_j).dot(d) > 0.0 || cos_beta > params.concavity_tolerance_rad.cos();
+    if !convex {
+        return false;
+    }
     let cross = n_i.cross(n_j);
+    let s_len = cross.length();
     if params.smoothness_check {
-        let expected = cross.length() * seed_resolution_m;
+        let expected = s_len * seed_resolution_m;
         let gap = delta.dot(n_i).abs().min(delta.dot(n_j).abs());
         if gap > expected + params.smoothness_threshold * voxel_resolution_m {
             return false;
         }
     }
-    if params.use_sanity_criterion {
-        let s_len = cross.length();
-        if s_len > 1e-6 {
-            let cos = (d.dot(cross) / s_len).abs().min(1.0);
-            let theta = cos.acos();
-            let thresh = params.sanity_max_angle_rad
-                / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
-            if theta < thresh {
-                return false;
-            }
+    if params.use_sanity_criterion && s_len > SANITY_MIN_CROSS {
+        let beta = cos_beta.acos();
+        let theta = (d.dot(cross) / s_len).abs().min(1.0).acos();
+        let thresh = params.sanity_max_angle_rad
+            / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+        if theta < thresh {
+            return false;
         }
     }
-    (n_i - n_j).dot(d) > 0.0 || beta < params.concavity_tolerance_rad
+    true
 }
+
+/// `|n_i x n_j|` below which the normals count as parallel and the sanity criterion passes
+/// (`theta` is undefined without an intersection line; PCL's angle of a zero vector is 90 deg).
+const SANITY_MIN_CROSS: f32 = 1e-6;
 
 /// Segments the supervoxels by local convexity.
 pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
@@ -150,13 +156,17 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
     if m == 0 || sv.adjacent_offsets.len() != m + 1 {
         return LccpSegments { supervoxel_labels: vec![u32::MAX; m], ..LccpSegments::default() };
     }
-    // Basic convexity (with sanity and smoothness) per directed entry; the criteria are symmetric.
+    // Basic convexity (with sanity and smoothness) per edge, evaluated once for i < j and
+    // copied to the entry (j, i): the criteria are symmetric.
     let mut convex0 = vec![false; sv.adjacent.len()];
     for i in 0..m {
         let (a, b) = (sv.adjacent_offsets[i] as usize, sv.adjacent_offsets[i + 1] as usize);
         for e in a..b {
             let j = sv.adjacent[e] as usize;
-            convex0[e] = is_convex_connection(
+            if j < i {
+                continue;
+            }
+            let c = is_convex_connection(
                 sv.centroids_m[i],
                 sv.normals[i],
                 sv.centroids_m[j],
@@ -165,6 +175,10 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
                 sv.seed_resolution_m,
                 params,
             );
+            convex0[e] = c;
+            if let Ok(k) = sv.neighbours_of(j).binary_search(&(i as u32)) {
+                convex0[sv.adjacent_offsets[j] as usize + k] = c;
+            }
         }
     }
     let convex = if params.k_factor == 0 { convex0 } else { k_convexity(sv, &convex0, params.k_factor) };
@@ -338,7 +352,7 @@ mod tests {
         assert_eq!(seg.supervoxel_labels, vec![0, 0, 1, u32::MAX]);
         assert_eq!(seg.labels, vec![0, 1]);
         // With k = 1 the lone convex edge 0-1 has no convex triangle, so it is cut.
-        let seg = lccp(&sv, &LccpParams::default());
+        let seg = lccp(&sv, &LccpParams { k_factor: 1, ..LccpParams::default() });
         assert_eq!(seg.supervoxel_labels, vec![u32::MAX, u32::MAX, 2, u32::MAX]);
     }
 
@@ -353,7 +367,7 @@ mod tests {
             ],
             &[(0, 1), (1, 2), (0, 2)],
         );
-        let seg = lccp(&sv, &LccpParams::default());
+        let seg = lccp(&sv, &LccpParams { k_factor: 1, ..LccpParams::default() });
         assert_eq!(seg.supervoxel_labels, vec![0, 0, 0]);
         assert!(seg.convex.iter().all(|&c| c));
         // Needing two triangles cuts every edge of a lone triangle.

@@ -7,3 +7,5 @@ pub mod voxel;
 pub mod normals;
 pub mod supervoxel;
 pub mod lccp;
+pub mod segmentation;
+pub mod target;

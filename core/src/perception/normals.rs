@@ -24,7 +24,7 @@
 use glam::{DMat3, DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::voxel::{GridRows, VoxelGrid, for_each_window};
+use super::voxel::{GridRows, Stencil, VoxelAdjacency, VoxelGrid, for_each_window, voxel_adjacency};
 use crate::geometry::symmetric_eigen3;
 
 /// Parameters of the normal estimation.
@@ -56,9 +56,18 @@ impl Default for NormalParams {
 /// smallest eigenvalues) and the Jacobi solver decides.
 const FAST_EIGEN_MIN_CROSS: f64 = 1e-10;
 
-/// The unit eigenvector of the smallest eigenvalue of the symmetric matrix with entries
+/// Eigen-decomposition summary of a 3x3 covariance for plane fitting.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlaneFit {
+    /// Unit eigenvector of the smallest eigenvalue (sign arbitrary).
+    pub normal: DVec3,
+    /// Eigenvalues, ascending (in the input's units).
+    pub values: [f64; 3],
+}
+
+/// The smallest principal axis and the eigenvalues of the symmetric matrix with entries
 /// `[xx, xy, xz, yy, yz, zz]`; `None` for a non-finite, zero or isotropic matrix.
-pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
+pub fn plane_fit(c: [f64; 6]) -> Option<PlaneFit> {
     let scale = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if !(scale.is_finite() && scale > 0.0) {
         return None;
@@ -75,75 +84,215 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
     let det = a1 * (d1 * f1 - e * e) - b * (b * f1 - e * cc) + cc * (b * e - d1 * cc);
     let r = (det / (2.0 * p * p * p)).clamp(-1.0, 1.0);
     let phi = r.acos() / 3.0;
+    let lambda_max = q + 2.0 * p * phi.cos();
     let lambda_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let lambda_mid = 3.0 * q - lambda_min - lambda_max;
+    let values = [lambda_min * scale, lambda_mid * scale, lambda_max * scale];
     let r0 = DVec3::new(a - lambda_min, b, cc);
     let r1 = DVec3::new(b, d - lambda_min, e);
     let r2 = DVec3::new(cc, e, f - lambda_min);
     let candidates = [r0.cross(r1), r0.cross(r2), r1.cross(r2)];
     let best = candidates.iter().copied().max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()));
     match best {
-        Some(v) if v.length_squared() > FAST_EIGEN_MIN_CROSS => Some(v.normalize()),
+        Some(v) if v.length_squared() > FAST_EIGEN_MIN_CROSS => Some(PlaneFit { normal: v.normalize(), values }),
         _ => {
             let m = DMat3::from_cols(DVec3::new(a, b, cc), DVec3::new(b, d, e), DVec3::new(cc, e, f));
             let eig = symmetric_eigen3(m);
-            eig.values[0].is_finite().then_some(eig.vectors[0])
+            eig.values[0].is_finite().then(|| PlaneFit { normal: eig.vectors[0], values: eig.values.map(|v| v * scale) })
         }
+    }
+}
+
+/// Smallest gap between the two smallest eigenvalues, relative to the trace, for the fast
+/// eigenvector; closer eigenvalues (a line-like or isotropic neighbourhood) go to [`plane_fit`].
+const FAST_EIGEN_MIN_GAP: f64 = 1e-6;
+
+/// Most Newton steps on the characteristic polynomial for the smallest eigenvalue (see
+/// [`smallest_eigenvector`]); from 0 the iteration increases monotonically to the root and
+/// converges quadratically for a simple root, so plane-like spectra need 2 to 4.
+const NEWTON_MAX_STEPS: usize = 8;
+
+/// Newton stops when a step is this small, and its result is trusted when the polynomial
+/// (trace scaled to 1, so at most 1/27) is this close to 0 there.
+const NEWTON_TOLERANCE: f64 = 1e-13;
+
+/// The unit eigenvector of the smallest eigenvalue of the symmetric positive semi-definite
+/// matrix with entries `[xx, xy, xz, yy, yz, zz]` (a covariance); `None` for a non-finite, zero
+/// or isotropic matrix.
+///
+/// Fast path: with the trace scaled to 1, the characteristic polynomial
+/// `p(l) = det(C - l I) = -l^3 + l^2 - c1 l + c0` is convex and decreasing on `[0, l_min]`, so
+/// Newton's method from `l = 0` climbs to `l_min` without overshoot; the eigenvector is the
+/// largest cross product of two rows of `C - l_min I`. When that cross product is tiny (two
+/// nearly equal small eigenvalues) [`plane_fit`] decides.
+pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
+    let tr = c[0] + c[3] + c[5];
+    if !(tr.is_finite() && tr > 0.0) {
+        return plane_fit(c).map(|f| f.normal);
+    }
+    let [a, b, cc, d, e, f] = c.map(|v| v / tr);
+    let c1 = a * d - b * b + a * f - cc * cc + d * f - e * e;
+    let c0 = a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc);
+    let poly = |l: f64| ((1.0 - l) * l - c1) * l + c0;
+    let mut l = 0.0f64;
+    for _ in 0..NEWTON_MAX_STEPS {
+        let dp = (2.0 - 3.0 * l) * l - c1;
+        if dp >= 0.0 {
+            break;
+        }
+        let step = poly(l) / dp;
+        l -= step;
+        if step.abs() <= NEWTON_TOLERANCE {
+            break;
+        }
+    }
+    if !(poly(l).abs() <= NEWTON_TOLERANCE) {
+        return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
+    }
+    // The other two eigenvalues m <= M satisfy m + M = 1 - l and m M = c1 - l (1 - l).
+    let sum = 1.0 - l;
+    let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
+    let second = 0.5 * (sum - disc.sqrt());
+    if !(second - l > FAST_EIGEN_MIN_GAP) {
+        return plane_fit(c).map(|f| f.normal);
+    }
+    let r0 = DVec3::new(a - l, b, cc);
+    let r1 = DVec3::new(b, d - l, e);
+    let r2 = DVec3::new(cc, e, f - l);
+    let x = r0.cross(r1);
+    let y = r0.cross(r2);
+    let z = r1.cross(r2);
+    let (lx, ly, lz) = (x.length_squared(), y.length_squared(), z.length_squared());
+    let (v, lv) = if lx >= ly && lx >= lz {
+        (x, lx)
+    } else if ly >= lz {
+        (y, ly)
+    } else {
+        (z, lz)
+    };
+    if lv > FAST_EIGEN_MIN_CROSS && lv.is_finite() {
+        Some(v / lv.sqrt())
+    } else {
+        plane_fit(c).map(|f| f.normal)
     }
 }
 
 /// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where fewer than
 /// `min_voxels` voxels lie in its neighbourhood or the neighbourhood has no unique normal.
 pub fn estimate_normals(grid: &VoxelGrid, params: &NormalParams) -> Vec<Vec3> {
+    if std::env::var_os("NORMALS_TWO_RING").is_some() {
+        return two_ring_normals(grid, &voxel_adjacency(grid), params);
+    }
     let n = grid.len();
     let mut normals = vec![Vec3::NAN; n];
     if n == 0 {
         return normals;
     }
     let origin = grid.centroids_m[0].as_dvec3();
-    let mut prefix: Vec<[f64; 10]> = Vec::with_capacity(n + 1);
-    let mut acc = [0.0f64; 10];
-    prefix.push(acc);
+    // Flat prefix sums, MOMENTS values per entry: entry i sums voxels 0 .. i.
+    let mut prefix: Vec<f64> = Vec::with_capacity((n + 1) * MOMENTS);
+    let mut acc = [0.0f64; MOMENTS];
+    prefix.extend_from_slice(&acc);
     for c in &grid.centroids_m {
         let p = c.as_dvec3() - origin;
         let m = [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z];
-        for (s, v) in acc.iter_mut().zip(m) {
-            *s += v;
+        for k in 0..MOMENTS {
+            acc[k] += m[k];
         }
-        prefix.push(acc);
+        prefix.extend_from_slice(&acc);
     }
+    let moments_at = |i: u32| -> Option<&[f64; MOMENTS]> {
+        let i = i as usize * MOMENTS;
+        prefix.get(i..i + MOMENTS).and_then(|s| s.try_into().ok())
+    };
     let rows = GridRows::of(grid);
-    let min_voxels = f64::from(params.min_voxels.max(3));
-    let viewpoint = params.viewpoint_m;
-    for_each_window(grid, &rows, params.radius_voxels, |v, windows| {
-        let mut s = [0.0f64; 10];
-        for &(a, b) in windows {
-            let (pa, pb) = (&prefix[a as usize], &prefix[b as usize]);
-            for k in 0..10 {
-                s[k] += pb[k] - pa[k];
+    for_each_window(&rows, &Stencil::cube(params.radius_voxels), |v, windows| {
+        let mut s = [0.0f64; MOMENTS];
+        for w in windows {
+            if let (Some(pa), Some(pb)) = (moments_at(w.lo), moments_at(w.hi)) {
+                for k in 0..MOMENTS {
+                    s[k] += pb[k] - pa[k];
+                }
             }
         }
-        let count = s[0];
-        if count < min_voxels {
-            return;
-        }
-        let inv = 1.0 / count;
-        let (mx, my, mz) = (s[1] * inv, s[2] * inv, s[3] * inv);
-        let cov = [
-            s[4] * inv - mx * mx,
-            s[5] * inv - mx * my,
-            s[6] * inv - mx * mz,
-            s[7] * inv - my * my,
-            s[8] * inv - my * mz,
-            s[9] * inv - mz * mz,
-        ];
-        if let Some(nrm) = smallest_eigenvector(cov) {
-            let nrm = nrm.as_vec3();
-            let to_view = viewpoint - grid.centroids_m[v];
-            normals[v] = if nrm.dot(to_view) < 0.0 { -nrm } else { nrm };
-        }
+        normals[v] = normal_from_moments(&s, grid.centroids_m[v], params);
     });
     normals
 }
+
+/// The normal from summed moments `(n, x, y, z, xx, xy, xz, yy, yz, zz)`: NaN when `n` is below
+/// `min_voxels` or the covariance has no unique smallest axis.
+fn normal_from_moments(s: &[f64; MOMENTS], at_m: Vec3, params: &NormalParams) -> Vec3 {
+    let count = s[0];
+    if count < f64::from(params.min_voxels.max(3)) {
+        return Vec3::NAN;
+    }
+    let inv = 1.0 / count;
+    let (mx, my, mz) = (s[1] * inv, s[2] * inv, s[3] * inv);
+    let cov = [
+        s[4] * inv - mx * mx,
+        s[5] * inv - mx * my,
+        s[6] * inv - mx * mz,
+        s[7] * inv - my * my,
+        s[8] * inv - my * mz,
+        s[9] * inv - mz * mz,
+    ];
+    match smallest_eigenvector(cov) {
+        Some(nrm) => {
+            let nrm = nrm.as_vec3();
+            if nrm.dot(params.viewpoint_m - at_m) < 0.0 { -nrm } else { nrm }
+        }
+        None => Vec3::NAN,
+    }
+}
+
+/// PCL VCCS's voxel normals: the PCA of the voxel, its 26-neighbours and their 26-neighbours
+/// counted with repetition (PCL concatenates the index lists without removing duplicates, so a
+/// voxel counts once per path of length 0, 1 or 2 that reaches it, through neighbours).
+/// With `m(u)` a voxel's moments and `S1(u) = m(u) + sum_{w in N(u)} m(w)`, the multiset's
+/// moments are `m(v) + sum_{u in N(v)} S1(u)`.
+pub fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
+    let n = grid.len();
+    if n == 0 || adjacency.offsets.len() != n + 1 {
+        return vec![Vec3::NAN; n];
+    }
+    let origin = grid.centroids_m[0].as_dvec3();
+    let moments: Vec<[f64; MOMENTS]> = grid
+        .centroids_m
+        .iter()
+        .map(|c| {
+            let p = c.as_dvec3() - origin;
+            [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z]
+        })
+        .collect();
+    let ring_sum = |src: &[[f64; MOMENTS]], v: usize, own: &[f64; MOMENTS]| {
+        let mut s = *own;
+        for &w in adjacency.of(v) {
+            if let Some(m) = src.get(w as usize) {
+                for k in 0..MOMENTS {
+                    s[k] += m[k];
+                }
+            }
+        }
+        s
+    };
+    let s1: Vec<[f64; MOMENTS]> = (0..n).map(|v| ring_sum(&moments, v, &moments[v])).collect();
+    let mode = std::env::var("RING_MODE").unwrap_or_default();
+    if mode == "conv2" || mode == "conv3" {
+        let s2: Vec<[f64; MOMENTS]> = (0..n).map(|v| ring_sum(&s1, v, &s1[v])).collect();
+        let last = if mode == "conv3" { (0..n).map(|v| ring_sum(&s2, v, &s2[v])).collect() } else { s2 };
+        return (0..n).map(|v| normal_from_moments(&last[v], grid.centroids_m[v], params)).collect();
+    }
+    (0..n)
+        .map(|v| {
+            let s = ring_sum(&s1, v, &moments[v]);
+            normal_from_moments(&s, grid.centroids_m[v], params)
+        })
+        .collect()
+}
+
+/// Moments per voxel in the prefix sums: count, x, y, z, xx, xy, xz, yy, yz, zz.
+const MOMENTS: usize = 10;
 
 #[cfg(test)]
 mod tests {
@@ -167,8 +316,12 @@ mod tests {
             let m = r * d * r.transpose();
             let c = [m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z];
             let fast = smallest_eigenvector(c).expect("well conditioned");
-            let reference = symmetric_eigen3(m).vectors[0];
-            assert!(fast.dot(reference).abs() > 1.0 - 1e-9, "fast {fast} reference {reference}");
+            let reference = symmetric_eigen3(m);
+            assert!(fast.dot(reference.vectors[0]).abs() > 1.0 - 1e-9, "fast {fast} reference {reference:?}");
+            let values = plane_fit(c).expect("well conditioned").values;
+            for (v, r) in values.iter().zip(reference.values) {
+                assert!((v - r).abs() < 1e-9, "eigenvalues {values:?} reference {reference:?}");
+            }
         }
         assert!(smallest_eigenvector([1.0, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
         assert!(smallest_eigenvector([f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());

@@ -27,12 +27,22 @@
 //! release all voxels and grow again from the current centres (PCL's `refineSupervoxels`).
 //! Voxels that no supervoxel reaches stay unlabelled (`u32::MAX`).
 //!
+//! ## Output normals
+//! The reported normal of a supervoxel, which LCCP compares, is the smallest principal axis of
+//! its voxel centroids (its plane), oriented like the mean voxel normal (or towards the camera
+//! origin when no voxel has a normal). Voxel normals are estimated over a 10 mm cube, so near a
+//! crease they blend both faces; the mean of them tilts a face's supervoxel next to the crease
+//! by 20 deg or more, which makes LCCP's convexity and sanity tests fail on the crease of a box.
+//! The plane of the supervoxel's own voxels does not blur across the crease. Patches too small or
+//! too thin for a plane (fewer than 6 voxels, or a one-voxel strip) keep the mean normal.
+//!
 //! ## Adjacency
 //! Two supervoxels are adjacent when any of their voxels are 26-neighbours.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::normals::plane_fit;
 use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelKey, sort_by_key3};
 
 /// Parameters of VCCS.
@@ -72,6 +82,14 @@ impl Default for SupervoxelParams {
 /// (`SupervoxelClustering::extract`), expanding `max_depth - 1` layers.
 const EXPANSION_REACH_SEED_RADII: f32 = 1.8;
 
+/// Fewest voxels for a supervoxel's plane normal: a 2 x 3 patch.
+const PLANE_MIN_VOXELS: usize = 6;
+
+/// Smallest RMS spread along the second principal axis, in voxel edges, for a supervoxel's plane
+/// normal: half a voxel edge, i.e. the patch is at least about two voxel rows wide (a one-voxel
+/// strip has no defined plane).
+const PLANE_MIN_SECOND_SPREAD_VOXELS: f32 = 0.5;
+
 /// Supervoxels of a voxel grid.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Supervoxels {
@@ -83,7 +101,7 @@ pub struct Supervoxels {
     pub voxel_labels: Vec<u32>,
     /// Centroid of each supervoxel's voxels, metres.
     pub centroids_m: Vec<Vec3>,
-    /// Normalised mean of each supervoxel's voxel normals (NaN when none of them has one).
+    /// Unit normal of each supervoxel (see the module docs), NaN when it has none.
     pub normals: Vec<Vec3>,
     /// Member voxels of supervoxel `s`: `members[member_offsets[s] .. member_offsets[s + 1]]`,
     /// increasing.
@@ -180,18 +198,23 @@ pub fn supervoxels(
     let mut dist = vec![f32::INFINITY; n];
     let mut frontier: Vec<(u32, u32)> = Vec::with_capacity(n);
     let mut next: Vec<(u32, u32)> = Vec::with_capacity(n);
+    // Running sums of each supervoxel's voxels (position, normal, count), kept up to date as
+    // voxels change hands, so the per-layer centre update costs O(supervoxels).
+    let mut sums = vec![Sums::default(); centres.len()];
     let mut current_seeds = seeds;
     for pass in 0..=params.refine_iterations {
         if pass > 0 {
             current_seeds = nearest_voxels_to_centres(grid, &owner, &centres);
             owner.iter_mut().for_each(|o| *o = u32::MAX);
             dist.iter_mut().for_each(|d| *d = f32::INFINITY);
+            sums.iter_mut().for_each(|x| *x = Sums::default());
         }
         frontier.clear();
         for (s, &v) in current_seeds.iter().enumerate() {
             if v != u32::MAX && owner[v as usize] == u32::MAX {
                 owner[v as usize] = s as u32;
                 dist[v as usize] = 0.0;
+                sums[s].add(grid.centroids_m[v as usize], normals[v as usize]);
                 frontier.push((s as u32, v));
             }
         }
@@ -204,11 +227,17 @@ pub fn supervoxels(
                 let c = centres[s as usize];
                 for &w in adjacency.of(v as usize) {
                     let w = w as usize;
-                    if owner[w] == s {
+                    let old = owner[w];
+                    if old == s {
                         continue;
                     }
                     let d = distance2(w, &c);
                     if d < dist[w] {
+                        let (p, nrm) = (grid.centroids_m[w], normals[w]);
+                        if old != u32::MAX {
+                            sums[old as usize].remove(p, nrm);
+                        }
+                        sums[s as usize].add(p, nrm);
                         owner[w] = s;
                         dist[w] = d;
                         next.push((s, w as u32));
@@ -216,7 +245,9 @@ pub fn supervoxels(
                 }
             }
             std::mem::swap(&mut frontier, &mut next);
-            update_centres(grid, normals, &owner, &mut centres);
+            for (c, x) in centres.iter_mut().zip(&sums) {
+                x.update(c);
+            }
             if frontier.is_empty() {
                 break;
             }
@@ -225,54 +256,104 @@ pub fn supervoxels(
     finish(grid, adjacency, &owner, &centres, leaf, seed_m)
 }
 
-/// One seed voxel per occupied seed cell (nearest the cell centre), in cell order, without the
-/// seeds with too few neighbours.
+/// Most cells of the dense seed-cell table, relative to the voxel count (plus a constant): past
+/// this the cells are sorted instead (sparse, spread-out clouds).
+const DENSE_CELLS_PER_VOXEL: u64 = 8;
+
+/// One seed voxel per occupied seed cell (nearest the cell centre; ties to the lower index), in
+/// cell order `(k, j, i)`, without the seeds with too few neighbours.
+#[inline(never)]
 fn select_seeds(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &SupervoxelParams) -> Vec<u32> {
     let cell_voxels = ((params.seed_resolution_m / grid.leaf_m).round() as i32).max(1);
-    let cells: Vec<VoxelKey> = grid.keys.iter().map(|k| k.map(|c| c.div_euclid(cell_voxels))).collect();
-    let order = sort_by_key3(&cells);
-    let cell_m = cell_voxels as f32 * grid.leaf_m;
-    let mut seeds = Vec::new();
-    let mut i = 0;
-    while i < order.len() {
-        let cell = cells[order[i] as usize];
-        let centre = Vec3::new(cell[0] as f32 + 0.5, cell[1] as f32 + 0.5, cell[2] as f32 + 0.5) * cell_m;
-        let mut best = (f32::INFINITY, u32::MAX);
-        while i < order.len() && cells[order[i] as usize] == cell {
-            let v = order[i];
-            let d = (grid.centroids_m[v as usize] - centre).length_squared();
-            if d < best.0 {
-                best = (d, v);
-            }
-            i += 1;
+    let cell_of = |k: &VoxelKey| -> VoxelKey {
+        if cell_voxels.count_ones() == 1 {
+            let shift = cell_voxels.trailing_zeros();
+            k.map(|c| c >> shift) // Arithmetic shift: floor division for negative keys too.
+        } else {
+            k.map(|c| c.div_euclid(cell_voxels))
         }
-        if adjacency.of(best.1 as usize).len() >= params.min_seed_neighbours as usize {
-            seeds.push(best.1);
+    };
+    let cells: Vec<VoxelKey> = grid.keys.iter().map(cell_of).collect();
+    let cell_m = cell_voxels as f32 * grid.leaf_m;
+    let centre_of = |cell: VoxelKey| Vec3::new(cell[0] as f32 + 0.5, cell[1] as f32 + 0.5, cell[2] as f32 + 0.5) * cell_m;
+    // Candidate = (squared distance bits, voxel): non-negative f32 bits order like the values.
+    let candidate = |v: usize| -> u64 {
+        let d = (grid.centroids_m[v] - centre_of(cells[v])).length_squared();
+        (u64::from(d.to_bits()) << 32) | v as u64
+    };
+    let mut lo = [i32::MAX; 3];
+    let mut hi = [i32::MIN; 3];
+    for c in &cells {
+        for a in 0..3 {
+            lo[a] = lo[a].min(c[a]);
+            hi[a] = hi[a].max(c[a]);
         }
     }
-    seeds
+    let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1).max(0) as u64);
+    let total = dims[0].checked_mul(dims[1]).and_then(|d| d.checked_mul(dims[2]));
+    let mut best: Vec<u64> = Vec::new();
+    match total {
+        Some(t) if t <= DENSE_CELLS_PER_VOXEL * grid.len() as u64 + 4096 => {
+            let mut table = vec![u64::MAX; t as usize];
+            for (v, c) in cells.iter().enumerate() {
+                let off = |a: usize| (i64::from(c[a]) - i64::from(lo[a])) as u64;
+                let lin = ((off(2) * dims[1] + off(1)) * dims[0] + off(0)) as usize;
+                table[lin] = table[lin].min(candidate(v));
+            }
+            best.extend(table.into_iter().filter(|&x| x != u64::MAX));
+        }
+        _ => {
+            let order = sort_by_key3(&cells);
+            let mut i = 0;
+            while i < order.len() {
+                let cell = cells[order[i] as usize];
+                let mut b = u64::MAX;
+                while i < order.len() && cells[order[i] as usize] == cell {
+                    b = b.min(candidate(order[i] as usize));
+                    i += 1;
+                }
+                best.push(b);
+            }
+        }
+    }
+    best.into_iter()
+        .map(|b| b as u32)
+        .filter(|&v| adjacency.of(v as usize).len() >= params.min_seed_neighbours as usize)
+        .collect()
 }
 
-/// Centroid and normalised mean normal of every supervoxel's voxels; a supervoxel without voxels
-/// keeps its centre.
-fn update_centres(grid: &VoxelGrid, normals: &[Vec3], owner: &[u32], centres: &mut [Centre]) {
-    let mut sums = vec![(Vec3::ZERO, Vec3::ZERO, 0u32); centres.len()];
-    for (v, &o) in owner.iter().enumerate() {
-        if o == u32::MAX {
-            continue;
+/// Sums over a supervoxel's voxels: positions, normals (finite ones) and count.
+#[derive(Clone, Copy, Debug, Default)]
+struct Sums {
+    xyz_m: glam::DVec3,
+    normal: glam::DVec3,
+    count: u32,
+}
+
+impl Sums {
+    fn add(&mut self, p: Vec3, n: Vec3) {
+        self.xyz_m += p.as_dvec3();
+        if n.is_finite() {
+            self.normal += n.as_dvec3();
         }
-        let e = &mut sums[o as usize];
-        e.0 += grid.centroids_m[v];
-        if normals[v].is_finite() {
-            e.1 += normals[v];
-        }
-        e.2 += 1;
+        self.count += 1;
     }
-    for (c, (xyz, nrm, count)) in centres.iter_mut().zip(sums) {
-        if count > 0 {
-            c.xyz_m = xyz / count as f32;
-            let len = nrm.length();
-            c.normal = if len > 0.0 { nrm / len } else { Vec3::NAN };
+
+    fn remove(&mut self, p: Vec3, n: Vec3) {
+        self.xyz_m -= p.as_dvec3();
+        if n.is_finite() {
+            self.normal -= n.as_dvec3();
+        }
+        self.count -= 1;
+    }
+
+    /// Moves `c` to the centroid and normalised mean normal; a supervoxel without voxels keeps
+    /// its centre.
+    fn update(&self, c: &mut Centre) {
+        if self.count > 0 {
+            c.xyz_m = (self.xyz_m / f64::from(self.count)).as_vec3();
+            let len = self.normal.length();
+            c.normal = if len > 1e-9 { (self.normal / len).as_vec3() } else { Vec3::NAN };
         }
     }
 }
@@ -293,6 +374,7 @@ fn nearest_voxels_to_centres(grid: &VoxelGrid, owner: &[u32], centres: &[Centre]
 }
 
 /// Drops empty supervoxels and builds the outputs.
+#[inline(never)]
 fn finish(
     grid: &VoxelGrid,
     adjacency: &VoxelAdjacency,
@@ -355,8 +437,38 @@ fn finish(
         out.adjacent[start..].sort_unstable();
         out.adjacent_offsets.push(out.adjacent.len() as u32);
     }
+    // Plane normals from the members (see the module docs).
+    for s in 0..m {
+        if let Some(nrm) = member_plane_normal(grid, csr_row(&out.member_offsets, &out.members, s), out.centroids_m[s]) {
+            let reference = if out.normals[s].is_finite() { out.normals[s] } else { -out.centroids_m[s] };
+            out.normals[s] = if nrm.dot(reference) < 0.0 { -nrm } else { nrm };
+        }
+    }
     debug_assert_eq!(out.voxel_labels.len(), n);
     out
+}
+
+/// The smallest principal axis of the member voxels' centroids, when they spread over at least
+/// [`PLANE_MIN_VOXELS`] voxels and their second principal spread is at least
+/// [`PLANE_MIN_SECOND_SPREAD_VOXELS`] voxel edges (a patch, not a strip).
+fn member_plane_normal(grid: &VoxelGrid, members: &[u32], centroid_m: Vec3) -> Option<Vec3> {
+    if members.len() < PLANE_MIN_VOXELS {
+        return None;
+    }
+    let mut c = [0.0f64; 6];
+    for &v in members {
+        let p = (grid.centroids_m[v as usize] - centroid_m).as_dvec3();
+        c[0] += p.x * p.x;
+        c[1] += p.x * p.y;
+        c[2] += p.x * p.z;
+        c[3] += p.y * p.y;
+        c[4] += p.y * p.z;
+        c[5] += p.z * p.z;
+    }
+    let inv = 1.0 / members.len() as f64;
+    let fit = plane_fit(c.map(|x| x * inv))?;
+    let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * grid.leaf_m);
+    (fit.values[1] >= min_spread * min_spread).then(|| fit.normal.as_vec3())
 }
 
 #[cfg(test)]

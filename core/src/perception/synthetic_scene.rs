@@ -186,11 +186,6 @@ impl CameraPose {
         Self { world_from_camera_rot: Mat3::from_cols(right, down, f), eye_m }
     }
 
-    /// A world point in the camera frame.
-    pub fn to_camera(&self, p_world_m: Vec3) -> Vec3 {
-        self.world_from_camera_rot.transpose() * (p_world_m - self.eye_m)
-    }
-
     /// A camera-frame point in the world.
     pub fn to_world(&self, p_camera_m: Vec3) -> Vec3 {
         self.world_from_camera_rot * p_camera_m + self.eye_m

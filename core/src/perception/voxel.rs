@@ -76,26 +76,41 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
         return empty;
     }
     let inv = 1.0 / leaf;
+    // Runs of consecutive points in the same voxel (neighbouring pixels of an organized cloud
+    // often are) are summed first, so the sort sees fewer items.
     let mut keys: Vec<VoxelKey> = Vec::with_capacity(points_m.len());
-    let mut sources: Vec<u32> = Vec::with_capacity(points_m.len());
-    for (i, p) in points_m.iter().enumerate() {
+    let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points_m.len());
+    for p in points_m {
         if !p.is_finite() {
             continue;
         }
-        // `as` saturates, so points beyond +-2^31 voxels share the outermost key instead of wrapping.
-        keys.push([(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]);
-        sources.push(i as u32);
+        let k = [floor_to_i32(p.x * inv), floor_to_i32(p.y * inv), floor_to_i32(p.z * inv)];
+        match (keys.last(), sums.last_mut()) {
+            (Some(last), Some(run)) if *last == k => {
+                run.0 += *p;
+                run.1 += 1;
+            }
+            _ => {
+                keys.push(k);
+                sums.push((*p, 1));
+            }
+        }
     }
     if keys.is_empty() {
         return empty;
     }
     let order = sort_by_key3(&keys);
-    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    let mut grid = VoxelGrid {
+        leaf_m: leaf,
+        keys: Vec::with_capacity(keys.len()),
+        centroids_m: Vec::with_capacity(keys.len()),
+        point_counts: Vec::with_capacity(keys.len()),
+    };
     let mut run_key: Option<VoxelKey> = None;
     let mut sum = Vec3::ZERO;
     let mut count = 0u32;
     for &t in &order {
-        let (k, i) = (keys[t as usize], sources[t as usize]);
+        let k = keys[t as usize];
         if run_key != Some(k) {
             if let Some(rk) = run_key {
                 grid.keys.push(rk);
@@ -106,8 +121,9 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
             sum = Vec3::ZERO;
             count = 0;
         }
-        sum += points_m[i as usize];
-        count += 1;
+        let (s, c) = sums[t as usize];
+        sum += s;
+        count += c;
     }
     if let Some(rk) = run_key {
         grid.keys.push(rk);
@@ -115,6 +131,13 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
         grid.point_counts.push(count);
     }
     grid
+}
+
+/// `floor(t)` as an `i32` (saturating; `t` finite), without a libm call.
+#[inline]
+fn floor_to_i32(t: f32) -> i32 {
+    let i = t as i32;
+    i.saturating_sub(i32::from(t < i as f32))
 }
 
 /// The indices `0..keys.len()` sorted by key in `(k, j, i)` order, equal keys in index order
@@ -166,39 +189,45 @@ fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
     if key_bits == 0 || v.len() < 2 {
         return;
     }
-    let passes = key_bits.div_ceil(RADIX_MAX_DIGIT_BITS);
-    let digit_bits = key_bits.div_ceil(passes);
+    let passes = key_bits.div_ceil(RADIX_MAX_DIGIT_BITS) as usize;
+    let digit_bits = key_bits.div_ceil(passes as u32);
     let buckets = 1usize << digit_bits;
     let mask = (buckets - 1) as u64;
-    let mut scratch = vec![0u64; v.len()];
-    let mut counts = vec![0usize; buckets];
-    for pass in 0..passes {
-        let shift = 32 + pass * digit_bits;
-        counts.iter_mut().for_each(|c| *c = 0);
-        for &x in v.iter() {
-            counts[((x >> shift) & mask) as usize] += 1;
+    // All digits' histograms in one pass.
+    let mut counts = vec![0usize; buckets * passes];
+    for &x in v.iter() {
+        for pass in 0..passes {
+            let shift = 32 + pass as u32 * digit_bits;
+            counts[pass * buckets + ((x >> shift) & mask) as usize] += 1;
         }
+    }
+    let mut scratch = vec![0u64; v.len()];
+    for pass in 0..passes {
+        let shift = 32 + pass as u32 * digit_bits;
+        let hist = &mut counts[pass * buckets..(pass + 1) * buckets];
         let mut total = 0;
-        for c in counts.iter_mut() {
+        for c in hist.iter_mut() {
             let n = *c;
             *c = total;
             total += n;
         }
         for &x in v.iter() {
             let d = ((x >> shift) & mask) as usize;
-            scratch[counts[d]] = x;
-            counts[d] += 1;
+            scratch[hist[d]] = x;
+            hist[d] += 1;
         }
         std::mem::swap(v, &mut scratch);
     }
 }
 
 /// The grid rows `(j, k)` of a [`VoxelGrid`]: `keys[r]` packs `(k, j)` so that packed order is
-/// `(k, j)` order; the voxels of row `r` are `starts[r] .. starts[r + 1]`.
+/// `(k, j)` order; the voxels of row `r` are `starts[r] .. starts[r + 1]`; `xs[v]` is voxel
+/// `v`'s `i` key (contiguous, for the window walk).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub(crate) struct GridRows {
     keys: Vec<u64>,
     starts: Vec<u32>,
+    xs: Vec<i32>,
 }
 
 /// Packs `(k, j)` into a `u64` that sorts like the pair; `None` outside the i32 range.
@@ -212,44 +241,71 @@ fn pack_row(k: i64, j: i64) -> Option<u64> {
 impl GridRows {
     /// The rows of `grid`.
     pub(crate) fn of(grid: &VoxelGrid) -> Self {
-        let mut rows = GridRows::default();
+        let mut rows = GridRows { xs: Vec::with_capacity(grid.len()), ..GridRows::default() };
+        let mut last = None;
         for (v, key) in grid.keys.iter().enumerate() {
             let packed = pack_row(i64::from(key[2]), i64::from(key[1])).unwrap_or(0);
-            if rows.keys.last() != Some(&packed) {
+            if last != Some(packed) {
                 rows.keys.push(packed);
                 rows.starts.push(v as u32);
+                last = Some(packed);
             }
+            rows.xs.push(key[0]);
         }
         rows.starts.push(grid.len() as u32);
         rows
     }
 }
 
-/// Calls `f(v, windows)` for every voxel `v` in order, where `windows` are the index ranges
-/// `(start, end)` of the voxels whose keys are within Chebyshev distance `radius` of `v`'s key
-/// (including `v` itself), one range per non-empty neighbouring row, in increasing index order.
-pub(crate) fn for_each_window(
-    grid: &VoxelGrid,
-    rows: &GridRows,
-    radius: u32,
-    mut f: impl FnMut(usize, &[(u32, u32)]),
-) {
-    let r = i64::from(radius.min(i32::MAX as u32 / 4));
-    let offsets: Vec<(i64, i64)> = (-r..=r).flat_map(|dk| (-r..=r).map(move |dj| (dk, dj))).collect();
+/// The part of one neighbouring grid row inside a voxel's cube: voxels `lo .. hi` (possibly
+/// empty).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Window {
+    /// First voxel in the window.
+    pub(crate) lo: u32,
+    /// One past the last voxel in the window.
+    pub(crate) hi: u32,
+}
+
+/// The shape of a voxel neighbourhood: for each neighbouring row offset `(dk, dj)`, the
+/// half-width `h` of the x-range `[i - h, i + h]` it contributes, in `(dk, dj)` order.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct Stencil {
+    rows: Vec<(i64, i64, i32)>,
+}
+
+impl Stencil {
+    /// The cube of Chebyshev radius `r` (all `(2r+1)^2` rows, half-width `r`).
+    pub(crate) fn cube(r: u32) -> Self {
+        let r = i64::from(r.min(MAX_STENCIL_RADIUS));
+        Self { rows: (-r..=r).flat_map(|dk| (-r..=r).map(move |dj| (dk, dj, r as i32))).collect() }
+    }
+
+}
+
+/// Largest stencil radius, voxels (a 33 x 33 row neighbourhood is far beyond any use here).
+const MAX_STENCIL_RADIUS: u32 = 16;
+
+/// Calls `f(v, windows)` for every voxel `v` in order: the voxels in `v`'s neighbourhood of
+/// shape `stencil` (including `v`) are exactly the union of the windows `lo .. hi`, one per
+/// stencil row that is occupied (some windows may be empty), in stencil row order, which is
+/// increasing index order.
+pub(crate) fn for_each_window(rows: &GridRows, stencil: &Stencil, mut f: impl FnMut(usize, &[Window])) {
+    let offsets = &stencil.rows;
     let mut row_ptr = vec![0usize; offsets.len()];
-    // Per offset: present, x-window lower and upper pointers, row end.
-    let mut present = vec![false; offsets.len()];
-    let mut lo = vec![0u32; offsets.len()];
-    let mut hi = vec![0u32; offsets.len()];
-    let mut end = vec![0u32; offsets.len()];
-    let mut windows: Vec<(u32, u32)> = Vec::with_capacity(offsets.len());
+    // Per occupied neighbouring row: its keys, its first voxel, the window (relative), half-width.
+    let mut slices: Vec<(&[i32], u32, i32)> = Vec::with_capacity(offsets.len());
+    let mut active: Vec<Window> = Vec::with_capacity(offsets.len());
     let n_rows = rows.keys.len();
+    let xs = &rows.xs[..];
     for ri in 0..n_rows {
         let (start, stop) = (rows.starts[ri], rows.starts[ri + 1]);
-        let key0 = grid.keys[start as usize];
-        for (o, &(dk, dj)) in offsets.iter().enumerate() {
-            present[o] = false;
-            let Some(target) = pack_row(i64::from(key0[2]) + dk, i64::from(key0[1]) + dj) else {
+        let key = rows.keys[ri];
+        let (k0, j0) = ((key >> 32) as i64 + i64::from(i32::MIN), (key & 0xFFFF_FFFF) as i64 + i64::from(i32::MIN));
+        active.clear();
+        slices.clear();
+        for (o, &(dk, dj, h)) in offsets.iter().enumerate() {
+            let Some(target) = pack_row(k0 + dk, j0 + dj) else {
                 continue;
             };
             let p = &mut row_ptr[o];
@@ -257,34 +313,29 @@ pub(crate) fn for_each_window(
                 *p += 1;
             }
             if *p < n_rows && rows.keys[*p] == target {
-                present[o] = true;
-                lo[o] = rows.starts[*p];
-                hi[o] = rows.starts[*p];
-                end[o] = rows.starts[*p + 1];
+                let (s, e) = (rows.starts[*p], rows.starts[*p + 1]);
+                slices.push((&xs[s as usize..e as usize], s, h));
+                active.push(Window { lo: s, hi: s });
             }
         }
-        for v in start..stop {
-            let x = i64::from(grid.keys[v as usize][0]);
-            windows.clear();
-            for o in 0..offsets.len() {
-                if !present[o] {
-                    continue;
-                }
-                let (mut a, mut b, e) = (lo[o], hi[o], end[o]);
-                while a < e && i64::from(grid.keys[a as usize][0]) < x - r {
+        let Some(own) = xs.get(start as usize..stop as usize) else {
+            continue;
+        };
+        for (v, &x) in (start..stop).zip(own) {
+            for (w, &(row, base, h)) in active.iter_mut().zip(&slices) {
+                let (x_lo, x_hi) = (x.saturating_sub(h), x.saturating_add(h));
+                let mut a = (w.lo - base) as usize;
+                while a < row.len() && row[a] < x_lo {
                     a += 1;
                 }
-                b = b.max(a);
-                while b < e && i64::from(grid.keys[b as usize][0]) <= x + r {
+                let mut b = ((w.hi - base) as usize).max(a);
+                while b < row.len() && row[b] <= x_hi {
                     b += 1;
                 }
-                lo[o] = a;
-                hi[o] = b;
-                if a < b {
-                    windows.push((a, b));
-                }
+                w.lo = base + a as u32;
+                w.hi = base + b as u32;
             }
-            f(v as usize, &windows);
+            f(v as usize, &active);
         }
     }
 }
@@ -313,19 +364,58 @@ impl VoxelAdjacency {
 /// Builds the 26-adjacency of `grid`.
 pub fn voxel_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
     let rows = GridRows::of(grid);
-    let mut adj = VoxelAdjacency { offsets: Vec::with_capacity(grid.len() + 1), neighbours: Vec::new() };
-    adj.offsets.push(0);
-    for_each_window(grid, &rows, 1, |v, windows| {
-        for &(a, b) in windows {
-            for w in a..b {
-                if w as usize != v {
-                    adj.neighbours.push(w);
-                }
+    let n = grid.len();
+    let mut offsets = Vec::with_capacity(n + 1);
+    // At most 26 neighbours each: no regrowth (untouched capacity costs nothing).
+    let mut neighbours: Vec<u32> = Vec::with_capacity(n * 26);
+    offsets.push(0);
+    let offsets_rows = &Stencil::cube(1).rows;
+    let mut row_ptr = vec![0usize; offsets_rows.len()];
+    // Per occupied neighbouring row: its keys, its first voxel, the sweep position.
+    let mut nbs: Vec<(&[i32], u32, usize)> = Vec::with_capacity(offsets_rows.len());
+    let n_rows = rows.keys.len();
+    let xs = &rows.xs[..];
+    for ri in 0..n_rows {
+        let (start, stop) = (rows.starts[ri], rows.starts[ri + 1]);
+        let key = rows.keys[ri];
+        let (k0, j0) = ((key >> 32) as i64 + i64::from(i32::MIN), (key & 0xFFFF_FFFF) as i64 + i64::from(i32::MIN));
+        nbs.clear();
+        for (o, &(dk, dj, _)) in offsets_rows.iter().enumerate() {
+            let Some(target) = pack_row(k0 + dk, j0 + dj) else {
+                continue;
+            };
+            let p = &mut row_ptr[o];
+            while *p < n_rows && rows.keys[*p] < target {
+                *p += 1;
+            }
+            if *p < n_rows && rows.keys[*p] == target {
+                let (s, e) = (rows.starts[*p], rows.starts[*p + 1]);
+                nbs.push((&xs[s as usize..e as usize], s, 0));
             }
         }
-        adj.offsets.push(adj.neighbours.len() as u32);
-    });
-    adj
+        let Some(own) = xs.get(start as usize..stop as usize) else {
+            continue;
+        };
+        for (v, &x) in (start..stop).zip(own) {
+            let (x_lo, x_hi) = (x.saturating_sub(1), x.saturating_add(1));
+            for (row, base, pos) in nbs.iter_mut() {
+                let mut a = *pos;
+                while a < row.len() && row[a] < x_lo {
+                    a += 1;
+                }
+                *pos = a;
+                while a < row.len() && row[a] <= x_hi {
+                    let u = *base + a as u32;
+                    if u != v {
+                        neighbours.push(u);
+                    }
+                    a += 1;
+                }
+            }
+            offsets.push(neighbours.len() as u32);
+        }
+    }
+    VoxelAdjacency { offsets, neighbours }
 }
 
 #[cfg(test)]
@@ -430,8 +520,8 @@ mod tests {
         let grid = voxel_grid(&points, &VoxelGridParams::default());
         let rows = GridRows::of(&grid);
         let mut seen = 0;
-        for_each_window(&grid, &rows, 2, |v, windows| {
-            let got: Vec<u32> = windows.iter().flat_map(|&(a, b)| a..b).collect();
+        for_each_window(&rows, &Stencil::cube(2), |v, windows| {
+            let got: Vec<u32> = windows.iter().flat_map(|w| w.lo..w.hi).collect();
             let expected: Vec<u32> = (0..grid.len() as u32)
                 .filter(|&w| (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 2))
                 .collect();
@@ -439,5 +529,6 @@ mod tests {
             seen += 1;
         });
         assert_eq!(seen, grid.len());
+        assert_eq!(Stencil::cube(1).rows.len(), 9);
     }
 }

@@ -1,0 +1,420 @@
+//! The segmentation half of the paper's perception pipeline (section 2.3, Figure 3A): crop box,
+//! voxel grid, voxel normals, VCCS supervoxels and LCCP, from one depth frame's cloud to the
+//! labelled segments that target selection ([`super::target`]) chooses from.
+//!
+//! Each stage is a pure function of its input and its `...Params`; see the stage modules for the
+//! maths and the sources of the defaults: [`super::crop`], [`super::voxel`], [`super::normals`],
+//! [`super::supervoxel`], [`super::lccp`]. Degenerate input (an empty cloud, no finite point,
+//! nothing in the crop box, fewer voxels than the smallest segment) gives an empty
+//! [`Segmentation`].
+
+use std::time::Instant;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::crop::{CropBoxParams, crop_box};
+use super::lccp::{LccpParams, lccp};
+use super::normals::{NormalParams, estimate_normals};
+use super::supervoxel::{SupervoxelParams, supervoxels};
+use super::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid};
+use crate::point_cloud::PointCloud;
+
+#[cfg(test)]
+use crate::{camera::Intrinsics, rng::SeededRng};
+
+#[cfg(test)]
+#[path = "synthetic_scene.rs"]
+pub(crate) mod synthetic_scene;
+
+/// Parameters of every segmentation stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SegmentationParams {
+    /// Crop box (the paper's scene).
+    pub crop: CropBoxParams,
+    /// Voxel grid.
+    pub voxel: VoxelGridParams,
+    /// Voxel normals.
+    pub normals: NormalParams,
+    /// Supervoxels (VCCS).
+    pub supervoxel: SupervoxelParams,
+    /// LCCP.
+    pub lccp: LccpParams,
+}
+
+/// Wall-clock time of the stages of one [`segment`] call, milliseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SegmentationTimings {
+    /// Crop box.
+    pub crop_ms: f64,
+    /// Voxel grid.
+    pub voxel_ms: f64,
+    /// Adjacency, normals, supervoxels and LCCP.
+    pub segment_ms: f64,
+}
+
+/// One kept LCCP segment.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    /// LCCP region label (regions are numbered before the size filter, so labels of kept
+    /// segments are increasing but not necessarily consecutive).
+    pub label: u32,
+    /// Its voxels, indices into [`Segmentation::voxels_m`], increasing.
+    pub indices: Vec<u32>,
+    /// Mean of its voxel centroids, metres (camera frame).
+    pub centroid_m: Vec3,
+}
+
+/// The result of [`segment`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Segmentation {
+    /// Points inside the crop box.
+    pub points_in_crop: usize,
+    /// Voxel centroids, metres (camera frame), sorted by voxel key.
+    pub voxels_m: Vec<Vec3>,
+    /// Voxel normals, unit and facing the camera, or NaN.
+    pub normals: Vec<Vec3>,
+    /// Segment label of each voxel (`u32::MAX` = in no kept segment).
+    pub voxel_labels: Vec<u32>,
+    /// The kept segments, by increasing label.
+    pub segments: Vec<Segment>,
+    /// Number of supervoxels.
+    pub supervoxel_count: usize,
+    /// Stage times.
+    pub timings: SegmentationTimings,
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Segments one cloud (camera frame) into locally convex segments.
+pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation {
+    let t0 = Instant::now();
+    let cropped = crop_box(cloud, &params.crop);
+    let crop_ms = ms_since(t0);
+    let t1 = Instant::now();
+    let grid = voxel_grid(&cropped.points_m, &params.voxel);
+    let voxel_ms = ms_since(t1);
+    let mut out = Segmentation {
+        points_in_crop: cropped.len(),
+        timings: SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 },
+        ..Segmentation::default()
+    };
+    if grid.is_empty() || grid.len() < params.lccp.min_segment_voxels.max(1) as usize {
+        return out;
+    }
+    let t2 = Instant::now();
+    let adjacency = voxel_adjacency(&grid);
+    let normals = estimate_normals(&grid, &params.normals);
+    let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
+    let seg = lccp(&sv, &params.lccp);
+    let mut voxel_labels = vec![u32::MAX; grid.len()];
+    let mut segments: Vec<Segment> = Vec::with_capacity(seg.labels.len());
+    // Kept labels are increasing, so a label's position is found by binary search.
+    for &label in &seg.labels {
+        segments.push(Segment { label, indices: Vec::new(), centroid_m: Vec3::ZERO });
+    }
+    for (v, &s) in sv.voxel_labels.iter().enumerate() {
+        if s == u32::MAX {
+            continue;
+        }
+        let label = seg.supervoxel_labels[s as usize];
+        if label == u32::MAX {
+            continue;
+        }
+        voxel_labels[v] = label;
+        if let Ok(k) = seg.labels.binary_search(&label) {
+            segments[k].indices.push(v as u32);
+        }
+    }
+    for s in &mut segments {
+        let sum: Vec3 = s.indices.iter().map(|&v| grid.centroids_m[v as usize]).sum();
+        s.centroid_m = sum / s.indices.len().max(1) as f32;
+    }
+    segments.retain(|s| !s.indices.is_empty());
+    out.supervoxel_count = sv.len();
+    out.voxel_labels = voxel_labels;
+    out.segments = segments;
+    out.normals = normals;
+    out.voxels_m = grid.centroids_m;
+    out.timings.segment_ms = ms_since(t2);
+    out
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::synthetic_scene::{CameraPose, GAUSSIAN_HALF_MM, Noise, Scene, Solid, nearest_surface, orbit, render};
+    use super::*;
+
+    /// For each labelled surface, the segment holding most of its voxels, with coverage (share of
+    /// the surface's voxels in it) and purity (share of the segment's voxels from the surface).
+    #[derive(Debug)]
+    pub(crate) struct Match {
+        pub(crate) segment: Option<usize>,
+        pub(crate) coverage: f32,
+        pub(crate) purity: f32,
+    }
+
+    pub(crate) fn matches(scene: &Scene, pose: &CameraPose, seg: &Segmentation) -> Vec<Match> {
+        let surfaces = scene.solids.len() + 1;
+        let truth: Vec<i32> = seg.voxels_m.iter().map(|&p| nearest_surface(scene, pose, p)).collect();
+        (0..surfaces as i32)
+            .map(|id| {
+                let total = truth.iter().filter(|&&t| t == id).count();
+                let mut best = Match { segment: None, coverage: 0.0, purity: 0.0 };
+                let mut best_count = 0;
+                for (k, s) in seg.segments.iter().enumerate() {
+                    let count = s.indices.iter().filter(|&&v| truth[v as usize] == id).count();
+                    if count > best_count {
+                        best_count = count;
+                        best = Match {
+                            segment: Some(k),
+                            coverage: count as f32 / total.max(1) as f32,
+                            purity: count as f32 / s.indices.len() as f32,
+                        };
+                    }
+                }
+                best
+            })
+            .collect()
+    }
+
+    pub(crate) fn seeded_render(scene: &Scene, pose: &CameraPose, noise: Noise, seed: u64) -> PointCloud {
+        let mut rng = SeededRng::new(seed);
+        render(scene, pose, &Intrinsics::D435_424X240, noise, &mut rng).0
+    }
+
+    /// Asserts each listed surface (0 = table, k + 1 = solid k) is one segment of its own.
+    fn assert_separate(scene: &Scene, pose: &CameraPose, seg: &Segmentation, ids: &[usize], what: &str) {
+        let m = matches(scene, pose, seg);
+        let mut used = Vec::new();
+        for &id in ids {
+            let mm = &m[id];
+            assert!(
+                mm.coverage >= 0.8 && mm.purity >= 0.9,
+                "{what}: surface {id} coverage {} purity {} ({} segments, {} supervoxels; all: {m:?})",
+                mm.coverage,
+                mm.purity,
+                seg.segments.len(),
+                seg.supervoxel_count
+            );
+            assert!(!used.contains(&mm.segment), "{what}: surface {id} shares a segment");
+            used.push(mm.segment);
+        }
+    }
+
+    pub(crate) fn ball_scene() -> (Scene, CameraPose) {
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)] };
+        (scene, orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 60f32.to_radians(), 0.3))
+    }
+
+    #[test]
+    fn ball_on_table_is_separate_from_the_table() {
+        let (scene, pose) = ball_scene();
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 1), &SegmentationParams::default());
+        assert_separate(&scene, &pose, &seg, &[0, 1], "ball");
+    }
+
+    #[test]
+    fn box_with_three_visible_faces_is_one_segment_apart_from_the_table() {
+        let scene = Scene {
+            table_z_m: Some(0.0),
+            solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.055, 0.055, 0.095), 0.5)],
+        };
+        let pose = orbit(Vec3::new(0.0, 0.0, 0.05), 0.25, 40f32.to_radians(), 0.2);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 2), &SegmentationParams::default());
+        assert_separate(&scene, &pose, &seg, &[0, 1], "box");
+    }
+
+    #[test]
+    fn two_touching_boxes_are_two_segments() {
+        let scene = Scene {
+            table_z_m: Some(0.0),
+            solids: vec![
+                // Touching along x = 0; the second stands 12 mm further back and is lower, so no
+                // face of one continues a face of the other (coplanar touching faces would be one
+                // convex surface, which LCCP rightly keeps whole).
+                Solid::box_on_table(-0.021, 0.0, 0.0, Vec3::new(0.042, 0.04, 0.08), 0.0),
+                Solid::box_on_table(0.021, 0.012, 0.0, Vec3::new(0.042, 0.04, 0.05), 0.0),
+            ],
+        };
+        let pose = orbit(Vec3::new(0.0, 0.0, 0.04), 0.24, 40f32.to_radians(), 0.25);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 3), &SegmentationParams::default());
+        assert_separate(&scene, &pose, &seg, &[0, 1, 2], "two boxes");
+    }
+
+    pub(crate) fn cap_on_can_scene() -> (Scene, CameraPose) {
+        // Objects 03 (can, 53 x 132 mm) and 02 (cap, 34 x 27 mm) on top of it.
+        let scene = Scene {
+            table_z_m: Some(0.0),
+            solids: vec![
+                Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.132),
+                Solid::upright_cylinder(0.0, 0.0, 0.132, 0.034, 0.027),
+            ],
+        };
+        (scene, orbit(Vec3::new(0.0, 0.0, 0.135), 0.2, 35f32.to_radians(), 0.0))
+    }
+
+    #[test]
+    fn cap_on_can_is_separate_from_the_can() {
+        let (scene, pose) = cap_on_can_scene();
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 4), &SegmentationParams::default());
+        assert_separate(&scene, &pose, &seg, &[1, 2], "cap on can");
+    }
+
+    #[test]
+    fn standing_cylinder_is_one_segment() {
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.08)] };
+        let pose = orbit(Vec3::new(0.0, 0.0, 0.04), 0.22, 35f32.to_radians(), 0.0);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 5), &SegmentationParams::default());
+        assert_separate(&scene, &pose, &seg, &[0, 1], "cylinder");
+    }
+
+    #[test]
+    fn quantised_depth_still_separates_the_ball() {
+        let (scene, pose) = ball_scene();
+        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        let seg = segment(&seeded_render(&scene, &pose, noise, 6), &SegmentationParams::default());
+        assert_separate(&scene, &pose, &seg, &[0, 1], "ball, 1 mm depth steps");
+    }
+
+    #[test]
+    fn same_input_gives_identical_output() {
+        let (scene, pose) = cap_on_can_scene();
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 7);
+        let params = SegmentationParams::default();
+        let mut a = segment(&cloud, &params);
+        let mut b = segment(&cloud, &params);
+        a.timings = SegmentationTimings::default();
+        b.timings = SegmentationTimings::default();
+        assert!(!a.segments.is_empty());
+        // NaN normals compare unequal, so compare their bits.
+        let bits = |s: &Segmentation| s.normals.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+        a.normals.clear();
+        b.normals.clear();
+        assert!(a == b, "segmentations differ");
+    }
+
+    #[test]
+    fn output_is_consistent() {
+        let (scene, pose) = ball_scene();
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 8), &SegmentationParams::default());
+        assert_eq!(seg.voxels_m.len(), seg.normals.len());
+        assert_eq!(seg.voxels_m.len(), seg.voxel_labels.len());
+        assert!(seg.points_in_crop > seg.voxels_m.len());
+        assert!(seg.supervoxel_count > seg.segments.len());
+        let mut labelled = 0;
+        for s in &seg.segments {
+            assert!(s.indices.len() >= SegmentationParams::default().lccp.min_segment_voxels as usize);
+            assert!(s.indices.iter().all(|&v| seg.voxel_labels[v as usize] == s.label));
+            let mean: Vec3 = s.indices.iter().map(|&v| seg.voxels_m[v as usize]).sum::<Vec3>() / s.indices.len() as f32;
+            assert!((mean - s.centroid_m).length() < 1e-5);
+            labelled += s.indices.len();
+        }
+        assert_eq!(labelled, seg.voxel_labels.iter().filter(|&&l| l != u32::MAX).count());
+        assert!(seg.segments.windows(2).all(|w| w[0].label < w[1].label));
+        assert!(seg.normals.iter().all(|n| n.is_nan() || (n.length() - 1.0).abs() < 1e-4));
+        let crop = CropBoxParams::default();
+        assert!(seg.voxels_m.iter().all(|&p| crop.contains(p)));
+    }
+
+    #[test]
+    fn degenerate_inputs_give_empty_segmentations() {
+        let params = SegmentationParams::default();
+        let empty = segment(&PointCloud::unorganized(vec![]), &params);
+        assert!(empty.segments.is_empty() && empty.voxels_m.is_empty());
+        let nan = segment(&PointCloud::unorganized(vec![Vec3::NAN; 1000]), &params);
+        assert!(nan.segments.is_empty() && nan.points_in_crop == 0);
+        let outside = segment(&PointCloud::unorganized(vec![Vec3::new(0.0, 0.0, 1.0); 1000]), &params);
+        assert!(outside.segments.is_empty());
+        // A handful of voxels: fewer than the smallest segment.
+        let few: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2)).collect();
+        let few = segment(&PointCloud::unorganized(few), &params);
+        assert!(few.segments.is_empty() && few.points_in_crop == 10);
+        // Broken parameters give nothing rather than panicking.
+        let broken = SegmentationParams {
+            voxel: VoxelGridParams { leaf_m: -1.0 },
+            ..params
+        };
+        let (scene, pose) = ball_scene();
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 9);
+        assert!(segment(&cloud, &broken).segments.is_empty());
+        let broken = SegmentationParams {
+            supervoxel: SupervoxelParams { seed_resolution_m: f32::NAN, ..params.supervoxel },
+            ..params
+        };
+        assert!(segment(&cloud, &broken).segments.is_empty());
+        let broken = SegmentationParams { normals: NormalParams { radius_voxels: 0, ..params.normals }, ..params };
+        let _ = segment(&cloud, &broken);
+    }
+}
+#[cfg(test)]
+mod sweep {
+    use super::synthetic_scene::*;
+    use super::tests::{matches, seeded_render};
+    use super::*;
+
+    fn score(scene: &Scene, pose: &CameraPose, params: &SegmentationParams, ids: &[usize], noise: Noise, seed: u64) -> bool {
+        let seg = segment(&seeded_render(scene, pose, noise, seed), params);
+        let m = matches(scene, pose, &seg);
+        let mut used = Vec::new();
+        let mut ok = true;
+        for &id in ids {
+            if !(m[id].coverage >= 0.8 && m[id].purity >= 0.9) || used.contains(&m[id].segment) {
+                ok = false;
+            }
+            used.push(m[id].segment);
+        }
+        if !ok && std::env::var_os("SWEEP_VERBOSE").is_some() {
+            let summary: Vec<String> = ids.iter().map(|&id| format!("{id}: seg {:?} cov {:.2} pur {:.2}", m[id].segment, m[id].coverage, m[id].purity)).collect();
+            println!("    fail seed {seed}: {}", summary.join("; "));
+        }
+        ok
+    }
+
+    pub(crate) fn scenes() -> Vec<(&'static str, Scene, Vec3, f32, Vec<usize>)> {
+        vec![
+            ("ball", Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)] }, Vec3::new(0.0, 0.0, 0.0165), 0.22, vec![0, 1]),
+            ("box", Scene { table_z_m: Some(0.0), solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.055, 0.055, 0.095), 0.5)] }, Vec3::new(0.0, 0.0, 0.05), 0.25, vec![0, 1]),
+            ("slimbox", Scene { table_z_m: Some(0.0), solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.034, 0.067, 0.1), 0.2)] }, Vec3::new(0.0, 0.0, 0.05), 0.25, vec![0, 1]),
+            ("twoboxes", Scene { table_z_m: Some(0.0), solids: vec![
+                Solid::box_on_table(-0.021, 0.0, 0.0, Vec3::new(0.042, 0.04, 0.08), 0.0),
+                Solid::box_on_table(0.021, 0.012, 0.0, Vec3::new(0.042, 0.04, 0.05), 0.0)] }, Vec3::new(0.0, 0.0, 0.04), 0.24, vec![0, 1, 2]),
+            ("capcan", Scene { table_z_m: Some(0.0), solids: vec![
+                Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.132),
+                Solid::upright_cylinder(0.0, 0.0, 0.132, 0.034, 0.027)] }, Vec3::new(0.0, 0.0, 0.135), 0.2, vec![1, 2]),
+            ("cylinder", Scene { table_z_m: Some(0.0), solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.08)] }, Vec3::new(0.0, 0.0, 0.04), 0.22, vec![0, 1]),
+            ("tube", Scene { table_z_m: Some(0.0), solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.031, 0.3)] }, Vec3::new(0.0, 0.0, 0.12), 0.2, vec![1]),
+        ]
+    }
+
+    #[test]
+    #[ignore]
+    fn sweep_scenes() {
+        let mut params = SegmentationParams::default();
+        if let Ok(k) = std::env::var("SWEEP_K") {
+            params.lccp.k_factor = k.parse().unwrap();
+        }
+        if let Ok(r) = std::env::var("SWEEP_SANITY") {
+            params.lccp.use_sanity_criterion = r == "1";
+        }
+        let quant = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        for (name, scene, target, dist, ids) in scenes() {
+            let mut ok = 0;
+            let mut okq = 0;
+            let mut total = 0;
+            for (k, elev) in [25f32, 40.0, 55.0, 70.0].iter().enumerate() {
+                for az in [-0.6f32, -0.2, 0.25, 0.7] {
+                    let pose = orbit(target, dist, elev.to_radians(), az);
+                    let seed = 100 + k as u64 * 10 + (az * 10.0) as u64;
+                    ok += score(&scene, &pose, &params, &ids, GAUSSIAN_HALF_MM, seed) as u32;
+                    okq += score(&scene, &pose, &params, &ids, quant, seed) as u32;
+                    total += 1;
+                }
+            }
+            println!("{name:10} gaussian {ok}/{total} quantised {okq}/{total}");
+        }
+    }
+}

@@ -1,0 +1,301 @@
+//! Target selection: which segment the user aims at (paper 2.3).
+//!
+//! ## The paper's rule
+//! "The target selection step uses the list of labeled centroids and infers the aimed target by
+//! projecting all centroids onto the X'Y'-plane of the camera and selecting the one that is
+//! closest to the origin." With centroid `c_s = (x, y, z)` and aim point `a` on the X'Y' plane
+//! (the origin, i.e. the optical axis, by default) the paper's choice is
+//! `argmin_s |(c_s.x, c_s.y) - a|`.
+//!
+//! ## The failure it has, and the fix
+//! A support surface (a table, a wall, a large box face) that extends beyond the crop box is cut
+//! by the box, so its centroid lands near the box's centre, i.e. near the optical axis, wherever
+//! the surface really is. It then beats a small object that the user aims at but misses by a few
+//! millimetres: the paper reports exactly this for the 33 mm ball (object 04), "mixed up with
+//! the larger point cloud of the table surface in the background".
+//!
+//! The rule here keeps the paper's choice `P` except when `P` is such a background surface and
+//! the user aims near an object standing in front of it:
+//!
+//! 1. A segment is a **background surface** when it is planar (RMS distance of its voxels to their
+//!    best-fit plane at most `background_max_thickness_m`) and reaches at least
+//!    `background_min_crop_faces` faces of the crop box (within `crop_face_tolerance_m`): the
+//!    crop truncates it, so its centroid says nothing about where it is.
+//! 2. A segment **stands in front of** a background surface when its centroid lies on the camera
+//!    side of the surface's plane by at least `min_clearance_m`.
+//! 3. The aim is **near** a segment when the aim point is within `aim_margin_m` of the segment's
+//!    footprint (the X'Y' projection of its voxels).
+//! 4. If `P` is a background surface and some segments stand in front of it with the aim near
+//!    them, the target is the one among those whose centroid is nearest the aim (the paper's
+//!    metric); otherwise it is `P`.
+//!
+//! So aiming at a small object on a table selects the object even when the table's centroid is
+//! nearer the axis; aiming at empty table selects the table (the paper's choice, as the table's
+//! centroid is then nearest, or any object whose centroid is nearer, also as in the paper); with
+//! no table in the crop box nothing changes. A large box face seen close up is planar and cut by
+//! the crop box, but a neighbouring face of the same box lies behind its plane, not in front of
+//! it, so the face is not displaced. No rule uses object sizes from Table 1.
+//!
+//! There is no target only when there are no segments.
+
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::crop::CropBoxParams;
+use super::normals::plane_fit;
+use super::segmentation::Segmentation;
+
+/// Parameters of target selection.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetParams {
+    /// The aim point on the camera X'Y' plane, metres.
+    pub aim_m: Vec2,
+    /// Largest RMS distance to the best-fit plane of a background surface, metres.
+    pub background_max_thickness_m: f32,
+    /// Fewest crop-box faces a background surface reaches.
+    pub background_min_crop_faces: u32,
+    /// A voxel within this distance of a crop-box face reaches it, metres.
+    pub crop_face_tolerance_m: f32,
+    /// Least height of an object's centroid above a background surface's plane, metres.
+    pub min_clearance_m: f32,
+    /// The aim is near a segment when it is within this distance of its footprint, metres.
+    pub aim_margin_m: f32,
+}
+
+impl Default for TargetParams {
+    /// - `aim_m = (0, 0)`: the optical axis (paper 2.3: "closest to the origin").
+    /// - `background_max_thickness_m = 3 mm`: a flat surface's voxel centroids scatter by the
+    ///   depth noise (0.7 mm RMS at 300 mm, facts.md) plus the 1 mm depth steps (0.3 mm RMS)
+    ///   plus half-voxel rounding; 3 mm is three times that. The flattest curved part of Table 1,
+    ///   the 85 mm ball's visible cap within a 150 mm box, has an RMS depth spread above 8 mm,
+    ///   and a 53 mm can seen from the side about 7 mm.
+    /// - `background_min_crop_faces = 2`: a surface cut on two sides extends across the scene;
+    ///   an object standing in the scene touches at most the face it stands out of.
+    /// - `crop_face_tolerance_m = 4 mm`: two 2 mm voxels (the voxel centroids of a surface that
+    ///   runs through a face lie within one voxel of it).
+    /// - `min_clearance_m = 5 mm`: the lowest centroid of a Table 1 object lying flat (the 17 mm
+    ///   matches box, 15) is 8 mm above the table; surface noise stays within about 1 mm.
+    /// - `aim_margin_m = 30 mm`: robin opens the hand 30 mm wider than the object (facts.md
+    ///   "Decision"), so an aim off by up to that still brings the object into the grasp.
+    fn default() -> Self {
+        Self {
+            aim_m: Vec2::ZERO,
+            background_max_thickness_m: 0.003,
+            background_min_crop_faces: 2,
+            crop_face_tolerance_m: 0.004,
+            min_clearance_m: 0.005,
+            aim_margin_m: 0.03,
+        }
+    }
+}
+
+/// The chosen segment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Target {
+    /// Index into [`Segmentation::segments`].
+    pub segment: usize,
+    /// Its label.
+    pub label: u32,
+    /// Distance from the aim point to its centroid on the X'Y' plane, metres.
+    pub aim_distance_m: f32,
+}
+
+/// A segment seen as a possible background surface: its plane, when it is one.
+#[derive(Clone, Copy, Debug)]
+struct Background {
+    point_m: Vec3,
+    /// Unit normal pointing to the camera side.
+    normal: Vec3,
+}
+
+/// The plane of segment `indices` if it is a background surface (see the module docs).
+fn background_plane(
+    seg: &Segmentation,
+    indices: &[u32],
+    centroid_m: Vec3,
+    crop: &CropBoxParams,
+    params: &TargetParams,
+) -> Option<Background> {
+    let tol = params.crop_face_tolerance_m;
+    let mut faces = [false; 6];
+    let mut c = [0.0f64; 6];
+    for &v in indices {
+        let p = *seg.voxels_m.get(v as usize)?;
+        for a in 0..3 {
+            faces[2 * a] |= p[a] <= crop.min_m[a] + tol;
+            faces[2 * a + 1] |= p[a] >= crop.max_m[a] - tol;
+        }
+        let d = (p - centroid_m).as_dvec3();
+        c[0] += d.x * d.x;
+        c[1] += d.x * d.y;
+        c[2] += d.x * d.z;
+        c[3] += d.y * d.y;
+        c[4] += d.y * d.z;
+        c[5] += d.z * d.z;
+    }
+    if (faces.iter().filter(|&&f| f).count() as u32) < params.background_min_crop_faces || indices.len() < 3 {
+        return None;
+    }
+    let inv = 1.0 / indices.len() as f64;
+    let fit = plane_fit(c.map(|x| x * inv))?;
+    let thickness = fit.values[0].max(0.0).sqrt() as f32;
+    if thickness > params.background_max_thickness_m {
+        return None;
+    }
+    let mut normal = fit.normal.as_vec3();
+    // The camera (the origin) is on the positive side.
+    if normal.dot(-centroid_m) < 0.0 {
+        normal = -normal;
+    }
+    Some(Background { point_m: centroid_m, normal })
+}
+
+/// Distance on the X'Y' plane from `aim` to the nearest voxel of `indices`, metres.
+fn footprint_distance_m(seg: &Segmentation, indices: &[u32], aim: Vec2) -> f32 {
+    indices
+        .iter()
+        .filter_map(|&v| seg.voxels_m.get(v as usize))
+        .map(|p| (Vec2::new(p.x, p.y) - aim).length())
+        .fold(f32::INFINITY, f32::min)
+}
+
+/// Selects the aimed segment of `seg` (segmented with the crop box `crop`); `None` when there
+/// are no segments.
+pub fn select_target(seg: &Segmentation, crop: &CropBoxParams, params: &TargetParams) -> Option<Target> {
+    let aim = params.aim_m;
+    let projected = |s: usize| {
+        let c = seg.segments[s].centroid_m;
+        (Vec2::new(c.x, c.y) - aim).length()
+    };
+    let nearest = |candidates: &mut dyn Iterator<Item = usize>| {
+        candidates
+            .filter(|&s| projected(s).is_finite())
+            .min_by(|&a, &b| projected(a).total_cmp(&projected(b)).then(a.cmp(&b)))
+    };
+    let paper = nearest(&mut (0..seg.segments.len()))?;
+    let p = &seg.segments[paper];
+    let chosen = match background_plane(seg, &p.indices, p.centroid_m, crop, params) {
+        None => paper,
+        Some(bg) => {
+            let mut in_front = (0..seg.segments.len()).filter(|&s| {
+                let other = &seg.segments[s];
+                s != paper
+                    && (other.centroid_m - bg.point_m).dot(bg.normal) >= params.min_clearance_m
+                    && footprint_distance_m(seg, &other.indices, aim) <= params.aim_margin_m
+            });
+            nearest(&mut in_front).unwrap_or(paper)
+        }
+    };
+    Some(Target { segment: chosen, label: seg.segments[chosen].label, aim_distance_m: projected(chosen) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::segmentation::synthetic_scene::{CameraPose, GAUSSIAN_HALF_MM, Scene, Solid, orbit};
+    use crate::perception::segmentation::tests::{matches, seeded_render};
+    use crate::perception::segmentation::{SegmentationParams, segment};
+
+    /// A ball of 33 mm (object 04) on a table, seen from above; the camera is moved so that the
+    /// ball sits `offset_m` to the side of the optical axis (in the world x direction).
+    fn ball_scene(offset_m: f32) -> (Scene, CameraPose) {
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(offset_m, 0.0, 0.0, 0.033)] };
+        (scene, orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 65f32.to_radians(), 0.0))
+    }
+
+    fn table_and_ball_segments(scene: &Scene, pose: &CameraPose, seg: &Segmentation) -> (usize, usize) {
+        let m = matches(scene, pose, seg);
+        (m[0].segment.expect("table segment"), m[1].segment.expect("ball segment"))
+    }
+
+    #[test]
+    fn aiming_near_a_small_ball_picks_it_over_the_table() {
+        let crop = CropBoxParams::default();
+        let params = TargetParams::default();
+        for (k, offset) in [0.0f32, 0.012, 0.02, -0.02].into_iter().enumerate() {
+            let (scene, pose) = ball_scene(offset);
+            let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 40 + k as u64), &SegmentationParams::default());
+            let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
+            assert_ne!(table, ball);
+            let t = select_target(&seg, &crop, &params).expect("segments exist");
+            assert_eq!(t.segment, ball, "offset {offset}: chose {t:?}");
+            assert_eq!(t.label, seg.segments[ball].label);
+            // Whether the paper's rule alone would have failed here: the table's centroid nearer.
+            let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
+            if offset.abs() >= 0.02 {
+                assert!(d(table) < d(ball), "offset {offset}: the paper's rule would pick the table");
+            }
+            assert!((t.aim_distance_m - d(ball)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn aiming_at_empty_table_picks_the_table() {
+        let (scene, pose) = ball_scene(0.0);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 50), &SegmentationParams::default());
+        let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
+        // Aim 60 mm to the side of the ball, over the table (camera frame).
+        let ball_c = seg.segments[ball].centroid_m;
+        let aim = Vec2::new(ball_c.x + 0.06, ball_c.y);
+        let params = TargetParams { aim_m: aim, ..TargetParams::default() };
+        let t = select_target(&seg, &CropBoxParams::default(), &params).expect("segments");
+        assert_eq!(t.segment, table, "{t:?}");
+        // Aim at the ball itself again: the ball.
+        let params = TargetParams { aim_m: Vec2::new(ball_c.x, ball_c.y), ..TargetParams::default() };
+        assert_eq!(select_target(&seg, &CropBoxParams::default(), &params).expect("segments").segment, ball);
+    }
+
+    #[test]
+    fn without_a_background_surface_the_paper_rule_holds() {
+        // Two floating balls, no table: the one whose centroid is nearest the aim wins.
+        let scene = Scene {
+            table_z_m: None,
+            solids: vec![
+                Solid::Sphere { centre_m: Vec3::new(-0.025, 0.0, 0.0), radius_m: 0.02 },
+                Solid::Sphere { centre_m: Vec3::new(0.03, 0.0, 0.0), radius_m: 0.02 },
+            ],
+        };
+        let pose = orbit(Vec3::ZERO, 0.22, 80f32.to_radians(), 0.0);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 51), &SegmentationParams::default());
+        assert_eq!(seg.segments.len(), 2);
+        let t = select_target(&seg, &CropBoxParams::default(), &TargetParams::default()).expect("segments");
+        let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
+        let expected = if d(0) < d(1) { 0 } else { 1 };
+        assert_eq!(t.segment, expected);
+        for s in 0..2 {
+            let c = seg.segments[s].centroid_m;
+            let params = TargetParams { aim_m: Vec2::new(c.x, c.y), ..TargetParams::default() };
+            assert_eq!(select_target(&seg, &CropBoxParams::default(), &params).expect("segments").segment, s);
+        }
+    }
+
+    #[test]
+    fn a_box_face_is_not_displaced_by_the_neighbouring_face() {
+        // A large box close up: its front face is cut by the crop box (a flat "background"
+        // surface), the top face is behind the front face's plane, so aiming at the front face
+        // keeps it even though the aim is near the top face too.
+        let scene = Scene {
+            table_z_m: None,
+            solids: vec![Solid::Cuboid { centre_m: Vec3::new(0.0, 0.0, 0.0), half_m: Vec3::new(0.1, 0.04, 0.1), yaw_rad: 0.0 }],
+        };
+        let pose = CameraPose::looking_at(Vec3::new(0.0, -0.2, 0.11), Vec3::new(0.0, 0.0, 0.06));
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 52), &SegmentationParams::default());
+        assert!(!seg.segments.is_empty());
+        let t = select_target(&seg, &CropBoxParams::default(), &TargetParams::default()).expect("segments");
+        // The paper's choice, whatever it is, stands: no segment lies in front of a box face.
+        let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
+        let paper = (0..seg.segments.len()).min_by(|&a, &b| d(a).total_cmp(&d(b))).expect("segments");
+        assert_eq!(t.segment, paper);
+        // The paper's choice is the front face, a flat surface cut by the crop box, and other
+        // faces exist: the background branch ran and kept it.
+        assert!(seg.segments.len() >= 2, "{} segments", seg.segments.len());
+        let p = &seg.segments[paper];
+        let params = TargetParams::default();
+        assert!(background_plane(&seg, &p.indices, p.centroid_m, &CropBoxParams::default(), &params).is_some());
+    }
+
+    #[test]
+    fn no_segments_no_target() {
+        assert!(select_target(&Segmentation::default(), &CropBoxParams::default(), &TargetParams::default()).is_none());
+    }
+}
