@@ -32,9 +32,10 @@
 //! So aiming at a small object on a table selects the object even when the table's centroid is
 //! nearer the axis; aiming at empty table selects the table (the paper's choice, as the table's
 //! centroid is then nearest, or any object whose centroid is nearer, also as in the paper); with
-//! no table in the crop box nothing changes. A large box face seen close up is planar and cut by
-//! the crop box, but a neighbouring face of the same box lies behind its plane, not in front of
-//! it, so the face is not displaced. No rule uses object sizes from Table 1.
+//! no table in the crop box nothing changes. A large flat face seen close up is also cut by the
+//! crop box, but the other faces of the same object lie behind its plane, not in front of it
+//! (and LCCP keeps the faces of a convex object in one segment anyway). No rule uses object
+//! sizes from Table 1.
 //!
 //! There is no target only when there are no segments.
 
@@ -270,28 +271,32 @@ mod tests {
     }
 
     #[test]
-    fn a_box_face_is_not_displaced_by_the_neighbouring_face() {
-        // A large box close up: its front face is cut by the crop box (a flat "background"
-        // surface), the top face is behind the front face's plane, so aiming at the front face
-        // keeps it even though the aim is near the top face too.
-        let scene = Scene {
-            table_z_m: None,
-            solids: vec![Solid::Cuboid { centre_m: Vec3::new(0.0, 0.0, 0.0), half_m: Vec3::new(0.1, 0.04, 0.1), yaw_rad: 0.0 }],
-        };
-        let pose = CameraPose::looking_at(Vec3::new(0.0, -0.2, 0.11), Vec3::new(0.0, 0.0, 0.06));
-        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 52), &SegmentationParams::default());
-        assert!(!seg.segments.is_empty());
-        let t = select_target(&seg, &CropBoxParams::default(), &TargetParams::default()).expect("segments");
-        // The paper's choice, whatever it is, stands: no segment lies in front of a box face.
-        let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
-        let paper = (0..seg.segments.len()).min_by(|&a, &b| d(a).total_cmp(&d(b))).expect("segments");
-        assert_eq!(t.segment, paper);
-        // The paper's choice is the front face, a flat surface cut by the crop box, and other
-        // faces exist: the background branch ran and kept it.
-        assert!(seg.segments.len() >= 2, "{} segments", seg.segments.len());
-        let p = &seg.segments[paper];
+    fn the_table_is_a_background_surface_and_objects_are_not() {
+        let crop = CropBoxParams::default();
         let params = TargetParams::default();
-        assert!(background_plane(&seg, &p.indices, p.centroid_m, &CropBoxParams::default(), &params).is_some());
+        // A ball and a standing can on a table.
+        let scene = Scene {
+            table_z_m: Some(0.0),
+            solids: vec![Solid::ball_on_table(-0.03, 0.0, 0.0, 0.033), Solid::upright_cylinder(0.03, 0.02, 0.0, 0.053, 0.1)],
+        };
+        let pose = orbit(Vec3::new(0.0, 0.0, 0.03), 0.24, 50f32.to_radians(), 0.0);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 53), &SegmentationParams::default());
+        let m = matches(&scene, &pose, &seg);
+        let is_bg = |s: usize| {
+            let p = &seg.segments[s];
+            background_plane(&seg, &p.indices, p.centroid_m, &crop, &params)
+        };
+        let table = is_bg(m[0].segment.expect("table")).expect("the table is a background surface");
+        // Its normal faces the camera and is the table's normal.
+        let up_in_camera = pose.world_from_camera_rot.transpose() * Vec3::Z;
+        assert!(table.normal.dot(up_in_camera) > 0.99);
+        assert!(is_bg(m[1].segment.expect("ball")).is_none());
+        assert!(is_bg(m[2].segment.expect("can")).is_none());
+        // Both objects stand in front of it by more than the clearance.
+        for id in [1, 2] {
+            let c = seg.segments[m[id].segment.expect("object")].centroid_m;
+            assert!((c - table.point_m).dot(table.normal) > params.min_clearance_m);
+        }
     }
 
     #[test]
