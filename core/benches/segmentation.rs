@@ -119,7 +119,7 @@ fn print_profiles() {
         let cropped = crop_box(cloud, &params.crop);
         let grid = voxel_grid(&cropped.points_m, &params.voxel);
         let adjacency = voxel_adjacency(&grid);
-        let normals = estimate_normals(&grid, &params.normals);
+        let normals = estimate_normals(&grid, &adjacency, &params.normals);
         let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
         let seg = segment(cloud, &params);
         println!(
@@ -134,7 +134,7 @@ fn print_profiles() {
             ("crop", cpu_ms_per_call(budget, || crop_box(cloud, &params.crop))),
             ("voxel", cpu_ms_per_call(budget, || voxel_grid(&cropped.points_m, &params.voxel))),
             ("adjacency", cpu_ms_per_call(budget, || voxel_adjacency(&grid))),
-            ("normals", cpu_ms_per_call(budget, || estimate_normals(&grid, &params.normals))),
+            ("normals", cpu_ms_per_call(budget, || estimate_normals(&grid, &adjacency, &params.normals))),
             ("supervoxels", cpu_ms_per_call(budget, || supervoxels(&grid, &adjacency, &normals, &params.supervoxel))),
             ("lccp", cpu_ms_per_call(budget, || lccp(&sv, &params.lccp))),
             ("segment()", cpu_ms_per_call(budget, || segment(cloud, &params))),
@@ -206,14 +206,14 @@ fn bench_stages(c: &mut Criterion) {
         let cropped = crop_box(&cloud, &params.crop);
         let grid = voxel_grid(&cropped.points_m, &params.voxel);
         let adjacency = voxel_adjacency(&grid);
-        let normals = estimate_normals(&grid, &params.normals);
+        let normals = estimate_normals(&grid, &adjacency, &params.normals);
         let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
         let mut group = c.benchmark_group(name);
         group.bench_function("segment_total", |b| b.iter(|| segment(black_box(&cloud), &params)));
         group.bench_function("1_crop", |b| b.iter(|| crop_box(black_box(&cloud), &params.crop)));
         group.bench_function("2_voxel_grid", |b| b.iter(|| voxel_grid(black_box(&cropped.points_m), &params.voxel)));
         group.bench_function("3_adjacency", |b| b.iter(|| voxel_adjacency(black_box(&grid))));
-        group.bench_function("4_normals", |b| b.iter(|| estimate_normals(black_box(&grid), &params.normals)));
+        group.bench_function("4_normals", |b| b.iter(|| estimate_normals(black_box(&grid), &adjacency, &params.normals)));
         group.bench_function("5_supervoxels", |b| {
             b.iter(|| supervoxels(black_box(&grid), &adjacency, &normals, &params.supervoxel))
         });

@@ -1,53 +1,71 @@
 //! Voxel normals: the smallest principal axis of the voxels around each voxel, oriented towards
 //! the camera.
 //!
-//! VCCS (Papon et al. CVPR 2013, section 3) computes each voxel's normal from its neighbours in
-//! the voxel adjacency graph; PCL's `SupervoxelClustering` takes the voxel, its 26-neighbours and
-//! their 26-neighbours (a 2-ring). Here the neighbourhood of voxel `v` is every occupied voxel
-//! whose integer key is within Chebyshev distance `r` of `v`'s key (a `(2r+1)^3` cube; `r = 2`
-//! contains PCL's 2-ring). With `n` voxels of centroids `x_k` in the cube,
+//! VCCS (Papon et al. CVPR 2013, section 3) computes each voxel's normal from its neighbourhood
+//! in the voxel adjacency graph. Two neighbourhoods are offered ([`NormalNeighbourhood`]):
 //!
-//! `C = (1/n) sum_k (x_k - m)(x_k - m)^T`, `m = (1/n) sum_k x_k`,
+//! - **`TwoRing`** (default) is PCL's `SupervoxelClustering`: the voxel, its 26-neighbours and
+//!   their 26-neighbours, concatenated *with repetition* (PCL does not remove duplicates, so a
+//!   voxel counts once per path of length 0, 1 or 2 through neighbours that reaches it, which
+//!   weights the centre). With `m(u) = (1, x, y, z, xx, xy, xz, yy, yz, zz)` a voxel centroid's
+//!   moments and `S1(u) = m(u) + sum_{w in N(u)} m(w)`, the multiset's moments are
+//!   `M(v) = m(v) + sum_{u in N(v)} S1(u)`: two passes over the adjacency lists.
+//! - **`Cube { radius_voxels: r }`**: every occupied voxel whose key is within Chebyshev distance
+//!   `r` of `v`'s, counted once. The moments are prefix-summed in the grid's sorted order, and
+//!   the cube is one contiguous run per neighbouring grid row (see [`super::voxel`]), so each
+//!   voxel costs `(2r+1)^2` range differences. On the synthetic scenes of the segmentation tests
+//!   `r = 2` segments a little better than the 2-ring (5 against 12 of 224 sweep cases miss the
+//!   80 % / 90 % coverage and purity bar, mostly the top ring of object 03 seen steeply from
+//!   above), at about twice the cost.
 //!
-//! and the normal is the unit eigenvector of the smallest eigenvalue of `C`, flipped so that
-//! `n . (viewpoint - x_v) >= 0` (PCL's `flipNormalTowardsViewpoint`).
-//!
-//! ## Speed
-//! The moments `(1, x, y, z, xx, xy, xz, yy, yz, zz)` are prefix-summed (f64, relative to the
-//! first voxel) in the grid's sorted order; the cube is one contiguous run per neighbouring grid
-//! row (see [`super::voxel`]), so each voxel costs `(2r+1)^2` range differences, whatever the
-//! density. The eigenvector comes from the closed-form eigenvalues of a symmetric 3x3 matrix
-//! (Smith 1961, "Eigenvalues of a symmetric 3x3 matrix", Commun. ACM 4:168) and a cross product
-//! of two rows of `C - lambda_min I`; near-degenerate matrices fall back to the Jacobi solver
-//! [`crate::geometry::symmetric_eigen3`].
+//! From the moments, `C = M2 / n - m m^T` (the covariance), and the normal is the unit
+//! eigenvector of the smallest eigenvalue of `C`, flipped so that `n . (viewpoint - x_v) >= 0`
+//! (PCL's `flipNormalTowardsViewpoint`). The eigenvector comes from Newton's method on the
+//! characteristic polynomial and a cross product of two rows of `C - lambda_min I`
+//! ([`smallest_eigenvector`]); [`plane_fit`] gives all three eigenvalues in closed form
+//! (Smith 1961, "Eigenvalues of a symmetric 3x3 matrix", Commun. ACM 4:168) with the Jacobi
+//! solver [`crate::geometry::symmetric_eigen3`] as fallback.
 
 use glam::{DMat3, DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::voxel::{GridRows, Stencil, VoxelAdjacency, VoxelGrid, for_each_window, voxel_adjacency};
+use super::voxel::{GridRows, Stencil, VoxelAdjacency, VoxelGrid, for_each_window};
 use crate::geometry::symmetric_eigen3;
+
+/// Which voxels a voxel's normal is computed from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum NormalNeighbourhood {
+    /// PCL's VCCS 2-ring with repetition (see the module docs).
+    TwoRing,
+    /// The cube of Chebyshev radius `radius_voxels`, each voxel once.
+    Cube {
+        /// Chebyshev radius, voxels.
+        radius_voxels: u32,
+    },
+}
 
 /// Parameters of the normal estimation.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NormalParams {
-    /// Chebyshev radius of the neighbourhood cube, voxels.
-    pub radius_voxels: u32,
-    /// Fewest voxels (including the voxel itself) for a normal; fewer gives NaN.
+    /// The neighbourhood.
+    pub neighbourhood: NormalNeighbourhood,
+    /// Fewest voxels in the neighbourhood (counted with repetition for the 2-ring) for a normal;
+    /// fewer gives NaN.
     pub min_voxels: u32,
     /// The point normals face, metres (camera frame).
     pub viewpoint_m: Vec3,
 }
 
 impl Default for NormalParams {
-    /// - `radius_voxels = 2`: PCL's VCCS uses the voxel's 2-ring in the 26-adjacency graph, which
-    ///   lies in the radius-2 cube (10 mm across at 2 mm voxels). A radius of 1 (6 mm) is too
-    ///   short for the D435's 1 mm depth steps below 300 mm (facts.md "Depth camera").
-    /// - `min_voxels = 6`: a flat patch fills about 25 cells of the radius-2 cube; fewer than 6
-    ///   voxels is a speck or a one-voxel strand (flying pixels at depth edges) whose smallest
-    ///   principal axis is noise.
+    /// - `neighbourhood = TwoRing`: what PCL's VCCS, and so robin, computes; it reaches 2 voxels
+    ///   (10 mm across at 2 mm voxels), enough to average out the D435's 1 mm depth steps below
+    ///   300 mm (facts.md "Depth camera"), which the 26-neighbourhood alone (6 mm) does not.
+    /// - `min_voxels = 6`: a flat patch gives the 2-ring about 100 entries (25 for a radius-2
+    ///   cube); fewer than 6 is an isolated speck or a strand end (flying pixels at depth edges)
+    ///   whose smallest principal axis is noise.
     /// - `viewpoint_m = 0`: the camera origin (the clouds are in the camera frame).
     fn default() -> Self {
-        Self { radius_voxels: 2, min_voxels: 6, viewpoint_m: Vec3::ZERO }
+        Self { neighbourhood: NormalNeighbourhood::TwoRing, min_voxels: 6, viewpoint_m: Vec3::ZERO }
     }
 }
 
@@ -103,8 +121,8 @@ pub fn plane_fit(c: [f64; 6]) -> Option<PlaneFit> {
     }
 }
 
-/// Smallest gap between the two smallest eigenvalues, relative to the trace, for the fast
-/// eigenvector; closer eigenvalues (a line-like or isotropic neighbourhood) go to [`plane_fit`].
+/// Smallest gap between the two smallest eigenvalues, relative to the trace, for a normal;
+/// closer eigenvalues (a line-like or isotropic neighbourhood) have no unique normal.
 const FAST_EIGEN_MIN_GAP: f64 = 1e-6;
 
 /// Most Newton steps on the characteristic polynomial for the smallest eigenvalue (see
@@ -117,14 +135,16 @@ const NEWTON_MAX_STEPS: usize = 8;
 const NEWTON_TOLERANCE: f64 = 1e-13;
 
 /// The unit eigenvector of the smallest eigenvalue of the symmetric positive semi-definite
-/// matrix with entries `[xx, xy, xz, yy, yz, zz]` (a covariance); `None` for a non-finite, zero
-/// or isotropic matrix.
+/// matrix with entries `[xx, xy, xz, yy, yz, zz]` (a covariance); `None` for a non-finite or
+/// zero matrix and when the two smallest eigenvalues are within `1e-6` of the trace of each other
+/// (a line-like or isotropic neighbourhood has no unique normal).
 ///
-/// Fast path: with the trace scaled to 1, the characteristic polynomial
+/// With the trace scaled to 1, the characteristic polynomial
 /// `p(l) = det(C - l I) = -l^3 + l^2 - c1 l + c0` is convex and decreasing on `[0, l_min]`, so
-/// Newton's method from `l = 0` climbs to `l_min` without overshoot; the eigenvector is the
-/// largest cross product of two rows of `C - l_min I`. When that cross product is tiny (two
-/// nearly equal small eigenvalues) [`plane_fit`] decides.
+/// Newton's method from `l = 0` climbs to `l_min` without overshoot; the other two eigenvalues
+/// then solve `m + M = 1 - l`, `m M = c1 - l (1 - l)`; the eigenvector is the largest cross
+/// product of two rows of `C - l_min I`. When Newton has not converged (a near multiple root)
+/// [`plane_fit`] decides.
 pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
     let tr = c[0] + c[3] + c[5];
     if !(tr.is_finite() && tr > 0.0) {
@@ -154,7 +174,7 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
     let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
     let second = 0.5 * (sum - disc.sqrt());
     if !(second - l > FAST_EIGEN_MIN_GAP) {
-        return plane_fit(c).map(|f| f.normal);
+        return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
     }
     let r0 = DVec3::new(a - l, b, cc);
     let r1 = DVec3::new(b, d - l, e);
@@ -177,12 +197,24 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
     }
 }
 
-/// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where fewer than
-/// `min_voxels` voxels lie in its neighbourhood or the neighbourhood has no unique normal.
-pub fn estimate_normals(grid: &VoxelGrid, params: &NormalParams) -> Vec<Vec3> {
-    if std::env::var_os("NORMALS_TWO_RING").is_some() {
-        return two_ring_normals(grid, &voxel_adjacency(grid), params);
+/// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where the
+/// neighbourhood holds fewer than `min_voxels` voxels or has no unique normal. `adjacency` is
+/// the grid's 26-adjacency ([`super::voxel::voxel_adjacency`]); the 2-ring needs it.
+pub fn estimate_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
+    match params.neighbourhood {
+        NormalNeighbourhood::TwoRing => two_ring_normals(grid, adjacency, params),
+        NormalNeighbourhood::Cube { radius_voxels } => cube_normals(grid, radius_voxels, params),
     }
+}
+
+/// The moments of a point relative to `origin`.
+fn moments_of(p: Vec3, origin: DVec3) -> [f64; MOMENTS] {
+    let p = p.as_dvec3() - origin;
+    [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z]
+}
+
+/// Normals over cubes of Chebyshev radius `r` (prefix sums over grid rows).
+fn cube_normals(grid: &VoxelGrid, r: u32, params: &NormalParams) -> Vec<Vec3> {
     let n = grid.len();
     let mut normals = vec![Vec3::NAN; n];
     if n == 0 {
@@ -194,8 +226,7 @@ pub fn estimate_normals(grid: &VoxelGrid, params: &NormalParams) -> Vec<Vec3> {
     let mut acc = [0.0f64; MOMENTS];
     prefix.extend_from_slice(&acc);
     for c in &grid.centroids_m {
-        let p = c.as_dvec3() - origin;
-        let m = [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z];
+        let m = moments_of(*c, origin);
         for k in 0..MOMENTS {
             acc[k] += m[k];
         }
@@ -206,7 +237,7 @@ pub fn estimate_normals(grid: &VoxelGrid, params: &NormalParams) -> Vec<Vec3> {
         prefix.get(i..i + MOMENTS).and_then(|s| s.try_into().ok())
     };
     let rows = GridRows::of(grid);
-    for_each_window(&rows, &Stencil::cube(params.radius_voxels), |v, windows| {
+    for_each_window(&rows, &Stencil::cube(r), |v, windows| {
         let mut s = [0.0f64; MOMENTS];
         for w in windows {
             if let (Some(pa), Some(pb)) = (moments_at(w.lo), moments_at(w.hi)) {
@@ -246,25 +277,14 @@ fn normal_from_moments(s: &[f64; MOMENTS], at_m: Vec3, params: &NormalParams) ->
     }
 }
 
-/// PCL VCCS's voxel normals: the PCA of the voxel, its 26-neighbours and their 26-neighbours
-/// counted with repetition (PCL concatenates the index lists without removing duplicates, so a
-/// voxel counts once per path of length 0, 1 or 2 that reaches it, through neighbours).
-/// With `m(u)` a voxel's moments and `S1(u) = m(u) + sum_{w in N(u)} m(w)`, the multiset's
-/// moments are `m(v) + sum_{u in N(v)} S1(u)`.
-pub fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
+/// PCL VCCS's 2-ring normals (see the module docs).
+fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
     let n = grid.len();
     if n == 0 || adjacency.offsets.len() != n + 1 {
         return vec![Vec3::NAN; n];
     }
     let origin = grid.centroids_m[0].as_dvec3();
-    let moments: Vec<[f64; MOMENTS]> = grid
-        .centroids_m
-        .iter()
-        .map(|c| {
-            let p = c.as_dvec3() - origin;
-            [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z]
-        })
-        .collect();
+    let moments: Vec<[f64; MOMENTS]> = grid.centroids_m.iter().map(|c| moments_of(*c, origin)).collect();
     let ring_sum = |src: &[[f64; MOMENTS]], v: usize, own: &[f64; MOMENTS]| {
         let mut s = *own;
         for &w in adjacency.of(v) {
@@ -276,18 +296,11 @@ pub fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &N
         }
         s
     };
-    let s1: Vec<[f64; MOMENTS]> = (0..n).map(|v| ring_sum(&moments, v, &moments[v])).collect();
-    let mode = std::env::var("RING_MODE").unwrap_or_default();
-    if mode == "conv2" || mode == "conv3" {
-        let s2: Vec<[f64; MOMENTS]> = (0..n).map(|v| ring_sum(&s1, v, &s1[v])).collect();
-        let last = if mode == "conv3" { (0..n).map(|v| ring_sum(&s2, v, &s2[v])).collect() } else { s2 };
-        return (0..n).map(|v| normal_from_moments(&last[v], grid.centroids_m[v], params)).collect();
-    }
-    (0..n)
-        .map(|v| {
-            let s = ring_sum(&s1, v, &moments[v]);
-            normal_from_moments(&s, grid.centroids_m[v], params)
-        })
+    let s1: Vec<[f64; MOMENTS]> = moments.iter().enumerate().map(|(v, m)| ring_sum(&moments, v, m)).collect();
+    moments
+        .iter()
+        .enumerate()
+        .map(|(v, m)| normal_from_moments(&ring_sum(&s1, v, m), grid.centroids_m[v], params))
         .collect()
 }
 
@@ -297,8 +310,17 @@ const MOMENTS: usize = 10;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::perception::voxel::{VoxelGridParams, voxel_grid};
+    use crate::perception::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid};
     use crate::rng::SeededRng;
+
+    fn neighbourhoods() -> [NormalParams; 3] {
+        let d = NormalParams::default();
+        [
+            d,
+            NormalParams { neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 2 }, ..d },
+            NormalParams { neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 3 }, ..d },
+        ]
+    }
 
     #[test]
     fn fast_eigenvector_matches_jacobi() {
@@ -326,10 +348,11 @@ mod tests {
         assert!(smallest_eigenvector([1.0, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
         assert!(smallest_eigenvector([f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
         assert!(smallest_eigenvector([0.0; 6]).is_none());
-        // Two equal small eigenvalues (a line along x): falls back to Jacobi, still unit and
-        // perpendicular to the line.
-        let line = smallest_eigenvector([1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6]).expect("line");
-        assert!(line.x.abs() < 1e-9 && (line.length() - 1.0).abs() < 1e-12);
+        // Two equal small eigenvalues (a line along x): no unique normal.
+        assert!(smallest_eigenvector([1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6]).is_none());
+        // plane_fit still reports its spectrum.
+        let line = plane_fit([1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6]).expect("line");
+        assert!((line.values[2] - 1.0).abs() < 1e-9 && line.normal.x.abs() < 1e-9);
     }
 
     /// Points on the plane through `p0` spanned by `u`, `w` with Gaussian noise along the normal.
@@ -355,21 +378,23 @@ mod tests {
         let p0 = Vec3::new(0.01, -0.02, 0.25);
         let points = plane_points(p0, u, w, 0.04, 0.0007, 0.0003, &mut rng);
         let grid = voxel_grid(&points, &VoxelGridParams::default());
-        let normals = estimate_normals(&grid, &NormalParams::default());
         let mut truth = u.cross(w).normalize();
         if truth.dot(-p0) < 0.0 {
             truth = -truth;
         }
-        let mut worst: f32 = 1.0;
-        for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
-            // Away from the patch border the neighbourhood is full.
-            if (*c - p0).dot(u).abs() < 0.035 && (*c - p0).dot(w).abs() < 0.035 {
-                assert!(nrm.is_finite());
-                assert!((nrm.length() - 1.0).abs() < 1e-4);
-                worst = worst.min(nrm.dot(truth));
+        for params in neighbourhoods() {
+            let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
+            let mut worst: f32 = 1.0;
+            for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
+                // Away from the patch border the neighbourhood is full.
+                if (*c - p0).dot(u).abs() < 0.035 && (*c - p0).dot(w).abs() < 0.035 {
+                    assert!(nrm.is_finite());
+                    assert!((nrm.length() - 1.0).abs() < 1e-4);
+                    worst = worst.min(nrm.dot(truth));
+                }
             }
+            assert!(worst > 0.98, "{params:?}: worst cosine {worst}");
         }
-        assert!(worst > 0.98, "worst cosine {worst}");
     }
 
     #[test]
@@ -387,26 +412,40 @@ mod tests {
             }
         }
         let grid = voxel_grid(&points, &VoxelGridParams::default());
-        let normals = estimate_normals(&grid, &NormalParams::default());
-        let mut checked = 0;
-        for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
-            let radial = (*c - centre).normalize();
-            if radial.dot(-centre.normalize()) > 0.5 {
-                assert!(nrm.dot(radial) > 0.95, "normal {nrm} radial {radial}");
-                assert!(nrm.dot(-*c) > 0.0);
-                checked += 1;
+        for params in neighbourhoods() {
+            let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
+            let mut checked = 0;
+            for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
+                let radial = (*c - centre).normalize();
+                if radial.dot(-centre.normalize()) > 0.5 {
+                    assert!(nrm.dot(radial) > 0.95, "{params:?}: normal {nrm} radial {radial}");
+                    assert!(nrm.dot(-*c) > 0.0);
+                    checked += 1;
+                }
             }
+            assert!(checked > 100, "{checked}");
         }
-        assert!(checked > 100, "{checked}");
     }
 
     #[test]
     fn isolated_voxels_get_nan_normals() {
         let points = vec![Vec3::new(0.0, 0.0, 0.2), Vec3::new(0.002, 0.0, 0.2), Vec3::new(0.05, 0.0, 0.2)];
         let grid = voxel_grid(&points, &VoxelGridParams::default());
-        let normals = estimate_normals(&grid, &NormalParams::default());
-        assert_eq!(normals.len(), 3);
-        assert!(normals.iter().all(|n| n.is_nan()));
-        assert!(estimate_normals(&VoxelGrid::default(), &NormalParams::default()).is_empty());
+        for params in neighbourhoods() {
+            let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
+            assert_eq!(normals.len(), 3);
+            assert!(normals.iter().all(|n| n.is_nan()));
+            let empty = VoxelGrid::default();
+            assert!(estimate_normals(&empty, &voxel_adjacency(&empty), &params).is_empty());
+        }
+        // A straight strand of voxels (flying pixels) has no normal either.
+        let strand: Vec<Vec3> = (0..30).map(|i| Vec3::new(i as f32 * 0.002 + 0.001, 0.001, 0.201)).collect();
+        let grid = voxel_grid(&strand, &VoxelGridParams::default());
+        for params in neighbourhoods() {
+            assert!(estimate_normals(&grid, &voxel_adjacency(&grid), &params).iter().all(|n| n.is_nan()));
+        }
+        // A mismatched adjacency gives NaN, not a panic.
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        assert!(estimate_normals(&grid, &VoxelAdjacency::default(), &NormalParams::default()).iter().all(|n| n.is_nan()));
     }
 }

@@ -106,7 +106,7 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
     }
     let t2 = Instant::now();
     let adjacency = voxel_adjacency(&grid);
-    let normals = estimate_normals(&grid, &params.normals);
+    let normals = estimate_normals(&grid, &adjacency, &params.normals);
     let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
     let seg = lccp(&sv, &params.lccp);
     let mut voxel_labels = vec![u32::MAX; grid.len()];
@@ -346,8 +346,11 @@ pub(crate) mod tests {
             ..params
         };
         assert!(segment(&cloud, &broken).segments.is_empty());
-        let broken = SegmentationParams { normals: NormalParams { radius_voxels: 0, ..params.normals }, ..params };
-        let _ = segment(&cloud, &broken);
+        let tiny = NormalParams { neighbourhood: super::super::normals::NormalNeighbourhood::Cube { radius_voxels: 0 }, ..params.normals };
+        // No voxel normals at all: supervoxels still form (their normals come from their own
+        // voxels' plane), and nothing panics.
+        let no_normals = segment(&cloud, &SegmentationParams { normals: tiny, ..params });
+        assert!(no_normals.normals.iter().all(|n| n.is_nan()));
     }
 }
 #[cfg(test)]

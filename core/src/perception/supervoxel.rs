@@ -494,7 +494,7 @@ mod tests {
 
     fn run(grid: &VoxelGrid, params: &SupervoxelParams) -> Supervoxels {
         let adj = voxel_adjacency(grid);
-        let normals = estimate_normals(grid, &NormalParams::default());
+        let normals = estimate_normals(grid, &adj, &NormalParams::default());
         supervoxels(grid, &adj, &normals, params)
     }
 
