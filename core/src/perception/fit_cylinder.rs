@@ -1,0 +1,321 @@
+//! Cylinder estimator for RANSAC (paper 2.3: cylinder model).
+//!
+//! - Minimal sample: 2 points with normals (the construction PCL's `SampleConsensusModelCylinder`
+//!   uses; here re-derived). On a cylinder every normal is perpendicular to the axis, so the axis
+//!   direction is `a = n1 x n2 / |n1 x n2|`. The normal lines `p1 + t n1` and `p2 + s n2` both
+//!   cross the axis; the closest points of the two lines solve
+//!   `t - c s = -d.n1`, `c t - s = -d.n2` (`d = p1 - p2`, `c = n1.n2`), giving
+//!   `t = (c d.n2 - d.n1) / (1 - c^2)`, `s = (d.n2 - c d.n1) / (1 - c^2)`. The axis passes
+//!   through the middle of the two closest points and the radius is `(|t| + |s|) / 2`. Samples
+//!   whose normals are nearly parallel (`< min_sample_normal_angle_rad`), whose two radii
+//!   disagree by more than `sample_radius_tolerance`, or whose radius leaves the limits give no
+//!   model. The normal sign does not matter (it flips `t` or `s`, not the lines).
+//! - Distance: `| |(p - q) - ((p - q).a) a| - r |` (`q` on the axis), distance only.
+//! - Refinement: Levenberg-Marquardt on that geometric distance over the inliers, 5 parameters
+//!   (2 for the axis direction, 2 for the axis position across it, 1 for the radius), with the
+//!   axis point kept at the inliers' mean along the axis so position and tilt stay decoupled.
+//! - The reported [`Cylinder`]: length from the inliers' projections on the axis (min to max)
+//!   and centre at the middle of that covered segment.
+//!
+//! Radius limits 5-60 mm: see the sphere module for the reasoning (robin: 5-50 mm). A flat
+//! face also fits a large-radius cylinder when it is narrow (a 17 mm strip sags only 0.6 mm on a
+//! 60 mm radius); the model choice rejects such fits by their small angular span
+//! (`model_select`).
+
+use glam::{DVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::least_squares::{NormalEquations, levenberg_marquardt};
+use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
+use crate::geometry::UnitVec3;
+use crate::rng::SeededRng;
+use crate::shapes::Cylinder;
+
+/// Cylinder fitting settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CylinderParams {
+    /// Smallest radius, metres. Default 5 mm (robin's radius limits).
+    pub min_radius_m: f32,
+    /// Largest radius, metres. Default 60 mm (covers Table 1's 75 mm can and an 80-90 mm mug
+    /// with margin; see the module docs).
+    pub max_radius_m: f32,
+    /// Smallest angle between the two sampled normals, radians. Default 10 deg: below it a
+    /// normal error of a few degrees (2 mm voxel normals) tilts `n1 x n2` by tens of degrees.
+    pub min_sample_normal_angle_rad: f32,
+    /// Largest relative disagreement of the two sampled points' distances to the axis,
+    /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: with 10 deg normal errors the two
+    /// distances of a correct sample differ by up to about 20 % at the radii of Table 1.
+    pub sample_radius_tolerance: f32,
+    /// Levenberg-Marquardt iterations of the refinement. Default 10 (3-6 used in the tests).
+    pub refine_iterations: usize,
+}
+
+impl Default for CylinderParams {
+    fn default() -> Self {
+        Self {
+            min_radius_m: 0.005,
+            max_radius_m: 0.060,
+            min_sample_normal_angle_rad: 10f32.to_radians(),
+            sample_radius_tolerance: 0.25,
+            refine_iterations: 10,
+        }
+    }
+}
+
+/// An infinite cylinder: a point on the axis, the axis direction, the radius (metres).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CylinderModel {
+    /// A point on the axis, metres.
+    pub axis_point_m: Vec3,
+    /// Axis direction.
+    pub axis: UnitVec3,
+    /// Radius, metres.
+    pub radius_m: f32,
+}
+
+impl CylinderModel {
+    /// Distance from `p` to the axis line, metres.
+    #[inline]
+    pub fn axis_distance_m(&self, p: Vec3) -> f32 {
+        let w = p - self.axis_point_m;
+        let a = self.axis.get();
+        (w - a * w.dot(a)).length()
+    }
+
+    /// The finite [`Cylinder`] covering the projections of `points` on the axis; `None` when
+    /// there are none.
+    pub fn covering(&self, points: impl IntoIterator<Item = Vec3>) -> Option<Cylinder> {
+        let a = self.axis.get();
+        let mut lo = f32::INFINITY;
+        let mut hi = f32::NEG_INFINITY;
+        for p in points {
+            let t = (p - self.axis_point_m).dot(a);
+            lo = lo.min(t);
+            hi = hi.max(t);
+        }
+        if !(lo.is_finite() && hi.is_finite()) {
+            return None;
+        }
+        Some(Cylinder {
+            center_m: self.axis_point_m + a * (0.5 * (lo + hi)),
+            axis: self.axis,
+            radius_m: self.radius_m,
+            length_m: hi - lo,
+        })
+    }
+}
+
+/// The cylinder estimator.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CylinderEstimator {
+    /// Settings.
+    pub params: CylinderParams,
+}
+
+impl CylinderEstimator {
+    fn radius_ok(&self, r: f64) -> bool {
+        r.is_finite() && r >= f64::from(self.params.min_radius_m) && r <= f64::from(self.params.max_radius_m)
+    }
+}
+
+/// The cylinder through two points with their normals (module docs); `None` when degenerate.
+pub fn cylinder_through(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(CylinderModel, f32, f32)> {
+    let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
+    let cross = n1.cross(n2);
+    if !(cross.length() > f64::from(min_sine)) {
+        return None;
+    }
+    let axis = UnitVec3::from_dvec(cross)?;
+    let d = p1 - p2;
+    let c = n1.dot(n2);
+    let det = 1.0 - c * c;
+    let t = (c * d.dot(n2) - d.dot(n1)) / det;
+    let s = (d.dot(n2) - c * d.dot(n1)) / det;
+    let q = 0.5 * ((p1 + n1 * t) + (p2 + n2 * s));
+    let r = 0.5 * (t.abs() + s.abs());
+    let model = CylinderModel { axis_point_m: q.as_vec3(), axis, radius_m: r as f32 };
+    Some((model, t.abs() as f32, s.abs() as f32))
+}
+
+/// Geometric refinement of `model` on `points` (module docs).
+fn refine_geometric(points: &[Vec3], model: &CylinderModel, iterations: usize) -> Option<CylinderModel> {
+    if points.len() < 5 {
+        return None;
+    }
+    let mean = points.iter().map(|p| p.as_dvec3()).sum::<DVec3>() / points.len() as f64;
+    // (axis point, axis, radius) in f64.
+    type Params = (DVec3, DVec3, f64);
+    let recentre = |q: DVec3, a: DVec3| q + a * (mean - q).dot(a);
+    let start_axis = model.axis.as_dvec();
+    let start: Params = (recentre(model.axis_point_m.as_dvec3(), start_axis), start_axis, f64::from(model.radius_m));
+    let basis = |a: DVec3| {
+        let u = a.any_orthonormal_vector();
+        (u, a.cross(u))
+    };
+    let equations = |(q, a, r): &Params| {
+        let (u, v) = basis(*a);
+        let mut ne = NormalEquations::<5>::new();
+        for p in points {
+            let w = p.as_dvec3() - *q;
+            let h = w.dot(*a);
+            let perp = w - *a * h;
+            let rho = perp.length();
+            if rho <= 0.0 {
+                return None;
+            }
+            let e = perp / rho;
+            let (eu, ev) = (e.dot(u), e.dot(v));
+            ne.add([-h * eu, -h * ev, -eu, -ev, -1.0], rho - r);
+        }
+        Some(ne)
+    };
+    let apply = |(q, a, r): &Params, d: [f64; 5]| {
+        let (u, v) = basis(*a);
+        let a2 = (*a + u * d[0] + v * d[1]).try_normalize()?;
+        let q2 = recentre(*q + u * d[2] + v * d[3], a2);
+        Some((q2, a2, r + d[4]))
+    };
+    let (q, a, r) = levenberg_marquardt(start, iterations, equations, apply)?;
+    Some(CylinderModel { axis_point_m: q.as_vec3(), axis: UnitVec3::from_dvec(a)?, radius_m: r as f32 })
+}
+
+impl Estimator for CylinderEstimator {
+    type Model = CylinderModel;
+
+    fn sample_size(&self) -> usize {
+        2
+    }
+
+    fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<CylinderModel> {
+        let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else { return Candidates::none() };
+        let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else { return Candidates::none() };
+        let min_sine = self.params.min_sample_normal_angle_rad.sin();
+        let Some((model, t, s)) = cylinder_through(data.point(i), n1, data.point(j), n2, min_sine) else {
+            return Candidates::none();
+        };
+        let mean = 0.5 * (t + s);
+        if !((t - s).abs() <= self.params.sample_radius_tolerance * mean) || !self.radius_ok(f64::from(mean)) {
+            return Candidates::none();
+        }
+        Candidates::one(model)
+    }
+
+    #[inline]
+    fn residual_m(&self, model: &CylinderModel, p: Vec3) -> f32 {
+        (model.axis_distance_m(p) - model.radius_m).abs()
+    }
+
+    fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &CylinderModel) -> Option<CylinderModel> {
+        let pts: Vec<Vec3> = inliers.iter().map(|&i| data.point(i)).collect();
+        let refined = refine_geometric(&pts, model, self.params.refine_iterations)?;
+        self.radius_ok(f64::from(refined.radius_m)).then_some(refined)
+    }
+}
+
+/// RANSAC cylinder: samples from the points with known normals, scores all points of `data`.
+/// Returns the infinite model (the finite [`Cylinder`] comes from [`CylinderModel::covering`]
+/// on its inliers).
+pub fn fit_cylinder(
+    data: &PointSet<'_>,
+    params: &CylinderParams,
+    ransac: &RansacParams,
+    rng: &mut SeededRng,
+) -> Option<RansacOutcome<CylinderModel>> {
+    let all: Vec<usize> = (0..data.len()).collect();
+    let with_normals: Vec<usize> = all.iter().copied().filter(|&i| data.normal(i).is_some()).collect();
+    let estimator = CylinderEstimator { params: params.clone() };
+    run_with_params(&estimator, data, &with_normals, &all, ransac, rng)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The camera-facing half of a cylinder (camera at the origin) with exact outward normals.
+    fn visible_half(
+        center: Vec3,
+        axis: Vec3,
+        radius: f32,
+        length: f32,
+        noise_m: f32,
+        rng: &mut SeededRng,
+    ) -> (Vec<Vec3>, Vec<Vec3>) {
+        let a = axis.normalize();
+        let u = a.any_orthonormal_vector();
+        let v = a.cross(u);
+        let mut pts = Vec::new();
+        let mut nrm = Vec::new();
+        for i in 0..60 {
+            for k in 0..40 {
+                let phi = i as f32 / 60.0 * std::f32::consts::TAU;
+                let e = u * phi.cos() + v * phi.sin();
+                let p = center + a * (length * (k as f32 / 39.0 - 0.5)) + e * radius;
+                if e.dot(-p) > 0.0 {
+                    pts.push(p + e * (rng.gaussian() as f32 * noise_m));
+                    nrm.push(e);
+                }
+            }
+        }
+        (pts, nrm)
+    }
+
+    #[test]
+    fn two_points_with_normals_define_the_axis() {
+        let (m, t, s) = cylinder_through(
+            Vec3::new(0.02, 0.0, 0.3),
+            Vec3::X,
+            Vec3::new(0.0, 0.05, 0.28),
+            -Vec3::Z,
+            0.17,
+        )
+        .unwrap();
+        // Axis along y through (0, *, 0.3), radius 0.02.
+        assert!(m.axis.get().cross(Vec3::Y).length() < 1e-6);
+        assert!(m.axis_distance_m(Vec3::new(0.0, 0.123, 0.3)) < 1e-6);
+        assert!((t - 0.02).abs() < 1e-6 && (s - 0.02).abs() < 1e-6);
+        assert!(cylinder_through(Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::X, 0.17).is_none());
+    }
+
+    #[test]
+    fn ransac_and_refinement_recover_a_tilted_can() {
+        let mut rng = SeededRng::new(8);
+        let center = Vec3::new(0.01, -0.01, 0.25);
+        let axis = Vec3::new(0.3, 1.0, 0.2).normalize();
+        let (mut pts, mut nrm) = visible_half(center, axis, 0.0265, 0.1, 0.0005, &mut rng);
+        // Noisy normals (about 8 deg) and 15 % outliers.
+        for n in nrm.iter_mut() {
+            *n = (*n + Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, rng.gaussian() as f32) * 0.08)
+                .normalize();
+        }
+        let count = pts.len();
+        for _ in 0..count * 15 / 100 {
+            pts.push(center + Vec3::new(rng.uniform_range(-0.05, 0.05) as f32, 0.0, rng.uniform_range(-0.05, 0.0) as f32));
+            nrm.push(Vec3::Y);
+        }
+        let data = PointSet::new(&pts, &nrm).unwrap();
+        let out = fit_cylinder(&data, &CylinderParams::default(), &RansacParams::default(), &mut rng).unwrap();
+        let m = out.model;
+        assert!((m.radius_m - 0.0265).abs() < 3e-4, "radius {}", m.radius_m);
+        let tilt = m.axis.get().dot(axis).abs().min(1.0).acos().to_degrees();
+        assert!(tilt < 1.0, "axis off by {tilt} deg");
+        assert!(m.axis_distance_m(center) < 5e-4);
+        let inliers: Vec<Vec3> = pts[..count].iter().copied().filter(|p| (m.axis_distance_m(*p) - m.radius_m).abs() < 0.001).collect();
+        let finite = m.covering(inliers).unwrap();
+        assert!((finite.length_m - 0.1).abs() < 0.004, "length {}", finite.length_m);
+        assert!((finite.center_m - center).length() < 0.003);
+    }
+
+    #[test]
+    fn samples_outside_the_limits_or_parallel_give_no_model() {
+        let e = CylinderEstimator { params: CylinderParams::default() };
+        // Radius 0.1 m: beyond the 60 mm limit.
+        let pts = [Vec3::new(0.1, 0.0, 0.3), Vec3::new(0.0, 0.0, 0.2)];
+        let nrm = [Vec3::X, -Vec3::Z];
+        let data = PointSet::new(&pts, &nrm).unwrap();
+        assert_eq!(e.estimate(&data, &[0, 1]).iter().count(), 0);
+        let nan = [Vec3::NAN, -Vec3::Z];
+        let data = PointSet::new(&pts, &nan).unwrap();
+        assert_eq!(e.estimate(&data, &[0, 1]).iter().count(), 0);
+    }
+}

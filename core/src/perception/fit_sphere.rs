@@ -1,0 +1,285 @@
+//! Sphere estimator for RANSAC (paper 2.3: sphere model).
+//!
+//! - Minimal sample: 4 points. The centre `c` solves `2 (p_i - p_0) . (c - p_0) = |p_i - p_0|^2`,
+//!   i = 1..3 (the perpendicular bisector planes of the chords), the radius is `|p_0 - c|`.
+//!   Samples whose radius leaves `[min_radius_m, max_radius_m]`, or where a sampled point's known
+//!   normal is more than `sample_normal_tolerance_rad` from the radial direction, give no model
+//!   (a cheap pre-test that spares the scoring of hopeless hypotheses).
+//! - Refinement on inliers: the algebraic fit of Kasa (1976), least squares of
+//!   `|p|^2 + D . p + E = 0` (linear in D, E; centre `-D/2`, radius `sqrt(|D|^2/4 - E)`), then
+//!   Levenberg-Marquardt on the geometric distance `|p - c| - r` (4 parameters), which removes the
+//!   algebraic fit's known bias towards small radii on partial views.
+//!
+//! Radius limits: robin uses 5-50 mm. Table 1's largest ball is 85 mm (42.5 mm radius), the
+//! largest cylinder 75 mm and a mug about 80-90 mm (45 mm radius); 60 mm keeps a margin above
+//! all of them for hypotheses from noisy samples, while staying small enough that a large sphere
+//! cannot pass for a flat face: a face 36 mm across deviates from a 60 mm sphere by 2.7 mm at
+//! its edge, far beyond the 1 mm inlier threshold.
+
+use glam::{DVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::least_squares::{NormalEquations, levenberg_marquardt, solve};
+use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
+use crate::rng::SeededRng;
+use crate::shapes::Sphere;
+
+/// Sphere fitting settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SphereParams {
+    /// Smallest radius, metres. Default 5 mm (robin's `setRadiusLimits(0.005, ...)`).
+    pub min_radius_m: f32,
+    /// Largest radius, metres. Default 60 mm (module docs: covers Table 1's 42.5 mm ball and an
+    /// 80-90 mm mug with margin; robin's 50 mm would clip noisy hypotheses of the 85 mm ball).
+    pub max_radius_m: f32,
+    /// Largest angle between a sampled point's normal (when known) and the radial direction for
+    /// a sample to give a model, radians. Default 30 deg: three times the ~10 deg normal error of
+    /// 2 mm voxel normals at 0.5 mm noise (measured in `tests/fit_common`), loose enough not to
+    /// lose good samples on noisier real normals.
+    pub sample_normal_tolerance_rad: f32,
+    /// Levenberg-Marquardt iterations of the geometric refinement. Default 8: it converges in
+    /// 2-4 from the algebraic start in the tests.
+    pub refine_iterations: usize,
+}
+
+impl Default for SphereParams {
+    fn default() -> Self {
+        Self {
+            min_radius_m: 0.005,
+            max_radius_m: 0.060,
+            sample_normal_tolerance_rad: 30f32.to_radians(),
+            refine_iterations: 8,
+        }
+    }
+}
+
+/// The sphere estimator.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SphereEstimator {
+    /// Settings.
+    pub params: SphereParams,
+}
+
+impl SphereEstimator {
+    fn radius_ok(&self, r: f64) -> bool {
+        r.is_finite() && r >= f64::from(self.params.min_radius_m) && r <= f64::from(self.params.max_radius_m)
+    }
+
+    fn make(&self, center: DVec3, radius: f64) -> Option<Sphere> {
+        if !self.radius_ok(radius) {
+            return None;
+        }
+        Sphere::new(center.as_vec3(), radius as f32)
+    }
+}
+
+/// The sphere through four points; `None` when they are (nearly) coplanar.
+pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
+    let p0 = p[0].as_dvec3();
+    let d: [DVec3; 3] = std::array::from_fn(|i| p[i + 1].as_dvec3() - p0);
+    let a = std::array::from_fn(|i| [2.0 * d[i].x, 2.0 * d[i].y, 2.0 * d[i].z]);
+    let b = std::array::from_fn(|i| d[i].length_squared());
+    // Coplanar points make the chord matrix singular: compare its determinant with the product
+    // of the chord lengths (the determinant of three orthogonal chords).
+    let volume = d[0].dot(d[1].cross(d[2])).abs();
+    let scale = d[0].length() * d[1].length() * d[2].length();
+    if !(volume > 1e-3 * scale) {
+        return None;
+    }
+    let x = solve(a, b)?;
+    let offset = DVec3::new(x[0], x[1], x[2]);
+    let center = p0 + offset;
+    Some((center.as_vec3(), offset.length() as f32))
+}
+
+/// Kasa's algebraic sphere fit of `points` (centred at their mean for conditioning).
+pub fn algebraic_sphere(points: impl Iterator<Item = Vec3> + Clone) -> Option<(Vec3, f32)> {
+    let mut n = 0usize;
+    let mut sum = DVec3::ZERO;
+    for p in points.clone() {
+        n += 1;
+        sum += p.as_dvec3();
+    }
+    if n < 4 {
+        return None;
+    }
+    let mean = sum / n as f64;
+    let mut ne = NormalEquations::<4>::new();
+    for p in points {
+        let q = p.as_dvec3() - mean;
+        // Residual of |q|^2 + D.q + E with unknowns (D, E) starting at zero.
+        ne.add([q.x, q.y, q.z, 1.0], q.length_squared());
+    }
+    let x = ne.step(0.0)?;
+    let d = DVec3::new(x[0], x[1], x[2]);
+    let r2 = d.length_squared() / 4.0 - x[3];
+    if !(r2 > 0.0) {
+        return None;
+    }
+    Some(((mean - d / 2.0).as_vec3(), r2.sqrt() as f32))
+}
+
+/// Geometric refinement: minimises `sum (|p - c| - r)^2` from `(center, radius)`.
+fn refine_geometric(
+    points: &[Vec3],
+    center: DVec3,
+    radius: f64,
+    iterations: usize,
+) -> Option<(DVec3, f64)> {
+    let equations = |(c, r): &(DVec3, f64)| {
+        let mut ne = NormalEquations::<4>::new();
+        for p in points {
+            let w = p.as_dvec3() - *c;
+            let dist = w.length();
+            if dist <= 0.0 {
+                return None;
+            }
+            let u = w / dist;
+            ne.add([-u.x, -u.y, -u.z, -1.0], dist - r);
+        }
+        Some(ne)
+    };
+    let apply = |(c, r): &(DVec3, f64), d: [f64; 4]| Some((*c + DVec3::new(d[0], d[1], d[2]), r + d[3]));
+    levenberg_marquardt((center, radius), iterations, equations, apply)
+}
+
+impl Estimator for SphereEstimator {
+    type Model = Sphere;
+
+    fn sample_size(&self) -> usize {
+        4
+    }
+
+    fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Sphere> {
+        if sample.len() < 4 {
+            return Candidates::none();
+        }
+        let pts = [data.point(sample[0]), data.point(sample[1]), data.point(sample[2]), data.point(sample[3])];
+        let Some((center, radius)) = sphere_through(pts) else { return Candidates::none() };
+        let Some(sphere) = self.make(center.as_dvec3(), f64::from(radius)) else {
+            return Candidates::none();
+        };
+        let min_cos = self.params.sample_normal_tolerance_rad.cos();
+        for (k, &i) in sample.iter().enumerate().take(4) {
+            if let Some(n) = data.normal(i) {
+                let radial = (pts[k] - center) / radius;
+                if n.dot(radial).abs() < min_cos {
+                    return Candidates::none();
+                }
+            }
+        }
+        Candidates::one(sphere)
+    }
+
+    #[inline]
+    fn residual_m(&self, model: &Sphere, p: Vec3) -> f32 {
+        ((p - model.center_m).length() - model.radius_m).abs()
+    }
+
+    fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &Sphere) -> Option<Sphere> {
+        if inliers.len() < 4 {
+            return None;
+        }
+        let pts: Vec<Vec3> = inliers.iter().map(|&i| data.point(i)).collect();
+        let (c0, r0) = algebraic_sphere(pts.iter().copied())
+            .filter(|(_, r)| self.radius_ok(f64::from(*r)))
+            .unwrap_or((model.center_m, model.radius_m));
+        let (c, r) = refine_geometric(&pts, c0.as_dvec3(), f64::from(r0), self.params.refine_iterations)?;
+        self.make(c, r)
+    }
+}
+
+/// RANSAC sphere over all points of `data`.
+pub fn fit_sphere(
+    data: &PointSet<'_>,
+    params: &SphereParams,
+    ransac: &RansacParams,
+    rng: &mut SeededRng,
+) -> Option<RansacOutcome<Sphere>> {
+    let all: Vec<usize> = (0..data.len()).collect();
+    let estimator = SphereEstimator { params: params.clone() };
+    run_with_params(&estimator, data, &all, &all, ransac, rng)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the camera-facing half of a sphere (camera at the origin), with normal noise.
+    fn visible_cap(center: Vec3, radius: f32, n: usize, noise_m: f32, rng: &mut SeededRng) -> Vec<Vec3> {
+        let to_camera = (-center).normalize();
+        let mut out = Vec::new();
+        while out.len() < n {
+            let v = Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, rng.gaussian() as f32).normalize();
+            if v.dot(to_camera) > 0.1 {
+                out.push(center + v * (radius + rng.gaussian() as f32 * noise_m));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn four_points_define_a_sphere() {
+        let c = Vec3::new(0.01, -0.02, 0.2);
+        let r = 0.03;
+        let pts = [
+            c + Vec3::X * r,
+            c + Vec3::Y * r,
+            c - Vec3::Z * r,
+            c + Vec3::new(-1.0, 1.0, -1.0).normalize() * r,
+        ];
+        let (cc, rr) = sphere_through(pts).unwrap();
+        assert!((cc - c).length() < 1e-6 && (rr - r).abs() < 1e-6);
+        let flat = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)];
+        assert!(sphere_through(flat).is_none());
+    }
+
+    #[test]
+    fn algebraic_then_geometric_fit_is_unbiased_on_a_noisy_half_view() {
+        let mut rng = SeededRng::new(9);
+        let c = Vec3::new(0.0, 0.01, 0.22);
+        let r = 0.0165;
+        let pts = visible_cap(c, r, 400, 0.0007, &mut rng);
+        let (ca, ra) = algebraic_sphere(pts.iter().copied()).unwrap();
+        let (cg, rg) = refine_geometric(&pts, ca.as_dvec3(), f64::from(ra), 8).unwrap();
+        assert!((rg as f32 - r).abs() < 2e-4, "geometric radius {rg}");
+        assert!((cg.as_vec3() - c).length() < 3e-4);
+    }
+
+    #[test]
+    fn ransac_recovers_a_ball_among_outliers_and_respects_limits() {
+        let mut rng = SeededRng::new(2);
+        let c = Vec3::new(0.0, 0.0, 0.2);
+        let mut pts = visible_cap(c, 0.0325, 800, 0.0005, &mut rng);
+        for _ in 0..200 {
+            pts.push(c + Vec3::new(rng.uniform_range(-0.04, 0.04) as f32, rng.uniform_range(-0.04, 0.04) as f32, 0.0));
+        }
+        let normals = vec![Vec3::NAN; pts.len()];
+        let data = PointSet::new(&pts, &normals).unwrap();
+        let out = fit_sphere(&data, &SphereParams::default(), &RansacParams::default(), &mut rng).unwrap();
+        assert!((out.model.radius_m - 0.0325).abs() < 3e-4, "radius {}", out.model.radius_m);
+        assert!((out.model.center_m - c).length() < 5e-4);
+        // A ball larger than the limit is not reported.
+        let big = visible_cap(c, 0.08, 500, 0.0003, &mut rng);
+        let normals = vec![Vec3::NAN; big.len()];
+        let data = PointSet::new(&big, &normals).unwrap();
+        let out = fit_sphere(&data, &SphereParams::default(), &RansacParams::default(), &mut rng);
+        assert!(out.is_none_or(|o| o.inliers < big.len() / 4));
+    }
+
+    #[test]
+    fn normals_pre_test_rejects_inconsistent_samples() {
+        let c = Vec3::new(0.0, 0.0, 0.2);
+        let r = 0.02;
+        let pts = vec![c + Vec3::X * r, c + Vec3::Y * r, c - Vec3::Z * r, c + Vec3::new(-1.0, 1.0, -1.0).normalize() * r];
+        let radial: Vec<Vec3> = pts.iter().map(|p| (*p - c).normalize()).collect();
+        let e = SphereEstimator { params: SphereParams::default() };
+        let good = PointSet::new(&pts, &radial).unwrap();
+        assert_eq!(e.estimate(&good, &[0, 1, 2, 3]).iter().count(), 1);
+        let mut wrong = radial.clone();
+        wrong[2] = Vec3::X;
+        let bad = PointSet::new(&pts, &wrong).unwrap();
+        assert_eq!(e.estimate(&bad, &[0, 1, 2, 3]).iter().count(), 0);
+    }
+}

@@ -1,0 +1,652 @@
+//! RANSAC for the primitive fits (paper 2.3: "the Random Sample Consensus (RANSAC) (Fischler and
+//! Bolles, 1981) algorithm is used to [...] fit each of the three pre-defined geometric primitive
+//! models").
+//!
+//! Three parts are kept apart, as in kornia-rs's RANSAC:
+//! - an [`Estimator`] turns a minimal sample into candidate models, measures the distance of a
+//!   point to a model, and refines a model on its inliers;
+//! - a [`Sampler`] draws minimal samples with the injected [`SeededRng`] ([`UniformSampler`]);
+//! - a [`Scoring`] turns distances into a cost: [`Msac`] (truncated quadratic, Torr & Zisserman
+//!   2000, eq. 7) or [`InlierCount`] (plain RANSAC). Scores use distances only, never normal
+//!   angles.
+//!
+//! The loop ([`run_ransac`]):
+//! 1. A fixed random *preview* subset of at most [`RansacParams::preview_points`] points is drawn
+//!    once. Every hypothesis is scored on it first, with the bail-out test of Capel (2005): the
+//!    sum stops as soon as it exceeds the worst of the kept finalists. This is the "score on a
+//!    random subset first" idea of preemptive RANSAC (Nister 2005) with a fixed subset size.
+//! 2. The number of iterations adapts to the best preview inlier ratio `w`:
+//!    `N = log(1 - p) / log(1 - w^s)` (Hartley & Zisserman 2004, eq. 4.18), `p` =
+//!    [`RansacParams::confidence`], `s` = sample size, clamped to
+//!    `[min_iterations, max_iterations]`.
+//! 3. The best [`RansacParams::finalists`] hypotheses of the preview are scored on all points;
+//!    the best is refined on its inliers ([`Estimator::refine`], LO-RANSAC, Chum, Matas & Kittler
+//!    2003) for up to [`RansacParams::local_optimisation_rounds`] rounds, keeping a refinement only
+//!    when it lowers the full cost.
+//!
+//! The hot loop does not allocate: the preview, the finalists and the sample live in buffers
+//! made before it.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::rng::SeededRng;
+
+/// Largest minimal sample any estimator may ask for.
+pub const MAX_SAMPLE_SIZE: usize = 4;
+
+/// Most candidate models one minimal sample may give.
+pub const MAX_CANDIDATES: usize = 4;
+
+/// Most finalists kept from the preview.
+pub const MAX_FINALISTS: usize = 8;
+
+/// Draws before a sampler gives up finding distinct indices (only reachable with a pool of
+/// repeated indices; a pool of distinct indices at least as long as the sample always succeeds
+/// long before this).
+const MAX_DISTINCT_DRAWS: usize = 64;
+
+/// Points and their unit normals, same length. Points are finite (the caller filters them);
+/// a normal may be NaN when unknown.
+#[derive(Clone, Copy, Debug)]
+pub struct PointSet<'a> {
+    points_m: &'a [Vec3],
+    normals: &'a [Vec3],
+}
+
+impl<'a> PointSet<'a> {
+    /// A set; `None` when the slices differ in length.
+    pub fn new(points_m: &'a [Vec3], normals: &'a [Vec3]) -> Option<Self> {
+        (points_m.len() == normals.len()).then_some(Self { points_m, normals })
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points_m.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.points_m.is_empty()
+    }
+
+    /// Point `i`, metres (NaN when out of range, which no sampler produces).
+    #[inline]
+    pub fn point(&self, i: usize) -> Vec3 {
+        self.points_m.get(i).copied().unwrap_or(Vec3::NAN)
+    }
+
+    /// Unit normal `i`; `None` when unknown (NaN) or out of range.
+    #[inline]
+    pub fn normal(&self, i: usize) -> Option<Vec3> {
+        self.normals.get(i).copied().filter(|n| n.is_finite())
+    }
+
+    /// All points.
+    pub fn points_m(&self) -> &'a [Vec3] {
+        self.points_m
+    }
+}
+
+/// Up to [`MAX_CANDIDATES`] models from one minimal sample (the estimators here give at most
+/// one; the type leaves room for multi-solution minimal problems).
+#[derive(Clone, Copy, Debug)]
+pub struct Candidates<M: Copy> {
+    models: [Option<M>; MAX_CANDIDATES],
+}
+
+impl<M: Copy> Candidates<M> {
+    /// No model (a degenerate sample).
+    pub fn none() -> Self {
+        Self { models: [None; MAX_CANDIDATES] }
+    }
+
+    /// One model.
+    pub fn one(model: M) -> Self {
+        let mut c = Self::none();
+        c.models[0] = Some(model);
+        c
+    }
+
+    /// The models.
+    pub fn iter(&self) -> impl Iterator<Item = &M> {
+        self.models.iter().flatten()
+    }
+}
+
+/// Minimal-sample solver, point-to-model distance and refinement for one model kind.
+pub trait Estimator {
+    /// The model.
+    type Model: Copy;
+
+    /// Points per minimal sample (`1..=MAX_SAMPLE_SIZE`).
+    fn sample_size(&self) -> usize;
+
+    /// Candidate models through the sampled points (indices into `data`); none when the sample
+    /// is degenerate or violates the estimator's limits.
+    fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Self::Model>;
+
+    /// Unsigned distance from `p` to the model's surface, metres.
+    fn residual_m(&self, model: &Self::Model, p: Vec3) -> f32;
+
+    /// A better model from the inliers of `model` (least squares); `None` when the fit fails or
+    /// leaves the estimator's limits.
+    fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &Self::Model) -> Option<Self::Model>;
+}
+
+/// Draws minimal samples.
+pub trait Sampler {
+    /// `k` distinct point indices; `None` when the pool cannot provide them.
+    fn draw<const K: usize>(&mut self, rng: &mut SeededRng) -> Option<[usize; K]>;
+
+    /// Draws `len` distinct indices (`len <= MAX_SAMPLE_SIZE`) into the first `len` slots.
+    fn draw_n(&mut self, rng: &mut SeededRng, len: usize) -> Option<[usize; MAX_SAMPLE_SIZE]>;
+}
+
+/// Uniform sampling without replacement from a pool of point indices.
+#[derive(Clone, Copy, Debug)]
+pub struct UniformSampler<'a> {
+    pool: &'a [usize],
+}
+
+impl<'a> UniformSampler<'a> {
+    /// Samples from `pool` (distinct indices into the point set).
+    pub fn new(pool: &'a [usize]) -> Self {
+        Self { pool }
+    }
+}
+
+impl Sampler for UniformSampler<'_> {
+    fn draw<const K: usize>(&mut self, rng: &mut SeededRng) -> Option<[usize; K]> {
+        if K > MAX_SAMPLE_SIZE {
+            return None;
+        }
+        let drawn = self.draw_n(rng, K)?;
+        Some(std::array::from_fn(|k| drawn[k]))
+    }
+
+    fn draw_n(&mut self, rng: &mut SeededRng, len: usize) -> Option<[usize; MAX_SAMPLE_SIZE]> {
+        if len > MAX_SAMPLE_SIZE || self.pool.len() < len {
+            return None;
+        }
+        let mut out = [usize::MAX; MAX_SAMPLE_SIZE];
+        let mut filled = 0;
+        let mut draws = 0;
+        while filled < len {
+            if draws >= MAX_DISTINCT_DRAWS {
+                return None;
+            }
+            draws += 1;
+            let candidate = self.pool[rng.below(self.pool.len())];
+            if !out[..filled].contains(&candidate) {
+                out[filled] = candidate;
+                filled += 1;
+            }
+        }
+        Some(out)
+    }
+}
+
+/// Turns a point's distance into a cost (lower is better).
+pub trait Scoring {
+    /// Inlier threshold, metres.
+    fn threshold_m(&self) -> f32;
+
+    /// Cost of one point at distance `residual_m`, in `[0, 1]`.
+    fn cost(&self, residual_m: f32) -> f32;
+
+    /// True when a point at `residual_m` is an inlier.
+    #[inline]
+    fn is_inlier(&self, residual_m: f32) -> bool {
+        residual_m < self.threshold_m()
+    }
+}
+
+/// Plain RANSAC: cost 0 for an inlier, 1 for an outlier.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InlierCount {
+    /// Inlier threshold, metres.
+    pub threshold_m: f32,
+}
+
+impl Scoring for InlierCount {
+    fn threshold_m(&self) -> f32 {
+        self.threshold_m
+    }
+
+    #[inline]
+    fn cost(&self, residual_m: f32) -> f32 {
+        if residual_m < self.threshold_m { 0.0 } else { 1.0 }
+    }
+}
+
+/// MSAC: `min(r^2 / t^2, 1)` (Torr & Zisserman 2000), which also ranks models with the same
+/// inlier count by how close their inliers are.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Msac {
+    /// Inlier threshold `t`, metres.
+    pub threshold_m: f32,
+}
+
+impl Scoring for Msac {
+    fn threshold_m(&self) -> f32 {
+        self.threshold_m
+    }
+
+    #[inline]
+    fn cost(&self, residual_m: f32) -> f32 {
+        let q = residual_m / self.threshold_m;
+        // NaN residuals (a degenerate model) cost as much as an outlier.
+        if q < 1.0 { q * q } else { 1.0 }
+    }
+}
+
+/// Which [`Scoring`] the fits use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScoringKind {
+    /// [`Msac`].
+    Msac,
+    /// [`InlierCount`].
+    InlierCount,
+}
+
+/// RANSAC settings shared by the three model fits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RansacParams {
+    /// Most minimal samples drawn per model. Default 1000 (robin's `setMaxIterations(1000)`,
+    /// facts.md "Primitive fitting").
+    pub max_iterations: usize,
+    /// Fewest samples drawn even when the adaptive count says fewer suffice. Default 40: with
+    /// 2 mm voxels the preview inlier ratio of an early, slightly-off hypothesis can look high;
+    /// 40 cheap previews (about 40 us) made the Table 1 benchmark of `tests/fit_table1.rs`
+    /// insensitive to the seed.
+    pub min_iterations: usize,
+    /// Inlier distance, metres. Default 1 mm (robin's `setDistanceThreshold(0.001)`); measured
+    /// as adequate for 0.3-0.7 mm noise plus 1 mm quantisation after 2 mm voxel averaging (the
+    /// residual RMS of correct models is about 0.3-0.45 mm there; see `tests/fit_table1.rs`).
+    pub distance_threshold_m: f32,
+    /// Probability that at least one all-inlier sample was drawn, for the adaptive iteration
+    /// count (Hartley & Zisserman 2004, eq. 4.18). Default 0.99, the usual choice there.
+    pub confidence: f64,
+    /// Size of the random preview subset every hypothesis is scored on first. Default 256: the
+    /// preview inlier ratio then has a standard error below 3 % (binomial, n = 256), enough to
+    /// rank hypotheses; full scoring is kept for the finalists.
+    pub preview_points: usize,
+    /// Hypotheses kept from the preview for full scoring (at most [`MAX_FINALISTS`]). Default 3:
+    /// guards against a preview that favours a slightly worse hypothesis, at 3 full passes.
+    pub finalists: usize,
+    /// Rounds of refinement on the inliers of the best model (LO-RANSAC). Default 3: in the tests
+    /// the second round changes radii by < 0.1 mm and the third by nothing measurable.
+    pub local_optimisation_rounds: usize,
+    /// Most inliers handed to a refinement (an even stride through them). Default 1024: a least
+    /// squares fit on 1024 points with 0.5 mm noise has a radius standard error near 0.02 mm, far
+    /// below the 2 mm target, and it bounds the refinement time for large targets.
+    pub refine_max_points: usize,
+    /// Cost function. Default MSAC (it also ranks equal inlier counts by closeness).
+    pub scoring: ScoringKind,
+}
+
+impl Default for RansacParams {
+    fn default() -> Self {
+        Self {
+            max_iterations: 1000,
+            min_iterations: 40,
+            distance_threshold_m: 0.001,
+            confidence: 0.99,
+            preview_points: 256,
+            finalists: 3,
+            local_optimisation_rounds: 3,
+            refine_max_points: 1024,
+            scoring: ScoringKind::Msac,
+        }
+    }
+}
+
+/// The result of one RANSAC run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RansacOutcome<M> {
+    /// The best (refined) model.
+    pub model: M,
+    /// Inliers of `model` among the evaluated points.
+    pub inliers: usize,
+    /// Mean cost of `model` over the evaluated points, in `[0, 1]`.
+    pub mean_cost: f32,
+    /// Minimal samples drawn.
+    pub iterations: usize,
+}
+
+/// Iterations needed to draw one all-inlier sample of size `sample_size` with probability
+/// `confidence` when a fraction `inlier_ratio` of the points are inliers (Hartley & Zisserman
+/// 2004, eq. 4.18), capped at `cap`.
+pub fn adaptive_iterations(inlier_ratio: f64, sample_size: usize, confidence: f64, cap: usize) -> usize {
+    let w = inlier_ratio.clamp(0.0, 1.0);
+    let p = confidence.clamp(0.0, 1.0 - 1e-12);
+    let good_sample = w.powi(sample_size.min(32) as i32);
+    if good_sample >= 1.0 - 1e-12 {
+        return 1.min(cap);
+    }
+    if good_sample <= 0.0 {
+        return cap;
+    }
+    let n = (1.0 - p).ln() / (1.0 - good_sample).ln();
+    if n.is_finite() && n >= 0.0 { (n.ceil() as usize).clamp(1, cap.max(1)) } else { cap }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Finalist<M> {
+    cost: f32,
+    inliers: usize,
+    model: M,
+}
+
+/// Best hypotheses so far, sorted by ascending cost (ties keep the earlier one first).
+#[derive(Debug)]
+struct Finalists<M: Copy> {
+    items: [Option<Finalist<M>>; MAX_FINALISTS],
+    capacity: usize,
+}
+
+impl<M: Copy> Finalists<M> {
+    fn new(capacity: usize) -> Self {
+        Self { items: [None; MAX_FINALISTS], capacity: capacity.clamp(1, MAX_FINALISTS) }
+    }
+
+    fn len(&self) -> usize {
+        self.items.iter().take(self.capacity).filter(|f| f.is_some()).count()
+    }
+
+    /// The cost a new hypothesis must beat to enter.
+    fn bar(&self) -> f32 {
+        if self.len() < self.capacity {
+            f32::INFINITY
+        } else {
+            self.items[self.capacity - 1].map_or(f32::INFINITY, |f| f.cost)
+        }
+    }
+
+    fn best_inliers(&self) -> usize {
+        self.items.iter().flatten().map(|f| f.inliers).max().unwrap_or(0)
+    }
+
+    fn insert(&mut self, candidate: Finalist<M>) {
+        if candidate.cost >= self.bar() {
+            return;
+        }
+        let mut pos = self.capacity - 1;
+        self.items[pos] = Some(candidate);
+        while pos > 0 {
+            let prev = self.items[pos - 1];
+            match prev {
+                Some(p) if p.cost <= candidate.cost => break,
+                _ => {
+                    self.items.swap(pos - 1, pos);
+                    pos -= 1;
+                }
+            }
+        }
+    }
+}
+
+/// Mean cost of `model` over `eval`, and its inlier count.
+fn score_all<E: Estimator, C: Scoring>(
+    estimator: &E,
+    scoring: &C,
+    data: &PointSet<'_>,
+    eval: &[usize],
+    model: &E::Model,
+) -> (f32, usize) {
+    let mut cost = 0.0f64;
+    let mut inliers = 0usize;
+    for &i in eval {
+        let r = estimator.residual_m(model, data.point(i));
+        cost += f64::from(scoring.cost(r));
+        inliers += usize::from(scoring.is_inlier(r));
+    }
+    let mean = if eval.is_empty() { 1.0 } else { (cost / eval.len() as f64) as f32 };
+    (mean, inliers)
+}
+
+/// The indices in `eval` whose distance to `model` is below `threshold_m`.
+pub fn inliers_of<E: Estimator>(
+    estimator: &E,
+    model: &E::Model,
+    data: &PointSet<'_>,
+    eval: &[usize],
+    threshold_m: f32,
+) -> Vec<usize> {
+    eval.iter().copied().filter(|&i| estimator.residual_m(model, data.point(i)) < threshold_m).collect()
+}
+
+/// Runs RANSAC over the points `eval` (indices into `data`), drawing samples with `sampler`.
+/// `None` when no sample gives a model (too few points, degenerate configurations).
+pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
+    estimator: &E,
+    sampler: &mut S,
+    scoring: &C,
+    data: &PointSet<'_>,
+    eval: &[usize],
+    params: &RansacParams,
+    rng: &mut SeededRng,
+) -> Option<RansacOutcome<E::Model>> {
+    let sample_size = estimator.sample_size();
+    if sample_size == 0 || sample_size > MAX_SAMPLE_SIZE || eval.len() < sample_size {
+        return None;
+    }
+    if !(scoring.threshold_m().is_finite() && scoring.threshold_m() > 0.0) {
+        return None;
+    }
+
+    // The preview subset: a partial Fisher-Yates shuffle of a copy of `eval`.
+    let preview_len = params.preview_points.clamp(1, eval.len());
+    let mut preview = eval.to_vec();
+    for k in 0..preview_len {
+        let j = k + rng.below(preview.len() - k);
+        preview.swap(k, j);
+    }
+    preview.truncate(preview_len);
+
+    let mut finalists = Finalists::new(params.finalists);
+    let max_iterations = params.max_iterations.max(1);
+    let mut needed = max_iterations;
+    let mut iterations = 0usize;
+    while iterations < needed.min(max_iterations) {
+        iterations += 1;
+        let Some(drawn) = sampler.draw_n(rng, sample_size) else { continue };
+        let candidates = estimator.estimate(data, &drawn[..sample_size]);
+        for model in candidates.iter() {
+            let bar = finalists.bar() * preview_len as f32;
+            let mut cost = 0.0f32;
+            let mut inliers = 0usize;
+            let mut bailed = false;
+            for &i in &preview {
+                let r = estimator.residual_m(model, data.point(i));
+                cost += scoring.cost(r);
+                inliers += usize::from(scoring.is_inlier(r));
+                if cost >= bar {
+                    bailed = true;
+                    break;
+                }
+            }
+            if bailed {
+                continue;
+            }
+            finalists.insert(Finalist { cost: cost / preview_len as f32, inliers, model: *model });
+            let w = finalists.best_inliers() as f64 / preview_len as f64;
+            needed = adaptive_iterations(w, sample_size, params.confidence, max_iterations)
+                .max(params.min_iterations);
+        }
+    }
+
+    // Full scoring of the finalists.
+    let mut best: Option<(f32, usize, E::Model)> = None;
+    for f in finalists.items.iter().flatten() {
+        let (cost, inliers) = score_all(estimator, scoring, data, eval, &f.model);
+        if best.is_none_or(|(c, _, _)| cost < c) {
+            best = Some((cost, inliers, f.model));
+        }
+    }
+    let (mut cost, mut inliers, mut model) = best?;
+
+    // Local optimisation on the inliers.
+    let mut inlier_buf: Vec<usize> = Vec::with_capacity(eval.len());
+    for _ in 0..params.local_optimisation_rounds {
+        inlier_buf.clear();
+        inlier_buf.extend(
+            eval.iter().copied().filter(|&i| scoring.is_inlier(estimator.residual_m(&model, data.point(i)))),
+        );
+        let cap = params.refine_max_points.max(estimator.sample_size());
+        if inlier_buf.len() > cap {
+            let len = inlier_buf.len();
+            for k in 0..cap {
+                inlier_buf[k] = inlier_buf[k * len / cap];
+            }
+            inlier_buf.truncate(cap);
+        }
+        let Some(refined) = estimator.refine(data, &inlier_buf, &model) else { break };
+        let (refined_cost, refined_inliers) = score_all(estimator, scoring, data, eval, &refined);
+        if refined_cost < cost {
+            cost = refined_cost;
+            inliers = refined_inliers;
+            model = refined;
+        } else {
+            break;
+        }
+    }
+    Some(RansacOutcome { model, inliers, mean_cost: cost, iterations })
+}
+
+/// Runs [`run_ransac`] with the scoring chosen in `params`, a [`UniformSampler`] over
+/// `sample_pool`, and evaluation over `eval`.
+pub fn run_with_params<E: Estimator>(
+    estimator: &E,
+    data: &PointSet<'_>,
+    sample_pool: &[usize],
+    eval: &[usize],
+    params: &RansacParams,
+    rng: &mut SeededRng,
+) -> Option<RansacOutcome<E::Model>> {
+    let mut sampler = UniformSampler::new(sample_pool);
+    match params.scoring {
+        ScoringKind::Msac => {
+            let scoring = Msac { threshold_m: params.distance_threshold_m };
+            run_ransac(estimator, &mut sampler, &scoring, data, eval, params, rng)
+        }
+        ScoringKind::InlierCount => {
+            let scoring = InlierCount { threshold_m: params.distance_threshold_m };
+            run_ransac(estimator, &mut sampler, &scoring, data, eval, params, rng)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1-D "model": points on the line x = c (residual |p.x - c|), from one point.
+    struct XLine;
+
+    impl Estimator for XLine {
+        type Model = f32;
+        fn sample_size(&self) -> usize {
+            1
+        }
+        fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<f32> {
+            Candidates::one(data.point(sample[0]).x)
+        }
+        fn residual_m(&self, model: &f32, p: Vec3) -> f32 {
+            (p.x - model).abs()
+        }
+        fn refine(&self, data: &PointSet<'_>, inliers: &[usize], _model: &f32) -> Option<f32> {
+            let n = inliers.len() as f32;
+            (n > 0.0).then(|| inliers.iter().map(|&i| data.point(i).x).sum::<f32>() / n)
+        }
+    }
+
+    #[test]
+    fn adaptive_count_matches_the_formula() {
+        // w = 0.5, s = 3, p = 0.99: log(0.01) / log(1 - 0.125) = 34.5 -> 35.
+        assert_eq!(adaptive_iterations(0.5, 3, 0.99, 1000), 35);
+        assert_eq!(adaptive_iterations(0.0, 3, 0.99, 1000), 1000);
+        assert_eq!(adaptive_iterations(1.0, 3, 0.99, 1000), 1);
+        assert_eq!(adaptive_iterations(0.01, 4, 0.99, 500), 500);
+    }
+
+    #[test]
+    fn msac_and_inlier_count_costs() {
+        let m = Msac { threshold_m: 0.002 };
+        assert!((m.cost(0.001) - 0.25).abs() < 1e-6);
+        assert!((m.cost(0.01) - 1.0).abs() < 1e-6);
+        assert!((m.cost(f32::NAN) - 1.0).abs() < 1e-6);
+        let c = InlierCount { threshold_m: 0.002 };
+        assert!(c.cost(0.001) < 0.5 && c.cost(0.003) > 0.5);
+        assert!(c.is_inlier(0.0019) && !c.is_inlier(0.002));
+    }
+
+    #[test]
+    fn sampler_draws_distinct_indices_from_the_pool() {
+        let pool = [3usize, 7, 9, 11];
+        let mut s = UniformSampler::new(&pool);
+        let mut rng = SeededRng::new(5);
+        for _ in 0..200 {
+            let d: [usize; 3] = s.draw(&mut rng).unwrap();
+            assert!(d.iter().all(|i| pool.contains(i)));
+            assert!(d[0] != d[1] && d[1] != d[2] && d[0] != d[2]);
+        }
+        assert!(s.draw::<4>(&mut rng).is_some());
+        let short = [1usize];
+        assert!(UniformSampler::new(&short).draw::<2>(&mut rng).is_none());
+        // A pool of repeats cannot give distinct indices: the sampler gives up, no hang.
+        let repeats = [2usize; 10];
+        assert!(UniformSampler::new(&repeats).draw::<2>(&mut rng).is_none());
+    }
+
+    #[test]
+    fn finds_the_majority_line_and_refines_it() {
+        // 70 points near x = 1.0 (+-0.0004), 30 spread outliers.
+        let mut rng = SeededRng::new(11);
+        let mut pts = Vec::new();
+        for _ in 0..70 {
+            pts.push(Vec3::new(1.0 + rng.uniform_range(-0.0004, 0.0004) as f32, 0.0, 0.0));
+        }
+        for _ in 0..30 {
+            pts.push(Vec3::new(rng.uniform_range(-1.0, 3.0) as f32, 0.0, 0.0));
+        }
+        let normals = vec![Vec3::NAN; pts.len()];
+        let data = PointSet::new(&pts, &normals).unwrap();
+        let all: Vec<usize> = (0..pts.len()).collect();
+        let params = RansacParams::default();
+        let out = run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
+        assert!((out.model - 1.0).abs() < 2e-4, "model {}", out.model);
+        assert!(out.inliers >= 70 && out.inliers <= 72, "inliers {}", out.inliers);
+        // The adaptive count stops long before the cap (w ~ 0.7, s = 1 -> 4, raised to the minimum).
+        assert_eq!(out.iterations, params.min_iterations);
+        let again = run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
+        assert_eq!(out, again);
+    }
+
+    #[test]
+    fn too_few_points_or_bad_threshold_give_none() {
+        let pts = [Vec3::ZERO];
+        let normals = [Vec3::NAN];
+        let data = PointSet::new(&pts, &normals).unwrap();
+        let none: [usize; 0] = [];
+        let params = RansacParams::default();
+        assert!(run_with_params(&XLine, &data, &none, &none, &params, &mut SeededRng::new(1)).is_none());
+        let bad = RansacParams { distance_threshold_m: f32::NAN, ..RansacParams::default() };
+        assert!(run_with_params(&XLine, &data, &[0], &[0], &bad, &mut SeededRng::new(1)).is_none());
+        assert!(PointSet::new(&pts, &[]).is_none());
+    }
+
+    #[test]
+    fn finalists_stay_sorted_and_bounded() {
+        let mut f = Finalists::<u8>::new(3);
+        for (cost, tag) in [(0.5f32, 1u8), (0.2, 2), (0.9, 3), (0.1, 4), (0.3, 5)] {
+            f.insert(Finalist { cost, inliers: tag as usize, model: tag });
+        }
+        let tags: Vec<u8> = f.items.iter().flatten().map(|x| x.model).collect();
+        assert_eq!(tags, vec![4, 2, 5]);
+        assert!((f.bar() - 0.3).abs() < 1e-6);
+    }
+}
