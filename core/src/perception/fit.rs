@@ -16,10 +16,10 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::fit_cuboid::{CuboidParams, fit_cuboid};
-use super::fit_cylinder::{CylinderEstimator, CylinderParams, fit_cylinder};
+use super::fit_cylinder::{CylinderParams, finite_cylinder, fit_cylinder};
 use super::fit_sphere::{SphereParams, fit_sphere};
 use super::model_select::{ModelFit, SelectParams, choose_best, evaluate};
-use super::ransac::{PointSet, RansacParams, inliers_of};
+use super::ransac::{PointSet, RansacParams};
 use crate::rng::SeededRng;
 use crate::shapes::{ModelKind, Primitive};
 
@@ -99,10 +99,7 @@ fn fit_kind(kind: ModelKind, data: &PointSet<'_>, params: &FitParams, seed: u64)
         ModelKind::Sphere => Primitive::Sphere(fit_sphere(data, &params.sphere, &params.ransac, &mut rng)?.model),
         ModelKind::Cylinder => {
             let outcome = fit_cylinder(data, &params.cylinder, &params.ransac, &mut rng)?;
-            let estimator = CylinderEstimator { params: params.cylinder.clone() };
-            let all: Vec<usize> = (0..data.len()).collect();
-            let inliers = inliers_of(&estimator, &outcome.model, data, &all, threshold);
-            Primitive::Cylinder(outcome.model.covering(inliers.iter().map(|&i| data.point(i)))?)
+            Primitive::Cylinder(finite_cylinder(&outcome.model, data, threshold, &params.cylinder)?)
         }
         ModelKind::Cuboid => Primitive::Cuboid(fit_cuboid(data, &params.cuboid, &params.ransac, &mut rng)?.cuboid),
     };

@@ -24,10 +24,12 @@
 //!    rectangle. Two faces: the intersection line `n1 x n2` is one axis; the two normals are made
 //!    exactly perpendicular about their bisector. Three faces: the nearest rotation to the three
 //!    normals (polar decomposition, Higham 1986).
-//! 3. Dimensions: the extent (min to max) of all face inliers along each axis, plus
-//!    `edge_padding_m` on both sides for the inset of voxel centroids at the face edges (measured,
-//!    see the field), and the centre at the middle of the extents. With one face the depth is
-//!    `thin_depth_m` and the box lies behind the face, seen from the camera.
+//! 3. Dimensions: along each axis, the extent (min to max, plus `edge_padding_m`) of the inliers
+//!    of the faces parallel to it; where a fitted face is normal to the axis, that side is the
+//!    face's plane instead (the other faces' extreme points scatter across it with the noise and
+//!    would push the face out by 1-2 mm, enough to lose its inliers at a 1 mm threshold). With
+//!    one face the depth is `thin_depth_m` and the box lies behind the face, seen from the
+//!    camera. The centre is the middle of the intervals.
 //!
 //! The cuboid's axes follow [`Cuboid`]'s convention: `axes[2]` is the first face's normal (the
 //! depth direction), `axes[0]` the longer of the other two edges, right-handed.
@@ -76,9 +78,10 @@ pub struct CuboidParams {
     /// Largest fraction of a face's inliers allowed in front of another face's plane (beyond the
     /// tolerance). Default 0.1, for noise and flying pixels at the shared edge.
     pub max_front_fraction: f32,
-    /// Added to each end of every extent, metres. Default 0.5 mm: the extreme voxel centroids of
-    /// a face lie on average about 0.4-0.6 mm inside its edge with 2 mm voxels (measured in
-    /// `tests/fit_cuboid.rs`, `face_extents_are_unbiased`).
+    /// Added to each end of every extent measured from points, metres. Default 0: the extreme
+    /// voxel centroids lie about half a voxel inside a face's edge, but the noise scatters them
+    /// outwards about as much; on the simulated Table 1 boxes (`tests/fit_table1.rs`) the face
+    /// widths come out +0.04 to +0.25 mm on average with no padding.
     pub edge_padding_m: f32,
 }
 
@@ -93,7 +96,7 @@ impl Default for CuboidParams {
             min_face_points: 12,
             adjacency_tolerance_m: 0.003,
             max_front_fraction: 0.1,
-            edge_padding_m: 0.0005,
+            edge_padding_m: 0.0,
         }
     }
 }
@@ -343,16 +346,45 @@ fn convex_hull(points: &[Vec2]) -> Vec<Vec2> {
     hull
 }
 
+/// Cosine above which a face's normal is taken to be along a box axis (the faces are within
+/// `perpendicular_tolerance_rad` <= 25 deg of the orthonormalised axes).
+const FACE_ON_AXIS_COS: f32 = 0.9;
+
+/// The interval `(lo, hi)` the box occupies along `axis`, metres.
+///
+/// When a fitted face is normal to `axis`, its side of the interval is the face's plane (the
+/// mean of its inliers along `axis`): the extreme points of the *other* faces there scatter
+/// across it with the noise and would push it out by 1-2 mm, which at a 1 mm inlier threshold
+/// loses most of the face's inliers. The far side is the extent of the other faces (those
+/// parallel to `axis`), or `thin_depth_m` when there are none. Without such a face both sides
+/// come from the extent of all faces.
+fn axis_interval(data: &PointSet<'_>, faces: &[(Plane, Vec<usize>)], axis: Vec3, params: &CuboidParams) -> (f32, f32) {
+    let owner = faces.iter().position(|f| f.0.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
+    let (lo, hi) = faces
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| Some(*k) != owner)
+        .flat_map(|(_, f)| f.1.iter().map(|&i| data.point(i).dot(axis)))
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), t| (lo.min(t), hi.max(t)));
+    let (lo, hi) = (lo - params.edge_padding_m, hi + params.edge_padding_m);
+    let Some(k) = owner else { return (lo, hi) };
+    let face = &faces[k];
+    let face_t = centroid(data, &face.1).dot(axis);
+    // The outward normal points at the camera; the box lies on the other side of the face.
+    let outward = face.0.normal.get().dot(axis);
+    let far = if !(lo.is_finite() && hi.is_finite()) {
+        face_t - outward.signum() * params.thin_depth_m
+    } else if outward > 0.0 {
+        lo.min(face_t - MIN_EDGE_M)
+    } else {
+        hi.max(face_t + MIN_EDGE_M)
+    };
+    (face_t.min(far), face_t.max(far))
+}
+
 /// Orders the axes, measures the extents and builds the box.
 fn assemble(data: &PointSet<'_>, faces: &[(Plane, Vec<usize>)], axes: Axes, params: &CuboidParams) -> Option<Cuboid> {
-    let all = || faces.iter().flat_map(|f| f.1.iter().map(|&i| data.point(i)));
-    let extent = |axis: Vec3| {
-        let (lo, hi) = all().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-            let t = p.dot(axis);
-            (lo.min(t), hi.max(t))
-        });
-        (lo - params.edge_padding_m, hi + params.edge_padding_m)
-    };
+    let extent = |axis: Vec3| axis_interval(data, faces, axis, params);
     let mut e0 = extent(axes[0]);
     let mut e1 = extent(axes[1]);
     let (mut a0, mut a1) = (axes[0], axes[1]);
@@ -365,16 +397,7 @@ fn assemble(data: &PointSet<'_>, faces: &[(Plane, Vec<usize>)], axes: Axes, para
         a1 = -a1;
         e1 = (-e1.1, -e1.0);
     }
-    let e2 = if faces.len() == 1 {
-        // The face is the camera-facing side; the thin box lies behind it.
-        let outward = faces[0].0.normal.get();
-        let face_t = centroid(data, &faces[0].1).dot(a2);
-        let toward_camera = outward.dot(a2).signum();
-        let back = face_t - toward_camera * params.thin_depth_m;
-        (face_t.min(back), face_t.max(back))
-    } else {
-        extent(a2)
-    };
+    let e2 = extent(a2);
     let mid = |e: (f32, f32)| 0.5 * (e.0 + e.1);
     let len = |e: (f32, f32)| (e.1 - e.0).max(MIN_EDGE_M);
     let center_m = a0 * mid(e0) + a1 * mid(e1) + a2 * mid(e2);

@@ -15,7 +15,9 @@
 //!   (2 for the axis direction, 2 for the axis position across it, 1 for the radius), with the
 //!   axis point kept at the inliers' mean along the axis so position and tilt stay decoupled.
 //! - The reported [`Cylinder`]: length from the inliers' projections on the axis (min to max)
-//!   and centre at the middle of that covered segment.
+//!   and centre at the middle of that covered segment; an end with a flat disc of points (the
+//!   top of a cap) is snapped to it ([`finite_cylinder`]). The model choice scores the closed
+//!   cylinder (lateral surface and discs), as the cuboid is scored as a closed box.
 //!
 //! Radius limits 5-60 mm: see the sphere module for the reasoning (robin: 5-50 mm). A flat
 //! face also fits a large-radius cylinder when it is narrow (a 17 mm strip sags only 0.6 mm on a
@@ -49,6 +51,13 @@ pub struct CylinderParams {
     pub sample_radius_tolerance: f32,
     /// Levenberg-Marquardt iterations of the refinement. Default 10 (3-6 used in the tests).
     pub refine_iterations: usize,
+    /// How far from an end of the covered segment the flat end (a disc: the top of a cap or a
+    /// can) is looked for, metres. Default 3 mm: the inlier threshold plus a 2 mm voxel, as the
+    /// cuboid's adjacency tolerance.
+    pub end_disc_search_m: f32,
+    /// Fewest points inside the radius near an end for it to count as a flat end. Default 12, as
+    /// the cuboid's smallest face.
+    pub min_end_disc_points: usize,
 }
 
 impl Default for CylinderParams {
@@ -59,6 +68,8 @@ impl Default for CylinderParams {
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
             refine_iterations: 10,
+            end_disc_search_m: 0.003,
+            min_end_disc_points: 12,
         }
     }
 }
@@ -104,6 +115,69 @@ impl CylinderModel {
             length_m: hi - lo,
         })
     }
+}
+
+/// Distance from `p` to the surface of the closed cylinder `c` (lateral surface and the two end
+/// discs), metres, and which part is nearest (`true` for a disc).
+pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
+    let w = p - c.center_m;
+    let a = c.axis.get();
+    let h = w.dot(a).abs() - 0.5 * c.length_m;
+    let radial = (w - a * w.dot(a)).length() - c.radius_m;
+    if h <= 0.0 {
+        // Between the end planes: the lateral surface, or a disc when inside and nearer.
+        if radial >= 0.0 || -radial <= -h { (radial.abs(), false) } else { (-h, true) }
+    } else if radial <= 0.0 {
+        (h, true)
+    } else {
+        ((h * h + radial * radial).sqrt(), false)
+    }
+}
+
+/// The finite cylinder of `model` on `data` (paper's "cylinder" with its length):
+/// - the covered segment is the extent of the lateral inliers (distance below `threshold_m`)
+///   along the axis, the centre its middle;
+/// - an end is moved onto a flat end (disc) when at least `min_end_disc_points` points inside
+///   the radius (by more than the threshold) lie within `end_disc_search_m` of it along the axis:
+///   the disc's position is their median along the axis. The top of a cap seen from slightly
+///   above is such a disc; with it the closed cylinder explains those points
+///   ([`closed_cylinder_distance_m`]).
+///
+/// `None` when the model has no lateral inliers.
+pub fn finite_cylinder(
+    model: &CylinderModel,
+    data: &PointSet<'_>,
+    threshold_m: f32,
+    params: &CylinderParams,
+) -> Option<Cylinder> {
+    let a = model.axis.get();
+    let along = |p: Vec3| (p - model.axis_point_m).dot(a);
+    let lateral = data.points_m().iter().copied().filter(|p| (model.axis_distance_m(*p) - model.radius_m).abs() < threshold_m);
+    let base = model.covering(lateral)?;
+    let half = 0.5 * base.length_m;
+    let mid = along(base.center_m);
+    let mut ends = [mid - half, mid + half];
+    let inside: Vec<f32> = data
+        .points_m()
+        .iter()
+        .filter(|p| model.axis_distance_m(**p) < model.radius_m - threshold_m)
+        .map(|p| along(*p))
+        .collect();
+    for end in &mut ends {
+        let mut near: Vec<f32> = inside.iter().copied().filter(|h| (h - *end).abs() <= params.end_disc_search_m).collect();
+        if near.len() >= params.min_end_disc_points.max(1) {
+            let k = near.len() / 2;
+            let (_, median, _) = near.select_nth_unstable_by(k, f32::total_cmp);
+            *end = *median;
+        }
+    }
+    let (lo, hi) = (ends[0].min(ends[1]), ends[0].max(ends[1]));
+    Some(Cylinder {
+        center_m: model.axis_point_m + a * (0.5 * (lo + hi)),
+        axis: model.axis,
+        radius_m: model.radius_m,
+        length_m: hi - lo,
+    })
 }
 
 /// The cylinder estimator.

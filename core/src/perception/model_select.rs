@@ -3,9 +3,12 @@
 //!
 //! Criterion, per fitted model, over all the target's points:
 //! 1. **Score = inlier fraction** with a distance-only test: a point is an inlier when its
-//!    distance to the primitive's surface ([`Primitive::surface_distance_m`]) is below the RANSAC
-//!    threshold. Normal angles never enter the score: PCL's cylinder model mixes them into the
-//!    distance and scores cylinders near zero on real, noisy normals.
+//!    distance to the primitive's closed surface is below the RANSAC threshold (sphere; cylinder
+//!    side and end discs; the six box faces). Normal angles never enter the score: PCL's
+//!    cylinder model mixes them into the distance and scores cylinders near zero on real, noisy
+//!    normals. The cylinder counts its flat ends like the cuboid counts all its faces; otherwise
+//!    a cap seen from slightly above (its top disc is a third of its points) loses to a cuboid
+//!    of three planes.
 //! 2. **Plausibility gates** that set the score to 0 for degenerate or over-flexible fits:
 //!    - sphere: its inliers must cover a cap of equivalent half-angle at least
 //!      `sphere_min_cap_half_angle_rad`. The equivalent half-angle of a set of unit radial
@@ -13,7 +16,7 @@
 //!      uniform sampling of a cap (the mean of `cos` over a cap of half-angle `a` is
 //!      `(1 + cos a) / 2`). A camera sees up to a hemisphere (90 deg); a large sphere through a
 //!      small flat face covers a few degrees.
-//!    - cylinder: its inliers must cover an arc of equivalent span at least
+//!    - cylinder: its side inliers must cover an arc of equivalent span at least
 //!      `cylinder_min_span_rad` around the axis; for 2-D unit radial directions the mean resultant
 //!      length of a uniform arc of span `phi` is `sin(phi/2) / (phi/2)`, inverted by bisection. A
 //!      camera sees up to half the circumference (180 deg); a narrow flat strip fitted by a
@@ -34,6 +37,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::fit_cylinder::closed_cylinder_distance_m;
 use super::ransac::PointSet;
 use crate::shapes::{ModelKind, Primitive};
 
@@ -124,15 +128,34 @@ impl FitEvidence {
     }
 }
 
-/// The surface normal of `primitive` nearest `p` (unit, sign arbitrary); `None` on the axis or
-/// at the centre.
-fn surface_normal(primitive: &Primitive, p: Vec3) -> Option<Vec3> {
+/// What the selection needs of one point against a primitive.
+#[derive(Clone, Copy, Debug)]
+struct SurfacePoint {
+    /// Distance to the surface, metres.
+    distance_m: f32,
+    /// The surface normal at the nearest surface part (unit, sign arbitrary).
+    normal: Option<Vec3>,
+    /// True on a curved part (sphere, cylinder side): `normal` is then the radial direction used
+    /// by the coverage measures.
+    radial: bool,
+}
+
+/// Distance and normal of the nearest surface part: the sphere; the closed cylinder (side and
+/// end discs, [`closed_cylinder_distance_m`]); the closed box.
+fn surface_point(primitive: &Primitive, p: Vec3) -> SurfacePoint {
     match primitive {
-        Primitive::Sphere(s) => (p - s.center_m).try_normalize(),
+        Primitive::Sphere(s) => {
+            SurfacePoint { distance_m: s.surface_distance_m(p), normal: (p - s.center_m).try_normalize(), radial: true }
+        }
         Primitive::Cylinder(c) => {
-            let w = p - c.center_m;
+            let (distance_m, on_disc) = closed_cylinder_distance_m(c, p);
             let a = c.axis.get();
-            (w - a * w.dot(a)).try_normalize()
+            if on_disc {
+                SurfacePoint { distance_m, normal: Some(a), radial: false }
+            } else {
+                let w = p - c.center_m;
+                SurfacePoint { distance_m, normal: (w - a * w.dot(a)).try_normalize(), radial: true }
+            }
         }
         Primitive::Cuboid(b) => {
             let q = b.local(p);
@@ -143,7 +166,7 @@ fn surface_normal(primitive: &Primitive, p: Vec3) -> Option<Vec3> {
                     best = (d, k);
                 }
             }
-            Some(b.axes[best.1].get())
+            SurfacePoint { distance_m: b.surface_distance_m(p), normal: Some(b.axes[best.1].get()), radial: false }
         }
     }
 }
@@ -179,18 +202,18 @@ pub fn gather_evidence(
     let mut resultant = Vec3::ZERO.as_dvec3();
     let mut radial_count = 0usize;
     for (i, &p) in data.points_m().iter().enumerate() {
-        let r = primitive.surface_distance_m(p);
+        let sp = surface_point(primitive, p);
+        let r = sp.distance_m;
         if !(r < threshold_m) {
             continue;
         }
         inliers += 1;
         sum_sq += f64::from(r) * f64::from(r);
-        let surface_n = surface_normal(primitive, p);
-        if let (Some(n), Some(s)) = (data.normal(i), surface_n) {
+        if let (Some(n), Some(s)) = (data.normal(i), sp.normal) {
             with_normal += 1;
             agreeing += usize::from(n.dot(s).abs() >= min_cos);
         }
-        if let (Some(s), Primitive::Sphere(_) | Primitive::Cylinder(_)) = (surface_n, primitive) {
+        if let (Some(s), true) = (sp.normal, sp.radial) {
             resultant += s.as_dvec3();
             radial_count += 1;
         }
