@@ -99,7 +99,13 @@ fn fit_kind(kind: ModelKind, data: &PointSet<'_>, params: &FitParams, seed: u64)
         ModelKind::Sphere => Primitive::Sphere(fit_sphere(data, &params.sphere, &params.ransac, &mut rng)?.model),
         ModelKind::Cylinder => {
             let outcome = fit_cylinder(data, &params.cylinder, &params.ransac, &mut rng)?;
-            Primitive::Cylinder(finite_cylinder(&outcome.model, data, threshold, &params.cylinder)?)
+            Primitive::Cylinder(finite_cylinder(
+                &outcome.model,
+                &outcome.inlier_indices,
+                data,
+                threshold,
+                &params.cylinder,
+            )?)
         }
         ModelKind::Cuboid => Primitive::Cuboid(fit_cuboid(data, &params.cuboid, &params.ransac, &mut rng)?.cuboid),
     };

@@ -37,8 +37,8 @@
 use glam::{DMat3, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::fit_plane::{PlaneEstimator, fit_plane};
-use super::ransac::{PointSet, RansacParams, inliers_of};
+use super::fit_plane::{PlaneEstimator, fit_plane, pca_plane, plane_sample_for};
+use super::ransac::{PointSet, RansacParams};
 use crate::geometry::{UnitVec3, covariance_of, symmetric_eigen3};
 use crate::rng::SeededRng;
 use crate::shapes::{Cuboid, Plane};
@@ -63,6 +63,10 @@ pub struct CuboidParams {
     /// face by about 5 deg; two tangent planes of a cylinder 90 deg apart in angle still pass,
     /// but their strips explain few points, so the cylinder wins there (`model_select`).
     pub perpendicular_tolerance_rad: f32,
+    /// Largest angle between a sampled point's known normal and a candidate plane's normal for
+    /// the sample to give a plane, radians. Default 30 deg, as for the sphere's samples (three
+    /// times the ~10 deg error of 2 mm voxel normals).
+    pub sample_normal_tolerance_rad: f32,
     /// Depth of a one-face ("thin") cuboid, metres. Default 5 mm (paper 2.3).
     pub thin_depth_m: f32,
     /// Smallest fraction of the points a second or third face must explain. Default 0.05: such a
@@ -91,6 +95,7 @@ impl Default for CuboidParams {
             max_planes: 3,
             coverage_stop_fraction: 0.7,
             perpendicular_tolerance_rad: 15f32.to_radians(),
+            sample_normal_tolerance_rad: 30f32.to_radians(),
             thin_depth_m: 0.005,
             min_face_fraction: 0.05,
             min_face_points: 12,
@@ -153,16 +158,17 @@ pub fn fit_cuboid(
         if remaining.len() < 3 {
             break;
         }
-        let estimator = if faces.is_empty() {
-            PlaneEstimator::free()
-        } else {
-            let prev = [faces.first().map(|f| f.0.normal), faces.get(1).map(|f| f.0.normal)];
-            PlaneEstimator::perpendicular(prev, params.perpendicular_tolerance_rad)
+        let estimator = PlaneEstimator {
+            sample: plane_sample_for(data, &remaining),
+            perpendicular_to: [faces.first().map(|f| f.0.normal), faces.get(1).map(|f| f.0.normal)],
+            perpendicular_tolerance_rad: params.perpendicular_tolerance_rad,
+            sample_normal_tolerance_rad: Some(params.sample_normal_tolerance_rad),
         };
         let Some(outcome) = fit_plane(data, &remaining, &estimator, ransac, rng) else { break };
-        let inliers = inliers_of(&estimator, &outcome.model, data, &remaining, threshold);
+        let inliers = outcome.inlier_indices;
         let needed = if faces.is_empty() { params.min_face_points.max(3) } else { min_later };
-        if inliers.len() < needed {
+        // A face needs points spread in two directions (collinear points give no plane).
+        if inliers.len() < needed || pca_plane(inliers.iter().map(|&i| data.point(i))).is_none() {
             break;
         }
         let plane = facing_camera(outcome.model, centroid(data, &inliers));

@@ -49,7 +49,7 @@ pub struct CylinderParams {
     /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: with 10 deg normal errors the two
     /// distances of a correct sample differ by up to about 20 % at the radii of Table 1.
     pub sample_radius_tolerance: f32,
-    /// Levenberg-Marquardt iterations of the refinement. Default 10 (3-6 used in the tests).
+    /// Levenberg-Marquardt iterations of the refinement. Default 8 (3-6 used in the tests).
     pub refine_iterations: usize,
     /// How far from an end of the covered segment the flat end (a disc: the top of a cap or a
     /// can) is looked for, metres. Default 3 mm: the inlier threshold plus a 2 mm voxel, as the
@@ -67,7 +67,7 @@ impl Default for CylinderParams {
             max_radius_m: 0.060,
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
-            refine_iterations: 10,
+            refine_iterations: 8,
             end_disc_search_m: 0.003,
             min_end_disc_points: 12,
         }
@@ -135,8 +135,8 @@ pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
 }
 
 /// The finite cylinder of `model` on `data` (paper's "cylinder" with its length):
-/// - the covered segment is the extent of the lateral inliers (distance below `threshold_m`)
-///   along the axis, the centre its middle;
+/// - the covered segment is the extent of the lateral inliers `lateral_inliers` (indices into
+///   `data`, distance to the side below `threshold_m`) along the axis, the centre its middle;
 /// - an end is moved onto a flat end (disc) when at least `min_end_disc_points` points inside
 ///   the radius (by more than the threshold) lie within `end_disc_search_m` of it along the axis:
 ///   the disc's position is their median along the axis. The top of a cap seen from slightly
@@ -146,14 +146,14 @@ pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
 /// `None` when the model has no lateral inliers.
 pub fn finite_cylinder(
     model: &CylinderModel,
+    lateral_inliers: &[usize],
     data: &PointSet<'_>,
     threshold_m: f32,
     params: &CylinderParams,
 ) -> Option<Cylinder> {
     let a = model.axis.get();
     let along = |p: Vec3| (p - model.axis_point_m).dot(a);
-    let lateral = data.points_m().iter().copied().filter(|p| (model.axis_distance_m(*p) - model.radius_m).abs() < threshold_m);
-    let base = model.covering(lateral)?;
+    let base = model.covering(lateral_inliers.iter().map(|&i| data.point(i)))?;
     let half = 0.5 * base.length_m;
     let mid = along(base.center_m);
     let mut ends = [mid - half, mid + half];
@@ -297,7 +297,8 @@ pub fn fit_cylinder(
     rng: &mut SeededRng,
 ) -> Option<RansacOutcome<CylinderModel>> {
     let all: Vec<usize> = (0..data.len()).collect();
-    let with_normals: Vec<usize> = all.iter().copied().filter(|&i| data.normal(i).is_some()).collect();
+    let mut with_normals: Vec<usize> = Vec::with_capacity(all.len());
+    with_normals.extend(all.iter().copied().filter(|&i| data.normal(i).is_some()));
     let estimator = CylinderEstimator { params: params.clone() };
     run_with_params(&estimator, data, &with_normals, &all, ransac, rng)
 }

@@ -1,7 +1,17 @@
-//! Plane estimator for RANSAC: a plane through 3 sampled points, refined by PCA of its inliers
-//! (the normal is the eigenvector of the smallest eigenvalue of their covariance; Pearson 1901,
-//! as used by the paper's cuboid, section 2.3). Optionally constrained to be perpendicular to
-//! up to two given normals, for the cuboid's second and third faces.
+//! Plane estimator for RANSAC, refined by PCA of its inliers (the normal is the eigenvector of
+//! the smallest eigenvalue of their covariance; Pearson 1901, as the paper's cuboid, section
+//! 2.3). Optionally constrained to be perpendicular to up to two given normals, for the
+//! cuboid's second and third faces.
+//!
+//! Minimal samples:
+//! - when at least half the candidate points have normals: one point and its normal (the
+//!   tangent plane). 2 mm voxel normals of a flat face are within about 2 deg, so the tangent
+//!   plane's inliers are a wide band of the face, and the first PCA refinement (LO-RANSAC) gives
+//!   the whole face. A sample of 1 instead of 3 needs far fewer draws on curved targets, where
+//!   planes explain few points and the adaptive count of 3-point samples runs to the maximum
+//!   (at 15 % inliers: 29 draws instead of 1362);
+//! - otherwise three points (their known normals, if any, must be within
+//!   `sample_normal_tolerance_rad` of the plane's normal).
 
 use glam::Vec3;
 
@@ -15,25 +25,45 @@ use crate::shapes::Plane;
 /// dominated by the 0.5 mm noise of points a few millimetres apart.
 const MIN_SAMPLE_SINE: f32 = 0.01;
 
+/// How the plane estimator samples (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlaneSample {
+    /// One point with its normal.
+    PointNormal,
+    /// Three points.
+    ThreePoints,
+}
+
 /// A plane estimator, optionally perpendicular to given directions.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlaneEstimator {
+    /// Minimal sample kind.
+    pub sample: PlaneSample,
     /// Normals the plane must be perpendicular to (the plane's normal is then within
     /// `perpendicular_tolerance_rad` of 90 deg from each).
     pub perpendicular_to: [Option<UnitVec3>; 2],
     /// Allowed deviation from perpendicular, radians.
     pub perpendicular_tolerance_rad: f32,
+    /// When set, a sample gives no plane if a sampled point's known normal is further than this
+    /// from the plane's normal (radians, sign ignored): a cheap pre-test that spares the scoring
+    /// of planes across edges or through curved surfaces.
+    pub sample_normal_tolerance_rad: Option<f32>,
 }
 
 impl PlaneEstimator {
-    /// An unconstrained plane.
+    /// An unconstrained 3-point plane without the normal pre-test.
     pub fn free() -> Self {
-        Self { perpendicular_to: [None, None], perpendicular_tolerance_rad: 0.0 }
+        Self {
+            sample: PlaneSample::ThreePoints,
+            perpendicular_to: [None, None],
+            perpendicular_tolerance_rad: 0.0,
+            sample_normal_tolerance_rad: None,
+        }
     }
 
-    /// A plane perpendicular to `normals` within `tolerance_rad`.
+    /// A 3-point plane perpendicular to `normals` within `tolerance_rad`.
     pub fn perpendicular(normals: [Option<UnitVec3>; 2], tolerance_rad: f32) -> Self {
-        Self { perpendicular_to: normals, perpendicular_tolerance_rad: tolerance_rad }
+        Self { perpendicular_to: normals, perpendicular_tolerance_rad: tolerance_rad, ..Self::free() }
     }
 
     /// True when `normal` meets the perpendicularity constraints.
@@ -47,10 +77,20 @@ impl Estimator for PlaneEstimator {
     type Model = Plane;
 
     fn sample_size(&self) -> usize {
-        3
+        match self.sample {
+            PlaneSample::PointNormal => 1,
+            PlaneSample::ThreePoints => 3,
+        }
     }
 
     fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Plane> {
+        if self.sample == PlaneSample::PointNormal {
+            let Some(&i) = sample.first() else { return Candidates::none() };
+            return match data.normal(i).and_then(UnitVec3::new) {
+                Some(n) if self.admits(n.get()) => Candidates::one(Plane::through(data.point(i), n)),
+                _ => Candidates::none(),
+            };
+        }
         let [Some(&i), Some(&j), Some(&k)] = [sample.first(), sample.get(1), sample.get(2)] else {
             return Candidates::none();
         };
@@ -62,10 +102,14 @@ impl Estimator for PlaneEstimator {
         if !(n.length() > MIN_SAMPLE_SINE * scale) {
             return Candidates::none();
         }
-        match UnitVec3::new(n) {
-            Some(normal) if self.admits(normal.get()) => Candidates::one(Plane::through(a, normal)),
-            _ => Candidates::none(),
+        let Some(normal) = UnitVec3::new(n).filter(|u| self.admits(u.get())) else { return Candidates::none() };
+        if let Some(tol) = self.sample_normal_tolerance_rad {
+            let min_cos = tol.cos();
+            if [i, j, k].iter().any(|&s| data.normal(s).is_some_and(|m| m.dot(normal.get()).abs() < min_cos)) {
+                return Candidates::none();
+            }
         }
+        Candidates::one(Plane::through(a, normal))
     }
 
     #[inline]
@@ -105,7 +149,8 @@ pub fn pca_plane(points: impl IntoIterator<Item = Vec3>) -> Option<Plane> {
     Some(Plane::through(mean.as_vec3(), normal))
 }
 
-/// RANSAC plane through the points `pool` of `data` (samples and scoring both on `pool`).
+/// RANSAC plane through the points `pool` of `data`, scored on `pool`. With
+/// [`PlaneSample::PointNormal`] the samples come from the points of `pool` with normals.
 pub fn fit_plane(
     data: &PointSet<'_>,
     pool: &[usize],
@@ -113,7 +158,21 @@ pub fn fit_plane(
     ransac: &RansacParams,
     rng: &mut SeededRng,
 ) -> Option<RansacOutcome<Plane>> {
-    run_with_params(estimator, data, pool, pool, ransac, rng)
+    match estimator.sample {
+        PlaneSample::ThreePoints => run_with_params(estimator, data, pool, pool, ransac, rng),
+        PlaneSample::PointNormal => {
+            let mut with_normals: Vec<usize> = Vec::with_capacity(pool.len());
+            with_normals.extend(pool.iter().copied().filter(|&i| data.normal(i).is_some()));
+            run_with_params(estimator, data, &with_normals, pool, ransac, rng)
+        }
+    }
+}
+
+/// The sample kind for `pool`: [`PlaneSample::PointNormal`] when at least half its points have
+/// normals (module docs).
+pub fn plane_sample_for(data: &PointSet<'_>, pool: &[usize]) -> PlaneSample {
+    let with_normals = pool.iter().filter(|&&i| data.normal(i).is_some()).count();
+    if with_normals >= 1 && 2 * with_normals >= pool.len() { PlaneSample::PointNormal } else { PlaneSample::ThreePoints }
 }
 
 #[cfg(test)]
@@ -155,6 +214,26 @@ mod tests {
         assert!(angle < 0.2f32.to_radians(), "normal off by {} deg", angle.to_degrees());
         assert!(out.model.signed_distance_m(origin).abs() < 2e-4);
         assert!(out.inliers >= 900 * 9 / 10, "inliers {}", out.inliers);
+    }
+
+    #[test]
+    fn point_normal_samples_recover_the_plane_after_refinement() {
+        let mut rng = SeededRng::new(6);
+        let normal = Vec3::new(-0.3, 0.1, -1.0).normalize();
+        let pts = grid_on_plane(normal, Vec3::new(0.0, 0.0, 0.2), 40, 0.0005, &mut rng);
+        // Normals off by about 3 deg.
+        let nrm: Vec<Vec3> = pts
+            .iter()
+            .map(|_| (normal + Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, 0.0) * 0.04).normalize())
+            .collect();
+        let data = PointSet::new(&pts, &nrm).unwrap();
+        let pool: Vec<usize> = (0..pts.len()).collect();
+        assert_eq!(plane_sample_for(&data, &pool), PlaneSample::PointNormal);
+        let e = PlaneEstimator { sample: PlaneSample::PointNormal, ..PlaneEstimator::free() };
+        let out = fit_plane(&data, &pool, &e, &RansacParams::default(), &mut rng).unwrap();
+        let angle = out.model.normal.get().dot(normal).abs().min(1.0).acos().to_degrees();
+        assert!(angle < 0.2, "normal off by {angle} deg");
+        assert!(out.inliers > pts.len() * 9 / 10);
     }
 
     #[test]

@@ -1,10 +1,18 @@
 //! Sphere estimator for RANSAC (paper 2.3: sphere model).
 //!
-//! - Minimal sample: 4 points. The centre `c` solves `2 (p_i - p_0) . (c - p_0) = |p_i - p_0|^2`,
-//!   i = 1..3 (the perpendicular bisector planes of the chords), the radius is `|p_0 - c|`.
-//!   Samples whose radius leaves `[min_radius_m, max_radius_m]`, or where a sampled point's known
-//!   normal is more than `sample_normal_tolerance_rad` from the radial direction, give no model
-//!   (a cheap pre-test that spares the scoring of hopeless hypotheses).
+//! - Minimal sample, when most points have normals: 2 points with normals (as Schnabel, Wahl &
+//!   Klein 2007). On a sphere the normal lines `p1 + t n1`, `p2 + s n2` meet at the centre; the
+//!   closest points of the two lines (the formula of the cylinder sample, `fit_cylinder`) give
+//!   the centre as their middle and the radius `(|t| + |s|) / 2`. A sample gives no model when
+//!   the normals are nearly parallel, when the two lines miss each other by more than
+//!   `sample_radius_tolerance` of the radius, or when `|t|` and `|s|` differ by more. A sample of
+//!   2 instead of 4 needs far fewer draws (Hartley & Zisserman eq. 4.18: at 50 % inliers 17
+//!   instead of 72), and the two tests reject samples from cylinders and boxes before scoring.
+//! - Otherwise (normals mostly unknown): 4 points. The centre solves
+//!   `2 (p_i - p_0) . (c - p_0) = |p_i - p_0|^2`, i = 1..3 (the bisector planes of the chords),
+//!   the radius is `|p_0 - c|`; a sampled point's known normal more than
+//!   `sample_normal_tolerance_rad` from the radial direction rejects the sample.
+//! - Either way a radius outside `[min_radius_m, max_radius_m]` gives no model.
 //! - Refinement on inliers: the algebraic fit of Kasa (1976), least squares of
 //!   `|p|^2 + D . p + E = 0` (linear in D, E; centre `-D/2`, radius `sqrt(|D|^2/4 - E)`), then
 //!   Levenberg-Marquardt on the geometric distance `|p - c| - r` (4 parameters), which removes the
@@ -19,10 +27,14 @@
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::least_squares::{NormalEquations, levenberg_marquardt, solve};
+use super::least_squares::{NormalEquations, levenberg_marquardt};
 use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
 use crate::rng::SeededRng;
 use crate::shapes::Sphere;
+
+/// Smallest `|d1 . (d2 x d3)| / (|d1| |d2| |d3|)` of a 4-point sample (the sine-like measure of
+/// how far the four points are from a plane): below 1e-3 the centre is dominated by noise.
+const MIN_SAMPLE_VOLUME_RATIO: f64 = 1e-3;
 
 /// Sphere fitting settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,7 +50,14 @@ pub struct SphereParams {
     /// 2 mm voxel normals at 0.5 mm noise (measured in `tests/fit_common`), loose enough not to
     /// lose good samples on noisier real normals.
     pub sample_normal_tolerance_rad: f32,
-    /// Levenberg-Marquardt iterations of the geometric refinement. Default 8: it converges in
+    /// Smallest angle between the two sampled normals of a 2-point sample, radians. Default
+    /// 10 deg, as the cylinder's (below it the centre runs off along the nearly parallel lines).
+    pub min_sample_normal_angle_rad: f32,
+    /// Largest disagreement within a 2-point sample, relative to its radius: of `|t|` and `|s|`,
+    /// and the gap between the two normal lines. Default 0.25, as the cylinder's (10 deg normal
+    /// errors move the closest points by up to about 20 % of the radius).
+    pub sample_radius_tolerance: f32,
+    /// Levenberg-Marquardt iterations of the geometric refinement. Default 6: it converges in
     /// 2-4 from the algebraic start in the tests.
     pub refine_iterations: usize,
 }
@@ -49,9 +68,20 @@ impl Default for SphereParams {
             min_radius_m: 0.005,
             max_radius_m: 0.060,
             sample_normal_tolerance_rad: 30f32.to_radians(),
-            refine_iterations: 8,
+            min_sample_normal_angle_rad: 10f32.to_radians(),
+            sample_radius_tolerance: 0.25,
+            refine_iterations: 6,
         }
     }
+}
+
+/// How the sphere estimator samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SphereSample {
+    /// 2 points with normals.
+    TwoWithNormals,
+    /// 4 points.
+    FourPoints,
 }
 
 /// The sphere estimator.
@@ -59,6 +89,8 @@ impl Default for SphereParams {
 pub struct SphereEstimator {
     /// Settings.
     pub params: SphereParams,
+    /// Minimal sample kind.
+    pub sample: SphereSample,
 }
 
 impl SphereEstimator {
@@ -75,22 +107,46 @@ impl SphereEstimator {
 }
 
 /// The sphere through four points; `None` when they are (nearly) coplanar.
+///
+/// With chords `d_i = p_i - p_0`, the centre offset `x = c - p_0` solves `2 d_i . x = |d_i|^2`;
+/// by Cramer's rule `x = (|d_1|^2 (d_2 x d_3) + |d_2|^2 (d_3 x d_1) + |d_3|^2 (d_1 x d_2)) /
+/// (2 d_1 . (d_2 x d_3))`.
 pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
     let p0 = p[0].as_dvec3();
-    let d: [DVec3; 3] = std::array::from_fn(|i| p[i + 1].as_dvec3() - p0);
-    let a = std::array::from_fn(|i| [2.0 * d[i].x, 2.0 * d[i].y, 2.0 * d[i].z]);
-    let b = std::array::from_fn(|i| d[i].length_squared());
-    // Coplanar points make the chord matrix singular: compare its determinant with the product
-    // of the chord lengths (the determinant of three orthogonal chords).
-    let volume = d[0].dot(d[1].cross(d[2])).abs();
-    let scale = d[0].length() * d[1].length() * d[2].length();
-    if !(volume > 1e-3 * scale) {
+    let d1 = p[1].as_dvec3() - p0;
+    let d2 = p[2].as_dvec3() - p0;
+    let d3 = p[3].as_dvec3() - p0;
+    let c23 = d2.cross(d3);
+    let volume = d1.dot(c23);
+    // Coplanar points make the system singular: compare the triple product with the product of
+    // the chord lengths (its value for three orthogonal chords).
+    let scale = d1.length() * d2.length() * d3.length();
+    if !(volume.abs() > MIN_SAMPLE_VOLUME_RATIO * scale) {
         return None;
     }
-    let x = solve(a, b)?;
-    let offset = DVec3::new(x[0], x[1], x[2]);
+    let offset = (c23 * d1.length_squared() + d3.cross(d1) * d2.length_squared() + d1.cross(d2) * d3.length_squared())
+        / (2.0 * volume);
     let center = p0 + offset;
     Some((center.as_vec3(), offset.length() as f32))
+}
+
+/// The sphere from two points with normals (module docs): centre, radius, `|t|`, `|s|` and the
+/// gap between the normal lines; `None` when the normals are nearly parallel (`|n1 x n2|` below
+/// `min_sine`).
+pub fn sphere_through_normals(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(Vec3, f32, f32, f32, f32)> {
+    let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
+    if !(n1.cross(n2).length() > f64::from(min_sine)) {
+        return None;
+    }
+    let d = p1 - p2;
+    let c = n1.dot(n2);
+    let det = 1.0 - c * c;
+    let t = (c * d.dot(n2) - d.dot(n1)) / det;
+    let s = (d.dot(n2) - c * d.dot(n1)) / det;
+    let (q1, q2) = (p1 + n1 * t, p2 + n2 * s);
+    let center = 0.5 * (q1 + q2);
+    let r = 0.5 * (t.abs() + s.abs());
+    Some((center.as_vec3(), r as f32, t.abs() as f32, s.abs() as f32, (q1 - q2).length() as f32))
 }
 
 /// Kasa's algebraic sphere fit of `points` (centred at their mean for conditioning).
@@ -144,14 +200,40 @@ fn refine_geometric(
     levenberg_marquardt((center, radius), iterations, equations, apply)
 }
 
+impl SphereEstimator {
+    fn estimate_two(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Sphere> {
+        let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else { return Candidates::none() };
+        let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else { return Candidates::none() };
+        let min_sine = self.params.min_sample_normal_angle_rad.sin();
+        let Some((center, r, t, s, gap)) = sphere_through_normals(data.point(i), n1, data.point(j), n2, min_sine)
+        else {
+            return Candidates::none();
+        };
+        let tol = self.params.sample_radius_tolerance * r;
+        if !((t - s).abs() <= tol && gap <= tol) {
+            return Candidates::none();
+        }
+        match self.make(center.as_dvec3(), f64::from(r)) {
+            Some(sphere) => Candidates::one(sphere),
+            None => Candidates::none(),
+        }
+    }
+}
+
 impl Estimator for SphereEstimator {
     type Model = Sphere;
 
     fn sample_size(&self) -> usize {
-        4
+        match self.sample {
+            SphereSample::TwoWithNormals => 2,
+            SphereSample::FourPoints => 4,
+        }
     }
 
     fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Sphere> {
+        if self.sample == SphereSample::TwoWithNormals {
+            return self.estimate_two(data, sample);
+        }
         if sample.len() < 4 {
             return Candidates::none();
         }
@@ -190,7 +272,8 @@ impl Estimator for SphereEstimator {
     }
 }
 
-/// RANSAC sphere over all points of `data`.
+/// RANSAC sphere: samples of 2 points with normals when at least half the points have normals,
+/// else of 4 points; scores all points of `data`.
 pub fn fit_sphere(
     data: &PointSet<'_>,
     params: &SphereParams,
@@ -198,8 +281,16 @@ pub fn fit_sphere(
     rng: &mut SeededRng,
 ) -> Option<RansacOutcome<Sphere>> {
     let all: Vec<usize> = (0..data.len()).collect();
-    let estimator = SphereEstimator { params: params.clone() };
-    run_with_params(&estimator, data, &all, &all, ransac, rng)
+    let mut with_normals: Vec<usize> = Vec::with_capacity(all.len());
+    with_normals.extend(all.iter().copied().filter(|&i| data.normal(i).is_some()));
+    // 2-point samples when at least half the points have normals (module docs).
+    let (sample, pool) = if with_normals.len() >= 2 && 2 * with_normals.len() >= all.len() {
+        (SphereSample::TwoWithNormals, &with_normals)
+    } else {
+        (SphereSample::FourPoints, &all)
+    };
+    let estimator = SphereEstimator { params: params.clone(), sample };
+    run_with_params(&estimator, data, pool, &all, ransac, rng)
 }
 
 #[cfg(test)]
@@ -274,12 +365,33 @@ mod tests {
         let r = 0.02;
         let pts = vec![c + Vec3::X * r, c + Vec3::Y * r, c - Vec3::Z * r, c + Vec3::new(-1.0, 1.0, -1.0).normalize() * r];
         let radial: Vec<Vec3> = pts.iter().map(|p| (*p - c).normalize()).collect();
-        let e = SphereEstimator { params: SphereParams::default() };
+        let e = SphereEstimator { params: SphereParams::default(), sample: SphereSample::FourPoints };
         let good = PointSet::new(&pts, &radial).unwrap();
         assert_eq!(e.estimate(&good, &[0, 1, 2, 3]).iter().count(), 1);
         let mut wrong = radial.clone();
         wrong[2] = Vec3::X;
         let bad = PointSet::new(&pts, &wrong).unwrap();
         assert_eq!(e.estimate(&bad, &[0, 1, 2, 3]).iter().count(), 0);
+    }
+
+    #[test]
+    fn two_points_with_normals_define_a_sphere_and_reject_cylinders() {
+        let c = Vec3::new(0.01, 0.0, 0.25);
+        let r = 0.03;
+        let u1 = Vec3::new(0.3, -0.2, -1.0).normalize();
+        let u2 = Vec3::new(-0.5, 0.4, -1.0).normalize();
+        let pts = [c + u1 * r, c + u2 * r];
+        // Normals towards the camera (outwards) and one flipped: the lines are the same.
+        let nrm = [u1, -u2];
+        let e = SphereEstimator { params: SphereParams::default(), sample: SphereSample::TwoWithNormals };
+        let data = PointSet::new(&pts, &nrm).unwrap();
+        let got: Vec<Sphere> = e.estimate(&data, &[0, 1]).iter().copied().collect();
+        assert_eq!(got.len(), 1);
+        assert!((got[0].center_m - c).length() < 1e-5 && (got[0].radius_m - r).abs() < 1e-5);
+        // Two points of a vertical cylinder at different heights: skew normal lines.
+        let pts = [Vec3::new(0.02, -0.02, 0.3), Vec3::new(0.0, 0.02, 0.28)];
+        let nrm = [Vec3::X, -Vec3::Z];
+        let data = PointSet::new(&pts, &nrm).unwrap();
+        assert_eq!(e.estimate(&data, &[0, 1]).iter().count(), 0);
     }
 }

@@ -104,8 +104,9 @@ const MAX_DAMPING_TRIES: usize = 6;
 /// start takes plain Gauss-Newton steps.
 const INITIAL_DAMPING: f64 = 1e-6;
 
-/// Relative decrease of the residual sum of squares below which the iteration stops.
-const CONVERGED_RELATIVE_DECREASE: f64 = 1e-9;
+/// Relative decrease of the residual sum of squares below which the iteration stops: at 1e-6
+/// the parameters move by about a thousandth of their noise-level uncertainty per step.
+const CONVERGED_RELATIVE_DECREASE: f64 = 1e-6;
 
 /// Levenberg-Marquardt (Marquardt 1963) over a parameterisation `P`: `equations(p)` builds the
 /// normal equations at `p` (`None` when `p` is unusable), `apply(p, delta)` moves `p` by a step.

@@ -158,15 +158,21 @@ fn surface_point(primitive: &Primitive, p: Vec3) -> SurfacePoint {
             }
         }
         Primitive::Cuboid(b) => {
-            let q = b.local(p);
-            let mut best = (f32::INFINITY, 0usize);
-            for k in 0..3 {
-                let d = (q[k].abs() - 0.5 * b.dims_m[k]).abs();
-                if d < best.0 {
-                    best = (d, k);
+            // As `Cuboid::surface_distance_m`, with the nearest face's axis on the way.
+            let q = b.local(p).abs() - Vec3::from_array(b.dims_m) * 0.5;
+            let outside = q.max(Vec3::ZERO).length();
+            let inside = q.max_element().min(0.0);
+            let mut nearest = 0usize;
+            for k in 1..3 {
+                if q[k].abs() < q[nearest].abs() {
+                    nearest = k;
                 }
             }
-            SurfacePoint { distance_m: b.surface_distance_m(p), normal: Some(b.axes[best.1].get()), radial: false }
+            SurfacePoint {
+                distance_m: (outside + inside).abs(),
+                normal: Some(b.axes[nearest].get()),
+                radial: false,
+            }
         }
     }
 }
@@ -343,7 +349,7 @@ mod tests {
         }).collect();
         let nan = vec![Vec3::NAN; arc.len()];
         let data = PointSet::new(&arc, &nan).unwrap();
-        let cyl = Primitive::Cylinder(Cylinder { center_m: Vec3::ZERO, axis: UnitVec3::Y, radius_m: 1.0, length_m: 1.0 });
+        let cyl = Primitive::Cylinder(Cylinder { center_m: Vec3::ZERO, axis: UnitVec3::Y, radius_m: 1.0, length_m: 2.0 });
         let e = gather_evidence(&cyl, &data, 1e-3, &SelectParams::default());
         assert!((e.coverage_rad.unwrap().to_degrees() - 180.0).abs() < 1.0, "{:?}", e.coverage_rad);
         assert!(e.normal_agreement.is_none());

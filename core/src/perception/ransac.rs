@@ -19,10 +19,14 @@
 //!    `N = log(1 - p) / log(1 - w^s)` (Hartley & Zisserman 2004, eq. 4.18), `p` =
 //!    [`RansacParams::confidence`], `s` = sample size, clamped to
 //!    `[min_iterations, max_iterations]`.
-//! 3. The best [`RansacParams::finalists`] hypotheses of the preview are scored on all points;
-//!    the best is refined on its inliers ([`Estimator::refine`], LO-RANSAC, Chum, Matas & Kittler
-//!    2003) for up to [`RansacParams::local_optimisation_rounds`] rounds, keeping a refinement only
-//!    when it lowers the full cost.
+//!    A hypothesis is also dropped from the preview once its inlier count falls more than three
+//!    standard deviations (binomial) below the best inlier rate so far, checked every 16 points
+//!    (the statistical bail-out of Capel 2005).
+//! 3. The best [`RansacParams::finalists`] hypotheses of the preview are scored on a larger
+//!    random verification subset ([`RansacParams::verify_points`]); the best is refined on its
+//!    inliers ([`Estimator::refine`], LO-RANSAC, Chum, Matas & Kittler 2003) for up to
+//!    [`RansacParams::local_optimisation_rounds`] rounds, keeping a refinement only when it
+//!    lowers the cost there; the final model is scored once on all points.
 //!
 //! The hot loop does not allocate: the preview, the finalists and the sample live in buffers
 //! made before it.
@@ -258,10 +262,10 @@ pub struct RansacParams {
     /// Most minimal samples drawn per model. Default 1000 (robin's `setMaxIterations(1000)`,
     /// facts.md "Primitive fitting").
     pub max_iterations: usize,
-    /// Fewest samples drawn even when the adaptive count says fewer suffice. Default 40: with
-    /// 2 mm voxels the preview inlier ratio of an early, slightly-off hypothesis can look high;
-    /// 40 cheap previews (about 40 us) made the Table 1 benchmark of `tests/fit_table1.rs`
-    /// insensitive to the seed.
+    /// Fewest samples drawn even when the adaptive count says fewer suffice. Default 15: a few
+    /// more hypotheses than the adaptive count of a clean target (3-5 for 1- and 2-point samples
+    /// at 80-90 % inliers) for the local optimisation to start from a good one; the Table 1
+    /// simulation (`tests/fit_table1.rs`) gives the same results with 15 and with 40.
     pub min_iterations: usize,
     /// Inlier distance, metres. Default 1 mm (robin's `setDistanceThreshold(0.001)`); measured
     /// as adequate for 0.3-0.7 mm noise plus 1 mm quantisation after 2 mm voxel averaging (the
@@ -270,19 +274,25 @@ pub struct RansacParams {
     /// Probability that at least one all-inlier sample was drawn, for the adaptive iteration
     /// count (Hartley & Zisserman 2004, eq. 4.18). Default 0.99, the usual choice there.
     pub confidence: f64,
-    /// Size of the random preview subset every hypothesis is scored on first. Default 256: the
-    /// preview inlier ratio then has a standard error below 3 % (binomial, n = 256), enough to
+    /// Size of the random preview subset every hypothesis is scored on first. Default 128: the
+    /// preview inlier ratio then has a standard error below 4.5 % (binomial, n = 128), enough to
     /// rank hypotheses; full scoring is kept for the finalists.
     pub preview_points: usize,
-    /// Hypotheses kept from the preview for full scoring (at most [`MAX_FINALISTS`]). Default 3:
-    /// guards against a preview that favours a slightly worse hypothesis, at 3 full passes.
+    /// Size of the random verification subset (a superset of the preview) on which the finalists
+    /// are compared and the local optimisation runs; the final model is then scored on all
+    /// points. Default 1024: inlier fractions within 1.6 % (binomial standard error) and enough
+    /// inliers for the refinement, at a quarter of the cost of full passes on a 4000-point target.
+    pub verify_points: usize,
+    /// Hypotheses kept from the preview for verification (at most [`MAX_FINALISTS`]). Default 3:
+    /// guards against a preview that favours a slightly worse hypothesis.
     pub finalists: usize,
-    /// Rounds of refinement on the inliers of the best model (LO-RANSAC). Default 3: in the tests
-    /// the second round changes radii by < 0.1 mm and the third by nothing measurable.
+    /// Rounds of refinement on the inliers of the best model (LO-RANSAC). Default 2: in the tests
+    /// the second round changes radii by < 0.1 mm and a third by nothing measurable.
     pub local_optimisation_rounds: usize,
-    /// Most inliers handed to a refinement (an even stride through them). Default 1024: a least
-    /// squares fit on 1024 points with 0.5 mm noise has a radius standard error near 0.02 mm, far
-    /// below the 2 mm target, and it bounds the refinement time for large targets.
+    /// Most inliers handed to a refinement (an even stride through them). Default 256: a least
+    /// squares fit on 256 points of a half view with 0.5 mm noise has a radius standard error
+    /// near 0.06 mm, far below the 2 mm target, and it bounds the refinement time (with 1024 the
+    /// refinement dominated the run time).
     pub refine_max_points: usize,
     /// Cost function. Default MSAC (it also ranks equal inlier counts by closeness).
     pub scoring: ScoringKind,
@@ -292,25 +302,28 @@ impl Default for RansacParams {
     fn default() -> Self {
         Self {
             max_iterations: 1000,
-            min_iterations: 40,
+            min_iterations: 15,
             distance_threshold_m: 0.001,
             confidence: 0.99,
-            preview_points: 256,
+            preview_points: 128,
+            verify_points: 1024,
             finalists: 3,
-            local_optimisation_rounds: 3,
-            refine_max_points: 1024,
+            local_optimisation_rounds: 2,
+            refine_max_points: 256,
             scoring: ScoringKind::Msac,
         }
     }
 }
 
 /// The result of one RANSAC run.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RansacOutcome<M> {
     /// The best (refined) model.
     pub model: M,
     /// Inliers of `model` among the evaluated points.
     pub inliers: usize,
+    /// Their indices (into the point set), in `eval` order.
+    pub inlier_indices: Vec<usize>,
     /// Mean cost of `model` over the evaluated points, in `[0, 1]`.
     pub mean_cost: f32,
     /// Minimal samples drawn.
@@ -389,24 +402,36 @@ impl<M: Copy> Finalists<M> {
     }
 }
 
-/// Mean cost of `model` over `eval`, and its inlier count.
+/// Mean cost of `model` over `eval` and its inlier count; the inliers' indices are written to
+/// the front of `inliers_out` (a reused buffer, private to the loop, at least `eval.len()` long).
 fn score_all<E: Estimator, C: Scoring>(
     estimator: &E,
     scoring: &C,
     data: &PointSet<'_>,
     eval: &[usize],
     model: &E::Model,
+    inliers_out: &mut [usize],
 ) -> (f32, usize) {
     let mut cost = 0.0f64;
-    let mut inliers = 0usize;
-    for &i in eval {
+    let mut count = 0usize;
+    for (&i, slot) in eval.iter().zip(0..inliers_out.len()) {
         let r = estimator.residual_m(model, data.point(i));
         cost += f64::from(scoring.cost(r));
-        inliers += usize::from(scoring.is_inlier(r));
+        // Branch-free collection: write every index, advance only on inliers.
+        inliers_out[count.min(slot)] = i;
+        count += usize::from(scoring.is_inlier(r));
     }
     let mean = if eval.is_empty() { 1.0 } else { (cost / eval.len() as f64) as f32 };
-    (mean, inliers)
+    (mean, count)
 }
+
+/// Points between two checks of the statistical bail-out.
+const BAIL_OUT_CHECK_EVERY: usize = 16;
+
+/// Standard deviations below the best inlier rate at which a hypothesis is dropped (Capel 2005's
+/// bail-out with a normal approximation of the binomial): a hypothesis as good as the best falls
+/// below by chance with probability about 0.1 % per check.
+const BAIL_OUT_SIGMAS: f64 = 3.0;
 
 /// The indices in `eval` whose distance to `model` is below `threshold_m`.
 pub fn inliers_of<E: Estimator>(
@@ -438,14 +463,17 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         return None;
     }
 
-    // The preview subset: a partial Fisher-Yates shuffle of a copy of `eval`.
-    let preview_len = params.preview_points.clamp(1, eval.len());
-    let mut preview = eval.to_vec();
-    for k in 0..preview_len {
-        let j = k + rng.below(preview.len() - k);
-        preview.swap(k, j);
+    // One partial Fisher-Yates shuffle of a copy of `eval`: its first `preview_len` points are
+    // the preview, its first `verify_len` the verification subset.
+    let verify_len = params.verify_points.max(params.preview_points).clamp(1, eval.len());
+    let preview_len = params.preview_points.clamp(1, verify_len);
+    let mut shuffled = eval.to_vec();
+    for k in 0..verify_len {
+        let j = k + rng.below(shuffled.len() - k);
+        shuffled.swap(k, j);
     }
-    preview.truncate(preview_len);
+    let preview = &shuffled[..preview_len];
+    let verify = &shuffled[..verify_len];
 
     let mut finalists = Finalists::new(params.finalists);
     let max_iterations = params.max_iterations.max(1);
@@ -455,18 +483,28 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         iterations += 1;
         let Some(drawn) = sampler.draw_n(rng, sample_size) else { continue };
         let candidates = estimator.estimate(data, &drawn[..sample_size]);
+        let best_rate = finalists.best_inliers() as f64 / preview_len as f64;
         for model in candidates.iter() {
             let bar = finalists.bar() * preview_len as f32;
             let mut cost = 0.0f32;
             let mut inliers = 0usize;
             let mut bailed = false;
-            for &i in &preview {
+            for (n, &i) in preview.iter().enumerate() {
                 let r = estimator.residual_m(model, data.point(i));
                 cost += scoring.cost(r);
                 inliers += usize::from(scoring.is_inlier(r));
                 if cost >= bar {
                     bailed = true;
                     break;
+                }
+                let seen = n + 1;
+                if seen % BAIL_OUT_CHECK_EVERY == 0 && best_rate > 0.0 {
+                    let expected = seen as f64 * best_rate;
+                    let spread = (expected * (1.0 - best_rate)).sqrt();
+                    if (inliers as f64) < expected - BAIL_OUT_SIGMAS * spread {
+                        bailed = true;
+                        break;
+                    }
                 }
             }
             if bailed {
@@ -479,42 +517,46 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         }
     }
 
-    // Full scoring of the finalists.
+    // Finalists scored on the verification subset; `best_inliers` holds the best one's inliers.
+    let mut best_inliers = vec![0usize; eval.len()];
+    let mut scratch = vec![0usize; eval.len()];
     let mut best: Option<(f32, usize, E::Model)> = None;
     for f in finalists.items.iter().flatten() {
-        let (cost, inliers) = score_all(estimator, scoring, data, eval, &f.model);
+        let (cost, count) = score_all(estimator, scoring, data, verify, &f.model, &mut scratch);
         if best.is_none_or(|(c, _, _)| cost < c) {
-            best = Some((cost, inliers, f.model));
+            best = Some((cost, count, f.model));
+            std::mem::swap(&mut best_inliers, &mut scratch);
         }
     }
-    let (mut cost, mut inliers, mut model) = best?;
+    let (mut cost, mut count, mut model) = best?;
 
-    // Local optimisation on the inliers.
-    let mut inlier_buf: Vec<usize> = Vec::with_capacity(eval.len());
+    // Local optimisation on the inliers in the verification subset (an even stride through them
+    // when there are many).
+    let cap = params.refine_max_points.max(sample_size);
+    let mut refine_set: Vec<usize> = Vec::with_capacity(cap);
     for _ in 0..params.local_optimisation_rounds {
-        inlier_buf.clear();
-        inlier_buf.extend(
-            eval.iter().copied().filter(|&i| scoring.is_inlier(estimator.residual_m(&model, data.point(i)))),
-        );
-        let cap = params.refine_max_points.max(estimator.sample_size());
-        if inlier_buf.len() > cap {
-            let len = inlier_buf.len();
-            for k in 0..cap {
-                inlier_buf[k] = inlier_buf[k * len / cap];
-            }
-            inlier_buf.truncate(cap);
+        refine_set.clear();
+        if count > cap {
+            refine_set.extend((0..cap).map(|k| best_inliers[k * count / cap]));
+        } else {
+            refine_set.extend_from_slice(&best_inliers[..count]);
         }
-        let Some(refined) = estimator.refine(data, &inlier_buf, &model) else { break };
-        let (refined_cost, refined_inliers) = score_all(estimator, scoring, data, eval, &refined);
+        let Some(refined) = estimator.refine(data, &refine_set, &model) else { break };
+        let (refined_cost, refined_count) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
         if refined_cost < cost {
             cost = refined_cost;
-            inliers = refined_inliers;
+            count = refined_count;
             model = refined;
+            std::mem::swap(&mut best_inliers, &mut scratch);
         } else {
             break;
         }
     }
-    Some(RansacOutcome { model, inliers, mean_cost: cost, iterations })
+
+    // The final model on all evaluated points.
+    let (mean_cost, inliers) = score_all(estimator, scoring, data, eval, &model, &mut best_inliers);
+    best_inliers.truncate(inliers);
+    Some(RansacOutcome { model, inliers, inlier_indices: best_inliers, mean_cost, iterations })
 }
 
 /// Runs [`run_ransac`] with the scoring chosen in `params`, a [`UniformSampler`] over
@@ -624,6 +666,8 @@ mod tests {
         assert_eq!(out.iterations, params.min_iterations);
         let again = run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
         assert_eq!(out, again);
+        assert_eq!(out.inlier_indices.len(), out.inliers);
+        assert!(out.inlier_indices.iter().all(|&i| (pts[i].x - out.model).abs() < params.distance_threshold_m));
     }
 
     #[test]
