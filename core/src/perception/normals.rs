@@ -1,0 +1,451 @@
+//! Voxel normals: the smallest principal axis of the voxels around each voxel, oriented towards
+//! the camera.
+//!
+//! VCCS (Papon et al. CVPR 2013, section 3) computes each voxel's normal from its neighbourhood
+//! in the voxel adjacency graph. Two neighbourhoods are offered ([`NormalNeighbourhood`]):
+//!
+//! - **`TwoRing`** (default) is PCL's `SupervoxelClustering`: the voxel, its 26-neighbours and
+//!   their 26-neighbours, concatenated *with repetition* (PCL does not remove duplicates, so a
+//!   voxel counts once per path of length 0, 1 or 2 through neighbours that reaches it, which
+//!   weights the centre). With `m(u) = (1, x, y, z, xx, xy, xz, yy, yz, zz)` a voxel centroid's
+//!   moments and `S1(u) = m(u) + sum_{w in N(u)} m(w)`, the multiset's moments are
+//!   `M(v) = m(v) + sum_{u in N(v)} S1(u)`: two passes over the adjacency lists.
+//! - **`Cube { radius_voxels: r }`**: every occupied voxel whose key is within Chebyshev distance
+//!   `r` of `v`'s, counted once. The moments are prefix-summed in the grid's sorted order, and
+//!   the cube is one contiguous run per neighbouring grid row (see [`super::voxel`]), so each
+//!   voxel costs `(2r+1)^2` range differences. On the synthetic scenes of the segmentation tests
+//!   `r = 2` segments a little better than the 2-ring (5 against 12 of 224 sweep cases miss the
+//!   80 % / 90 % coverage and purity bar, mostly the top ring of object 03 seen steeply from
+//!   above), at about twice the cost.
+//!
+//! From the moments, `C = M2 / n - m m^T` (the covariance), and the normal is the unit
+//! eigenvector of the smallest eigenvalue of `C`, flipped so that `n . (viewpoint - x_v) >= 0`
+//! (PCL's `flipNormalTowardsViewpoint`). The eigenvector comes from Newton's method on the
+//! characteristic polynomial and a cross product of two rows of `C - lambda_min I`
+//! ([`smallest_eigenvector`]); [`plane_fit`] gives all three eigenvalues in closed form
+//! (Smith 1961, "Eigenvalues of a symmetric 3x3 matrix", Commun. ACM 4:168) with the Jacobi
+//! solver [`crate::geometry::symmetric_eigen3`] as fallback.
+
+use glam::{DMat3, DVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::voxel::{GridRows, Stencil, VoxelAdjacency, VoxelGrid, for_each_window};
+use crate::geometry::symmetric_eigen3;
+
+/// Which voxels a voxel's normal is computed from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum NormalNeighbourhood {
+    /// PCL's VCCS 2-ring with repetition (see the module docs).
+    TwoRing,
+    /// The cube of Chebyshev radius `radius_voxels`, each voxel once.
+    Cube {
+        /// Chebyshev radius, voxels.
+        radius_voxels: u32,
+    },
+}
+
+/// Parameters of the normal estimation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NormalParams {
+    /// The neighbourhood.
+    pub neighbourhood: NormalNeighbourhood,
+    /// Fewest voxels in the neighbourhood (counted with repetition for the 2-ring) for a normal;
+    /// fewer gives NaN.
+    pub min_voxels: u32,
+    /// The point normals face, metres (camera frame).
+    pub viewpoint_m: Vec3,
+}
+
+impl Default for NormalParams {
+    /// - `neighbourhood = TwoRing`: what PCL's VCCS, and so robin, computes; it reaches 2 voxels
+    ///   (10 mm across at 2 mm voxels), enough to average out the D435's 1 mm depth steps below
+    ///   300 mm (facts.md "Depth camera"), which the 26-neighbourhood alone (6 mm) does not.
+    /// - `min_voxels = 6`: a flat patch gives the 2-ring about 100 entries (25 for a radius-2
+    ///   cube); fewer than 6 is an isolated speck or a strand end (flying pixels at depth edges)
+    ///   whose smallest principal axis is noise.
+    /// - `viewpoint_m = 0`: the camera origin (the clouds are in the camera frame).
+    fn default() -> Self {
+        Self { neighbourhood: NormalNeighbourhood::TwoRing, min_voxels: 6, viewpoint_m: Vec3::ZERO }
+    }
+}
+
+/// Relative size of the largest cross product of two rows of `C - lambda_min I` (after scaling
+/// `C` to unit max entry) below which the fast eigenvector is not trusted (two nearly equal
+/// smallest eigenvalues) and the Jacobi solver decides.
+const FAST_EIGEN_MIN_CROSS: f64 = 1e-10;
+
+/// Eigen-decomposition summary of a 3x3 covariance for plane fitting.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlaneFit {
+    /// Unit eigenvector of the smallest eigenvalue (sign arbitrary).
+    pub normal: DVec3,
+    /// Eigenvalues, ascending (in the input's units).
+    pub values: [f64; 3],
+}
+
+/// The smallest principal axis and the eigenvalues of the symmetric matrix with entries
+/// `[xx, xy, xz, yy, yz, zz]`; `None` for a non-finite, zero or isotropic matrix.
+pub fn plane_fit(c: [f64; 6]) -> Option<PlaneFit> {
+    let scale = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(scale.is_finite() && scale > 0.0) {
+        return None;
+    }
+    let [a, b, cc, d, e, f] = c.map(|v| v / scale);
+    let q = (a + d + f) / 3.0;
+    let (a1, d1, f1) = (a - q, d - q, f - q);
+    let p1 = b * b + cc * cc + e * e;
+    let p2 = a1 * a1 + d1 * d1 + f1 * f1 + 2.0 * p1;
+    if p2 <= f64::EPSILON {
+        return None; // A multiple of the identity: every direction is an eigenvector.
+    }
+    let p = (p2 / 6.0).sqrt();
+    let det = a1 * (d1 * f1 - e * e) - b * (b * f1 - e * cc) + cc * (b * e - d1 * cc);
+    let r = (det / (2.0 * p * p * p)).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let lambda_max = q + 2.0 * p * phi.cos();
+    let lambda_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let lambda_mid = 3.0 * q - lambda_min - lambda_max;
+    let values = [lambda_min * scale, lambda_mid * scale, lambda_max * scale];
+    let r0 = DVec3::new(a - lambda_min, b, cc);
+    let r1 = DVec3::new(b, d - lambda_min, e);
+    let r2 = DVec3::new(cc, e, f - lambda_min);
+    let candidates = [r0.cross(r1), r0.cross(r2), r1.cross(r2)];
+    let best = candidates.iter().copied().max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()));
+    match best {
+        Some(v) if v.length_squared() > FAST_EIGEN_MIN_CROSS => Some(PlaneFit { normal: v.normalize(), values }),
+        _ => {
+            let m = DMat3::from_cols(DVec3::new(a, b, cc), DVec3::new(b, d, e), DVec3::new(cc, e, f));
+            let eig = symmetric_eigen3(m);
+            eig.values[0].is_finite().then(|| PlaneFit { normal: eig.vectors[0], values: eig.values.map(|v| v * scale) })
+        }
+    }
+}
+
+/// Smallest gap between the two smallest eigenvalues, relative to the trace, for a normal;
+/// closer eigenvalues (a line-like or isotropic neighbourhood) have no unique normal.
+const FAST_EIGEN_MIN_GAP: f64 = 1e-6;
+
+/// Most Newton steps on the characteristic polynomial for the smallest eigenvalue (see
+/// [`smallest_eigenvector`]); from 0 the iteration increases monotonically to the root and
+/// converges quadratically for a simple root, so plane-like spectra need 2 to 4.
+const NEWTON_MAX_STEPS: usize = 8;
+
+/// Newton stops when a step is this small, and its result is trusted when the polynomial
+/// (trace scaled to 1, so at most 1/27) is this close to 0 there.
+const NEWTON_TOLERANCE: f64 = 1e-13;
+
+/// The unit eigenvector of the smallest eigenvalue of the symmetric positive semi-definite
+/// matrix with entries `[xx, xy, xz, yy, yz, zz]` (a covariance); `None` for a non-finite or
+/// zero matrix and when the two smallest eigenvalues are within `1e-6` of the trace of each other
+/// (a line-like or isotropic neighbourhood has no unique normal).
+///
+/// With the trace scaled to 1, the characteristic polynomial
+/// `p(l) = det(C - l I) = -l^3 + l^2 - c1 l + c0` is convex and decreasing on `[0, l_min]`, so
+/// Newton's method from `l = 0` climbs to `l_min` without overshoot; the other two eigenvalues
+/// then solve `m + M = 1 - l`, `m M = c1 - l (1 - l)`; the eigenvector is the largest cross
+/// product of two rows of `C - l_min I`. When Newton has not converged (a near multiple root)
+/// [`plane_fit`] decides.
+pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
+    let tr = c[0] + c[3] + c[5];
+    if !(tr.is_finite() && tr > 0.0) {
+        return plane_fit(c).map(|f| f.normal);
+    }
+    let [a, b, cc, d, e, f] = c.map(|v| v / tr);
+    let c1 = a * d - b * b + a * f - cc * cc + d * f - e * e;
+    let c0 = a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc);
+    let poly = |l: f64| ((1.0 - l) * l - c1) * l + c0;
+    let mut l = 0.0f64;
+    for _ in 0..NEWTON_MAX_STEPS {
+        let dp = (2.0 - 3.0 * l) * l - c1;
+        if dp >= 0.0 {
+            break;
+        }
+        let step = poly(l) / dp;
+        l -= step;
+        if step.abs() <= NEWTON_TOLERANCE {
+            break;
+        }
+    }
+    if !(poly(l).abs() <= NEWTON_TOLERANCE) {
+        return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
+    }
+    // The other two eigenvalues m <= M satisfy m + M = 1 - l and m M = c1 - l (1 - l).
+    let sum = 1.0 - l;
+    let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
+    let second = 0.5 * (sum - disc.sqrt());
+    if !(second - l > FAST_EIGEN_MIN_GAP) {
+        return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
+    }
+    let r0 = DVec3::new(a - l, b, cc);
+    let r1 = DVec3::new(b, d - l, e);
+    let r2 = DVec3::new(cc, e, f - l);
+    let x = r0.cross(r1);
+    let y = r0.cross(r2);
+    let z = r1.cross(r2);
+    let (lx, ly, lz) = (x.length_squared(), y.length_squared(), z.length_squared());
+    let (v, lv) = if lx >= ly && lx >= lz {
+        (x, lx)
+    } else if ly >= lz {
+        (y, ly)
+    } else {
+        (z, lz)
+    };
+    if lv > FAST_EIGEN_MIN_CROSS && lv.is_finite() {
+        Some(v / lv.sqrt())
+    } else {
+        plane_fit(c).map(|f| f.normal)
+    }
+}
+
+/// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where the
+/// neighbourhood holds fewer than `min_voxels` voxels or has no unique normal. `adjacency` is
+/// the grid's 26-adjacency ([`super::voxel::voxel_adjacency`]); the 2-ring needs it.
+pub fn estimate_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
+    match params.neighbourhood {
+        NormalNeighbourhood::TwoRing => two_ring_normals(grid, adjacency, params),
+        NormalNeighbourhood::Cube { radius_voxels } => cube_normals(grid, radius_voxels, params),
+    }
+}
+
+/// The moments of a point relative to `origin`.
+fn moments_of(p: Vec3, origin: DVec3) -> [f64; MOMENTS] {
+    let p = p.as_dvec3() - origin;
+    [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z]
+}
+
+/// Normals over cubes of Chebyshev radius `r` (prefix sums over grid rows).
+fn cube_normals(grid: &VoxelGrid, r: u32, params: &NormalParams) -> Vec<Vec3> {
+    let n = grid.len();
+    let mut normals = vec![Vec3::NAN; n];
+    if n == 0 {
+        return normals;
+    }
+    let origin = grid.centroids_m[0].as_dvec3();
+    // Flat prefix sums, MOMENTS values per entry: entry i sums voxels 0 .. i.
+    let mut prefix: Vec<f64> = Vec::with_capacity((n + 1) * MOMENTS);
+    let mut acc = [0.0f64; MOMENTS];
+    prefix.extend_from_slice(&acc);
+    for c in &grid.centroids_m {
+        let m = moments_of(*c, origin);
+        for k in 0..MOMENTS {
+            acc[k] += m[k];
+        }
+        prefix.extend_from_slice(&acc);
+    }
+    let moments_at = |i: u32| -> Option<&[f64; MOMENTS]> {
+        let i = i as usize * MOMENTS;
+        prefix.get(i..i + MOMENTS).and_then(|s| s.try_into().ok())
+    };
+    let rows = GridRows::of(grid);
+    for_each_window(&rows, &Stencil::cube(r), |v, windows| {
+        let mut s = [0.0f64; MOMENTS];
+        for w in windows {
+            if let (Some(pa), Some(pb)) = (moments_at(w.lo), moments_at(w.hi)) {
+                for k in 0..MOMENTS {
+                    s[k] += pb[k] - pa[k];
+                }
+            }
+        }
+        normals[v] = normal_from_moments(&s, grid.centroids_m[v], params);
+    });
+    normals
+}
+
+/// The normal from summed moments `(n, x, y, z, xx, xy, xz, yy, yz, zz)`: NaN when `n` is below
+/// `min_voxels` or the covariance has no unique smallest axis.
+fn normal_from_moments(s: &[f64; MOMENTS], at_m: Vec3, params: &NormalParams) -> Vec3 {
+    let count = s[0];
+    if count < f64::from(params.min_voxels.max(3)) {
+        return Vec3::NAN;
+    }
+    let inv = 1.0 / count;
+    let (mx, my, mz) = (s[1] * inv, s[2] * inv, s[3] * inv);
+    let cov = [
+        s[4] * inv - mx * mx,
+        s[5] * inv - mx * my,
+        s[6] * inv - mx * mz,
+        s[7] * inv - my * my,
+        s[8] * inv - my * mz,
+        s[9] * inv - mz * mz,
+    ];
+    match smallest_eigenvector(cov) {
+        Some(nrm) => {
+            let nrm = nrm.as_vec3();
+            if nrm.dot(params.viewpoint_m - at_m) < 0.0 { -nrm } else { nrm }
+        }
+        None => Vec3::NAN,
+    }
+}
+
+/// PCL VCCS's 2-ring normals (see the module docs).
+fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
+    let n = grid.len();
+    if n == 0 || adjacency.offsets.len() != n + 1 {
+        return vec![Vec3::NAN; n];
+    }
+    let origin = grid.centroids_m[0].as_dvec3();
+    let moments: Vec<[f64; MOMENTS]> = grid.centroids_m.iter().map(|c| moments_of(*c, origin)).collect();
+    let ring_sum = |src: &[[f64; MOMENTS]], v: usize, own: &[f64; MOMENTS]| {
+        let mut s = *own;
+        for &w in adjacency.of(v) {
+            if let Some(m) = src.get(w as usize) {
+                for k in 0..MOMENTS {
+                    s[k] += m[k];
+                }
+            }
+        }
+        s
+    };
+    let s1: Vec<[f64; MOMENTS]> = moments.iter().enumerate().map(|(v, m)| ring_sum(&moments, v, m)).collect();
+    moments
+        .iter()
+        .enumerate()
+        .map(|(v, m)| normal_from_moments(&ring_sum(&s1, v, m), grid.centroids_m[v], params))
+        .collect()
+}
+
+/// Moments per voxel in the prefix sums: count, x, y, z, xx, xy, xz, yy, yz, zz.
+const MOMENTS: usize = 10;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid};
+    use crate::rng::SeededRng;
+
+    fn neighbourhoods() -> [NormalParams; 3] {
+        let d = NormalParams::default();
+        [
+            d,
+            NormalParams { neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 2 }, ..d },
+            NormalParams { neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 3 }, ..d },
+        ]
+    }
+
+    #[test]
+    fn fast_eigenvector_matches_jacobi() {
+        let mut rng = SeededRng::new(5);
+        for _ in 0..2000 {
+            let r = DMat3::from_quat(glam::DQuat::from_euler(
+                glam::EulerRot::XYZ,
+                rng.uniform_range(-3.0, 3.0),
+                rng.uniform_range(-3.0, 3.0),
+                rng.uniform_range(-3.0, 3.0),
+            ));
+            // Plane-like spectra as in normal estimation: one small eigenvalue.
+            let small = rng.uniform_range(1e-9, 1e-3);
+            let d = DMat3::from_diagonal(DVec3::new(small, rng.uniform_range(0.01, 1.0), rng.uniform_range(0.01, 1.0)));
+            let m = r * d * r.transpose();
+            let c = [m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z];
+            let fast = smallest_eigenvector(c).expect("well conditioned");
+            let reference = symmetric_eigen3(m);
+            assert!(fast.dot(reference.vectors[0]).abs() > 1.0 - 1e-9, "fast {fast} reference {reference:?}");
+            let values = plane_fit(c).expect("well conditioned").values;
+            for (v, r) in values.iter().zip(reference.values) {
+                assert!((v - r).abs() < 1e-9, "eigenvalues {values:?} reference {reference:?}");
+            }
+        }
+        assert!(smallest_eigenvector([1.0, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
+        assert!(smallest_eigenvector([f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
+        assert!(smallest_eigenvector([0.0; 6]).is_none());
+        // Two equal small eigenvalues (a line along x): no unique normal.
+        assert!(smallest_eigenvector([1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6]).is_none());
+        // plane_fit still reports its spectrum.
+        let line = plane_fit([1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6]).expect("line");
+        assert!((line.values[2] - 1.0).abs() < 1e-9 && line.normal.x.abs() < 1e-9);
+    }
+
+    /// Points on the plane through `p0` spanned by `u`, `w` with Gaussian noise along the normal.
+    fn plane_points(p0: Vec3, u: Vec3, w: Vec3, half_m: f32, step_m: f32, noise_m: f64, rng: &mut SeededRng) -> Vec<Vec3> {
+        let nrm = u.cross(w).normalize();
+        let steps = (2.0 * half_m / step_m) as i32;
+        let mut out = Vec::new();
+        for i in 0..=steps {
+            for j in 0..=steps {
+                let a = -half_m + i as f32 * step_m;
+                let b = -half_m + j as f32 * step_m;
+                out.push(p0 + u * a + w * b + nrm * (rng.gaussian() * noise_m) as f32);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn tilted_plane_normals_point_to_the_camera() {
+        let mut rng = SeededRng::new(1);
+        let u = Vec3::new(1.0, 0.0, 0.3).normalize();
+        let w = Vec3::new(0.0, 1.0, -0.5).normalize();
+        let p0 = Vec3::new(0.01, -0.02, 0.25);
+        let points = plane_points(p0, u, w, 0.04, 0.0007, 0.0003, &mut rng);
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        let mut truth = u.cross(w).normalize();
+        if truth.dot(-p0) < 0.0 {
+            truth = -truth;
+        }
+        for params in neighbourhoods() {
+            let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
+            let mut worst: f32 = 1.0;
+            for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
+                // Away from the patch border the neighbourhood is full.
+                if (*c - p0).dot(u).abs() < 0.035 && (*c - p0).dot(w).abs() < 0.035 {
+                    assert!(nrm.is_finite());
+                    assert!((nrm.length() - 1.0).abs() < 1e-4);
+                    worst = worst.min(nrm.dot(truth));
+                }
+            }
+            assert!(worst > 0.98, "{params:?}: worst cosine {worst}");
+        }
+    }
+
+    #[test]
+    fn sphere_normals_point_outwards_towards_the_camera() {
+        let mut rng = SeededRng::new(2);
+        let centre = Vec3::new(0.0, 0.01, 0.22);
+        let radius = 0.0165;
+        // The camera-facing hemisphere, densely sampled.
+        let mut points = Vec::new();
+        for _ in 0..40_000 {
+            let d = Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, rng.gaussian() as f32).normalize();
+            let p = centre + d * radius;
+            if d.dot(-centre.normalize()) > 0.2 {
+                points.push(p);
+            }
+        }
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        for params in neighbourhoods() {
+            let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
+            let mut checked = 0;
+            for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
+                let radial = (*c - centre).normalize();
+                if radial.dot(-centre.normalize()) > 0.5 {
+                    assert!(nrm.dot(radial) > 0.95, "{params:?}: normal {nrm} radial {radial}");
+                    assert!(nrm.dot(-*c) > 0.0);
+                    checked += 1;
+                }
+            }
+            assert!(checked > 100, "{checked}");
+        }
+    }
+
+    #[test]
+    fn isolated_voxels_get_nan_normals() {
+        let points = vec![Vec3::new(0.0, 0.0, 0.2), Vec3::new(0.002, 0.0, 0.2), Vec3::new(0.05, 0.0, 0.2)];
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        for params in neighbourhoods() {
+            let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
+            assert_eq!(normals.len(), 3);
+            assert!(normals.iter().all(|n| n.is_nan()));
+            let empty = VoxelGrid::default();
+            assert!(estimate_normals(&empty, &voxel_adjacency(&empty), &params).is_empty());
+        }
+        // A straight strand of voxels (flying pixels) has no normal either.
+        let strand: Vec<Vec3> = (0..30).map(|i| Vec3::new(i as f32 * 0.002 + 0.001, 0.001, 0.201)).collect();
+        let grid = voxel_grid(&strand, &VoxelGridParams::default());
+        for params in neighbourhoods() {
+            assert!(estimate_normals(&grid, &voxel_adjacency(&grid), &params).iter().all(|n| n.is_nan()));
+        }
+        // A mismatched adjacency gives NaN, not a panic.
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        assert!(estimate_normals(&grid, &VoxelAdjacency::default(), &NormalParams::default()).iter().all(|n| n.is_nan()));
+    }
+}
