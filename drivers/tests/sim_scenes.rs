@@ -240,8 +240,8 @@ fn phase2_objects_stand_close_but_apart_on_the_table() {
 #[test]
 fn clear_parts_read_through_in_library_scenes() {
     let sim = D435Sim::new(D435SimParams::ideal(), 0).unwrap();
-    // Deodorant cap 16 from straight above: the centre ray passes the clear dome and meets the
-    // inside of the opaque lower half at the bottom of the sphere.
+    // Deodorant cap 16 from straight above: the centre ray meets the opaque dome with nothing
+    // clear in front of it.
     let c = build_scene(SceneId::Phase2('C')).unwrap();
     let t = c.target(4).unwrap();
     let cam = Isometry3::new(Quat::from_rotation_arc(Vec3::Z, Vec3::NEG_Z), t.aim_point_m + Vec3::Z * 0.2);
@@ -249,8 +249,16 @@ fn clear_parts_read_through_in_library_scenes() {
     let (u, v) = (212, 118);
     let i = v * 424 + u;
     assert_eq!(ideal.label(u as u32, v as u32), PixelLabel::Part(t.part));
-    assert!((ideal.z_m[i] - 0.219).abs() < 1e-3, "read-through depth {}", ideal.z_m[i]);
-    assert!((ideal.clear_z_m[i] - 0.181).abs() < 1e-3, "dome at {}", ideal.clear_z_m[i]);
+    assert!((ideal.z_m[i] - 0.181).abs() < 1e-3, "dome depth {}", ideal.z_m[i]);
+    assert!(ideal.clear_z_m[i].is_infinite(), "clear surface at {}", ideal.clear_z_m[i]);
+    // From the side, low down, the ray passes the clear rim and reads through it.
+    let r = 0.019;
+    let rim = t.aim_point_m - Vec3::Z * (0.65 * r);
+    let cam = Isometry3::new(Quat::from_rotation_arc(Vec3::Z, Vec3::NEG_Y), rim + Vec3::Y * 0.2);
+    let ideal = sim.ray_cast(&c, &cam);
+    assert!(ideal.clear_z_m[i] < ideal.z_m[i], "rim {} before {}", ideal.clear_z_m[i], ideal.z_m[i]);
+    assert!((ideal.clear_z_m[i] - (0.2 - r * (1.0f32 - 0.65 * 0.65).sqrt())).abs() < 1e-3);
+    assert_ne!(ideal.label(u as u32, v as u32), PixelLabel::Part(t.part));
     // Bottle 09 from the front: below the label the clear base shows the table behind it.
     let p9 = build_scene(SceneId::Phase1(9)).unwrap();
     let t = &p9.targets[0];

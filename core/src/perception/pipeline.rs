@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Isometry3;
 use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
-use crate::perception::fit::{FitParams, ModelFit, fit_primitives};
+use crate::perception::fit::{FitParams, fit_primitives};
+use crate::perception::model_select::ModelFit;
 use crate::perception::segmentation::{Segmentation, SegmentationParams, segment};
 use crate::perception::target::{TargetParams, select_target};
 use crate::point_cloud::PointCloud;
@@ -133,7 +134,7 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
     let start = Instant::now();
     let segmentation = segment(cloud, &params.segmentation);
     let t_target = Instant::now();
-    let target = select_target(&segmentation, &params.target);
+    let target = select_target(&segmentation, &params.segmentation.crop, &params.target);
     let target_ms = ms_since(t_target);
     let segments: Vec<SegmentSummary> = segmentation
         .segments
@@ -171,9 +172,9 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
     };
     let fit_ms = ms_since(t_fit);
     let timings = StageTimings {
-        crop_ms: segmentation.timings.crop_ms,
-        voxel_ms: segmentation.timings.voxel_ms,
-        segment_ms: segmentation.timings.segment_ms,
+        crop_ms: segmentation.timings.crop_ms as f32,
+        voxel_ms: segmentation.timings.voxel_ms as f32,
+        segment_ms: segmentation.timings.segment_ms as f32,
         target_ms,
         fit_ms,
         total_ms: ms_since(start),

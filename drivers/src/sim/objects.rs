@@ -22,7 +22,7 @@
 //! | 13 box 25x65x101 | - | horizontal, front: face 65 (x) x 25 (z), 101 along y | |
 //! | 14 wallet 26x100x200 | - | tilted, front | rounded spine, see [`WALLET_LEAN_RAD`] |
 //! | 15 box 17x36x58 | - | vertical, front: face 17 (x) x 58 (z), 36 along y | |
-//! | 16 cap sphere 38 | - | on table, top | clear upper half over an opaque lower half |
+//! | 16 cap sphere 38 | - | on table, top | opaque dome over a clear rim |
 //!
 //! The extra sizes the paper does not give (the bottle's clear parts, how far box 07 leans,
 //! the wallet's lean) are named constants below, each with its reasoning.
@@ -338,23 +338,30 @@ fn wallet(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> 
     Ok(ObjectModel { parts: vec![part] })
 }
 
-/// Deodorant cap 16: a sphere of 38 mm, clear above its equator, opaque below; the opaque half
-/// carries the ground truth. The paper marks the cap as "containing a transparent part"
-/// without saying which; a roll-on cap's dome is the clear part. From the top approach the
-/// camera then reads through the dome onto the inside of the lower half (or gets no depth).
+/// Deodorant cap 16: a sphere of 38 mm whose lower rim is clear plastic: opaque above
+/// [`DEO_CAP_CLEAR_RIM_FRACTION`] of the radius below the equator, clear below it. The paper
+/// marks the cap as "containing a transparent part" without saying which, and fits it as a
+/// sphere (3.1: its size over-estimated by about 1 cm, never its kind), so from the top
+/// approach the camera must see an opaque convex dome: a clear dome would show the concave
+/// inside of the lower half instead, which no sphere fit sees. The rim reads through to the
+/// table (or gives no depth). The opaque part carries the ground truth.
 fn deodorant_cap(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> {
     let d = dims_m(entry, 1)?;
     let r = 0.5 * d[0];
     let pose = Isometry3::from_translation(Vec3::new(0.0, 0.0, r));
     let pb = PartBuilder { entry };
-    // Kept side: normal . p <= 0, so +z keeps the lower half and -z the upper half.
-    let (clear_keep, opaque_keep) = (UnitVec3::Z.flipped(), UnitVec3::Z);
-    let mut lower = pb.part("opaque half", PartShape::ball(r), pose, Some(ground_truth(entry, phase)?));
-    lower.part.clip = Some(ClipPlane { normal: opaque_keep, offset_m: 0.0 });
-    let mut upper = pb.clear("clear half", PartShape::ball(r), pose);
-    upper.part.clip = Some(ClipPlane { normal: clear_keep, offset_m: 0.0 });
-    Ok(ObjectModel { parts: vec![lower, upper] })
+    let cut_m = DEO_CAP_CLEAR_RIM_FRACTION * r;
+    // Kept side: normal . p <= offset. The opaque part keeps z >= -cut, the clear rim z <= -cut.
+    let mut opaque = pb.part("opaque dome", PartShape::ball(r), pose, Some(ground_truth(entry, phase)?));
+    opaque.part.clip = Some(ClipPlane { normal: UnitVec3::Z.flipped(), offset_m: cut_m });
+    let mut rim = pb.clear("clear rim", PartShape::ball(r), pose);
+    rim.part.clip = Some(ClipPlane { normal: UnitVec3::Z, offset_m: -cut_m });
+    Ok(ObjectModel { parts: vec![opaque, rim] })
 }
+
+/// How far below the deodorant cap's equator its clear rim starts, as a fraction of the radius
+/// (a modelling choice: about a third of the cap's height is a clear rim).
+const DEO_CAP_CLEAR_RIM_FRACTION: f32 = 0.3;
 
 /// The approach the phase uses for `entry`.
 pub fn approach_of(entry: &Table1Entry, phase: Phase) -> Result<Approach, SceneError> {
