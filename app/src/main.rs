@@ -1,12 +1,53 @@
-//! `dorsal`: the workbench binary.
+//! `dorsal`: the workbench binary. With no subcommand it opens the GUI; the subcommands run
+//! the same pipeline, simulators and links headless.
 
-use clap::Parser;
+mod cli;
+
+use clap::{Parser, Subcommand};
 
 /// Dorsal: a workbench for semi-autonomous prosthesis control with a depth camera on the hand.
 #[derive(Debug, Parser)]
 #[command(name = "dorsal", version, about)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
 
-fn main() {
-    let _cli = Cli::parse();
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Time the perception pipeline per stage over the simulated test set (one core).
+    Bench(cli::bench::BenchArgs),
+    /// Measure the perception pipeline's accuracy on every simulated Table 1 target.
+    Eval(cli::eval::EvalArgs),
+    /// Run the perception pipeline on one frame from a PCD or PLY file.
+    Fit(cli::fit::FitArgs),
+    /// Run the simulated hand behind the Michelangelo bridge's UDP protocol.
+    HandSim(cli::hand_sim::HandSimArgs),
+    /// Render one simulated D435 frame of a scene to a PCD file.
+    Render(cli::render::RenderArgs),
+    /// The simulated scenes.
+    Scene(cli::scene::SceneArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Some(Command::Bench(args)) => cli::bench::run(args),
+        Some(Command::Eval(args)) => cli::eval::run(args),
+        Some(Command::Fit(args)) => cli::fit::run(args),
+        Some(Command::HandSim(args)) => cli::hand_sim::run(args),
+        Some(Command::Render(args)) => cli::render::run(args),
+        Some(Command::Scene(args)) => cli::scene::run(args),
+        None => {
+            use clap::CommandFactory;
+            Cli::command().print_help().map_err(anyhow::Error::from)
+        }
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dorsal: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }

@@ -1,0 +1,94 @@
+//! `dorsal bench`: per-stage timings of the perception pipeline over the simulated test set,
+//! on one core (a one-thread pool; the fits run serially). Measures and prints; asserts nothing.
+
+use anyhow::Result;
+use clap::Args;
+use dorsal_core::perception::pipeline::StageTimings;
+use serde_json::{Value, json};
+
+use super::fit::load_params;
+use super::summary::{median, quantile};
+use super::sweep::{JitterParams, run_target, targets};
+
+/// Options of `dorsal bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Frames per target.
+    #[arg(long, default_value_t = 20)]
+    pub frames: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Pipeline parameters (JSON); defaults otherwise.
+    #[arg(long)]
+    pub params: Option<std::path::PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A one-line description of the machine: CPU model and core count.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned()))
+        .unwrap_or_else(|| "unknown CPU".to_owned());
+    let cores = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
+    format!("{cpu}, {cores} cores")
+}
+
+/// Runs the command.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    if args.frames == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
+    let mut params = load_params(args.params.as_ref())?;
+    params.seed = args.seed;
+    params.parallel_fit = false;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(|_| "bench".into()).build()?;
+    let list = targets()?;
+    let jitter = JitterParams::default();
+    let mut timings: Vec<StageTimings> = Vec::new();
+    for (i, (scene, place)) in list.iter().enumerate() {
+        if !args.json {
+            eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
+        }
+        let outcomes = pool.install(|| run_target(scene, *place, args.frames, args.seed, &params, &jitter))?;
+        timings.extend(outcomes.iter().map(|o| o.result.timings));
+    }
+    if !args.json {
+        eprintln!();
+    }
+    let stages: [(&str, fn(&StageTimings) -> f32); 6] = [
+        ("crop", |t| t.crop_ms),
+        ("voxel", |t| t.voxel_ms),
+        ("segment", |t| t.segment_ms),
+        ("target", |t| t.target_ms),
+        ("fit", |t| t.fit_ms),
+        ("total", |t| t.total_ms),
+    ];
+    let rows: Vec<(&str, f64, f64, f64)> = stages
+        .iter()
+        .map(|(name, get)| {
+            let xs: Vec<f64> = timings.iter().map(|t| f64::from(get(t))).collect();
+            (*name, median(xs.clone()), quantile(xs.clone(), 0.99), xs.iter().copied().fold(0.0, f64::max))
+        })
+        .collect();
+    let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
+    if args.json {
+        let mut stages_json = serde_json::Map::new();
+        for (name, med, p99, max) in &rows {
+            stages_json.insert((*name).to_owned(), json!({"median_ms": med, "p99_ms": p99, "max_ms": max}));
+        }
+        let out = json!({"frames": timings.len(), "machine": machine(), "threads": 1, "build": profile,
+                         "stages": Value::Object(stages_json)});
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!("{} frames, one thread, {profile} build, on {}", timings.len(), machine());
+    println!("{:<8} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
+    for (name, med, p99, max) in rows {
+        println!("{name:<8} {med:>10.3} {p99:>10.3} {max:>10.3}");
+    }
+    Ok(())
+}

@@ -1,0 +1,174 @@
+//! `dorsal eval`: accuracy of the perception pipeline on every simulated Table 1 target.
+
+use anyhow::Result;
+use clap::Args;
+use serde_json::{Value, json};
+
+use super::fit::load_params;
+use super::summary::{median, quantile};
+use super::sweep::{FrameOutcome, JitterParams, run_target, targets};
+
+/// Options of `dorsal eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Seed of the sensor noise, the aiming jitter and RANSAC.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Frames per target.
+    #[arg(long, default_value_t = 20)]
+    pub frames: usize,
+    /// Pipeline parameters (JSON); defaults otherwise.
+    #[arg(long)]
+    pub params: Option<std::path::PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Accuracy figures over a set of frames.
+#[derive(Debug)]
+pub struct Accuracy {
+    /// Frames.
+    pub frames: usize,
+    /// Fraction of frames whose chosen model has the ground-truth kind.
+    pub kind_accuracy: f64,
+    /// Fraction of frames whose target segment lies on the target part.
+    pub target_hit_rate: f64,
+    /// Fraction of frames with no model at all.
+    pub no_model_rate: f64,
+    /// Median absolute grasping-dimension error over frames with the right kind, mm.
+    pub size_error_median_mm: f64,
+    /// 90th percentile of the same, mm.
+    pub size_error_p90_mm: f64,
+    /// Median signed error (bias), mm.
+    pub size_bias_mm: f64,
+    /// Median total pipeline time, ms.
+    pub total_median_ms: f64,
+    /// 99th percentile total pipeline time, ms.
+    pub total_p99_ms: f64,
+}
+
+/// Computes the accuracy figures.
+pub fn accuracy(frames: &[&FrameOutcome]) -> Accuracy {
+    let n = frames.len().max(1) as f64;
+    let right: Vec<&&FrameOutcome> =
+        frames.iter().filter(|f| f.result.primitive().map(|p| p.kind()) == Some(f.truth.kind)).collect();
+    let signed: Vec<f64> =
+        right.iter().filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.truth.grasp_dim_mm))).collect();
+    let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
+    let totals: Vec<f64> = frames.iter().map(|f| f64::from(f.result.timings.total_ms)).collect();
+    Accuracy {
+        frames: frames.len(),
+        kind_accuracy: right.len() as f64 / n,
+        target_hit_rate: frames.iter().filter(|f| f.target_hit).count() as f64 / n,
+        no_model_rate: frames.iter().filter(|f| f.result.primitive().is_none()).count() as f64 / n,
+        size_error_median_mm: median(abs.clone()),
+        size_error_p90_mm: quantile(abs, 0.9),
+        size_bias_mm: median(signed),
+        total_median_ms: median(totals.clone()),
+        total_p99_ms: quantile(totals, 0.99),
+    }
+}
+
+fn accuracy_json(a: &Accuracy) -> Value {
+    let num = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    json!({
+        "frames": a.frames, "kind_accuracy": a.kind_accuracy, "target_hit_rate": a.target_hit_rate,
+        "no_model_rate": a.no_model_rate,
+        "size_error_mm": {"median": num(a.size_error_median_mm), "p90": num(a.size_error_p90_mm),
+                          "bias_median": num(a.size_bias_mm)},
+        "total_ms": {"median": num(a.total_median_ms), "p99": num(a.total_p99_ms)},
+    })
+}
+
+/// Runs the command.
+pub fn run(args: &EvalArgs) -> Result<()> {
+    if args.frames == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
+    let mut params = load_params(args.params.as_ref())?;
+    params.seed = args.seed;
+    let list = targets()?;
+    let jitter = JitterParams::default();
+    let mut all: Vec<FrameOutcome> = Vec::new();
+    let mut per_target = Vec::new();
+    for (i, (scene, place)) in list.iter().enumerate() {
+        if !args.json {
+            eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
+        }
+        let outcomes = run_target(scene, *place, args.frames, args.seed, &params, &jitter)?;
+        per_target.push((scene.clone(), *place, outcomes.len()));
+        all.extend(outcomes);
+    }
+    if !args.json {
+        eprintln!();
+    }
+    let mut rows = Vec::new();
+    let mut start = 0;
+    for (scene, place, n) in &per_target {
+        let frames: Vec<&FrameOutcome> = all[start..start + n].iter().collect();
+        start += n;
+        let a = accuracy(&frames);
+        let Some(first) = frames.first() else { continue };
+        let t = &first.truth;
+        let mut kinds = std::collections::BTreeMap::<String, usize>::new();
+        for f in &frames {
+            *kinds.entry(f.result.primitive().map_or("none", |p| p.kind().name()).to_owned()).or_default() += 1;
+        }
+        rows.push((scene.clone(), *place, t.clone(), a, kinds));
+    }
+    let overall = accuracy(&all.iter().collect::<Vec<_>>());
+    if args.json {
+        let objects: Vec<Value> = rows
+            .iter()
+            .map(|(scene, place, t, a, kinds)| {
+                let mut v = accuracy_json(a);
+                v["scene"] = json!(scene);
+                v["place"] = json!(place);
+                v["object"] = json!(format!("{:02}", t.object_id));
+                v["tag"] = json!(t.tag);
+                v["expected_kind"] = json!(t.kind.name());
+                v["grasp_dim_mm"] = json!(t.grasp_dim_mm);
+                v["models"] = json!(kinds);
+                v
+            })
+            .collect();
+        let out = json!({"seed": args.seed, "frames_per_target": args.frames, "targets": objects,
+                         "overall": accuracy_json(&overall)});
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!(
+        "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>7}  models",
+        "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t_med"
+    );
+    for (scene, place, t, a, kinds) in &rows {
+        println!(
+            "{:<10} {:>2} {:02} {:<17} {:<8} {:>5.0} {:>7.1} {:>7.1} {:>8.2} {:>8.2} {:>7.3}  {}",
+            scene,
+            place,
+            t.object_id,
+            t.tag.chars().take(17).collect::<String>(),
+            t.kind.name(),
+            t.grasp_dim_mm,
+            a.kind_accuracy * 100.0,
+            a.target_hit_rate * 100.0,
+            a.size_error_median_mm,
+            a.size_error_p90_mm,
+            a.total_median_ms,
+            kinds.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
+        );
+    }
+    println!(
+        "overall: {} frames, model kind right {:.1} %, target hit {:.1} %, grasping dimension error median {:.2} mm, p90 {:.2} mm (bias {:+.2} mm), total time median {:.3} ms, p99 {:.3} ms",
+        overall.frames,
+        overall.kind_accuracy * 100.0,
+        overall.target_hit_rate * 100.0,
+        overall.size_error_median_mm,
+        overall.size_error_p90_mm,
+        overall.size_bias_mm,
+        overall.total_median_ms,
+        overall.total_p99_ms
+    );
+    Ok(())
+}

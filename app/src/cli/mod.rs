@@ -1,0 +1,13 @@
+//! The headless subcommands of `dorsal`.
+
+pub mod args;
+pub mod bench;
+pub mod eval;
+pub mod fit;
+pub mod hand_sim;
+pub mod render;
+pub mod report;
+pub mod scene;
+pub mod sim_view;
+pub mod summary;
+pub mod sweep;

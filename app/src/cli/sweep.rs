@@ -1,0 +1,144 @@
+//! The simulated test set shared by `dorsal eval` and `dorsal bench`: every Table 1 object part
+//! from its approach side (the Phase I placements and the Phase II scenes), several frames each
+//! with fresh sensor noise and a little aiming jitter, run through the real pipeline.
+//!
+//! Jitter per frame (uniform, from a seeded RNG): the camera's distance to the part centre in
+//! [-30, +50] mm around the approach path's grasping distance (a user pre-shapes from a bit
+//! further out than the grasp), the camera displaced up to 8 mm sideways from the aim line (a
+//! user's aim is never exact; the paper notes aiming "in the vicinity" works), and the wrist at
+//! any angle of its range (the pipeline must not depend on the camera's roll).
+
+use anyhow::Result;
+use dorsal_core::geometry::Isometry3;
+use dorsal_core::perception::pipeline::{PerceptionResult, PipelineParams, perceive};
+use dorsal_core::rng::SeededRng;
+use dorsal_core::shapes::Primitive;
+use dorsal_core::time::Timestamp;
+use dorsal_drivers::sim::{D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, scene_ids};
+use glam::Vec3;
+
+use super::sim_view::SimView;
+
+/// Jitter of the simulated aim (see the module docs).
+#[derive(Clone, Copy, Debug)]
+pub struct JitterParams {
+    /// Nearest camera distance relative to the grasping distance, metres.
+    pub distance_min_m: f32,
+    /// Farthest camera distance relative to the grasping distance, metres.
+    pub distance_max_m: f32,
+    /// Largest sideways displacement of the camera from the aim line, metres.
+    pub lateral_max_m: f32,
+}
+
+impl Default for JitterParams {
+    fn default() -> Self {
+        Self { distance_min_m: -0.030, distance_max_m: 0.050, lateral_max_m: 0.008 }
+    }
+}
+
+/// One evaluated frame.
+#[derive(Debug)]
+pub struct FrameOutcome {
+    /// Scene name, e.g. "phase2/A".
+    pub scene: String,
+    /// Target place.
+    pub place: u8,
+    /// What the target is.
+    pub truth: GroundTruth,
+    /// The pipeline's result.
+    pub result: PerceptionResult,
+    /// True when most of the chosen target segment's points lie on the target part.
+    pub target_hit: bool,
+    /// The measured grasping dimension (diameter, or aimed face width), millimetres.
+    pub grasp_dim_mm: Option<f32>,
+}
+
+/// Every (scene, place) of the test set, in a fixed order.
+pub fn targets() -> Result<Vec<(String, u8)>> {
+    let mut out = Vec::new();
+    for id in scene_ids() {
+        let view = SimView::new(&id.to_string(), None)?;
+        for t in &view.scene.targets {
+            out.push((id.to_string(), t.place));
+        }
+    }
+    Ok(out)
+}
+
+/// The grasping dimension of a model, millimetres: the diameter of a sphere or cylinder, the
+/// aimed face's width of a cuboid (its second-largest edge when no face was found).
+pub fn grasp_dim_mm(result: &PerceptionResult) -> Option<f32> {
+    match result.primitive()? {
+        Primitive::Sphere(s) => Some(s.diameter_m() * 1e3),
+        Primitive::Cylinder(c) => Some(c.diameter_m() * 1e3),
+        Primitive::Cuboid(b) => Some(match result.face {
+            Some(f) => f.width_m * 1e3,
+            None => {
+                let mut d = b.dims_m;
+                d.sort_by(f32::total_cmp);
+                d[1] * 1e3
+            }
+        }),
+    }
+}
+
+fn target_hit(result: &PerceptionResult, ideal: &RayCastImage, view: &SimView, k: &dorsal_core::Intrinsics) -> bool {
+    let part = view.target().part;
+    let points = result.target_points_m();
+    if points.is_empty() {
+        return false;
+    }
+    let on_part = points
+        .iter()
+        .filter(|p| {
+            k.project(**p).is_some_and(|(u, v)| {
+                u >= 0.0 && v >= 0.0 && ideal.label(u.round() as u32, v.round() as u32) == PixelLabel::Part(part)
+            })
+        })
+        .count();
+    2 * on_part > points.len()
+}
+
+/// Runs `frames` frames of one target.
+pub fn run_target(
+    scene: &str,
+    place: u8,
+    frames: usize,
+    seed: u64,
+    params: &PipelineParams,
+    jitter: &JitterParams,
+) -> Result<Vec<FrameOutcome>> {
+    let view = SimView::new(scene, Some(place))?;
+    let sim = D435Sim::new(D435SimParams::default(), seed)?;
+    let mut rng = SeededRng::new(seed).fork(u64::from(place) + 16 * scene.bytes().map(u64::from).sum::<u64>());
+    let dir = view.target().approach_dir.get();
+    let side = dir.any_orthonormal_vector();
+    let up = dir.cross(side);
+    let mut out = Vec::with_capacity(frames);
+    for k in 0..frames {
+        let distance = view.path.end_distance_m()
+            + rng.uniform_range(f64::from(jitter.distance_min_m), f64::from(jitter.distance_max_m)) as f32;
+        let wrist = view.range.denormalise(rng.uniform() as f32);
+        let mut pose = view.pose(distance, wrist);
+        let angle = rng.uniform_range(0.0, std::f64::consts::TAU) as f32;
+        let radius = jitter.lateral_max_m * (rng.uniform() as f32).sqrt();
+        let offset: Vec3 = (side * angle.cos() + up * angle.sin()) * radius;
+        pose.world_from_socket = Isometry3::from_translation(offset) * pose.world_from_socket;
+        let (world_from_camera, socket_from_camera) = view.camera(&pose);
+        let timestamp = Timestamp::from_ns(k as u64 * 11_111_111);
+        let (frame, ideal) = sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
+        let cloud = frame.to_point_cloud();
+        let frame_params = PipelineParams { seed: params.seed.wrapping_add(k as u64), ..params.clone() };
+        let result = perceive(&cloud, &socket_from_camera, &frame_params);
+        let hit = target_hit(&result, &ideal, &view, &frame.intrinsics);
+        out.push(FrameOutcome {
+            scene: scene.to_owned(),
+            place,
+            truth: view.target().ground_truth.clone(),
+            grasp_dim_mm: grasp_dim_mm(&result),
+            target_hit: hit,
+            result,
+        });
+    }
+    Ok(out)
+}
