@@ -5,4 +5,5 @@
 //! (PCD, PLY), the hand link and the EMG.
 
 pub mod formats;
+pub mod realsense;
 pub mod sim;
