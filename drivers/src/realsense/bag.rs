@@ -159,7 +159,13 @@ impl BagRecording {
         let mut topics: HashMap<u32, String> = HashMap::new();
         let mut chunk_positions = Vec::new();
         for record in bag.index_records() {
-            match record.map_err(|e| bag_err(path, format!("index section: {e}")))? {
+            let record = record.map_err(|e| match e {
+                rosbag::Error::OutOfBounds => {
+                    RecordingError::new(path, Kind::Truncated("the index section is cut short".into()))
+                }
+                other => bag_err(path, format!("index section: {other}")),
+            })?;
+            match record {
                 IndexRecord::Connection(c) => {
                     topics.insert(c.id, c.topic.to_string());
                 }

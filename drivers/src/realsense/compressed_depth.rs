@@ -29,7 +29,7 @@ fn err(detail: impl Into<String>) -> ConvertError {
 }
 
 /// Decodes one `compressedDepth` payload given the message's `format` string.
-pub(crate) fn decode(format: &str, data: &[u8]) -> Result<DepthImage, ConvertError> {
+pub fn decode(format: &str, data: &[u8]) -> Result<DepthImage, ConvertError> {
     let (encoding, codec) = match format.split_once(';') {
         Some((enc, rest)) => {
             let rest = rest.trim();
@@ -105,8 +105,12 @@ mod tests {
         assert!(decode("16UC1; compressedDepth rvl", &payload).unwrap_err().to_string().contains("RVL"));
         assert!(decode("16UC1; png", &payload).is_err());
         assert!(decode("16UC1; compressedDepth png", &payload[..10]).is_err());
-        for cut in [13, 20, payload.len() - 1] {
+        // Cut in the signature, in IHDR, in the IDAT header and in the compressed pixels
+        // (ConfigHeader 12 + signature 8 + IHDR 25 bytes, then IDAT).
+        let iend = 12;
+        for cut in [13, 30, 50, payload.len() - iend - 6] {
             assert!(decode("16UC1; compressedDepth png", &payload[..cut]).is_err(), "cut at {cut}");
         }
+        assert!(decode("16UC1; compressedDepth png", &payload[..payload.len() - iend]).is_err());
     }
 }

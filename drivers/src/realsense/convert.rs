@@ -238,7 +238,7 @@ mod tests {
     fn timestamps_and_intrinsics() {
         assert_eq!(timestamp_from_ros(1, 234_500_000).unwrap().as_ns(), 1_234_500_000);
         assert!(timestamp_from_ros(1, 1_000_000_000).is_err());
-        assert_eq!(timestamp_from_ms(1245.611_111).unwrap().as_ns(), 1_245_611_111);
+        assert_eq!(timestamp_from_ms(1_245.611_111).unwrap().as_ns(), 1_245_611_111);
         assert!(timestamp_from_ms(f64::NAN).is_err());
         assert!(timestamp_from_ms(-1.0).is_err());
         let k = [211.403, 0.0, 212.56, 0.0, 211.403, 117.725, 0.0, 0.0, 1.0];

@@ -3,7 +3,7 @@
 //!
 //! Storage (rosbag2 `sqlite3` plugin): table `topics(id, name, type, serialization_format, ...)`
 //! and table `messages(id, topic_id, timestamp, data)`, `timestamp` in ns since the recording
-//! started, `data` one CDR-serialised message (see [`super::wire`]).
+//! started, `data` one CDR-serialised message (CDR, decoded by this module's private `wire` reader).
 //!
 //! Topics, as found in files written by pyrealsense2 2.59.1 (`tools/realsense_fixtures.py`):
 //! * `/device_<d>/sensor_<s>/Depth_<i>/image/data/compressedDepth`:
@@ -115,12 +115,17 @@ fn message_err(path: &Path, topic: &str, detail: impl Into<String>) -> Recording
     RecordingError::new(path, Kind::Message { topic: topic.to_string(), detail: detail.into() })
 }
 
+/// Column `i` as bytes; rosbag2 stores `BLOB`s, but a `TEXT` value is read as its bytes.
+fn blob(row: &rusqlite::Row<'_>, i: usize) -> rusqlite::Result<Vec<u8>> {
+    Ok(row.get_ref(i)?.as_bytes()?.to_vec())
+}
+
 /// The blob of the first message of `topic_id`, if any.
 fn first_message(db: &Connection, path: &Path, topic_id: i64) -> Result<Option<Vec<u8>>, RecordingError> {
     db.query_row(
         "SELECT data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id LIMIT 1",
         [topic_id],
-        |r| r.get::<_, Vec<u8>>(0),
+        |r| blob(r, 0),
     )
     .optional()
     .map_err(sql(path, "reading a message"))
@@ -273,7 +278,7 @@ impl Db3Recording {
         };
         let blob: Vec<u8> = self
             .db
-            .query_row("SELECT data FROM messages WHERE id = ?1", [id], |r| r.get(0))
+            .query_row("SELECT data FROM messages WHERE id = ?1", [id], |r| blob(r, 0))
             .map_err(sql(path, "reading a depth message"))?;
         let bad = |detail: String| message_err(path, &self.topic_name, detail);
         let frame_err = |source: ConvertError| RecordingError::new(path, Kind::Frame { frame: n, source });
@@ -308,7 +313,7 @@ fn read_metadata(
         .prepare("SELECT timestamp, data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id")
         .map_err(sql(path, "reading frame metadata"))?;
     let rows = stmt
-        .query_map([topic_id], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, Vec<u8>>(1)?)))
+        .query_map([topic_id], |r| Ok((r.get::<_, i64>(0)?, blob(r, 1)?)))
         .map_err(sql(path, "reading frame metadata"))?;
     for row in rows {
         let (t, blob) = row.map_err(sql(path, "reading frame metadata"))?;

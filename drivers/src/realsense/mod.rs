@@ -19,7 +19,7 @@
 //! (`tools/realsense_fixtures.py`).
 
 pub mod bag;
-mod compressed_depth;
+pub mod compressed_depth;
 pub mod convert;
 pub mod db3;
 mod error;
