@@ -134,6 +134,7 @@ pub fn connected_cameras() -> Result<Vec<CameraSummary>, LiveError> {
 /// A streaming D435: depth frames with the device's intrinsics and depth unit.
 pub struct LiveCamera {
     params: LiveParams,
+    frame_timeout: Duration,
     context: Context,
     pipeline: Option<ActivePipeline>,
     camera: CameraSummary,
@@ -233,12 +234,15 @@ fn choose(context: &Context, params: &LiveParams) -> Result<CameraSummary, LiveE
 impl LiveCamera {
     /// Opens the camera `params` names (or the first D435) and starts depth streaming.
     pub fn open(params: LiveParams) -> Result<Self, LiveError> {
-        if !(params.frame_timeout_secs.is_finite() && params.frame_timeout_secs > 0.0) {
-            return Err(LiveError::Params(format!(
-                "frame_timeout_secs = {} must be a positive number",
-                params.frame_timeout_secs
-            )));
-        }
+        let frame_timeout = Duration::try_from_secs_f64(params.frame_timeout_secs)
+            .ok()
+            .filter(|d| !d.is_zero())
+            .ok_or_else(|| {
+                LiveError::Params(format!(
+                    "frame_timeout_secs = {} must be a positive number of seconds",
+                    params.frame_timeout_secs
+                ))
+            })?;
         if params.width_px == 0 || params.height_px == 0 || params.fps_hz == 0 {
             return Err(LiveError::Params(format!(
                 "{}x{} px at {} fps is not a stream",
@@ -250,6 +254,7 @@ impl LiveCamera {
         let started = start(&context, &params, &camera)?;
         Ok(Self {
             params,
+            frame_timeout,
             context,
             pipeline: Some(started.pipeline),
             camera,
@@ -295,7 +300,7 @@ impl LiveCamera {
         if self.pipeline.is_none() {
             self.reconnect()?;
         }
-        let timeout = Duration::from_secs_f64(self.params.frame_timeout_secs);
+        let timeout = self.frame_timeout;
         let waited = match self.pipeline.as_mut() {
             Some(p) => p.wait(Some(timeout)),
             None => return Err(LiveError::DeviceLost { serial: self.camera.serial.clone() }),
