@@ -1,0 +1,55 @@
+//! The Dorsal workbench GUI: an eframe (wgpu) window with the shell ([`app`]) around the 3D
+//! viewport ([`viewport`]).
+//!
+//! `run()` opens the window with the synthetic demo scene; the app proper calls
+//! [`run_with`] with its own [`app::Backend`].
+
+pub mod app;
+pub mod demo;
+pub mod viewport;
+
+pub use app::{AppState, Backend, DepthImageRef, DorsalApp, PanelId, PanelSide, Repaint};
+pub use demo::{DemoBackend, DemoParams};
+
+/// Window title.
+pub const WINDOW_TITLE: &str = "Dorsal";
+
+/// Initial window size, points: fits a 1280 x 800 screen (the smallest laptop screens in use).
+const INITIAL_SIZE_PX: [f32; 2] = [1280.0, 800.0];
+/// Smallest window size, points: both side panels and a usable viewport.
+const MIN_SIZE_PX: [f32; 2] = [800.0, 500.0];
+
+/// eframe options of the Dorsal window: wgpu renderer, no depth buffer or MSAA for egui's
+/// pass (the viewport renders offscreen with its own depth buffer).
+pub fn native_options() -> eframe::NativeOptions {
+    eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title(WINDOW_TITLE)
+            .with_inner_size(INITIAL_SIZE_PX)
+            .with_min_inner_size(MIN_SIZE_PX),
+        renderer: eframe::Renderer::Wgpu,
+        depth_buffer: 0,
+        multisampling: 0,
+        ..Default::default()
+    }
+}
+
+/// Opens the window with the backend made by `make_backend` (given the egui context, so a
+/// backend fed by other threads can keep it to request repaints). Returns when the window
+/// closes.
+pub fn run_with(make_backend: impl FnOnce(&egui::Context) -> Box<dyn Backend> + 'static) -> anyhow::Result<()> {
+    eframe::run_native(
+        WINDOW_TITLE,
+        native_options(),
+        Box::new(move |cc| {
+            let backend = make_backend(&cc.egui_ctx);
+            Ok(Box::new(DorsalApp::new(cc, backend)))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("the Dorsal window failed: {e}"))
+}
+
+/// Opens the window titled "Dorsal" with the synthetic demo scene.
+pub fn run() -> anyhow::Result<()> {
+    run_with(|_| Box::new(DemoBackend::new(DemoParams::default())))
+}
