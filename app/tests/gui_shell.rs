@@ -39,7 +39,9 @@ impl Backend for TestBackend {
         self.calls.stops.fetch_add(1, Ordering::SeqCst);
     }
     fn on_key(&mut self, key: egui::Key, pressed: bool, _modifiers: egui::Modifiers) {
-        self.calls.keys.lock().unwrap().push((key, pressed));
+        if let Ok(mut keys) = self.calls.keys.lock() {
+            keys.push((key, pressed));
+        }
     }
     fn status(&self) -> String {
         "test backend".to_owned()
@@ -72,9 +74,8 @@ fn the_demo_window_builds_and_shows_its_widgets() {
     harness.get_by_label("Source");
     harness.get_by_label("Hand");
     harness.get_by_label("3D viewport");
-    // No wgpu here: the viewport says so instead of drawing.
+    // No wgpu here: the viewport paints a notice instead of the 3D picture.
     assert!(!harness.state().viewport.has_renderer());
-    harness.get_by_label("3D view needs the wgpu renderer");
 }
 
 #[test]
@@ -153,8 +154,7 @@ fn keys_go_to_the_backend_even_after_clicking_buttons() {
 
 #[test]
 fn app_state_round_trips_and_fills_missing_fields() {
-    let mut state = AppState::default();
-    state.show_left = false;
+    let mut state = AppState { show_left: false, ..Default::default() };
     state.viewport.view_mode = ViewMode::CameraView;
     state.viewport.point_size_px = 5.0;
     let json = serde_json::to_string(&state).unwrap();

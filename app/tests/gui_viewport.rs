@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use dorsal_app::gui::viewport::{
-    OrbitCamera, PickGrid, PickParams, ScenePoint, SceneShape, ShapeKind, Viewport, ViewportScene, ViewportState,
+    OrbitCamera, PickGrid, ViewMode, PickParams, ScenePoint, SceneShape, ShapeKind, Viewport, ViewportScene, ViewportState,
 };
 use dorsal_app::gui::{DemoBackend, DemoParams, DorsalApp};
 use egui_kittest::Harness;
@@ -159,6 +159,18 @@ fn viewport_only_snapshot_of_the_demo_scene() {
     harness.snapshot("viewport_demo_scene");
 }
 
+#[test]
+fn camera_view_snapshot_of_the_demo_scene() {
+    let demo = DemoBackend::new(DemoParams::default());
+    let scene = dorsal_app::gui::Backend::scene(&demo).clone();
+    let mut harness = Harness::builder().with_size(egui::vec2(640.0, 420.0)).wgpu().build_eframe(move |cc| {
+        let state = ViewportState { view_mode: ViewMode::CameraView, ..Default::default() };
+        ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state), scene }
+    });
+    harness.run();
+    harness.snapshot("viewport_camera_view");
+}
+
 /// Frame time with 100 k points (prints; asserts nothing about time). Run with
 /// `cargo test -p dorsal --test gui_viewport -- --nocapture frame_time`.
 #[test]
@@ -189,7 +201,7 @@ fn frame_time_100k_points() {
     });
     harness.run();
     harness.render().unwrap();
-    let frames = 10;
+    let frames: u32 = 10;
     let t = Instant::now();
     for _ in 0..frames {
         harness.state_mut().viewport.state.camera.yaw_rad += 0.05;

@@ -88,8 +88,8 @@ impl Default for DemoParams {
     }
 }
 
-/// Segment labels of the demo.
-const TABLE: u32 = 0;
+/// Segment labels of the demo (5 for the table: its palette colour is a calm orange).
+const TABLE: u32 = 5;
 const BOX: u32 = 1;
 const CAN: u32 = 2;
 const BALL: u32 = 3;
@@ -115,8 +115,8 @@ impl Objects {
         let box_dims = Vec3::new(0.060, 0.090, 0.120);
         Self {
             table_z,
-            table_min: Vec3::new(-0.30, -0.10, table_z),
-            table_max: Vec3::new(0.30, 0.35, table_z),
+            table_min: Vec3::new(-0.24, -0.08, table_z),
+            table_max: Vec3::new(0.24, 0.28, table_z),
             box_centre: Vec3::new(-0.13, 0.13, table_z + box_dims.z * 0.5),
             box_rot: Quat::from_rotation_z(20f32.to_radians()),
             box_dims,
@@ -411,7 +411,7 @@ impl DemoBackend {
                 radius_m: o.can_radius + 0.002,
                 length_m: o.can_height + 0.004,
             },
-            color: [60, 255, 120, 255],
+            color: [255, 255, 255, 255],
             wireframe: true,
         });
         // The crop box in the camera frame (paper 2.3).
@@ -461,7 +461,6 @@ impl DemoBackend {
         self.scene.frames = vec![
             SceneFrame { world_from_frame: world_from_camera, size_m: 0.05, label: "camera".to_owned() },
             SceneFrame { world_from_frame: self.world_from_socket, size_m: 0.05, label: "socket".to_owned() },
-            SceneFrame { world_from_frame: Isometry3::IDENTITY, size_m: 0.2, label: "world".to_owned() },
         ];
         self.scene.world_from_hand = Some(world_from_hand);
         self.scene.depth_camera = Some(SceneCamera { world_from_camera, intrinsics: self.intrinsics });
@@ -629,7 +628,7 @@ mod tests {
         let intr = demo.intrinsics;
         assert_eq!(demo.depth_mm.len(), intr.pixel_count());
         let valid = demo.depth_mm.iter().filter(|&&z| z > 0).count();
-        assert!(valid > intr.pixel_count() / 2, "{valid} pixels with depth");
+        assert!(valid > intr.pixel_count() / 4, "{valid} pixels with depth");
         // The optical axis is aimed at the can's middle: the centre pixel sees it at about the
         // socket-to-can distance.
         let centre = demo.depth_mm[(intr.height_px / 2 * intr.width_px + intr.width_px / 2) as usize];

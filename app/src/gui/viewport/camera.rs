@@ -95,14 +95,14 @@ pub struct OrbitCamera {
 }
 
 impl Default for OrbitCamera {
-    /// Looks at a point 0.8 m above the floor (table height) from 0.9 m, 35 deg above, from the
-    /// front-left: a view of a table top.
+    /// Looks at a point 0.8 m above the floor (just above a 0.75 m table top) from 0.7 m,
+    /// 35 deg above, from the front-left: a view of the objects on a table.
     fn default() -> Self {
         Self {
-            target_m: Vec3::new(0.0, 0.0, 0.8),
+            target_m: Vec3::new(0.0, 0.05, 0.8),
             yaw_rad: -2.2,
             pitch_rad: 35f32.to_radians(),
-            distance_m: 0.9,
+            distance_m: 0.7,
         }
     }
 }
@@ -256,7 +256,7 @@ impl RenderView {
 /// [`RenderView::project`] with a precomputed clip-from-world matrix (the picking loop).
 pub fn project_with(clip_from_world: &Mat4, p_m: Vec3, size: Vec2) -> Option<ScreenPoint> {
     let clip = *clip_from_world * p_m.extend(1.0);
-    if !(clip.w > 0.0) {
+    if clip.w.is_nan() || clip.w <= 0.0 {
         return None;
     }
     let ndc = clip.truncate() / clip.w;

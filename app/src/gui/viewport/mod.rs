@@ -335,7 +335,8 @@ impl Viewport {
             if scroll != 0.0 {
                 self.state.camera.zoom(scroll, &params);
             }
-            if zoom != 1.0 && zoom.is_finite() && zoom > 0.0 {
+            // Pinch or ctrl + wheel: a factor, 1 = none.
+            if zoom.is_finite() && zoom > 0.0 && (zoom - 1.0).abs() > f32::EPSILON {
                 self.state.camera.zoom(zoom.ln() / params.zoom_per_px, &params);
             }
         }
@@ -383,12 +384,13 @@ impl Viewport {
                 self.state.camera.focus(t);
                 out.camera_moved = true;
             }
-        } else if response.clicked() && self.measure.enabled {
-            if let Some(h) = &hover {
-                self.measure.click(h.position_m);
-                if self.measure.first_m.is_none() {
-                    out.measured = self.measure.result;
-                }
+        } else if response.clicked()
+            && self.measure.enabled
+            && let Some(h) = &hover
+        {
+            self.measure.click(h.position_m);
+            if self.measure.first_m.is_none() {
+                out.measured = self.measure.result;
             }
         }
         out.hover = hover.map(|pick| Hover { label: scene.label_of(pick.index).map(|l| scene.label_text(l)), pick });

@@ -142,7 +142,7 @@ impl PickGrid {
                         covering = Some(e);
                     }
                     if d2 <= radius * radius
-                        && nearest.is_none_or(|(bd, b)| d2 < bd || (d2 == bd && e.depth < b.depth))
+                        && nearest.is_none_or(|(bd, b)| d2.total_cmp(&bd).then(e.depth.total_cmp(&b.depth)).is_lt())
                     {
                         nearest = Some((d2, e));
                     }

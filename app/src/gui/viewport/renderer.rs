@@ -8,12 +8,12 @@
 //! is skipped and only the copy runs.
 //!
 //! Points are instanced screen-space quads: one 16-byte instance per point (the
-//! [`ScenePoint`] bytes as they are), six vertices made up in the vertex shader from
-//! `vertex_index`, offset in clip space by the point size in pixels. WebGPU's point-list
+//! [`ScenePoint`] bytes as they are), a four-vertex triangle strip made up in the vertex shader
+//! from `vertex_index`, offset in clip space by the point size in pixels. WebGPU's point-list
 //! primitive is always exactly one pixel wide, so it cannot honour an adjustable point size;
-//! quads cost six vertex-shader runs per point, which for 100 k points is 600 k tiny
-//! invocations, well within a frame even on a software rasteriser. Round points discard the
-//! quad's corners in the fragment shader.
+//! quads cost four vertex-shader runs per point (400 k tiny invocations for 100 k points) and
+//! need no index or corner buffer. Round points discard the quad's corners in the fragment
+//! shader.
 //!
 //! Draw order: opaque meshes, points, lines (all depth-tested and depth-writing), then the
 //! translucent meshes one shape at a time from back to front, depth-tested without depth
@@ -222,9 +222,9 @@ struct PointOut {
 
 @vertex
 fn vs_point(@builtin(vertex_index) vi: u32, @location(0) pos: vec3<f32>, @location(1) color: vec4<f32>) -> PointOut {
-    var corners = array<vec2<f32>, 6>(
-        vec2<f32>(-1.0, -1.0), vec2<f32>(1.0, -1.0), vec2<f32>(1.0, 1.0),
-        vec2<f32>(-1.0, -1.0), vec2<f32>(1.0, 1.0), vec2<f32>(-1.0, 1.0));
+    // A triangle strip of four corners.
+    var corners = array<vec2<f32>, 4>(
+        vec2<f32>(-1.0, -1.0), vec2<f32>(1.0, -1.0), vec2<f32>(-1.0, 1.0), vec2<f32>(1.0, 1.0));
     let c = corners[vi];
     let clip = u.clip_from_world * vec4<f32>(pos, 1.0);
     var out: PointOut;
@@ -455,7 +455,15 @@ impl ViewportResources {
             device,
             &module,
             &scene_layout,
-            spec("dorsal_points", "vs_point", "fs_point", &point_buffers, tri, depth_state(true), None),
+            spec(
+                "dorsal_points",
+                "vs_point",
+                "fs_point",
+                &point_buffers,
+                wgpu::PrimitiveTopology::TriangleStrip,
+                depth_state(true),
+                None,
+            ),
         );
         let lines = pipeline(
             device,
@@ -675,7 +683,7 @@ impl ViewportResources {
         if let Some((v, n)) = target.points.slice() {
             pass.set_pipeline(&self.points);
             pass.set_vertex_buffer(0, v);
-            pass.draw(0..6, 0..n);
+            pass.draw(0..4, 0..n);
         }
         if let Some((v, n)) = target.lines.slice() {
             pass.set_pipeline(&self.lines);
