@@ -9,7 +9,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out_dir=screenshots
 mkdir -p "$out_dir"
+# The first free display from 99 up (other X servers may be running).
 display_num=${DISPLAY_NUM:-99}
+while [[ -e "/tmp/.X11-unix/X$display_num" || -e "/tmp/.X$display_num-lock" ]]; do
+    display_num=$((display_num + 1))
+done
 # Seconds to wait for the window, then for the first frames (lavapipe compiles shaders first).
 window_timeout_s=${WINDOW_TIMEOUT_S:-60}
 settle_s=${SETTLE_S:-4}
@@ -31,6 +35,11 @@ cleanup() {
 trap cleanup EXIT
 
 export DISPLAY=":$display_num" XDG_RUNTIME_DIR="$runtime_dir"
+for _ in $(seq 20); do
+    if xdpyinfo >/dev/null 2>&1; then break; fi
+    sleep 0.5
+done
+xdpyinfo >/dev/null 2>&1 || { echo "Xvfb did not start on :$display_num" >&2; exit 1; }
 export WGPU_BACKEND=vulkan VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json
 # No portal or D-Bus session here: keep accesskit from waiting for one.
 export NO_AT_BRIDGE=1

@@ -3,7 +3,8 @@
 //! `cargo run -p dorsal --example viewport_demo -- [--points N] [--animate] [--bench]`
 //! - `--points N`: cloud size (default 30 000).
 //! - `--animate`: turn the wrist continuously.
-//! - `--bench`: animate and redraw as fast as possible, printing the frame rate every 2 s.
+//! - `--bench`: redraw the 3D view as fast as possible (the overlay is marked changed every frame,
+//!   so the viewport's 3D pass runs each time), printing the frame rate every 2 s.
 
 use std::time::{Duration, Instant};
 
@@ -13,6 +14,10 @@ use dorsal_app::gui::{Backend, DemoBackend, DemoParams, DepthImageRef, PanelId, 
 /// Counts frames and prints the rate (the demo backend does the rest).
 struct Bench {
     inner: DemoBackend,
+    /// A copy of the demo's scene whose overlay generation changes every frame.
+    scene: ViewportScene,
+    /// The demo's overlay generation last copied.
+    inner_overlay_generation: u64,
     frames: u32,
     since: Instant,
 }
@@ -22,8 +27,13 @@ const REPORT_EVERY: Duration = Duration::from_secs(2);
 
 impl Backend for Bench {
     fn update(&mut self, ctx: &egui::Context) -> Repaint {
-        self.inner.animate = true;
         let _ = self.inner.update(ctx);
+        let inner = self.inner.scene();
+        if inner.generation != self.scene.generation || inner.overlay_generation != self.inner_overlay_generation {
+            self.inner_overlay_generation = inner.overlay_generation;
+            self.scene = inner.clone();
+        }
+        self.scene.overlay_generation = self.scene.overlay_generation.wrapping_add(1 << 32);
         self.frames += 1;
         let elapsed = self.since.elapsed();
         if elapsed >= REPORT_EVERY {
@@ -35,7 +45,7 @@ impl Backend for Bench {
         Repaint::Now
     }
     fn scene(&self) -> &ViewportScene {
-        self.inner.scene()
+        &self.scene
     }
     fn depth_image(&self) -> Option<DepthImageRef<'_>> {
         self.inner.depth_image()
@@ -76,7 +86,9 @@ fn main() -> anyhow::Result<()> {
         let mut demo = DemoBackend::new(params);
         demo.animate = animate;
         if bench {
-            Box::new(Bench { inner: demo, frames: 0, since: Instant::now() })
+            let scene = demo.scene().clone();
+            let inner_overlay_generation = scene.overlay_generation;
+            Box::new(Bench { inner: demo, scene, inner_overlay_generation, frames: 0, since: Instant::now() })
         } else {
             Box::new(demo)
         }

@@ -171,6 +171,20 @@ fn camera_view_snapshot_of_the_demo_scene() {
     harness.snapshot("viewport_camera_view");
 }
 
+/// CPU seconds used by this process so far (user + system, all threads; lavapipe renders on
+/// worker threads), from `/proc/self/stat`; `None` off Linux. Less sensitive than wall time to
+/// other processes competing for the cores.
+fn process_cpu_secs() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may contain spaces).
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the whole line, 12 and 13 here; in clock ticks,
+    // which are 100 per second on Linux.
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 /// Frame time with 100 k points (prints; asserts nothing about time). Run with
 /// `cargo test -p dorsal --test gui_viewport -- --nocapture frame_time`.
 #[test]
@@ -202,23 +216,125 @@ fn frame_time_100k_points() {
     harness.run();
     harness.render().unwrap();
     let frames: u32 = 10;
-    let t = Instant::now();
-    for _ in 0..frames {
-        harness.state_mut().viewport.state.camera.yaw_rad += 0.05;
-        harness.step();
-        harness.render().unwrap();
-    }
-    let per_frame_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
-    let t = Instant::now();
-    for _ in 0..frames {
-        harness.step();
-        harness.render().unwrap();
-    }
-    let idle_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
+    let time_frames = |harness: &mut Harness<'_, ViewportOnly>, moving: bool| {
+        let (t, cpu) = (Instant::now(), process_cpu_secs());
+        for _ in 0..frames {
+            if moving {
+                harness.state_mut().viewport.state.camera.yaw_rad += 0.05;
+            }
+            harness.step();
+            harness.render().unwrap();
+        }
+        let wall_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
+        let cpu_ms = cpu.zip(process_cpu_secs()).map(|(a, b)| (b - a) * 1e3 / f64::from(frames));
+        (wall_ms, cpu_ms.unwrap_or(f64::NAN))
+    };
+    let (moving_ms, moving_cpu_ms) = time_frames(&mut harness, true);
+    let (idle_ms, idle_cpu_ms) = time_frames(&mut harness, false);
+    harness.state_mut().viewport.state.round_points = false;
+    let (square_ms, square_cpu_ms) = time_frames(&mut harness, true);
+    harness.state_mut().viewport.state.point_size_px = 1.0;
+    let (one_ms, one_cpu_ms) = time_frames(&mut harness, true);
+    println!("square points: {square_ms:.1} ms wall / {square_cpu_ms:.1} ms CPU; 1 px: {one_ms:.1} / {one_cpu_ms:.1}");
     println!(
-        "100k points, {}x{} px: {per_frame_ms:.1} ms per frame with the camera moving, {idle_ms:.1} ms unchanged \
-         (includes the harness's GPU readback)",
+        "100k points, {}x{} px, per frame: camera moving {moving_ms:.1} ms wall / {moving_cpu_ms:.1} ms CPU; \
+         unchanged {idle_ms:.1} ms wall / {idle_cpu_ms:.1} ms CPU (both include the harness's GPU readback)",
         size.x, size.y
     );
     assert!(harness.state().viewport.passes_rendered().unwrap() >= u64::from(frames));
+}
+
+/// The viewport without wgpu (picking and the camera work on the CPU).
+fn cpu_viewport_harness(scene: ViewportScene) -> Harness<'static, ViewportOnly> {
+    // Steps of 1/60 s (the default is 1/4 s), so two clicks can fall within egui's 0.3 s
+    // double-click window.
+    Harness::builder()
+        .with_size(SIZE)
+        .with_step_dt(1.0 / 60.0)
+        .build_eframe(move |cc| ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), camera()), scene })
+}
+
+fn screen_of(harness: &Harness<'_, ViewportOnly>, p: Vec3) -> egui::Pos2 {
+    let app = harness.state();
+    let size = Vec2::new(SIZE.x, SIZE.y);
+    let s = app.viewport.render_view(&app.scene, size).project(p, size).expect("the point is in view");
+    egui::pos2(s.pos.x, s.pos.y)
+}
+
+fn click(harness: &mut Harness<'_, ViewportOnly>, pos: egui::Pos2) {
+    harness.hover_at(pos);
+    harness.run();
+    for pressed in [true, false] {
+        harness.event(egui::Event::PointerButton {
+            pos,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+    }
+    harness.run();
+}
+
+#[test]
+fn measuring_two_clicked_points() {
+    let a = Vec3::new(0.0, -0.03, 0.0);
+    let b = Vec3::new(0.0, 0.05, 0.06);
+    let points = [a, b].map(|p| ScenePoint { position_m: p.to_array(), color: [255; 4] }).to_vec();
+    let mut harness = cpu_viewport_harness(ViewportScene { generation: 1, points, ..Default::default() });
+    harness.run();
+    harness.state_mut().viewport.measure.enabled = true;
+    let (pa, pb) = (screen_of(&harness, a), screen_of(&harness, b));
+    click(&mut harness, pa + egui::vec2(1.0, 0.0));
+    assert_eq!(harness.state().viewport.measure.first_m, Some(a));
+    // Wait out egui's double-click window (0.3 s) so the second click is a click of its own.
+    harness.run_steps(30);
+    click(&mut harness, pb - egui::vec2(0.0, 1.0));
+    let m = harness.state().viewport.measure.result.expect("a measurement");
+    assert!((m.distance_mm() - 100.0).abs() < 1e-3, "{}", m.distance_mm());
+}
+
+#[test]
+fn dragging_orbits_and_the_wheel_zooms() {
+    let mut harness = cpu_viewport_harness(ViewportScene::default());
+    harness.run();
+    let before = harness.state().viewport.state.camera;
+    let centre = egui::pos2(SIZE.x / 2.0, SIZE.y / 2.0);
+    harness.drag_at(centre);
+    harness.run();
+    harness.hover_at(centre + egui::vec2(40.0, 0.0));
+    harness.run();
+    harness.drop_at(centre + egui::vec2(40.0, 0.0));
+    harness.run();
+    let after = harness.state().viewport.state.camera;
+    // Dragging right by 40 points turns the eye left (yaw down) by up to 40 x the orbit rate
+    // (egui may swallow the first pixels before it calls the gesture a drag).
+    let turned = (before.yaw_rad - after.yaw_rad).rem_euclid(std::f32::consts::TAU);
+    let full = 40.0 * harness.state().viewport.params.camera.orbit_rad_per_px;
+    assert!(turned > 0.5 * full && turned <= full + 1e-4, "turned {turned} rad, expected up to {full}");
+    assert_eq!(after.target_m, before.target_m, "orbiting keeps the target");
+    // `drop_at` removes the cursor; the wheel acts only over the viewport.
+    harness.hover_at(centre);
+    harness.run();
+    harness.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: egui::vec2(0.0, 50.0),
+        modifiers: egui::Modifiers::NONE,
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Unknown,
+    });
+    // egui spreads a wheel step over a few frames.
+    harness.run_steps(30);
+    assert!(harness.state().viewport.state.camera.distance_m < after.distance_m);
+}
+
+#[test]
+fn double_click_looks_at_the_point_under_the_cursor() {
+    let p = Vec3::new(0.0, 0.04, -0.02);
+    let points = vec![ScenePoint { position_m: p.to_array(), color: [255; 4] }];
+    let mut harness = cpu_viewport_harness(ViewportScene { generation: 1, points, ..Default::default() });
+    harness.run();
+    let pos = screen_of(&harness, p);
+    click(&mut harness, pos);
+    click(&mut harness, pos);
+    assert_eq!(harness.state().viewport.state.camera.target_m, p);
 }
