@@ -231,17 +231,21 @@ fn frame_time_100k_points() {
     };
     let (moving_ms, moving_cpu_ms) = time_frames(&mut harness, true);
     let (idle_ms, idle_cpu_ms) = time_frames(&mut harness, false);
+    let rendered = harness.state().viewport.passes_rendered().unwrap();
     harness.state_mut().viewport.state.round_points = false;
     let (square_ms, square_cpu_ms) = time_frames(&mut harness, true);
-    harness.state_mut().viewport.state.point_size_px = 1.0;
-    let (one_ms, one_cpu_ms) = time_frames(&mut harness, true);
-    println!("square points: {square_ms:.1} ms wall / {square_cpu_ms:.1} ms CPU; 1 px: {one_ms:.1} / {one_cpu_ms:.1}");
+    // The same scene without its points: what the meshes, the copy and the readback cost.
+    harness.state_mut().viewport.state.round_points = true;
+    harness.state_mut().scene.points.clear();
+    harness.state_mut().scene.generation += 1;
+    let (empty_ms, empty_cpu_ms) = time_frames(&mut harness, true);
     println!(
-        "100k points, {}x{} px, per frame: camera moving {moving_ms:.1} ms wall / {moving_cpu_ms:.1} ms CPU; \
-         unchanged {idle_ms:.1} ms wall / {idle_cpu_ms:.1} ms CPU (both include the harness's GPU readback)",
+        "100k points, {}x{} px, per frame (wall / CPU, with the harness's GPU readback): camera moving \
+         {moving_ms:.1} / {moving_cpu_ms:.1} ms; unchanged {idle_ms:.1} / {idle_cpu_ms:.1} ms; square points \
+         {square_ms:.1} / {square_cpu_ms:.1} ms; no points {empty_ms:.1} / {empty_cpu_ms:.1} ms",
         size.x, size.y
     );
-    assert!(harness.state().viewport.passes_rendered().unwrap() >= u64::from(frames));
+    assert!(rendered >= u64::from(frames), "the 3D pass ran for every moved frame");
 }
 
 /// The viewport without wgpu (picking and the camera work on the CPU).
