@@ -38,10 +38,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::HandSim(args)) => cli::hand_sim::run(args),
         Some(Command::Render(args)) => cli::render::run(args),
         Some(Command::Scene(args)) => cli::scene::run(args),
-        None => {
-            use clap::CommandFactory;
-            Cli::command().print_help().map_err(anyhow::Error::from)
-        }
+        None => dorsal_app::gui::run(),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
