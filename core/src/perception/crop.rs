@@ -10,7 +10,7 @@
 //! The crop keeps, for every kept point, its index in the input cloud (for an organized cloud this
 //! is the pixel index `v * width + u`), so later stages can go back to the image grid.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
 use crate::point_cloud::PointCloud;
@@ -85,12 +85,12 @@ pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
         points_m: Vec::with_capacity(cloud.len()),
         source_indices: Vec::with_capacity(cloud.len()),
     };
-    let (lo, hi) = (params.min_m, params.max_m);
+    let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
     for (i, &p) in cloud.points_m.iter().enumerate() {
-        // The bounds are finite, so NaN and infinite coordinates fail these comparisons; the
-        // non-short-circuit `&` keeps the loop free of data-dependent branches but one.
-        let inside = (p.x >= lo.x) & (p.x <= hi.x) & (p.y >= lo.y) & (p.y <= hi.y) & (p.z >= lo.z) & (p.z <= hi.z);
-        if inside {
+        // The bounds are finite, so NaN and infinite coordinates fail these comparisons (two SIMD
+        // compares per point).
+        let q = Vec3A::from(p);
+        if (q.cmpge(lo) & q.cmple(hi)).all() {
             out.points_m.push(p);
             out.source_indices.push(i as u32);
         }

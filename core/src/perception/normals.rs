@@ -166,14 +166,16 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
             break;
         }
     }
-    if !(poly(l).abs() <= NEWTON_TOLERANCE) {
+    let residual = poly(l).abs();
+    if residual.is_nan() || residual > NEWTON_TOLERANCE {
         return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
     }
     // The other two eigenvalues m <= M satisfy m + M = 1 - l and m M = c1 - l (1 - l).
     let sum = 1.0 - l;
     let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
     let second = 0.5 * (sum - disc.sqrt());
-    if !(second - l > FAST_EIGEN_MIN_GAP) {
+    let gap = second - l;
+    if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
         return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
     }
     let r0 = DVec3::new(a - l, b, cc);

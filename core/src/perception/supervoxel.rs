@@ -144,7 +144,11 @@ fn csr_row<'a>(offsets: &[u32], items: &'a [u32], s: usize) -> &'a [u32] {
     }
 }
 
-/// A growing supervoxel's centre.
+/// Length of a summed unit-normal vector below which the mean normal is undefined (the normals
+/// cancel, or none exists).
+const MEAN_NORMAL_MIN_LENGTH: f64 = 1e-9;
+
+/// A growing supervoxel's centre (`normal` is unit, or zero when undefined).
 #[derive(Clone, Copy, Debug)]
 struct Centre {
     xyz_m: Vec3,
@@ -181,21 +185,28 @@ pub fn supervoxels(
     if seeds.is_empty() {
         return empty;
     }
-    let mut centres: Vec<Centre> =
-        seeds.iter().map(|&v| Centre { xyz_m: grid.centroids_m[v as usize], normal: normals[v as usize] }).collect();
+    // Position and normal of each voxel side by side; a missing normal is stored as the zero
+    // vector, which gives |n . n_c| = 0, i.e. D_n = 1, and adds nothing to the normal sums.
+    let data: Vec<(Vec3, Vec3)> = grid
+        .centroids_m
+        .iter()
+        .zip(normals)
+        .map(|(&p, &nrm)| (p, if nrm.is_finite() { nrm } else { Vec3::ZERO }))
+        .collect();
+    let mut centres: Vec<Centre> = seeds
+        .iter()
+        .map(|&v| {
+            let (xyz_m, normal) = data[v as usize];
+            Centre { xyz_m, normal }
+        })
+        .collect();
     let seed_voxels = seed_m / leaf;
     let layers = ((EXPANSION_REACH_SEED_RADII * seed_voxels).floor() as u32).saturating_sub(1).max(1);
     let spatial_scale = params.spatial_importance / (3.0 * seed_m * seed_m);
     let wn = params.normal_importance;
-    let distance2 = |v: usize, c: &Centre| {
-        let ds2 = (grid.centroids_m[v] - c.xyz_m).length_squared();
-        let cos = normals[v].dot(c.normal).abs();
-        let dn = if cos.is_finite() { 1.0 - cos } else { 1.0 };
-        spatial_scale * ds2 + wn * dn * dn
-    };
 
-    let mut owner = vec![u32::MAX; n];
-    let mut dist = vec![f32::INFINITY; n];
+    // Owner and its distance per voxel (u32::MAX = none).
+    let mut owner: Vec<(u32, f32)> = vec![(u32::MAX, f32::INFINITY); n];
     let mut frontier: Vec<(u32, u32)> = Vec::with_capacity(n);
     let mut next: Vec<(u32, u32)> = Vec::with_capacity(n);
     // Running sums of each supervoxel's voxels (position, normal, count), kept up to date as
@@ -204,42 +215,44 @@ pub fn supervoxels(
     let mut current_seeds = seeds;
     for pass in 0..=params.refine_iterations {
         if pass > 0 {
-            current_seeds = nearest_voxels_to_centres(grid, &owner, &centres);
-            owner.iter_mut().for_each(|o| *o = u32::MAX);
-            dist.iter_mut().for_each(|d| *d = f32::INFINITY);
+            let owners: Vec<u32> = owner.iter().map(|o| o.0).collect();
+            current_seeds = nearest_voxels_to_centres(grid, &owners, &centres);
+            owner.iter_mut().for_each(|o| *o = (u32::MAX, f32::INFINITY));
             sums.iter_mut().for_each(|x| *x = Sums::default());
         }
         frontier.clear();
         for (s, &v) in current_seeds.iter().enumerate() {
-            if v != u32::MAX && owner[v as usize] == u32::MAX {
-                owner[v as usize] = s as u32;
-                dist[v as usize] = 0.0;
-                sums[s].add(grid.centroids_m[v as usize], normals[v as usize]);
+            if let Some(o) = owner.get_mut(v as usize)
+                && o.0 == u32::MAX
+            {
+                *o = (s as u32, 0.0);
+                let (p, nrm) = data[v as usize];
+                sums[s].add(p, nrm);
                 frontier.push((s as u32, v));
             }
         }
         for _ in 0..layers {
             next.clear();
             for &(s, v) in &frontier {
-                if owner[v as usize] != s {
+                if owner[v as usize].0 != s {
                     continue; // Taken over by a nearer supervoxel since it was reached.
                 }
                 let c = centres[s as usize];
                 for &w in adjacency.of(v as usize) {
                     let w = w as usize;
-                    let old = owner[w];
+                    let (old, old_d) = owner[w];
                     if old == s {
                         continue;
                     }
-                    let d = distance2(w, &c);
-                    if d < dist[w] {
-                        let (p, nrm) = (grid.centroids_m[w], normals[w]);
+                    let (p, nrm) = data[w];
+                    let dn = 1.0 - nrm.dot(c.normal).abs();
+                    let d = spatial_scale * (p - c.xyz_m).length_squared() + wn * dn * dn;
+                    if d < old_d {
                         if old != u32::MAX {
                             sums[old as usize].remove(p, nrm);
                         }
                         sums[s as usize].add(p, nrm);
-                        owner[w] = s;
-                        dist[w] = d;
+                        owner[w] = (s, d);
                         next.push((s, w as u32));
                     }
                 }
@@ -253,7 +266,8 @@ pub fn supervoxels(
             }
         }
     }
-    finish(grid, adjacency, &owner, &centres, leaf, seed_m)
+    let owners: Vec<u32> = owner.iter().map(|o| o.0).collect();
+    finish(grid, adjacency, &owners, &centres, leaf, seed_m)
 }
 
 /// Most cells of the dense seed-cell table, relative to the voxel count (plus a constant): past
@@ -331,29 +345,27 @@ struct Sums {
 }
 
 impl Sums {
+    /// Adds a voxel (`n` finite; zero for a voxel without a normal).
     fn add(&mut self, p: Vec3, n: Vec3) {
         self.xyz_m += p.as_dvec3();
-        if n.is_finite() {
-            self.normal += n.as_dvec3();
-        }
+        self.normal += n.as_dvec3();
         self.count += 1;
     }
 
+    /// Removes a voxel added before.
     fn remove(&mut self, p: Vec3, n: Vec3) {
         self.xyz_m -= p.as_dvec3();
-        if n.is_finite() {
-            self.normal -= n.as_dvec3();
-        }
-        self.count -= 1;
+        self.normal -= n.as_dvec3();
+        self.count = self.count.saturating_sub(1);
     }
 
-    /// Moves `c` to the centroid and normalised mean normal; a supervoxel without voxels keeps
-    /// its centre.
+    /// Moves `c` to the centroid and normalised mean normal (zero when the voxels' normals
+    /// cancel or are missing); a supervoxel without voxels keeps its centre.
     fn update(&self, c: &mut Centre) {
         if self.count > 0 {
             c.xyz_m = (self.xyz_m / f64::from(self.count)).as_vec3();
             let len = self.normal.length();
-            c.normal = if len > 1e-9 { (self.normal / len).as_vec3() } else { Vec3::NAN };
+            c.normal = if len > MEAN_NORMAL_MIN_LENGTH { (self.normal / len).as_vec3() } else { Vec3::ZERO };
         }
     }
 }
@@ -396,7 +408,8 @@ fn finish(
         if size > 0 {
             remap[s] = out.centroids_m.len() as u32;
             out.centroids_m.push(centres[s].xyz_m);
-            out.normals.push(centres[s].normal);
+            let nrm = centres[s].normal;
+            out.normals.push(if nrm.length_squared() > 0.0 { nrm } else { Vec3::NAN });
         }
     }
     let m = out.centroids_m.len();

@@ -187,7 +187,7 @@ impl CameraPose {
     }
 
     /// A camera-frame point in the world.
-    pub fn to_world(&self, p_camera_m: Vec3) -> Vec3 {
+    pub fn to_world(self, p_camera_m: Vec3) -> Vec3 {
         self.world_from_camera_rot * p_camera_m + self.eye_m
     }
 }
