@@ -26,8 +26,9 @@
 //!   `k > 0` a convex edge stays convex only when at least `k` common neighbours `c` of `i`
 //!   and `j` have convex edges to both (`k` convex triangles); this stops a chain of slightly
 //!   convex edges from leaking through a single bad connection. The test uses the flags before
-//!   this step, so the order of edges does not matter. `k = 0` is plain LCCP; robin's
-//!   `k_factor = 1` is the paper's extended convexity criterion `CC_e`.
+//!   this step, so the order of edges does not matter. `k = 0` is plain LCCP (the default, see
+//!   [`LccpParams::default`]); PCL's and robin's `k_factor = 1` is the paper's extended
+//!   convexity criterion `CC_e`.
 //!
 //! Regions are the connected components of the graph of convex edges (region growing from the
 //! lowest-index unvisited supervoxel). The paper keeps the regions "that fulfil a minimum size
@@ -63,7 +64,17 @@ pub struct LccpParams {
 
 impl Default for LccpParams {
     /// - robin's LCCP settings (facts.md "Perception pipeline"): concavity tolerance 10 deg,
-    ///   smoothness check on with threshold 0.1, k-factor 1, sanity criterion on.
+    ///   smoothness check on with threshold 0.1, sanity criterion on.
+    /// - `k_factor = 0` (plain LCCP), not robin's 1: in PCL, which robin calls, `k_factor = 1`
+    ///   is the extended criterion (a convex edge needs a convex triangle). With 8 mm seeds the
+    ///   supervoxels along a box's crease are small and the sanity criterion rejects many crease
+    ///   edges, so requiring triangles as well splits convex objects into faces: on the
+    ///   segmentation sweep (16 views each of seven synthetic scenes, Gaussian and 1 mm-stepped
+    ///   depth; `sweep_scenes` in `segmentation.rs`) the 55 x 55 x 95 mm box came out as one
+    ///   segment in 13 of 32 views with `k = 1` against 31 of 32 with `k = 0`, and the two
+    ///   touching boxes as two in 1 of 32 against 31 of 32. The paper's
+    ///   Figure 5C-D, which shows the faces of box 01 as separate segments, is consistent with
+    ///   robin's behaviour; the plain criterion keeps a convex object whole.
     /// - Sanity threshold `theta_max = 60 deg`, `beta_off = 25 deg`, `a = 0.25 / deg`: Stein et
     ///   al. 2014, section 3.2 (and PCL).
     /// - `min_segment_voxels = 50`: the paper keeps segments above a minimum size without giving

@@ -14,9 +14,9 @@
 //!   `r` of `v`'s, counted once. The moments are prefix-summed in the grid's sorted order, and
 //!   the cube is one contiguous run per neighbouring grid row (see [`super::voxel`]), so each
 //!   voxel costs `(2r+1)^2` range differences. On the synthetic scenes of the segmentation tests
-//!   `r = 2` segments a little better than the 2-ring (5 against 12 of 224 sweep cases miss the
-//!   80 % / 90 % coverage and purity bar, mostly the top ring of object 03 seen steeply from
-//!   above), at about twice the cost.
+//!   `r = 2` segments a little better than the 2-ring (5 against 12 of 224 cases of the
+//!   `sweep_scenes` test miss its 80 % coverage / 90 % purity bar, most of them the top ring of
+//!   can 03 seen steeply from above), at about twice the cost.
 //!
 //! From the moments, `C = M2 / n - m m^T` (the covariance), and the normal is the unit
 //! eigenvector of the smallest eigenvalue of `C`, flipped so that `n . (viewpoint - x_v) >= 0`

@@ -353,6 +353,10 @@ pub(crate) mod tests {
         assert!(no_normals.normals.iter().all(|n| n.is_nan()));
     }
 }
+/// Robustness report, not a pass/fail test (`cargo test -p dorsal-core --lib sweep -- --ignored
+/// --nocapture`): each scene seen from 16 directions, with Gaussian and with 1 mm-stepped depth,
+/// and how often every listed surface came out as one segment of its own (80 % coverage, 90 %
+/// purity). `SWEEP_K`, `SWEEP_SANITY=0|1` override LCCP settings; `SWEEP_VERBOSE` prints misses.
 #[cfg(test)]
 mod sweep {
     use super::synthetic_scene::*;
@@ -409,9 +413,9 @@ mod sweep {
             let mut okq = 0;
             let mut total = 0;
             for (k, elev) in [25f32, 40.0, 55.0, 70.0].iter().enumerate() {
-                for az in [-0.6f32, -0.2, 0.25, 0.7] {
+                for (j, az) in [-0.6f32, -0.2, 0.25, 0.7].into_iter().enumerate() {
                     let pose = orbit(target, dist, elev.to_radians(), az);
-                    let seed = 100 + k as u64 * 10 + (az * 10.0) as u64;
+                    let seed = 100 + k as u64 * 10 + j as u64;
                     ok += score(&scene, &pose, &params, &ids, GAUSSIAN_HALF_MM, seed) as u32;
                     okq += score(&scene, &pose, &params, &ids, quant, seed) as u32;
                     total += 1;

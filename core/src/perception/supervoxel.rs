@@ -1,10 +1,14 @@
 //! Supervoxels: Voxel Cloud Connectivity Segmentation (VCCS; Papon, Abramov, Schoeler,
 //! Woergoetter, CVPR 2013), the over-segmentation LCCP works on (paper 2.3).
 //!
+//! The voxel resolution `R_voxel` is the grid's own leaf (PCL's supervoxel class voxelises the
+//! cloud itself, hence its separate parameter; here the voxel grid stage has done it).
+//!
 //! ## Seeding (VCCS section 3.2)
 //! The voxels are binned into seed cells of `s = round(R_seed / R_voxel)` voxels per edge
 //! (cell key `floor(voxel key / s)`). Each occupied cell gives one seed: the voxel whose centroid
-//! is nearest the cell's centre. A seed with fewer than `min_seed_neighbours` 26-neighbours is
+//! is nearest the cell's centre (ties to the lower index); seeds are in cell order. A seed with
+//! fewer than `min_seed_neighbours` 26-neighbours is
 //! dropped (VCCS drops seeds in sparse regions; PCL requires 5 % of the voxels a full ball of
 //! radius `R_seed / 2` would hold, under 2 voxels at the defaults).
 //!
@@ -30,7 +34,7 @@
 //! ## Output normals
 //! The reported normal of a supervoxel, which LCCP compares, is the smallest principal axis of
 //! its voxel centroids (its plane), oriented like the mean voxel normal (or towards the camera
-//! origin when no voxel has a normal). Voxel normals are estimated over a 10 mm cube, so near a
+//! origin when no voxel has a normal). Voxel normals reach 2 voxels (10 mm across), so near a
 //! crease they blend both faces; the mean of them tilts a face's supervoxel next to the crease
 //! by 20 deg or more, which makes LCCP's convexity and sanity tests fail on the crease of a box.
 //! The plane of the supervoxel's own voxels does not blur across the crease. Patches too small or
