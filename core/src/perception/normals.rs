@@ -14,9 +14,9 @@
 //!   `r` of `v`'s, counted once. The moments are prefix-summed in the grid's sorted order, and
 //!   the cube is one contiguous run per neighbouring grid row (see [`super::voxel`]), so each
 //!   voxel costs `(2r+1)^2` range differences. On the synthetic scenes of the segmentation tests
-//!   `r = 2` segments a little better than the 2-ring (5 against 12 of 224 sweep cases miss the
-//!   80 % / 90 % coverage and purity bar, mostly the top ring of object 03 seen steeply from
-//!   above), at about twice the cost.
+//!   `r = 2` segments a little better than the 2-ring (5 against 12 of 224 cases of the
+//!   `sweep_scenes` test miss its 80 % coverage / 90 % purity bar, most of them the top ring of
+//!   can 03 seen steeply from above), at about twice the cost.
 //!
 //! From the moments, `C = M2 / n - m m^T` (the covariance), and the normal is the unit
 //! eigenvector of the smallest eigenvalue of `C`, flipped so that `n . (viewpoint - x_v) >= 0`
@@ -166,14 +166,16 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
             break;
         }
     }
-    if !(poly(l).abs() <= NEWTON_TOLERANCE) {
+    let residual = poly(l).abs();
+    if residual.is_nan() || residual > NEWTON_TOLERANCE {
         return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
     }
     // The other two eigenvalues m <= M satisfy m + M = 1 - l and m M = c1 - l (1 - l).
     let sum = 1.0 - l;
     let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
     let second = 0.5 * (sum - disc.sqrt());
-    if !(second - l > FAST_EIGEN_MIN_GAP) {
+    let gap = second - l;
+    if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
         return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
     }
     let r0 = DVec3::new(a - l, b, cc);
