@@ -84,13 +84,14 @@ fn thread_cpu_ns() -> Option<u64> {
     std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }
 
-/// `FIT_CPU_BATCHES=n` (and optionally `FIT_CPU_TARGET=name`): instead of criterion, runs `n` batches of 200 serial fits per target and
+/// `FIT_CPU_BATCHES=n` (optionally `FIT_CPU_TARGET=name`, `FIT_CPU_PER_BATCH=fits`): instead of
+/// criterion, runs `n` batches of 200 serial fits per target and
 /// prints the median and 90th percentile of the per-fit on-CPU time of the calling thread (one
 /// core), with the wall time for comparison. The kernel updates the figure at scheduler ticks
 /// (4 ms), so a batch of 200 fits resolves 20 us.
 fn cpu_time_report(batches: usize) {
     let params = FitParams::default();
-    const PER_BATCH: u64 = 200;
+    let per_batch: u64 = std::env::var("FIT_CPU_PER_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let only = std::env::var("FIT_CPU_TARGET").ok();
     for (name, cap) in targets() {
         if only.as_deref().is_some_and(|o| o != name) {
@@ -101,13 +102,13 @@ fn cpu_time_report(batches: usize) {
         let mut seed = 0u64;
         for _ in 0..batches {
             let (c0, w0) = (thread_cpu_ns(), std::time::Instant::now());
-            for _ in 0..PER_BATCH {
+            for _ in 0..per_batch {
                 seed += 1;
                 std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false));
             }
-            let wall = w0.elapsed().as_secs_f64() * 1e6 / PER_BATCH as f64;
+            let wall = w0.elapsed().as_secs_f64() * 1e6 / per_batch as f64;
             if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
-                cpu_us.push((b - a) as f64 / 1e3 / PER_BATCH as f64);
+                cpu_us.push((b - a) as f64 / 1e3 / per_batch as f64);
             }
             wall_us.push(wall);
         }

@@ -7,15 +7,15 @@
 //! single plane the depth is 5 mm ("thin" object).
 //!
 //! Here:
-//! 1. Plane 1: free RANSAC plane over all points ([`fit_plane`]). Plane 2 (and 3): RANSAC over the
+//! 1. Plane 1: free RANSAC plane over all points ([`PlaneEstimator`]). Plane 2 (and 3): RANSAC over the
 //!    points not yet explained, restricted to planes within `perpendicular_tolerance_rad` of
 //!    perpendicular to the earlier face(s). A later plane is kept only when it has at least
 //!    `min_face_fraction` of the points (and `min_face_points`), and when it is *adjacent* as two
 //!    visible faces of a convex box are: each face's inliers lie behind the other's plane, seen
 //!    from the camera, except for a `max_front_fraction` within `adjacency_tolerance_m`. This
 //!    rejects a strip of table in front of the box, which is perpendicular but in front. Fitting
-//!    stops once the faces explain more than `coverage_stop_fraction` of the points, or after
-//!    `max_planes`.
+//!    stops once the faces explain more than `coverage_stop_fraction` of the points (the paper's
+//!    70 %; the default is higher, see the field), or after `max_planes`.
 //! 2. Axes. One face: the face normal and two in-plane axes. The paper takes the first two
 //!    principal components; they are ill-defined for a square face (any in-plane direction is a
 //!    principal direction) and then the extents come out up to 41 % too large, so the in-plane
@@ -37,9 +37,9 @@
 use glam::{DMat3, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::fit_plane::{PlaneEstimator, fit_plane, pca_plane, plane_sample_for};
-use super::ransac::{PointSet, RansacParams};
-use crate::geometry::{UnitVec3, covariance_of, symmetric_eigen3};
+use super::fit_plane::{PlaneEstimator, PlaneSample};
+use super::ransac::{PointSet, RansacParams, run_with_params};
+use crate::geometry::{SymmetricEigen3, UnitVec3, covariance_of, symmetric_eigen3};
 use crate::rng::SeededRng;
 use crate::shapes::{Cuboid, Plane};
 
@@ -55,8 +55,12 @@ pub struct CuboidParams {
     /// shows three faces, and when two of them explain less than `coverage_stop_fraction` the
     /// third makes the extents rest on more points. It only changes the result in that case.
     pub max_planes: usize,
-    /// Fitting stops when the faces explain more than this fraction of the points. Default 0.7
-    /// (paper 2.3).
+    /// Fitting stops when the faces explain more than this fraction of the points. The paper
+    /// uses 0.7 (2.3). Default 0.95: the property test (`tests/fit_cuboid.rs`) found boxes whose
+    /// large oblique face explains 77 % and whose narrow frontal face (23 %) was then never
+    /// fitted; without that face's plane to bound it, the large face's width came out 2.2 mm too
+    /// wide (its edge points scatter across the missing face). The other guards (perpendicular,
+    /// at least `min_face_fraction`, adjacent) keep spurious planes out.
     pub coverage_stop_fraction: f32,
     /// Largest deviation from perpendicular between faces, radians. Default 15 deg: PCA normals
     /// of real faces are within 1 deg of the truth at 0.5 mm noise, and bulging cartons bend a
@@ -93,7 +97,7 @@ impl Default for CuboidParams {
     fn default() -> Self {
         Self {
             max_planes: 3,
-            coverage_stop_fraction: 0.7,
+            coverage_stop_fraction: 0.95,
             perpendicular_tolerance_rad: 15f32.to_radians(),
             sample_normal_tolerance_rad: 30f32.to_radians(),
             thin_depth_m: 0.005,
@@ -136,9 +140,14 @@ fn facing_camera(plane: Plane, centroid: Vec3) -> Plane {
     }
 }
 
-fn centroid(data: &PointSet<'_>, idx: &[usize]) -> Vec3 {
-    let sum: DVec3 = idx.iter().map(|&i| data.point(i).as_dvec3()).sum();
-    (sum / idx.len().max(1) as f64).as_vec3()
+/// A fitted face: its plane (normal towards the camera), inliers, their centroid and the
+/// eigen-decomposition of their covariance.
+#[derive(Clone, Debug)]
+struct Face {
+    plane: Plane,
+    inliers: Vec<usize>,
+    centroid: Vec3,
+    eig: SymmetricEigen3,
 }
 
 /// Fits the cuboid (module docs). `None` when no plane with `min_face_points` inliers exists.
@@ -149,60 +158,74 @@ pub fn fit_cuboid(
     rng: &mut SeededRng,
 ) -> Option<CuboidFit> {
     let n = data.len();
-    let threshold = ransac.distance_threshold_m;
     let mut remaining: Vec<usize> = (0..n).collect();
-    let mut faces: Vec<(Plane, Vec<usize>)> = Vec::new();
+    let mut with_normals: Vec<usize> = Vec::with_capacity(n);
+    let mut taken = vec![false; n];
+    let mut faces: Vec<Face> = Vec::new();
     let mut covered = 0usize;
     let min_later = params.min_face_points.max((params.min_face_fraction * n as f32).ceil() as usize);
     for _ in 0..params.max_planes.max(1) {
         if remaining.len() < 3 {
             break;
         }
+        with_normals.clear();
+        with_normals.extend(remaining.iter().copied().filter(|&i| data.normal(i).is_some()));
+        // Point-normal samples when at least half the points have normals (`fit_plane` docs).
+        let (sample, pool) = if !with_normals.is_empty() && 2 * with_normals.len() >= remaining.len() {
+            (PlaneSample::PointNormal, &with_normals)
+        } else {
+            (PlaneSample::ThreePoints, &remaining)
+        };
         let estimator = PlaneEstimator {
-            sample: plane_sample_for(data, &remaining),
-            perpendicular_to: [faces.first().map(|f| f.0.normal), faces.get(1).map(|f| f.0.normal)],
+            sample,
+            perpendicular_to: [faces.first().map(|f| f.plane.normal), faces.get(1).map(|f| f.plane.normal)],
             perpendicular_tolerance_rad: params.perpendicular_tolerance_rad,
             sample_normal_tolerance_rad: Some(params.sample_normal_tolerance_rad),
         };
-        let Some(outcome) = fit_plane(data, &remaining, &estimator, ransac, rng) else { break };
+        let Some(outcome) = run_with_params(&estimator, data, pool, &remaining, ransac, rng) else { break };
         let inliers = outcome.inlier_indices;
         let needed = if faces.is_empty() { params.min_face_points.max(3) } else { min_later };
-        // A face needs points spread in two directions (collinear points give no plane).
-        if inliers.len() < needed || pca_plane(inliers.iter().map(|&i| data.point(i))).is_none() {
+        if inliers.len() < needed {
             break;
         }
-        let plane = facing_camera(outcome.model, centroid(data, &inliers));
-        let adjacent = faces.iter().all(|(other, other_inliers)| {
-            front_fraction(other, data, &inliers, params.adjacency_tolerance_m) <= params.max_front_fraction
-                && front_fraction(&plane, data, other_inliers, params.adjacency_tolerance_m)
+        let Some((mean, cov)) = covariance_of(inliers.iter().map(|&i| data.point(i))) else { break };
+        let eig = symmetric_eigen3(cov);
+        // A face needs points spread in two directions (collinear points give no plane).
+        if !(eig.values[2] > 0.0 && eig.values[1] > 1e-9 * eig.values[2]) {
+            break;
+        }
+        let centroid = mean.as_vec3();
+        let plane = facing_camera(outcome.model, centroid);
+        let adjacent = faces.iter().all(|other| {
+            front_fraction(&other.plane, data, &inliers, params.adjacency_tolerance_m) <= params.max_front_fraction
+                && front_fraction(&plane, data, &other.inliers, params.adjacency_tolerance_m)
                     <= params.max_front_fraction
         });
         if !adjacent {
             break;
         }
-        let mut taken = vec![false; n];
         for &i in &inliers {
             taken[i] = true;
         }
         remaining.retain(|&i| !taken[i]);
         covered += inliers.len();
-        faces.push((plane, inliers));
+        faces.push(Face { plane, inliers, centroid, eig });
         if covered as f32 > params.coverage_stop_fraction * n as f32 {
             break;
         }
     }
     let first = faces.first()?;
-    let first_normal = first.0.normal;
+    let first_normal = first.plane.normal;
     let axes = match faces.len() {
-        1 => one_face_axes(data, &first.1, first_normal)?,
-        2 => two_face_axes(first_normal, faces[1].0.normal)?,
-        _ => three_face_axes(first_normal, faces[1].0.normal, faces[2].0.normal)?,
+        1 => one_face_axes(data, first)?,
+        2 => two_face_axes(first_normal, faces[1].plane.normal)?,
+        _ => three_face_axes(first_normal, faces[1].plane.normal, faces[2].plane.normal)?,
     };
     let cuboid = assemble(data, &faces, axes, params)?;
     Some(CuboidFit {
         cuboid,
-        faces: faces.iter().map(|f| f.0).collect(),
-        face_inliers: faces.iter().map(|f| f.1.len()).collect(),
+        faces: faces.iter().map(|f| f.plane).collect(),
+        face_inliers: faces.iter().map(|f| f.inliers.len()).collect(),
     })
 }
 
@@ -210,10 +233,10 @@ pub fn fit_cuboid(
 /// in-plane ones settled later by extent).
 type Axes = [Vec3; 3];
 
-fn one_face_axes(data: &PointSet<'_>, inliers: &[usize], normal: UnitVec3) -> Option<Axes> {
-    let (_, cov) = covariance_of(inliers.iter().map(|&i| data.point(i)))?;
-    let eig = symmetric_eigen3(cov);
-    let nrm = normal.get();
+fn one_face_axes(data: &PointSet<'_>, face: &Face) -> Option<Axes> {
+    let eig = &face.eig;
+    let inliers = &face.inliers;
+    let nrm = face.plane.normal.get();
     // In-plane basis from PCA (the largest principal component), made exactly perpendicular to
     // the fitted normal.
     let major = eig.vectors[2].as_vec3();
@@ -364,20 +387,25 @@ const FACE_ON_AXIS_COS: f32 = 0.9;
 /// loses most of the face's inliers. The far side is the extent of the other faces (those
 /// parallel to `axis`), or `thin_depth_m` when there are none. Without such a face both sides
 /// come from the extent of all faces.
-fn axis_interval(data: &PointSet<'_>, faces: &[(Plane, Vec<usize>)], axis: Vec3, params: &CuboidParams) -> (f32, f32) {
-    let owner = faces.iter().position(|f| f.0.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
-    let (lo, hi) = faces
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| Some(*k) != owner)
-        .flat_map(|(_, f)| f.1.iter().map(|&i| data.point(i).dot(axis)))
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), t| (lo.min(t), hi.max(t)));
+fn axis_interval(data: &PointSet<'_>, faces: &[Face], axis: Vec3, params: &CuboidParams) -> (f32, f32) {
+    let owner = faces.iter().position(|f| f.plane.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for (k, face) in faces.iter().enumerate() {
+        if Some(k) == owner {
+            continue;
+        }
+        for &i in &face.inliers {
+            let t = data.point(i).dot(axis);
+            lo = lo.min(t);
+            hi = hi.max(t);
+        }
+    }
     let (lo, hi) = (lo - params.edge_padding_m, hi + params.edge_padding_m);
     let Some(k) = owner else { return (lo, hi) };
     let face = &faces[k];
-    let face_t = centroid(data, &face.1).dot(axis);
+    let face_t = face.centroid.dot(axis);
     // The outward normal points at the camera; the box lies on the other side of the face.
-    let outward = face.0.normal.get().dot(axis);
+    let outward = face.plane.normal.get().dot(axis);
     let far = if !(lo.is_finite() && hi.is_finite()) {
         face_t - outward.signum() * params.thin_depth_m
     } else if outward > 0.0 {
@@ -389,7 +417,7 @@ fn axis_interval(data: &PointSet<'_>, faces: &[(Plane, Vec<usize>)], axis: Vec3,
 }
 
 /// Orders the axes, measures the extents and builds the box.
-fn assemble(data: &PointSet<'_>, faces: &[(Plane, Vec<usize>)], axes: Axes, params: &CuboidParams) -> Option<Cuboid> {
+fn assemble(data: &PointSet<'_>, faces: &[Face], axes: Axes, params: &CuboidParams) -> Option<Cuboid> {
     let extent = |axis: Vec3| axis_interval(data, faces, axis, params);
     let mut e0 = extent(axes[0]);
     let mut e1 = extent(axes[1]);

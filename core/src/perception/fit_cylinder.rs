@@ -49,7 +49,8 @@ pub struct CylinderParams {
     /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: with 10 deg normal errors the two
     /// distances of a correct sample differ by up to about 20 % at the radii of Table 1.
     pub sample_radius_tolerance: f32,
-    /// Levenberg-Marquardt iterations of the refinement. Default 8 (3-6 used in the tests).
+    /// Levenberg-Marquardt iterations of each refinement. Default 5: 3-6 are used from a good
+    /// start in the tests, and the local optimisation repeats the refinement from a poor one.
     pub refine_iterations: usize,
     /// How far from an end of the covered segment the flat end (a disc: the top of a cap or a
     /// can) is looked for, metres. Default 3 mm: the inlier threshold plus a 2 mm voxel, as the
@@ -67,7 +68,7 @@ impl Default for CylinderParams {
             max_radius_m: 0.060,
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
-            refine_iterations: 8,
+            refine_iterations: 5,
             end_disc_search_m: 0.003,
             min_end_disc_points: 12,
         }
@@ -157,17 +158,20 @@ pub fn finite_cylinder(
     let half = 0.5 * base.length_m;
     let mid = along(base.center_m);
     let mut ends = [mid - half, mid + half];
-    let inside: Vec<f32> = data
-        .points_m()
-        .iter()
-        .filter(|p| model.axis_distance_m(**p) < model.radius_m - threshold_m)
-        .map(|p| along(*p))
-        .collect();
-    for end in &mut ends {
-        let mut near: Vec<f32> = inside.iter().copied().filter(|h| (h - *end).abs() <= params.end_disc_search_m).collect();
-        if near.len() >= params.min_end_disc_points.max(1) {
-            let k = near.len() / 2;
-            let (_, median, _) = near.select_nth_unstable_by(k, f32::total_cmp);
+    // Axis positions of the points inside the radius near each end.
+    let mut near: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
+    for p in data.points_m() {
+        let h = along(*p);
+        for (k, end) in ends.iter().enumerate() {
+            if (h - end).abs() <= params.end_disc_search_m && model.axis_distance_m(*p) < model.radius_m - threshold_m {
+                near[k].push(h);
+            }
+        }
+    }
+    for (end, hs) in ends.iter_mut().zip(near.iter_mut()) {
+        if hs.len() >= params.min_end_disc_points.max(1) {
+            let k = hs.len() / 2;
+            let (_, median, _) = hs.select_nth_unstable_by(k, f32::total_cmp);
             *end = *median;
         }
     }

@@ -57,8 +57,8 @@ pub struct SphereParams {
     /// and the gap between the two normal lines. Default 0.25, as the cylinder's (10 deg normal
     /// errors move the closest points by up to about 20 % of the radius).
     pub sample_radius_tolerance: f32,
-    /// Levenberg-Marquardt iterations of the geometric refinement. Default 6: it converges in
-    /// 2-4 from the algebraic start in the tests.
+    /// Levenberg-Marquardt iterations of each geometric refinement. Default 5: it converges in
+    /// 2-4 from the algebraic start in the tests, and the local optimisation repeats it.
     pub refine_iterations: usize,
 }
 
@@ -70,7 +70,7 @@ impl Default for SphereParams {
             sample_normal_tolerance_rad: 30f32.to_radians(),
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
-            refine_iterations: 6,
+            refine_iterations: 5,
         }
     }
 }

@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fit_cylinder::closed_cylinder_distance_m;
 use super::ransac::PointSet;
-use crate::shapes::{ModelKind, Primitive};
+use crate::shapes::{Cuboid, Cylinder, ModelKind, Primitive, Sphere};
 
 /// Iterations of the bisection that inverts `sin(x)/x` (each halves a bracket of width pi;
 /// 40 give far below f32 precision).
@@ -140,41 +140,40 @@ struct SurfacePoint {
     radial: bool,
 }
 
-/// Distance and normal of the nearest surface part: the sphere; the closed cylinder (side and
-/// end discs, [`closed_cylinder_distance_m`]); the closed box.
-fn surface_point(primitive: &Primitive, p: Vec3) -> SurfacePoint {
-    match primitive {
-        Primitive::Sphere(s) => {
-            SurfacePoint { distance_m: s.surface_distance_m(p), normal: (p - s.center_m).try_normalize(), radial: true }
-        }
-        Primitive::Cylinder(c) => {
-            let (distance_m, on_disc) = closed_cylinder_distance_m(c, p);
-            let a = c.axis.get();
-            if on_disc {
-                SurfacePoint { distance_m, normal: Some(a), radial: false }
-            } else {
-                let w = p - c.center_m;
-                SurfacePoint { distance_m, normal: (w - a * w.dot(a)).try_normalize(), radial: true }
-            }
-        }
-        Primitive::Cuboid(b) => {
-            // As `Cuboid::surface_distance_m`, with the nearest face's axis on the way.
-            let q = b.local(p).abs() - Vec3::from_array(b.dims_m) * 0.5;
-            let outside = q.max(Vec3::ZERO).length();
-            let inside = q.max_element().min(0.0);
-            let mut nearest = 0usize;
-            for k in 1..3 {
-                if q[k].abs() < q[nearest].abs() {
-                    nearest = k;
-                }
-            }
-            SurfacePoint {
-                distance_m: (outside + inside).abs(),
-                normal: Some(b.axes[nearest].get()),
-                radial: false,
-            }
+/// Distance and normal of the nearest surface part of a sphere.
+#[inline]
+fn sphere_point(s: &Sphere, p: Vec3) -> SurfacePoint {
+    SurfacePoint { distance_m: s.surface_distance_m(p), normal: (p - s.center_m).try_normalize(), radial: true }
+}
+
+/// Distance and normal of the nearest surface part of the closed cylinder (side and end discs,
+/// [`closed_cylinder_distance_m`]).
+#[inline]
+fn cylinder_point(c: &Cylinder, p: Vec3) -> SurfacePoint {
+    let (distance_m, on_disc) = closed_cylinder_distance_m(c, p);
+    let a = c.axis.get();
+    if on_disc {
+        SurfacePoint { distance_m, normal: Some(a), radial: false }
+    } else {
+        let w = p - c.center_m;
+        SurfacePoint { distance_m, normal: (w - a * w.dot(a)).try_normalize(), radial: true }
+    }
+}
+
+/// Distance and normal of the nearest face of the closed box (as `Cuboid::surface_distance_m`,
+/// with the nearest face's axis on the way).
+#[inline]
+fn cuboid_point(b: &Cuboid, p: Vec3) -> SurfacePoint {
+    let q = b.local(p).abs() - Vec3::from_array(b.dims_m) * 0.5;
+    let outside = q.max(Vec3::ZERO).length();
+    let inside = q.max_element().min(0.0);
+    let mut nearest = 0usize;
+    for k in 1..3 {
+        if q[k].abs() < q[nearest].abs() {
+            nearest = k;
         }
     }
+    SurfacePoint { distance_m: (outside + inside).abs(), normal: Some(b.axes[nearest].get()), radial: false }
 }
 
 /// Inverse of `sin(x)/x` on `[0, pi]` for `r` in `[0, 1]`.
@@ -200,40 +199,75 @@ pub fn gather_evidence(
     threshold_m: f32,
     params: &SelectParams,
 ) -> FitEvidence {
+    // One monomorphic loop per kind (the match stays out of the per-point loop).
+    match primitive {
+        Primitive::Sphere(s) => evidence_with(|p| sphere_point(s, p), true, data, threshold_m, params),
+        Primitive::Cylinder(c) => evidence_with(|p| cylinder_point(c, p), true, data, threshold_m, params),
+        Primitive::Cuboid(b) => evidence_with(|p| cuboid_point(b, p), false, data, threshold_m, params),
+    }
+    .with_coverage(primitive)
+}
+
+/// The sums behind [`FitEvidence`], over the points of `data` against `surface`.
+fn evidence_with(
+    surface: impl Fn(Vec3) -> SurfacePoint,
+    curved: bool,
+    data: &PointSet<'_>,
+    threshold_m: f32,
+    params: &SelectParams,
+) -> EvidenceSums {
     let min_cos = params.normal_tolerance_rad.cos();
-    let mut inliers = 0usize;
-    let mut sum_sq = 0.0f64;
-    let mut with_normal = 0usize;
-    let mut agreeing = 0usize;
-    let mut resultant = Vec3::ZERO.as_dvec3();
-    let mut radial_count = 0usize;
+    let mut sums = EvidenceSums { total: data.len(), ..EvidenceSums::default() };
     for (i, &p) in data.points_m().iter().enumerate() {
-        let sp = surface_point(primitive, p);
+        let sp = surface(p);
         let r = sp.distance_m;
         if !(r < threshold_m) {
             continue;
         }
-        inliers += 1;
-        sum_sq += f64::from(r) * f64::from(r);
+        sums.inliers += 1;
+        sums.sum_sq += f64::from(r) * f64::from(r);
         if let (Some(n), Some(s)) = (data.normal(i), sp.normal) {
-            with_normal += 1;
-            agreeing += usize::from(n.dot(s).abs() >= min_cos);
+            sums.with_normal += 1;
+            sums.agreeing += usize::from(n.dot(s).abs() >= min_cos);
         }
-        if let (Some(s), true) = (sp.normal, sp.radial) {
-            resultant += s.as_dvec3();
-            radial_count += 1;
+        if curved && sp.radial {
+            if let Some(s) = sp.normal {
+                sums.resultant += s.as_dvec3();
+                sums.radial_count += 1;
+            }
         }
     }
-    let rms_m = if inliers == 0 { 0.0 } else { (sum_sq / inliers as f64).sqrt() as f32 };
-    let normal_agreement =
-        (with_normal >= params.min_normals_checked.max(1)).then(|| agreeing as f32 / with_normal as f32);
-    let mean_resultant = if radial_count == 0 { 1.0 } else { (resultant.length() / radial_count as f64) as f32 };
-    let coverage_rad = match primitive {
-        Primitive::Sphere(_) => Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()),
-        Primitive::Cylinder(_) => Some(2.0 * inverse_sinc(mean_resultant)),
-        Primitive::Cuboid(_) => None,
-    };
-    FitEvidence { inliers, total: data.len(), rms_m, normal_agreement, coverage_rad }
+    sums.min_normals = params.min_normals_checked.max(1);
+    sums
+}
+
+/// Running sums of [`evidence_with`].
+#[derive(Clone, Copy, Debug, Default)]
+struct EvidenceSums {
+    total: usize,
+    inliers: usize,
+    sum_sq: f64,
+    with_normal: usize,
+    agreeing: usize,
+    resultant: glam::DVec3,
+    radial_count: usize,
+    min_normals: usize,
+}
+
+impl EvidenceSums {
+    fn with_coverage(self, primitive: &Primitive) -> FitEvidence {
+        let rms_m = if self.inliers == 0 { 0.0 } else { (self.sum_sq / self.inliers as f64).sqrt() as f32 };
+        let normal_agreement =
+            (self.with_normal >= self.min_normals).then(|| self.agreeing as f32 / self.with_normal as f32);
+        let mean_resultant =
+            if self.radial_count == 0 { 1.0 } else { (self.resultant.length() / self.radial_count as f64) as f32 };
+        let coverage_rad = match primitive {
+            Primitive::Sphere(_) => Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()),
+            Primitive::Cylinder(_) => Some(2.0 * inverse_sinc(mean_resultant)),
+            Primitive::Cuboid(_) => None,
+        };
+        FitEvidence { inliers: self.inliers, total: self.total, rms_m, normal_agreement, coverage_rad }
+    }
 }
 
 /// The selection score of a model of `kind` with `evidence` (module docs).
@@ -283,7 +317,6 @@ pub fn choose_best(fits: &[ModelFit], params: &SelectParams) -> Option<usize> {
 mod tests {
     use super::*;
     use crate::geometry::UnitVec3;
-    use crate::shapes::{Cuboid, Cylinder, Sphere};
 
     fn fit(kind: ModelKind, score: f32) -> ModelFit {
         let primitive = match kind {

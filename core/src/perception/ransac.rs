@@ -25,8 +25,9 @@
 //! 3. The best [`RansacParams::finalists`] hypotheses of the preview are scored on a larger
 //!    random verification subset ([`RansacParams::verify_points`]); the best is refined on its
 //!    inliers ([`Estimator::refine`], LO-RANSAC, Chum, Matas & Kittler 2003) for up to
-//!    [`RansacParams::local_optimisation_rounds`] rounds, keeping a refinement only when it
-//!    lowers the cost there; the final model is scored once on all points.
+//!    [`RansacParams::local_optimisation_rounds`] rounds with a shrinking inlier threshold (until
+//!    the cost stops falling), keeping a refinement only when it lowers the cost there; the
+//!    final model is scored once on all points.
 //!
 //! The hot loop does not allocate: the preview, the finalists and the sample live in buffers
 //! made before it.
@@ -286,9 +287,17 @@ pub struct RansacParams {
     /// Hypotheses kept from the preview for verification (at most [`MAX_FINALISTS`]). Default 3:
     /// guards against a preview that favours a slightly worse hypothesis.
     pub finalists: usize,
-    /// Rounds of refinement on the inliers of the best model (LO-RANSAC). Default 2: in the tests
-    /// the second round changes radii by < 0.1 mm and a third by nothing measurable.
+    /// Most rounds of refinement on the inliers of the best model (LO-RANSAC): the inlier
+    /// threshold shrinks over the first three (next field), then the rounds go on while the cost
+    /// still falls by 2 %. Default 8: a good hypothesis stops after 3-4; the worst starts met in
+    /// the property tests (40 % inliers) needed 6.
     pub local_optimisation_rounds: usize,
+    /// The first refinement round takes inliers within this many thresholds, shrinking linearly
+    /// to one threshold by the third round (the iterative LO of Chum, Matas & Kittler 2003).
+    /// Default 3: a hypothesis 1-2 mm off (a cylinder 2.5 mm too thin, axis shifted) keeps only
+    /// 80 % of the surface within one threshold and a refinement on those stays there; within
+    /// three thresholds it takes the whole surface (found by the cylinder property test).
+    pub local_optimisation_threshold_factor: f32,
     /// Most inliers handed to a refinement (an even stride through them). Default 256: a least
     /// squares fit on 256 points of a half view with 0.5 mm noise has a radius standard error
     /// near 0.06 mm, far below the 2 mm target, and it bounds the refinement time (with 1024 the
@@ -308,7 +317,8 @@ impl Default for RansacParams {
             preview_points: 128,
             verify_points: 1024,
             finalists: 3,
-            local_optimisation_rounds: 2,
+            local_optimisation_rounds: 8,
+            local_optimisation_threshold_factor: 3.0,
             refine_max_points: 256,
             scoring: ScoringKind::Msac,
         }
@@ -425,6 +435,14 @@ fn score_all<E: Estimator, C: Scoring>(
     (mean, count)
 }
 
+/// Rounds over which the local optimisation's inlier threshold shrinks to the threshold.
+const LO_SHRINK_ROUNDS: usize = 3;
+
+/// Relative cost decrease below which the local optimisation stops (once at the threshold):
+/// the slow starts of the property tests gained 9-13 % per round; a converged model gains
+/// under 1 %, a wrong model kind (a cylinder on a ball) creeps by 1-2 %.
+const LO_MIN_RELATIVE_GAIN: f32 = 0.02;
+
 /// Points between two checks of the statistical bail-out.
 const BAIL_OUT_CHECK_EVERY: usize = 16;
 
@@ -517,46 +535,53 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         }
     }
 
-    // Finalists scored on the verification subset; `best_inliers` holds the best one's inliers.
-    let mut best_inliers = vec![0usize; eval.len()];
+    // Finalists scored on the verification subset (`scratch` receives inlier indices).
     let mut scratch = vec![0usize; eval.len()];
-    let mut best: Option<(f32, usize, E::Model)> = None;
+    let mut best: Option<(f32, E::Model)> = None;
     for f in finalists.items.iter().flatten() {
-        let (cost, count) = score_all(estimator, scoring, data, verify, &f.model, &mut scratch);
-        if best.is_none_or(|(c, _, _)| cost < c) {
-            best = Some((cost, count, f.model));
-            std::mem::swap(&mut best_inliers, &mut scratch);
+        let (cost, _) = score_all(estimator, scoring, data, verify, &f.model, &mut scratch);
+        if best.is_none_or(|(c, _)| cost < c) {
+            best = Some((cost, f.model));
         }
     }
-    let (mut cost, mut count, mut model) = best?;
+    let (mut cost, mut model) = best?;
 
-    // Local optimisation on the inliers in the verification subset (an even stride through them
-    // when there are many).
+    // Local optimisation on the inliers in the verification subset: the inlier threshold shrinks
+    // from `local_optimisation_threshold_factor` thresholds to one over the first three rounds,
+    // then stays at one; rounds continue while the cost falls by more than
+    // `LO_MIN_RELATIVE_GAIN` (an even stride through the inliers when there are many).
     let cap = params.refine_max_points.max(sample_size);
-    let mut refine_set: Vec<usize> = Vec::with_capacity(cap);
-    for _ in 0..params.local_optimisation_rounds {
+    let widest = params.local_optimisation_threshold_factor.max(1.0);
+    let mut refine_set: Vec<usize> = Vec::with_capacity(verify.len());
+    for round in 0..params.local_optimisation_rounds {
+        let shrink = (round as f32 / (LO_SHRINK_ROUNDS - 1) as f32).min(1.0);
+        let factor = widest - (widest - 1.0) * shrink;
+        let wide = factor * scoring.threshold_m();
         refine_set.clear();
-        if count > cap {
-            refine_set.extend((0..cap).map(|k| best_inliers[k * count / cap]));
-        } else {
-            refine_set.extend_from_slice(&best_inliers[..count]);
+        refine_set.extend(verify.iter().copied().filter(|&i| estimator.residual_m(&model, data.point(i)) < wide));
+        let len = refine_set.len();
+        if len > cap {
+            for k in 0..cap {
+                refine_set[k] = refine_set[k * len / cap];
+            }
+            refine_set.truncate(cap);
         }
-        let Some(refined) = estimator.refine(data, &refine_set, &model) else { break };
-        let (refined_cost, refined_count) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
+        let Some(refined) = estimator.refine(data, &refine_set, &model) else { continue };
+        let (refined_cost, _) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
+        let gain = (cost - refined_cost) / cost.max(f32::MIN_POSITIVE);
         if refined_cost < cost {
             cost = refined_cost;
-            count = refined_count;
             model = refined;
-            std::mem::swap(&mut best_inliers, &mut scratch);
-        } else {
+        }
+        if shrink >= 1.0 && gain < LO_MIN_RELATIVE_GAIN {
             break;
         }
     }
 
     // The final model on all evaluated points.
-    let (mean_cost, inliers) = score_all(estimator, scoring, data, eval, &model, &mut best_inliers);
-    best_inliers.truncate(inliers);
-    Some(RansacOutcome { model, inliers, inlier_indices: best_inliers, mean_cost, iterations })
+    let (mean_cost, inliers) = score_all(estimator, scoring, data, eval, &model, &mut scratch);
+    scratch.truncate(inliers);
+    Some(RansacOutcome { model, inliers, inlier_indices: scratch, mean_cost, iterations })
 }
 
 /// Runs [`run_ransac`] with the scoring chosen in `params`, a [`UniformSampler`] over

@@ -290,3 +290,35 @@ pub fn median_p90(values: &[f32]) -> (f32, f32) {
     let at = |q: f32| v[((q * v.len() as f32).ceil() as usize).clamp(1, v.len()) - 1];
     (at(0.5), at(0.9))
 }
+
+/// A sensor without the crop box (so that random scenes are seen whole) and with `noise_m`.
+pub fn uncropped(noise_m: f32) -> Sensor {
+    Sensor { noise_m, crop: (Vec3::splat(-10.0), Vec3::splat(10.0)), ..Sensor::default() }
+}
+
+/// A point `distance_m` from the camera in a random direction within `half_angle_rad` of the
+/// optical axis.
+pub fn random_center(rng: &mut SeededRng, distance_m: f32, half_angle_rad: f32) -> Vec3 {
+    let cos_max = half_angle_rad.cos();
+    let z = 1.0 - rng.uniform() as f32 * (1.0 - cos_max);
+    let phi = rng.uniform_range(0.0, std::f64::consts::TAU) as f32;
+    let s = (1.0 - z * z).max(0.0).sqrt();
+    Vec3::new(s * phi.cos(), s * phi.sin(), z) * distance_m
+}
+
+/// A random unit vector at least `min_angle_rad` away from `+-dir` (for cylinder axes seen from
+/// the side).
+pub fn random_axis_away_from(rng: &mut SeededRng, dir: Vec3, min_angle_rad: f32) -> Vec3 {
+    let d = dir.normalize();
+    loop {
+        let v = random_rotation(rng) * Vec3::X;
+        if v.dot(d).abs() <= min_angle_rad.cos() {
+            return v;
+        }
+    }
+}
+
+/// Proptest cases: `PROPTEST_CASES` when set (for long runs), else `default`.
+pub fn proptest_cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}
