@@ -59,6 +59,11 @@ pub struct CylinderParams {
     /// Fewest points inside the radius near an end for it to count as a flat end. Default 12, as
     /// the cuboid's smallest face.
     pub min_end_disc_points: usize,
+    /// Largest gap along the axis within the covered segment, metres. Default 8 mm (four 2 mm
+    /// voxels): the visible side of a can is continuous along its axis, and a 20 % strip of
+    /// table points touching it otherwise stretched the length threefold and misplaced the
+    /// end discs (robustness test in `tests/fit_robustness.rs`).
+    pub max_axis_gap_m: f32,
 }
 
 impl Default for CylinderParams {
@@ -71,6 +76,7 @@ impl Default for CylinderParams {
             refine_iterations: 5,
             end_disc_search_m: 0.003,
             min_end_disc_points: 12,
+            max_axis_gap_m: 0.008,
         }
     }
 }
@@ -118,6 +124,62 @@ impl CylinderModel {
     }
 }
 
+/// Most histogram bins [`densest_run`] uses; beyond, the bins are widened.
+const MAX_RUN_BINS: usize = 4096;
+
+/// The interval `(lo, hi)` of the most populated run of `values` in which consecutive values
+/// are at most `max_gap` apart (the values sorted); `None` for no finite values.
+///
+/// Computed on a histogram of bins `max_gap / 2` wide: a run continues over at most one empty
+/// bin, so a gap of more than `max_gap` always splits it and one under `max_gap / 2` never
+/// does. The run's exact ends are the extreme values in its bins.
+pub fn densest_run(values: &[f32], max_gap: f32) -> Option<(f32, f32)> {
+    let (lo, hi) = values.iter().filter(|v| v.is_finite()).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+        (lo.min(v), hi.max(v))
+    });
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    if !(max_gap > 0.0) || hi - lo <= max_gap {
+        return Some((lo, hi));
+    }
+    let width = (0.5 * max_gap).max((hi - lo) / MAX_RUN_BINS as f32);
+    let bins = (((hi - lo) / width) as usize + 1).min(MAX_RUN_BINS + 1);
+    let bin_of = |v: f32| (((v - lo) / width) as usize).min(bins - 1);
+    let mut counts = vec![0usize; bins];
+    for &v in values.iter().filter(|v| v.is_finite()) {
+        counts[bin_of(v)] += 1;
+    }
+    // Runs of occupied bins separated by at most one empty bin.
+    let (mut best, mut best_count) = ((0usize, 0usize), 0usize);
+    let mut start: Option<usize> = None;
+    let mut run_count = 0usize;
+    let mut last_occupied = 0usize;
+    for (b, &c) in counts.iter().enumerate() {
+        if c == 0 {
+            continue;
+        }
+        match start {
+            Some(_) if b - last_occupied <= 2 => run_count += c,
+            _ => {
+                start = Some(b);
+                run_count = c;
+            }
+        }
+        last_occupied = b;
+        if run_count > best_count {
+            best_count = run_count;
+            best = (start.unwrap_or(b), b);
+        }
+    }
+    let (run_lo, run_hi) = values
+        .iter()
+        .filter(|v| v.is_finite())
+        .filter(|&&v| (best.0..=best.1).contains(&bin_of(v)))
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    (run_lo.is_finite() && run_hi.is_finite()).then_some((run_lo, run_hi))
+}
+
 /// Distance from `p` to the surface of the closed cylinder `c` (lateral surface and the two end
 /// discs), metres, and which part is nearest (`true` for a disc).
 pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
@@ -136,8 +198,10 @@ pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
 }
 
 /// The finite cylinder of `model` on `data` (paper's "cylinder" with its length):
-/// - the covered segment is the extent of the lateral inliers `lateral_inliers` (indices into
-///   `data`, distance to the side below `threshold_m`) along the axis, the centre its middle;
+/// - the covered segment is the extent along the axis of the lateral inliers `lateral_inliers`
+///   (indices into `data`, distance to the side below `threshold_m`): of their densest run
+///   without gaps over `max_axis_gap_m` ([`densest_run`]), so that stray points on the surface's
+///   extension (a table touching the can) do not stretch it; the centre is its middle;
 /// - an end is moved onto a flat end (disc) when at least `min_end_disc_points` points inside
 ///   the radius (by more than the threshold) lie within `end_disc_search_m` of it along the axis:
 ///   the disc's position is their median along the axis. The top of a cap seen from slightly
@@ -154,10 +218,9 @@ pub fn finite_cylinder(
 ) -> Option<Cylinder> {
     let a = model.axis.get();
     let along = |p: Vec3| (p - model.axis_point_m).dot(a);
-    let base = model.covering(lateral_inliers.iter().map(|&i| data.point(i)))?;
-    let half = 0.5 * base.length_m;
-    let mid = along(base.center_m);
-    let mut ends = [mid - half, mid + half];
+    let hs: Vec<f32> = lateral_inliers.iter().map(|&i| along(data.point(i))).collect();
+    let (lo, hi) = densest_run(&hs, params.max_axis_gap_m)?;
+    let mut ends = [lo, hi];
     // Axis positions of the points inside the radius near each end.
     let mut near: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
     for p in data.points_m() {
@@ -383,6 +446,18 @@ mod tests {
         let finite = m.covering(inliers).unwrap();
         assert!((finite.length_m - 0.1).abs() < 0.004, "length {}", finite.length_m);
         assert!((finite.center_m - center).length() < 0.003);
+    }
+
+    #[test]
+    fn densest_run_ignores_far_strays() {
+        let mut v: Vec<f32> = (0..100).map(|i| i as f32 * 0.001).collect();
+        v.extend([0.5, 0.51, -0.3]);
+        assert_eq!(densest_run(&v, 0.008), Some((0.0, 99.0 * 0.001)));
+        // Small gaps do not split.
+        let gappy: Vec<f32> = (0..50).map(|i| i as f32 * 0.003).collect();
+        assert_eq!(densest_run(&gappy, 0.008), Some((0.0, 49.0 * 0.003)));
+        assert_eq!(densest_run(&[f32::NAN], 0.008), None);
+        assert_eq!(densest_run(&[0.2], 0.008), Some((0.2, 0.2)));
     }
 
     #[test]

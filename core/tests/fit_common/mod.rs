@@ -322,3 +322,11 @@ pub fn random_axis_away_from(rng: &mut SeededRng, dir: Vec3, min_angle_rad: f32)
 pub fn proptest_cases(default: u32) -> u32 {
     std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
+
+pub mod pcd;
+
+/// Reads `data/<rel>` of the repository.
+pub fn repo_file(rel: &str) -> Vec<u8> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("data").join(rel);
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
