@@ -5,7 +5,7 @@
 #[path = "../tests/fit_common/mod.rs"]
 mod fit_common;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group};
 use dorsal_core::perception::fit::{FitParams, fit_primitives};
 use dorsal_core::perception::fit_cuboid::fit_cuboid;
 use dorsal_core::perception::fit_cylinder::fit_cylinder;

@@ -109,7 +109,7 @@ pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &Aime
         let plane = Plane::through(face.center_m, face.normal);
         // Step 2: the intersection (rejected when parallel, behind or nearer than the minimum).
         let Some(t) = plane.ray_parameter(origin, dir) else { continue };
-        if !(t >= params.min_hit_distance_m) {
+        if t.is_nan() || t < params.min_hit_distance_m {
             continue;
         }
         let hit = origin + dir * t;

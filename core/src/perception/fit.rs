@@ -161,7 +161,7 @@ mod tests {
     #[test]
     fn defaults_follow_the_paper_and_robin() {
         let p = FitParams::default();
-        assert_eq!(p.sphere.max_radius_m, p.cylinder.max_radius_m);
+        assert!((p.sphere.max_radius_m - p.cylinder.max_radius_m).abs() < 1e-9);
         assert!((p.ransac.distance_threshold_m - 0.001).abs() < 1e-9);
         assert_eq!(p.ransac.max_iterations, 1000);
         assert!(p.cuboid.coverage_stop_fraction >= 0.7);

@@ -37,7 +37,7 @@
 use glam::{DMat3, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::fit_plane::{PlaneEstimator, PlaneSample};
+use super::fit_plane::{PlaneEstimator, PlaneSample, spread_in_two_directions};
 use super::ransac::{PointSet, RansacParams, run_with_params};
 use crate::geometry::{SymmetricEigen3, UnitVec3, covariance_of, symmetric_eigen3};
 use crate::rng::SeededRng;
@@ -191,7 +191,7 @@ pub fn fit_cuboid(
         let Some((mean, cov)) = covariance_of(inliers.iter().map(|&i| data.point(i))) else { break };
         let eig = symmetric_eigen3(cov);
         // A face needs points spread in two directions (collinear points give no plane).
-        if !(eig.values[2] > 0.0 && eig.values[1] > 1e-9 * eig.values[2]) {
+        if !spread_in_two_directions(&eig.values) {
             break;
         }
         let centroid = mean.as_vec3();

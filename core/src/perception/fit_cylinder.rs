@@ -140,7 +140,7 @@ pub fn densest_run(values: &[f32], max_gap: f32) -> Option<(f32, f32)> {
     if !(lo.is_finite() && hi.is_finite()) {
         return None;
     }
-    if !(max_gap > 0.0) || hi - lo <= max_gap {
+    if max_gap.is_nan() || max_gap <= 0.0 || hi - lo <= max_gap {
         return Some((lo, hi));
     }
     let width = (0.5 * max_gap).max((hi - lo) / MAX_RUN_BINS as f32);
@@ -264,7 +264,8 @@ impl CylinderEstimator {
 pub fn cylinder_through(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(CylinderModel, f32, f32)> {
     let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
     let cross = n1.cross(n2);
-    if !(cross.length() > f64::from(min_sine)) {
+    let sine = cross.length();
+    if sine.is_nan() || sine <= f64::from(min_sine) {
         return None;
     }
     let axis = UnitVec3::from_dvec(cross)?;
@@ -336,7 +337,8 @@ impl Estimator for CylinderEstimator {
             return Candidates::none();
         };
         let mean = 0.5 * (t + s);
-        if !((t - s).abs() <= self.params.sample_radius_tolerance * mean) || !self.radius_ok(f64::from(mean)) {
+        let mismatch = (t - s).abs();
+        if mismatch.is_nan() || mismatch > self.params.sample_radius_tolerance * mean || !self.radius_ok(f64::from(mean)) {
             return Candidates::none();
         }
         Candidates::one(model)

@@ -99,7 +99,8 @@ impl Estimator for PlaneEstimator {
         let ac = data.point(k) - a;
         let n = ab.cross(ac);
         let scale = ab.length() * ac.length();
-        if !(n.length() > MIN_SAMPLE_SINE * scale) {
+        let area = n.length();
+        if area.is_nan() || area <= MIN_SAMPLE_SINE * scale {
             return Candidates::none();
         }
         let Some(normal) = UnitVec3::new(n).filter(|u| self.admits(u.get())) else { return Candidates::none() };
@@ -130,6 +131,12 @@ fn flip(p: Plane) -> Plane {
     Plane { normal: p.normal.flipped(), offset_m: -p.offset_m }
 }
 
+/// True when covariance eigenvalues (ascending) show spread along two directions: the largest
+/// positive and the middle one above 1e-9 of it (false for NaN).
+pub fn spread_in_two_directions(values: &[f64; 3]) -> bool {
+    values[2] > 0.0 && values[1] > 1e-9 * values[2]
+}
+
 /// The least-squares plane of `points` (PCA): through their mean, normal along the eigenvector
 /// of the smallest covariance eigenvalue. `None` for fewer than 3 finite points or a set that
 /// is not spread in two directions (collinear or a single point).
@@ -142,7 +149,7 @@ pub fn pca_plane(points: impl IntoIterator<Item = Vec3>) -> Option<Plane> {
     let eig = symmetric_eigen3(cov);
     // A plane needs spread along two directions: the middle eigenvalue must be clearly
     // positive relative to the largest.
-    if !(eig.values[1] > 1e-9 * eig.values[2]) || !(eig.values[2] > 0.0) {
+    if !spread_in_two_directions(&eig.values) {
         return None;
     }
     let normal = UnitVec3::from_dvec(eig.vectors[0])?;

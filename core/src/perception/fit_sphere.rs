@@ -121,7 +121,7 @@ pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
     // Coplanar points make the system singular: compare the triple product with the product of
     // the chord lengths (its value for three orthogonal chords).
     let scale = d1.length() * d2.length() * d3.length();
-    if !(volume.abs() > MIN_SAMPLE_VOLUME_RATIO * scale) {
+    if volume.is_nan() || volume.abs() <= MIN_SAMPLE_VOLUME_RATIO * scale {
         return None;
     }
     let offset = (c23 * d1.length_squared() + d3.cross(d1) * d2.length_squared() + d1.cross(d2) * d3.length_squared())
@@ -135,7 +135,8 @@ pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
 /// `min_sine`).
 pub fn sphere_through_normals(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(Vec3, f32, f32, f32, f32)> {
     let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
-    if !(n1.cross(n2).length() > f64::from(min_sine)) {
+    let sine = n1.cross(n2).length();
+    if sine.is_nan() || sine <= f64::from(min_sine) {
         return None;
     }
     let d = p1 - p2;
@@ -170,7 +171,7 @@ pub fn algebraic_sphere(points: impl Iterator<Item = Vec3> + Clone) -> Option<(V
     let x = ne.step(0.0)?;
     let d = DVec3::new(x[0], x[1], x[2]);
     let r2 = d.length_squared() / 4.0 - x[3];
-    if !(r2 > 0.0) {
+    if r2.is_nan() || r2 <= 0.0 {
         return None;
     }
     Some(((mean - d / 2.0).as_vec3(), r2.sqrt() as f32))

@@ -9,7 +9,7 @@ const SINGULAR_PIVOT_RATIO: f64 = 1e-12;
 /// Solves `a x = b`; `None` when `a` is singular (relative to its largest entry) or not finite.
 pub(crate) fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
     let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    if !(scale.is_finite() && scale > 0.0) || !b.iter().all(|v| v.is_finite()) {
+    if !(scale.is_finite() && scale > 0.0 && b.iter().all(|v| v.is_finite())) {
         return None;
     }
     for col in 0..N {
@@ -85,13 +85,14 @@ impl<const N: usize> NormalEquations<N> {
     /// The Levenberg-Marquardt step `delta` solving `(J^T J + lambda diag(J^T J)) delta = -J^T r`
     /// (`lambda = 0` is plain Gauss-Newton); `None` when singular.
     pub(crate) fn step(&self, lambda: f64) -> Option<[f64; N]> {
-        let mut a = self.jtj;
-        for row in 0..N {
-            for col in 0..row {
-                a[row][col] = a[col][row];
-            }
-            a[row][row] *= 1.0 + lambda;
-        }
+        // Mirror the upper triangle and damp the diagonal.
+        let a: [[f64; N]; N] = std::array::from_fn(|row| {
+            std::array::from_fn(|col| match col.cmp(&row) {
+                std::cmp::Ordering::Less => self.jtj[col][row],
+                std::cmp::Ordering::Equal => self.jtj[row][row] * (1.0 + lambda),
+                std::cmp::Ordering::Greater => self.jtj[row][col],
+            })
+        });
         let b = self.jtr.map(|v| -v);
         solve(a, b)
     }

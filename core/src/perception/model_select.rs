@@ -221,7 +221,7 @@ fn evidence_with(
     for (i, &p) in data.points_m().iter().enumerate() {
         let sp = surface(p);
         let r = sp.distance_m;
-        if !(r < threshold_m) {
+        if r.is_nan() || r >= threshold_m {
             continue;
         }
         sums.inliers += 1;
@@ -230,11 +230,9 @@ fn evidence_with(
             sums.with_normal += 1;
             sums.agreeing += usize::from(n.dot(s).abs() >= min_cos);
         }
-        if curved && sp.radial {
-            if let Some(s) = sp.normal {
-                sums.resultant += s.as_dvec3();
-                sums.radial_count += 1;
-            }
+        if let (true, true, Some(s)) = (curved, sp.radial, sp.normal) {
+            sums.resultant += s.as_dvec3();
+            sums.radial_count += 1;
         }
     }
     sums.min_normals = params.min_normals_checked.max(1);
@@ -273,7 +271,7 @@ impl EvidenceSums {
 /// The selection score of a model of `kind` with `evidence` (module docs).
 pub fn score(kind: ModelKind, evidence: &FitEvidence, params: &SelectParams) -> f32 {
     let fraction = evidence.inlier_fraction();
-    if !(fraction >= params.min_inlier_fraction) {
+    if fraction.is_nan() || fraction < params.min_inlier_fraction {
         return 0.0;
     }
     if evidence.normal_agreement.is_some_and(|a| a < params.min_normal_agreement) {
@@ -302,7 +300,7 @@ pub fn evaluate(primitive: Primitive, data: &PointSet<'_>, threshold_m: f32, par
 /// Index of the best fit (module docs); `None` when every score is 0.
 pub fn choose_best(fits: &[ModelFit], params: &SelectParams) -> Option<usize> {
     let top = fits.iter().map(|f| f.score).filter(|s| s.is_finite()).fold(0.0f32, f32::max);
-    if !(top > 0.0) {
+    if top <= 0.0 {
         return None;
     }
     let rank = |kind: ModelKind| params.preference.iter().position(|k| *k == kind).unwrap_or(usize::MAX);
