@@ -99,12 +99,14 @@ fn cpu_time_report(batches: usize) {
         }
         let mut cpu_us = Vec::new();
         let mut wall_us = Vec::new();
+        let mut fit_ms: Vec<f32> = Vec::new();
         let mut seed = 0u64;
         for _ in 0..batches {
             let (c0, w0) = (thread_cpu_ns(), std::time::Instant::now());
             for _ in 0..per_batch {
                 seed += 1;
-                std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false));
+                let r = std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false));
+                fit_ms.push(r.fit_ms);
             }
             let wall = w0.elapsed().as_secs_f64() * 1e6 / per_batch as f64;
             if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
@@ -118,8 +120,10 @@ fn cpu_time_report(batches: usize) {
         };
         let (cm, c9) = stats(&mut cpu_us);
         let (wm, w9) = stats(&mut wall_us);
+        let mut single: Vec<f64> = fit_ms.iter().map(|&m| f64::from(m) * 1000.0).collect();
+        let (sm, s9) = stats(&mut single);
         println!(
-            "{name:>16} {:>5} points: serial fit on-CPU median {cm:7.1} us p90 {c9:7.1} us | wall median {wm:7.1} us p90 {w9:7.1} us",
+            "{name:>16} {:>5} points: serial fit on-CPU median {cm:7.1} us p90 {c9:7.1} us | wall per batch median {wm:7.1} us p90 {w9:7.1} us | single-fit wall median {sm:7.1} us p90 {s9:7.1} us",
             cap.points.len()
         );
     }

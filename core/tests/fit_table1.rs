@@ -10,7 +10,12 @@
 //! another stage). Object 14 (the wallet, "cylinder" in Table 1, 26 x 100 x 200 mm) is left
 //! out: it is neither a box nor a cylinder, so no model kind is "right" for it.
 //!
-//! `FIT_FRAMES` (default 40) sets the frames per object; run with `--nocapture` for the table.
+//! `FIT_FRAMES` (default 40) sets the frames per object; run with `--nocapture` for the table
+//! (`FIT_DEBUG=1` also prints wrong-model frames and grasp-size errors over 5 mm).
+//!
+//! Note: the camera sits 35 mm off the aiming axis (`CameraMount`), so the paper's 150 mm crop
+//! box sometimes cuts the 91 mm face of object 01; those frames measure the visible width
+//! (76-86 mm), which counts as error here.
 
 mod fit_common;
 
@@ -140,6 +145,7 @@ struct Tally {
     confusions: Vec<(ModelKind, usize)>,
     points: Vec<usize>,
     fit_ms: Vec<f32>,
+    rms_mm: Vec<f32>,
 }
 
 #[test]
@@ -191,7 +197,30 @@ fn table1_objects_get_the_right_model_and_size() {
                     None => tally.confusions.push((k, 1)),
                 }
             }
+            if let Some(f) = report_fit.fit_of(want) {
+                tally.rms_mm.push(f.rms_m * 1000.0);
+            }
             if let Some(g) = report_fit.fit_of(want).and_then(|f| fitted_grasp_mm(&f.primitive, &frame.socket_from_camera)) {
+                if let (true, Solid::Block(b), Some(Primitive::Cuboid(fb))) = (
+                    std::env::var("FIT_DEBUG").is_ok() && (g - obj.grasp_mm).abs() > 5.0,
+                    frame.solid,
+                    report_fit.fit_of(want).map(|f| f.primitive),
+                ) {
+                    let t = &frame.socket_from_camera;
+                    let face = |c: &Cuboid| {
+                        aimed_face(c, t, &AimedFaceParams::default())
+                            .map(|f| (f.width_m * 1e3, f.length_m * 1e3, f.normal.get().dot(Vec3::Z)))
+                    };
+                    println!(
+                        "{} big error {:.1} mm ({} points): truth face {:?} fitted dims {:?} face {:?}",
+                        obj.tag,
+                        g - obj.grasp_mm,
+                        cap.points.len(),
+                        face(&b),
+                        fb.dims_m.map(|d| d * 1e3),
+                        face(&fb)
+                    );
+                }
                 tally.errors_mm.push(g - obj.grasp_mm);
             } else {
                 tally.errors_mm.push(f32::INFINITY);
@@ -201,11 +230,13 @@ fn table1_objects_get_the_right_model_and_size() {
         let (med, p90) = median_p90(&abs);
         let finite: Vec<f32> = tally.errors_mm.iter().copied().filter(|e| e.is_finite()).collect();
         let bias = finite.iter().sum::<f32>() / finite.len().max(1) as f32;
+        let worst = abs.iter().copied().fold(0.0f32, f32::max);
         let (pts_med, _) = median_p90(&tally.points.iter().map(|&n| n as f32).collect::<Vec<_>>());
         let (ms_med, _) = median_p90(&tally.fit_ms);
+        let (rms_med, _) = median_p90(&tally.rms_mm);
         report.push_str(&format!(
-            "{:02} {:<20} {:<8} right {:>3}/{:<3} {:?}  |err| median {:.2} p90 {:.2} bias {:+.2} mm  points {:.0}  fit {:.2} ms (debug)\n",
-            obj.id, obj.tag, want.name(), tally.right, tally.frames, tally.confusions, med, p90, bias, pts_med, ms_med
+            "{:02} {:<20} {:<8} right {:>3}/{:<3} {:?}  |err| median {:.2} p90 {:.2} max {:.1} bias {:+.2} mm  rms {:.2} mm  points {:.0}  fit {:.2} ms (debug)\n",
+            obj.id, obj.tag, want.name(), tally.right, tally.frames, tally.confusions, med, p90, worst, bias, rms_med, pts_med, ms_med
         ));
         total += tally.frames;
         right += tally.right;

@@ -13,7 +13,8 @@
 //!    `min_face_fraction` of the points (and `min_face_points`), and when it is *adjacent* as two
 //!    visible faces of a convex box are: each face's inliers lie behind the other's plane, seen
 //!    from the camera, except for a `max_front_fraction` within `adjacency_tolerance_m`. This
-//!    rejects a strip of table in front of the box, which is perpendicular but in front. Fitting
+//!    rejects a strip of table in front of the box, which is perpendicular but in front; such a
+//!    plane's points are set aside and the search goes on (`max_rejected_planes`). Fitting
 //!    stops once the faces explain more than `coverage_stop_fraction` of the points (the paper's
 //!    70 %; the default is higher, see the field), or after `max_planes`.
 //! 2. Axes. One face: the face normal and two in-plane axes. The paper takes the first two
@@ -25,7 +26,9 @@
 //!    exactly perpendicular about their bisector. Three faces: the nearest rotation to the three
 //!    normals (polar decomposition, Higham 1986).
 //! 3. Dimensions: along each axis, the extent (min to max, plus `edge_padding_m`) of the inliers
-//!    of the faces parallel to it; where a fitted face is normal to the axis, that side is the
+//!    of the faces parallel to it (those whose normals, when known, agree with their face's
+//!    within `extent_normal_tolerance_rad`; their densest run without gaps over
+//!    `max_extent_gap_m` or thin stretches, [`dense_run`], as the cylinder's length); where a fitted face is normal to the axis, that side is the
 //!    face's plane instead (the other faces' extreme points scatter across it with the noise and
 //!    would push the face out by 1-2 mm, enough to lose its inliers at a 1 mm threshold). With
 //!    one face the depth is `thin_depth_m` and the box lies behind the face, seen from the
@@ -37,9 +40,10 @@
 use glam::{DMat3, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::extent::dense_run;
 use super::fit_plane::{PlaneEstimator, PlaneSample, spread_in_two_directions};
 use super::ransac::{PointSet, RansacParams, run_with_params};
-use crate::geometry::{SymmetricEigen3, UnitVec3, covariance_of, symmetric_eigen3};
+use crate::geometry::{UnitVec3, covariance_of, symmetric_eigen3};
 use crate::rng::SeededRng;
 use crate::shapes::{Cuboid, Plane};
 
@@ -68,8 +72,8 @@ pub struct CuboidParams {
     /// but their strips explain few points, so the cylinder wins there (`model_select`).
     pub perpendicular_tolerance_rad: f32,
     /// Largest angle between a sampled point's known normal and a candidate plane's normal for
-    /// the sample to give a plane, radians. Default 30 deg, as for the sphere's samples (three
-    /// times the ~10 deg error of 2 mm voxel normals).
+    /// the sample to give a plane, radians. Default 30 deg, as for the sphere's samples (five
+    /// times the 90th-percentile normal error of the simulated captures, see `SphereParams`).
     pub sample_normal_tolerance_rad: f32,
     /// Depth of a one-face ("thin") cuboid, metres. Default 5 mm (paper 2.3).
     pub thin_depth_m: f32,
@@ -80,12 +84,35 @@ pub struct CuboidParams {
     /// Smallest number of inliers of any face. Default 12: three voxels by four at 2 mm, the
     /// smallest patch whose PCA normal is stable at 0.5 mm noise.
     pub min_face_points: usize,
+    /// Planes failing the adjacency test that are set aside (their points removed) before the
+    /// search for faces stops. Default 2: a leaked strip of table is perpendicular to the box's
+    /// front face and can hold more points than the top face; stopping at it lost the top face
+    /// and the box's orientation with it (4 mm of width, `tests/fit_robustness.rs`).
+    pub max_rejected_planes: usize,
     /// Tolerance of the adjacency test, metres. Default 3 mm: the inlier threshold (1 mm) plus a
     /// 2 mm voxel, the farthest a point of one face's edge may stick out of the other's plane.
     pub adjacency_tolerance_m: f32,
     /// Largest fraction of a face's inliers allowed in front of another face's plane (beyond the
     /// tolerance). Default 0.1, for noise and flying pixels at the shared edge.
     pub max_front_fraction: f32,
+    /// Face inliers whose known normal is further than this from the face's normal do not count
+    /// for the extents, radians. Default 60 deg, as the cylinder's `length_normal_tolerance_rad`:
+    /// normals blended across the box's own edges stay within 45 deg, a table strip lying in a
+    /// face's plane along its edge (which would stretch the face along the edge) is 90 deg off.
+    pub extent_normal_tolerance_rad: f32,
+    /// Largest gap along an axis within a face's extent, metres. Default 8 mm (four 2 mm voxels),
+    /// as the cylinder's `max_axis_gap_m`: a face is continuous, while a few stray points in its
+    /// plane far away (scattered outliers) otherwise stretched an extent by 50 mm
+    /// (`tests/fit_robustness.rs`).
+    pub max_extent_gap_m: f32,
+    /// Stretches of an extent with fewer points than this fraction of the typical density do not
+    /// count ([`dense_run`]). Default 0 (off): a face cut diagonally by the crop box tapers
+    /// towards one end of its width, and trimming at 25 % of the typical density cut the 91 mm
+    /// face of Table 1 object 01 to 76-84 mm in 6 % of the frames (`tests/fit_table1.rs`). A
+    /// strip of table in the face's plane is left out by its normals
+    /// (`extent_normal_tolerance_rad`) and far strays by `max_extent_gap_m` instead. (The
+    /// cylinder uses 0.4 against the contact band of a lying can, whose normals are radial.)
+    pub min_extent_density_fraction: f32,
     /// Added to each end of every extent measured from points, metres. Default 0: the extreme
     /// voxel centroids lie about half a voxel inside a face's edge, but the noise scatters them
     /// outwards about as much; on the simulated Table 1 boxes (`tests/fit_table1.rs`) the face
@@ -103,8 +130,12 @@ impl Default for CuboidParams {
             thin_depth_m: 0.005,
             min_face_fraction: 0.05,
             min_face_points: 12,
+            max_rejected_planes: 2,
             adjacency_tolerance_m: 0.003,
             max_front_fraction: 0.1,
+            extent_normal_tolerance_rad: 60f32.to_radians(),
+            max_extent_gap_m: 0.008,
+            min_extent_density_fraction: 0.0,
             edge_padding_m: 0.0,
         }
     }
@@ -140,14 +171,12 @@ fn facing_camera(plane: Plane, centroid: Vec3) -> Plane {
     }
 }
 
-/// A fitted face: its plane (normal towards the camera), inliers, their centroid and the
-/// eigen-decomposition of their covariance.
+/// A fitted face: its plane (normal towards the camera), inliers and their centroid.
 #[derive(Clone, Debug)]
 struct Face {
     plane: Plane,
     inliers: Vec<usize>,
     centroid: Vec3,
-    eig: SymmetricEigen3,
 }
 
 /// Fits the cuboid (module docs). `None` when no plane with `min_face_points` inliers exists.
@@ -164,7 +193,8 @@ pub fn fit_cuboid(
     let mut faces: Vec<Face> = Vec::new();
     let mut covered = 0usize;
     let min_later = params.min_face_points.max((params.min_face_fraction * n as f32).ceil() as usize);
-    for _ in 0..params.max_planes.max(1) {
+    let mut rejected = 0usize;
+    while faces.len() < params.max_planes.max(1) {
         if remaining.len() < 3 {
             break;
         }
@@ -201,15 +231,20 @@ pub fn fit_cuboid(
                 && front_fraction(&plane, data, &other.inliers, params.adjacency_tolerance_m)
                     <= params.max_front_fraction
         });
-        if !adjacent {
-            break;
-        }
         for &i in &inliers {
             taken[i] = true;
         }
         remaining.retain(|&i| !taken[i]);
+        if !adjacent {
+            // Not a face of this box (a table in front of it): set aside, look further.
+            rejected += 1;
+            if rejected > params.max_rejected_planes {
+                break;
+            }
+            continue;
+        }
         covered += inliers.len();
-        faces.push(Face { plane, inliers, centroid, eig });
+        faces.push(Face { plane, inliers, centroid });
         if covered as f32 > params.coverage_stop_fraction * n as f32 {
             break;
         }
@@ -217,7 +252,7 @@ pub fn fit_cuboid(
     let first = faces.first()?;
     let first_normal = first.plane.normal;
     let axes = match faces.len() {
-        1 => one_face_axes(data, first)?,
+        1 => one_face_axes(data, first, params)?,
         2 => two_face_axes(first_normal, faces[1].plane.normal)?,
         _ => three_face_axes(first_normal, faces[1].plane.normal, faces[2].plane.normal)?,
     };
@@ -233,22 +268,26 @@ pub fn fit_cuboid(
 /// in-plane ones settled later by extent).
 type Axes = [Vec3; 3];
 
-fn one_face_axes(data: &PointSet<'_>, face: &Face) -> Option<Axes> {
-    let eig = &face.eig;
-    let inliers = &face.inliers;
+fn one_face_axes(data: &PointSet<'_>, face: &Face, params: &CuboidParams) -> Option<Axes> {
     let nrm = face.plane.normal.get();
+    // The face's own points: inliers whose known normal agrees with the face's (as for the
+    // extents), so that a strip of table in the plane does not turn the axes (a 1 deg turn
+    // widens a 141 mm tall face by 2.5 mm).
+    let min_cos = params.extent_normal_tolerance_rad.cos();
+    let own: Vec<Vec3> = face
+        .inliers
+        .iter()
+        .filter(|&&i| data.normal(i).is_none_or(|n| n.dot(nrm).abs() >= min_cos))
+        .map(|&i| data.point(i))
+        .collect();
+    let (_, cov) = covariance_of(own.iter().copied())?;
+    let eig = symmetric_eigen3(cov);
     // In-plane basis from PCA (the largest principal component), made exactly perpendicular to
     // the fitted normal.
     let major = eig.vectors[2].as_vec3();
     let u = (major - nrm * major.dot(nrm)).try_normalize().unwrap_or_else(|| nrm.any_orthonormal_vector());
     let v = nrm.cross(u);
-    let projected: Vec<Vec2> = inliers
-        .iter()
-        .map(|&i| {
-            let p = data.point(i);
-            Vec2::new(p.dot(u), p.dot(v))
-        })
-        .collect();
+    let projected: Vec<Vec2> = own.iter().map(|p| Vec2::new(p.dot(u), p.dot(v))).collect();
     let angle = min_area_rectangle_angle(&projected);
     let (s, c) = angle.sin_cos();
     Some([u * c + v * s, v * c - u * s, nrm])
@@ -389,17 +428,25 @@ const FACE_ON_AXIS_COS: f32 = 0.9;
 /// come from the extent of all faces.
 fn axis_interval(data: &PointSet<'_>, faces: &[Face], axis: Vec3, params: &CuboidParams) -> (f32, f32) {
     let owner = faces.iter().position(|f| f.plane.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let min_cos = params.extent_normal_tolerance_rad.cos();
+    let mut ts: Vec<f32> = Vec::new();
     for (k, face) in faces.iter().enumerate() {
         if Some(k) == owner {
             continue;
         }
+        let face_normal = face.plane.normal.get();
         for &i in &face.inliers {
-            let t = data.point(i).dot(axis);
-            lo = lo.min(t);
-            hi = hi.max(t);
+            // A known normal far from the face's is not the face (a table strip along its edge).
+            if data.normal(i).is_some_and(|n| n.dot(face_normal).abs() < min_cos) {
+                continue;
+            }
+            ts.push(data.point(i).dot(axis));
         }
     }
+    // The densest run without gaps over `max_extent_gap_m` or thin stretches: stray points that
+    // happen to lie in a face's plane far from the face are not the box.
+    let (lo, hi) = dense_run(&ts, params.max_extent_gap_m, params.min_extent_density_fraction)
+        .unwrap_or((f32::INFINITY, f32::NEG_INFINITY));
     let (lo, hi) = (lo - params.edge_padding_m, hi + params.edge_padding_m);
     let Some(k) = owner else { return (lo, hi) };
     let face = &faces[k];

@@ -27,8 +27,11 @@
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::extent::dense_run;
 use super::least_squares::{NormalEquations, levenberg_marquardt};
-use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
+use super::ransac::{
+    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, normal_consistent_points, run_with_params,
+};
 use crate::geometry::UnitVec3;
 use crate::rng::SeededRng;
 use crate::shapes::Cylinder;
@@ -42,16 +45,24 @@ pub struct CylinderParams {
     /// Largest radius, metres. Default 60 mm (covers Table 1's 75 mm can and an 80-90 mm mug
     /// with margin; see the module docs).
     pub max_radius_m: f32,
-    /// Smallest angle between the two sampled normals, radians. Default 10 deg: below it a
-    /// normal error of a few degrees (2 mm voxel normals) tilts `n1 x n2` by tens of degrees.
+    /// Smallest angle between the two sampled normals, radians. Default 10 deg, twice the
+    /// 90th-percentile normal error of the simulated captures (4-6 deg, see `SphereParams`):
+    /// below it the errors dominate the direction of `n1 x n2`.
     pub min_sample_normal_angle_rad: f32,
     /// Largest relative disagreement of the two sampled points' distances to the axis,
-    /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: with 10 deg normal errors the two
-    /// distances of a correct sample differ by up to about 20 % at the radii of Table 1.
+    /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: a normal error `e` moves a sample's
+    /// closest point along its normal line by about `r e / sin(phi)` (`phi` the angle between the
+    /// normals), 25 % of the radius for a 5 deg error and normals 20 deg apart.
     pub sample_radius_tolerance: f32,
     /// Levenberg-Marquardt iterations of each refinement. Default 5: 3-6 are used from a good
     /// start in the tests, and the local optimisation repeats the refinement from a poor one.
     pub refine_iterations: usize,
+    /// Inliers whose known normal is further than this from radial are left out of the
+    /// refinement, radians ([`normal_consistent_points`]). Default 30 deg, as the samples'
+    /// pre-tests. Without it the flat end's outer ring (within the inlier distance of the side)
+    /// pulled the radius of a can seen end-on at 53 deg 0.5 mm small, and a poor start 2 mm small
+    /// (found by `tests/fit_cylinder.rs`).
+    pub refine_normal_tolerance_rad: f32,
     /// How far from an end of the covered segment the flat end (a disc: the top of a cap or a
     /// can) is looked for, metres. Default 3 mm: the inlier threshold plus a 2 mm voxel, as the
     /// cuboid's adjacency tolerance.
@@ -59,11 +70,26 @@ pub struct CylinderParams {
     /// Fewest points inside the radius near an end for it to count as a flat end. Default 12, as
     /// the cuboid's smallest face.
     pub min_end_disc_points: usize,
+    /// Lateral inliers whose known normal is further than this from the radial direction do not
+    /// count for the covered length, radians. Default 60 deg: normals blended across an edge
+    /// (side to disc) stay within 45 deg of each surface (the bisector at the edge itself), while
+    /// a table cutting the can's side puts points within the threshold of the side, continuous
+    /// with it, with the table's normal, far off radial (found by `tests/fit_robustness.rs`: a
+    /// 48 mm can came out 61 mm long and lost its top disc to the cuboid).
+    pub length_normal_tolerance_rad: f32,
     /// Largest gap along the axis within the covered segment, metres. Default 8 mm (four 2 mm
     /// voxels): the visible side of a can is continuous along its axis, and a 20 % strip of
     /// table points touching it otherwise stretched the length threefold and misplaced the
     /// end discs (robustness test in `tests/fit_robustness.rs`).
     pub max_axis_gap_m: f32,
+    /// Along the axis, stretches where the side has fewer points than this fraction of its
+    /// typical density do not count for the length ([`dense_run`]). Default 0.4: the visible
+    /// side of a can gives about the same number of points per millimetre of axis all along,
+    /// while a table under a lying can leaves a band of `+-sqrt(2 r t)` (7 mm at r = 26 mm)
+    /// within the threshold along the contact line, past the can's ends, at up to 30 % of that
+    /// density (found by `tests/fit_robustness.rs`). An end bin cut by the true end at more than
+    /// 40 % is kept, so trimming costs at most 1.6 mm (0.3 mm on average) per end.
+    pub min_axis_density_fraction: f32,
 }
 
 impl Default for CylinderParams {
@@ -74,9 +100,12 @@ impl Default for CylinderParams {
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
             refine_iterations: 5,
+            refine_normal_tolerance_rad: 30f32.to_radians(),
             end_disc_search_m: 0.003,
             min_end_disc_points: 12,
+            length_normal_tolerance_rad: 60f32.to_radians(),
             max_axis_gap_m: 0.008,
+            min_axis_density_fraction: 0.4,
         }
     }
 }
@@ -124,62 +153,6 @@ impl CylinderModel {
     }
 }
 
-/// Most histogram bins [`densest_run`] uses; beyond, the bins are widened.
-const MAX_RUN_BINS: usize = 4096;
-
-/// The interval `(lo, hi)` of the most populated run of `values` in which consecutive values
-/// are at most `max_gap` apart (the values sorted); `None` for no finite values.
-///
-/// Computed on a histogram of bins `max_gap / 2` wide: a run continues over at most one empty
-/// bin, so a gap of more than `max_gap` always splits it and one under `max_gap / 2` never
-/// does. The run's exact ends are the extreme values in its bins.
-pub fn densest_run(values: &[f32], max_gap: f32) -> Option<(f32, f32)> {
-    let (lo, hi) = values.iter().filter(|v| v.is_finite()).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-        (lo.min(v), hi.max(v))
-    });
-    if !(lo.is_finite() && hi.is_finite()) {
-        return None;
-    }
-    if max_gap.is_nan() || max_gap <= 0.0 || hi - lo <= max_gap {
-        return Some((lo, hi));
-    }
-    let width = (0.5 * max_gap).max((hi - lo) / MAX_RUN_BINS as f32);
-    let bins = (((hi - lo) / width) as usize + 1).min(MAX_RUN_BINS + 1);
-    let bin_of = |v: f32| (((v - lo) / width) as usize).min(bins - 1);
-    let mut counts = vec![0usize; bins];
-    for &v in values.iter().filter(|v| v.is_finite()) {
-        counts[bin_of(v)] += 1;
-    }
-    // Runs of occupied bins separated by at most one empty bin.
-    let (mut best, mut best_count) = ((0usize, 0usize), 0usize);
-    let mut start: Option<usize> = None;
-    let mut run_count = 0usize;
-    let mut last_occupied = 0usize;
-    for (b, &c) in counts.iter().enumerate() {
-        if c == 0 {
-            continue;
-        }
-        match start {
-            Some(_) if b - last_occupied <= 2 => run_count += c,
-            _ => {
-                start = Some(b);
-                run_count = c;
-            }
-        }
-        last_occupied = b;
-        if run_count > best_count {
-            best_count = run_count;
-            best = (start.unwrap_or(b), b);
-        }
-    }
-    let (run_lo, run_hi) = values
-        .iter()
-        .filter(|v| v.is_finite())
-        .filter(|&&v| (best.0..=best.1).contains(&bin_of(v)))
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-    (run_lo.is_finite() && run_hi.is_finite()).then_some((run_lo, run_hi))
-}
-
 /// Distance from `p` to the surface of the closed cylinder `c` (lateral surface and the two end
 /// discs), metres, and which part is nearest (`true` for a disc).
 pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
@@ -199,9 +172,11 @@ pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
 
 /// The finite cylinder of `model` on `data` (paper's "cylinder" with its length):
 /// - the covered segment is the extent along the axis of the lateral inliers `lateral_inliers`
-///   (indices into `data`, distance to the side below `threshold_m`): of their densest run
-///   without gaps over `max_axis_gap_m` ([`densest_run`]), so that stray points on the surface's
-///   extension (a table touching the can) do not stretch it; the centre is its middle;
+///   (indices into `data`, distance to the side below `threshold_m`) whose known normals are
+///   radial within `length_normal_tolerance_rad`: of their densest run without gaps over
+///   `max_axis_gap_m` where the surface is present at `min_axis_density_fraction` of its typical
+///   density ([`dense_run`]), so that stray points on the surface's extension (a table cutting
+///   the can) do not stretch it; the centre is its middle;
 /// - an end is moved onto a flat end (disc) when at least `min_end_disc_points` points inside
 ///   the radius (by more than the threshold) lie within `end_disc_search_m` of it along the axis:
 ///   the disc's position is their median along the axis. The top of a cap seen from slightly
@@ -218,8 +193,19 @@ pub fn finite_cylinder(
 ) -> Option<Cylinder> {
     let a = model.axis.get();
     let along = |p: Vec3| (p - model.axis_point_m).dot(a);
-    let hs: Vec<f32> = lateral_inliers.iter().map(|&i| along(data.point(i))).collect();
-    let (lo, hi) = densest_run(&hs, params.max_axis_gap_m)?;
+    let min_cos = params.length_normal_tolerance_rad.cos();
+    let hs: Vec<f32> = lateral_inliers
+        .iter()
+        .filter(|&&i| {
+            // A known normal must be radial: table points along the side are not the can.
+            let p = data.point(i);
+            let w = p - model.axis_point_m;
+            let radial = (w - a * w.dot(a)).normalize_or_zero();
+            data.normal(i).is_none_or(|n| n.dot(radial).abs() >= min_cos)
+        })
+        .map(|&i| along(data.point(i)))
+        .collect();
+    let (lo, hi) = dense_run(&hs, params.max_axis_gap_m, params.min_axis_density_fraction)?;
     let mut ends = [lo, hi];
     // Axis positions of the points inside the radius near each end.
     let mut near: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
@@ -350,7 +336,11 @@ impl Estimator for CylinderEstimator {
     }
 
     fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &CylinderModel) -> Option<CylinderModel> {
-        let pts: Vec<Vec3> = inliers.iter().map(|&i| data.point(i)).collect();
+        let a = model.axis.get();
+        let pts = normal_consistent_points(data, inliers, self.params.refine_normal_tolerance_rad, |p| {
+            let w = p - model.axis_point_m;
+            (w - a * w.dot(a)).try_normalize()
+        });
         let refined = refine_geometric(&pts, model, self.params.refine_iterations)?;
         self.radius_ok(f64::from(refined.radius_m)).then_some(refined)
     }
@@ -448,18 +438,6 @@ mod tests {
         let finite = m.covering(inliers).unwrap();
         assert!((finite.length_m - 0.1).abs() < 0.004, "length {}", finite.length_m);
         assert!((finite.center_m - center).length() < 0.003);
-    }
-
-    #[test]
-    fn densest_run_ignores_far_strays() {
-        let mut v: Vec<f32> = (0..100).map(|i| i as f32 * 0.001).collect();
-        v.extend([0.5, 0.51, -0.3]);
-        assert_eq!(densest_run(&v, 0.008), Some((0.0, 99.0 * 0.001)));
-        // Small gaps do not split.
-        let gappy: Vec<f32> = (0..50).map(|i| i as f32 * 0.003).collect();
-        assert_eq!(densest_run(&gappy, 0.008), Some((0.0, 49.0 * 0.003)));
-        assert_eq!(densest_run(&[f32::NAN], 0.008), None);
-        assert_eq!(densest_run(&[0.2], 0.008), Some((0.2, 0.2)));
     }
 
     #[test]

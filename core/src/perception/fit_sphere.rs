@@ -18,6 +18,12 @@
 //!   Levenberg-Marquardt on the geometric distance `|p - c| - r` (4 parameters), which removes the
 //!   algebraic fit's known bias towards small radii on partial views.
 //!
+//! Bias: voxel centroids of a curved surface lie inside it by about `s^2 / (8 r)` for voxel size
+//! `s` (a chord's sagitta); measured on the simulated captures it is below 0.02 mm for 33-85 mm
+//! balls at 2 mm voxels, so no correction is applied. The fitted diameters of the Table 1 balls
+//! come out 0.07-0.11 mm small on average (`tests/fit_table1.rs`), against the paper's ~1 cm
+//! over-estimate of small objects.
+//!
 //! Radius limits: robin uses 5-50 mm. Table 1's largest ball is 85 mm (42.5 mm radius), the
 //! largest cylinder 75 mm and a mug about 80-90 mm (45 mm radius); 60 mm keeps a margin above
 //! all of them for hypotheses from noisy samples, while staying small enough that a large sphere
@@ -46,16 +52,17 @@ pub struct SphereParams {
     /// 80-90 mm mug with margin; robin's 50 mm would clip noisy hypotheses of the 85 mm ball).
     pub max_radius_m: f32,
     /// Largest angle between a sampled point's normal (when known) and the radial direction for
-    /// a sample to give a model, radians. Default 30 deg: three times the ~10 deg normal error of
-    /// 2 mm voxel normals at 0.5 mm noise (measured in `tests/fit_common`), loose enough not to
-    /// lose good samples on noisier real normals.
+    /// a sample to give a model, radians. Default 30 deg: PCA normals of 2 mm voxels (5 mm
+    /// neighbourhood) in the simulated captures err by 2 deg median and 4-6 deg at the 90th
+    /// percentile for 0.3-0.7 mm noise (measured on a ball and a box face); 30 deg leaves a factor
+    /// of five for noisier real normals.
     pub sample_normal_tolerance_rad: f32,
     /// Smallest angle between the two sampled normals of a 2-point sample, radians. Default
     /// 10 deg, as the cylinder's (below it the centre runs off along the nearly parallel lines).
     pub min_sample_normal_angle_rad: f32,
     /// Largest disagreement within a 2-point sample, relative to its radius: of `|t|` and `|s|`,
-    /// and the gap between the two normal lines. Default 0.25, as the cylinder's (10 deg normal
-    /// errors move the closest points by up to about 20 % of the radius).
+    /// and the gap between the two normal lines. Default 0.25, as the cylinder's (a 5 deg normal
+    /// error moves the closest points by up to 25 % of the radius for normals 20 deg apart).
     pub sample_radius_tolerance: f32,
     /// Levenberg-Marquardt iterations of each geometric refinement. Default 5: it converges in
     /// 2-4 from the algebraic start in the tests, and the local optimisation repeats it.

@@ -2,6 +2,7 @@
 //! segmentation, target selection, RANSAC primitive fitting, and the aimed cuboid face (2.4).
 
 pub mod aimed_face;
+pub mod extent;
 pub mod fit;
 pub mod fit_cuboid;
 pub mod fit_cylinder;

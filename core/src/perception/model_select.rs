@@ -50,16 +50,16 @@ const SINC_BISECTION_STEPS: usize = 40;
 #[serde(default)]
 pub struct SelectParams {
     /// Smallest inlier fraction a chosen model needs. Default 0.2: on the real PCL captures
-    /// (noise ~2 mm at 0.75 m against a 1 mm threshold) the right model explains 35-60 % of the
-    /// target; below a fifth no model describes the target.
+    /// (noise ~2 mm at 0.75 m against a 1 mm threshold) the right model explains 38-53 % of the
+    /// target (`tests/fit_real.rs`); below a fifth no model describes the target.
     pub min_inlier_fraction: f32,
     /// Scores closer than this to the best count as a tie. Default 0.02 (2 % of the points, about
     /// the binomial spread of an inlier fraction over a few hundred points).
     pub tie_margin: f32,
     /// Tie-break order, first wins. Default cuboid, cylinder, sphere (module docs).
     pub preference: [ModelKind; 3],
-    /// Tolerance of the normal sanity check, radians. Default 30 deg: three times the ~10 deg
-    /// error of 2 mm voxel normals at 0.5 mm noise.
+    /// Tolerance of the normal sanity check, radians. Default 30 deg, as the samples' pre-tests
+    /// (five times the 90th-percentile normal error of the simulated captures).
     pub normal_tolerance_rad: f32,
     /// Smallest fraction of inliers (with normals) that must pass the normal check. Default 0.5.
     pub min_normal_agreement: f32,
@@ -128,52 +128,51 @@ impl FitEvidence {
     }
 }
 
-/// What the selection needs of one point against a primitive.
+/// The surface normal at a point's nearest surface part (unit, sign arbitrary), and whether the
+/// part is curved (sphere, cylinder side): the normal is then the radial direction used by the
+/// coverage measures.
 #[derive(Clone, Copy, Debug)]
-struct SurfacePoint {
-    /// Distance to the surface, metres.
-    distance_m: f32,
-    /// The surface normal at the nearest surface part (unit, sign arbitrary).
+struct SurfaceNormal {
     normal: Option<Vec3>,
-    /// True on a curved part (sphere, cylinder side): `normal` is then the radial direction used
-    /// by the coverage measures.
     radial: bool,
 }
 
-/// Distance and normal of the nearest surface part of a sphere.
+/// The normal of a sphere at the point nearest `p`.
 #[inline]
-fn sphere_point(s: &Sphere, p: Vec3) -> SurfacePoint {
-    SurfacePoint { distance_m: s.surface_distance_m(p), normal: (p - s.center_m).try_normalize(), radial: true }
+fn sphere_normal(s: &Sphere, p: Vec3) -> SurfaceNormal {
+    SurfaceNormal { normal: (p - s.center_m).try_normalize(), radial: true }
 }
 
-/// Distance and normal of the nearest surface part of the closed cylinder (side and end discs,
+/// Distance from `p` to the closed cylinder (side and end discs,
 /// [`closed_cylinder_distance_m`]).
 #[inline]
-fn cylinder_point(c: &Cylinder, p: Vec3) -> SurfacePoint {
-    let (distance_m, on_disc) = closed_cylinder_distance_m(c, p);
+fn cylinder_distance(c: &Cylinder, p: Vec3) -> f32 {
+    closed_cylinder_distance_m(c, p).0
+}
+
+/// The normal of the closed cylinder's nearest part to `p`.
+#[inline]
+fn cylinder_normal(c: &Cylinder, p: Vec3) -> SurfaceNormal {
     let a = c.axis.get();
-    if on_disc {
-        SurfacePoint { distance_m, normal: Some(a), radial: false }
+    if closed_cylinder_distance_m(c, p).1 {
+        SurfaceNormal { normal: Some(a), radial: false }
     } else {
         let w = p - c.center_m;
-        SurfacePoint { distance_m, normal: (w - a * w.dot(a)).try_normalize(), radial: true }
+        SurfaceNormal { normal: (w - a * w.dot(a)).try_normalize(), radial: true }
     }
 }
 
-/// Distance and normal of the nearest face of the closed box (as `Cuboid::surface_distance_m`,
-/// with the nearest face's axis on the way).
+/// The normal of the closed box's face nearest `p`.
 #[inline]
-fn cuboid_point(b: &Cuboid, p: Vec3) -> SurfacePoint {
+fn cuboid_normal(b: &Cuboid, p: Vec3) -> SurfaceNormal {
     let q = b.local(p).abs() - Vec3::from_array(b.dims_m) * 0.5;
-    let outside = q.max(Vec3::ZERO).length();
-    let inside = q.max_element().min(0.0);
     let mut nearest = 0usize;
     for k in 1..3 {
         if q[k].abs() < q[nearest].abs() {
             nearest = k;
         }
     }
-    SurfacePoint { distance_m: (outside + inside).abs(), normal: Some(b.axes[nearest].get()), radial: false }
+    SurfaceNormal { normal: Some(b.axes[nearest].get()), radial: false }
 }
 
 /// Inverse of `sin(x)/x` on `[0, pi]` for `r` in `[0, 1]`.
@@ -201,17 +200,24 @@ pub fn gather_evidence(
 ) -> FitEvidence {
     // One monomorphic loop per kind (the match stays out of the per-point loop).
     match primitive {
-        Primitive::Sphere(s) => evidence_with(|p| sphere_point(s, p), true, data, threshold_m, params),
-        Primitive::Cylinder(c) => evidence_with(|p| cylinder_point(c, p), true, data, threshold_m, params),
-        Primitive::Cuboid(b) => evidence_with(|p| cuboid_point(b, p), false, data, threshold_m, params),
+        Primitive::Sphere(s) => {
+            evidence_with(|p| s.surface_distance_m(p), |p| sphere_normal(s, p), data, threshold_m, params)
+        }
+        Primitive::Cylinder(c) => {
+            evidence_with(|p| cylinder_distance(c, p), |p| cylinder_normal(c, p), data, threshold_m, params)
+        }
+        Primitive::Cuboid(b) => {
+            evidence_with(|p| b.surface_distance_m(p), |p| cuboid_normal(b, p), data, threshold_m, params)
+        }
     }
     .with_coverage(primitive)
 }
 
-/// The sums behind [`FitEvidence`], over the points of `data` against `surface`.
+/// The sums behind [`FitEvidence`], over the points of `data` against a surface given by its
+/// distance and (for inliers only) its normal.
 fn evidence_with(
-    surface: impl Fn(Vec3) -> SurfacePoint,
-    curved: bool,
+    distance: impl Fn(Vec3) -> f32,
+    surface_normal: impl Fn(Vec3) -> SurfaceNormal,
     data: &PointSet<'_>,
     threshold_m: f32,
     params: &SelectParams,
@@ -219,18 +225,18 @@ fn evidence_with(
     let min_cos = params.normal_tolerance_rad.cos();
     let mut sums = EvidenceSums { total: data.len(), ..EvidenceSums::default() };
     for (i, &p) in data.points_m().iter().enumerate() {
-        let sp = surface(p);
-        let r = sp.distance_m;
+        let r = distance(p);
         if r.is_nan() || r >= threshold_m {
             continue;
         }
+        let sp = surface_normal(p);
         sums.inliers += 1;
         sums.sum_sq += f64::from(r) * f64::from(r);
         if let (Some(n), Some(s)) = (data.normal(i), sp.normal) {
             sums.with_normal += 1;
             sums.agreeing += usize::from(n.dot(s).abs() >= min_cos);
         }
-        if let (true, true, Some(s)) = (curved, sp.radial, sp.normal) {
+        if let (true, Some(s)) = (sp.radial, sp.normal) {
             sums.resultant += s.as_dvec3();
             sums.radial_count += 1;
         }

@@ -270,7 +270,7 @@ pub struct RansacParams {
     pub min_iterations: usize,
     /// Inlier distance, metres. Default 1 mm (robin's `setDistanceThreshold(0.001)`); measured
     /// as adequate for 0.3-0.7 mm noise plus 1 mm quantisation after 2 mm voxel averaging (the
-    /// residual RMS of correct models is about 0.3-0.45 mm there; see `tests/fit_table1.rs`).
+    /// residual RMS of correct models is 0.26-0.42 mm there; see `tests/fit_table1.rs`).
     pub distance_threshold_m: f32,
     /// Probability that at least one all-inlier sample was drawn, for the adaptive iteration
     /// count (Hartley & Zisserman 2004, eq. 4.18). Default 0.99, the usual choice there.
@@ -281,8 +281,9 @@ pub struct RansacParams {
     pub preview_points: usize,
     /// Size of the random verification subset (a superset of the preview) on which the finalists
     /// are compared and the local optimisation runs; the final model is then scored on all
-    /// points. Default 1024: inlier fractions within 1.6 % (binomial standard error) and enough
-    /// inliers for the refinement, at a quarter of the cost of full passes on a 4000-point target.
+    /// points. Default 512: inlier fractions within 2.2 % (binomial standard error) and twice the
+    /// refinement's 192 points at 75 % inliers, at an eighth of the cost of full passes on a
+    /// 4000-point target.
     pub verify_points: usize,
     /// Hypotheses kept from the preview for verification (at most [`MAX_FINALISTS`]). Default 3:
     /// guards against a preview that favours a slightly worse hypothesis.
@@ -292,16 +293,21 @@ pub struct RansacParams {
     /// still falls by 2 %. Default 8: a good hypothesis stops after 3-4; the worst starts met in
     /// the property tests (40 % inliers) needed 6.
     pub local_optimisation_rounds: usize,
+    /// Models explaining less than this fraction of the verification points get only the three
+    /// shrinking rounds. Default 0.2, as `SelectParams::min_inlier_fraction`: such a model is
+    /// not chosen anyway, and a wrong model kind (a sphere on a box) otherwise creeps through
+    /// all the rounds, which made up a third of the fitting time.
+    pub local_optimisation_min_inlier_fraction: f32,
     /// The first refinement round takes inliers within this many thresholds, shrinking linearly
     /// to one threshold by the third round (the iterative LO of Chum, Matas & Kittler 2003).
     /// Default 3: a hypothesis 1-2 mm off (a cylinder 2.5 mm too thin, axis shifted) keeps only
     /// 80 % of the surface within one threshold and a refinement on those stays there; within
     /// three thresholds it takes the whole surface (found by the cylinder property test).
     pub local_optimisation_threshold_factor: f32,
-    /// Most inliers handed to a refinement (an even stride through them). Default 256: a least
-    /// squares fit on 256 points of a half view with 0.5 mm noise has a radius standard error
-    /// near 0.06 mm, far below the 2 mm target, and it bounds the refinement time (with 1024 the
-    /// refinement dominated the run time).
+    /// Most inliers handed to a refinement (an even stride through them). Default 192: a least
+    /// squares fit on 192 points of a half view with 0.3-0.4 mm residuals has a radius standard
+    /// error near 0.1 mm, far below the 2 mm target, and it bounds the refinement time (with 1024
+    /// the refinement dominated the run time).
     pub refine_max_points: usize,
     /// Cost function. Default MSAC (it also ranks equal inlier counts by closeness).
     pub scoring: ScoringKind,
@@ -315,11 +321,12 @@ impl Default for RansacParams {
             distance_threshold_m: 0.001,
             confidence: 0.99,
             preview_points: 128,
-            verify_points: 1024,
+            verify_points: 512,
             finalists: 3,
             local_optimisation_rounds: 8,
             local_optimisation_threshold_factor: 3.0,
-            refine_max_points: 256,
+            local_optimisation_min_inlier_fraction: 0.2,
+            refine_max_points: 192,
             scoring: ScoringKind::Msac,
         }
     }
@@ -537,14 +544,14 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
 
     // Finalists scored on the verification subset (`scratch` receives inlier indices).
     let mut scratch = vec![0usize; eval.len()];
-    let mut best: Option<(f32, E::Model)> = None;
+    let mut best: Option<(f32, usize, E::Model)> = None;
     for f in finalists.items.iter().flatten() {
-        let (cost, _) = score_all(estimator, scoring, data, verify, &f.model, &mut scratch);
-        if best.is_none_or(|(c, _)| cost < c) {
-            best = Some((cost, f.model));
+        let (cost, count) = score_all(estimator, scoring, data, verify, &f.model, &mut scratch);
+        if best.is_none_or(|(c, _, _)| cost < c) {
+            best = Some((cost, count, f.model));
         }
     }
-    let (mut cost, mut model) = best?;
+    let (mut cost, mut count, mut model) = best?;
 
     // Local optimisation on the inliers in the verification subset: the inlier threshold shrinks
     // from `local_optimisation_threshold_factor` thresholds to one over the first three rounds,
@@ -567,13 +574,15 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             refine_set.truncate(cap);
         }
         let Some(refined) = estimator.refine(data, &refine_set, &model) else { continue };
-        let (refined_cost, _) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
+        let (refined_cost, refined_count) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
         let gain = (cost - refined_cost) / cost.max(f32::MIN_POSITIVE);
         if refined_cost < cost {
             cost = refined_cost;
+            count = refined_count;
             model = refined;
         }
-        if shrink >= 1.0 && gain < LO_MIN_RELATIVE_GAIN {
+        let fraction = count as f32 / verify.len() as f32;
+        if shrink >= 1.0 && (gain < LO_MIN_RELATIVE_GAIN || fraction < params.local_optimisation_min_inlier_fraction) {
             break;
         }
     }
@@ -582,6 +591,33 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
     let (mean_cost, inliers) = score_all(estimator, scoring, data, eval, &model, &mut scratch);
     scratch.truncate(inliers);
     Some(RansacOutcome { model, inliers, inlier_indices: scratch, mean_cost, iterations })
+}
+
+/// The points of `inliers` for a least-squares refinement: those whose known normal is within
+/// `tolerance_rad` of the model's surface normal there (`surface_normal(p)`, sign ignored), plus
+/// those without a normal. Points of another surface that happen to lie within the inlier
+/// distance (a cylinder's flat end next to its rim, a table beside a ball, the next face along a
+/// box edge) pull least squares towards them; their normals tell them apart. All the inliers
+/// when fewer than half pass (normals too noisy to judge).
+pub fn normal_consistent_points(
+    data: &PointSet<'_>,
+    inliers: &[usize],
+    tolerance_rad: f32,
+    surface_normal: impl Fn(Vec3) -> Option<Vec3>,
+) -> Vec<Vec3> {
+    let min_cos = tolerance_rad.cos();
+    let kept: Vec<Vec3> = inliers
+        .iter()
+        .filter(|&&i| {
+            let p = data.point(i);
+            match (data.normal(i), surface_normal(p)) {
+                (Some(n), Some(s)) => n.dot(s).abs() >= min_cos,
+                _ => true,
+            }
+        })
+        .map(|&i| data.point(i))
+        .collect();
+    if 2 * kept.len() >= inliers.len() { kept } else { inliers.iter().map(|&i| data.point(i)).collect() }
 }
 
 /// Runs [`run_ransac`] with the scoring chosen in `params`, a [`UniformSampler`] over

@@ -330,3 +330,29 @@ pub fn repo_file(rel: &str) -> Vec<u8> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("data").join(rel);
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+/// Renders all `solids` and returns the points of `target` plus the points of the other solids
+/// within `leak_m` of `target`'s surface (measured with `surface_distance_m`), as a
+/// segmentation that grabbed the contact region would leave them; noise, quantisation and crop
+/// as [`render`], then voxels and normals as [`capture`].
+pub fn capture_with_leak(
+    solids: &[Solid],
+    target: usize,
+    surface_distance_m: impl Fn(Vec3) -> f32,
+    leak_m: f32,
+    sensor: &Sensor,
+    rng: &mut SeededRng,
+) -> Capture {
+    let mut raw = Vec::new();
+    for k in 0..solids.len() {
+        let pts = render(solids, k, sensor, rng);
+        if k == target {
+            raw.extend(pts);
+        } else {
+            raw.extend(pts.into_iter().filter(|p| surface_distance_m(*p) <= leak_m));
+        }
+    }
+    let points = voxelize(&raw, sensor.voxel_m);
+    let normals = normals(&points, sensor.normal_radius_m);
+    Capture { points, normals }
+}
