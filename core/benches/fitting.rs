@@ -5,7 +5,7 @@
 #[path = "../tests/fit_common/mod.rs"]
 mod fit_common;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group};
 use dorsal_core::perception::fit::{FitParams, fit_primitives};
 use dorsal_core::perception::fit_cuboid::fit_cuboid;
 use dorsal_core::perception::fit_cylinder::fit_cylinder;
@@ -84,13 +84,14 @@ fn thread_cpu_ns() -> Option<u64> {
     std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }
 
-/// `FIT_CPU_BATCHES=n` (and optionally `FIT_CPU_TARGET=name`): instead of criterion, runs `n` batches of 200 serial fits per target and
+/// `FIT_CPU_BATCHES=n` (optionally `FIT_CPU_TARGET=name`, `FIT_CPU_PER_BATCH=fits`): instead of
+/// criterion, runs `n` batches of 200 serial fits per target and
 /// prints the median and 90th percentile of the per-fit on-CPU time of the calling thread (one
 /// core), with the wall time for comparison. The kernel updates the figure at scheduler ticks
 /// (4 ms), so a batch of 200 fits resolves 20 us.
 fn cpu_time_report(batches: usize) {
     let params = FitParams::default();
-    const PER_BATCH: u64 = 200;
+    let per_batch: u64 = std::env::var("FIT_CPU_PER_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let only = std::env::var("FIT_CPU_TARGET").ok();
     for (name, cap) in targets() {
         if only.as_deref().is_some_and(|o| o != name) {
@@ -98,16 +99,18 @@ fn cpu_time_report(batches: usize) {
         }
         let mut cpu_us = Vec::new();
         let mut wall_us = Vec::new();
+        let mut fit_ms: Vec<f32> = Vec::new();
         let mut seed = 0u64;
         for _ in 0..batches {
             let (c0, w0) = (thread_cpu_ns(), std::time::Instant::now());
-            for _ in 0..PER_BATCH {
+            for _ in 0..per_batch {
                 seed += 1;
-                std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false));
+                let r = std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false));
+                fit_ms.push(r.fit_ms);
             }
-            let wall = w0.elapsed().as_secs_f64() * 1e6 / PER_BATCH as f64;
+            let wall = w0.elapsed().as_secs_f64() * 1e6 / per_batch as f64;
             if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
-                cpu_us.push((b - a) as f64 / 1e3 / PER_BATCH as f64);
+                cpu_us.push((b - a) as f64 / 1e3 / per_batch as f64);
             }
             wall_us.push(wall);
         }
@@ -117,8 +120,10 @@ fn cpu_time_report(batches: usize) {
         };
         let (cm, c9) = stats(&mut cpu_us);
         let (wm, w9) = stats(&mut wall_us);
+        let mut single: Vec<f64> = fit_ms.iter().map(|&m| f64::from(m) * 1000.0).collect();
+        let (sm, s9) = stats(&mut single);
         println!(
-            "{name:>16} {:>5} points: serial fit on-CPU median {cm:7.1} us p90 {c9:7.1} us | wall median {wm:7.1} us p90 {w9:7.1} us",
+            "{name:>16} {:>5} points: serial fit on-CPU median {cm:7.1} us p90 {c9:7.1} us | wall per batch median {wm:7.1} us p90 {w9:7.1} us | single-fit wall median {sm:7.1} us p90 {s9:7.1} us",
             cap.points.len()
         );
     }

@@ -27,8 +27,11 @@
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::extent::dense_run;
 use super::least_squares::{NormalEquations, levenberg_marquardt};
-use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
+use super::ransac::{
+    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, normal_consistent_points, run_with_params,
+};
 use crate::geometry::UnitVec3;
 use crate::rng::SeededRng;
 use crate::shapes::Cylinder;
@@ -42,15 +45,24 @@ pub struct CylinderParams {
     /// Largest radius, metres. Default 60 mm (covers Table 1's 75 mm can and an 80-90 mm mug
     /// with margin; see the module docs).
     pub max_radius_m: f32,
-    /// Smallest angle between the two sampled normals, radians. Default 10 deg: below it a
-    /// normal error of a few degrees (2 mm voxel normals) tilts `n1 x n2` by tens of degrees.
+    /// Smallest angle between the two sampled normals, radians. Default 10 deg, twice the
+    /// 90th-percentile normal error of the simulated captures (4-6 deg, see `SphereParams`):
+    /// below it the errors dominate the direction of `n1 x n2`.
     pub min_sample_normal_angle_rad: f32,
     /// Largest relative disagreement of the two sampled points' distances to the axis,
-    /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: with 10 deg normal errors the two
-    /// distances of a correct sample differ by up to about 20 % at the radii of Table 1.
+    /// `| |t| - |s| | / ((|t| + |s|) / 2)`. Default 0.25: a normal error `e` moves a sample's
+    /// closest point along its normal line by about `r e / sin(phi)` (`phi` the angle between the
+    /// normals), 25 % of the radius for a 5 deg error and normals 20 deg apart.
     pub sample_radius_tolerance: f32,
-    /// Levenberg-Marquardt iterations of the refinement. Default 8 (3-6 used in the tests).
+    /// Levenberg-Marquardt iterations of each refinement. Default 5: 3-6 are used from a good
+    /// start in the tests, and the local optimisation repeats the refinement from a poor one.
     pub refine_iterations: usize,
+    /// Inliers whose known normal is further than this from radial are left out of the
+    /// refinement, radians ([`normal_consistent_points`]). Default 30 deg, as the samples'
+    /// pre-tests. Without it the flat end's outer ring (within the inlier distance of the side)
+    /// pulled the radius of a can seen end-on at 53 deg 0.5 mm small, and a poor start 2 mm small
+    /// (found by `tests/fit_cylinder.rs`).
+    pub refine_normal_tolerance_rad: f32,
     /// How far from an end of the covered segment the flat end (a disc: the top of a cap or a
     /// can) is looked for, metres. Default 3 mm: the inlier threshold plus a 2 mm voxel, as the
     /// cuboid's adjacency tolerance.
@@ -58,6 +70,26 @@ pub struct CylinderParams {
     /// Fewest points inside the radius near an end for it to count as a flat end. Default 12, as
     /// the cuboid's smallest face.
     pub min_end_disc_points: usize,
+    /// Lateral inliers whose known normal is further than this from the radial direction do not
+    /// count for the covered length, radians. Default 60 deg: normals blended across an edge
+    /// (side to disc) stay within 45 deg of each surface (the bisector at the edge itself), while
+    /// a table cutting the can's side puts points within the threshold of the side, continuous
+    /// with it, with the table's normal, far off radial (found by `tests/fit_robustness.rs`: a
+    /// 48 mm can came out 61 mm long and lost its top disc to the cuboid).
+    pub length_normal_tolerance_rad: f32,
+    /// Largest gap along the axis within the covered segment, metres. Default 8 mm (four 2 mm
+    /// voxels): the visible side of a can is continuous along its axis, and a 20 % strip of
+    /// table points touching it otherwise stretched the length threefold and misplaced the
+    /// end discs (robustness test in `tests/fit_robustness.rs`).
+    pub max_axis_gap_m: f32,
+    /// Along the axis, stretches where the side has fewer points than this fraction of its
+    /// typical density do not count for the length ([`dense_run`]). Default 0.4: the visible
+    /// side of a can gives about the same number of points per millimetre of axis all along,
+    /// while a table under a lying can leaves a band of `+-sqrt(2 r t)` (7 mm at r = 26 mm)
+    /// within the threshold along the contact line, past the can's ends, at up to 30 % of that
+    /// density (found by `tests/fit_robustness.rs`). An end bin cut by the true end at more than
+    /// 40 % is kept, so trimming costs at most 1.6 mm (0.3 mm on average) per end.
+    pub min_axis_density_fraction: f32,
 }
 
 impl Default for CylinderParams {
@@ -67,9 +99,13 @@ impl Default for CylinderParams {
             max_radius_m: 0.060,
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
-            refine_iterations: 8,
+            refine_iterations: 5,
+            refine_normal_tolerance_rad: 30f32.to_radians(),
             end_disc_search_m: 0.003,
             min_end_disc_points: 12,
+            length_normal_tolerance_rad: 60f32.to_radians(),
+            max_axis_gap_m: 0.008,
+            min_axis_density_fraction: 0.4,
         }
     }
 }
@@ -135,8 +171,12 @@ pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
 }
 
 /// The finite cylinder of `model` on `data` (paper's "cylinder" with its length):
-/// - the covered segment is the extent of the lateral inliers `lateral_inliers` (indices into
-///   `data`, distance to the side below `threshold_m`) along the axis, the centre its middle;
+/// - the covered segment is the extent along the axis of the lateral inliers `lateral_inliers`
+///   (indices into `data`, distance to the side below `threshold_m`) whose known normals are
+///   radial within `length_normal_tolerance_rad`: of their densest run without gaps over
+///   `max_axis_gap_m` where the surface is present at `min_axis_density_fraction` of its typical
+///   density ([`dense_run`]), so that stray points on the surface's extension (a table cutting
+///   the can) do not stretch it; the centre is its middle;
 /// - an end is moved onto a flat end (disc) when at least `min_end_disc_points` points inside
 ///   the radius (by more than the threshold) lie within `end_disc_search_m` of it along the axis:
 ///   the disc's position is their median along the axis. The top of a cap seen from slightly
@@ -153,21 +193,34 @@ pub fn finite_cylinder(
 ) -> Option<Cylinder> {
     let a = model.axis.get();
     let along = |p: Vec3| (p - model.axis_point_m).dot(a);
-    let base = model.covering(lateral_inliers.iter().map(|&i| data.point(i)))?;
-    let half = 0.5 * base.length_m;
-    let mid = along(base.center_m);
-    let mut ends = [mid - half, mid + half];
-    let inside: Vec<f32> = data
-        .points_m()
+    let min_cos = params.length_normal_tolerance_rad.cos();
+    let hs: Vec<f32> = lateral_inliers
         .iter()
-        .filter(|p| model.axis_distance_m(**p) < model.radius_m - threshold_m)
-        .map(|p| along(*p))
+        .filter(|&&i| {
+            // A known normal must be radial: table points along the side are not the can.
+            let p = data.point(i);
+            let w = p - model.axis_point_m;
+            let radial = (w - a * w.dot(a)).normalize_or_zero();
+            data.normal(i).is_none_or(|n| n.dot(radial).abs() >= min_cos)
+        })
+        .map(|&i| along(data.point(i)))
         .collect();
-    for end in &mut ends {
-        let mut near: Vec<f32> = inside.iter().copied().filter(|h| (h - *end).abs() <= params.end_disc_search_m).collect();
-        if near.len() >= params.min_end_disc_points.max(1) {
-            let k = near.len() / 2;
-            let (_, median, _) = near.select_nth_unstable_by(k, f32::total_cmp);
+    let (lo, hi) = dense_run(&hs, params.max_axis_gap_m, params.min_axis_density_fraction)?;
+    let mut ends = [lo, hi];
+    // Axis positions of the points inside the radius near each end.
+    let mut near: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
+    for p in data.points_m() {
+        let h = along(*p);
+        for (k, end) in ends.iter().enumerate() {
+            if (h - end).abs() <= params.end_disc_search_m && model.axis_distance_m(*p) < model.radius_m - threshold_m {
+                near[k].push(h);
+            }
+        }
+    }
+    for (end, hs) in ends.iter_mut().zip(near.iter_mut()) {
+        if hs.len() >= params.min_end_disc_points.max(1) {
+            let k = hs.len() / 2;
+            let (_, median, _) = hs.select_nth_unstable_by(k, f32::total_cmp);
             *end = *median;
         }
     }
@@ -197,7 +250,8 @@ impl CylinderEstimator {
 pub fn cylinder_through(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(CylinderModel, f32, f32)> {
     let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
     let cross = n1.cross(n2);
-    if !(cross.length() > f64::from(min_sine)) {
+    let sine = cross.length();
+    if sine.is_nan() || sine <= f64::from(min_sine) {
         return None;
     }
     let axis = UnitVec3::from_dvec(cross)?;
@@ -269,7 +323,8 @@ impl Estimator for CylinderEstimator {
             return Candidates::none();
         };
         let mean = 0.5 * (t + s);
-        if !((t - s).abs() <= self.params.sample_radius_tolerance * mean) || !self.radius_ok(f64::from(mean)) {
+        let mismatch = (t - s).abs();
+        if mismatch.is_nan() || mismatch > self.params.sample_radius_tolerance * mean || !self.radius_ok(f64::from(mean)) {
             return Candidates::none();
         }
         Candidates::one(model)
@@ -281,7 +336,11 @@ impl Estimator for CylinderEstimator {
     }
 
     fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &CylinderModel) -> Option<CylinderModel> {
-        let pts: Vec<Vec3> = inliers.iter().map(|&i| data.point(i)).collect();
+        let a = model.axis.get();
+        let pts = normal_consistent_points(data, inliers, self.params.refine_normal_tolerance_rad, |p| {
+            let w = p - model.axis_point_m;
+            (w - a * w.dot(a)).try_normalize()
+        });
         let refined = refine_geometric(&pts, model, self.params.refine_iterations)?;
         self.radius_ok(f64::from(refined.radius_m)).then_some(refined)
     }

@@ -18,6 +18,12 @@
 //!   Levenberg-Marquardt on the geometric distance `|p - c| - r` (4 parameters), which removes the
 //!   algebraic fit's known bias towards small radii on partial views.
 //!
+//! Bias: voxel centroids of a curved surface lie inside it by about `s^2 / (8 r)` for voxel size
+//! `s` (a chord's sagitta); measured on the simulated captures it is below 0.02 mm for 33-85 mm
+//! balls at 2 mm voxels, so no correction is applied. The fitted diameters of the Table 1 balls
+//! come out 0.07-0.11 mm small on average (`tests/fit_table1.rs`), against the paper's ~1 cm
+//! over-estimate of small objects.
+//!
 //! Radius limits: robin uses 5-50 mm. Table 1's largest ball is 85 mm (42.5 mm radius), the
 //! largest cylinder 75 mm and a mug about 80-90 mm (45 mm radius); 60 mm keeps a margin above
 //! all of them for hypotheses from noisy samples, while staying small enough that a large sphere
@@ -46,19 +52,20 @@ pub struct SphereParams {
     /// 80-90 mm mug with margin; robin's 50 mm would clip noisy hypotheses of the 85 mm ball).
     pub max_radius_m: f32,
     /// Largest angle between a sampled point's normal (when known) and the radial direction for
-    /// a sample to give a model, radians. Default 30 deg: three times the ~10 deg normal error of
-    /// 2 mm voxel normals at 0.5 mm noise (measured in `tests/fit_common`), loose enough not to
-    /// lose good samples on noisier real normals.
+    /// a sample to give a model, radians. Default 30 deg: PCA normals of 2 mm voxels (5 mm
+    /// neighbourhood) in the simulated captures err by 2 deg median and 4-6 deg at the 90th
+    /// percentile for 0.3-0.7 mm noise (measured on a ball and a box face); 30 deg leaves a factor
+    /// of five for noisier real normals.
     pub sample_normal_tolerance_rad: f32,
     /// Smallest angle between the two sampled normals of a 2-point sample, radians. Default
     /// 10 deg, as the cylinder's (below it the centre runs off along the nearly parallel lines).
     pub min_sample_normal_angle_rad: f32,
     /// Largest disagreement within a 2-point sample, relative to its radius: of `|t|` and `|s|`,
-    /// and the gap between the two normal lines. Default 0.25, as the cylinder's (10 deg normal
-    /// errors move the closest points by up to about 20 % of the radius).
+    /// and the gap between the two normal lines. Default 0.25, as the cylinder's (a 5 deg normal
+    /// error moves the closest points by up to 25 % of the radius for normals 20 deg apart).
     pub sample_radius_tolerance: f32,
-    /// Levenberg-Marquardt iterations of the geometric refinement. Default 6: it converges in
-    /// 2-4 from the algebraic start in the tests.
+    /// Levenberg-Marquardt iterations of each geometric refinement. Default 5: it converges in
+    /// 2-4 from the algebraic start in the tests, and the local optimisation repeats it.
     pub refine_iterations: usize,
 }
 
@@ -70,7 +77,7 @@ impl Default for SphereParams {
             sample_normal_tolerance_rad: 30f32.to_radians(),
             min_sample_normal_angle_rad: 10f32.to_radians(),
             sample_radius_tolerance: 0.25,
-            refine_iterations: 6,
+            refine_iterations: 5,
         }
     }
 }
@@ -121,7 +128,7 @@ pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
     // Coplanar points make the system singular: compare the triple product with the product of
     // the chord lengths (its value for three orthogonal chords).
     let scale = d1.length() * d2.length() * d3.length();
-    if !(volume.abs() > MIN_SAMPLE_VOLUME_RATIO * scale) {
+    if volume.is_nan() || volume.abs() <= MIN_SAMPLE_VOLUME_RATIO * scale {
         return None;
     }
     let offset = (c23 * d1.length_squared() + d3.cross(d1) * d2.length_squared() + d1.cross(d2) * d3.length_squared())
@@ -135,7 +142,8 @@ pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
 /// `min_sine`).
 pub fn sphere_through_normals(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(Vec3, f32, f32, f32, f32)> {
     let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
-    if !(n1.cross(n2).length() > f64::from(min_sine)) {
+    let sine = n1.cross(n2).length();
+    if sine.is_nan() || sine <= f64::from(min_sine) {
         return None;
     }
     let d = p1 - p2;
@@ -170,7 +178,7 @@ pub fn algebraic_sphere(points: impl Iterator<Item = Vec3> + Clone) -> Option<(V
     let x = ne.step(0.0)?;
     let d = DVec3::new(x[0], x[1], x[2]);
     let r2 = d.length_squared() / 4.0 - x[3];
-    if !(r2 > 0.0) {
+    if r2.is_nan() || r2 <= 0.0 {
         return None;
     }
     Some(((mean - d / 2.0).as_vec3(), r2.sqrt() as f32))

@@ -4,6 +4,7 @@
 
 pub mod aimed_face;
 pub mod crop;
+pub mod extent;
 pub mod fit;
 pub mod fit_cuboid;
 pub mod fit_cylinder;

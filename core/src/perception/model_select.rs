@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fit_cylinder::closed_cylinder_distance_m;
 use super::ransac::PointSet;
-use crate::shapes::{ModelKind, Primitive};
+use crate::shapes::{Cuboid, Cylinder, ModelKind, Primitive, Sphere};
 
 /// Iterations of the bisection that inverts `sin(x)/x` (each halves a bracket of width pi;
 /// 40 give far below f32 precision).
@@ -50,16 +50,16 @@ const SINC_BISECTION_STEPS: usize = 40;
 #[serde(default)]
 pub struct SelectParams {
     /// Smallest inlier fraction a chosen model needs. Default 0.2: on the real PCL captures
-    /// (noise ~2 mm at 0.75 m against a 1 mm threshold) the right model explains 35-60 % of the
-    /// target; below a fifth no model describes the target.
+    /// (noise ~2 mm at 0.75 m against a 1 mm threshold) the right model explains 38-53 % of the
+    /// target (`tests/fit_real.rs`); below a fifth no model describes the target.
     pub min_inlier_fraction: f32,
     /// Scores closer than this to the best count as a tie. Default 0.02 (2 % of the points, about
     /// the binomial spread of an inlier fraction over a few hundred points).
     pub tie_margin: f32,
     /// Tie-break order, first wins. Default cuboid, cylinder, sphere (module docs).
     pub preference: [ModelKind; 3],
-    /// Tolerance of the normal sanity check, radians. Default 30 deg: three times the ~10 deg
-    /// error of 2 mm voxel normals at 0.5 mm noise.
+    /// Tolerance of the normal sanity check, radians. Default 30 deg, as the samples' pre-tests
+    /// (five times the 90th-percentile normal error of the simulated captures).
     pub normal_tolerance_rad: f32,
     /// Smallest fraction of inliers (with normals) that must pass the normal check. Default 0.5.
     pub min_normal_agreement: f32,
@@ -128,53 +128,51 @@ impl FitEvidence {
     }
 }
 
-/// What the selection needs of one point against a primitive.
+/// The surface normal at a point's nearest surface part (unit, sign arbitrary), and whether the
+/// part is curved (sphere, cylinder side): the normal is then the radial direction used by the
+/// coverage measures.
 #[derive(Clone, Copy, Debug)]
-struct SurfacePoint {
-    /// Distance to the surface, metres.
-    distance_m: f32,
-    /// The surface normal at the nearest surface part (unit, sign arbitrary).
+struct SurfaceNormal {
     normal: Option<Vec3>,
-    /// True on a curved part (sphere, cylinder side): `normal` is then the radial direction used
-    /// by the coverage measures.
     radial: bool,
 }
 
-/// Distance and normal of the nearest surface part: the sphere; the closed cylinder (side and
-/// end discs, [`closed_cylinder_distance_m`]); the closed box.
-fn surface_point(primitive: &Primitive, p: Vec3) -> SurfacePoint {
-    match primitive {
-        Primitive::Sphere(s) => {
-            SurfacePoint { distance_m: s.surface_distance_m(p), normal: (p - s.center_m).try_normalize(), radial: true }
-        }
-        Primitive::Cylinder(c) => {
-            let (distance_m, on_disc) = closed_cylinder_distance_m(c, p);
-            let a = c.axis.get();
-            if on_disc {
-                SurfacePoint { distance_m, normal: Some(a), radial: false }
-            } else {
-                let w = p - c.center_m;
-                SurfacePoint { distance_m, normal: (w - a * w.dot(a)).try_normalize(), radial: true }
-            }
-        }
-        Primitive::Cuboid(b) => {
-            // As `Cuboid::surface_distance_m`, with the nearest face's axis on the way.
-            let q = b.local(p).abs() - Vec3::from_array(b.dims_m) * 0.5;
-            let outside = q.max(Vec3::ZERO).length();
-            let inside = q.max_element().min(0.0);
-            let mut nearest = 0usize;
-            for k in 1..3 {
-                if q[k].abs() < q[nearest].abs() {
-                    nearest = k;
-                }
-            }
-            SurfacePoint {
-                distance_m: (outside + inside).abs(),
-                normal: Some(b.axes[nearest].get()),
-                radial: false,
-            }
+/// The normal of a sphere at the point nearest `p`.
+#[inline]
+fn sphere_normal(s: &Sphere, p: Vec3) -> SurfaceNormal {
+    SurfaceNormal { normal: (p - s.center_m).try_normalize(), radial: true }
+}
+
+/// Distance from `p` to the closed cylinder (side and end discs,
+/// [`closed_cylinder_distance_m`]).
+#[inline]
+fn cylinder_distance(c: &Cylinder, p: Vec3) -> f32 {
+    closed_cylinder_distance_m(c, p).0
+}
+
+/// The normal of the closed cylinder's nearest part to `p`.
+#[inline]
+fn cylinder_normal(c: &Cylinder, p: Vec3) -> SurfaceNormal {
+    let a = c.axis.get();
+    if closed_cylinder_distance_m(c, p).1 {
+        SurfaceNormal { normal: Some(a), radial: false }
+    } else {
+        let w = p - c.center_m;
+        SurfaceNormal { normal: (w - a * w.dot(a)).try_normalize(), radial: true }
+    }
+}
+
+/// The normal of the closed box's face nearest `p`.
+#[inline]
+fn cuboid_normal(b: &Cuboid, p: Vec3) -> SurfaceNormal {
+    let q = b.local(p).abs() - Vec3::from_array(b.dims_m) * 0.5;
+    let mut nearest = 0usize;
+    for k in 1..3 {
+        if q[k].abs() < q[nearest].abs() {
+            nearest = k;
         }
     }
+    SurfaceNormal { normal: Some(b.axes[nearest].get()), radial: false }
 }
 
 /// Inverse of `sin(x)/x` on `[0, pi]` for `r` in `[0, 1]`.
@@ -200,46 +198,86 @@ pub fn gather_evidence(
     threshold_m: f32,
     params: &SelectParams,
 ) -> FitEvidence {
-    let min_cos = params.normal_tolerance_rad.cos();
-    let mut inliers = 0usize;
-    let mut sum_sq = 0.0f64;
-    let mut with_normal = 0usize;
-    let mut agreeing = 0usize;
-    let mut resultant = Vec3::ZERO.as_dvec3();
-    let mut radial_count = 0usize;
-    for (i, &p) in data.points_m().iter().enumerate() {
-        let sp = surface_point(primitive, p);
-        let r = sp.distance_m;
-        if !(r < threshold_m) {
-            continue;
+    // One monomorphic loop per kind (the match stays out of the per-point loop).
+    match primitive {
+        Primitive::Sphere(s) => {
+            evidence_with(|p| s.surface_distance_m(p), |p| sphere_normal(s, p), data, threshold_m, params)
         }
-        inliers += 1;
-        sum_sq += f64::from(r) * f64::from(r);
-        if let (Some(n), Some(s)) = (data.normal(i), sp.normal) {
-            with_normal += 1;
-            agreeing += usize::from(n.dot(s).abs() >= min_cos);
+        Primitive::Cylinder(c) => {
+            evidence_with(|p| cylinder_distance(c, p), |p| cylinder_normal(c, p), data, threshold_m, params)
         }
-        if let (Some(s), true) = (sp.normal, sp.radial) {
-            resultant += s.as_dvec3();
-            radial_count += 1;
+        Primitive::Cuboid(b) => {
+            evidence_with(|p| b.surface_distance_m(p), |p| cuboid_normal(b, p), data, threshold_m, params)
         }
     }
-    let rms_m = if inliers == 0 { 0.0 } else { (sum_sq / inliers as f64).sqrt() as f32 };
-    let normal_agreement =
-        (with_normal >= params.min_normals_checked.max(1)).then(|| agreeing as f32 / with_normal as f32);
-    let mean_resultant = if radial_count == 0 { 1.0 } else { (resultant.length() / radial_count as f64) as f32 };
-    let coverage_rad = match primitive {
-        Primitive::Sphere(_) => Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()),
-        Primitive::Cylinder(_) => Some(2.0 * inverse_sinc(mean_resultant)),
-        Primitive::Cuboid(_) => None,
-    };
-    FitEvidence { inliers, total: data.len(), rms_m, normal_agreement, coverage_rad }
+    .with_coverage(primitive)
+}
+
+/// The sums behind [`FitEvidence`], over the points of `data` against a surface given by its
+/// distance and (for inliers only) its normal.
+fn evidence_with(
+    distance: impl Fn(Vec3) -> f32,
+    surface_normal: impl Fn(Vec3) -> SurfaceNormal,
+    data: &PointSet<'_>,
+    threshold_m: f32,
+    params: &SelectParams,
+) -> EvidenceSums {
+    let min_cos = params.normal_tolerance_rad.cos();
+    let mut sums = EvidenceSums { total: data.len(), ..EvidenceSums::default() };
+    for (i, &p) in data.points_m().iter().enumerate() {
+        let r = distance(p);
+        if r.is_nan() || r >= threshold_m {
+            continue;
+        }
+        let sp = surface_normal(p);
+        sums.inliers += 1;
+        sums.sum_sq += f64::from(r) * f64::from(r);
+        if let (Some(n), Some(s)) = (data.normal(i), sp.normal) {
+            sums.with_normal += 1;
+            sums.agreeing += usize::from(n.dot(s).abs() >= min_cos);
+        }
+        if let (true, Some(s)) = (sp.radial, sp.normal) {
+            sums.resultant += s.as_dvec3();
+            sums.radial_count += 1;
+        }
+    }
+    sums.min_normals = params.min_normals_checked.max(1);
+    sums
+}
+
+/// Running sums of [`evidence_with`].
+#[derive(Clone, Copy, Debug, Default)]
+struct EvidenceSums {
+    total: usize,
+    inliers: usize,
+    sum_sq: f64,
+    with_normal: usize,
+    agreeing: usize,
+    resultant: glam::DVec3,
+    radial_count: usize,
+    min_normals: usize,
+}
+
+impl EvidenceSums {
+    fn with_coverage(self, primitive: &Primitive) -> FitEvidence {
+        let rms_m = if self.inliers == 0 { 0.0 } else { (self.sum_sq / self.inliers as f64).sqrt() as f32 };
+        let normal_agreement =
+            (self.with_normal >= self.min_normals).then(|| self.agreeing as f32 / self.with_normal as f32);
+        let mean_resultant =
+            if self.radial_count == 0 { 1.0 } else { (self.resultant.length() / self.radial_count as f64) as f32 };
+        let coverage_rad = match primitive {
+            Primitive::Sphere(_) => Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()),
+            Primitive::Cylinder(_) => Some(2.0 * inverse_sinc(mean_resultant)),
+            Primitive::Cuboid(_) => None,
+        };
+        FitEvidence { inliers: self.inliers, total: self.total, rms_m, normal_agreement, coverage_rad }
+    }
 }
 
 /// The selection score of a model of `kind` with `evidence` (module docs).
 pub fn score(kind: ModelKind, evidence: &FitEvidence, params: &SelectParams) -> f32 {
     let fraction = evidence.inlier_fraction();
-    if !(fraction >= params.min_inlier_fraction) {
+    if fraction.is_nan() || fraction < params.min_inlier_fraction {
         return 0.0;
     }
     if evidence.normal_agreement.is_some_and(|a| a < params.min_normal_agreement) {
@@ -268,7 +306,7 @@ pub fn evaluate(primitive: Primitive, data: &PointSet<'_>, threshold_m: f32, par
 /// Index of the best fit (module docs); `None` when every score is 0.
 pub fn choose_best(fits: &[ModelFit], params: &SelectParams) -> Option<usize> {
     let top = fits.iter().map(|f| f.score).filter(|s| s.is_finite()).fold(0.0f32, f32::max);
-    if !(top > 0.0) {
+    if top <= 0.0 {
         return None;
     }
     let rank = |kind: ModelKind| params.preference.iter().position(|k| *k == kind).unwrap_or(usize::MAX);
@@ -283,7 +321,6 @@ pub fn choose_best(fits: &[ModelFit], params: &SelectParams) -> Option<usize> {
 mod tests {
     use super::*;
     use crate::geometry::UnitVec3;
-    use crate::shapes::{Cuboid, Cylinder, Sphere};
 
     fn fit(kind: ModelKind, score: f32) -> ModelFit {
         let primitive = match kind {
