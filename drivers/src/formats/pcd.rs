@@ -37,7 +37,7 @@
 //! * **binary**: `POINTS` records back to back, each the concatenation of its fields' elements,
 //!   little endian, no padding between records (the record size is the sum of `SIZE * COUNT`).
 //! * **binary_compressed**: a little-endian `u32` with the compressed size, a `u32` with the
-//!   uncompressed size, then that many bytes of [`lzf`](super::lzf) data. Decompressed, the data
+//!   uncompressed size, then that many bytes of [`lzf`] data. Decompressed, the data
 //!   is stored **by field**, not by point: all `x` values, then all `y`, then every further field's
 //!   `SIZE * COUNT` bytes for each point in turn. The uncompressed size must equal
 //!   `POINTS * record size`.
@@ -56,8 +56,8 @@ use glam::Vec3;
 
 use super::error::{EncodeError, FormatError};
 use super::{
-    CloudFile, ExtraField, MAX_POINTS, ScalarKind, ScalarType, WRITER_COMMENT, excerpt, lzf, next_line,
-    read_file, validate_extras, write_file,
+    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
+    ascii_capacity, excerpt, lzf, next_line, read_file, validate_extras, write_file,
 };
 
 /// How the point data of a PCD file is stored (the `DATA` line).
@@ -84,6 +84,8 @@ impl PcdEncoding {
 
 /// Bytes of the two size words in front of `binary_compressed` data.
 const COMPRESSED_PREFIX_BYTES: usize = 8;
+/// Bytes of `x y z` as written (three `F 4`).
+const XYZ_BYTES: usize = 3 * 4;
 /// Values accepted on the `VERSION` line.
 const ACCEPTED_VERSIONS: [&str; 6] = ["0.7", ".7", "0.6", ".6", "0.5", ".5"];
 
@@ -494,37 +496,62 @@ fn decode_binary(
     file: &str,
 ) -> Result<Vec<Vec3>, FormatError> {
     let n = header.points;
-    let mut points_m = vec![Vec3::ZERO; n];
-    for field in &header.fields {
-        let size = field.scalar.size_bytes();
-        let field_bytes = size * field.count;
-        // Element `k` of point `p` starts at `base + p * stride + k * size`.
+    let lost = |name: &str| FormatError::Inconsistent {
+        file: file.to_owned(),
+        problem: format!("field {name:?} lies outside the data"),
+    };
+    // The bytes of each point's elements of `field`: one record slice per point, or consecutive
+    // pieces of the field's column.
+    let per_point = |field: &Field| {
+        let field_bytes = field.scalar.size_bytes() * field.count;
         let (base, stride) = match layout {
             Layout::Records => (field.offset, header.record_bytes),
             Layout::Columns => (n * field.offset, field_bytes),
         };
-        let lost = || FormatError::Inconsistent {
-            file: file.to_owned(),
-            problem: format!("field {:?} lies outside the data", field.name),
-        };
-        match field.role {
-            Role::Skip => {}
-            Role::Coordinate(axis) => {
-                for (p, point) in points_m.iter_mut().enumerate() {
-                    let start = base + p * stride;
-                    let bytes = data.get(start..start + size).ok_or_else(lost)?;
-                    point[axis] = coordinate(field.scalar, field.scalar.decode(bytes, false));
+        data.get(base..)
+            .unwrap_or_default()
+            .chunks(stride)
+            .map(move |chunk| chunk.get(..field_bytes).unwrap_or_default())
+            .take(n)
+    };
+    let axis_field = |axis: usize| {
+        header.fields.iter().find(|f| f.role == Role::Coordinate(axis)).ok_or_else(|| lost(["x", "y", "z"][axis]))
+    };
+    let coordinates = |field: &Field| {
+        let scalar = field.scalar;
+        per_point(field).map(move |bytes| coordinate(scalar, scalar.decode(bytes, false)))
+    };
+    let (x, y, z) = (axis_field(0)?, axis_field(1)?, axis_field(2)?);
+    let points_m: Vec<Vec3> = coordinates(x)
+        .zip(coordinates(y))
+        .zip(coordinates(z))
+        .map(|((x, y), z)| Vec3::new(x, y, z))
+        .collect();
+    if points_m.len() != n {
+        return Err(lost("x"));
+    }
+    for field in &header.fields {
+        let Role::Extra(index) = field.role else { continue };
+        let extra = extras.get_mut(index).ok_or_else(|| lost(&field.name))?;
+        let size = field.scalar.size_bytes();
+        let values = n * field.count;
+        let decode = |bytes: &[u8]| field.scalar.decode(bytes, false);
+        match layout {
+            Layout::Columns => {
+                // The column holds the values in the order they are kept: point-major.
+                let start = n * field.offset;
+                let column = data.get(start..start + values * size).ok_or_else(|| lost(&field.name))?;
+                extra.bits = column.chunks_exact(size).map(decode).collect();
+            }
+            Layout::Records => {
+                extra.bits.reserve_exact(values);
+                for bytes in per_point(field) {
+                    extra.bits.extend(bytes.chunks_exact(size).map(decode));
                 }
             }
-            Role::Extra(index) => {
-                let extra = extras.get_mut(index).ok_or_else(lost)?;
-                extra.bits.reserve_exact(n * field.count);
-                for p in 0..n {
-                    let start = base + p * stride;
-                    let bytes = data.get(start..start + field_bytes).ok_or_else(lost)?;
-                    extra.bits.extend(bytes.chunks_exact(size).map(|b| field.scalar.decode(b, false)));
-                }
-            }
+        }
+        if extra.bits.len() != values {
+            return Err(lost(&field.name));
         }
     }
     Ok(points_m)
@@ -538,15 +565,14 @@ fn decode_ascii(
     file: &str,
 ) -> Result<Vec<Vec3>, FormatError> {
     let values_per_point: usize = header.fields.iter().map(|f| f.count).sum();
-    // Every value takes at least two bytes (a digit and a separator): bounds the allocation.
-    let capacity = header.points.min(data.len() / values_per_point.max(1).saturating_mul(2) + 1);
+    let capacity = header.points.min(data.len() / values_per_point.max(1).saturating_mul(MIN_ASCII_BYTES_PER_VALUE) + 1);
     let mut points_m = Vec::with_capacity(capacity);
     for (extra, field) in extras.iter_mut().zip(header.fields.iter().filter(|f| matches!(f.role, Role::Extra(_)))) {
-        extra.bits.reserve(capacity.saturating_mul(field.count).min(data.len() / 2 + 1));
+        extra.bits.reserve(capacity.saturating_mul(field.count).min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
     }
     let mut pos = 0;
     let mut line_no = header.header_lines;
-    let mut tokens: Vec<&str> = Vec::with_capacity(values_per_point.min(data.len() / 2 + 1));
+    let mut tokens: Vec<&str> = Vec::with_capacity(values_per_point.min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
     while points_m.len() < header.points {
         let Some((line, next)) = next_line(data, pos) else {
             return Err(FormatError::Truncated {
@@ -653,14 +679,15 @@ pub fn encode_pcd(
         "\nWIDTH {width}\nHEIGHT {height}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {}\n",
         encoding.keyword()
     ));
-    let record_bytes = 12 + extras.iter().map(|f| f.scalar.size_bytes() * f.count).sum::<usize>();
+    let record_bytes = XYZ_BYTES + extras.iter().map(|f| f.scalar.size_bytes() * f.count).sum::<usize>();
     let data_bytes = n.checked_mul(record_bytes).ok_or_else(|| EncodeError::TooLarge {
         problem: format!("{n} points of {record_bytes} bytes overflow"),
     })?;
     let mut out = header.into_bytes();
     match encoding {
         PcdEncoding::Ascii => {
-            let mut text = String::with_capacity(n * (3 * 10 + extras.len() * 12));
+            let values_per_point = 3 + extras.iter().map(|f| f.count).sum::<usize>();
+            let mut text = String::with_capacity(ascii_capacity(n, values_per_point));
             for (p, point) in cloud.points_m.iter().enumerate() {
                 for (axis, v) in point.to_array().into_iter().enumerate() {
                     if axis > 0 {
@@ -801,6 +828,31 @@ mod tests {
         assert_eq!(e, "t.pcd: line 7: expected 4 values, found 3");
         let e = parse_err(&format!("{head}1 2 3 4\n"));
         assert_eq!(e, "t.pcd: data ends after 1 of 2 points");
+    }
+
+    #[test]
+    fn double_coordinates_and_multi_count_binary() {
+        let mut bytes =
+            b"VERSION 0.7\nFIELDS h x y z\nSIZE 1 8 8 8\nTYPE U F F F\nCOUNT 2 1 1 1\nWIDTH 2\nHEIGHT 2\nDATA binary\n"
+                .to_vec();
+        for p in 0..4u8 {
+            bytes.extend_from_slice(&[p, 200 + p]);
+            for v in [f64::from(p) * 0.5, -1.25, f64::NAN] {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let f = parse_pcd(&bytes, "d.pcd").unwrap();
+        assert_eq!(f.cloud.layout, dorsal_core::CloudLayout::Organized { width: 2, height: 2 });
+        assert_eq!(f.cloud.points_m[3].x.to_bits(), 1.5f32.to_bits());
+        assert_eq!(f.cloud.points_m[3].y.to_bits(), (-1.25f32).to_bits());
+        assert!(f.cloud.points_m.iter().all(|p| p.z.is_nan()));
+        let h = f.field("h").unwrap();
+        assert_eq!((h.scalar, h.count), (ScalarType::U8, 2));
+        assert_eq!(h.bits, vec![0, 200, 1, 201, 2, 202, 3, 203]);
+        assert_eq!(h.value_f64(2, 1), Some(202.0));
+        assert_eq!(h.value_f64(2, 2), None);
+        let e = parse_err("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 2 1\nPOINTS 1\nDATA ascii\n");
+        assert!(e.contains("header field y: TYPE F SIZE 4 COUNT 2"), "{e}");
     }
 
     #[test]
