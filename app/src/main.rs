@@ -27,6 +27,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// The simulated scenes.
     Scene(cli::scene::SceneArgs),
+    /// Run one headless trial: approach, pre-shape, EMG takeover, grasp, carry to B, release.
+    Trial(cli::trial::TrialArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -38,6 +40,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::HandSim(args)) => cli::hand_sim::run(args),
         Some(Command::Render(args)) => cli::render::run(args),
         Some(Command::Scene(args)) => cli::scene::run(args),
+        Some(Command::Trial(args)) => cli::trial::run(args),
         None => {
             use clap::CommandFactory;
             Cli::command().print_help().map_err(anyhow::Error::from)

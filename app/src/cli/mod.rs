@@ -11,3 +11,4 @@ pub mod scene;
 pub mod sim_view;
 pub mod summary;
 pub mod sweep;
+pub mod trial;
