@@ -34,7 +34,7 @@ use super::hand_backend::HandBackend;
 use super::messages::{ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent};
 
 /// Noise stream of the calibration recordings (forked from the session seed).
-pub const CALIBRATION_STREAM: u64 = 0x43_414c;
+pub const CALIBRATION_STREAM: u64 = 0x0043_414c;
 
 /// Parameters of the control stage.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -360,4 +360,107 @@ pub fn spawn_control_thread(
         let _ = backend.link().send(&VelocityCommand::stop(clock.now()));
         (stage, backend)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dorsal_core::control::ControlStatus;
+    use dorsal_core::hand::GraspType;
+    use dorsal_drivers::hand::SimHandParams;
+
+    fn output(now: Timestamp, wrist_rad: f32) -> PerceptionOutput {
+        PerceptionOutput {
+            frame_timestamp: now,
+            frame_index: 0,
+            produced_at: now,
+            wrist_rad: 0.0,
+            model: None,
+            primitive: None,
+            face: None,
+            decision: None,
+            decision_error: None,
+            filtered: None,
+            reference: Some(Reference { wrist_rad, size_mm: 80.0, grasp_type: GraspType::Palmar, timestamp: now }),
+            perceive_ms: 0.0,
+            params_generation: 0,
+            detail: None,
+        }
+    }
+
+    fn setup() -> (ControlStage, HandBackend) {
+        let cal = calibrate_emg(&EmgSimParams::default(), 1).expect("calibrates");
+        let stage = ControlStage::new(ControlParams::default(), cal);
+        let backend = HandBackend::in_process(SimHandParams::default(), EmgSimParams::default(), 1).expect("hand");
+        (stage, backend)
+    }
+
+    fn t(i: u64) -> Timestamp {
+        Timestamp::from_ns(i * 10_000_000)
+    }
+
+    #[test]
+    fn calibration_puts_rest_near_zero_and_contractions_above() {
+        let cal = calibrate_emg(&EmgSimParams::default(), 5).expect("calibrates");
+        for c in 0..2 {
+            assert!(cal.max_counts[c] > cal.baseline_counts[c] + 300.0, "{cal:?}");
+        }
+        let rest = cal.normalise(cal.baseline_counts);
+        assert!(rest[0] < 0.01 && rest[1] < 0.01);
+    }
+
+    #[test]
+    fn moves_towards_the_reference_and_stops_when_perception_goes_quiet() {
+        let (mut stage, mut backend) = setup();
+        let mut last = None;
+        for i in 0..30 {
+            backend.advance(t(i));
+            let tick = stage.tick(t(i), &mut backend, Some(&output(t(i), 1.2)), false);
+            last = Some(tick);
+        }
+        let tick = last.expect("ticks");
+        assert_eq!(tick.output.status, ControlStatus::Tracking);
+        assert!(tick.output.command.pronation > 0.0, "turning towards +69 deg");
+        assert_eq!(tick.link_event, None);
+        // No more results: 100 ms later the reference is stale and the hand is told to stop.
+        let mut statuses = Vec::new();
+        for i in 30..45 {
+            backend.advance(t(i));
+            let tick = stage.tick(t(i), &mut backend, None, false);
+            statuses.push((i, tick.output.status, tick.output.command.is_stop()));
+        }
+        let stale: Vec<_> = statuses.iter().filter(|s| s.1 == ControlStatus::StaleReference).collect();
+        assert!(stale.first().is_some_and(|s| s.0 <= 40), "{statuses:?}");
+        assert!(stale.iter().all(|s| s.2), "stale reference means zero velocity");
+    }
+
+    #[test]
+    fn a_cut_link_stops_all_motion_and_is_reported() {
+        let (mut stage, mut backend) = setup();
+        let mut events = Vec::new();
+        for i in 0..20 {
+            backend.advance(t(i));
+            let tick = stage.tick(t(i), &mut backend, Some(&output(t(i), 1.2)), false);
+            events.extend(tick.link_event);
+        }
+        assert_eq!(events, vec![LinkEvent::Up]);
+        assert!(backend.set_link_cut(true));
+        let mut after = Vec::new();
+        for i in 20..60 {
+            backend.advance(t(i));
+            // Perception keeps producing: only the link is gone.
+            let tick = stage.tick(t(i), &mut backend, Some(&output(t(i), 1.2)), false);
+            events.extend(tick.link_event);
+            after.push((i, tick.output.status, tick.output.command.is_stop(), tick.link.link_up));
+        }
+        assert_eq!(events, vec![LinkEvent::Up, LinkEvent::Lost]);
+        let down = after.iter().position(|a| !a.3).expect("the link goes down");
+        assert!(after[down].0 <= 31, "lost within the 100 ms timeout (+1 tick): {:?}", after[down]);
+        assert!(after[down..].iter().all(|a| a.2 && a.1 == ControlStatus::StaleHand), "{after:?}");
+        assert_eq!(stage.moving_while_link_down(), 0);
+        backend.set_link_cut(false);
+        backend.advance(t(61));
+        let tick = stage.tick(t(61), &mut backend, Some(&output(t(61), 1.2)), false);
+        assert_eq!(tick.link_event, Some(LinkEvent::Restored));
+    }
 }

@@ -19,7 +19,7 @@ use dorsal_drivers::hand::{
 use super::messages::SimControl;
 
 /// Noise stream of the in-process hand's EMG simulator (forked from the trial seed).
-pub const EMG_NOISE_STREAM: u64 = 0x454d_47;
+pub const EMG_NOISE_STREAM: u64 = 0x0045_4d47;
 
 /// The simulated hand in-process.
 #[derive(Debug)]

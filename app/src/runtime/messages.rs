@@ -74,6 +74,9 @@ pub struct PerceptionOutput {
     pub reference: Option<Reference>,
     /// Wall time of perception plus decision, milliseconds (never used for control).
     pub perceive_ms: f32,
+    /// How many parameter updates the stage had applied before this frame (a display can tell
+    /// when its change took effect).
+    pub params_generation: u64,
     /// The full pipeline result (segments, fits) for display; `None` in ground-truth mode.
     pub detail: Option<Arc<PerceptionResult>>,
 }

@@ -592,3 +592,66 @@ impl Drop for RuntimeHandle {
         self.signal_stop();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dorsal_core::time::MonotonicClock;
+    use dorsal_drivers::sim::{SceneId, build_scene};
+
+    #[test]
+    fn the_runtime_runs_in_real_time_takes_updates_and_stops_promptly() {
+        let params = TrialParams::default();
+        let scene = build_scene(SceneId::Phase1(3)).expect("scene");
+        let path_pose = {
+            let w = World::new(scene.clone(), 1, params.world, 0, 0.0).expect("world");
+            w.path().pose_at(1.0, 0.0).world_from_socket
+        };
+        let backend = HandBackend::in_process(params.hand, params.emg, 0).expect("hand");
+        let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
+        let handle = Runtime::start(RuntimeConfig {
+            scene,
+            place: 1,
+            seed: 0,
+            params,
+            backend,
+            clock: Arc::clone(&clock),
+            user: UserSource::External,
+        })
+        .expect("starts");
+        handle.set_user_input(UserInput {
+            timestamp: clock.now(),
+            world_from_socket: path_pose,
+            activation: EmgActivation::REST,
+        });
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut decided = None;
+        while Instant::now() < deadline {
+            let snap = handle.latest();
+            if let Some(p) = snap.perception.as_ref().filter(|p| p.reference.is_some()) {
+                decided = Some(Arc::clone(p));
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let out = decided.expect("perception decided on the can within 20 s");
+        let snap = handle.latest();
+        let control = snap.control.expect("control ticks");
+        assert!(control.link_up);
+        assert!(snap.world.is_some_and(|w| w.frames > 0));
+        assert!(out.produced_at >= out.frame_timestamp);
+        assert!(handle.update_params(ParamUpdate::ResetFilters));
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < deadline && handle.latest().perception.is_none_or(|p| p.params_generation == 0) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(handle.latest().perception.is_some_and(|p| p.params_generation == 1), "the update took effect");
+        let t = Instant::now();
+        let outcome = handle.stop();
+        assert!(t.elapsed() < Duration::from_secs_f64(STOP_JOIN_SECS), "stopped in {:?}", t.elapsed());
+        assert_eq!(outcome.failed_thread, None);
+        assert!(outcome.detached.is_empty());
+        assert!(!outcome.link_never_up);
+        assert!(outcome.events.iter().any(|e| e.kind == "link_up"));
+    }
+}

@@ -90,13 +90,14 @@ pub struct PerceptionStage {
     filter: DecisionFilter,
     frames: u64,
     decisions: u64,
+    generation: u64,
 }
 
 impl PerceptionStage {
     /// A stage with empty filters.
     pub fn new(params: PerceptionParams) -> Self {
         let filter = DecisionFilter::new(params.filter, params.decision.wrist_range);
-        Self { params, filter, frames: 0, decisions: 0 }
+        Self { params, filter, frames: 0, decisions: 0, generation: 0 }
     }
 
     /// The parameters.
@@ -114,8 +115,14 @@ impl PerceptionStage {
         self.decisions
     }
 
+    /// Parameter updates applied so far.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
     /// Applies an update (call between frames).
     pub fn apply(&mut self, update: ParamUpdate) {
+        self.generation += 1;
         match update {
             ParamUpdate::Perception(p) => {
                 let windows_changed = p.filter != self.params.filter
@@ -178,6 +185,7 @@ impl PerceptionStage {
             filtered,
             reference,
             perceive_ms: start.elapsed().as_secs_f32() * 1e3,
+            params_generation: self.generation,
             detail,
         }
     }
@@ -228,4 +236,89 @@ pub fn spawn_perception_thread(
         }
         stage
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dorsal_core::hand::GraspType;
+    use dorsal_core::shapes::{ModelKind, Primitive, Sphere};
+    use dorsal_core::time::{ManualClock, Timestamp};
+    use dorsal_drivers::sim::{SceneId, build_scene};
+
+    use crate::runtime::world::{World, WorldParams};
+
+    fn world() -> World {
+        let scene = build_scene(SceneId::Phase1(3)).expect("scene");
+        World::new(scene, 1, WorldParams::default(), 3, 0.0).expect("world")
+    }
+
+    fn at_grasp_distance(w: &mut World) {
+        let end = w.path().pose_at(1.0, 0.0);
+        w.set_hand(end.world_from_socket, 0.0);
+    }
+
+    #[test]
+    fn ground_truth_frames_make_references_stamped_when_produced() {
+        let mut w = world();
+        let params = PerceptionParams { source: PerceptionSource::GroundTruth, ..PerceptionParams::default() };
+        let mut stage = PerceptionStage::new(params);
+        let clock = ManualClock::new(Timestamp::from_secs(1.05));
+        // Far away: nothing in the crop box, nothing decided, no reference.
+        let far = w.render(0, Timestamp::from_secs(1.0), 0.0);
+        let out = stage.process(&far, &clock);
+        assert_eq!((out.model, out.reference, out.filtered), (None, None, None));
+        at_grasp_distance(&mut w);
+        let near = w.render(1, Timestamp::from_secs(1.0), 0.0);
+        let out = stage.process(&near, &clock);
+        assert_eq!(out.model, Some(ModelKind::Cylinder));
+        assert_eq!(out.frame_timestamp, Timestamp::from_secs(1.0));
+        assert_eq!(out.frame_index, 1);
+        let r = out.reference.expect("a decision gives a reference");
+        assert_eq!(r.timestamp, Timestamp::from_secs(1.05), "stamped when produced, not when captured");
+        assert_eq!(r.grasp_type, GraspType::Palmar);
+        assert!((r.size_mm - 83.0).abs() < 0.5, "53 mm + 30 mm offset, got {}", r.size_mm);
+        assert_eq!(stage.decisions(), 1);
+        // A primitive the decision refuses: an error, no reference; the filters keep their state.
+        let mut bad = near.clone();
+        let nan = Sphere { center_m: glam::Vec3::NAN, radius_m: 0.02 };
+        bad.truth = Some(crate::runtime::messages::TruePercept { primitive: Primitive::Sphere(nan), face: None });
+        let out = stage.process(&bad, &clock);
+        assert!(out.decision_error.is_some_and(|e| e.contains("center_m")));
+        assert_eq!(out.reference, None);
+        assert!(out.filtered.is_some());
+    }
+
+    #[test]
+    fn updates_apply_at_frame_boundaries() {
+        let mut w = world();
+        at_grasp_distance(&mut w);
+        let mut stage =
+            PerceptionStage::new(PerceptionParams { source: PerceptionSource::GroundTruth, ..Default::default() });
+        let clock = ManualClock::new(Timestamp::ZERO);
+        let f = w.render(0, Timestamp::ZERO, 0.0);
+        assert_eq!(stage.process(&f, &clock).params_generation, 0);
+        let mut p = stage.params().clone();
+        p.decision.size_offset_mm = 10.0;
+        p.filter.size_window = 1;
+        stage.apply(ParamUpdate::Perception(Box::new(p)));
+        let out = stage.process(&f, &clock);
+        assert_eq!(out.params_generation, 1);
+        let size = out.filtered.expect("filtered").size_mm;
+        assert!((size - 63.0).abs() < 0.5, "the new offset and window are in force: {size}");
+        stage.apply(ParamUpdate::ResetFilters);
+        assert_eq!(stage.generation(), 2);
+    }
+
+    #[test]
+    fn the_pipeline_models_the_rendered_can() {
+        let mut w = world();
+        at_grasp_distance(&mut w);
+        let mut stage = PerceptionStage::new(PerceptionParams::default());
+        let clock = ManualClock::new(Timestamp::ZERO);
+        let out = stage.process(&w.render(0, Timestamp::ZERO, 0.0), &clock);
+        assert_eq!(out.model, Some(ModelKind::Cylinder));
+        assert!(out.detail.is_some());
+        assert_eq!(out.decision.map(|d| d.grasp_type), Some(GraspType::Palmar));
+    }
 }

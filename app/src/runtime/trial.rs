@@ -36,9 +36,9 @@ use super::world::{ContactPhase, World, WorldEvent, WorldParams};
 use super::{Runtime, RuntimeConfig, RuntimeError, UserSource};
 
 /// Noise stream of the camera (forked from the trial seed).
-pub const CAMERA_STREAM: u64 = 0x43_414d;
+pub const CAMERA_STREAM: u64 = 0x0043_414d;
 /// Stream of the RANSAC seeds (forked from the trial seed).
-pub const RANSAC_STREAM: u64 = 0x52_414e;
+pub const RANSAC_STREAM: u64 = 0x0052_414e;
 /// Capacity of a trial's event log (a trial has a few dozen events).
 pub const EVENT_LOG_CAPACITY: usize = 10_000;
 
@@ -623,4 +623,55 @@ pub fn run_realtime_trial(
         end.secs_since(start),
         wall.elapsed().as_secs_f64(),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(scene: &str, place: u8, seed: u64) -> TrialSpec {
+        TrialSpec { scene: scene.parse().expect("scene"), place, seed, params: TrialParams::default() }
+    }
+
+    #[test]
+    fn a_lockstep_trial_is_deterministic_for_a_seed() {
+        let a = run_lockstep_trial(&spec("phase1/05", 1, 7)).expect("runs");
+        let b = run_lockstep_trial(&spec("phase1/05", 1, 7)).expect("runs");
+        assert!(a.success, "{:?}", a.failure);
+        assert_eq!(a.events, b.events);
+        assert_eq!(a.tat_s, b.tat_s);
+        assert_eq!(a.at_takeover, b.at_takeover);
+        assert_eq!(a.perception.models, b.perception.models);
+        assert_eq!(a.perception.grasp_votes, b.perception.grasp_votes);
+        // The TAT is the trial timer's: from the start to the loss of contact force, which comes
+        // before the controller sees the release.
+        let released = a.events.iter().find(|e| e.kind == "mode_released").expect("released").t_s;
+        let tat = a.tat_s.expect("a TAT");
+        assert!(tat > 3.0 && tat <= released, "TAT {tat}, released at {released}");
+    }
+
+    #[test]
+    fn a_cut_link_ends_the_trial_without_motion() {
+        let mut s = spec("phase1/03", 1, 1);
+        s.params.faults.cut_link_at_secs = Some(1.0);
+        let r = run_lockstep_trial(&s).expect("runs to the end");
+        assert!(!r.success);
+        assert_eq!(r.failure.as_deref(), Some("hand link lost"));
+        assert!(r.link_stats.lost);
+        let lost_at = r.link_stats.lost_at_s.expect("when");
+        assert!((1.0..=1.12).contains(&lost_at), "lost at {lost_at}");
+        assert_eq!(r.link_stats.moving_while_down, 0);
+        let kinds: Vec<&str> = r.events.iter().map(|e| e.kind.as_str()).collect();
+        for k in ["link_cut", "link_lost", "aborted_link_lost"] {
+            assert!(kinds.contains(&k), "{kinds:?}");
+        }
+        assert!((r.trial_secs - (lost_at + 1.0)).abs() < 0.05, "aborted 1 s after the loss: {}", r.trial_secs);
+        assert_eq!(r.tat_s, None);
+    }
+
+    #[test]
+    fn a_bad_target_is_an_error_naming_it() {
+        let e = run_lockstep_trial(&spec("phase1/03", 2, 0)).expect_err("phase I has one place");
+        assert!(e.0.contains("place 2"), "{e}");
+    }
 }

@@ -411,8 +411,9 @@ impl World {
     /// What the camera needs to render frame `index` at `timestamp` from the current pose,
     /// without holding the world while it renders. `reported_wrist_rad` is the wrist angle the
     /// hand reported (what perception is told; the camera itself sits at the world's wrist
-    /// angle); non-finite means the world's.
-    pub fn frame_job(&self, index: u64, timestamp: Timestamp, reported_wrist_rad: f32) -> FrameJob {
+    /// angle); non-finite means the world's. Counts the frame in [`World::frames_rendered`].
+    pub fn frame_job(&mut self, index: u64, timestamp: Timestamp, reported_wrist_rad: f32) -> FrameJob {
+        self.frames_rendered += 1;
         let wrist = if reported_wrist_rad.is_finite() {
             self.params.wrist_range.clamp(reported_wrist_rad)
         } else {
@@ -432,7 +433,6 @@ impl World {
     /// Renders frame `index` at `timestamp` from the current camera pose (see
     /// [`World::frame_job`]).
     pub fn render(&mut self, index: u64, timestamp: Timestamp, reported_wrist_rad: f32) -> CameraFrame {
-        self.frames_rendered += 1;
         let job = self.frame_job(index, timestamp, reported_wrist_rad);
         job.render(&self.camera)
     }

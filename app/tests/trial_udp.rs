@@ -1,0 +1,51 @@
+//! `dorsal trial --link udp`: the same trial in real time against a `dorsal hand-sim` process
+//! that the command starts and stops, with the world's physics on the hand-sim's sim port and
+//! the EMG coming back in its state datagrams. The trials run one at a time (real time on a
+//! shared 2-core machine).
+
+use std::process::Command;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use serde_json::Value;
+
+static REAL_TIME: Mutex<()> = Mutex::new(());
+
+fn udp_trial(scene: &str, place: &str) -> (Value, f64) {
+    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let start = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["trial", "--scene", scene, "--target", place, "--link", "udp", "--seed", "2", "--json"])
+        .output()
+        .expect("dorsal runs");
+    let wall = start.elapsed().as_secs_f64();
+    assert!(out.status.success(), "{scene} {place}: {}", String::from_utf8_lossy(&out.stderr));
+    (serde_json::from_slice(&out.stdout).expect("one JSON object"), wall)
+}
+
+fn check(v: &Value, wall: f64) {
+    assert_eq!(v["success"], true, "{v:#}");
+    assert_eq!(v["link"], "udp");
+    assert_eq!(v["at_takeover"]["grasp_type"], v["expected"]["grasp_type"]);
+    assert_eq!(v["held_grasp_type"], v["expected"]["grasp_type"]);
+    assert_eq!(v["link_stats"]["lost"], false);
+    assert_eq!(v["link_stats"]["malformed"], 0);
+    assert!(v["link_stats"]["states"].as_u64().is_some_and(|n| n > 300), "100 states a second");
+    assert!(wall < 12.0, "real-time trial took {wall:.1} s");
+}
+
+#[test]
+fn the_spray_cap_is_grasped_laterally_over_udp() {
+    let (v, wall) = udp_trial("phase1/02", "1");
+    check(&v, wall);
+    assert_eq!(v["expected"]["grasp_type"], "lateral");
+    // The wrist turned to hold the cap's axis across the fingers.
+    assert!(v["at_takeover"]["wrist_deg"].as_f64().is_some_and(|w| w > 70.0), "{v:#}");
+}
+
+#[test]
+fn the_blue_ball_in_clutter_is_grasped_palmar_over_udp() {
+    let (v, wall) = udp_trial("phase2/A", "4");
+    check(&v, wall);
+    assert_eq!(v["expected"]["grasp_type"], "palmar");
+}
