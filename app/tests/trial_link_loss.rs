@@ -77,7 +77,8 @@ fn killing_the_hand_sim_mid_trial_stops_motion_and_reports_link_loss() {
     assert_eq!(v["link_stats"]["moving_while_down"], 0, "no motion commanded after the loss");
     let lost_at = v["link_stats"]["lost_at_s"].as_f64().expect("when");
     assert!(lost_at > 1.0 && lost_at < 4.0, "lost at {lost_at} s");
-    let kinds: Vec<&str> = v["events"].as_array().expect("events").iter().filter_map(|e| e["kind"].as_str()).collect();
+    let kinds: Vec<&str> =
+        v["events"].as_array().expect("events").iter().filter_map(|e| e["kind"].as_str()).collect();
     assert!(kinds.contains(&"link_lost") && kinds.contains(&"aborted_link_lost"), "{kinds:?}");
     assert!(!kinds.contains(&"mode_holding"), "nothing was grasped: {kinds:?}");
 }

@@ -49,7 +49,10 @@ fn every_table1_target_is_grasped_with_its_table1_grasp_type() {
     for r in &reports {
         println!("{}", row(r));
         let takeover = r.at_takeover.as_ref().map(|t| t.grasp_type);
-        if !r.success || takeover != Some(r.expected.grasp_type) || r.held_grasp_type != Some(r.expected.grasp_type) {
+        if !r.success
+            || takeover != Some(r.expected.grasp_type)
+            || r.held_grasp_type != Some(r.expected.grasp_type)
+        {
             failures.push(row(r));
         }
         if let Some(tat) = r.tat_s {

@@ -16,6 +16,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use dorsal_drivers::hand::server::{HandSimServerConfig, run_hand_sim_server};
 
+/// Bytes read from standard input at a time while waiting for its end (the content is ignored).
+const STDIN_CHUNK: usize = 256;
+
 /// Options of `dorsal hand-sim`.
 #[derive(Debug, Args)]
 pub struct HandSimArgs {
@@ -67,7 +70,7 @@ pub fn run(args: &HandSimArgs) -> Result<()> {
         std::thread::Builder::new()
             .name("dorsal-hand-sim-stdin".into())
             .spawn(move || {
-                let mut sink = [0u8; 256];
+                let mut sink = [0u8; STDIN_CHUNK];
                 let mut stdin = std::io::stdin();
                 // Read until the end or an error; either means the parent is gone.
                 while matches!(stdin.read(&mut sink), Ok(n) if n > 0) {}

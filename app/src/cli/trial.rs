@@ -32,6 +32,8 @@ use dorsal_drivers::sim::SceneId;
 const PROBE_SECS: f64 = 0.3;
 /// How long a started hand-sim may take to send its first state, seconds.
 const FIRST_STATE_SECS: f64 = 10.0;
+/// How often to look for the first state: half the hand-sim's 10 ms state period.
+const STATE_POLL: Duration = Duration::from_millis(5);
 
 /// The hand link of a trial.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -90,7 +92,8 @@ fn load_params(args: &TrialArgs) -> Result<TrialParams> {
     let mut params = match &args.params {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("{}: not a valid trial parameter file", p.display()))?
+            serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a valid trial parameter file", p.display()))?
         }
         None => TrialParams::default(),
     };
@@ -143,7 +146,7 @@ fn wait_for_state(link: &mut UdpBridgeLink, secs: f64) -> bool {
         if link.poll_state().is_some() {
             return true;
         }
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(STATE_POLL);
     }
     false
 }
@@ -164,7 +167,8 @@ fn run_udp(spec: &TrialSpec, args: &TrialArgs) -> Result<TrialReport> {
         None => (free_port()?, free_port()?),
     };
     let config = UdpBridgeConfig { command_port, state_port, ..UdpBridgeConfig::default() };
-    let mut link = UdpBridgeLink::with_socket(config, socket, Arc::clone(&clock)).context("cannot open the hand link")?;
+    let mut link = UdpBridgeLink::with_socket(config, socket, Arc::clone(&clock))
+        .context("cannot open the hand link")?;
     let mut process = None;
     if explicit.is_none() || !wait_for_state(&mut link, PROBE_SECS) {
         process = Some(spawn_hand_sim(state_port, command_port, sim_port, spec.seed)?);
@@ -173,7 +177,8 @@ fn run_udp(spec: &TrialSpec, args: &TrialArgs) -> Result<TrialReport> {
         }
     }
     let sim_addr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), sim_port);
-    let backend = HandBackend::udp(link, Some(sim_addr)).context("cannot open the simulation-control socket")?;
+    let backend =
+        HandBackend::udp(link, Some(sim_addr)).context("cannot open the simulation-control socket")?;
     let report = run_realtime_trial(spec, backend, clock, "udp")?;
     drop(process);
     Ok(report)
@@ -184,7 +189,13 @@ fn print_text(r: &TrialReport) -> Result<()> {
     writeln!(out, "trial {} place {} ({}), link {}, seed {}", r.scene, r.place, r.target, r.link, r.seed)?;
     for e in &r.events {
         let detail = e.detail.as_deref().map(|d| format!(" ({d})")).unwrap_or_default();
-        writeln!(out, "  {:>7.3} s  {:<6} {}{detail}", e.t_s, format!("{:?}", e.source).to_lowercase(), e.kind)?;
+        writeln!(
+            out,
+            "  {:>7.3} s  {:<6} {}{detail}",
+            e.t_s,
+            format!("{:?}", e.source).to_lowercase(),
+            e.kind
+        )?;
     }
     let x = &r.expected;
     match &r.at_takeover {
@@ -207,7 +218,11 @@ fn print_text(r: &TrialReport) -> Result<()> {
         }
         None => writeln!(out, "no takeover")?,
     }
-    writeln!(out, "Table 1:     {} grasp, grasping dimension {} mm ({} model)", x.grasp_type, x.grasp_dim_mm, x.model)?;
+    writeln!(
+        out,
+        "Table 1:     {} grasp, grasping dimension {} mm ({} model)",
+        x.grasp_type, x.grasp_dim_mm, x.model
+    )?;
     let p = &r.perception;
     writeln!(
         out,

@@ -33,6 +33,10 @@ use super::channels::Slot;
 use super::hand_backend::HandBackend;
 use super::messages::{ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent};
 
+/// Shortest control period the thread runs at, seconds (10 kHz: far above any hand's rate; a
+/// smaller or invalid period is raised to it).
+pub const MIN_PERIOD_SECS: f64 = 1e-4;
+
 /// Noise stream of the calibration recordings (forked from the session seed).
 pub const CALIBRATION_STREAM: u64 = 0x0043_414c;
 
@@ -59,7 +63,8 @@ impl Default for ControlParams {
 /// electrode simulator with `params` (the same electrodes the hand reads) and noise from `seed`'s
 /// [`CALIBRATION_STREAM`] fork. Samples are 10 ms apart (100 Hz).
 pub fn calibrate_emg(params: &EmgSimParams, seed: u64) -> Result<EmgCalibration, String> {
-    let mut sim = EmgSimulator::new(*params, SeededRng::new(seed).fork(CALIBRATION_STREAM)).map_err(|e| e.to_string())?;
+    let mut sim = EmgSimulator::new(*params, SeededRng::new(seed).fork(CALIBRATION_STREAM))
+        .map_err(|e| e.to_string())?;
     let period_ns = (1e9 / params.output_rate_hz).round() as u64;
     let mut t = 0u64;
     let mut samples = |recording: Vec<[u16; 2]>| -> Vec<EmgSample> {
@@ -74,7 +79,8 @@ pub fn calibrate_emg(params: &EmgSimParams, seed: u64) -> Result<EmgCalibration,
     let rest = samples(sim.calibration_rest());
     let flex = samples(sim.calibration_max(EmgChannel::Flexor));
     let ext = samples(sim.calibration_max(EmgChannel::Extensor));
-    EmgCalibration::from_recordings(&rest, [&flex, &ext], &EmgCalibrationParams::default()).map_err(|e| e.to_string())
+    EmgCalibration::from_recordings(&rest, [&flex, &ext], &EmgCalibrationParams::default())
+        .map_err(|e| e.to_string())
 }
 
 /// A change of the link's health.
@@ -163,7 +169,12 @@ pub fn cause_name(c: &ModeCause) -> &'static str {
 
 /// A mode transition as a trial event (`mode_<new mode>`, detail = the cause).
 pub fn mode_event(e: &ModeEvent) -> TrialEvent {
-    TrialEvent::with_detail(e.timestamp, EventSource::Mode, &format!("mode_{}", e.to.name()), cause_name(&e.cause).into())
+    TrialEvent::with_detail(
+        e.timestamp,
+        EventSource::Mode,
+        &format!("mode_{}", e.to.name()),
+        cause_name(&e.cause).into(),
+    )
 }
 
 /// The control step (see the module docs).
@@ -251,7 +262,8 @@ impl ControlStage {
         let fresh = link.poll_state();
         if let Some(state) = fresh {
             self.hand = Some(state);
-            let sample = EmgSample { timestamp: state.timestamp, counts: [state.emg_counts[0], state.emg_counts[1]] };
+            let sample =
+                EmgSample { timestamp: state.timestamp, counts: [state.emg_counts[0], state.emg_counts[1]] };
             self.emg_latest = Some(self.emg.push(&sample));
         }
         if let Some(p) = perception {
@@ -328,7 +340,9 @@ pub fn spawn_control_thread(
     stop: Arc<AtomicBool>,
     mut observer: Option<TickObserver>,
 ) -> std::io::Result<JoinHandle<(ControlStage, HandBackend)>> {
-    let period = Duration::from_secs_f64(stage.params().period_secs.max(1e-4));
+    let p = stage.params().period_secs;
+    let period =
+        Duration::from_secs_f64(if p.is_finite() { p.max(MIN_PERIOD_SECS) } else { MIN_PERIOD_SECS });
     std::thread::Builder::new().name("dorsal-control".into()).spawn(move || {
         let mut next = Instant::now();
         while !stop.load(Ordering::Acquire) {
@@ -381,7 +395,12 @@ mod tests {
             decision: None,
             decision_error: None,
             filtered: None,
-            reference: Some(Reference { wrist_rad, size_mm: 80.0, grasp_type: GraspType::Palmar, timestamp: now }),
+            reference: Some(Reference {
+                wrist_rad,
+                size_mm: 80.0,
+                grasp_type: GraspType::Palmar,
+                timestamp: now,
+            }),
             perceive_ms: 0.0,
             params_generation: 0,
             detail: None,
@@ -391,7 +410,8 @@ mod tests {
     fn setup() -> (ControlStage, HandBackend) {
         let cal = calibrate_emg(&EmgSimParams::default(), 1).expect("calibrates");
         let stage = ControlStage::new(ControlParams::default(), cal);
-        let backend = HandBackend::in_process(SimHandParams::default(), EmgSimParams::default(), 1).expect("hand");
+        let backend =
+            HandBackend::in_process(SimHandParams::default(), EmgSimParams::default(), 1).expect("hand");
         (stage, backend)
     }
 

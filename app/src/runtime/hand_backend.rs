@@ -84,9 +84,11 @@ impl HandBackend {
                 let hand = h.link.hand_mut();
                 hand.set_activation(sim.activation);
                 if h.last_width != Some(sim.object_width_mm) {
-                    let contact = ContactModel { object_width_mm: sim.object_width_mm, ..ContactModel::default() };
+                    let contact =
+                        ContactModel { object_width_mm: sim.object_width_mm, ..ContactModel::default() };
                     // A width the hand refuses (not finite, not positive) leaves no object.
-                    let applied = hand.set_contact(contact).or_else(|_| hand.set_contact(ContactModel::default()));
+                    let applied =
+                        hand.set_contact(contact).or_else(|_| hand.set_contact(ContactModel::default()));
                     if applied.is_ok() {
                         h.last_width = Some(sim.object_width_mm);
                     }
@@ -94,7 +96,10 @@ impl HandBackend {
             }
             Self::Udp(h) => {
                 if let Some((socket, addr)) = &h.sim {
-                    let d = SimControlDatagram { object_width_mm: sim.object_width_mm, activation: sim.activation };
+                    let d = SimControlDatagram {
+                        object_width_mm: sim.object_width_mm,
+                        activation: sim.activation,
+                    };
                     let sent = d.encode().ok().and_then(|b| socket.send_to(&b, *addr).ok());
                     if sent.is_none() {
                         h.sim_errors += 1;

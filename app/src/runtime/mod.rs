@@ -55,7 +55,9 @@ use dorsal_drivers::sim::Scene;
 use channels::{BoundedQueue, Slot};
 use control_thread::{ControlChannels, ControlStage, calibrate_emg, spawn_control_thread};
 use hand_backend::HandBackend;
-use messages::{CameraFrame, ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent};
+use messages::{
+    CameraFrame, ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent,
+};
 use perception_thread::{ParamUpdate, PerceptionChannels, PerceptionStage, spawn_perception_thread};
 use scripted_user::{ScriptedUser, UserObservation, UserPhase};
 use trial::{TrialParams, TrialRecorder, TrialSpec, world_event_log};
@@ -69,6 +71,9 @@ pub const PARAM_QUEUE_CAPACITY: usize = 16;
 pub const STOP_JOIN_SECS: f64 = 2.0;
 /// Period of the world thread, seconds (the hand's 100 Hz).
 pub const WORLD_PERIOD_SECS: f64 = 0.01;
+/// How often [`RuntimeHandle::stop`] looks whether a thread has finished: short against the
+/// 10 ms periods of the loops it waits for.
+const JOIN_POLL: Duration = Duration::from_millis(2);
 
 /// Who moves the hand and makes the EMG.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -280,7 +285,8 @@ impl Runtime {
         let events = EventLog::new(trial::EVENT_LOG_CAPACITY);
         let recorder = Arc::new(Mutex::new(Some(TrialRecorder::new(started_at, params.perception.source))));
         let user = Arc::new(Mutex::new(UserShared::default()));
-        let spawn_err = |what: &str, e: std::io::Error| RuntimeError(format!("cannot start the {what} thread: {e}"));
+        let spawn_err =
+            |what: &str, e: std::io::Error| RuntimeError(format!("cannot start the {what} thread: {e}"));
 
         let control_thread = {
             let rec = Arc::clone(&recorder);
@@ -296,8 +302,15 @@ impl Runtime {
                 events: events.clone(),
                 emergency_stop: Arc::clone(&estop),
             };
-            spawn_control_thread(control, backend, channels, Arc::clone(&clock), Arc::clone(&stop), Some(observer))
-                .map_err(|e| spawn_err("control", e))?
+            spawn_control_thread(
+                control,
+                backend,
+                channels,
+                Arc::clone(&clock),
+                Arc::clone(&stop),
+                Some(observer),
+            )
+            .map_err(|e| spawn_err("control", e))?
         };
 
         let perception_thread = {
@@ -307,14 +320,29 @@ impl Runtime {
                     r.perceived(out);
                 }
             });
-            let channels = PerceptionChannels { frames: frames.clone(), outputs: outputs.clone(), updates: updates.clone() };
-            spawn_perception_thread(perception, channels, Arc::clone(&clock), Arc::clone(&stop), Some(observer))
-                .map_err(|e| spawn_err("perception", e))?
+            let channels = PerceptionChannels {
+                frames: frames.clone(),
+                outputs: outputs.clone(),
+                updates: updates.clone(),
+            };
+            spawn_perception_thread(
+                perception,
+                channels,
+                Arc::clone(&clock),
+                Arc::clone(&stop),
+                Some(observer),
+            )
+            .map_err(|e| spawn_err("perception", e))?
         };
 
         let camera_thread = {
-            let (world, frames, snapshots, stop, clock) =
-                (Arc::clone(&world), frames.clone(), snapshots.clone(), Arc::clone(&stop), Arc::clone(&clock));
+            let (world, frames, snapshots, stop, clock) = (
+                Arc::clone(&world),
+                frames.clone(),
+                snapshots.clone(),
+                Arc::clone(&stop),
+                Arc::clone(&clock),
+            );
             let perceive_when_volitional = params.perceive_when_volitional;
             let (camera, period) = {
                 let w = lock(&world);
@@ -378,7 +406,12 @@ impl Runtime {
                             activation = action.activation;
                             user_phase = Some(u.phase());
                             for (t, kind, detail) in u.take_events() {
-                                events.push(TrialEvent { timestamp: t, source: EventSource::User, kind: kind.into(), detail });
+                                events.push(TrialEvent {
+                                    timestamp: t,
+                                    source: EventSource::User,
+                                    kind: kind.into(),
+                                    detail,
+                                });
                             }
                             if u.finished() {
                                 let mut s = lock(&shared);
@@ -452,7 +485,7 @@ fn join_within<T>(handle: JoinHandle<T>, secs: f64) -> Result<Option<T>, ()> {
         if Instant::now() >= deadline {
             return Ok(None);
         }
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(JOIN_POLL);
     }
     handle.join().map(Some).map_err(|_| ())
 }
@@ -561,7 +594,9 @@ impl RuntimeHandle {
                 (TrialSummary::default(), 0, false)
             }
         };
-        for (name, h) in [("dorsal-world", self.threads.world.take()), ("dorsal-camera", self.threads.camera.take())] {
+        for (name, h) in
+            [("dorsal-world", self.threads.world.take()), ("dorsal-camera", self.threads.camera.take())]
+        {
             if let Some(h) = h {
                 note(name, join_within(h, STOP_JOIN_SECS).map(|r| r.is_some()), &mut failed);
             }
@@ -642,10 +677,14 @@ mod tests {
         assert!(out.produced_at >= out.frame_timestamp);
         assert!(handle.update_params(ParamUpdate::ResetFilters));
         let deadline = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < deadline && handle.latest().perception.is_none_or(|p| p.params_generation == 0) {
+        while Instant::now() < deadline && handle.latest().perception.is_none_or(|p| p.params_generation == 0)
+        {
             std::thread::sleep(Duration::from_millis(10));
         }
-        assert!(handle.latest().perception.is_some_and(|p| p.params_generation == 1), "the update took effect");
+        assert!(
+            handle.latest().perception.is_some_and(|p| p.params_generation == 1),
+            "the update took effect"
+        );
         let t = Instant::now();
         let outcome = handle.stop();
         assert!(t.elapsed() < Duration::from_secs_f64(STOP_JOIN_SECS), "stopped in {:?}", t.elapsed());

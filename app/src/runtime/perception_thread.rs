@@ -261,7 +261,8 @@ mod tests {
     #[test]
     fn ground_truth_frames_make_references_stamped_when_produced() {
         let mut w = world();
-        let params = PerceptionParams { source: PerceptionSource::GroundTruth, ..PerceptionParams::default() };
+        let params =
+            PerceptionParams { source: PerceptionSource::GroundTruth, ..PerceptionParams::default() };
         let mut stage = PerceptionStage::new(params);
         let clock = ManualClock::new(Timestamp::from_secs(1.05));
         // Far away: nothing in the crop box, nothing decided, no reference.
@@ -282,7 +283,8 @@ mod tests {
         // A primitive the decision refuses: an error, no reference; the filters keep their state.
         let mut bad = near.clone();
         let nan = Sphere { center_m: glam::Vec3::NAN, radius_m: 0.02 };
-        bad.truth = Some(crate::runtime::messages::TruePercept { primitive: Primitive::Sphere(nan), face: None });
+        bad.truth =
+            Some(crate::runtime::messages::TruePercept { primitive: Primitive::Sphere(nan), face: None });
         let out = stage.process(&bad, &clock);
         assert!(out.decision_error.is_some_and(|e| e.contains("center_m")));
         assert_eq!(out.reference, None);
@@ -293,8 +295,10 @@ mod tests {
     fn updates_apply_at_frame_boundaries() {
         let mut w = world();
         at_grasp_distance(&mut w);
-        let mut stage =
-            PerceptionStage::new(PerceptionParams { source: PerceptionSource::GroundTruth, ..Default::default() });
+        let mut stage = PerceptionStage::new(PerceptionParams {
+            source: PerceptionSource::GroundTruth,
+            ..Default::default()
+        });
         let clock = ManualClock::new(Timestamp::ZERO);
         let f = w.render(0, Timestamp::ZERO, 0.0);
         assert_eq!(stage.process(&f, &clock).params_generation, 0);

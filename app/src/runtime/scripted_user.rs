@@ -165,6 +165,12 @@ pub struct UserAction {
     pub activation: EmgActivation,
 }
 
+/// Progress `elapsed / duration` of a timed phase; a phase of no (or invalid) duration is
+/// complete at once.
+pub fn progress(elapsed_secs: f64, duration_secs: f64) -> f64 {
+    if duration_secs > 0.0 { (elapsed_secs / duration_secs).clamp(0.0, 1.0) } else { 1.0 }
+}
+
 /// A smooth point-to-point profile on `[0, 1]`: `3 s^2 - 2 s^3` (zero speed at both ends).
 pub fn ease(s: f64) -> f32 {
     let s = s.clamp(0.0, 1.0);
@@ -193,7 +199,12 @@ pub struct ScriptedUser {
 impl ScriptedUser {
     /// A user about to approach along `path`; `grasp_center_in_socket_m` is where the hand holds
     /// objects (the world's [`super::world::WorldParams::grasp_center_in_socket_m`]).
-    pub fn new(params: UserParams, path: ApproachPath, grasp_center_in_socket_m: Vec3, initial_wrist_rad: f32) -> Self {
+    pub fn new(
+        params: UserParams,
+        path: ApproachPath,
+        grasp_center_in_socket_m: Vec3,
+        initial_wrist_rad: f32,
+    ) -> Self {
         let pose = path.pose_at(0.0, initial_wrist_rad).world_from_socket;
         Self {
             params,
@@ -281,7 +292,7 @@ impl ScriptedUser {
         }
         match self.phase {
             UserPhase::Approach => {
-                let s = ease(in_phase / p.approach_secs.max(1e-6));
+                let s = ease(progress(in_phase, p.approach_secs));
                 self.pose = self.path.pose_at(s, wrist).world_from_socket;
                 if in_phase >= p.approach_secs {
                     self.go(now, UserPhase::Aim, "approach_done");
@@ -314,7 +325,7 @@ impl ScriptedUser {
                 }
             }
             UserPhase::Reach => {
-                self.pose = self.moved(self.reach_m * ease(in_phase / p.reach_secs.max(1e-6)));
+                self.pose = self.moved(self.reach_m * ease(progress(in_phase, p.reach_secs)));
                 if in_phase >= p.reach_secs {
                     self.go(now, UserPhase::Close, "reached");
                 }
@@ -330,19 +341,19 @@ impl ScriptedUser {
                 }
             }
             UserPhase::Lift => {
-                self.pose = self.moved(Vec3::Z * (p.lift_m * ease(in_phase / p.lift_secs.max(1e-6))));
+                self.pose = self.moved(Vec3::Z * (p.lift_m * ease(progress(in_phase, p.lift_secs))));
                 if in_phase >= p.lift_secs {
                     self.go(now, UserPhase::Carry, "lifted");
                 }
             }
             UserPhase::Carry => {
-                self.pose = self.moved((AREA_B_M - AREA_A_M) * ease(in_phase / p.carry_secs.max(1e-6)));
+                self.pose = self.moved((AREA_B_M - AREA_A_M) * ease(progress(in_phase, p.carry_secs)));
                 if in_phase >= p.carry_secs {
                     self.go(now, UserPhase::Lower, "at_area_b");
                 }
             }
             UserPhase::Lower => {
-                self.pose = self.moved(Vec3::NEG_Z * (p.lift_m * ease(in_phase / p.lift_secs.max(1e-6))));
+                self.pose = self.moved(Vec3::NEG_Z * (p.lift_m * ease(progress(in_phase, p.lift_secs))));
                 if in_phase >= p.lift_secs {
                     self.go(now, UserPhase::Open, "lowered");
                 }
@@ -381,8 +392,13 @@ mod tests {
     fn user() -> ScriptedUser {
         let scene = build_scene(SceneId::Phase1(3)).expect("scene");
         let target = scene.target(1).expect("target");
-        let path = ApproachPath::new(target, &ApproachParams::default(), WristRange::default(), CameraMount::default())
-            .expect("path");
+        let path = ApproachPath::new(
+            target,
+            &ApproachParams::default(),
+            WristRange::default(),
+            CameraMount::default(),
+        )
+        .expect("path");
         ScriptedUser::new(UserParams::default(), path, Vec3::new(0.0, 0.0, 0.1), 0.0)
     }
 
@@ -406,11 +422,20 @@ mod tests {
     #[test]
     fn approaches_waits_for_the_pre_shape_and_takes_over() {
         let mut u = user();
-        let r = Reference { wrist_rad: 0.0, size_mm: 83.0, grasp_type: GraspType::Palmar, timestamp: Timestamp::ZERO };
+        let r = Reference {
+            wrist_rad: 0.0,
+            size_mm: 83.0,
+            grasp_type: GraspType::Palmar,
+            timestamp: Timestamp::ZERO,
+        };
         let far = hand(0.0, 40.0, 0.0);
         let a0 = u.step(&obs(0.0, far, None, Mode::Autonomous));
         let path = u.path;
-        assert!((a0.world_from_socket.translation_m - path.pose_at(0.0, 0.0).world_from_socket.translation_m).length() < 1e-5);
+        assert!(
+            (a0.world_from_socket.translation_m - path.pose_at(0.0, 0.0).world_from_socket.translation_m)
+                .length()
+                < 1e-5
+        );
         let mid = u.step(&obs(0.75, far, None, Mode::Autonomous));
         let half = path.pose_at(0.5, 0.0).world_from_socket.translation_m;
         assert!((mid.world_from_socket.translation_m - half).length() < 1e-4, "eased half way at half time");

@@ -41,6 +41,9 @@ pub const CAMERA_STREAM: u64 = 0x0043_414d;
 pub const RANSAC_STREAM: u64 = 0x0052_414e;
 /// Capacity of a trial's event log (a trial has a few dozen events).
 pub const EVENT_LOG_CAPACITY: usize = 10_000;
+/// How often a real-time trial looks at the runtime: twice the world's 10 ms period, fine
+/// enough for the 1 s link-loss limit and the 30 s trial limit.
+const REALTIME_POLL: std::time::Duration = std::time::Duration::from_millis(20);
 
 /// Faults to inject (safety tests).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -98,6 +101,41 @@ impl Default for TrialParams {
             perceive_when_volitional: false,
             faults: TrialFaults::default(),
         }
+    }
+}
+
+/// Longest control period a trial accepts, seconds: slower than 10 Hz the 100 ms safety
+/// timeouts would trip between ticks.
+pub const MAX_CONTROL_PERIOD_SECS: f64 = 0.1;
+
+impl TrialParams {
+    /// Checks the timing fields; the error names the field.
+    pub fn validate(&self) -> Result<(), TrialError> {
+        let period = self.control.period_secs;
+        if !(period.is_finite()
+            && (super::control_thread::MIN_PERIOD_SECS..=MAX_CONTROL_PERIOD_SECS).contains(&period))
+        {
+            return Err(TrialError(format!(
+                "TrialParams.control.period_secs = {period} must lie in [{}, {MAX_CONTROL_PERIOD_SECS}] s",
+                super::control_thread::MIN_PERIOD_SECS
+            )));
+        }
+        for (name, v) in
+            [("max_trial_secs", self.max_trial_secs), ("link_loss_abort_secs", self.link_loss_abort_secs)]
+        {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(TrialError(format!(
+                    "TrialParams.{name} = {v} must be a positive number of seconds"
+                )));
+            }
+        }
+        if !(self.placement_tolerance_m.is_finite() && self.placement_tolerance_m > 0.0) {
+            return Err(TrialError(format!(
+                "TrialParams.placement_tolerance_m = {} must be positive",
+                self.placement_tolerance_m
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -447,17 +485,20 @@ pub(crate) fn world_event_log(e: WorldEvent, t: Timestamp, log: &EventLog) {
 pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
     let wall = Instant::now();
     let params = &spec.params;
+    params.validate()?;
     let scene = build_scene(spec.scene).map_err(|e| TrialError(e.to_string()))?;
     let (perception_params, camera_seed) = seeded(spec);
     let initial_wrist = params.hand.initial_wrist_rad;
     let mut world = World::new(scene, spec.place, params.world, camera_seed, initial_wrist)
         .map_err(|e| TrialError(e.to_string()))?;
     let truth = world.target().ground_truth.clone();
-    let mut user = ScriptedUser::new(params.user, *world.path(), params.world.grasp_center_in_socket_m, initial_wrist);
+    let mut user =
+        ScriptedUser::new(params.user, *world.path(), params.world.grasp_center_in_socket_m, initial_wrist);
     let mut perception = PerceptionStage::new(perception_params);
     let calibration = calibrate_emg(&params.emg, spec.seed).map_err(TrialError)?;
     let mut control = ControlStage::new(params.control, calibration);
-    let mut backend = HandBackend::in_process(params.hand, params.emg, spec.seed).map_err(|e| TrialError(e.to_string()))?;
+    let mut backend =
+        HandBackend::in_process(params.hand, params.emg, spec.seed).map_err(|e| TrialError(e.to_string()))?;
     let clock = ManualClock::new(Timestamp::ZERO);
     let period_ns = (params.control.period_secs * 1e9).round().max(1.0) as u64;
     let log = EventLog::new(EVENT_LOG_CAPACITY);
@@ -566,6 +607,7 @@ pub fn run_realtime_trial(
     link_name: &str,
 ) -> Result<TrialReport, TrialError> {
     let wall = Instant::now();
+    spec.params.validate()?;
     let scene = build_scene(spec.scene).map_err(|e| TrialError(e.to_string()))?;
     let truth = scene.target_or_err(spec.place).map_err(|e| TrialError(e.to_string()))?.ground_truth.clone();
     let handle = Runtime::start(RuntimeConfig {
@@ -578,11 +620,10 @@ pub fn run_realtime_trial(
         user: UserSource::Scripted,
     })?;
     let params = &spec.params;
-    let poll = std::time::Duration::from_millis(20);
     let start = handle.started_at();
     let mut link_down_since: Option<Timestamp> = None;
     loop {
-        std::thread::sleep(poll);
+        std::thread::sleep(REALTIME_POLL);
         let now = clock.now();
         if handle.user_finished() {
             break;
@@ -665,13 +706,23 @@ mod tests {
         for k in ["link_cut", "link_lost", "aborted_link_lost"] {
             assert!(kinds.contains(&k), "{kinds:?}");
         }
-        assert!((r.trial_secs - (lost_at + 1.0)).abs() < 0.05, "aborted 1 s after the loss: {}", r.trial_secs);
+        assert!(
+            (r.trial_secs - (lost_at + 1.0)).abs() < 0.05,
+            "aborted 1 s after the loss: {}",
+            r.trial_secs
+        );
         assert_eq!(r.tat_s, None);
     }
 
     #[test]
-    fn a_bad_target_is_an_error_naming_it() {
+    fn bad_targets_and_parameters_are_errors_naming_them() {
         let e = run_lockstep_trial(&spec("phase1/03", 2, 0)).expect_err("phase I has one place");
         assert!(e.0.contains("place 2"), "{e}");
+        let mut s = spec("phase1/03", 1, 0);
+        s.params.control.period_secs = f64::NAN;
+        assert!(run_lockstep_trial(&s).expect_err("NaN period").0.contains("period_secs"));
+        let mut s = spec("phase1/03", 1, 0);
+        s.params.max_trial_secs = -1.0;
+        assert!(run_lockstep_trial(&s).expect_err("negative limit").0.contains("max_trial_secs"));
     }
 }

@@ -209,7 +209,10 @@ impl World {
         initial_wrist_rad: f32,
     ) -> Result<Self, WorldError> {
         if !(params.frame_rate_hz.is_finite() && params.frame_rate_hz > 0.0) {
-            return Err(WorldError(format!("WorldParams.frame_rate_hz = {} must be positive", params.frame_rate_hz)));
+            return Err(WorldError(format!(
+                "WorldParams.frame_rate_hz = {} must be positive",
+                params.frame_rate_hz
+            )));
         }
         if !(params.contact_distance_m.is_finite() && params.contact_distance_m > 0.0) {
             return Err(WorldError(format!(
@@ -224,7 +227,8 @@ impl World {
         let path = ApproachPath::new(&target, &params.approach, params.wrist_range, params.mount)
             .map_err(|e| WorldError(e.to_string()))?;
         let camera = D435Sim::new(params.camera, seed).map_err(|e| WorldError(e.to_string()))?;
-        let target_object = scene.parts.get(target.part).map(|p| p.object_id).unwrap_or(target.ground_truth.object_id);
+        let target_object =
+            scene.parts.get(target.part).map(|p| p.object_id).unwrap_or(target.ground_truth.object_id);
         let body_parts: Vec<usize> = scene
             .parts
             .iter()
@@ -528,11 +532,18 @@ mod tests {
         assert_eq!(w.object_width_mm(), None);
         // Reach: bring the grasp centre onto the aim point.
         let delta = w.aim_point_m() - w.grasp_center_m();
-        let reach = Isometry3::new(end.world_from_socket.rotation, end.world_from_socket.translation_m + delta);
+        let reach =
+            Isometry3::new(end.world_from_socket.rotation, end.world_from_socket.translation_m + delta);
         w.set_hand(reach, 0.0);
-        assert_eq!(w.update_contact(Some(&hand(0.0))), Some(WorldEvent::Contact { phase: ContactPhase::BetweenFingers }));
+        assert_eq!(
+            w.update_contact(Some(&hand(0.0))),
+            Some(WorldEvent::Contact { phase: ContactPhase::BetweenFingers })
+        );
         assert_eq!(w.object_width_mm(), Some(34.0), "the cap's Table 1 grasp dimension");
-        assert_eq!(w.update_contact(Some(&hand(12.0))), Some(WorldEvent::Contact { phase: ContactPhase::Held }));
+        assert_eq!(
+            w.update_contact(Some(&hand(12.0))),
+            Some(WorldEvent::Contact { phase: ContactPhase::Held })
+        );
         // Carry 0.5 m to the right: the cap and the can's body (one rigid body) move with it.
         let carried = Isometry3::new(reach.rotation, reach.translation_m + Vec3::new(0.5, 0.0, 0.0));
         w.set_hand(carried, 0.0);
@@ -540,7 +551,10 @@ mod tests {
         let body = w.scene().parts.iter().find(|p| p.object_id == 3).expect("the can body");
         let start_x = dorsal_drivers::sim::scenes::AREA_A_M.x;
         assert!((body.center_m().x - (start_x + 0.5)).abs() < 1e-4);
-        assert_eq!(w.update_contact(Some(&hand(0.0))), Some(WorldEvent::Contact { phase: ContactPhase::LetGo }));
+        assert_eq!(
+            w.update_contact(Some(&hand(0.0))),
+            Some(WorldEvent::Contact { phase: ContactPhase::LetGo })
+        );
         // Let go: the hand moves away, the object stays.
         w.set_hand(reach, 0.0);
         assert!((w.target_displacement_m() - Vec3::new(0.5, 0.0, 0.0)).length() < 1e-4);

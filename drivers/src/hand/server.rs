@@ -268,13 +268,16 @@ impl HandSimServer {
             Some(port) => {
                 let addr = SocketAddr::new(config.bind_ip, port);
                 let s = UdpSocket::bind(addr).map_err(|source| LinkError::Bind { addr, source })?;
-                s.set_nonblocking(true).map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
+                s.set_nonblocking(true)
+                    .map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
                 Some(s)
             }
             None => None,
         };
         let sim_port = match &sim_socket {
-            Some(s) => Some(s.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?.port()),
+            Some(s) => Some(
+                s.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?.port(),
+            ),
             None => None,
         };
         let state_addr = SocketAddr::new(config.host, config.state_port);
@@ -381,8 +384,10 @@ impl SimChannel {
                     Ok(d) => {
                         hand.set_activation(d.activation);
                         if d.object_width_mm != self.last_width {
-                            let contact =
-                                ContactModel { object_width_mm: d.object_width_mm, stiffness_n_per_mm: self.stiffness };
+                            let contact = ContactModel {
+                                object_width_mm: d.object_width_mm,
+                                stiffness_n_per_mm: self.stiffness,
+                            };
                             // The width was validated by `decode` and the stiffness at start.
                             if hand.set_contact(contact).is_ok() {
                                 self.last_width = d.object_width_mm;
@@ -466,8 +471,8 @@ fn serve(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hand::wire::decode_state;
     use crate::hand::WireParams;
+    use crate::hand::wire::decode_state;
     use dorsal_core::time::Timestamp;
 
     #[test]
@@ -477,7 +482,9 @@ mod tests {
         assert_eq!(&b[..5], b"DSIM\x01");
         let back = SimControlDatagram::decode(&b).expect("decodes");
         assert_eq!(back.object_width_mm, Some(53.0));
-        assert!((back.activation.flexor - 0.25).abs() < 1e-4 && (back.activation.extensor - 0.6).abs() < 1e-4);
+        assert!(
+            (back.activation.flexor - 0.25).abs() < 1e-4 && (back.activation.extensor - 0.6).abs() < 1e-4
+        );
         let none = SimControlDatagram { object_width_mm: None, activation: EmgActivation::REST };
         assert_eq!(SimControlDatagram::decode(&none.encode().expect("valid")).expect("decodes"), none);
         assert!(SimControlDatagram { object_width_mm: Some(f32::NAN), ..none }.encode().is_err());
@@ -502,9 +509,11 @@ mod tests {
         let states = UdpSocket::bind("127.0.0.1:0").expect("a free port");
         states.set_read_timeout(Some(Duration::from_millis(50))).expect("timeout");
         let state_port = states.local_addr().expect("bound").port();
-        let config = HandSimServerConfig { state_port, command_port: 0, sim_port: Some(0), ..Default::default() };
+        let config =
+            HandSimServerConfig { state_port, command_port: 0, sim_port: Some(0), ..Default::default() };
         let server = HandSimServer::start(config).expect("starts");
-        let sim_addr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), server.sim_port().expect("sim socket"));
+        let sim_addr =
+            SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), server.sim_port().expect("sim socket"));
         let sender = UdpSocket::bind("127.0.0.1:0").expect("a free port");
         sender.send_to(b"not a sim datagram", sim_addr).expect("sent");
         let strong = SimControlDatagram { object_width_mm: None, activation: EmgActivation::new(0.0, 1.0) };
