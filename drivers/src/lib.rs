@@ -7,4 +7,5 @@
 pub mod emg;
 pub mod formats;
 pub mod hand;
+pub mod recording;
 pub mod sim;
