@@ -34,7 +34,7 @@ pub use channels::{
     PerceptionRecord, SegmentRecord, TargetRecord, TimingsRecord, TrialEvent, TrialEventKind,
 };
 pub use foxglove::{CropBoxMarker, Frame, SceneMarkers, SegmentedCloud, TransformRecord};
-pub use reader::{MessageIter, RecordedMessage, RecoveryReport, SessionReader};
+pub use reader::{ChunkInfo, MessageIter, RecordedMessage, RecoveryReport, SessionReader};
 pub use ring::{
     RingBuffer, RingOccupancy, RingParams, RingRecorder, RingRecorderHandle, RingSaveJob, RingSaveReport, save_records,
 };

@@ -76,6 +76,19 @@ pub struct RecordedMessage {
     pub data: Vec<u8>,
 }
 
+/// Where a readable chunk is and what time it covers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChunkInfo {
+    /// Offset of the chunk record in the file, bytes.
+    pub offset: u64,
+    /// Length of the chunk record (prefix included), bytes.
+    pub length: u64,
+    /// Log time of its first message (0 for a chunk with no messages).
+    pub start: Timestamp,
+    /// Log time of its last message.
+    pub end: Timestamp,
+}
+
 #[derive(Clone, Debug)]
 struct ChunkRef {
     offset: u64,
@@ -396,6 +409,19 @@ impl SessionReader {
     /// Readable chunks.
     pub fn chunk_count(&self) -> usize {
         self.chunks.len()
+    }
+
+    /// The readable chunks in file order.
+    pub fn chunks(&self) -> Vec<ChunkInfo> {
+        self.chunks
+            .iter()
+            .map(|c| ChunkInfo {
+                offset: c.offset,
+                length: c.length,
+                start: Timestamp::from_ns(c.start_ns),
+                end: Timestamp::from_ns(c.end_ns),
+            })
+            .collect()
     }
 
     fn ids_for_topic(&self, topic: &str) -> BTreeSet<u16> {

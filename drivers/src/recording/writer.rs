@@ -416,7 +416,7 @@ pub(crate) struct Sink {
     chunk: Option<OpenChunk>,
     chunks_closed: u64,
     camera: Option<(Intrinsics, u32)>,
-    last_foxglove_image_ns: Option<u64>,
+    next_foxglove_image_ns: Option<u64>,
 }
 
 impl std::fmt::Debug for Sink {
@@ -477,7 +477,7 @@ impl Sink {
             chunk: None,
             chunks_closed: 1,
             camera: None,
-            last_foxglove_image_ns: None,
+            next_foxglove_image_ns: None,
         })
     }
 
@@ -520,12 +520,19 @@ impl Sink {
                 self.put(Channel::DepthZ16, log_ns, &channels::encode_depth_z16(frame))?;
                 n += 1;
                 if let Some(interval) = self.params.foxglove_image_interval_ns {
-                    let due = match self.last_foxglove_image_ns {
+                    // Images are due on a fixed grid of `interval` (so 10 Hz stays 10 Hz on
+                    // average at 90 fps); a jump back in time, or falling a whole interval
+                    // behind, restarts the grid at this frame.
+                    let due = match self.next_foxglove_image_ns {
                         None => true,
-                        Some(last) => log_ns < last || log_ns - last >= interval,
+                        Some(next) => log_ns >= next || log_ns < next.saturating_sub(interval),
                     };
                     if due {
-                        self.last_foxglove_image_ns = Some(log_ns);
+                        let base = match self.next_foxglove_image_ns {
+                            Some(next) if log_ns >= next && log_ns - next < interval => next,
+                            _ => log_ns,
+                        };
+                        self.next_foxglove_image_ns = Some(base.saturating_add(interval));
                         self.put(Channel::FoxgloveDepthImage, log_ns, &foxglove::raw_image_json(frame))?;
                         let cal = foxglove::camera_calibration_json(frame.timestamp, &frame.intrinsics);
                         self.put(Channel::FoxgloveCalibration, log_ns, &cal)?;
