@@ -212,7 +212,7 @@ fn a_killed_writer_loses_at_most_the_last_second() {
         let mut s = hand_state(i);
         s.timestamp = last;
         w.log_hand_state(&s);
-        if i % 3 == 0 {
+        if i.is_multiple_of(3) {
             let mut f = frame.clone();
             f.timestamp = last;
             f.frame_index = i;

@@ -21,7 +21,7 @@ use dorsal_core::time::Timestamp;
 use dorsal_drivers::recording::channels::{JSON_ENCODING, JSONSCHEMA_ENCODING, Z16_ENCODING};
 use dorsal_drivers::recording::foxglove::{self, CLOUD_POINT_STRIDE, base64_decode};
 use dorsal_drivers::recording::{
-    Bookmark, Channel, CropBoxMarker, DecisionRecord, FitRecord, Frame, LogOutcome, ParamChange, PerceptionRecord,
+    Bookmark, Channel, CropBoxMarker, DecisionRecord, DepthFilter, FitRecord, Frame, LogOutcome, ParamChange, PerceptionRecord,
     SceneMarkers, SegmentRecord, SegmentedCloud, SessionInfo, SessionReader, SessionWriter, TargetRecord,
     TimingsRecord, TransformRecord, TrialEvent, TrialEventKind, WriterParams,
 };
@@ -299,8 +299,7 @@ fn every_channel_round_trips() {
     assert_eq!(t0, Timestamp::ZERO, "the first hand state");
     assert_eq!(t1, Timestamp::from_ns(90_000_000));
 
-    // Foxglove: the first and the fifth frame are 10 Hz apart at most... frames 0..4 span
-    // 44 ms, so only frame 0 became a RawImage (interval 100 ms).
+    // Foxglove: the five frames span 44 ms, so at 10 Hz only the first became a RawImage.
     let images: Vec<_> = r.messages(Channel::FoxgloveDepthImage).map(|m| m.expect("image")).collect();
     assert_eq!(images.len(), 1);
     let img: Value = serde_json::from_slice(&images[0].data).expect("json");
@@ -382,9 +381,10 @@ fn every_channel_round_trips() {
 fn foxglove_images_follow_their_interval_and_can_be_switched_off() {
     let mut rng = SeededRng::new(3);
     let frames: Vec<_> = (0..90u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::from_ns(i * DEPTH_PERIOD_NS))).collect();
-    for (interval, expected) in [(Some(100_000_000), 10), (Some(0), 90), (None, 0)] {
+    let cases = [(Some(100_000_000), 10, DepthFilter::DeltaPlanes), (Some(0), 90, DepthFilter::Raw), (None, 0, DepthFilter::Raw)];
+    for (interval, expected, depth_filter) in cases {
         let path = temp_path(&format!("fox-interval-{expected}"));
-        let params = WriterParams { foxglove_image_interval_ns: interval, ..WriterParams::default() };
+        let params = WriterParams { foxglove_image_interval_ns: interval, depth_filter, ..WriterParams::default() };
         let w = SessionWriter::create_with(&path, SessionInfo::default(), params).expect("create");
         for f in &frames {
             assert_eq!(w.log_depth(f.clone()), LogOutcome::Queued);
@@ -395,6 +395,7 @@ fn foxglove_images_follow_their_interval_and_can_be_switched_off() {
         assert_eq!(r.count(Channel::FoxgloveCalibration), expected);
         assert_eq!(r.count(Channel::DepthZ16), 90);
         assert_eq!(r.count(Channel::CameraInfo), 1);
+        assert!(r.depth_frames().expect("depth") == frames, "{depth_filter:?} is not bit-exact");
         let _ = std::fs::remove_file(&path);
     }
 }

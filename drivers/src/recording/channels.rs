@@ -450,13 +450,52 @@ pub const Z16_VERSION: u16 = 1;
 /// Header length of version 1, bytes; the pixels follow.
 pub const Z16_HEADER_LEN: usize = 56;
 
+/// How the pixels of a `dorsal.z16` message are laid out (header field `filter`, u32 at
+/// offset 36). Both are lossless; the filter only helps the chunk compressor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthFilter {
+    /// Code 0: the counts as little-endian u16, row-major.
+    Raw,
+    /// Code 1: each count minus its prediction, the left neighbour (for the first pixel of a
+    /// row the pixel above; for the very first pixel 0), as a wrapping i16 residual `r`,
+    /// zigzag-mapped to `u = (r << 1) ^ (r >> 15)` (0, -1, 1, -2, ... become 0, 1, 2, 3, ...),
+    /// then split into two planes: the low bytes of all pixels, then the high bytes. Depth
+    /// changes by a few counts between neighbours, so `u` is small and its high byte almost
+    /// always 0: zstd packs this far better than the raw counts (measured in
+    /// `docs/recording-format.md`).
+    #[default]
+    DeltaPlanes,
+}
+
+impl DepthFilter {
+    /// The header code.
+    pub fn code(self) -> u32 {
+        match self {
+            Self::Raw => 0,
+            Self::DeltaPlanes => 1,
+        }
+    }
+
+    /// From the header code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(Self::Raw),
+            1 => Some(Self::DeltaPlanes),
+            _ => None,
+        }
+    }
+}
+
 /// Encodes a depth frame as a `dorsal.z16` message: a 56-byte little-endian header (magic
 /// `DZ16`, version u16, header length u16, width u32, height u32, fx, fy, ppx, ppy f32 pixels,
-/// depth unit f32 metres, reserved u32, frame index u64, timestamp u64 ns) followed by the
-/// `width * height` Z16 counts as little-endian u16, row-major. Every value is kept bit-exact.
-pub fn encode_depth_z16(frame: &DepthFrame) -> Vec<u8> {
+/// depth unit f32 metres, filter u32 ([`DepthFilter::code`]), frame index u64, timestamp u64
+/// ns) followed by the `width * height` counts laid out by `filter` (`2 * width * height`
+/// bytes). Every value is kept bit-exact.
+pub fn encode_depth_z16(frame: &DepthFrame, filter: DepthFilter) -> Vec<u8> {
     let k = &frame.intrinsics;
-    let mut out = Vec::with_capacity(Z16_HEADER_LEN + 2 * frame.z16.len());
+    let n = frame.z16.len();
+    let mut out = Vec::with_capacity(Z16_HEADER_LEN + 2 * n);
     out.extend_from_slice(&Z16_MAGIC);
     out.extend_from_slice(&Z16_VERSION.to_le_bytes());
     out.extend_from_slice(&(Z16_HEADER_LEN as u16).to_le_bytes());
@@ -465,13 +504,39 @@ pub fn encode_depth_z16(frame: &DepthFrame) -> Vec<u8> {
     for v in [k.fx_px, k.fy_px, k.ppx_px, k.ppy_px, frame.depth_unit_m] {
         out.extend_from_slice(&v.to_le_bytes());
     }
-    out.extend_from_slice(&0u32.to_le_bytes());
+    out.extend_from_slice(&filter.code().to_le_bytes());
     out.extend_from_slice(&frame.frame_index.to_le_bytes());
     out.extend_from_slice(&frame.timestamp.as_ns().to_le_bytes());
-    for &d in &frame.z16 {
-        out.extend_from_slice(&d.to_le_bytes());
+    match filter {
+        DepthFilter::Raw => {
+            for &d in &frame.z16 {
+                out.extend_from_slice(&d.to_le_bytes());
+            }
+        }
+        DepthFilter::DeltaPlanes => {
+            let w = (k.width_px as usize).max(1);
+            out.resize(Z16_HEADER_LEN + 2 * n, 0);
+            let (lo, hi) = out[Z16_HEADER_LEN..].split_at_mut(n);
+            for (i, &d) in frame.z16.iter().enumerate() {
+                let pred = if i % w != 0 { frame.z16[i - 1] } else if i >= w { frame.z16[i - w] } else { 0 };
+                let [l, h] = zigzag(d.wrapping_sub(pred)).to_le_bytes();
+                lo[i] = l;
+                hi[i] = h;
+            }
+        }
     }
     out
+}
+
+/// Zigzag map of a wrapping residual: `r` read as i16, then `(r << 1) ^ (r >> 15)`.
+fn zigzag(residual: u16) -> u16 {
+    let r = residual as i16;
+    ((r << 1) ^ (r >> 15)) as u16
+}
+
+/// Inverse of [`zigzag`].
+fn unzigzag(u: u16) -> u16 {
+    (u >> 1) ^ 0u16.wrapping_sub(u & 1)
 }
 
 fn read_u16(b: &[u8], at: usize) -> u16 {
@@ -515,20 +580,34 @@ pub fn decode_depth_z16(bytes: &[u8]) -> Result<DepthFrame, RecordingError> {
         ppy_px: f(28),
     };
     let depth_unit_m = f(32);
+    let code = read_u32(bytes, 36);
+    let filter = DepthFilter::from_code(code).ok_or_else(|| bad(format!("filter = {code} is unknown")))?;
     let frame_index = read_u64(bytes, 40);
     let timestamp = Timestamp::from_ns(read_u64(bytes, 48));
     let pixels = &bytes[header_len..];
-    let expected = intrinsics.pixel_count().checked_mul(2);
-    if expected != Some(pixels.len()) {
+    let n = intrinsics.pixel_count();
+    if n.checked_mul(2) != Some(pixels.len()) {
         return Err(bad(format!(
             "{} pixel bytes for {}x{} (expected {})",
             pixels.len(),
             intrinsics.width_px,
             intrinsics.height_px,
-            intrinsics.pixel_count().saturating_mul(2)
+            n.saturating_mul(2)
         )));
     }
-    let z16: Vec<u16> = pixels.chunks_exact(2).map(|p| u16::from_le_bytes([p[0], p[1]])).collect();
+    let z16: Vec<u16> = match filter {
+        DepthFilter::Raw => pixels.chunks_exact(2).map(|p| u16::from_le_bytes([p[0], p[1]])).collect(),
+        DepthFilter::DeltaPlanes => {
+            let w = (intrinsics.width_px as usize).max(1);
+            let (lo, hi) = pixels.split_at(n);
+            let mut z = Vec::with_capacity(n);
+            for i in 0..n {
+                let pred = if i % w != 0 { z[i - 1] } else if i >= w { z[i - w] } else { 0 };
+                z.push(unzigzag(u16::from_le_bytes([lo[i], hi[i]])).wrapping_add(pred));
+            }
+            z
+        }
+    };
     DepthFrame::new(intrinsics, z16, depth_unit_m, timestamp, frame_index).map_err(|e| bad(e.0))
 }
 
@@ -873,11 +952,27 @@ mod tests {
     }
 
     #[test]
+    fn zigzag_is_a_bijection() {
+        assert_eq!(zigzag(0), 0);
+        assert_eq!(zigzag(u16::MAX), 1, "-1");
+        assert_eq!(zigzag(1), 2);
+        assert_eq!(zigzag(0x8000), u16::MAX, "i16::MIN");
+        for v in 0..=u16::MAX {
+            assert_eq!(unzigzag(zigzag(v)), v);
+        }
+    }
+
+    #[test]
     fn z16_rejects_bad_messages() {
         let k = Intrinsics { width_px: 2, height_px: 2, fx_px: 1.0, fy_px: 1.0, ppx_px: 1.0, ppy_px: 1.0 };
         let f = DepthFrame::new(k, vec![1, 2, 3, 65535], 0.001, Timestamp::from_ns(5), 7).expect("valid");
-        let b = encode_depth_z16(&f);
-        assert_eq!(decode_depth_z16(&b).expect("round trip"), f);
+        for filter in [DepthFilter::Raw, DepthFilter::DeltaPlanes] {
+            assert_eq!(decode_depth_z16(&encode_depth_z16(&f, filter)).expect("round trip"), f);
+        }
+        let b = encode_depth_z16(&f, DepthFilter::DeltaPlanes);
+        let mut unknown = b.clone();
+        unknown[36] = 9;
+        assert!(decode_depth_z16(&unknown).unwrap_err().to_string().contains("filter"));
         assert!(decode_depth_z16(&b[..b.len() - 1]).is_err());
         assert!(decode_depth_z16(&b[..10]).is_err());
         let mut bad = b.clone();

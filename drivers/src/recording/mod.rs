@@ -30,7 +30,7 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::time::Timestamp;
 
 pub use channels::{
-    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, EmgRecord, FitRecord, ParamChange,
+    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord, FitRecord, ParamChange,
     PerceptionRecord, SegmentRecord, TargetRecord, TimingsRecord, TrialEvent, TrialEventKind,
 };
 pub use foxglove::{CropBoxMarker, Frame, SceneMarkers, SegmentedCloud, TransformRecord};

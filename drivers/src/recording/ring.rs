@@ -62,8 +62,10 @@ impl RingParams {
 /// The last `max_span_secs` of messages (by log time), at most `max_bytes`.
 ///
 /// Messages are kept in arrival order. A message is evicted when it is older than the newest
-/// log time minus the span, or when the byte bound needs room (oldest first). If the log time
-/// jumps back by more than the span (a new session epoch), the ring starts over.
+/// log time minus the span, or when the byte bound needs room (oldest first). A message that
+/// arrives already older than that is not kept (counted in [`RingBuffer::stale`]): one stray
+/// timestamp cannot wipe the ring. When the caller starts a new time epoch (a replay restarts
+/// at zero) it calls [`RingBuffer::clear`].
 #[derive(Debug)]
 pub struct RingBuffer {
     params: RingParams,
@@ -71,13 +73,14 @@ pub struct RingBuffer {
     bytes: usize,
     newest_ns: Option<u64>,
     evicted: u64,
+    stale: u64,
 }
 
 impl RingBuffer {
     /// An empty ring.
     pub fn new(params: RingParams) -> Result<Self, RecordingError> {
         params.validate()?;
-        Ok(Self { params, entries: VecDeque::new(), bytes: 0, newest_ns: None, evicted: 0 })
+        Ok(Self { params, entries: VecDeque::new(), bytes: 0, newest_ns: None, evicted: 0, stale: 0 })
     }
 
     /// Adds a message and evicts what falls outside the bounds.
@@ -85,12 +88,10 @@ impl RingBuffer {
         let t = record.timestamp().as_ns();
         let span = self.params.span_ns();
         if let Some(newest) = self.newest_ns
-            && t.saturating_add(span) < newest
+            && t < newest.saturating_sub(span)
         {
-            self.evicted += self.entries.len() as u64;
-            self.entries.clear();
-            self.bytes = 0;
-            self.newest_ns = None;
+            self.stale += 1;
+            return;
         }
         let newest = self.newest_ns.map_or(t, |n| n.max(t));
         self.newest_ns = Some(newest);
@@ -130,6 +131,11 @@ impl RingBuffer {
         self.evicted
     }
 
+    /// Messages not kept because they arrived older than the span.
+    pub fn stale(&self) -> u64 {
+        self.stale
+    }
+
     /// Oldest and newest log time held.
     pub fn time_range(&self) -> Option<(Timestamp, Timestamp)> {
         let lo = self.entries.iter().map(|e| e.timestamp()).min()?;
@@ -149,8 +155,9 @@ impl RingBuffer {
         self.entries.iter().filter(|e| e.timestamp().as_ns() >= cutoff).cloned().collect()
     }
 
-    /// Forgets everything.
+    /// Forgets everything (for a new time epoch).
     pub fn clear(&mut self) {
+        self.evicted += self.entries.len() as u64;
         self.entries.clear();
         self.bytes = 0;
         self.newest_ns = None;
@@ -223,6 +230,8 @@ pub struct RingOccupancy {
     pub span_ns: u64,
     /// Messages evicted so far.
     pub evicted: u64,
+    /// Messages not kept because they arrived older than the span.
+    pub stale: u64,
 }
 
 #[derive(Debug, Default)]
@@ -231,6 +240,18 @@ struct RingShared {
     bytes: AtomicUsize,
     span_ns: AtomicU64,
     evicted: AtomicU64,
+    stale: AtomicU64,
+}
+
+impl RingShared {
+    fn update(&self, ring: &RingBuffer) {
+        self.messages.store(ring.len(), Ordering::Relaxed);
+        self.bytes.store(ring.bytes(), Ordering::Relaxed);
+        self.evicted.store(ring.evicted(), Ordering::Relaxed);
+        self.stale.store(ring.stale(), Ordering::Relaxed);
+        let span = ring.time_range().map_or(0, |(a, b)| b.as_ns() - a.as_ns());
+        self.span_ns.store(span, Ordering::Relaxed);
+    }
 }
 
 /// Starts ring recorders.
@@ -270,11 +291,11 @@ fn run_ring(mut ring: RingBuffer, rx: &Receiver<Cmd>, shared: &Shared, occ: &Rin
                 shared.dequeued();
                 ring.push(record);
                 shared.written.fetch_add(1, Ordering::Relaxed);
-                occ.messages.store(ring.len(), Ordering::Relaxed);
-                occ.bytes.store(ring.bytes(), Ordering::Relaxed);
-                occ.evicted.store(ring.evicted(), Ordering::Relaxed);
-                let span = ring.time_range().map_or(0, |(a, b)| b.as_ns() - a.as_ns());
-                occ.span_ns.store(span, Ordering::Relaxed);
+                occ.update(&ring);
+            }
+            Ok(Cmd::ClearRing) => {
+                ring.clear();
+                occ.update(&ring);
             }
             Ok(Cmd::Save(path, info, reply)) => {
                 let snapshot = ring.snapshot();
@@ -363,7 +384,14 @@ impl RingRecorderHandle {
             bytes: self.ring.bytes.load(Ordering::Relaxed),
             span_ns: self.ring.span_ns.load(Ordering::Relaxed),
             evicted: self.ring.evicted.load(Ordering::Relaxed),
+            stale: self.ring.stale.load(Ordering::Relaxed),
         }
+    }
+
+    /// Empties the ring once every message queued before this call has reached it (for a new
+    /// time epoch, e.g. a replay restarting at zero).
+    pub fn clear(&self) -> Result<(), RecordingError> {
+        self.logger.send_control(Cmd::ClearRing)
     }
 
     /// Saves what the ring holds once every message queued before this call has reached it.

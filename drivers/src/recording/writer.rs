@@ -37,7 +37,7 @@ use dorsal_core::hand::{HandState, VelocityCommand};
 use dorsal_core::time::Timestamp;
 
 use super::channels::{self, Bookmark, CameraInfoRecord, Channel, DecisionRecord, EmgRecord, ParamChange};
-use super::channels::{PerceptionRecord, TrialEvent};
+use super::channels::{DepthFilter, PerceptionRecord, TrialEvent};
 use super::foxglove::{self, SceneMarkers, SegmentedCloud, TransformRecord};
 use super::{Record, RecordingError, SESSION_METADATA_NAME, SessionInfo};
 
@@ -50,8 +50,9 @@ pub struct WriterParams {
     pub queue_capacity: usize,
     /// Close a chunk once it holds this many bytes of (uncompressed) messages. Default 4 MiB:
     /// about 20 raw 424 x 240 depth frames (0.23 s at 90 fps). Measured on the 2-core machine
-    /// (see `docs/recording-format.md`): 1 MiB chunks compress depth 3 % worse, 16 MiB chunks
-    /// gain under 1 % and make a cut-off file lose more.
+    /// (`docs/recording-format.md`), 1, 4 and 16 MiB chunks give the same file size within
+    /// 0.1 %; 4 MiB keeps the summary small (about 4.4 chunk index entries per second) and the
+    /// writes to the OS large, and closes well within the 0.5 s loss bound.
     pub chunk_target_bytes: u64,
     /// Close a chunk once its messages span this much log time, ns. Default 0.5 s: a cut-off
     /// file loses at most about half a second of messages (the target is at most one second).
@@ -63,18 +64,26 @@ pub struct WriterParams {
     /// How often the idle writer thread wakes to check the wall-time bound. Default 100 ms
     /// (a fifth of `chunk_max_wall`).
     pub idle_poll: Duration,
-    /// zstd level, 1-22. Default 1: measured on the 2-core machine, level 3 makes depth chunks
-    /// 4 % smaller and costs 1.6 times the CPU (see `docs/recording-format.md`).
+    /// zstd level, 1-22. Default 1: measured on the 2-core machine, level 3 makes the file
+    /// 2.6 % larger with the delta filter and costs 2.4 times the writer's CPU; level 6 makes it
+    /// 4 % smaller for 4.5 times the CPU (0.40 s per second of session, too much beside the
+    /// perception loop on two cores).
     pub zstd_level: u32,
-    /// zstd worker threads (0 = compress on the writer thread). Default 0: on a 2-core machine
-    /// the loops need the other core, and one core compresses the full stream several times
-    /// faster than real time.
+    /// zstd worker threads (0 = compress on the writer thread). Default 0: with 2 workers the
+    /// writer thread's own CPU drops from 0.09 to 0.03 s per second of session, but the work
+    /// moves to two more threads that compete with the loops on a 2-core machine, and one
+    /// thread already writes the full stream 4-6 times faster than real time.
     pub zstd_threads: u32,
-    /// Minimum log-time interval between `foxglove.RawImage` depth images (and their
-    /// `CameraCalibration`), ns. Default 100 ms = 10 Hz: enough to look at, a ninth of the
-    /// depth traffic (base64 JSON is 1.33 times the raw bytes and compresses worse). `None`
-    /// writes no Foxglove depth images. The raw stream `/dorsal/depth/z16` always has every frame.
+    /// Log-time interval between `foxglove.RawImage` depth images (and their
+    /// `CameraCalibration`), ns, on a fixed grid. Default 100 ms = 10 Hz: enough to look at;
+    /// measured, it adds 37 MB per minute (17 %) to the file, where an image per frame would add
+    /// 337 MB per minute and triple the writer's CPU (base64 JSON of raw counts compresses
+    /// badly). `None` writes no Foxglove depth images. `/dorsal/depth/z16` always has every frame.
     pub foxglove_image_interval_ns: Option<u64>,
+    /// Pixel layout of `/dorsal/depth/z16`. Default [`DepthFilter::DeltaPlanes`]: lossless;
+    /// measured on the 2-core machine it makes the depth stream 18 % smaller after zstd
+    /// (223.5 against 274.1 MB per minute) at the same CPU.
+    pub depth_filter: DepthFilter,
 }
 
 impl Default for WriterParams {
@@ -88,6 +97,7 @@ impl Default for WriterParams {
             zstd_level: 1,
             zstd_threads: 0,
             foxglove_image_interval_ns: Some(100_000_000),
+            depth_filter: DepthFilter::DeltaPlanes,
         }
     }
 }
@@ -223,6 +233,8 @@ pub(crate) enum Cmd {
     Flush(SyncSender<Result<(), String>>),
     /// Ring recorder only: save the ring to a file and reply with the job's result channel.
     Save(PathBuf, SessionInfo, SyncSender<super::ring::SaveReply>),
+    /// Ring recorder only: empty the ring.
+    ClearRing,
     /// Finish and stop.
     Close,
 }
@@ -517,7 +529,7 @@ impl Sink {
                     self.put(Channel::CameraInfo, log_ns, &json)?;
                     n += 1;
                 }
-                self.put(Channel::DepthZ16, log_ns, &channels::encode_depth_z16(frame))?;
+                self.put(Channel::DepthZ16, log_ns, &channels::encode_depth_z16(frame, self.params.depth_filter))?;
                 n += 1;
                 if let Some(interval) = self.params.foxglove_image_interval_ns {
                     // Images are due on a fixed grid of `interval` (so 10 Hz stays 10 Hz on
@@ -617,8 +629,10 @@ impl Sink {
 fn z16_layout_note() -> String {
     format!(
         "little-endian; {}-byte header: magic 'DZ16', version u16 = {}, header_len u16, width u32, height u32, \
-         fx f32, fy f32, ppx f32, ppy f32 (px), depth_unit_m f32, reserved u32, frame_index u64, \
-         timestamp_ns u64; then width*height u16 counts, row-major, 0 = no depth",
+         fx f32, fy f32, ppx f32, ppy f32 (px), depth_unit_m f32, filter u32, frame_index u64, \
+         timestamp_ns u64; then 2*width*height bytes of counts (0 = no depth): filter 0 = u16 row-major, \
+         filter 1 = left-neighbour deltas (row start: the pixel above) wrapping in u16, low-byte plane \
+         then high-byte plane; see docs/recording-format.md",
         channels::Z16_HEADER_LEN,
         channels::Z16_VERSION
     )
@@ -696,6 +710,7 @@ fn run_writer(mut sink: Sink, rx: &Receiver<Cmd>, shared: &Shared, poll: Duratio
             Ok(Cmd::Save(_, _, reply)) => {
                 let _ = reply.send(Err("a session writer has no ring to save".to_string()));
             }
+            Ok(Cmd::ClearRing) => {}
             Ok(Cmd::Close) | Err(RecvTimeoutError::Disconnected) => break,
             Err(RecvTimeoutError::Timeout) => {}
         }
