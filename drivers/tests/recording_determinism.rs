@@ -11,8 +11,12 @@ use recording_support::*;
 
 fn record(name: &str, params: WriterParams) -> std::path::PathBuf {
     let path = temp_path(name);
-    let w = SessionWriter::create_with(&path, SessionInfo { session: "det".into(), ..SessionInfo::default() }, params)
-        .expect("create");
+    let w = SessionWriter::create_with(
+        &path,
+        SessionInfo { session: "det".into(), ..SessionInfo::default() },
+        params,
+    )
+    .expect("create");
     let mut rng = SeededRng::new(9);
     for i in 0..200u64 {
         w.log_hand_state(&hand_state(i));

@@ -6,7 +6,9 @@ mod recording_support;
 
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::recording::{Channel, LogOutcome, SessionInfo, SessionReader, SessionWriter, WriterParams};
+use dorsal_drivers::recording::{
+    Channel, LogOutcome, SessionInfo, SessionReader, SessionWriter, WriterParams,
+};
 use recording_support::*;
 
 #[test]
@@ -36,7 +38,10 @@ fn a_burst_into_a_tiny_queue_counts_every_drop() {
         let s = w.stats();
         assert!(s.queue_depth <= s.queue_capacity, "{s:?}");
     }
-    println!("burst of {n} depth frames: {} queued, {} dropped, longest try_log {longest:?}", outcomes[0], outcomes[1]);
+    println!(
+        "burst of {n} depth frames: {} queued, {} dropped, longest try_log {longest:?}",
+        outcomes[0], outcomes[1]
+    );
     let live = w.stats();
     assert_eq!(live.queued, outcomes[0]);
     assert_eq!(live.dropped_full, outcomes[1]);

@@ -238,3 +238,47 @@ fn a_killed_writer_loses_at_most_the_last_second() {
     let _ = std::fs::remove_file(&copy);
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn corrupted_bytes_anywhere_never_panic() {
+    let path = write_session("recovery-fuzz");
+    let file = std::fs::read(&path).expect("read");
+    let chunks = messages_per_chunk(&file);
+    let all = messages(&SessionReader::open(&path).expect("open")).len();
+    let out = temp_path("recovery-fuzz-out");
+    let mut rng = SeededRng::new(77);
+    let mut positions: Vec<usize> = (0..12).map(|_| rng.below(file.len())).collect();
+    // The header fields (sizes, CRC, compression name) of one chunk.
+    let (s1, _, _) = chunks[1];
+    positions.extend((s1 as usize + 1..s1 as usize + 9 + 8 * 3 + 4 + 12).step_by(4));
+    for (k, &pos) in positions.iter().enumerate() {
+        let mut bad = file.clone();
+        bad[pos] ^= 0x5A + (k as u8);
+        // Both with the summary (trusted at open, chunk errors surface while reading) and
+        // without (scan).
+        for keep_footer in [true, false] {
+            let end = if keep_footer { bad.len() } else { bad.len() - 8 };
+            std::fs::write(&out, &bad[..end]).expect("write");
+            let Ok(r) = SessionReader::open(&out) else { continue };
+            let read: Vec<_> = r.all_messages().filter_map(Result::ok).collect();
+            assert!(read.len() <= all, "byte {pos}: more messages than written");
+            for m in read.iter().filter(|m| m.channel == Some(Channel::DepthZ16)) {
+                if let Ok(f) = dorsal_drivers::recording::channels::decode_depth_z16(&m.data) {
+                    assert_eq!(f.z16.len(), 424 * 240);
+                }
+            }
+        }
+    }
+    // A chunk claiming an absurd uncompressed size is refused, not allocated.
+    let n1 = chunks[1].2;
+    let mut huge = file.clone();
+    let at = s1 as usize + 9 + 16; // message_start_time, message_end_time, then uncompressed_size
+    huge[at..at + 8].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    std::fs::write(&out, &huge[..huge.len() - 8]).expect("write");
+    let r = SessionReader::open(&out).expect("open");
+    let report = r.recovery().expect("scanned");
+    assert_eq!(report.damaged_chunks, 1, "{report:?}");
+    assert_eq!(messages(&r).len(), all - n1);
+    let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_file(&path);
+}

@@ -6,13 +6,18 @@ mod recording_support;
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::recording::{
-    Channel, LogOutcome, Record, RingBuffer, RingParams, RingRecorder, SessionInfo, SessionReader, WriterParams,
+    Channel, LogOutcome, Record, RingBuffer, RingParams, RingRecorder, SessionInfo, SessionReader,
+    WriterParams,
 };
 use recording_support::*;
 
 fn hand_record(i: u64) -> Record {
     let s = hand_state(i);
-    Record::Json { channel: Channel::HandState, timestamp: s.timestamp, json: serde_json::to_vec(&s).expect("json") }
+    Record::Json {
+        channel: Channel::HandState,
+        timestamp: s.timestamp,
+        json: serde_json::to_vec(&s).expect("json"),
+    }
 }
 
 #[test]
@@ -28,7 +33,11 @@ fn the_ring_keeps_only_the_last_seconds() {
     assert_eq!(ring.evicted(), 3000 - 501);
     assert_eq!(ring.snapshot().len(), 501);
     // A message older than the span arriving late is not kept in the snapshot.
-    ring.push(Record::Json { channel: Channel::Bookmark, timestamp: Timestamp::from_ns(2000 * HAND_PERIOD_NS), json: b"{}".to_vec() });
+    ring.push(Record::Json {
+        channel: Channel::Bookmark,
+        timestamp: Timestamp::from_ns(2000 * HAND_PERIOD_NS),
+        json: b"{}".to_vec(),
+    });
     assert_eq!(ring.len(), 501);
     assert_eq!(ring.stale(), 1);
     // One late message inside the span is kept.
@@ -56,7 +65,13 @@ fn the_byte_bound_evicts_the_oldest() {
         assert!(ring.bytes() <= 10 * one);
     }
     assert_eq!(ring.len(), 10);
-    let kept: Vec<u64> = ring.iter().map(|r| match r { Record::Depth(f) => f.frame_index, _ => u64::MAX }).collect();
+    let kept: Vec<u64> = ring
+        .iter()
+        .map(|r| match r {
+            Record::Depth(f) => f.frame_index,
+            _ => u64::MAX,
+        })
+        .collect();
     assert_eq!(kept, (40..50).collect::<Vec<_>>());
     assert!(RingBuffer::new(RingParams { max_span_secs: 0.0, ..RingParams::default() }).is_err());
     assert!(RingBuffer::new(RingParams { max_span_secs: f64::NAN, ..RingParams::default() }).is_err());
@@ -66,8 +81,12 @@ fn the_byte_bound_evicts_the_oldest() {
 #[test]
 fn a_saved_ring_is_a_session_of_the_last_seconds() {
     let info = SessionInfo { session: "ring".into(), ..SessionInfo::default() };
-    let ring = RingRecorder::start(info.clone(), RingParams { max_span_secs: 2.0, ..RingParams::default() }, WriterParams::default())
-        .expect("start");
+    let ring = RingRecorder::start(
+        info.clone(),
+        RingParams { max_span_secs: 2.0, ..RingParams::default() },
+        WriterParams::default(),
+    )
+    .expect("start");
     let mut rng = SeededRng::new(4);
     let frames: Vec<_> = (0..3u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO)).collect();
     // 6 s of hand state and EMG at 100 Hz, depth at 30 fps.

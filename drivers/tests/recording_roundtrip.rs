@@ -11,7 +11,9 @@ use serde_json::Value;
 
 use dorsal_core::control::mode::{Mode, ModeCause, ModeEvent};
 use dorsal_core::control::trial::TrialSummary;
-use dorsal_core::decision::{DecisionFilter, DecisionParams, FilterParams, FilteredDecision, GraspDecision, decide};
+use dorsal_core::decision::{
+    DecisionFilter, DecisionParams, FilterParams, FilteredDecision, GraspDecision, decide,
+};
 use dorsal_core::frames::{CameraMount, WristRange, socket_from_camera};
 use dorsal_core::geometry::{Isometry3, UnitVec3};
 use dorsal_core::perception::aimed_face::AimedFace;
@@ -21,9 +23,9 @@ use dorsal_core::time::Timestamp;
 use dorsal_drivers::recording::channels::{JSON_ENCODING, JSONSCHEMA_ENCODING, Z16_ENCODING};
 use dorsal_drivers::recording::foxglove::{self, CLOUD_POINT_STRIDE, base64_decode};
 use dorsal_drivers::recording::{
-    Bookmark, Channel, CropBoxMarker, DecisionRecord, DepthFilter, FitRecord, Frame, LogOutcome, ParamChange, PerceptionRecord,
-    SceneMarkers, SegmentRecord, SegmentedCloud, SessionInfo, SessionReader, SessionWriter, TargetRecord,
-    TimingsRecord, TransformRecord, TrialEvent, TrialEventKind, WriterParams,
+    Bookmark, Channel, CropBoxMarker, DecisionRecord, DepthFilter, FitRecord, Frame, LogOutcome, ParamChange,
+    PerceptionRecord, SceneMarkers, SegmentRecord, SegmentedCloud, SessionInfo, SessionReader, SessionWriter,
+    TargetRecord, TimingsRecord, TransformRecord, TrialEvent, TrialEventKind, WriterParams,
 };
 use recording_support::*;
 
@@ -70,7 +72,13 @@ fn face() -> AimedFace {
 }
 
 fn perception(t: Timestamp) -> PerceptionRecord {
-    let fit = |primitive, score| FitRecord { primitive, score, inlier_fraction: score, inliers: 900, rms_m: 0.0007 };
+    let fit = |primitive, score| FitRecord {
+        primitive,
+        score,
+        inlier_fraction: score,
+        inliers: 900,
+        rms_m: 0.0007,
+    };
     PerceptionRecord {
         timestamp: t,
         frame_index: 4,
@@ -145,8 +153,9 @@ fn every_channel_round_trips() {
 
     let range = WristRange::default();
     let socket_from_cam = socket_from_camera(0.3, &range, &CameraMount::default());
-    let decision = decide(&Primitive::Cylinder(cylinder()), None, &socket_from_cam, &DecisionParams::default())
-        .expect("decision");
+    let decision =
+        decide(&Primitive::Cylinder(cylinder()), None, &socket_from_cam, &DecisionParams::default())
+            .expect("decision");
     assert!(!decision.path.is_empty());
     let filtered = DecisionFilter::new(FilterParams::default(), range).push(t_perc, &decision);
     writer.log_decision_raw(t_perc, &decision);
@@ -204,7 +213,12 @@ fn every_channel_round_trips() {
     let cloud = SegmentedCloud {
         timestamp: t_perc,
         frame: Frame::Camera,
-        points_m: vec![Vec3::new(0.01, 0.02, 0.2), Vec3::NAN, Vec3::new(-0.03, 0.0, 0.25), Vec3::new(0.0, 0.0, 0.3)],
+        points_m: vec![
+            Vec3::new(0.01, 0.02, 0.2),
+            Vec3::NAN,
+            Vec3::new(-0.03, 0.0, 0.25),
+            Vec3::new(0.0, 0.0, 0.3),
+        ],
         labels: vec![3, 3, 8],
         target_label: Some(3),
     };
@@ -213,19 +227,32 @@ fn every_channel_round_trips() {
         timestamp: t_perc,
         frame: Frame::Camera,
         primitive: Some(Primitive::Cuboid(cuboid())),
-        crop_box: Some(CropBoxMarker { min_m: Vec3::new(-0.075, -0.075, 0.115), max_m: Vec3::new(0.075, 0.075, 0.365) }),
+        crop_box: Some(CropBoxMarker {
+            min_m: Vec3::new(-0.075, -0.075, 0.115),
+            max_m: Vec3::new(0.075, 0.075, 0.365),
+        }),
         face: Some(face()),
     };
     writer.log_scene(scene);
-    writer.log_scene(SceneMarkers { timestamp: Timestamp::from_ns(41_000_000), primitive: None, crop_box: None, face: None, frame: Frame::Camera });
+    writer.log_scene(SceneMarkers {
+        timestamp: Timestamp::from_ns(41_000_000),
+        primitive: None,
+        crop_box: None,
+        face: None,
+        frame: Frame::Camera,
+    });
     let tf_world = TransformRecord {
         timestamp: t_perc,
         parent: Frame::World,
         child: Frame::Socket,
         parent_from_child: Isometry3::new(Quat::from_rotation_x(0.2), Vec3::new(0.3, 0.1, 0.9)),
     };
-    let tf_cam =
-        TransformRecord { timestamp: t_perc, parent: Frame::Socket, child: Frame::Camera, parent_from_child: socket_from_cam };
+    let tf_cam = TransformRecord {
+        timestamp: t_perc,
+        parent: Frame::Socket,
+        child: Frame::Camera,
+        parent_from_child: socket_from_cam,
+    };
     writer.log_transform(tf_world);
     writer.log_transform(tf_cam);
     // A JSON value on the depth channel is refused, not written.
@@ -312,13 +339,16 @@ fn every_channel_round_trips() {
     let bytes = base64_decode(img["data"].as_str().expect("data")).expect("base64");
     let counts16: Vec<u16> = bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
     assert_eq!(counts16, frames[0].z16);
-    let cal: Value = serde_json::from_slice(&r.messages(Channel::FoxgloveCalibration).next().expect("cal").expect("cal").data)
-        .expect("json");
+    let cal: Value = serde_json::from_slice(
+        &r.messages(Channel::FoxgloveCalibration).next().expect("cal").expect("cal").data,
+    )
+    .expect("json");
     assert_eq!(cal["K"][0].as_f64().map(|v| v as f32), Some(frames[0].intrinsics.fx_px));
     assert_eq!(cal["K"][5].as_f64().map(|v| v as f32), Some(frames[0].intrinsics.ppy_px));
 
     let pc: Value =
-        serde_json::from_slice(&r.messages(Channel::FoxgloveCloud).next().expect("pc").expect("pc").data).expect("json");
+        serde_json::from_slice(&r.messages(Channel::FoxgloveCloud).next().expect("pc").expect("pc").data)
+            .expect("json");
     assert_eq!(pc["point_stride"], CLOUD_POINT_STRIDE);
     let data = base64_decode(pc["data"].as_str().expect("data")).expect("base64");
     assert_eq!(data.len(), 3 * CLOUD_POINT_STRIDE, "the NaN point is left out");
@@ -333,7 +363,12 @@ fn every_channel_round_trips() {
         .messages(Channel::FoxgloveScene)
         .map(|m| serde_json::from_slice(&m.expect("scene").data).expect("json"))
         .collect();
-    let ids: Vec<&str> = scenes[0]["entities"].as_array().expect("entities").iter().map(|e| e["id"].as_str().unwrap_or("")).collect();
+    let ids: Vec<&str> = scenes[0]["entities"]
+        .as_array()
+        .expect("entities")
+        .iter()
+        .map(|e| e["id"].as_str().unwrap_or(""))
+        .collect();
     assert_eq!(ids, ["primitive", "crop_box", "aimed_face"]);
     assert_eq!(scenes[0]["entities"][0]["cubes"][0]["size"]["y"].as_f64().map(|v| v as f32), Some(0.10));
     assert_eq!(scenes[0]["entities"][1]["lines"][0]["points"].as_array().map(Vec::len), Some(24));
@@ -362,13 +397,20 @@ fn every_channel_round_trips() {
         }
     }
     let names: Vec<String> = summary.schemas.values().map(|s| s.name.clone()).collect();
-    for n in ["foxglove.RawImage", "foxglove.CameraCalibration", "foxglove.PointCloud", "foxglove.SceneUpdate", "foxglove.FrameTransform"] {
+    for n in [
+        "foxglove.RawImage",
+        "foxglove.CameraCalibration",
+        "foxglove.PointCloud",
+        "foxglove.SceneUpdate",
+        "foxglove.FrameTransform",
+    ] {
         assert!(names.iter().any(|s| s == n), "{n} missing");
     }
     let chunk = summary.chunk_indexes.first().expect("chunks");
     let header_compression = {
         let start = chunk.chunk_start_offset as usize + 9;
-        match mcap::parse_record(0x06, &file[start..(chunk.chunk_start_offset + chunk.chunk_length) as usize]) {
+        match mcap::parse_record(0x06, &file[start..(chunk.chunk_start_offset + chunk.chunk_length) as usize])
+        {
             Ok(mcap::records::Record::Chunk { header, .. }) => header.compression,
             other => panic!("not a chunk: {other:?}"),
         }
@@ -380,11 +422,17 @@ fn every_channel_round_trips() {
 #[test]
 fn foxglove_images_follow_their_interval_and_can_be_switched_off() {
     let mut rng = SeededRng::new(3);
-    let frames: Vec<_> = (0..90u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::from_ns(i * DEPTH_PERIOD_NS))).collect();
-    let cases = [(Some(100_000_000), 10, DepthFilter::DeltaPlanes), (Some(0), 90, DepthFilter::Raw), (None, 0, DepthFilter::Raw)];
+    let frames: Vec<_> =
+        (0..90u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::from_ns(i * DEPTH_PERIOD_NS))).collect();
+    let cases = [
+        (Some(100_000_000), 10, DepthFilter::DeltaPlanes),
+        (Some(0), 90, DepthFilter::Raw),
+        (None, 0, DepthFilter::Raw),
+    ];
     for (interval, expected, depth_filter) in cases {
         let path = temp_path(&format!("fox-interval-{expected}"));
-        let params = WriterParams { foxglove_image_interval_ns: interval, depth_filter, ..WriterParams::default() };
+        let params =
+            WriterParams { foxglove_image_interval_ns: interval, depth_filter, ..WriterParams::default() };
         let w = SessionWriter::create_with(&path, SessionInfo::default(), params).expect("create");
         for f in &frames {
             assert_eq!(w.log_depth(f.clone()), LogOutcome::Queued);
@@ -410,7 +458,8 @@ fn bad_files_and_params_are_errors_not_panics() {
     assert!(SessionReader::open(&path).is_err());
     assert!(SessionReader::open(temp_path("does-not-exist")).is_err());
     let bad = WriterParams { zstd_level: 0, ..WriterParams::default() };
-    let e = SessionWriter::create_with(temp_path("bad-params"), SessionInfo::default(), bad).expect_err("bad level");
+    let e = SessionWriter::create_with(temp_path("bad-params"), SessionInfo::default(), bad)
+        .expect_err("bad level");
     assert!(e.to_string().contains("zstd_level"), "{e}");
     let e = SessionWriter::create(std::env::temp_dir().join("no/such/dir/x.mcap"), SessionInfo::default())
         .expect_err("no dir");

@@ -47,12 +47,22 @@ struct Figures {
     input_bytes: u64,
     writer_cpu_secs: Option<f64>,
     messages: u64,
+    read_secs: f64,
 }
 
-fn run(name: &str, sim_secs: f64, params: WriterParams, frames: &[dorsal_core::depth::DepthFrame]) -> Figures {
+fn run(
+    name: &str,
+    sim_secs: f64,
+    params: WriterParams,
+    frames: &[dorsal_core::depth::DepthFrame],
+) -> Figures {
     let path = temp_path(name);
-    let w = SessionWriter::create_with(&path, SessionInfo { session: name.into(), ..SessionInfo::default() }, params)
-        .expect("create");
+    let w = SessionWriter::create_with(
+        &path,
+        SessionInfo { session: name.into(), ..SessionInfo::default() },
+        params,
+    )
+    .expect("create");
     let n_depth = (sim_secs * 90.0) as u64;
     let n_hand = (sim_secs * 100.0) as u64;
     let cap = w.stats().queue_capacity;
@@ -83,12 +93,15 @@ fn run(name: &str, sim_secs: f64, params: WriterParams, frames: &[dorsal_core::d
     let stats = w.finish().expect("finish");
     let wall_secs = start.elapsed().as_secs_f64();
     assert_eq!(stats.dropped_full, 0);
+    let read_start = Instant::now();
     let r = SessionReader::open(&path).expect("open");
-    let _ = r.depth_frames();
+    let frames_read = r.iter_depth_frames().filter(Result::is_ok).count() as u64;
+    let read_secs = read_start.elapsed().as_secs_f64();
+    assert_eq!(frames_read, n_depth);
     let messages = r.message_counts().values().sum();
     let file_bytes = std::fs::metadata(&path).expect("meta").len();
     let _ = std::fs::remove_file(&path);
-    Figures { sim_secs, wall_secs, file_bytes, input_bytes, writer_cpu_secs, messages }
+    Figures { sim_secs, wall_secs, file_bytes, input_bytes, writer_cpu_secs, messages, read_secs }
 }
 
 fn frames() -> Vec<dorsal_core::depth::DepthFrame> {
@@ -116,10 +129,12 @@ fn throughput_of_a_full_session() {
     println!("60 s of 90 fps 424x240 depth + 100 Hz hand + 100 Hz EMG, default parameters:");
     print("default", &f);
     println!(
-        "  {:.1} MB file, {:.2} s wall; 10 minutes would be {:.0} MB",
+        "  {:.1} MB file, {:.2} s wall; 10 minutes would be {:.0} MB; all depth frames read back in {:.2} s (x{:.1} real time)",
         f.file_bytes as f64 / 1e6,
         f.wall_secs,
-        f.file_bytes as f64 / 1e6 * 10.0
+        f.file_bytes as f64 / 1e6 * 10.0,
+        f.read_secs,
+        f.sim_secs / f.read_secs
     );
 }
 
@@ -137,7 +152,10 @@ fn throughput_of_the_parameter_choices() {
         ("chunks 1 MiB", WriterParams { chunk_target_bytes: 1 << 20, ..base.clone() }),
         ("chunks 16 MiB", WriterParams { chunk_target_bytes: 16 << 20, ..base.clone() }),
         ("raw z16 layout (no delta filter)", WriterParams { depth_filter: DepthFilter::Raw, ..base.clone() }),
-        ("raw z16, zstd level 3", WriterParams { depth_filter: DepthFilter::Raw, zstd_level: 3, ..base.clone() }),
+        (
+            "raw z16, zstd level 3",
+            WriterParams { depth_filter: DepthFilter::Raw, zstd_level: 3, ..base.clone() },
+        ),
         ("no Foxglove images", WriterParams { foxglove_image_interval_ns: None, ..base.clone() }),
         ("Foxglove image every frame", WriterParams { foxglove_image_interval_ns: Some(0), ..base.clone() }),
     ];

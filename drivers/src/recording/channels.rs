@@ -518,7 +518,13 @@ pub fn encode_depth_z16(frame: &DepthFrame, filter: DepthFilter) -> Vec<u8> {
             out.resize(Z16_HEADER_LEN + 2 * n, 0);
             let (lo, hi) = out[Z16_HEADER_LEN..].split_at_mut(n);
             for (i, &d) in frame.z16.iter().enumerate() {
-                let pred = if i % w != 0 { frame.z16[i - 1] } else if i >= w { frame.z16[i - w] } else { 0 };
+                let pred = if i % w != 0 {
+                    frame.z16[i - 1]
+                } else if i >= w {
+                    frame.z16[i - w]
+                } else {
+                    0
+                };
                 let [l, h] = zigzag(d.wrapping_sub(pred)).to_le_bytes();
                 lo[i] = l;
                 hi[i] = h;
@@ -602,7 +608,13 @@ pub fn decode_depth_z16(bytes: &[u8]) -> Result<DepthFrame, RecordingError> {
             let (lo, hi) = pixels.split_at(n);
             let mut z = Vec::with_capacity(n);
             for i in 0..n {
-                let pred = if i % w != 0 { z[i - 1] } else if i >= w { z[i - w] } else { 0 };
+                let pred = if i % w != 0 {
+                    z[i - 1]
+                } else if i >= w {
+                    z[i - w]
+                } else {
+                    0
+                };
                 z.push(unzigzag(u16::from_le_bytes([lo[i], hi[i]])).wrapping_add(pred));
             }
             z
@@ -857,11 +869,7 @@ fn filtered_decision_schema() -> Value {
 }
 
 fn decision_schema(inner: Value, description: &str) -> Value {
-    object(
-        "dorsal.Decision",
-        description,
-        json!({ "timestamp": timestamp_schema(), "decision": inner }),
-    )
+    object("dorsal.Decision", description, json!({ "timestamp": timestamp_schema(), "decision": inner }))
 }
 
 fn mode_event_schema() -> Value {

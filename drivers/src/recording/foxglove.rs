@@ -129,6 +129,17 @@ const FACE_COLOR: [f32; 4] = [1.0, 0.55, 0.0, 0.8];
 const HIT_COLOR: [f32; 4] = [1.0, 0.1, 0.1, 1.0];
 const CROP_COLOR: [f32; 4] = [0.7, 0.7, 0.7, 1.0];
 
+/// `foxglove.NumericType` codes used in the point cloud's fields.
+const NUMERIC_UINT8: u32 = 1;
+/// See [`NUMERIC_UINT8`].
+const NUMERIC_UINT32: u32 = 5;
+/// See [`NUMERIC_UINT8`].
+const NUMERIC_FLOAT32: u32 = 7;
+/// `foxglove.LineType::LINE_LIST`: individual segments 0-1, 2-3, ...
+const LINE_LIST: u32 = 2;
+/// `foxglove.SceneEntityDeletionType::MATCHING_ID`.
+const DELETE_MATCHING_ID: u32 = 0;
+
 /// Entity ids in `/perception/scene`.
 pub const ENTITY_PRIMITIVE: &str = "primitive";
 /// See [`ENTITY_PRIMITIVE`].
@@ -357,21 +368,20 @@ pub fn point_cloud_json(cloud: &SegmentedCloud) -> Vec<u8> {
         data.extend_from_slice(&[r, g, b, a]);
         data.extend_from_slice(&label.to_le_bytes());
     }
-    // NumericType: UINT8 = 1, UINT32 = 5, FLOAT32 = 7.
     let msg = json!({
         "timestamp": time_json(cloud.timestamp),
         "frame_id": cloud.frame.id(),
         "pose": pose_json(Vec3::ZERO, Quat::IDENTITY),
         "point_stride": CLOUD_POINT_STRIDE,
         "fields": [
-            { "name": "x", "offset": 0, "type": 7 },
-            { "name": "y", "offset": 4, "type": 7 },
-            { "name": "z", "offset": 8, "type": 7 },
-            { "name": "red", "offset": 12, "type": 1 },
-            { "name": "green", "offset": 13, "type": 1 },
-            { "name": "blue", "offset": 14, "type": 1 },
-            { "name": "alpha", "offset": 15, "type": 1 },
-            { "name": "segment", "offset": 16, "type": 5 },
+            { "name": "x", "offset": 0, "type": NUMERIC_FLOAT32 },
+            { "name": "y", "offset": 4, "type": NUMERIC_FLOAT32 },
+            { "name": "z", "offset": 8, "type": NUMERIC_FLOAT32 },
+            { "name": "red", "offset": 12, "type": NUMERIC_UINT8 },
+            { "name": "green", "offset": 13, "type": NUMERIC_UINT8 },
+            { "name": "blue", "offset": 14, "type": NUMERIC_UINT8 },
+            { "name": "alpha", "offset": 15, "type": NUMERIC_UINT8 },
+            { "name": "segment", "offset": 16, "type": NUMERIC_UINT32 },
         ],
         "data": base64_encode(&data),
     });
@@ -449,12 +459,11 @@ fn crop_entity(timestamp: Timestamp, frame: Frame, b: &CropBoxMarker) -> Value {
             }
         }
     }
-    // LineType LINE_LIST = 2.
     entity(
         timestamp,
         frame,
         ENTITY_CROP_BOX,
-        json!({ "lines": [{ "type": 2, "pose": pose_json(Vec3::ZERO, Quat::IDENTITY),
+        json!({ "lines": [{ "type": LINE_LIST, "pose": pose_json(Vec3::ZERO, Quat::IDENTITY),
                             "thickness": CROP_LINE_PX, "scale_invariant": true, "points": points,
                             "color": color_json(CROP_COLOR), "colors": [], "indices": [] }] }),
     )
@@ -482,7 +491,9 @@ fn face_entity(timestamp: Timestamp, frame: Frame, f: &AimedFace) -> Value {
 pub fn scene_update_json(s: &SceneMarkers) -> Vec<u8> {
     let mut entities = Vec::new();
     let mut deletions = Vec::new();
-    let mut delete = |id: &str| deletions.push(json!({ "timestamp": time_json(s.timestamp), "type": 0, "id": id }));
+    let mut delete = |id: &str| {
+        deletions.push(json!({ "timestamp": time_json(s.timestamp), "type": DELETE_MATCHING_ID, "id": id }))
+    };
     match &s.primitive {
         Some(p) => entities.push(primitive_entity(s.timestamp, s.frame, p)),
         None => delete(ENTITY_PRIMITIVE),
@@ -640,8 +651,15 @@ mod tests {
     #[test]
     fn base64_round_trips_known_vectors_and_rejects_garbage() {
         // RFC 4648 section 10 test vectors.
-        for (plain, enc) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foob", "Zm9vYg=="),
-                              ("fooba", "Zm9vYmE="), ("foobar", "Zm9vYmFy")] {
+        for (plain, enc) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
             assert_eq!(base64_encode(plain.as_bytes()), enc);
             assert_eq!(base64_decode(enc).as_deref(), Some(plain.as_bytes()));
         }

@@ -30,17 +30,16 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::time::Timestamp;
 
 pub use channels::{
-    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord, FitRecord, ParamChange,
-    PerceptionRecord, SegmentRecord, TargetRecord, TimingsRecord, TrialEvent, TrialEventKind,
+    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord, FitRecord,
+    ParamChange, PerceptionRecord, SegmentRecord, TargetRecord, TimingsRecord, TrialEvent, TrialEventKind,
 };
 pub use foxglove::{CropBoxMarker, Frame, SceneMarkers, SegmentedCloud, TransformRecord};
 pub use reader::{ChunkInfo, MessageIter, RecordedMessage, RecoveryReport, SessionReader};
 pub use ring::{
-    RingBuffer, RingOccupancy, RingParams, RingRecorder, RingRecorderHandle, RingSaveJob, RingSaveReport, save_records,
+    RingBuffer, RingOccupancy, RingParams, RingRecorder, RingRecorderHandle, RingSaveJob, RingSaveReport,
+    save_records,
 };
-pub use writer::{
-    LogOutcome, SessionLogger, SessionWriter, SessionWriterHandle, WriterParams, WriterStats,
-};
+pub use writer::{LogOutcome, SessionLogger, SessionWriter, SessionWriterHandle, WriterParams, WriterStats};
 
 /// What went wrong reading or writing a recording. Each variant names the file or the field.
 #[derive(Debug, thiserror::Error)]
@@ -144,10 +143,19 @@ impl SessionInfo {
             subject: get("subject"),
             description: get("description"),
             started_at: get("started_at"),
-            extra: m.iter().filter_map(|(k, v)| k.strip_prefix("extra.").map(|k| (k.to_string(), v.clone()))).collect(),
+            extra: m
+                .iter()
+                .filter_map(|(k, v)| k.strip_prefix("extra.").map(|k| (k.to_string(), v.clone())))
+                .collect(),
         }
     }
 }
+
+/// Bytes a [`Record`] costs besides its payload (enum, vectors' headers, the ring's pointer),
+/// rounded up.
+pub const RECORD_OVERHEAD_BYTES: usize = 64;
+/// Bytes counted for a scene or a transform (a few shapes; the size of the struct, rounded up).
+pub const SMALL_RECORD_BYTES: usize = 256;
 
 /// One message for the recorder. Everything is owned so the caller hands it over without a
 /// copy; encoding happens on the writer thread, except JSON, which the `log_*` helpers
@@ -188,15 +196,17 @@ impl Record {
         }
     }
 
-    /// Approximate bytes held in memory (for the ring buffer's byte bound).
+    /// Approximate bytes held in memory (for the ring buffer's byte bound): the payload plus
+    /// [`RECORD_OVERHEAD_BYTES`]; scenes and transforms count [`SMALL_RECORD_BYTES`].
     pub fn approx_bytes(&self) -> usize {
-        const OVERHEAD: usize = 64;
-        OVERHEAD
+        RECORD_OVERHEAD_BYTES
             + match self {
-                Self::Depth(f) => f.z16.len() * 2,
+                Self::Depth(f) => f.z16.len() * size_of::<u16>(),
                 Self::Json { json, .. } => json.len(),
-                Self::Cloud(c) => c.points_m.len() * 12 + c.labels.len() * 4,
-                Self::Scene(_) | Self::Transform(_) => 256,
+                Self::Cloud(c) => {
+                    c.points_m.len() * size_of::<glam::Vec3>() + c.labels.len() * size_of::<u32>()
+                }
+                Self::Scene(_) | Self::Transform(_) => SMALL_RECORD_BYTES,
             }
     }
 }

@@ -26,6 +26,7 @@ use dorsal_core::hand::{HandState, VelocityCommand};
 use dorsal_core::time::Timestamp;
 
 use mcap::records::{Record as McapRecord, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use super::channels::{self, Bookmark, CameraInfoRecord, Channel, EmgRecord, PerceptionRecord};
 use super::foxglove::{self, TransformRecord};
@@ -33,8 +34,10 @@ use super::{RecordingError, SESSION_METADATA_NAME, SessionInfo};
 
 /// Length of an MCAP record's opcode and length prefix, bytes.
 const RECORD_PREFIX_LEN: u64 = 9;
-/// Largest top-level record the scan reads, bytes. Dorsal's chunks close at 4 MiB of messages;
-/// a length beyond this is damage, not data (and would make the scan allocate the whole file).
+/// Largest record the reader accepts (top level, a chunk's compressed or uncompressed size, or
+/// a record inside a chunk), bytes. Dorsal's chunks close at 4 MiB of messages
+/// ([`super::WriterParams::chunk_target_bytes`] is capped at 64 MiB); a length beyond this is
+/// damage, not data, and would make the reader allocate it.
 pub const MAX_RECORD_BYTES: u64 = 256 * 1024 * 1024;
 
 /// What a linear scan of a file without a usable summary found.
@@ -127,25 +130,47 @@ struct DecodedChunk {
     end_ns: u64,
 }
 
-/// Decodes a whole chunk record (prefix included), keeping messages of `wanted` channels.
+/// Decodes a whole chunk record (prefix included), keeping messages of `wanted` channels. The
+/// chunk is decompressed and CRC-checked before any record in it is parsed, and no length in it
+/// may exceed [`MAX_RECORD_BYTES`], so damaged content is an error, never a panic or a huge
+/// allocation.
 fn decode_chunk(record: &[u8], wanted: Option<&BTreeSet<u16>>) -> Result<DecodedChunk, String> {
     if record.len() < RECORD_PREFIX_LEN as usize || record[0] != op::CHUNK {
         return Err("not a chunk record".into());
     }
-    let body = &record[RECORD_PREFIX_LEN as usize..];
-    let (header, data) = match mcap::parse_record(op::CHUNK, body).map_err(|e| e.to_string())? {
-        McapRecord::Chunk { header, data } => (header, data),
-        _ => return Err("not a chunk record".into()),
+    let (start_ns, end_ns) = match mcap::parse_record(op::CHUNK, &record[RECORD_PREFIX_LEN as usize..]) {
+        Ok(McapRecord::Chunk { header, .. }) => (header.message_start_time, header.message_end_time),
+        Ok(_) => return Err("not a chunk record".into()),
+        Err(e) => return Err(e.to_string()),
     };
-    let (start_ns, end_ns) = (header.message_start_time, header.message_end_time);
     let mut out = DecodedChunk { channels: Vec::new(), messages: Vec::new(), start_ns, end_ns };
-    for r in mcap::read::ChunkReader::new(header, &data).map_err(|e| e.to_string())? {
-        match r.map_err(|e| e.to_string())? {
-            McapRecord::Channel(c) => out.channels.push((c.id, c.topic)),
-            McapRecord::Message { header, data } if wanted.is_none_or(|w| w.contains(&header.channel_id)) => {
-                out.messages.push((header.channel_id, header, data.into_owned()));
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(MAX_RECORD_BYTES as usize),
+    );
+    let mut input = record;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(n) => {
+                let k = n.min(input.len());
+                reader.insert(k).copy_from_slice(&input[..k]);
+                reader.notify_read(k);
+                input = &input[k..];
             }
-            _ => {}
+            LinearReadEvent::Record { data, opcode } => {
+                match mcap::parse_record(opcode, data).map_err(|e| e.to_string())? {
+                    McapRecord::Channel(c) => out.channels.push((c.id, c.topic)),
+                    McapRecord::Message { header, data }
+                        if wanted.is_none_or(|w| w.contains(&header.channel_id)) =>
+                    {
+                        out.messages.push((header.channel_id, header, data.into_owned()));
+                    }
+                    _ => {}
+                }
+            }
         }
     }
     Ok(out)
@@ -160,7 +185,9 @@ fn read_at(file: &mut File, path: &Path, offset: u64, len: u64) -> Result<Vec<u8
 
 fn parse_session_metadata(record_body: &[u8]) -> Option<SessionInfo> {
     match mcap::parse_record(op::METADATA, record_body).ok()? {
-        McapRecord::Metadata(m) if m.name == SESSION_METADATA_NAME => Some(SessionInfo::from_metadata(&m.metadata)),
+        McapRecord::Metadata(m) if m.name == SESSION_METADATA_NAME => {
+            Some(SessionInfo::from_metadata(&m.metadata))
+        }
         _ => None,
     }
 }
@@ -211,7 +238,8 @@ impl SessionReader {
         }
         let summary = summary_reader.finish()?;
         let stats = summary.stats.as_ref()?;
-        let topics: BTreeMap<u16, String> = summary.channels.iter().map(|(&id, c)| (id, c.topic.clone())).collect();
+        let topics: BTreeMap<u16, String> =
+            summary.channels.iter().map(|(&id, c)| (id, c.topic.clone())).collect();
         let mut chunks = Vec::with_capacity(summary.chunk_indexes.len());
         for ci in &summary.chunk_indexes {
             if ci.chunk_start_offset.checked_add(ci.chunk_length)? > file_len {
@@ -230,8 +258,9 @@ impl SessionReader {
         for (&id, &n) in &stats.channel_message_counts {
             *counts.entry(topic_of(&topics, id)).or_insert(0) += n;
         }
-        let time_range = (stats.message_count > 0)
-            .then(|| (Timestamp::from_ns(stats.message_start_time), Timestamp::from_ns(stats.message_end_time)));
+        let time_range = (stats.message_count > 0).then(|| {
+            (Timestamp::from_ns(stats.message_start_time), Timestamp::from_ns(stats.message_end_time))
+        });
         let info = summary.metadata_indexes.iter().find(|m| m.name == SESSION_METADATA_NAME).and_then(|m| {
             let rec = read_at(file, path, m.offset, m.length).ok()?;
             parse_session_metadata(rec.get(RECORD_PREFIX_LEN as usize..)?)
@@ -287,13 +316,16 @@ impl SessionReader {
                 }
             };
             if len > MAX_RECORD_BYTES {
-                break format!("record 0x{opcode:02x} at offset {offset} declares {len} bytes, more than any Dorsal record");
+                break format!(
+                    "record 0x{opcode:02x} at offset {offset} declares {len} bytes, more than any Dorsal record"
+                );
             }
             match opcode {
                 op::CHUNK | op::METADATA => {
                     let mut rec = vec![0u8; (RECORD_PREFIX_LEN + len) as usize];
                     rec[..RECORD_PREFIX_LEN as usize].copy_from_slice(&prefix);
-                    r.read_exact(&mut rec[RECORD_PREFIX_LEN as usize..]).map_err(|e| RecordingError::io(&path, e))?;
+                    r.read_exact(&mut rec[RECORD_PREFIX_LEN as usize..])
+                        .map_err(|e| RecordingError::io(&path, e))?;
                     if opcode == op::METADATA {
                         if let Some(i) = parse_session_metadata(&rec[RECORD_PREFIX_LEN as usize..]) {
                             info = Some(i);

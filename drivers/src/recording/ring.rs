@@ -194,7 +194,9 @@ impl RingSaveJob {
         let stored = self.done.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take();
         let reply = match stored {
             Some(r) => r,
-            None => self.rx.recv().map_err(|_| RecordingError::Writer("the ring save thread stopped".into()))?,
+            None => {
+                self.rx.recv().map_err(|_| RecordingError::Writer("the ring save thread stopped".into()))?
+            }
         };
         reply.map_err(RecordingError::Writer)
     }
@@ -277,14 +279,25 @@ impl RingRecorder {
             .name("dorsal-ring".into())
             .spawn(move || run_ring(ring, &rx, &s, &rs, &save_params))
             .map_err(|e| RecordingError::Writer(format!("cannot start the ring thread: {e}")))?;
-        Ok(RingRecorderHandle { logger: SessionLogger::new(tx, shared), ring: ring_shared, info, thread: Some(thread) })
+        Ok(RingRecorderHandle {
+            logger: SessionLogger::new(tx, shared),
+            ring: ring_shared,
+            info,
+            thread: Some(thread),
+        })
     }
 }
 
 /// How often the idle ring thread wakes (only to notice a dropped logger quickly).
 const RING_IDLE_POLL: Duration = Duration::from_millis(200);
 
-fn run_ring(mut ring: RingBuffer, rx: &Receiver<Cmd>, shared: &Shared, occ: &RingShared, params: &WriterParams) {
+fn run_ring(
+    mut ring: RingBuffer,
+    rx: &Receiver<Cmd>,
+    shared: &Shared,
+    occ: &RingShared,
+    params: &WriterParams,
+) {
     loop {
         match rx.recv_timeout(RING_IDLE_POLL) {
             Ok(Cmd::Log(record)) => {
@@ -303,7 +316,8 @@ fn run_ring(mut ring: RingBuffer, rx: &Receiver<Cmd>, shared: &Shared, occ: &Rin
                 let spawned = std::thread::Builder::new().name("dorsal-ring-save".into()).spawn({
                     let reply = reply.clone();
                     move || {
-                        let _ = reply.send(save_snapshot(&path, &info, &params, &snapshot).map_err(|e| e.to_string()));
+                        let _ = reply
+                            .send(save_snapshot(&path, &info, &params, &snapshot).map_err(|e| e.to_string()));
                     }
                 });
                 if let Err(e) = spawned {
@@ -342,7 +356,13 @@ pub fn save_records<'a>(
         range = Some(range.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
     }
     let bytes = sink.finish()?;
-    Ok(RingSaveReport { path: path.to_path_buf(), records: n, mcap_messages: messages, bytes, time_range: range })
+    Ok(RingSaveReport {
+        path: path.to_path_buf(),
+        records: n,
+        mcap_messages: messages,
+        bytes,
+        time_range: range,
+    })
 }
 
 fn save_snapshot(

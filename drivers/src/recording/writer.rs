@@ -109,8 +109,11 @@ impl WriterParams {
         if self.queue_capacity == 0 {
             return bad("queue_capacity", "must be at least 1");
         }
-        if self.chunk_target_bytes == 0 {
-            return bad("chunk_target_bytes", "must be at least 1");
+        if self.chunk_target_bytes == 0 || self.chunk_target_bytes > MAX_CHUNK_TARGET_BYTES {
+            return bad(
+                "chunk_target_bytes",
+                "must be in 1..=64 MiB (the reader refuses records over 256 MiB)",
+            );
         }
         if self.chunk_max_log_span_ns == 0 {
             return bad("chunk_max_log_span_ns", "must be at least 1 ns");
@@ -124,6 +127,10 @@ impl WriterParams {
         Ok(())
     }
 }
+
+/// Largest [`WriterParams::chunk_target_bytes`]: a chunk can exceed its target by one message,
+/// and the reader refuses records over [`super::reader::MAX_RECORD_BYTES`].
+pub const MAX_CHUNK_TARGET_BYTES: u64 = 64 * 1024 * 1024;
 
 /// What happened to one message handed to [`SessionLogger::try_log`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -286,7 +293,12 @@ impl SessionLogger {
 
     /// Serialises `value` to JSON on this thread and queues it on `channel` with log time
     /// `timestamp`.
-    pub fn write_json<T: Serialize + ?Sized>(&self, channel: Channel, timestamp: Timestamp, value: &T) -> LogOutcome {
+    pub fn write_json<T: Serialize + ?Sized>(
+        &self,
+        channel: Channel,
+        timestamp: Timestamp,
+        value: &T,
+    ) -> LogOutcome {
         match serde_json::to_vec(value) {
             Ok(json) => self.try_log(Record::Json { channel, timestamp, json }),
             Err(_) => {
@@ -444,11 +456,19 @@ const FILE_BUFFER_BYTES: usize = 1 << 20;
 impl Sink {
     /// Creates the file, writes the header, every schema and channel (fixed ids), and the
     /// session metadata, and flushes, so even a file cut off at once names its channels.
-    pub(crate) fn create(path: &Path, info: &SessionInfo, params: &WriterParams) -> Result<Self, RecordingError> {
+    pub(crate) fn create(
+        path: &Path,
+        info: &SessionInfo,
+        params: &WriterParams,
+    ) -> Result<Self, RecordingError> {
         params.validate()?;
         let file = File::create(path).map_err(|e| RecordingError::io(path, e))?;
         let end = Arc::new(AtomicU64::new(0));
-        let out = Counting { inner: BufWriter::with_capacity(FILE_BUFFER_BYTES, file), pos: 0, end: Arc::clone(&end) };
+        let out = Counting {
+            inner: BufWriter::with_capacity(FILE_BUFFER_BYTES, file),
+            pos: 0,
+            end: Arc::clone(&end),
+        };
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
@@ -506,7 +526,8 @@ impl Sink {
             return Err(RecordingError::Writer(format!("{}: already finished", self.path.display())));
         };
         mcap.write_to_known_channel(&header, data).map_err(|e| RecordingError::mcap(&self.path, e))?;
-        let chunk = self.chunk.get_or_insert(OpenChunk { since: Instant::now(), first_log_ns: log_ns, bytes: 0 });
+        let chunk =
+            self.chunk.get_or_insert(OpenChunk { since: Instant::now(), first_log_ns: log_ns, bytes: 0 });
         chunk.bytes += data.len() as u64 + MESSAGE_RECORD_OVERHEAD;
         Ok(())
     }
@@ -529,7 +550,11 @@ impl Sink {
                     self.put(Channel::CameraInfo, log_ns, &json)?;
                     n += 1;
                 }
-                self.put(Channel::DepthZ16, log_ns, &channels::encode_depth_z16(frame, self.params.depth_filter))?;
+                self.put(
+                    Channel::DepthZ16,
+                    log_ns,
+                    &channels::encode_depth_z16(frame, self.params.depth_filter),
+                )?;
                 n += 1;
                 if let Some(interval) = self.params.foxglove_image_interval_ns {
                     // Images are due on a fixed grid of `interval` (so 10 Hz stays 10 Hz on
@@ -673,7 +698,12 @@ impl SessionWriter {
     }
 }
 
-fn run_writer(mut sink: Sink, rx: &Receiver<Cmd>, shared: &Shared, poll: Duration) -> Result<(), RecordingError> {
+fn run_writer(
+    mut sink: Sink,
+    rx: &Receiver<Cmd>,
+    shared: &Shared,
+    poll: Duration,
+) -> Result<(), RecordingError> {
     let mut failed = false;
     let record_failure = |e: RecordingError, failed: &mut bool| {
         shared.fail(&e);
@@ -699,7 +729,11 @@ fn run_writer(mut sink: Sink, rx: &Receiver<Cmd>, shared: &Shared, poll: Duratio
                 }
             }
             Ok(Cmd::Flush(reply)) => {
-                let r = if failed { Err("the file failed earlier".to_string()) } else { sink.close_chunk() .map_err(|e| e.to_string()) };
+                let r = if failed {
+                    Err("the file failed earlier".to_string())
+                } else {
+                    sink.close_chunk().map_err(|e| e.to_string())
+                };
                 if let Err(e) = &r
                     && !failed
                 {

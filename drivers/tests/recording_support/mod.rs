@@ -86,5 +86,8 @@ pub fn emg(i: u64) -> EmgRecord {
 /// A command at step `i` of 100 Hz.
 pub fn command(i: u64) -> VelocityCommand {
     let a = (i % 10) as f32 / 10.0;
-    VelocityCommand::from_channels(Timestamp::from_ns(i * HAND_PERIOD_NS), [a, 0.0, 0.0, 1.0 - a, 0.5, 0.0, 0.0, 0.0])
+    VelocityCommand::from_channels(
+        Timestamp::from_ns(i * HAND_PERIOD_NS),
+        [a, 0.0, 0.0, 1.0 - a, 0.5, 0.0, 0.0, 0.0],
+    )
 }
