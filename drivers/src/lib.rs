@@ -9,5 +9,6 @@ pub mod emg;
 pub mod formats;
 pub mod hand;
 pub mod realsense;
+pub mod recording;
 pub mod sim;
 pub mod trials;
