@@ -3,7 +3,7 @@
 //! type, carried to area B, released) with the Table 1 grasp type prepared at the takeover.
 //! The trials run in parallel; each is deterministic for its seed.
 
-use dorsal::runtime::trial::{TrialParams, TrialReport, TrialSpec, run_lockstep_trial};
+use dorsal_app::runtime::trial::{TrialParams, TrialReport, TrialSpec, run_lockstep_trial};
 use dorsal_drivers::sim::{build_scene, scene_ids};
 use rayon::prelude::*;
 

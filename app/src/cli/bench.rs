@@ -27,6 +27,9 @@ pub struct BenchArgs {
     pub json: bool,
 }
 
+/// Reads one stage's time from a result.
+type StageGetter = fn(&StageTimings) -> f32;
+
 /// A one-line description of the machine: CPU model and core count.
 pub fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
@@ -59,7 +62,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if !args.json {
         eprintln!();
     }
-    let stages: [(&str, fn(&StageTimings) -> f32); 6] = [
+    let stages: [(&str, StageGetter); 6] = [
         ("crop", |t| t.crop_ms),
         ("voxel", |t| t.voxel_ms),
         ("segment", |t| t.segment_ms),

@@ -62,7 +62,7 @@ pub fn apply_crop_and_aim(params: &mut PipelineParams, crop: Option<&str>, aim: 
         let (min_m, max_m) = parse_box_m("--crop", text).map_err(anyhow::Error::msg)?;
         params.segmentation = SegmentationParams {
             crop: dorsal_core::perception::crop::CropBoxParams { min_m, max_m },
-            ..params.segmentation.clone()
+            ..params.segmentation
         };
     }
     if let Some(text) = aim {

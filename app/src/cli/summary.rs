@@ -26,10 +26,10 @@ mod tests {
 
     #[test]
     fn quantiles_interpolate_like_numpy() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!((median(vec![3.0, 1.0, 2.0]) - 2.0).abs() < 1e-12);
+        assert!((median(vec![4.0, 1.0, 2.0, 3.0]) - 2.5).abs() < 1e-12);
         assert!((quantile(vec![1.0, 2.0, 3.0, 4.0, 5.0], 0.9) - 4.6).abs() < 1e-12);
         assert!(median(vec![]).is_nan());
-        assert_eq!(median(vec![f64::NAN, 1.0]), 1.0);
+        assert!((median(vec![f64::NAN, 1.0]) - 1.0).abs() < 1e-12);
     }
 }

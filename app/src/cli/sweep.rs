@@ -39,10 +39,6 @@ impl Default for JitterParams {
 /// One evaluated frame.
 #[derive(Debug)]
 pub struct FrameOutcome {
-    /// Scene name, e.g. "phase2/A".
-    pub scene: String,
-    /// Target place.
-    pub place: u8,
     /// What the target is.
     pub truth: GroundTruth,
     /// The pipeline's result.
@@ -132,8 +128,6 @@ pub fn run_target(
         let result = perceive(&cloud, &socket_from_camera, &frame_params);
         let hit = target_hit(&result, &ideal, &view, &frame.intrinsics);
         out.push(FrameOutcome {
-            scene: scene.to_owned(),
-            place,
             truth: view.target().ground_truth.clone(),
             grasp_dim_mm: grasp_dim_mm(&result),
             target_hit: hit,

@@ -20,9 +20,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use dorsal::runtime::hand_backend::HandBackend;
-use dorsal::runtime::perception_thread::PerceptionSource;
-use dorsal::runtime::trial::{TrialParams, TrialReport, TrialSpec, run_lockstep_trial, run_realtime_trial};
+use dorsal_app::runtime::hand_backend::HandBackend;
+use dorsal_app::runtime::perception_thread::PerceptionSource;
+use dorsal_app::runtime::trial::{TrialParams, TrialReport, TrialSpec, run_lockstep_trial, run_realtime_trial};
 use dorsal_core::time::{Clock, MonotonicClock};
 use dorsal_drivers::hand::{HandLink, UdpBridgeConfig, UdpBridgeLink};
 use dorsal_drivers::sim::SceneId;
