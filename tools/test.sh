@@ -27,6 +27,10 @@ if [ -f /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ]; then
   export VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json
 fi
 export CARGO_TERM_COLOR=never
+# winit and wgpu want a private runtime directory; CI has none.
+if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "${XDG_RUNTIME_DIR}" ]; then
+  XDG_RUNTIME_DIR="$(mktemp -d)"; chmod 700 "$XDG_RUNTIME_DIR"; export XDG_RUNTIME_DIR
+fi
 
 echo "== build"
 cargo build --workspace --all-targets --locked
