@@ -276,8 +276,15 @@ impl ControlStage {
                 self.filtered = p.filtered;
             }
         }
-        let inputs = ControlInputs { hand: self.hand, reference: self.reference, emg: self.emg_latest, stop };
-        let output = self.controller.step(now, &inputs);
+        // A link the hand's states stopped coming over is down: whatever the controller's own
+        // staleness check says at this instant, nothing but stop goes out while it is down.
+        let link_down = self.link_up.is_some() && !link.stats().link_up;
+        let hand = if link_down { None } else { self.hand };
+        let inputs = ControlInputs { hand, reference: self.reference, emg: self.emg_latest, stop };
+        let mut output = self.controller.step(now, &inputs);
+        if link_down {
+            output.command = VelocityCommand::stop(now);
+        }
         if link.send(&output.command).is_err() {
             self.send_errors += 1;
         }
@@ -291,7 +298,8 @@ impl ControlStage {
         if stats.link_up || self.link_up.is_some() {
             self.link_up = Some(stats.link_up);
         }
-        if !stats.link_up && self.link_up.is_some() && !output.command.is_stop() {
+        // Counts motion sent while the link was known to be down (a stop override that failed).
+        if link_down && !output.command.is_stop() {
             self.moving_while_down += 1;
         }
         for e in &output.events {
