@@ -279,8 +279,7 @@ impl ControlStage {
         // A link the hand's states stopped coming over is down: whatever the controller's own
         // staleness check says at this instant, nothing but stop goes out while it is down.
         let link_down = self.link_up.is_some() && !link.stats().link_up;
-        let hand = if link_down { None } else { self.hand };
-        let inputs = ControlInputs { hand, reference: self.reference, emg: self.emg_latest, stop };
+        let inputs = ControlInputs { hand: self.hand, reference: self.reference, emg: self.emg_latest, stop };
         let mut output = self.controller.step(now, &inputs);
         if link_down {
             output.command = VelocityCommand::stop(now);
