@@ -67,6 +67,24 @@ fn ascii_capacity(points: usize, values_per_point: usize) -> usize {
     points.saturating_mul(values_per_point).saturating_mul(TYPICAL_ASCII_BYTES_PER_VALUE)
 }
 
+/// Appends one ASCII line for point `index`: x y z, then every extra field's values, each
+/// written so that it parses back to the same bits.
+fn push_ascii_row(text: &mut String, point: glam::Vec3, extras: &[ExtraField], index: usize) {
+    for (axis, v) in point.to_array().into_iter().enumerate() {
+        if axis > 0 {
+            text.push(' ');
+        }
+        ScalarType::F32.format_ascii(u64::from(v.to_bits()), text);
+    }
+    for f in extras {
+        for &bits in &f.bits[index * f.count..(index + 1) * f.count] {
+            text.push(' ');
+            f.scalar.format_ascii(bits, text);
+        }
+    }
+    text.push('\n');
+}
+
 /// A point cloud read from a file, with its other per-point fields.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CloudFile {

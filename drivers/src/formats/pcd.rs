@@ -57,7 +57,7 @@ use glam::Vec3;
 use super::error::{EncodeError, FormatError};
 use super::{
     CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
-    ascii_capacity, excerpt, lzf, next_line, read_file, validate_extras, write_file,
+    ascii_capacity, excerpt, push_ascii_row, lzf, next_line, read_file, validate_extras, write_file,
 };
 
 /// How the point data of a PCD file is stored (the `DATA` line).
@@ -689,19 +689,7 @@ pub fn encode_pcd(
             let values_per_point = 3 + extras.iter().map(|f| f.count).sum::<usize>();
             let mut text = String::with_capacity(ascii_capacity(n, values_per_point));
             for (p, point) in cloud.points_m.iter().enumerate() {
-                for (axis, v) in point.to_array().into_iter().enumerate() {
-                    if axis > 0 {
-                        text.push(' ');
-                    }
-                    ScalarType::F32.format_ascii(u64::from(v.to_bits()), &mut text);
-                }
-                for f in extras {
-                    for &bits in &f.bits[p * f.count..(p + 1) * f.count] {
-                        text.push(' ');
-                        f.scalar.format_ascii(bits, &mut text);
-                    }
-                }
-                text.push('\n');
+                push_ascii_row(&mut text, *point, extras, p);
             }
             out.extend_from_slice(text.as_bytes());
         }

@@ -55,7 +55,7 @@ use glam::Vec3;
 use super::error::{EncodeError, FormatError};
 use super::{
     CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
-    ascii_capacity, excerpt, next_line, read_file, validate_extras, write_file,
+    ascii_capacity, excerpt, push_ascii_row, next_line, read_file, validate_extras, write_file,
 };
 
 /// How PLY data is written.
@@ -556,19 +556,7 @@ pub fn encode_ply(
             let values_per_point = 3 + extras.iter().map(|f| f.count).sum::<usize>();
             let mut text = String::with_capacity(ascii_capacity(finite.len(), values_per_point));
             for &p in &finite {
-                for (axis, v) in cloud.points_m[p].to_array().into_iter().enumerate() {
-                    if axis > 0 {
-                        text.push(' ');
-                    }
-                    ScalarType::F32.format_ascii(u64::from(v.to_bits()), &mut text);
-                }
-                for f in extras {
-                    for &bits in &f.bits[p * f.count..(p + 1) * f.count] {
-                        text.push(' ');
-                        f.scalar.format_ascii(bits, &mut text);
-                    }
-                }
-                text.push('\n');
+                push_ascii_row(&mut text, cloud.points_m[p], extras, p);
             }
             out.extend_from_slice(text.as_bytes());
         }
