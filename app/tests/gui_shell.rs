@@ -14,6 +14,8 @@ struct Calls {
     stops: AtomicU32,
     updates: AtomicU32,
     keys: Mutex<Vec<(egui::Key, bool)>>,
+    /// Set: the next update asks the shell to swap to a backend with a timeline.
+    replace: std::sync::atomic::AtomicBool,
 }
 
 struct TestBackend {
@@ -46,6 +48,40 @@ impl Backend for TestBackend {
     fn status(&self) -> String {
         "test backend".to_owned()
     }
+    fn take_replacement(&mut self) -> Option<Box<dyn Backend>> {
+        if self.calls.replace.swap(false, Ordering::SeqCst) {
+            Some(Box::new(TimelineBackend { scene: self.scene.clone() }))
+        } else {
+            None
+        }
+    }
+}
+
+/// A backend that draws a timeline strip.
+struct TimelineBackend {
+    scene: ViewportScene,
+}
+
+impl Backend for TimelineBackend {
+    fn update(&mut self, _ctx: &egui::Context) -> Repaint {
+        Repaint::OnInput
+    }
+    fn scene(&self) -> &ViewportScene {
+        &self.scene
+    }
+    fn panels(&self) -> Vec<PanelId> {
+        vec![PanelId::Source]
+    }
+    fn panel_ui(&mut self, ui: &mut egui::Ui, _panel: PanelId) {
+        ui.label("playback source");
+    }
+    fn stop(&mut self) {}
+    fn has_timeline(&self) -> bool {
+        true
+    }
+    fn timeline_ui(&mut self, ui: &mut egui::Ui) {
+        ui.label("timeline strip");
+    }
 }
 
 fn test_harness() -> (Harness<'static, DorsalApp>, Arc<Calls>) {
@@ -60,6 +96,19 @@ fn test_harness() -> (Harness<'static, DorsalApp>, Arc<Calls>) {
         .with_size(egui::vec2(1100.0, 700.0))
         .build_eframe(move |cc| DorsalApp::new(cc, Box::new(backend)));
     (harness, calls)
+}
+
+#[test]
+fn a_backend_can_hand_over_to_another_with_a_timeline() {
+    let (mut harness, calls) = test_harness();
+    harness.run();
+    assert!(harness.query_by_label("timeline strip").is_none());
+    assert!(harness.query_by_label("contents of Perception").is_some());
+    calls.replace.store(true, Ordering::SeqCst);
+    harness.run();
+    harness.get_by_label("timeline strip");
+    harness.get_by_label("playback source");
+    assert!(harness.query_by_label("contents of Perception").is_none());
 }
 
 #[test]

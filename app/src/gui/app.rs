@@ -132,6 +132,23 @@ pub trait Backend {
     fn status(&self) -> String {
         String::new()
     }
+
+    /// True when the backend draws a timeline strip under the viewport ([`Backend::timeline_ui`]).
+    fn has_timeline(&self) -> bool {
+        false
+    }
+
+    /// Draws the timeline strip under the viewport (recording playback: play, scrub, flags).
+    fn timeline_ui(&mut self, ui: &mut egui::Ui) {
+        let _ = ui;
+    }
+
+    /// A backend that should take this one's place (for example a recording opened from the
+    /// Source panel, or the simulator again when playback is closed). The shell asks after
+    /// every [`Backend::update`] and drops the old backend, which stops its threads.
+    fn take_replacement(&mut self) -> Option<Box<dyn Backend>> {
+        None
+    }
 }
 
 /// The shell's persisted state.
@@ -163,11 +180,14 @@ pub struct ShellParams {
     pub stop_text_px: f32,
     /// Depth inset width, points. Default 212: half the D435's 424-pixel depth width.
     pub depth_inset_px: f32,
+    /// Default timeline strip height, points. Default 150: the transport row plus three
+    /// stacked plots (hand, EMG, decision) sharing the time axis.
+    pub timeline_px: f32,
 }
 
 impl Default for ShellParams {
     fn default() -> Self {
-        Self { side_panel_px: 260.0, stop_text_px: 18.0, depth_inset_px: 212.0 }
+        Self { side_panel_px: 260.0, stop_text_px: 18.0, depth_inset_px: 212.0, timeline_px: 150.0 }
     }
 }
 
@@ -307,9 +327,19 @@ impl DorsalApp {
             Repaint::Now => ctx.request_repaint(),
             Repaint::After(d) => ctx.request_repaint_after(d),
         }
+        if let Some(next) = self.backend.take_replacement() {
+            self.backend = next;
+            ctx.request_repaint();
+        }
         self.forward_keys(&ctx);
         egui::Panel::top("dorsal_top_bar").show(ui, |ui| self.top_bar_ui(ui));
         egui::Panel::bottom("dorsal_status_bar").show(ui, |ui| self.status_ui(ui));
+        if self.backend.has_timeline() {
+            egui::Panel::bottom("dorsal_timeline")
+                .resizable(true)
+                .default_size(self.params.timeline_px)
+                .show(ui, |ui| self.backend.timeline_ui(ui));
+        }
         if self.state.show_left {
             egui::Panel::left("dorsal_left_panel")
                 .resizable(true)
