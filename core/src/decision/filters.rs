@@ -44,46 +44,46 @@ impl Default for FilterParams {
     }
 }
 
-fn push_bounded<T>(buf: &mut VecDeque<(Timestamp, T)>, window: usize, t: Timestamp, v: T) {
-    buf.push_back((t, v));
-    while buf.len() > window.max(1) {
-        buf.pop_front();
-    }
-}
-
-/// Mean of the last `window` finite samples.
+/// The last `window` timestamped samples, oldest first: the buffer every filter here keeps
+/// (and shows through `samples()`). A window of 0 acts as 1.
 #[derive(Clone, Debug, PartialEq)]
-pub struct MovingAverage {
+pub struct SampleWindow<T> {
     window: usize,
-    buf: VecDeque<(Timestamp, f32)>,
+    buf: VecDeque<(Timestamp, T)>,
 }
 
-impl MovingAverage {
-    /// An empty filter; a window of 0 acts as 1.
+impl<T: Copy> SampleWindow<T> {
+    /// An empty window holding at most `window` samples (at least 1).
     pub fn new(window: usize) -> Self {
         Self { window: window.max(1), buf: VecDeque::with_capacity(window.max(1)) }
     }
 
-    /// Adds a sample (a non-finite one is ignored) and returns the mean, `None` while empty.
-    pub fn push(&mut self, t: Timestamp, v: f32) -> Option<f32> {
-        if v.is_finite() {
-            push_bounded(&mut self.buf, self.window, t, v);
+    /// Adds a sample, evicting the oldest ones beyond the window.
+    pub fn push(&mut self, t: Timestamp, v: T) {
+        self.buf.push_back((t, v));
+        while self.buf.len() > self.window {
+            self.buf.pop_front();
         }
-        self.mean()
-    }
-
-    /// The mean of the samples held, `None` when empty.
-    pub fn mean(&self) -> Option<f32> {
-        if self.buf.is_empty() {
-            return None;
-        }
-        let sum: f64 = self.buf.iter().map(|&(_, v)| f64::from(v)).sum();
-        Some((sum / self.buf.len() as f64) as f32)
     }
 
     /// The samples held, oldest first.
-    pub fn samples(&self) -> impl Iterator<Item = (Timestamp, f32)> + '_ {
+    pub fn samples(&self) -> impl ExactSizeIterator<Item = (Timestamp, T)> + '_ {
         self.buf.iter().copied()
+    }
+
+    /// The values held, oldest first.
+    pub fn values(&self) -> impl ExactSizeIterator<Item = T> + '_ {
+        self.buf.iter().map(|&(_, v)| v)
+    }
+
+    /// Samples held.
+    pub fn len(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// True when no sample is held.
+    pub fn is_empty(&self) -> bool {
+        self.buf.is_empty()
     }
 
     /// The window size.
@@ -97,11 +97,55 @@ impl MovingAverage {
     }
 }
 
+/// Mean of the last `window` finite samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MovingAverage {
+    buf: SampleWindow<f32>,
+}
+
+impl MovingAverage {
+    /// An empty filter; a window of 0 acts as 1.
+    pub fn new(window: usize) -> Self {
+        Self { buf: SampleWindow::new(window) }
+    }
+
+    /// Adds a sample (a non-finite one is ignored) and returns the mean, `None` while empty.
+    pub fn push(&mut self, t: Timestamp, v: f32) -> Option<f32> {
+        if v.is_finite() {
+            self.buf.push(t, v);
+        }
+        self.mean()
+    }
+
+    /// The mean of the samples held, `None` when empty.
+    pub fn mean(&self) -> Option<f32> {
+        if self.buf.is_empty() {
+            return None;
+        }
+        let sum: f64 = self.buf.values().map(f64::from).sum();
+        Some((sum / self.buf.len() as f64) as f32)
+    }
+
+    /// The samples held, oldest first, with their timestamps.
+    pub fn samples(&self) -> impl ExactSizeIterator<Item = (Timestamp, f32)> + '_ {
+        self.buf.samples()
+    }
+
+    /// The window size.
+    pub fn window(&self) -> usize {
+        self.buf.window()
+    }
+
+    /// Forgets all samples.
+    pub fn clear(&mut self) {
+        self.buf.clear();
+    }
+}
+
 /// Mean of the last `window` angles taken as lines (period pi), radians; see the module docs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LineAverage {
-    window: usize,
-    buf: VecDeque<(Timestamp, f32)>,
+    buf: SampleWindow<f32>,
 }
 
 /// Below this mean resultant length the samples point every way and have no mean line: with
@@ -111,20 +155,20 @@ const MIN_RESULTANT: f64 = 1e-4;
 impl LineAverage {
     /// An empty filter; a window of 0 acts as 1.
     pub fn new(window: usize) -> Self {
-        Self { window: window.max(1), buf: VecDeque::with_capacity(window.max(1)) }
+        Self { buf: SampleWindow::new(window) }
     }
 
     /// Adds an angle (a non-finite one is ignored) and returns the mean line angle in
     /// `[-pi/2, pi/2)`, `None` while empty or when the samples cancel out.
     pub fn push(&mut self, t: Timestamp, angle_rad: f32) -> Option<f32> {
         if angle_rad.is_finite() {
-            push_bounded(&mut self.buf, self.window, t, angle_rad);
+            self.buf.push(t, angle_rad);
         }
         self.mean()
     }
 
     fn resultant(&self) -> (f64, f64) {
-        self.buf.iter().fold((0.0, 0.0), |(c, s), &(_, a)| {
+        self.buf.values().fold((0.0, 0.0), |(c, s), a| {
             let a2 = 2.0 * f64::from(a);
             (c + a2.cos(), s + a2.sin())
         })
@@ -153,14 +197,14 @@ impl LineAverage {
         ((c * c + s * s).sqrt() / self.buf.len() as f64) as f32
     }
 
-    /// The samples held, oldest first.
-    pub fn samples(&self) -> impl Iterator<Item = (Timestamp, f32)> + '_ {
-        self.buf.iter().copied()
+    /// The samples held, oldest first, with their timestamps.
+    pub fn samples(&self) -> impl ExactSizeIterator<Item = (Timestamp, f32)> + '_ {
+        self.buf.samples()
     }
 
     /// The window size.
     pub fn window(&self) -> usize {
-        self.window
+        self.buf.window()
     }
 
     /// Forgets all samples.
@@ -185,23 +229,22 @@ pub struct Vote<T> {
 /// Majority vote over the last `window` values, ties kept by the previous winner.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MajorityVote<T> {
-    window: usize,
-    buf: VecDeque<(Timestamp, T)>,
+    buf: SampleWindow<T>,
     previous: Option<T>,
 }
 
 impl<T: Copy + PartialEq> MajorityVote<T> {
     /// An empty vote; a window of 0 acts as 1.
     pub fn new(window: usize) -> Self {
-        Self { window: window.max(1), buf: VecDeque::with_capacity(window.max(1)), previous: None }
+        Self { buf: SampleWindow::new(window), previous: None }
     }
 
     /// Adds a value and returns the vote.
     pub fn push(&mut self, t: Timestamp, v: T) -> Vote<T> {
-        push_bounded(&mut self.buf, self.window, t, v);
+        self.buf.push(t, v);
         // Distinct values with their counts and the index of their latest vote.
         let mut tally: Vec<(T, usize, usize)> = Vec::new();
-        for (i, &(_, x)) in self.buf.iter().enumerate() {
+        for (i, x) in self.buf.values().enumerate() {
             match tally.iter_mut().find(|(y, _, _)| *y == x) {
                 Some(entry) => {
                     entry.1 += 1;
@@ -226,14 +269,14 @@ impl<T: Copy + PartialEq> MajorityVote<T> {
         self.previous
     }
 
-    /// The values held, oldest first.
-    pub fn samples(&self) -> impl Iterator<Item = (Timestamp, T)> + '_ {
-        self.buf.iter().copied()
+    /// The values held, oldest first, with their timestamps.
+    pub fn samples(&self) -> impl ExactSizeIterator<Item = (Timestamp, T)> + '_ {
+        self.buf.samples()
     }
 
     /// The window size.
     pub fn window(&self) -> usize {
-        self.window
+        self.buf.window()
     }
 
     /// Forgets all values and the previous winner.

@@ -18,7 +18,9 @@ pub mod rules;
 pub mod tree;
 
 pub use direction::{WristSolution, wrist_for_direction, wrist_from_line};
-pub use filters::{DecisionFilter, FilterParams, FilteredDecision, LineAverage, MajorityVote, MovingAverage};
+pub use filters::{
+    DecisionFilter, FilterParams, FilteredDecision, LineAverage, MajorityVote, MovingAverage, SampleWindow,
+};
 pub use rules::{Comparison, Rule, RuleFired, Unit};
 pub use tree::{Approach, DirectionSource, Fallback, TreeOutcome};
 
