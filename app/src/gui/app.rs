@@ -149,6 +149,26 @@ pub trait Backend {
     fn take_replacement(&mut self) -> Option<Box<dyn Backend>> {
         None
     }
+
+    /// Adds the backend's entries at the top of the File menu (e.g. parameters save and load).
+    fn file_menu_ui(&mut self, ui: &mut egui::Ui) {
+        let _ = ui;
+    }
+
+    /// Adds the backend's lines to the Help window (e.g. its keys).
+    fn help_ui(&mut self, ui: &mut egui::Ui) {
+        let _ = ui;
+    }
+
+    /// Saves the backend's own settings with the shell's state (eframe persistence).
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        let _ = storage;
+    }
+
+    /// The backend as [`std::any::Any`], so that tests and tools can reach its concrete type.
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        None
+    }
 }
 
 /// The shell's persisted state.
@@ -249,6 +269,7 @@ impl DorsalApp {
     fn top_bar_ui(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
+                self.backend.file_menu_ui(ui);
                 if ui.button("Quit").clicked() {
                     ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
                 }
@@ -311,11 +332,14 @@ impl DorsalApp {
     }
 
     fn about_ui(&mut self, ctx: &egui::Context) {
+        let backend = &mut self.backend;
         egui::Window::new("Mouse and keys").open(&mut self.show_about).resizable(false).show(ctx, |ui| {
+            ui.strong("Viewport");
             ui.label("Left drag: orbit. Right or middle drag, or Shift + left drag: pan.");
             ui.label("Wheel: zoom. Double click: look at the point under the cursor.");
             ui.label("Measure: click two points; the distance is shown in millimetres.");
             ui.label("Other keys go to the app (for example E and F for EMG emulation).");
+            backend.help_ui(ui);
         });
     }
 
@@ -383,5 +407,6 @@ impl eframe::App for DorsalApp {
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         self.state.viewport = self.viewport.state;
         eframe::set_value(storage, STATE_KEY, &self.state);
+        self.backend.save(storage);
     }
 }

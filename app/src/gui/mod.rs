@@ -1,15 +1,18 @@
 //! The Dorsal workbench GUI: an eframe (wgpu) window with the shell ([`app`]) around the 3D
 //! viewport ([`viewport`]).
 //!
-//! `run()` opens the window with the synthetic demo scene; the app proper calls
-//! [`run_with`] with its own [`app::Backend`].
+//! [`run`] opens the workbench on the live loop ([`live::LiveBackend`]: simulated camera, hand
+//! and EMG, Phase I object 01 in front of the hand, the last session's settings restored);
+//! [`run_demo`] opens the synthetic demo scene; [`run_with`] takes any [`app::Backend`].
 
 pub mod app;
 pub mod demo;
+pub mod live;
 pub mod viewport;
 
 pub use app::{AppState, Backend, DepthImageRef, DorsalApp, PanelId, PanelSide, Repaint};
 pub use demo::{DemoBackend, DemoParams};
+pub use live::{LiveBackend, LiveSettings};
 
 /// Window title.
 pub const WINDOW_TITLE: &str = "Dorsal";
@@ -50,6 +53,20 @@ pub fn run_with(make_backend: impl FnOnce(&egui::Context) -> Box<dyn Backend> + 
 }
 
 /// Opens the window titled "Dorsal" with the synthetic demo scene.
-pub fn run() -> anyhow::Result<()> {
+pub fn run_demo() -> anyhow::Result<()> {
     run_with(|_| Box::new(DemoBackend::new(DemoParams::default())))
+}
+
+/// Opens the workbench on the live loop with the settings of the last session (eframe
+/// persistence) or the defaults (Phase I object 01, simulated hand).
+pub fn run() -> anyhow::Result<()> {
+    eframe::run_native(
+        WINDOW_TITLE,
+        native_options(),
+        Box::new(|cc| {
+            let backend = LiveBackend::from_storage(Some(cc.egui_ctx.clone()), cc.storage);
+            Ok(Box::new(DorsalApp::new(cc, Box::new(backend))))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("the Dorsal window failed: {e}"))
 }

@@ -141,6 +141,8 @@ impl ControlTick {
             status: self.output.status,
             link_up: self.link.link_up,
             command_is_stop: self.output.command.is_stop(),
+            link: self.link,
+            emg: self.emg,
         }
     }
 

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use dorsal_core::control::{ControlStatus, Mode, Reference};
+use dorsal_core::control::{ControlStatus, EmgNormalised, Mode, Reference};
 use dorsal_core::decision::{FilteredDecision, GraspDecision};
 use dorsal_core::depth::DepthFrame;
 use dorsal_core::geometry::Isometry3;
@@ -15,6 +15,7 @@ use dorsal_core::perception::pipeline::PerceptionResult;
 use dorsal_core::shapes::{ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::emg::EmgActivation;
+use dorsal_drivers::hand::LinkStats;
 
 /// The target's true primitive as the camera sees it (ground truth from the scene).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -111,6 +112,10 @@ pub struct ControlSnapshot {
     pub link_up: bool,
     /// True when the tick's command was all zero.
     pub command_is_stop: bool,
+    /// The link's counters and health after the tick (for display).
+    pub link: LinkStats,
+    /// The newest smoothed, normalised EMG `[flexor, extensor]` (for display).
+    pub emg: Option<EmgNormalised>,
 }
 
 /// Who reported a trial event.

@@ -46,7 +46,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use dorsal_core::control::TrialSummary;
+use dorsal_core::control::{EmgCalibration, TrialSummary};
 use dorsal_core::geometry::Isometry3;
 use dorsal_core::time::{Clock, Timestamp};
 use dorsal_drivers::emg::EmgActivation;
@@ -111,6 +111,16 @@ pub struct WorldSnapshot {
     pub user_phase: Option<UserPhase>,
     /// Frames rendered.
     pub frames: u64,
+}
+
+/// A camera frame with the camera's pose at capture, for display (the GUI's cloud and depth
+/// inset).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CapturedFrame {
+    /// Where the camera was when it took the frame, world frame.
+    pub world_from_camera: Isometry3,
+    /// The frame.
+    pub frame: CameraFrame,
 }
 
 /// The newest of everything, for display.
@@ -193,6 +203,7 @@ pub struct RuntimeHandle {
     threads: Threads,
     world: Arc<Mutex<World>>,
     frames: Slot<CameraFrame>,
+    captured: Slot<Arc<CapturedFrame>>,
     outputs: Slot<Arc<PerceptionOutput>>,
     snapshots: Slot<ControlSnapshot>,
     sim: Slot<SimControl>,
@@ -246,6 +257,15 @@ pub struct Runtime;
 impl Runtime {
     /// Starts the four threads (see the module docs).
     pub fn start(config: RuntimeConfig) -> Result<RuntimeHandle, RuntimeError> {
+        Self::start_with_calibration(config, None)
+    }
+
+    /// [`Runtime::start`] with an EMG calibration recorded by the caller (the GUI's rest and
+    /// maximum-contraction recordings); `None` calibrates from the simulated electrodes.
+    pub fn start_with_calibration(
+        config: RuntimeConfig,
+        calibration: Option<EmgCalibration>,
+    ) -> Result<RuntimeHandle, RuntimeError> {
         let RuntimeConfig { scene, place, seed, params, backend, clock, user: source } = config;
         let spec = TrialSpec {
             scene: scene.id.ok_or_else(|| RuntimeError("the runtime needs a library scene".into()))?,
@@ -266,7 +286,10 @@ impl Runtime {
             )),
             UserSource::External => None,
         };
-        let calibration = calibrate_emg(&params.emg, seed).map_err(RuntimeError)?;
+        let calibration = match calibration {
+            Some(c) => c,
+            None => calibrate_emg(&params.emg, seed).map_err(RuntimeError)?,
+        };
         let mut control = ControlStage::new(params.control, calibration);
         let started_at = clock.now();
         control.start_trial(started_at);
@@ -276,6 +299,7 @@ impl Runtime {
         let estop = Arc::new(AtomicBool::new(false));
         let world = Arc::new(Mutex::new(world));
         let frames: Slot<CameraFrame> = Slot::new();
+        let captured: Slot<Arc<CapturedFrame>> = Slot::new();
         let outputs: Slot<Arc<PerceptionOutput>> = Slot::new();
         let snapshots: Slot<ControlSnapshot> = Slot::new();
         let sim: Slot<SimControl> = Slot::new();
@@ -336,9 +360,10 @@ impl Runtime {
         };
 
         let camera_thread = {
-            let (world, frames, snapshots, stop, clock) = (
+            let (world, frames, captured, snapshots, stop, clock) = (
                 Arc::clone(&world),
                 frames.clone(),
+                captured.clone(),
                 snapshots.clone(),
                 Arc::clone(&stop),
                 Arc::clone(&clock),
@@ -359,7 +384,10 @@ impl Runtime {
                         if perceive_when_volitional || !volitional {
                             let wrist = control.and_then(|c| c.hand).map_or(f32::NAN, |h| h.wrist_rad);
                             let job = lock(&world).frame_job(index, clock.now(), wrist);
-                            frames.publish(job.render(&camera));
+                            let frame = job.render(&camera);
+                            let world_from_camera = job.world_from_camera;
+                            captured.publish(Arc::new(CapturedFrame { world_from_camera, frame: frame.clone() }));
+                            frames.publish(frame);
                         }
                         index += 1;
                         next = next_deadline(next, period);
@@ -463,6 +491,7 @@ impl Runtime {
             },
             world,
             frames,
+            captured,
             outputs,
             snapshots,
             sim,
@@ -503,6 +532,11 @@ impl RuntimeHandle {
             perception: self.outputs.latest().map(|(_, p)| p),
             world: self.world_snapshots.latest().map(|(_, w)| w),
         }
+    }
+
+    /// The newest camera frame with its pose (for display; perception takes its own copy).
+    pub fn latest_frame(&self) -> Option<Arc<CapturedFrame>> {
+        self.captured.latest().map(|(_, f)| f)
     }
 
     /// A copy of the scene as it is now (for display).
@@ -555,6 +589,7 @@ impl RuntimeHandle {
     fn signal_stop(&self) {
         self.stop.store(true, Ordering::Release);
         self.frames.close();
+        self.captured.close();
         self.outputs.close();
         self.snapshots.close();
         self.sim.close();
