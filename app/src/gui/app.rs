@@ -165,6 +165,12 @@ pub trait Backend {
         let _ = storage;
     }
 
+    /// A camera the viewport should move to now (e.g. framing a newly loaded scene); asked
+    /// after every [`Backend::update`].
+    fn take_view_request(&mut self) -> Option<super::viewport::OrbitCamera> {
+        None
+    }
+
     /// The backend as [`std::any::Any`], so that tests and tools can reach its concrete type.
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         None
@@ -354,6 +360,9 @@ impl DorsalApp {
         if let Some(next) = self.backend.take_replacement() {
             self.backend = next;
             ctx.request_repaint();
+        }
+        if let Some(camera) = self.backend.take_view_request() {
+            self.viewport.state.camera = camera;
         }
         self.forward_keys(&ctx);
         egui::Panel::top("dorsal_top_bar").show(ui, |ui| self.top_bar_ui(ui));

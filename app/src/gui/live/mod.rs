@@ -225,6 +225,7 @@ pub struct LiveBackend {
     last_perception: Option<Timestamp>,
     pub(crate) depth_quality: Option<DepthQuality>,
     pub(crate) show_ground_truth: bool,
+    view_request: Option<crate::gui::viewport::OrbitCamera>,
 }
 
 impl std::fmt::Debug for LiveBackend {
@@ -299,6 +300,7 @@ impl LiveBackend {
             last_perception: None,
             depth_quality: None,
             show_ground_truth: false,
+            view_request: None,
         };
         me.restart(true, UserSource::External);
         me
@@ -397,6 +399,7 @@ impl LiveBackend {
         self.home_pose = world.path().pose_at(1.0, wrist).world_from_socket;
         if reset_pose || self.scene_data.as_ref().is_none_or(|s| s.id != Some(id)) {
             self.pose = self.home_pose;
+            self.view_request = Some(scene::framing_camera(&self.home_pose, world.aim_point_m()));
         }
         let backend = match self.settings.link {
             LinkKind::Simulated => {
@@ -802,6 +805,10 @@ impl Backend for LiveBackend {
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);
+    }
+
+    fn take_view_request(&mut self) -> Option<crate::gui::viewport::OrbitCamera> {
+        self.view_request.take()
     }
 
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {

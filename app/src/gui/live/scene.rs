@@ -85,6 +85,31 @@ impl Default for SceneParams {
     }
 }
 
+/// Elevation of the framing view, radians. 30 deg: the table top and the objects' sides both
+/// show.
+const FRAMING_PITCH_RAD: f32 = 30.0 * std::f32::consts::PI / 180.0;
+/// How much of the view direction comes from behind the hand (against the approach), as a
+/// fraction of the sideways part: 0.6 shows the hand in front of the object, not covering it.
+const FRAMING_BEHIND: f32 = 0.6;
+/// Distance of the framing view beyond the hand-to-target span, metres: 0.35 m keeps a
+/// 150 mm object and the 250 mm hand model in a 60 deg field of view.
+const FRAMING_MARGIN_M: f32 = 0.35;
+
+/// An orbit camera looking from the side and a little behind at the hand and its target:
+/// the middle of the socket and the aim point, from the approach's side, 30 deg above.
+pub fn framing_camera(world_from_socket: &Isometry3, aim_point_m: Vec3) -> crate::gui::viewport::OrbitCamera {
+    let socket = world_from_socket.translation_m;
+    let d = (aim_point_m - socket).try_normalize().unwrap_or(Vec3::Y);
+    let side = Vec3::Z.cross(d).try_normalize().unwrap_or(Vec3::X);
+    let horizontal = (side - d * FRAMING_BEHIND).with_z(0.0).try_normalize().unwrap_or(Vec3::X);
+    crate::gui::viewport::OrbitCamera {
+        target_m: socket.lerp(aim_point_m, 0.5),
+        yaw_rad: horizontal.y.atan2(horizontal.x),
+        pitch_rad: FRAMING_PITCH_RAD,
+        distance_m: socket.distance(aim_point_m) + FRAMING_MARGIN_M,
+    }
+}
+
 /// What the overlay is drawn from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OverlayInputs {

@@ -45,7 +45,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     ui.horizontal_wrapped(|ui| {
         for (i, step) in CalibrationStep::ALL.into_iter().enumerate() {
             let done = b.calibration.recorded[i].is_some();
-            let text = if done { format!("{} ✔", step.label()) } else { step.label().to_owned() };
+            let text = if done { format!("{} (done)", step.label()) } else { step.label().to_owned() };
             if ui.add_enabled(recording.is_none(), egui::Button::new(text)).clicked() {
                 b.start_calibration(step);
             }

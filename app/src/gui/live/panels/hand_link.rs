@@ -4,7 +4,7 @@
 use egui::RichText;
 
 use super::super::{LinkKind, LiveBackend};
-use super::{OK_COLOR, WARN_COLOR, opt, row};
+use super::{OK_COLOR, WARN_COLOR, labelled, opt, row};
 use crate::runtime::UserSource;
 
 /// Draws the Hand link panel.
@@ -17,18 +17,11 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     let udp = b.settings.link == LinkKind::UdpBridge;
     ui.add_enabled_ui(udp, |ui| {
         egui::Grid::new("hand_link_udp").num_columns(2).show(ui, |ui| {
-            ui.label("bridge host");
-            ui.add(egui::TextEdit::singleline(&mut b.settings.udp.host).desired_width(120.0));
-            ui.end_row();
-            ui.label("state port (local)");
-            ui.add(egui::DragValue::new(&mut b.settings.udp.state_port));
-            ui.end_row();
-            ui.label("command port");
-            ui.add(egui::DragValue::new(&mut b.settings.udp.command_port));
-            ui.end_row();
-            ui.label("hand-sim sim port (0 = real hand)");
-            ui.add(egui::DragValue::new(&mut b.settings.udp.sim_port));
-            ui.end_row();
+            let u = &mut b.settings.udp;
+            labelled(ui, "bridge host", egui::TextEdit::singleline(&mut u.host).desired_width(120.0));
+            labelled(ui, "state port (local)", egui::DragValue::new(&mut u.state_port));
+            labelled(ui, "command port", egui::DragValue::new(&mut u.command_port));
+            labelled(ui, "hand-sim sim port (0 = real hand)", egui::DragValue::new(&mut u.sim_port));
         });
     });
     ui.horizontal(|ui| {

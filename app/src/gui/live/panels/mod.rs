@@ -22,6 +22,15 @@ pub fn row(ui: &mut egui::Ui, name: &str, value: impl Into<egui::WidgetText>) {
     ui.end_row();
 }
 
+/// A grid row: a name and a widget labelled by it (for screen readers and tests). Returns the
+/// widget's response.
+pub fn labelled(ui: &mut egui::Ui, name: &str, widget: impl egui::Widget) -> egui::Response {
+    let label = ui.label(name);
+    let r = ui.add(widget).labelled_by(label.id);
+    ui.end_row();
+    r
+}
+
 /// A value that may be missing, formatted, or an em dash.
 pub fn opt<T>(v: Option<T>, f: impl FnOnce(T) -> String) -> String {
     v.map_or_else(|| "—".to_owned(), f)

@@ -83,7 +83,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
                 ui.end_row();
                 for (i, f) in d.fits.iter().enumerate() {
                     let name = f.primitive.kind().to_string();
-                    let text = if d.best == Some(i) { RichText::new(format!("{name} ✔")).strong() } else { RichText::new(name) };
+                    let text = if d.best == Some(i) { RichText::new(format!("{name} (best)")).strong() } else { RichText::new(name) };
                     ui.label(text);
                     ui.label(format!("{:.3}", f.score));
                     ui.label(format!("{:.0}", f.inlier_fraction * 100.0));

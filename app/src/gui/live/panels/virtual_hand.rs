@@ -6,7 +6,7 @@ use glam::{EulerRot, Quat, Vec3};
 use dorsal_core::Isometry3;
 
 use super::super::LiveBackend;
-use super::{opt, row};
+use super::{labelled, opt, row};
 use crate::runtime::UserSource;
 
 /// Draws the Experiment panel.
@@ -38,9 +38,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         let mut changed = false;
         egui::Grid::new("virtual_hand_pose").num_columns(2).show(ui, |ui| {
             for (i, name) in ["x mm", "y mm", "z mm", "turn deg", "tilt deg", "roll deg"].into_iter().enumerate() {
-                ui.label(name);
-                changed |= ui.add(egui::DragValue::new(&mut v[i]).speed(1.0).max_decimals(0)).changed();
-                ui.end_row();
+                changed |= labelled(ui, name, egui::DragValue::new(&mut v[i]).speed(1.0).max_decimals(0)).changed();
             }
         });
         if changed {

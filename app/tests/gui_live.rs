@@ -1,0 +1,310 @@
+//! The live workbench on the real loop (threads in real time), headless on lavapipe: widgets are
+//! found by label, a changed parameter reaches the perception thread, STOP and resume, the EMG
+//! takeover by holding E, a scene switch, connect and disconnect over UDP against an in-process
+//! hand-sim server, a snapshot of a live scene built in lockstep, and (with
+//! `DORSAL_SCREENSHOTS=dir`) the README's screenshots.
+//!
+//! Waits are generous and poll for a state (a loaded 2-core machine runs the debug pipeline at a
+//! few frames per second); nothing asserts a time.
+
+use std::net::{Ipv4Addr, UdpSocket};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use dorsal_app::gui::live::scene::{OverlayInputs, SceneBuilder, framing_camera};
+use dorsal_app::gui::live::{LinkKind, LiveBackend, LiveSettings, PointColoring};
+use dorsal_app::gui::viewport::{OrbitCamera, Viewport, ViewportScene, ViewportState};
+use dorsal_app::gui::{Backend, DorsalApp, PanelId};
+use dorsal_app::runtime::perception_thread::PerceptionStage;
+use dorsal_app::runtime::trial::TrialParams;
+use dorsal_app::runtime::world::World;
+use dorsal_app::runtime::{CapturedFrame, UserSource};
+use dorsal_core::control::Mode;
+use dorsal_core::time::{ManualClock, Timestamp};
+use dorsal_drivers::hand::{HandSimServer, HandSimServerConfig};
+use dorsal_drivers::sim::{SceneId, build_scene};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use glam::Vec3;
+
+/// Longest wait for a state of the loop: the debug pipeline on a loaded 2-core machine takes
+/// well under a second per frame; 90 s leaves room for a machine shared with several builds.
+const WAIT: Duration = Duration::from_secs(90);
+/// Pause between GUI frames while waiting.
+const STEP_PAUSE: Duration = Duration::from_millis(30);
+
+fn harness(size: egui::Vec2, settings: LiveSettings) -> Harness<'static, DorsalApp> {
+    Harness::builder().with_size(size).wgpu().build_eframe(move |cc| {
+        let backend = LiveBackend::new(Some(cc.egui_ctx.clone()), settings);
+        DorsalApp::new(cc, Box::new(backend))
+    })
+}
+
+fn live<'a>(h: &'a mut Harness<'static, DorsalApp>) -> &'a mut LiveBackend {
+    h.state_mut()
+        .backend_mut()
+        .as_any_mut()
+        .and_then(|a| a.downcast_mut::<LiveBackend>())
+        .expect("the live backend")
+}
+
+/// Steps the GUI until `pred` holds or [`WAIT`] passes; panics with `what` on timeout.
+fn wait_for(h: &mut Harness<'static, DorsalApp>, what: &str, mut pred: impl FnMut(&mut LiveBackend) -> bool) {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        h.run_steps(1);
+        if pred(live(h)) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "timed out waiting for {what}; status: {}", live(h).status());
+        std::thread::sleep(STEP_PAUSE);
+    }
+}
+
+fn mode(b: &LiveBackend) -> Option<Mode> {
+    b.snapshot().control.map(|c| c.mode)
+}
+
+const WINDOW: egui::Vec2 = egui::vec2(1280.0, 800.0);
+
+#[test]
+fn starts_on_phase1_object_01_perceives_and_a_pipeline_slider_reaches_the_runtime() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    h.run_steps(2);
+    assert_eq!(live(&mut h).running().map(|r| r.scene), Some(SceneId::Phase1(1)));
+    for panel in PanelId::ALL {
+        assert!(h.query_all_by_label(panel.title()).next().is_some(), "the {} panel is shown", panel.title());
+    }
+    wait_for(&mut h, "a fitted primitive of object 01", |b| {
+        b.snapshot().perception.as_ref().is_some_and(|p| p.primitive.is_some())
+    });
+    assert!(live(&mut h).scene().points.len() > 10_000, "the whole frame is drawn");
+    assert!(live(&mut h).status().contains("phase1/01"));
+    let before = live(&mut h).settings.params.perception.pipeline.segmentation.voxel.leaf_m;
+    h.query_all_by_label("voxel leaf mm").next().expect("the voxel slider").set_value_accesskit(3.0);
+    h.run_steps(2);
+    let sent = live(&mut h).running().map(|r| r.perception_sent.pipeline.segmentation.voxel.leaf_m);
+    assert!((before - 0.002).abs() < 1e-6);
+    assert_eq!(sent, Some(0.003), "the new voxel size was queued");
+    wait_for(&mut h, "the perception thread applying the update", |b| {
+        b.snapshot().perception.as_ref().is_some_and(|p| p.params_generation >= 1)
+    });
+}
+
+#[test]
+fn stop_always_works_resume_releases_and_holding_e_takes_over() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    wait_for(&mut h, "the first control tick", |b| mode(b).is_some());
+    h.get_by_label("STOP").click();
+    h.run_steps(1);
+    assert!(live(&mut h).is_stopped());
+    wait_for(&mut h, "mode stopped", |b| mode(b) == Some(Mode::Stopped));
+    h.get_by_label("Resume").click();
+    h.run_steps(1);
+    assert!(!live(&mut h).is_stopped());
+    wait_for(&mut h, "leaving the stopped mode", |b| mode(b).is_some_and(|m| m != Mode::Stopped));
+    h.key_down(egui::Key::E);
+    wait_for(&mut h, "the EMG takeover", |b| mode(b).is_some_and(Mode::is_volitional));
+    h.key_up(egui::Key::E);
+    h.run_steps(1);
+    assert_eq!(live(&mut h).activation().extensor, 0.0);
+}
+
+#[test]
+fn the_scene_picker_restarts_the_loop_on_a_phase2_scene() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    wait_for(&mut h, "the first frame", |b| b.snapshot().world.is_some_and(|w| w.frames > 0));
+    h.get_by_label("Scene").click();
+    h.run_steps(2);
+    h.get_by_label_contains("phase2/A").click_accesskit();
+    h.run_steps(2);
+    assert_eq!(live(&mut h).running().map(|r| r.scene), Some(SceneId::Phase2('A')));
+    wait_for(&mut h, "frames of the new scene", |b| b.snapshot().world.is_some_and(|w| w.frames > 0));
+    h.get_by_label("Target");
+}
+
+fn free_port() -> u16 {
+    UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).and_then(|s| s.local_addr()).map(|a| a.port()).expect("a free port")
+}
+
+#[test]
+fn connect_and_disconnect_the_udp_bridge() {
+    let (state_port, command_port, sim_port) = (free_port(), free_port(), free_port());
+    let server = HandSimServer::start(HandSimServerConfig {
+        state_port,
+        command_port,
+        sim_port: Some(sim_port),
+        ..HandSimServerConfig::default()
+    })
+    .expect("hand-sim server");
+    let mut settings = LiveSettings::default();
+    settings.udp.state_port = state_port;
+    settings.udp.command_port = server.command_port();
+    settings.udp.sim_port = sim_port;
+    let mut h = harness(WINDOW, settings);
+    wait_for(&mut h, "the simulated link", |b| b.snapshot().control.is_some_and(|c| c.link.link_up));
+    h.get_by_label("UDP bridge").click();
+    h.run_steps(1);
+    h.get_by_label("Connect").click();
+    h.run_steps(1);
+    assert_eq!(live(&mut h).running().map(|r| r.link), Some(LinkKind::UdpBridge), "{:?}", live(&mut h).error());
+    wait_for(&mut h, "states over UDP", |b| {
+        b.snapshot().control.is_some_and(|c| c.link.link_up && c.link.packets_received > 10)
+    });
+    h.get_by_label("Disconnect").click();
+    h.run_steps(1);
+    assert_eq!(live(&mut h).running().map(|r| r.link), Some(LinkKind::Simulated));
+    assert_eq!(live(&mut h).settings.link, LinkKind::Simulated);
+    wait_for(&mut h, "the simulated link again", |b| b.snapshot().control.is_some_and(|c| c.link.link_up));
+    drop(server);
+}
+
+#[test]
+fn the_scripted_approach_runs_and_hands_back_to_the_keyboard() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    h.run_steps(1);
+    h.get_by_label("Run scripted approach").click_accesskit();
+    h.run_steps(1);
+    assert_eq!(live(&mut h).running().map(|r| r.user), Some(UserSource::Scripted));
+    wait_for(&mut h, "the scripted user moving", |b| b.snapshot().world.is_some_and(|w| w.user_phase.is_some()));
+    h.get_by_label("Back to the keyboard").click_accesskit();
+    h.run_steps(1);
+    assert_eq!(live(&mut h).running().map(|r| r.user), Some(UserSource::External));
+}
+
+#[test]
+fn keys_move_the_virtual_hand() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    h.run_steps(1);
+    let start = live(&mut h).pose();
+    h.key_down(egui::Key::W);
+    for _ in 0..5 {
+        std::thread::sleep(STEP_PAUSE);
+        h.run_steps(1);
+    }
+    h.key_up(egui::Key::W);
+    h.run_steps(1);
+    let moved = live(&mut h).pose();
+    let forward = start.rotation * Vec3::Z;
+    let d = (moved.translation_m - start.translation_m).dot(forward);
+    assert!(d > 0.0, "moved {d} m along the forearm");
+    h.key_press(egui::Key::H);
+    h.run_steps(1);
+    assert_eq!(live(&mut h).pose(), start, "H goes back to the approach pose");
+}
+
+/// A live scene of Phase I object 03 made in lockstep (one rendered frame, one perception
+/// result): deterministic, so it can be a snapshot.
+fn lockstep_scene(id: SceneId) -> (ViewportScene, OrbitCamera) {
+    let params = TrialParams::default();
+    let scene = build_scene(id).expect("scene");
+    let mut world = World::new(scene.clone(), 1, params.world, 5, 0.0).expect("world");
+    let pose = world.path().pose_at(1.0, 0.0);
+    world.set_hand(pose.world_from_socket, pose.wrist_rad);
+    let frame = world.render(0, Timestamp::from_ns(0), pose.wrist_rad);
+    let mut stage = PerceptionStage::new(params.perception.clone());
+    let clock = ManualClock::new(Timestamp::from_ns(0));
+    let out = stage.process(&frame, &clock);
+    assert!(out.primitive.is_some(), "lockstep perception fits object 03");
+    let captured = Arc::new(CapturedFrame { world_from_camera: world.world_from_camera(), frame });
+    let mut builder = SceneBuilder::default();
+    builder.update(
+        Some(captured),
+        Some(Arc::new(out)),
+        PointColoring::Segment,
+        OverlayInputs {
+            world_from_socket: pose.world_from_socket,
+            hand: None,
+            crop: params.perception.pipeline.segmentation.crop,
+            table: scene.table,
+        },
+    );
+    (builder.scene().clone(), framing_camera(&pose.world_from_socket, world.aim_point_m()))
+}
+
+struct ViewportOnly {
+    viewport: Viewport,
+    scene: ViewportScene,
+}
+
+impl eframe::App for ViewportOnly {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        egui::CentralPanel::no_frame().show(ui, |ui| {
+            self.viewport.ui(ui, &self.scene);
+        });
+    }
+}
+
+#[test]
+fn live_scene_snapshot() {
+    let (scene, camera) = lockstep_scene(SceneId::Phase1(3));
+    assert!(scene.points.len() > 10_000);
+    assert!(!scene.shapes.is_empty() && !scene.markers.is_empty());
+    let state = ViewportState { camera, show_labels: false, ..Default::default() };
+    let mut harness = Harness::builder().with_size(egui::vec2(640.0, 420.0)).wgpu().build_eframe(move |cc| {
+        ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state), scene }
+    });
+    harness.run();
+    harness.snapshot("viewport_live_phase1_03");
+}
+
+fn save_png(img: &image::RgbaImage, dir: &std::path::Path, name: &str) {
+    let path = dir.join(format!("{name}.png"));
+    img.save(&path).unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
+    eprintln!("wrote {}", path.display());
+}
+
+/// Waits for a frame with a fitted primitive and a hand state, then a few more frames.
+fn settle(h: &mut Harness<'static, DorsalApp>) {
+    wait_for(h, "a fitted primitive and the hand", |b| {
+        b.snapshot().perception.as_ref().is_some_and(|p| p.primitive.is_some() && p.filtered.is_some())
+            && b.snapshot().control.is_some_and(|c| c.hand.is_some())
+    });
+    // Let the hand pre-shape a little towards the decision.
+    let until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < until {
+        h.run_steps(1);
+        std::thread::sleep(STEP_PAUSE);
+    }
+    wait_for(h, "a fitted primitive in the newest frame", |b| {
+        b.snapshot().perception.as_ref().is_some_and(|p| p.primitive.is_some())
+    });
+}
+
+/// Regenerates `screenshots/` (run by tools/screenshots.sh with `DORSAL_SCREENSHOTS=dir`).
+#[test]
+fn screenshots() {
+    let Some(dir) = std::env::var_os("DORSAL_SCREENSHOTS") else { return };
+    let dir = std::path::PathBuf::from(dir);
+    std::fs::create_dir_all(&dir).expect("screenshot folder");
+    for (name, scene, place) in [("window_phase1_01", "phase1/01", 1u8), ("window_phase2_b", "phase2/B", 2)] {
+        let settings = LiveSettings { scene: scene.into(), place, ..Default::default() };
+        let mut h = harness(WINDOW, settings);
+        settle(&mut h);
+        h.run_steps(2);
+        save_png(&h.render().expect("render"), &dir, name);
+    }
+    // Each panel: a tall window so every section is open and visible, cropped to the section.
+    let mut h = harness(egui::vec2(1280.0, 2600.0), LiveSettings::default());
+    settle(&mut h);
+    h.run_steps(2);
+    let img = h.render().expect("render");
+    let ppp = img.width() as f32 / 1280.0;
+    let titles: Vec<(PanelId, egui::Rect)> =
+        PanelId::ALL
+        .iter()
+        .filter_map(|&p| h.query_all_by_label(p.title()).next().map(|n| (p, n.rect())))
+        .collect();
+    for (i, &(panel, rect)) in titles.iter().enumerate() {
+        let next_top = titles[i + 1..]
+            .iter()
+            .find(|(p, r)| p.side() == panel.side() && r.top() > rect.top())
+            .map_or(2560.0, |(_, r)| r.top());
+        let x0 = (rect.left() - 8.0).max(0.0);
+        let width = 300.0f32.min(1280.0 - x0);
+        let (x, y) = ((x0 * ppp) as u32, ((rect.top() - 4.0).max(0.0) * ppp) as u32);
+        let (w, hgt) = ((width * ppp) as u32, ((next_top - rect.top()) * ppp) as u32);
+        let crop = image::imageops::crop_imm(&img, x, y, w, hgt.min(img.height() - y)).to_image();
+        save_png(&crop, &dir, &format!("panel_{}", panel.title().to_lowercase().replace(' ', "_")));
+    }
+}
