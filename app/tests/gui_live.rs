@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use dorsal_app::gui::live::scene::{OverlayInputs, SceneBuilder, framing_camera};
 use dorsal_app::gui::live::{LinkKind, LiveBackend, LiveSettings, PointColoring};
 use dorsal_app::gui::viewport::{OrbitCamera, Viewport, ViewportScene, ViewportState};
-use dorsal_app::gui::{Backend, DorsalApp, PanelId};
+use dorsal_app::gui::{Backend, DorsalApp, PanelId, PanelSide};
 use dorsal_app::runtime::perception_thread::PerceptionStage;
 use dorsal_app::runtime::trial::TrialParams;
 use dorsal_app::runtime::world::World;
@@ -254,6 +254,28 @@ fn save_png(img: &image::RgbaImage, dir: &std::path::Path, name: &str) {
     eprintln!("wrote {}", path.display());
 }
 
+/// Cuts the rows at the bottom that are all the colour of the bottom-left pixel (empty panel),
+/// keeping a small margin.
+fn trim_bottom(img: image::RgbaImage) -> image::RgbaImage {
+    let bg = img.get_pixel(1, img.height().saturating_sub(1)).0;
+    // A row is empty when at most a few pixels (panel borders, indent lines) differ.
+    let blank = |y: u32| {
+        (0..img.width())
+            .filter(|&x| {
+                let p = img.get_pixel(x, y).0;
+                (0..3).any(|k| p[k].abs_diff(bg[k]) >= 8)
+            })
+            .count()
+            <= 4
+    };
+    let mut last = img.height();
+    while last > 1 && blank(last - 1) {
+        last -= 1;
+    }
+    let keep = (last + 8).min(img.height());
+    image::imageops::crop_imm(&img, 0, 0, img.width(), keep).to_image()
+}
+
 /// Waits for a frame with a fitted primitive and a hand state, then a few more frames.
 fn settle(h: &mut Harness<'static, DorsalApp>) {
     wait_for(h, "a fitted primitive and the hand", |b| {
@@ -271,6 +293,22 @@ fn settle(h: &mut Harness<'static, DorsalApp>) {
     });
 }
 
+/// Prints the whole window's redraw rate with the camera orbiting (every frame a new 3D pass)
+/// while the loop runs: wall time per `step` + `render` (which includes the GPU readback of a
+/// headless harness). Prints only; asserts nothing about time.
+fn redraw_rate(h: &mut Harness<'static, DorsalApp>, name: &str) {
+    let frames = 30u32;
+    let points = live(h).scene().points.len();
+    let t = Instant::now();
+    for _ in 0..frames {
+        h.state_mut().viewport.state.camera.yaw_rad += 0.02;
+        h.step();
+        h.render().expect("render");
+    }
+    let ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
+    eprintln!("{name}: {points} points, 1280x800 window, camera orbiting: {ms:.0} ms per frame ({:.1} fps)", 1e3 / ms);
+}
+
 /// Regenerates `screenshots/` (run by tools/screenshots.sh with `DORSAL_SCREENSHOTS=dir`).
 #[test]
 fn screenshots() {
@@ -283,13 +321,29 @@ fn screenshots() {
         settle(&mut h);
         h.run_steps(2);
         save_png(&h.render().expect("render"), &dir, name);
+        redraw_rate(&mut h, name);
     }
     // Each panel: a tall window so every section is open and visible, cropped to the section.
     let mut h = harness(egui::vec2(1280.0, 2600.0), LiveSettings::default());
     settle(&mut h);
-    h.run_steps(2);
+    // Take over with a held E (the EMG plot and the mode show it), then close a little with F.
+    for (key, secs) in [(egui::Key::E, 1.0), (egui::Key::F, 0.6)] {
+        h.key_down(key);
+        let until = Instant::now() + Duration::from_secs_f64(secs);
+        while Instant::now() < until {
+            h.run_steps(1);
+            std::thread::sleep(STEP_PAUSE);
+        }
+        h.key_up(key);
+    }
+    let until = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < until {
+        h.run_steps(1);
+        std::thread::sleep(STEP_PAUSE);
+    }
     let img = h.render().expect("render");
     let ppp = img.width() as f32 / 1280.0;
+    let viewport = h.get_by_label("3D viewport").rect();
     let titles: Vec<(PanelId, egui::Rect)> =
         PanelId::ALL
         .iter()
@@ -300,11 +354,14 @@ fn screenshots() {
             .iter()
             .find(|(p, r)| p.side() == panel.side() && r.top() > rect.top())
             .map_or(2560.0, |(_, r)| r.top());
-        let x0 = (rect.left() - 8.0).max(0.0);
-        let width = 300.0f32.min(1280.0 - x0);
+        let (x0, x1) = match panel.side() {
+            PanelSide::Left => (0.0, viewport.left()),
+            PanelSide::Right => (viewport.right(), 1280.0),
+        };
         let (x, y) = ((x0 * ppp) as u32, ((rect.top() - 4.0).max(0.0) * ppp) as u32);
-        let (w, hgt) = ((width * ppp) as u32, ((next_top - rect.top()) * ppp) as u32);
+        let (w, hgt) = (((x1 - x0) * ppp) as u32, ((next_top - rect.top()) * ppp) as u32);
         let crop = image::imageops::crop_imm(&img, x, y, w, hgt.min(img.height() - y)).to_image();
+        let crop = trim_bottom(crop);
         save_png(&crop, &dir, &format!("panel_{}", panel.title().to_lowercase().replace(' ', "_")));
     }
 }

@@ -55,7 +55,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         row(ui, "wrist needed deg", opt(d, |d| format!("{:.1}", d.wrist_required_rad.to_degrees())));
         row(
             ui,
-            "vote (votes / total, margin)",
+            "vote (of window)",
             opt(f, |f| format!("{} {}/{}, margin {}", f.vote.winner, f.vote.votes, f.vote.total, f.vote.margin)),
         );
         row(ui, "aimed face mm", opt(out.face, |a| format!("{:.0} x {:.0}", a.length_m * 1e3, a.width_m * 1e3)));

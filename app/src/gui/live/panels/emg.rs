@@ -3,10 +3,17 @@
 //! the keys that drive the simulated muscles.
 
 use egui::RichText;
-use egui_plot::{HLine, Legend, Line, Plot, PlotPoints};
+use egui::Color32;
+use egui_plot::{HLine, Line, Plot, PlotPoints};
 
 use super::super::{CalibrationStep, LiveBackend};
 use super::{opt, row, warn};
+
+/// Plot colours: flexor, extensor, the takeover threshold, the co-activation threshold.
+const FLEXOR_COLOR: Color32 = Color32::from_rgb(90, 160, 255);
+const EXTENSOR_COLOR: Color32 = Color32::from_rgb(255, 170, 60);
+const TAKEOVER_COLOR: Color32 = Color32::from_rgb(255, 80, 80);
+const COACTIVATION_COLOR: Color32 = Color32::from_rgb(170, 170, 170);
 
 /// Draws the EMG panel.
 pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
@@ -23,20 +30,31 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     let flex: PlotPoints<'_> = trace.iter().map(|s| [s[0], s[1]]).collect();
     let ext: PlotPoints<'_> = trace.iter().map(|s| [s[0], s[2]]).collect();
     Plot::new("emg_plot")
-        .height(110.0)
+        .height(120.0)
         .include_y(0.0)
         .include_y(1.0)
-        .legend(Legend::default())
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
         .x_axis_label("s")
         .show(ui, |plot| {
-            plot.line(Line::new("flexor", flex));
-            plot.line(Line::new("extensor", ext));
-            plot.hline(HLine::new("takeover", f64::from(running.onset_threshold)));
-            plot.hline(HLine::new("co-activation", f64::from(running.coactivation_threshold)));
+            plot.line(Line::new("flexor", flex).color(FLEXOR_COLOR));
+            plot.line(Line::new("extensor", ext).color(EXTENSOR_COLOR));
+            plot.hline(HLine::new("takeover", f64::from(running.onset_threshold)).color(TAKEOVER_COLOR));
+            plot.hline(
+                HLine::new("co-activation", f64::from(running.coactivation_threshold)).color(COACTIVATION_COLOR),
+            );
         });
+    ui.horizontal_wrapped(|ui| {
+        for (name, color) in [
+            ("flexor", FLEXOR_COLOR),
+            ("extensor", EXTENSOR_COLOR),
+            ("takeover threshold", TAKEOVER_COLOR),
+            ("co-activation threshold", COACTIVATION_COLOR),
+        ] {
+            ui.label(RichText::new(name).color(color));
+        }
+    });
     ui.weak("Hold E: extension (takeover, open). Hold F: flexion (close). Both: co-contraction.");
 
     ui.add_space(4.0);
