@@ -85,7 +85,7 @@ fn starts_on_phase1_object_01_perceives_and_a_pipeline_slider_reaches_the_runtim
     h.run_steps(2);
     let sent = live(&mut h).running().map(|r| r.perception_sent.pipeline.segmentation.voxel.leaf_m);
     assert!((before - 0.002).abs() < 1e-6);
-    assert_eq!(sent, Some(0.003), "the new voxel size was queued");
+    assert!(sent.is_some_and(|v| (v - 0.003).abs() < 1e-6), "the new voxel size was queued: {sent:?}");
     wait_for(&mut h, "the perception thread applying the update", |b| {
         b.snapshot().perception.as_ref().is_some_and(|p| p.params_generation >= 1)
     });
@@ -107,7 +107,7 @@ fn stop_always_works_resume_releases_and_holding_e_takes_over() {
     wait_for(&mut h, "the EMG takeover", |b| mode(b).is_some_and(Mode::is_volitional));
     h.key_up(egui::Key::E);
     h.run_steps(1);
-    assert_eq!(live(&mut h).activation().extensor, 0.0);
+    assert!(live(&mut h).activation().extensor.abs() < 1e-6, "releasing E relaxes the extensor");
 }
 
 #[test]
@@ -364,4 +364,60 @@ fn screenshots() {
         let crop = trim_bottom(crop);
         save_png(&crop, &dir, &format!("panel_{}", panel.title().to_lowercase().replace(' ', "_")));
     }
+}
+
+#[test]
+fn the_three_calibration_recordings_give_a_calibration_the_loop_restarts_with() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    wait_for(&mut h, "hand states", |b| b.snapshot().control.is_some_and(|c| c.hand.is_some()));
+    for label in ["Record rest (3 s)", "Record max flexion (3 s)", "Record max extension (3 s)"] {
+        h.get_by_label(label).click_accesskit();
+        h.run_steps(1);
+        assert!(live(&mut h).calibration.recording.is_some(), "{label} started");
+        wait_for(&mut h, label, |b| b.calibration.recording.is_none());
+    }
+    assert!(live(&mut h).calibration.recorded.iter().all(Option::is_some), "{:?}", live(&mut h).calibration.error);
+    let before = live(&mut h).running().map(|r| r.started);
+    h.get_by_label("Apply calibration (restarts the loop)").click_accesskit();
+    h.run_steps(1);
+    let b = live(&mut h);
+    let cal = b.calibration.applied.unwrap_or_else(|| panic!("applied: {:?}", b.calibration.error));
+    for c in 0..2 {
+        assert!(cal.max_counts[c] > cal.baseline_counts[c] + 100.0, "{cal:?}");
+    }
+    assert_ne!(b.running().map(|r| r.started), before, "the loop restarted with it");
+}
+
+/// eframe storage in memory.
+#[derive(Default)]
+struct MemoryStorage(std::collections::HashMap<String, String>);
+
+impl eframe::Storage for MemoryStorage {
+    fn get_string(&self, key: &str) -> Option<String> {
+        self.0.get(key).cloned()
+    }
+    fn set_string(&mut self, key: &str, value: String) {
+        self.0.insert(key.to_owned(), value);
+    }
+    fn remove_string(&mut self, key: &str) {
+        self.0.remove(key);
+    }
+    fn flush(&mut self) {}
+}
+
+#[test]
+fn settings_come_back_from_storage_and_load_from_json() {
+    let settings = LiveSettings { scene: "phase1/04".into(), coloring: PointColoring::Depth, ..Default::default() };
+    let mut backend = LiveBackend::new(None, settings.clone());
+    let mut storage = MemoryStorage::default();
+    Backend::save(&mut backend, &mut storage);
+    drop(backend);
+    let restored = LiveBackend::from_storage(None, Some(&storage));
+    assert_eq!(restored.settings, settings);
+    assert_eq!(restored.running().map(|r| r.scene), Some(SceneId::Phase1(4)));
+    let mut restored = restored;
+    let json = LiveSettings { scene: "phase2/C".into(), place: 3, ..Default::default() }.to_json().expect("json");
+    restored.load_settings_json(&json).expect("loads");
+    assert_eq!(restored.running().map(|r| (r.scene, r.place)), Some((SceneId::Phase2('C'), 3)));
+    assert!(restored.load_settings_json("{ not json").is_err());
 }

@@ -216,7 +216,8 @@ pub struct LiveBackend {
     pub(crate) stopped: bool,
     pub(crate) emg_trace: VecDeque<[f64; 3]>,
     last_emg_ns: Option<u64>,
-    pub(crate) calibration: Calibration,
+    /// The EMG calibration recordings.
+    pub calibration: Calibration,
     pub(crate) packet_rate: RateMeter,
     pub(crate) packet_rate_hz: Option<f64>,
     pub(crate) perception_rate: RateMeter,
