@@ -208,17 +208,18 @@ fn lockstep_scene(id: SceneId) -> (ViewportScene, OrbitCamera) {
     assert!(out.primitive.is_some(), "lockstep perception fits object 03");
     let captured = Arc::new(CapturedFrame { world_from_camera: world.world_from_camera(), frame });
     let mut builder = SceneBuilder::default();
-    builder.update(
-        Some(captured),
-        Some(Arc::new(out)),
-        PointColoring::Segment,
-        OverlayInputs {
-            world_from_socket: pose.world_from_socket,
-            hand: None,
-            crop: params.perception.pipeline.segmentation.crop,
-            table: scene.table,
-        },
-    );
+    let overlay = OverlayInputs {
+        world_from_socket: pose.world_from_socket,
+        hand: None,
+        crop: params.perception.pipeline.segmentation.crop,
+        table: scene.table,
+    };
+    let out = Arc::new(out);
+    assert!(builder.update(Some(Arc::clone(&captured)), Some(Arc::clone(&out)), PointColoring::Segment, overlay));
+    let (g, o) = (builder.scene().generation, builder.scene().overlay_generation);
+    // The same outputs again: nothing is rebuilt, the viewport re-uploads nothing.
+    assert!(!builder.update(Some(Arc::clone(&captured)), Some(Arc::clone(&out)), PointColoring::Segment, overlay));
+    assert_eq!((builder.scene().generation, builder.scene().overlay_generation), (g, o));
     (builder.scene().clone(), framing_camera(&pose.world_from_socket, world.aim_point_m()))
 }
 

@@ -613,12 +613,23 @@ impl LiveBackend {
         let world_from_socket = self.snapshot.world.map_or(self.pose, |w| w.world_from_socket);
         let overlay = scene::OverlayInputs {
             world_from_socket,
-            hand: self.snapshot.control.and_then(|c| c.hand),
+            // Only what the hand model shows: a state that differs in its time or EMG alone
+            // does not rebuild the overlay (and so does not redraw the 3D view).
+            hand: self.snapshot.control.and_then(|c| c.hand).map(|mut h| {
+                h.timestamp = Timestamp::default();
+                h.emg_counts = [0; 8];
+                h.main_drive_raw = 0;
+                h
+            }),
             crop: self.settings.params.perception.pipeline.segmentation.crop,
             table: self.scene_data.as_ref().and_then(|s| s.table),
         };
-        let new_frame = frame.as_ref().is_some_and(|f| self.builder.frame().is_none_or(|old| !Arc::ptr_eq(old, f)));
+        let drawn = self.builder.frame().cloned();
         self.builder.update(frame, self.snapshot.perception.clone(), self.settings.coloring, overlay);
+        let new_frame = match (self.builder.frame(), &drawn) {
+            (Some(a), Some(b)) => !Arc::ptr_eq(a, b),
+            (a, b) => a.is_some() != b.is_some(),
+        };
         if new_frame {
             self.depth_quality = self.measure_depth_quality();
         }

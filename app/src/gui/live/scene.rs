@@ -61,6 +61,11 @@ pub struct SceneParams {
     pub grasp_direction_half_m: f32,
     /// Axis length of the camera and socket frames, metres. Default 50 mm.
     pub frame_axis_m: f32,
+    /// Shortest interval between two rebuilds of the cloud from newer camera frames. Default
+    /// 100 ms (10 Hz, inside the paper's 5-16 Hz perception rate): the camera's 90 fps would
+    /// otherwise make the GUI re-upload and redraw 100 k points every frame, taking CPU from
+    /// perception on a machine without a GPU. A new perception result rebuilds at once.
+    pub cloud_interval: std::time::Duration,
     /// Frame poses kept to place a perception result at the pose its frame was taken from.
     /// Default 256 (almost 3 s of 90 fps frames, longer than any perception frame).
     pub pose_history: usize,
@@ -80,6 +85,7 @@ impl Default for SceneParams {
             target_radius_m: 0.006,
             grasp_direction_half_m: 0.07,
             frame_axis_m: 0.05,
+            cloud_interval: std::time::Duration::from_millis(100),
             pose_history: 256,
         }
     }
@@ -136,6 +142,7 @@ pub struct SceneBuilder {
     coloring: Option<PointColoring>,
     overlay_key: Option<OverlayInputs>,
     poses: VecDeque<(u64, Isometry3)>,
+    last_cloud: Option<std::time::Instant>,
 }
 
 impl Default for SceneBuilder {
@@ -189,6 +196,7 @@ impl SceneBuilder {
             coloring: None,
             overlay_key: None,
             poses: VecDeque::new(),
+            last_cloud: None,
         }
     }
 
@@ -210,6 +218,7 @@ impl SceneBuilder {
         self.perception = None;
         self.overlay_key = None;
         self.poses.clear();
+        self.last_cloud = None;
     }
 
     /// The camera pose of frame `index`: the remembered pose of that frame or the nearest one.
@@ -235,19 +244,26 @@ impl SceneBuilder {
             while self.poses.len() > self.params.pose_history.max(1) {
                 self.poses.pop_front();
             }
-            self.frame = Some(Arc::clone(f));
         }
         let new_perception = match (&perception, &self.perception) {
             (Some(a), Some(b)) => !Arc::ptr_eq(a, b),
             (Some(_), None) => true,
             _ => false,
         };
+        let now = std::time::Instant::now();
+        let due = self.last_cloud.is_none_or(|t| now.duration_since(t) >= self.params.cloud_interval);
+        // A newer frame replaces the drawn one when a result arrives or the interval is up.
+        let new_frame = new_frame && (due || new_perception || self.frame.is_none());
+        if new_frame && let Some(f) = &frame {
+            self.frame = Some(Arc::clone(f));
+        }
         if new_perception {
             self.perception = perception;
         }
         let mut changed = false;
         if new_frame || new_perception || self.coloring != Some(coloring) {
             self.coloring = Some(coloring);
+            self.last_cloud = Some(now);
             self.rebuild_points(coloring);
             changed = true;
         }
