@@ -191,6 +191,13 @@ fn keys_move_the_virtual_hand() {
     h.key_press(egui::Key::H);
     h.run_steps(1);
     assert_eq!(live(&mut h).pose(), start, "H goes back to the approach pose");
+    // The view frames the hand and its target on start, and "Reset view" comes back to it.
+    let home = live(&mut h).scene().home_camera.expect("a home view");
+    assert_eq!(h.state().viewport.state.camera, home);
+    h.state_mut().viewport.state.camera.yaw_rad += 1.0;
+    h.get_by_label("Reset view").click();
+    h.run_steps(2);
+    assert_eq!(h.state().viewport.state.camera, home);
 }
 
 /// A live scene of Phase I object 03 made in lockstep (one rendered frame, one perception

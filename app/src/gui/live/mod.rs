@@ -400,7 +400,9 @@ impl LiveBackend {
         self.home_pose = world.path().pose_at(1.0, wrist).world_from_socket;
         if reset_pose || self.scene_data.as_ref().is_none_or(|s| s.id != Some(id)) {
             self.pose = self.home_pose;
-            self.view_request = Some(scene::framing_camera(&self.home_pose, world.aim_point_m()));
+            let camera = scene::framing_camera(&self.home_pose, world.aim_point_m());
+            self.builder.set_home_camera(camera);
+            self.view_request = Some(camera);
         }
         let backend = match self.settings.link {
             LinkKind::Simulated => {

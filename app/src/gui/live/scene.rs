@@ -210,10 +210,16 @@ impl SceneBuilder {
         self.frame.as_ref()
     }
 
-    /// Forgets everything (a new runtime).
+    /// Sets the view "Reset view" goes to.
+    pub fn set_home_camera(&mut self, camera: crate::gui::viewport::OrbitCamera) {
+        self.scene.home_camera = Some(camera);
+    }
+
+    /// Forgets everything (a new runtime) but the home view.
     pub fn clear(&mut self) {
         let (g, o) = (self.scene.generation, self.scene.overlay_generation);
-        self.scene = ViewportScene { generation: g + 1, overlay_generation: o + 1, ..Default::default() };
+        let home_camera = self.scene.home_camera;
+        self.scene = ViewportScene { generation: g + 1, overlay_generation: o + 1, home_camera, ..Default::default() };
         self.frame = None;
         self.perception = None;
         self.overlay_key = None;

@@ -250,6 +250,10 @@ impl Viewport {
 
     /// Frames the whole scene with the free camera.
     pub fn reset_camera(&mut self, scene: &ViewportScene) {
+        if let Some(home) = scene.home_camera {
+            self.state.camera = home;
+            return;
+        }
         self.state.camera = OrbitCamera::default();
         if let Some((lo, hi)) = scene.bounds() {
             let yaw = self.state.camera.yaw_rad;

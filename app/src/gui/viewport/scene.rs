@@ -149,6 +149,8 @@ pub struct ViewportScene {
     pub world_from_hand: Option<Isometry3>,
     /// The depth camera, for [`super::ViewMode::CameraView`] (not drawn by itself).
     pub depth_camera: Option<SceneCamera>,
+    /// The view "Reset view" goes to; `None` frames the scene's bounds.
+    pub home_camera: Option<super::OrbitCamera>,
 }
 
 impl ViewportScene {
