@@ -24,6 +24,9 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
             labelled(ui, "hand-sim sim port (0 = real hand)", egui::DragValue::new(&mut u.sim_port));
         });
     });
+    if udp && b.settings.udp.sim_port == 0 {
+        ui.weak("No sim port: a simulated hand gets no object contact and no muscle activations (E, F) from here.");
+    }
     ui.horizontal(|ui| {
         let user = b.running.as_ref().map_or(UserSource::External, |r| r.user);
         if ui.button("Connect").on_hover_text("Restart the loop with the chosen hand link").clicked() {
