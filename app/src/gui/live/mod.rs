@@ -689,6 +689,11 @@ impl Backend for LiveBackend {
         if self.ctx.is_none() {
             self.ctx = Some(ctx.clone());
         }
+        // Keys released while a text field had the keyboard never reach `on_key`: forget the
+        // held keys then, so that the hand does not keep moving and the muscles relax.
+        if ctx.egui_wants_keyboard_input() {
+            self.held.clear();
+        }
         let now = Instant::now();
         let dt = self.last_update.map_or(0.0, |t| now.duration_since(t).as_secs_f32()).min(0.1);
         self.last_update = Some(now);
