@@ -15,8 +15,7 @@ use dorsal_core::perception::ransac::{PointSet, RansacParams};
 use dorsal_core::geometry::UnitVec3;
 use dorsal_core::rng::SeededRng;
 use dorsal_core::shapes::{ModelKind, Primitive};
-use fit_common::pcd::read_pcd_xyz;
-use fit_common::{normals, repo_file, voxelize};
+use fit_common::{normals, repo_cloud, voxelize};
 use glam::Vec3;
 
 /// Normal neighbourhood for these noisy captures, metres (2.5 voxels; the D435 at 0.2 m needs
@@ -79,7 +78,7 @@ fn describe(r: &FitReport) -> String {
 
 #[test]
 fn the_mug_is_a_cylinder_of_about_80_mm() {
-    let pts = read_pcd_xyz(&repo_file("pcl/table_scene_mug_stereo_textured.pcd")).unwrap();
+    let pts = repo_cloud("pcl/table_scene_mug_stereo_textured.pcd");
     let box_pts = crop(&pts, Vec3::new(-0.01, -0.01, 0.69), Vec3::new(0.17, 0.15, 0.94));
     let mug = remove_support(box_pts, 0.006);
     let (r, n) = fit(&mug);
@@ -92,12 +91,12 @@ fn the_mug_is_a_cylinder_of_about_80_mm() {
 
 #[test]
 fn the_milk_carton_is_a_cuboid() {
-    let pts = read_pcd_xyz(&repo_file("pcl/milk.pcd")).unwrap();
+    let pts = repo_cloud("pcl/milk.pcd");
     let (r, n) = fit(&pts);
     println!("milk.pcd: {n} voxels: {}", describe(&r));
     assert_eq!(r.best_fit().map(|f| f.primitive.kind()), Some(ModelKind::Cuboid), "{}", describe(&r));
 
-    let scene = read_pcd_xyz(&repo_file("pcl/milk_cartoon_all_small_clorox.pcd")).unwrap();
+    let scene = repo_cloud("pcl/milk_cartoon_all_small_clorox.pcd");
     // The README's crop box holds the carton and a sliver of floor at its foot (y > -0.02),
     // left in as a segmentation would leave it.
     let carton = crop(&scene, Vec3::new(-0.14, -0.26, 0.68), Vec3::new(0.02, -0.01, 0.93));
@@ -108,7 +107,7 @@ fn the_milk_carton_is_a_cuboid() {
 
 #[test]
 fn the_synthetic_can_is_a_53_mm_cylinder() {
-    let pts = read_pcd_xyz(&repo_file("synthetic/cyl53x132_z250.pcd")).unwrap();
+    let pts = repo_cloud("synthetic/cyl53x132_z250.pcd");
     let finite: Vec<Vec3> = pts.into_iter().filter(|p| p.is_finite()).collect();
     let (r, n) = fit(&finite);
     println!("synthetic can: {n} voxels: {}", describe(&r));

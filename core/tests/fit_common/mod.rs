@@ -323,12 +323,14 @@ pub fn proptest_cases(default: u32) -> u32 {
     std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
 
-pub mod pcd;
-
-/// Reads `data/<rel>` of the repository.
-pub fn repo_file(rel: &str) -> Vec<u8> {
+/// The points (metres, NaN = no point) of the PCD or PLY file `data/<rel>` of the repository,
+/// read with the project's reader (`dorsal_drivers::formats::read_cloud`).
+pub fn repo_cloud(rel: &str) -> Vec<Vec3> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("data").join(rel);
-    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    match dorsal_drivers::formats::read_cloud(&path) {
+        Ok(file) => file.cloud.points_m,
+        Err(e) => panic!("{}: {e}", path.display()),
+    }
 }
 
 /// Renders all `solids` and returns the points of `target` plus the points of the other solids
