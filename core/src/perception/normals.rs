@@ -279,30 +279,69 @@ fn normal_from_moments(s: &[f64; MOMENTS], at_m: Vec3, params: &NormalParams) ->
     }
 }
 
+/// A voxel centroid's moments `(1, x, y, z | xx, xy, xz, yy | yz, zz, 0, 0)` in single precision,
+/// relative to the grid's mean centroid, packed in three SIMD lanes of four (for the 2-ring
+/// sums, which add such moments about 30 times per voxel).
+#[derive(Clone, Copy, Debug, Default)]
+struct Moments4([glam::Vec4; 3]);
+
+impl Moments4 {
+    fn of(p: Vec3, origin: Vec3) -> Self {
+        let d = p - origin;
+        Self([
+            glam::Vec4::new(1.0, d.x, d.y, d.z),
+            glam::Vec4::new(d.x * d.x, d.x * d.y, d.x * d.z, d.y * d.y),
+            glam::Vec4::new(d.y * d.z, d.z * d.z, 0.0, 0.0),
+        ])
+    }
+
+    #[inline]
+    fn add(&mut self, o: &Self) {
+        self.0[0] += o.0[0];
+        self.0[1] += o.0[1];
+        self.0[2] += o.0[2];
+    }
+
+    /// The moments in the order of [`normal_from_moments`], relative to the same origin.
+    fn to_f64(self) -> [f64; MOMENTS] {
+        let [a, b, c] = self.0;
+        [a.x, a.y, a.z, a.w, b.x, b.y, b.z, b.w, c.x, c.y].map(f64::from)
+    }
+}
+
 /// PCL VCCS's 2-ring normals (see the module docs).
+///
+/// The ring sums run in single precision about the grid's mean centroid: coordinates are then
+/// within the crop box's half-diagonal (about 0.17 m for the paper's box), so an entry of the
+/// second moments carries an absolute rounding error of about `eps_f32 * 0.03 m^2 = 2e-9 m^2`
+/// (times the square root of the ~30 terms summed), against a gap of about `1e-5 m^2` between
+/// the two smallest eigenvalues of a 10 mm surface patch: the normal moves by about
+/// `2e-9 / 1e-5 = 2e-4 rad` (0.01 deg), far below the 4-6 deg noise of the normals themselves.
+/// The covariance and its eigenvector are then computed in double precision.
 fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
     let n = grid.len();
     if n == 0 || adjacency.offsets.len() != n + 1 {
         return vec![Vec3::NAN; n];
     }
-    let origin = grid.centroids_m[0].as_dvec3();
-    let moments: Vec<[f64; MOMENTS]> = grid.centroids_m.iter().map(|c| moments_of(*c, origin)).collect();
-    let ring_sum = |src: &[[f64; MOMENTS]], v: usize, own: &[f64; MOMENTS]| {
+    let origin = grid.centroids_m.iter().map(|c| c.as_dvec3()).sum::<DVec3>() / n as f64;
+    let origin = origin.as_vec3();
+    let moments: Vec<Moments4> = grid.centroids_m.iter().map(|c| Moments4::of(*c, origin)).collect();
+    let ring_sum = |src: &[Moments4], v: usize, own: &Moments4| {
         let mut s = *own;
         for &w in adjacency.of(v) {
             if let Some(m) = src.get(w as usize) {
-                for k in 0..MOMENTS {
-                    s[k] += m[k];
-                }
+                s.add(m);
             }
         }
         s
     };
-    let s1: Vec<[f64; MOMENTS]> = moments.iter().enumerate().map(|(v, m)| ring_sum(&moments, v, m)).collect();
+    let s1: Vec<Moments4> = moments.iter().enumerate().map(|(v, m)| ring_sum(&moments, v, m)).collect();
     moments
         .iter()
         .enumerate()
-        .map(|(v, m)| normal_from_moments(&ring_sum(&s1, v, m), grid.centroids_m[v], params))
+        .map(|(v, m)| {
+            normal_from_moments(&ring_sum(&s1, v, m).to_f64(), grid.centroids_m[v], params)
+        })
         .collect()
 }
 
