@@ -86,9 +86,15 @@ pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
         source_indices: Vec::with_capacity(cloud.len()),
     };
     let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
+    let (z_lo, z_hi) = (params.min_m.z, params.max_m.z);
     for (i, &p) in cloud.points_m.iter().enumerate() {
-        // The bounds are finite, so NaN and infinite coordinates fail these comparisons (two SIMD
-        // compares per point).
+        // Depth first: pixels without depth (NaN fails both comparisons) or beyond the box are
+        // rejected by two scalar compares (callgrind on `dorsal bench`'s frames: 20.7 -> 18.5
+        // instructions per pixel). The bounds are finite, so NaN and infinite coordinates fail
+        // the full test too (two SIMD compares).
+        if !(p.z >= z_lo && p.z <= z_hi) {
+            continue;
+        }
         let q = Vec3A::from(p);
         if (q.cmpge(lo) & q.cmple(hi)).all() {
             out.points_m.push(p);
