@@ -17,15 +17,17 @@ use dorsal_core::decision::{
 use dorsal_core::frames::{CameraMount, WristRange, socket_from_camera};
 use dorsal_core::geometry::{Isometry3, UnitVec3};
 use dorsal_core::perception::aimed_face::AimedFace;
+use dorsal_core::perception::model_select::ModelFit;
+use dorsal_core::perception::pipeline::{SegmentSummary, StageTimings, TargetSummary};
 use dorsal_core::rng::SeededRng;
 use dorsal_core::shapes::{Cuboid, Cylinder, ModelKind, Primitive, Sphere};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::recording::channels::{JSON_ENCODING, JSONSCHEMA_ENCODING, Z16_ENCODING};
 use dorsal_drivers::recording::foxglove::{self, CLOUD_POINT_STRIDE, base64_decode};
 use dorsal_drivers::recording::{
-    Bookmark, Channel, CropBoxMarker, DecisionRecord, DepthFilter, FitRecord, Frame, LogOutcome, ParamChange,
-    PerceptionRecord, SceneMarkers, SegmentRecord, SegmentedCloud, SessionInfo, SessionReader, SessionWriter,
-    TargetRecord, TimingsRecord, TransformRecord, TrialEvent, TrialEventKind, WriterParams,
+    Bookmark, Channel, CropBoxMarker, DecisionRecord, DepthFilter, Frame, LogOutcome, ParamChange,
+    PerceptionRecord, SceneMarkers, SegmentedCloud, SessionInfo, SessionReader, SessionWriter,
+    TransformRecord, TrialEvent, TrialEventKind, WriterParams,
 };
 use recording_support::*;
 
@@ -72,7 +74,7 @@ fn face() -> AimedFace {
 }
 
 fn perception(t: Timestamp) -> PerceptionRecord {
-    let fit = |primitive, score| FitRecord {
+    let fit = |primitive, score| ModelFit {
         primitive,
         score,
         inlier_fraction: score,
@@ -82,11 +84,26 @@ fn perception(t: Timestamp) -> PerceptionRecord {
     PerceptionRecord {
         timestamp: t,
         frame_index: 4,
+        produced_at: Some(Timestamp::from_ns(t.as_ns() + 40_000_000)),
+        wrist_rad: 0.25,
+        socket_from_camera: Isometry3::new(Quat::from_rotation_z(0.25), Vec3::new(0.0, -0.03, 0.01)),
+        seed: 0x1234_5678_9abc,
+        source: "pipeline".into(),
+        truth: None,
+        truth_face: None,
+        params_generation: 2,
+        decision_error: None,
         segments: vec![
-            SegmentRecord { label: 3, points: 1200, centroid_m: Vec3::new(0.0, 0.0, 0.22) },
-            SegmentRecord { label: 8, points: 300, centroid_m: Vec3::new(0.05, 0.02, 0.3) },
+            SegmentSummary { label: 3, points: 1200, centroid_m: Vec3::new(0.0, 0.0, 0.22) },
+            SegmentSummary { label: 8, points: 300, centroid_m: Vec3::new(0.05, 0.02, 0.3) },
         ],
-        target: Some(TargetRecord { segment: 0, label: 3, aim_distance_m: 0.004 }),
+        target: Some(TargetSummary {
+            segment: 0,
+            label: 3,
+            points: 1200,
+            centroid_m: Vec3::new(0.0, 0.0, 0.22),
+            aim_distance_m: 0.004,
+        }),
         fits: vec![
             fit(Primitive::Sphere(Sphere::new(Vec3::new(0.0, 0.0, 0.23), 0.04).expect("sphere")), 0.41),
             fit(Primitive::Cylinder(cylinder()), 0.93),
@@ -94,7 +111,7 @@ fn perception(t: Timestamp) -> PerceptionRecord {
         ],
         chosen: Some(ModelKind::Cylinder),
         face: Some(face()),
-        timings: TimingsRecord {
+        timings: StageTimings {
             crop_ms: 0.4,
             voxel_ms: 2.0,
             segment_ms: 31.5,

@@ -19,10 +19,12 @@ use serde_json::{Value, json};
 use dorsal_core::camera::Intrinsics;
 use dorsal_core::control::trial::TrialSummary;
 use dorsal_core::depth::DepthFrame;
+use dorsal_core::geometry::Isometry3;
 use dorsal_core::perception::aimed_face::AimedFace;
+use dorsal_core::perception::model_select::ModelFit;
+use dorsal_core::perception::pipeline::{PerceptionResult, SegmentSummary, StageTimings, TargetSummary};
 use dorsal_core::shapes::{ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
-use glam::Vec3;
 
 use super::RecordingError;
 use super::foxglove;
@@ -297,79 +299,102 @@ pub struct EmgRecord {
     pub normalised: Option<[f32; 2]>,
 }
 
-/// One segment of a perception result.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SegmentRecord {
-    /// LCCP label.
-    pub label: u32,
-    /// Voxels in the segment.
-    pub points: usize,
-    /// Centroid, metres, camera frame.
-    pub centroid_m: Vec3,
-}
-
-/// The target segment of a perception result.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TargetRecord {
-    /// Index into [`PerceptionRecord::segments`].
-    pub segment: usize,
-    /// LCCP label.
-    pub label: u32,
-    /// Distance of the centroid from the aim point on the camera X'Y' plane, metres.
-    pub aim_distance_m: f32,
-}
-
-/// One fitted model of a perception result.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FitRecord {
-    /// The primitive, camera frame, metres.
-    pub primitive: Primitive,
-    /// Selection score in `[0, 1]`.
-    pub score: f32,
-    /// Fraction of the target's points within the inlier distance.
-    pub inlier_fraction: f32,
-    /// Number of inliers.
-    pub inliers: usize,
-    /// RMS distance of the inliers to the surface, metres.
-    pub rms_m: f32,
-}
-
-/// Wall time per pipeline stage, milliseconds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct TimingsRecord {
-    /// Crop box.
-    pub crop_ms: f32,
-    /// Voxel grid.
-    pub voxel_ms: f32,
-    /// Normals, supervoxels, LCCP.
-    pub segment_ms: f32,
-    /// Target selection.
-    pub target_ms: f32,
-    /// RANSAC fits, model choice, aimed face.
-    pub fit_ms: f32,
-    /// Everything.
-    pub total_ms: f32,
-}
-
-/// `/dorsal/perception/result`: what the pipeline made of one frame (paper 2.3), summarised.
+/// `/dorsal/perception/result`: what the pipeline made of one frame (paper 2.3), summarised
+/// with the pipeline's own types ([`dorsal_core::perception::pipeline::PerceptionResult`]
+/// without the per-voxel segmentation), plus what the stage was given for the frame, so that
+/// a replay can run the same frame again ([`PerceptionRecord::seed`],
+/// [`PerceptionRecord::socket_from_camera`], [`PerceptionRecord::params_generation`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PerceptionRecord {
-    /// The frame's timestamp.
+    /// The frame's timestamp (capture time).
     pub timestamp: Timestamp,
     /// The frame's index.
     pub frame_index: u64,
+    /// When the result was ready (`None` when unknown).
+    #[serde(default)]
+    pub produced_at: Option<Timestamp>,
+    /// The wrist angle perception was told for the frame, radians (NaN = unknown, written as
+    /// `null`).
+    #[serde(default = "nan", deserialize_with = "nullable_f32")]
+    pub wrist_rad: f32,
+    /// `socket_from_camera` the frame was perceived with (from the wrist angle, paper 2.3).
+    #[serde(default)]
+    pub socket_from_camera: Isometry3,
+    /// The RANSAC seed the pipeline used for this frame (the frame's fork of the session seed).
+    #[serde(default)]
+    pub seed: u64,
+    /// Where the primitive came from: `"pipeline"` or `"truth"` (simulated ground truth).
+    #[serde(default = "pipeline_source")]
+    pub source: String,
+    /// The ground-truth primitive the frame carried, when the source is `"truth"`.
+    #[serde(default)]
+    pub truth: Option<Primitive>,
+    /// The ground-truth aimed face, when the source is `"truth"` and the target is a cuboid.
+    #[serde(default)]
+    pub truth_face: Option<AimedFace>,
+    /// How many parameter updates the stage had applied before this frame (the `n`-th
+    /// `/dorsal/params` update is the `n`-th applied).
+    #[serde(default)]
+    pub params_generation: u64,
     /// Segments above the minimum size.
-    pub segments: Vec<SegmentRecord>,
+    pub segments: Vec<SegmentSummary>,
     /// The target segment, or `None`.
-    pub target: Option<TargetRecord>,
+    pub target: Option<TargetSummary>,
     /// One fit per model that could be fitted.
-    pub fits: Vec<FitRecord>,
+    pub fits: Vec<ModelFit>,
     /// The chosen model.
     pub chosen: Option<ModelKind>,
     /// The aimed cuboid face when the chosen model is a cuboid.
     pub face: Option<AimedFace>,
+    /// Why the decision refused the primitive, if it did.
+    #[serde(default)]
+    pub decision_error: Option<String>,
     /// Stage timings.
-    pub timings: TimingsRecord,
+    pub timings: StageTimings,
+}
+
+fn nan() -> f32 {
+    f32::NAN
+}
+
+fn pipeline_source() -> String {
+    "pipeline".into()
+}
+
+fn nullable_f32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
+}
+
+impl PerceptionRecord {
+    /// The summary of a pipeline result for frame `frame_index` (inputs left at their
+    /// defaults: the caller fills in what it knows).
+    pub fn from_result(result: &PerceptionResult, frame_index: u64) -> Self {
+        Self {
+            timestamp: result.timestamp,
+            frame_index,
+            produced_at: None,
+            wrist_rad: f32::NAN,
+            socket_from_camera: Isometry3::IDENTITY,
+            seed: 0,
+            source: pipeline_source(),
+            truth: None,
+            truth_face: None,
+            params_generation: 0,
+            segments: result.segments.clone(),
+            target: result.target,
+            fits: result.fits.clone(),
+            chosen: result.model().map(|m| m.primitive.kind()),
+            face: result.face,
+            decision_error: None,
+            timings: result.timings,
+        }
+    }
+
+    /// The chosen model's fit, if any.
+    pub fn chosen_fit(&self) -> Option<&ModelFit> {
+        let kind = self.chosen?;
+        self.fits.iter().find(|f| f.primitive.kind() == kind)
+    }
 }
 
 /// `/dorsal/decision/raw` and `/dorsal/decision/filtered`: a decision of any serialisable type
@@ -412,6 +437,9 @@ pub enum TrialEventKind {
     End,
     /// The trial was abandoned.
     Abort,
+    /// Any other event of the session's event log (user phases, object contact, link, mode);
+    /// `note` is `<source>/<kind>` with `: <detail>` when there is one.
+    Event,
 }
 
 /// `/dorsal/trial`: one trial event.
@@ -784,6 +812,19 @@ fn perception_schema() -> Value {
         json!({
             "timestamp": timestamp_schema(),
             "frame_index": int("index of the depth frame"),
+            "produced_at": nullable(timestamp_schema()),
+            "wrist_rad": nullable(num("wrist angle perception was told, radians (null = unknown)")),
+            "socket_from_camera": object("dorsal.Isometry3", "socket_from_camera of the frame", json!({
+                "rotation": { "type": "array", "items": { "type": "number" }, "minItems": 4, "maxItems": 4,
+                              "description": "unit quaternion [x, y, z, w]" },
+                "translation_m": vec3("camera origin in the socket frame, metres"),
+            })),
+            "seed": int("RANSAC seed used for this frame"),
+            "source": { "type": "string", "enum": ["pipeline", "truth"] },
+            "truth": nullable(primitive_schema()),
+            "truth_face": aimed_face_schema(),
+            "params_generation": int("parameter updates applied before this frame"),
+            "decision_error": { "type": ["string", "null"], "description": "why the decision refused the primitive" },
             "segments": { "type": "array", "items": object("dorsal.Segment", "one segment", json!({
                 "label": int("LCCP label"),
                 "points": int("voxels"),
@@ -792,6 +833,8 @@ fn perception_schema() -> Value {
             "target": nullable(object("dorsal.Target", "the target segment", json!({
                 "segment": int("index into segments"),
                 "label": int("LCCP label"),
+                "points": int("voxels"),
+                "centroid_m": vec3("centroid, metres, camera frame"),
                 "aim_distance_m": num("centroid distance from the aim point on X'Y', metres"),
             }))),
             "fits": { "type": "array", "items": object("dorsal.Fit", "one fitted model", json!({
@@ -912,7 +955,7 @@ fn trial_schema() -> Value {
         json!({
             "timestamp": timestamp_schema(),
             "trial": int("trial number in the session"),
-            "kind": { "type": "string", "enum": ["start", "takeover", "release", "end", "abort"] },
+            "kind": { "type": "string", "enum": ["start", "takeover", "release", "end", "abort", "event"] },
             "object": { "type": ["string", "null"], "description": "object (Table 1) or scene id" },
             "summary": nullable(object("dorsal.TrialSummary", "what the trial measured", json!({
                 "started_at": nullable(timestamp_schema()),

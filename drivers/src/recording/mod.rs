@@ -30,8 +30,8 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::time::Timestamp;
 
 pub use channels::{
-    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord, FitRecord,
-    ParamChange, PerceptionRecord, SegmentRecord, TargetRecord, TimingsRecord, TrialEvent, TrialEventKind,
+    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord, ParamChange,
+    PerceptionRecord, TrialEvent, TrialEventKind,
 };
 pub use foxglove::{CropBoxMarker, Frame, SceneMarkers, SegmentedCloud, TransformRecord};
 pub use reader::{ChunkInfo, MessageIter, RecordedMessage, RecoveryReport, SessionReader};
