@@ -6,3 +6,4 @@
 
 pub mod gui;
 pub mod runtime;
+pub mod session;

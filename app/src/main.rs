@@ -23,6 +23,10 @@ enum Command {
     Fit(cli::fit::FitArgs),
     /// Run the simulated hand behind the Michelangelo bridge's UDP protocol.
     HandSim(cli::hand_sim::HandSimArgs),
+    /// Record a session headless to MCAP (simulator and scripted user, or a depth recording).
+    Record(cli::record::RecordArgs),
+    /// Re-run a recorded session through the pipeline and compare the decisions.
+    Replay(cli::replay::ReplayArgs),
     /// Render one simulated D435 frame of a scene to a PCD file.
     Render(cli::render::RenderArgs),
     /// The simulated scenes.
@@ -38,6 +42,8 @@ fn main() -> std::process::ExitCode {
         Some(Command::Eval(args)) => cli::eval::run(args),
         Some(Command::Fit(args)) => cli::fit::run(args),
         Some(Command::HandSim(args)) => cli::hand_sim::run(args),
+        Some(Command::Record(args)) => cli::record::run(args),
+        Some(Command::Replay(args)) => cli::replay::run(args),
         Some(Command::Render(args)) => cli::render::run(args),
         Some(Command::Scene(args)) => cli::scene::run(args),
         Some(Command::Trial(args)) => cli::trial::run(args),

@@ -189,6 +189,12 @@ impl EventLog {
         v
     }
 
+    /// The events pushed since the first `start` ones, in push order (the session recorder
+    /// reads the log incrementally with it).
+    pub fn since(&self, start: usize) -> Vec<TrialEvent> {
+        self.lock().0.get(start..).map(<[TrialEvent]>::to_vec).unwrap_or_default()
+    }
+
     /// Events not recorded because the log was full.
     pub fn dropped(&self) -> u64 {
         self.lock().1

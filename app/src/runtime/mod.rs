@@ -35,6 +35,7 @@ pub mod control_thread;
 pub mod hand_backend;
 pub mod messages;
 pub mod perception_thread;
+pub mod recording;
 pub mod scripted_user;
 pub mod trial;
 pub mod world;
@@ -61,6 +62,7 @@ use messages::{
 use perception_thread::{ParamUpdate, PerceptionChannels, PerceptionStage, spawn_perception_thread};
 use scripted_user::{ScriptedUser, UserObservation, UserPhase};
 use trial::{TrialParams, TrialRecorder, TrialSpec, world_event_log};
+use recording::{RecordingOutcome, RecordingSink, SessionRecorder};
 use world::{ContactPhase, World};
 
 /// Capacity of the parameter-update queue: a GUI slider dragged faster than frames come makes a
@@ -140,6 +142,8 @@ pub struct RuntimeConfig {
     pub clock: Arc<dyn Clock>,
     /// Who moves the hand.
     pub user: UserSource,
+    /// Where to record the session, if anywhere ([`recording`]).
+    pub recording: Option<RecordingSink>,
 }
 
 impl std::fmt::Debug for RuntimeConfig {
@@ -203,6 +207,7 @@ pub struct RuntimeHandle {
     recorder: Arc<Mutex<Option<TrialRecorder>>>,
     user: Arc<Mutex<UserShared>>,
     started_at: Timestamp,
+    session: Option<Arc<SessionRecorder>>,
 }
 
 /// What a stopped runtime leaves.
@@ -222,6 +227,8 @@ pub struct RuntimeOutcome {
     pub failed_thread: Option<String>,
     /// Threads left running (detached) because they did not stop in time.
     pub detached: Vec<String>,
+    /// The session recording, when one was configured.
+    pub recording: Option<RecordingOutcome>,
     pub(crate) recorder: TrialRecorder,
 }
 
@@ -246,7 +253,7 @@ pub struct Runtime;
 impl Runtime {
     /// Starts the four threads (see the module docs).
     pub fn start(config: RuntimeConfig) -> Result<RuntimeHandle, RuntimeError> {
-        let RuntimeConfig { scene, place, seed, params, backend, clock, user: source } = config;
+        let RuntimeConfig { scene, place, seed, params, backend, clock, user: source, recording } = config;
         let spec = TrialSpec {
             scene: scene.id.ok_or_else(|| RuntimeError("the runtime needs a library scene".into()))?,
             place,
@@ -270,6 +277,18 @@ impl Runtime {
         let mut control = ControlStage::new(params.control, calibration);
         let started_at = clock.now();
         control.start_trial(started_at);
+        let events = EventLog::new(trial::EVENT_LOG_CAPACITY);
+        let session = match recording {
+            Some(sink) => Some(SessionRecorder::start(
+                sink,
+                &recording::session_extra(world.scene(), place, seed),
+                Arc::clone(&clock),
+                &perception_params,
+                &params,
+                events.clone(),
+            )?),
+            None => None,
+        };
         let perception = PerceptionStage::new(perception_params);
 
         let stop = Arc::new(AtomicBool::new(false));
@@ -282,7 +301,6 @@ impl Runtime {
         let world_snapshots: Slot<WorldSnapshot> = Slot::new();
         let user_input: Slot<UserInput> = Slot::new();
         let updates = BoundedQueue::new(PARAM_QUEUE_CAPACITY);
-        let events = EventLog::new(trial::EVENT_LOG_CAPACITY);
         let recorder = Arc::new(Mutex::new(Some(TrialRecorder::new(started_at, params.perception.source))));
         let user = Arc::new(Mutex::new(UserShared::default()));
         let spawn_err =
@@ -290,9 +308,13 @@ impl Runtime {
 
         let control_thread = {
             let rec = Arc::clone(&recorder);
+            let session = session.clone();
             let observer: control_thread::TickObserver = Box::new(move |tick| {
                 if let Some(r) = lock(&rec).as_mut() {
                     r.ticked(tick);
+                }
+                if let Some(s) = &session {
+                    s.ticked(tick);
                 }
             });
             let channels = ControlChannels {
@@ -315,9 +337,13 @@ impl Runtime {
 
         let perception_thread = {
             let rec = Arc::clone(&recorder);
+            let session = session.clone();
             let observer: perception_thread::OutputObserver = Box::new(move |out| {
                 if let Some(r) = lock(&rec).as_mut() {
                     r.perceived(out);
+                }
+                if let Some(s) = &session {
+                    s.perceived(out);
                 }
             });
             let channels = PerceptionChannels {
@@ -344,6 +370,7 @@ impl Runtime {
                 Arc::clone(&clock),
             );
             let perceive_when_volitional = params.perceive_when_volitional;
+            let session = session.clone();
             let (camera, period) = {
                 let w = lock(&world);
                 (w.camera().clone(), Duration::from_secs_f64(1.0 / w.params().frame_rate_hz))
@@ -359,7 +386,11 @@ impl Runtime {
                         if perceive_when_volitional || !volitional {
                             let wrist = control.and_then(|c| c.hand).map_or(f32::NAN, |h| h.wrist_rad);
                             let job = lock(&world).frame_job(index, clock.now(), wrist);
-                            frames.publish(job.render(&camera));
+                            let frame = job.render(&camera);
+                            if let Some(s) = &session {
+                                s.frame(&frame);
+                            }
+                            frames.publish(frame);
                         }
                         index += 1;
                         next = next_deadline(next, period);
@@ -473,6 +504,7 @@ impl Runtime {
             recorder,
             user,
             started_at,
+            session,
         })
     }
 }
@@ -510,9 +542,19 @@ impl RuntimeHandle {
         lock(&self.world).scene().clone()
     }
 
-    /// Queues a parameter update for the next frame boundary; false once stopped.
+    /// Queues a parameter update for the next frame boundary; false once stopped. A
+    /// recording session logs it in the order the perception stage applies it.
     pub fn update_params(&self, update: ParamUpdate) -> bool {
-        self.updates.push(update)
+        match &self.session {
+            Some(s) => s.update_params(&update, || self.updates.push(update.clone())),
+            None => self.updates.push(update),
+        }
+    }
+
+    /// The session recorder, when the runtime records ([`RuntimeConfig::recording`]): its
+    /// counters (`stats().dropped_full` = messages lost to a full queue), bookmarks, ring saves.
+    pub fn recording(&self) -> Option<&SessionRecorder> {
+        self.session.as_deref()
     }
 
     /// Moves the hand and sets the muscles (with [`UserSource::External`]).
@@ -604,6 +646,7 @@ impl RuntimeHandle {
         if let Some(h) = self.threads.perception.take() {
             note("dorsal-perception", join_within(h, STOP_JOIN_SECS).map(|r| r.is_some()), &mut failed);
         }
+        let recording = self.session.take().map(|s| s.finish(&trial));
         let user = lock(&self.user);
         let recorder = lock(&self.recorder)
             .take()
@@ -616,6 +659,7 @@ impl RuntimeHandle {
             link_never_up,
             failed_thread: failed,
             detached,
+            recording,
             recorder,
         }
     }
@@ -652,6 +696,7 @@ mod tests {
             backend,
             clock: Arc::clone(&clock),
             user: UserSource::External,
+            recording: None,
         })
         .expect("starts");
         handle.set_user_input(UserInput {

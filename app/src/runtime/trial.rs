@@ -618,6 +618,7 @@ pub fn run_realtime_trial(
         backend,
         clock: std::sync::Arc::clone(&clock),
         user: UserSource::Scripted,
+        recording: None,
     })?;
     let params = &spec.params;
     let start = handle.started_at();

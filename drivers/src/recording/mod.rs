@@ -182,6 +182,16 @@ pub enum Record {
     Scene(SceneMarkers),
     /// A transform for `/tf`.
     Transform(TransformRecord),
+    /// An already encoded message, written as it is on its channel (copying a recording, e.g.
+    /// to append bookmarks); nothing else is derived from it.
+    Raw {
+        /// The channel.
+        channel: Channel,
+        /// The message's log time.
+        timestamp: Timestamp,
+        /// The message bytes in the channel's encoding.
+        data: Vec<u8>,
+    },
 }
 
 impl Record {
@@ -193,6 +203,7 @@ impl Record {
             Self::Cloud(c) => c.timestamp,
             Self::Scene(s) => s.timestamp,
             Self::Transform(t) => t.timestamp,
+            Self::Raw { timestamp, .. } => *timestamp,
         }
     }
 
@@ -203,6 +214,7 @@ impl Record {
             + match self {
                 Self::Depth(f) => f.z16.len() * size_of::<u16>(),
                 Self::Json { json, .. } => json.len(),
+                Self::Raw { data, .. } => data.len(),
                 Self::Cloud(c) => {
                     c.points_m.len() * size_of::<glam::Vec3>() + c.labels.len() * size_of::<u32>()
                 }

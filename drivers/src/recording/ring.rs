@@ -340,16 +340,18 @@ fn run_ring(
 }
 
 /// Writes records to a new MCAP file (the format of a session recording).
-pub fn save_records<'a>(
+/// `records` may be borrowed or owned (streamed, e.g. from a [`super::SessionReader`]).
+pub fn save_records<R: std::borrow::Borrow<Record>>(
     path: &Path,
     info: &SessionInfo,
     params: &WriterParams,
-    records: impl IntoIterator<Item = &'a Record>,
+    records: impl IntoIterator<Item = R>,
 ) -> Result<RingSaveReport, RecordingError> {
     let mut sink = Sink::create(path, info, params)?;
     let (mut n, mut messages) = (0usize, 0u64);
     let mut range: Option<(Timestamp, Timestamp)> = None;
     for r in records {
+        let r = r.borrow();
         messages += sink.write(r)?;
         n += 1;
         let t = r.timestamp();

@@ -584,6 +584,10 @@ impl Sink {
                 self.put(*channel, log_ns, json)?;
                 n += 1;
             }
+            Record::Raw { channel, data, .. } => {
+                self.put(*channel, log_ns, data)?;
+                n += 1;
+            }
             Record::Cloud(c) => {
                 self.put(Channel::FoxgloveCloud, log_ns, &foxglove::point_cloud_json(c))?;
                 n += 1;
