@@ -19,7 +19,7 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Measure the perception pipeline's accuracy on every simulated Table 1 target.
     Eval(cli::eval::EvalArgs),
-    /// Run the perception pipeline on one frame from a PCD or PLY file.
+    /// Run the perception pipeline on one frame from a PCD/PLY file or a recording (MCAP, .bag, .db3).
     Fit(cli::fit::FitArgs),
     /// Run the simulated hand behind the Michelangelo bridge's UDP protocol.
     HandSim(cli::hand_sim::HandSimArgs),

@@ -1,4 +1,5 @@
-//! `dorsal fit FILE`: the perception pipeline on one frame from a point-cloud file.
+//! `dorsal fit FILE [--frame N]`: the perception pipeline on one frame from a point-cloud file
+//! (PCD, PLY) or from any recording (a Dorsal MCAP session, a RealSense `.bag` or `.db3`).
 
 use std::path::PathBuf;
 
@@ -16,8 +17,12 @@ use super::summary::median;
 /// Options of `dorsal fit`.
 #[derive(Debug, Args)]
 pub struct FitArgs {
-    /// A PCD or PLY file (metres, camera frame: x right, y down, z forward).
+    /// A PCD or PLY file (metres, camera frame: x right, y down, z forward), or a recording:
+    /// Dorsal MCAP session, RealSense `.bag` (ROS1) or `.db3` (ROS2).
     pub file: PathBuf,
+    /// The depth frame of a recording, 0-based in file order.
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
     /// Crop box as two corners `x0,y0,z0,x1,y1,z1` in metres (default: the paper's box,
     /// 150 x 150 x 250 mm from 115 mm in front of the camera).
     #[arg(long, allow_hyphen_values = true)]
@@ -79,8 +84,12 @@ pub fn run(args: &FitArgs) -> Result<()> {
     let mut params = load_params(args.params.as_ref())?;
     params.seed = args.seed;
     apply_crop_and_aim(&mut params, args.crop.as_deref(), args.aim.as_deref())?;
-    let file = dorsal_drivers::formats::read_cloud(&args.file)?;
-    let cloud: PointCloud = file.cloud;
+    let cloud: PointCloud = if dorsal_app::session::source::is_recording(&args.file) {
+        let source = dorsal_app::session::DepthSource::open(&args.file)?;
+        source.frame(args.frame)?.to_point_cloud()
+    } else {
+        dorsal_drivers::formats::read_cloud(&args.file)?.cloud
+    };
     let range = WristRange::default();
     let socket_from_camera = socket_from_camera(args.wrist_deg.to_radians(), &range, &CameraMount::default());
 
@@ -102,7 +111,11 @@ pub fn run(args: &FitArgs) -> Result<()> {
         let target = PointCloud::unorganized(result.target_points_m());
         dorsal_drivers::formats::write_pcd(path, &target, &[], dorsal_drivers::formats::PcdEncoding::Binary)?;
     }
-    let name = args.file.display().to_string();
+    let name = if dorsal_app::session::source::is_recording(&args.file) {
+        format!("{} frame {}", args.file.display(), args.frame)
+    } else {
+        args.file.display().to_string()
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result_json(&name, &result, &timings))?);
     } else {
