@@ -44,12 +44,28 @@ pub struct RecordArgs {
     /// Trial parameters as JSON (`TrialParams`; missing fields take their defaults).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Rate of the Foxglove depth images (`/camera/depth/image`), Hz; 0 writes none (the raw
+    /// depth stream always has every frame).
+    #[arg(long, default_value_t = 10.0)]
+    pub foxglove_image_hz: f64,
+    /// Leave out the Foxglove point clouds (`/perception/cloud`), the largest channel after
+    /// the depth stream (replay does not need them).
+    #[arg(long)]
+    pub no_clouds: bool,
     /// The output file.
     #[arg(long)]
     pub out: PathBuf,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+fn writer_params(image_hz: f64, clouds: bool) -> Result<WriterParams> {
+    if !(image_hz.is_finite() && image_hz >= 0.0) {
+        bail!("--foxglove-image-hz must be 0 or a positive rate, got {image_hz}");
+    }
+    let interval = (image_hz > 0.0).then(|| (1e9 / image_hz).round() as u64);
+    Ok(WriterParams { foxglove_image_interval_ns: interval, foxglove_clouds: clouds, ..WriterParams::default() })
 }
 
 fn load_params(path: Option<&PathBuf>) -> Result<TrialParams> {
@@ -80,7 +96,7 @@ pub fn run(args: &RecordArgs) -> Result<()> {
                 seconds: args.seconds,
                 out: args.out.clone(),
                 params,
-                writer: WriterParams::default(),
+                writer: writer_params(args.foxglove_image_hz, !args.no_clouds)?,
                 info,
             };
             let s = record_sim(&opts, |p| {

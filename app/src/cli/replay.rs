@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
+use dorsal_app::session::flags::{Flag, FlagParams, find_flags};
 use dorsal_app::session::replay::{FrameDecisions, ReplayParams, ReplayReport, replay};
 use dorsal_drivers::recording::SessionReader;
 
@@ -66,8 +67,9 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         eprintln!("note: {} was cut off: {} (replaying what is complete)", args.file.display(), r.reason);
     }
     let report = replay(&reader, &mode)?;
+    let flags = find_flags(&reader, &FlagParams::default())?;
     if args.json {
-        println!("{}", serde_json::to_string(&json(&report))?);
+        println!("{}", serde_json::to_string(&json(&report, &flags))?);
         return Ok(());
     }
     let start = report.comparisons.first().map(|c| c.timestamp);
@@ -97,17 +99,24 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     if report.missing_updates > 0 {
         println!("{} recorded parameter updates are missing from the file", report.missing_updates);
     }
+    println!("{} flags in the recording", flags.len());
+    for f in &flags {
+        let t = start.map_or(0.0, |s| f.timestamp.secs_since(s));
+        let frame = f.frame_index.map_or(String::new(), |i| format!(" frame {i}"));
+        println!("  {t:7.3} s{frame}: {}: {}", f.kind.name(), f.detail);
+    }
     Ok(())
 }
 
 /// The `--json` object.
-pub fn json(r: &ReplayReport) -> serde_json::Value {
+pub fn json(r: &ReplayReport, flags: &[Flag]) -> serde_json::Value {
     serde_json::json!({
         "frames": r.frames,
         "differences": r.differences,
         "differing_frames": r.differing_frames,
         "missing_frames": r.missing_frames,
         "missing_updates": r.missing_updates,
+        "flags": flags,
         "per_frame": r.comparisons,
     })
 }

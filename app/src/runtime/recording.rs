@@ -170,6 +170,8 @@ struct State {
     events_seen: usize,
     /// The previous control mode (to tell a takeover).
     mode: Mode,
+    /// The newest perception parameters logged (JSON), re-logged when a ring is saved.
+    current: Value,
 }
 
 /// The runtime's recorder (shared by the threads; see the module docs).
@@ -225,7 +227,11 @@ impl SessionRecorder {
         let rec = Self {
             logger,
             target: Mutex::new(target),
-            state: Mutex::new(State { seeds: vec![perception.pipeline.seed], ..State::default() }),
+            state: Mutex::new(State {
+                seeds: vec![perception.pipeline.seed],
+                current: json(perception),
+                ..State::default()
+            }),
             updates: Mutex::new(()),
             events,
             source: perception.source,
@@ -433,6 +439,7 @@ impl SessionRecorder {
             match update {
                 ParamUpdate::Perception(p) => {
                     s.seeds.push(p.pipeline.seed);
+                    s.current = json(p.as_ref());
                     drop(s);
                     self.param(t, PARAM_PERCEPTION, json(p.as_ref()), SOURCE_RUNTIME);
                 }
@@ -452,8 +459,16 @@ impl SessionRecorder {
     }
 
     /// Saves the ring's last seconds to `path` (ring sinks only; an error for a file sink).
+    /// The parameters in force are logged again first (source [`SOURCE_INITIAL`]), since the
+    /// ring has long dropped the ones written at the start; a replay of a saved ring starts
+    /// from them, with filters that begin empty where the live ones were already full.
     pub fn save_ring(&self, path: &Path) -> Result<RingSaveJob, RuntimeError> {
-        match &*lock(&self.target) {
+        let target = lock(&self.target);
+        if let Target::Ring(Some(_)) = &*target {
+            let current = lock(&self.state).current.clone();
+            self.param(self.clock.now(), PARAM_PERCEPTION, current, SOURCE_INITIAL);
+        }
+        match &*target {
             Target::Ring(Some(h)) => h.save(path).map_err(|e| RuntimeError(format!("recording: {e}"))),
             Target::Ring(None) => Err(RuntimeError("recording: the ring has stopped".into())),
             Target::File(_) => Err(RuntimeError("recording: the session records to a file, not a ring".into())),

@@ -84,6 +84,11 @@ pub struct WriterParams {
     /// measured on the 2-core machine it makes the depth stream 18 % smaller after zstd
     /// (223.5 against 274.1 MB per minute) at the same CPU.
     pub depth_filter: DepthFilter,
+    /// Write `foxglove.PointCloud` messages (`/perception/cloud`). Default true. A cloud is the
+    /// voxelised scene as base64 JSON (20 bytes per voxel, several thousand voxels near an
+    /// object), so at the perception rate it can outweigh the depth stream; small sample
+    /// sessions switch it off (Dorsal's replay does not need it).
+    pub foxglove_clouds: bool,
 }
 
 impl Default for WriterParams {
@@ -98,6 +103,7 @@ impl Default for WriterParams {
             zstd_threads: 0,
             foxglove_image_interval_ns: Some(100_000_000),
             depth_filter: DepthFilter::DeltaPlanes,
+            foxglove_clouds: true,
         }
     }
 }
@@ -589,8 +595,10 @@ impl Sink {
                 n += 1;
             }
             Record::Cloud(c) => {
-                self.put(Channel::FoxgloveCloud, log_ns, &foxglove::point_cloud_json(c))?;
-                n += 1;
+                if self.params.foxglove_clouds {
+                    self.put(Channel::FoxgloveCloud, log_ns, &foxglove::point_cloud_json(c))?;
+                    n += 1;
+                }
             }
             Record::Scene(s) => {
                 self.put(Channel::FoxgloveScene, log_ns, &foxglove::scene_update_json(s))?;
