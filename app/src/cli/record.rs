@@ -12,7 +12,7 @@ use clap::Args;
 
 use dorsal_app::runtime::perception_thread::PerceptionParams;
 use dorsal_app::runtime::trial::TrialParams;
-use dorsal_app::session::record::{RecordSummary, SimRecordOptions, record_depth_file, record_sim};
+use dorsal_app::session::record::{RecordSummary, SimRecordOptions, SimUser, record_depth_file, record_sim};
 use dorsal_drivers::recording::{SessionInfo, WriterParams};
 use dorsal_drivers::sim::SceneId;
 
@@ -32,6 +32,10 @@ pub struct RecordArgs {
     /// Seed of every noise source.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// With `--source sim`: hold the hand still at grasping distance, camera on the target,
+    /// instead of the scripted user (a long recording at full load).
+    #[arg(long)]
+    pub hold: bool,
     /// Seconds to record (`--source sim`), real time.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
@@ -96,6 +100,7 @@ pub fn run(args: &RecordArgs) -> Result<()> {
                 seconds: args.seconds,
                 out: args.out.clone(),
                 params,
+                user: if args.hold { SimUser::HoldAtTarget } else { SimUser::Scripted },
                 writer: writer_params(args.foxglove_image_hz, !args.no_clouds)?,
                 info,
             };

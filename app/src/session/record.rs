@@ -22,7 +22,9 @@ use crate::runtime::messages::{CameraFrame, EventLog};
 use crate::runtime::perception_thread::{PerceptionParams, PerceptionStage};
 use crate::runtime::recording::{RecordingSink, SessionRecorder, info_keys};
 use crate::runtime::trial::TrialParams;
-use crate::runtime::{Runtime, RuntimeConfig, UserSource};
+use crate::runtime::world::World;
+use crate::runtime::{Runtime, RuntimeConfig, UserInput, UserSource};
+use dorsal_drivers::emg::EmgActivation;
 
 /// How often [`record_sim`] reports progress, seconds.
 pub const PROGRESS_INTERVAL_SECS: f64 = 0.5;
@@ -31,6 +33,18 @@ pub const PROGRESS_INTERVAL_SECS: f64 = 0.5;
 pub const QUEUE_HIGH_WATER: f64 = 0.5;
 /// How long [`record_depth_file`] sleeps while the queue drains.
 const DRAIN_POLL: Duration = Duration::from_millis(2);
+
+/// Who moves the hand in [`record_sim`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SimUser {
+    /// The trial's scripted user: approach, pre-shape, takeover, grasp, carry, release.
+    #[default]
+    Scripted,
+    /// The hand held still at grasping distance, the camera on the target, the muscles at
+    /// rest: the controller pre-shapes and holds; the camera sees the object and the table for
+    /// the whole session (the load of a long recording at full rate).
+    HoldAtTarget,
+}
 
 /// What [`record_sim`] records.
 #[derive(Clone, Debug)]
@@ -47,6 +61,8 @@ pub struct SimRecordOptions {
     pub out: PathBuf,
     /// The trial's parameters.
     pub params: TrialParams,
+    /// Who moves the hand.
+    pub user: SimUser,
     /// The writer's parameters.
     pub writer: WriterParams,
     /// About the session (the runtime adds scene, place, seed and the expected grasp).
@@ -118,6 +134,14 @@ pub fn record_sim(opts: &SimRecordOptions, mut progress: impl FnMut(&RecordProgr
     let backend = HandBackend::in_process(opts.params.hand, opts.params.emg, opts.seed)
         .map_err(|e| anyhow::anyhow!("simulated hand: {e}"))?;
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
+    let hold = match opts.user {
+        SimUser::Scripted => None,
+        SimUser::HoldAtTarget => {
+            let w = World::new(scene.clone(), opts.place, opts.params.world, 0, opts.params.hand.initial_wrist_rad)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            Some(w.path().pose_at(1.0, opts.params.hand.initial_wrist_rad).world_from_socket)
+        }
+    };
     let sink = RecordingSink::File { path: opts.out.clone(), info: opts.info.clone(), writer: opts.writer.clone() };
     let handle = Runtime::start(RuntimeConfig {
         scene,
@@ -125,8 +149,8 @@ pub fn record_sim(opts: &SimRecordOptions, mut progress: impl FnMut(&RecordProgr
         seed: opts.seed,
         params: opts.params.clone(),
         backend,
-        clock,
-        user: UserSource::Scripted,
+        clock: Arc::clone(&clock),
+        user: if hold.is_some() { UserSource::External } else { UserSource::Scripted },
         recording: Some(sink),
     })
     .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -134,6 +158,13 @@ pub fn record_sim(opts: &SimRecordOptions, mut progress: impl FnMut(&RecordProgr
     let total = Duration::from_secs_f64(opts.seconds);
     let tick = Duration::from_secs_f64(PROGRESS_INTERVAL_SECS);
     while start.elapsed() < total {
+        if let Some(pose) = hold {
+            handle.set_user_input(UserInput {
+                timestamp: clock.now(),
+                world_from_socket: pose,
+                activation: EmgActivation::REST,
+            });
+        }
         std::thread::sleep(tick.min(total.saturating_sub(start.elapsed())));
         if let Some(r) = handle.recording() {
             progress(&RecordProgress {
