@@ -31,6 +31,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// The simulated scenes.
     Scene(cli::scene::SceneArgs),
+    /// Open a session recording in the GUI (timeline, plots, flags, what-if).
+    View(cli::view::ViewArgs),
     /// Run one headless trial: approach, pre-shape, EMG takeover, grasp, carry to B, release.
     Trial(cli::trial::TrialArgs),
 }
@@ -47,6 +49,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Render(args)) => cli::render::run(args),
         Some(Command::Scene(args)) => cli::scene::run(args),
         Some(Command::Trial(args)) => cli::trial::run(args),
+        Some(Command::View(args)) => cli::view::run(args),
         None => dorsal_app::gui::run(),
     };
     match result {

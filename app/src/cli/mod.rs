@@ -14,3 +14,4 @@ pub mod sim_view;
 pub mod summary;
 pub mod sweep;
 pub mod trial;
+pub mod view;

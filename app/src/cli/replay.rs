@@ -24,6 +24,9 @@ pub struct ReplayArgs {
     /// Print one JSON object: `frames`, `differences`, `differing_frames`, and per frame.
     #[arg(long)]
     pub json: bool,
+    /// Open the recording in the GUI instead (the same as `dorsal view`).
+    #[arg(long)]
+    pub gui: bool,
 }
 
 fn describe(d: &FrameDecisions) -> String {
@@ -61,6 +64,9 @@ pub fn load_override(path: Option<&PathBuf>) -> Result<ReplayParams> {
 
 /// Runs the command.
 pub fn run(args: &ReplayArgs) -> Result<()> {
+    if args.gui {
+        return super::view::open(&args.file);
+    }
     let mode = load_override(args.params.as_ref())?;
     let reader = SessionReader::open(&args.file).with_context(|| format!("opening {}", args.file.display()))?;
     if let Some(r) = reader.recovery() {
