@@ -20,7 +20,8 @@ use dorsal_drivers::sim::SceneId;
 #[derive(Debug, Args)]
 pub struct RecordArgs {
     /// `sim` (the simulator and the scripted user, real time), or `bag:FILE`, `db3:FILE`,
-    /// `mcap:FILE` (a recording's depth frames through the perception stage).
+    /// `mcap:FILE` (a recording's depth frames through the perception stage), or `realsense`
+    /// (the live camera; needs the `realsense` feature).
     #[arg(long, default_value = "sim")]
     pub source: String,
     /// The scene (with `--source sim`): phase1/01 .. phase1/10 or phase2/A .. phase2/D.
@@ -85,70 +86,91 @@ fn load_params(path: Option<&PathBuf>) -> Result<TrialParams> {
 /// Runs the command.
 pub fn run(args: &RecordArgs) -> Result<()> {
     let params = load_params(args.params.as_ref())?;
-    let summary = match args.source.split_once(':') {
-        None if args.source == "sim" => {
-            let scene: SceneId = args.scene.parse().map_err(|e| anyhow::anyhow!("--scene {}: {e}", args.scene))?;
-            let info = SessionInfo {
-                session: args.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
-                description: format!("dorsal record --source sim --scene {scene} --place {}", args.place),
-                ..SessionInfo::default()
-            };
-            let opts = SimRecordOptions {
-                scene,
-                place: args.place,
-                seed: args.seed,
-                seconds: args.seconds,
-                out: args.out.clone(),
-                params,
-                user: if args.hold { SimUser::HoldAtTarget } else { SimUser::Scripted },
-                writer: writer_params(args.foxglove_image_hz, !args.no_clouds)?,
-                info,
-            };
-            let s = record_sim(&opts, |p| {
-                eprint!(
-                    "\rrecording {:5.1} / {:.1} s: {} messages, {:.1} MB, queue {}/{}, dropped {}   ",
-                    p.elapsed_secs,
-                    p.total_secs,
-                    p.stats.written,
-                    p.stats.bytes as f64 / 1e6,
-                    p.stats.queue_depth,
-                    p.stats.queue_capacity,
-                    p.stats.dropped_full
-                );
-                let _ = std::io::stderr().flush();
-            })?;
-            eprintln!();
-            s
-        }
-        Some(("bag" | "db3" | "mcap", file)) => {
-            let perception: PerceptionParams = params.perception;
-            let s = record_depth_file(
-                file.as_ref(),
-                &args.out,
-                &perception,
-                args.wrist_deg.to_radians(),
-                args.frames,
-                |i, n| {
-                    eprint!("\rframe {i} / {n}   ");
-                    let _ = std::io::stderr().flush();
-                },
-            )?;
-            eprintln!();
-            s
-        }
-        Some(("realsense", _)) | None if args.source == "realsense" || args.source.starts_with("realsense") => {
-            bail!(
-                "--source realsense needs the live camera, built with `--features realsense` and Intel's \
-                 librealsense2 (see the README); this build records from `sim` or a file"
-            )
-        }
-        _ => bail!("--source {}: expected sim, bag:FILE, db3:FILE or mcap:FILE", args.source),
+    let summary = match args.source.as_str() {
+        "sim" => record_sim_source(args, params)?,
+        "realsense" => record_live(args, &params.perception)?,
+        other => match other.split_once(':') {
+            Some(("bag" | "db3" | "mcap", file)) => {
+                let s = record_depth_file(
+                    file.as_ref(),
+                    &args.out,
+                    &params.perception,
+                    args.wrist_deg.to_radians(),
+                    args.frames,
+                    frame_progress,
+                )?;
+                eprintln!();
+                s
+            }
+            _ => bail!("--source {other}: expected sim, realsense, bag:FILE, db3:FILE or mcap:FILE"),
+        },
     };
     print_summary(&summary, args.json)?;
     if summary.lost() > 0 {
         bail!("{} messages were lost (see the summary)", summary.lost());
     }
     Ok(())
+}
+
+fn frame_progress(i: usize, n: usize) {
+    eprint!("\rframe {i} / {n}   ");
+    let _ = std::io::stderr().flush();
+}
+
+fn record_sim_source(args: &RecordArgs, params: TrialParams) -> Result<RecordSummary> {
+    let scene: SceneId = args.scene.parse().map_err(|e| anyhow::anyhow!("--scene {}: {e}", args.scene))?;
+    let info = SessionInfo {
+        session: args.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        description: format!("dorsal record --source sim --scene {scene} --place {}", args.place),
+        ..SessionInfo::default()
+    };
+    let opts = SimRecordOptions {
+        scene,
+        place: args.place,
+        seed: args.seed,
+        seconds: args.seconds,
+        out: args.out.clone(),
+        params,
+        user: if args.hold { SimUser::HoldAtTarget } else { SimUser::Scripted },
+        writer: writer_params(args.foxglove_image_hz, !args.no_clouds)?,
+        info,
+    };
+    let s = record_sim(&opts, |p| {
+        eprint!(
+            "\rrecording {:5.1} / {:.1} s: {} messages, {:.1} MB, queue {}/{}, dropped {}   ",
+            p.elapsed_secs,
+            p.total_secs,
+            p.stats.written,
+            p.stats.bytes as f64 / 1e6,
+            p.stats.queue_depth,
+            p.stats.queue_capacity,
+            p.stats.dropped_full
+        );
+        let _ = std::io::stderr().flush();
+    })?;
+    eprintln!();
+    Ok(s)
+}
+
+#[cfg(feature = "realsense")]
+fn record_live(args: &RecordArgs, params: &PerceptionParams) -> Result<RecordSummary> {
+    let s = dorsal_app::session::record::record_live_realsense(
+        &args.out,
+        params,
+        args.seconds,
+        args.wrist_deg.to_radians(),
+        frame_progress,
+    )?;
+    eprintln!();
+    Ok(s)
+}
+
+#[cfg(not(feature = "realsense"))]
+fn record_live(_args: &RecordArgs, _params: &PerceptionParams) -> Result<RecordSummary> {
+    bail!(
+        "--source realsense needs the live camera: build with `--features realsense` and Intel's \
+         librealsense2 installed (see the README)"
+    )
 }
 
 fn print_summary(s: &RecordSummary, json: bool) -> Result<()> {

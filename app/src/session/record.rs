@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
+use dorsal_core::depth::DepthFrame;
 use dorsal_core::frames::{CameraMount, WristRange, socket_from_camera};
 use dorsal_core::time::{Clock, ManualClock, MonotonicClock};
 use dorsal_drivers::recording::{SessionInfo, SessionReader, WriterParams, WriterStats};
@@ -197,15 +198,33 @@ pub fn record_depth_file(
     params: &PerceptionParams,
     wrist_rad: f32,
     max_frames: Option<usize>,
-    mut progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize),
 ) -> Result<RecordSummary> {
     let source = DepthSource::open(input)?;
     let total = max_frames.map_or(source.frame_count(), |m| m.min(source.frame_count()));
-    let first = source.frame(0).ok();
-    let manual = Arc::new(ManualClock::new(first.as_ref().map_or_else(Default::default, |f| f.timestamp)));
-    let clock: Arc<dyn Clock> = Arc::clone(&manual) as Arc<dyn Clock>;
     let mut info = SessionInfo { description: format!("depth frames of {}", input.display()), ..SessionInfo::default() };
     info.extra.insert("source".into(), input.display().to_string());
+    record_frames(source.frames().take(total), total, out, info, params, wrist_rad, progress)
+}
+
+/// Records depth frames from any source through the perception stage (see
+/// [`record_depth_file`]); `total` is for progress only.
+pub fn record_frames(
+    frames: impl Iterator<Item = Result<DepthFrame>>,
+    total: usize,
+    out: &Path,
+    info: SessionInfo,
+    params: &PerceptionParams,
+    wrist_rad: f32,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<RecordSummary> {
+    let mut frames = frames.peekable();
+    let first = match frames.peek() {
+        Some(Ok(f)) => f.timestamp,
+        _ => Default::default(),
+    };
+    let manual = Arc::new(ManualClock::new(first));
+    let clock: Arc<dyn Clock> = Arc::clone(&manual) as Arc<dyn Clock>;
     let sink = RecordingSink::File { path: out.to_path_buf(), info, writer: WriterParams::default() };
     let extra = [(info_keys::SEED, params.pipeline.seed.to_string())];
     let events = EventLog::new(1);
@@ -214,7 +233,7 @@ pub fn record_depth_file(
     let mut stage = PerceptionStage::new(params.clone());
     let range = WristRange::default();
     let pose = socket_from_camera(wrist_rad, &range, &CameraMount::default());
-    for (i, frame) in source.frames().take(total).enumerate() {
+    for (i, frame) in frames.enumerate() {
         let depth = frame?;
         manual.set(depth.timestamp);
         let frame = CameraFrame { depth, wrist_rad, socket_from_camera: pose, truth: None };
@@ -230,6 +249,34 @@ pub fn record_depth_file(
         bail!("{}: finishing the recording failed: {e}", out.display());
     }
     RecordSummary::of_file(out, rec.stats, None)
+}
+
+/// Records `seconds` of the live RealSense camera ([`dorsal_drivers::realsense::live`]) through
+/// the perception stage (see [`record_frames`]); frames the pipeline is too slow for are
+/// dropped by the camera's own queue, as live.
+#[cfg(feature = "realsense")]
+pub fn record_live_realsense(
+    out: &Path,
+    params: &PerceptionParams,
+    seconds: f64,
+    wrist_rad: f32,
+    progress: impl FnMut(usize, usize),
+) -> Result<RecordSummary> {
+    use dorsal_drivers::realsense::live::{LiveCamera, LiveParams};
+    if !(seconds.is_finite() && seconds > 0.0) {
+        bail!("--seconds must be a positive number of seconds, got {seconds}");
+    }
+    let mut camera = LiveCamera::open(LiveParams::default()).context("opening the RealSense camera")?;
+    let info = SessionInfo {
+        description: format!("live RealSense {}", camera.camera().name),
+        ..SessionInfo::default()
+    };
+    let deadline = Instant::now() + Duration::from_secs_f64(seconds);
+    let frames = std::iter::from_fn(move || {
+        (Instant::now() < deadline).then(|| camera.next_frame().map_err(anyhow::Error::from))
+    });
+    let nominal = (seconds * f64::from(LiveParams::default().fps_hz)).round() as usize;
+    record_frames(frames, nominal, out, info, params, wrist_rad, progress)
 }
 
 fn wait_for_queue(r: &SessionRecorder) {
