@@ -47,7 +47,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use dorsal_core::control::TrialSummary;
+use dorsal_core::control::{EmgCalibration, TrialSummary};
 use dorsal_core::geometry::Isometry3;
 use dorsal_core::time::{Clock, Timestamp};
 use dorsal_drivers::emg::EmgActivation;
@@ -113,6 +113,16 @@ pub struct WorldSnapshot {
     pub user_phase: Option<UserPhase>,
     /// Frames rendered.
     pub frames: u64,
+}
+
+/// A camera frame with the camera's pose at capture, for display (the GUI's cloud and depth
+/// inset).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CapturedFrame {
+    /// Where the camera was when it took the frame, world frame.
+    pub world_from_camera: Isometry3,
+    /// The frame.
+    pub frame: CameraFrame,
 }
 
 /// The newest of everything, for display.
@@ -197,6 +207,7 @@ pub struct RuntimeHandle {
     threads: Threads,
     world: Arc<Mutex<World>>,
     frames: Slot<CameraFrame>,
+    captured: Slot<Arc<CapturedFrame>>,
     outputs: Slot<Arc<PerceptionOutput>>,
     snapshots: Slot<ControlSnapshot>,
     sim: Slot<SimControl>,
@@ -253,6 +264,15 @@ pub struct Runtime;
 impl Runtime {
     /// Starts the four threads (see the module docs).
     pub fn start(config: RuntimeConfig) -> Result<RuntimeHandle, RuntimeError> {
+        Self::start_with_calibration(config, None)
+    }
+
+    /// [`Runtime::start`] with an EMG calibration recorded by the caller (the GUI's rest and
+    /// maximum-contraction recordings); `None` calibrates from the simulated electrodes.
+    pub fn start_with_calibration(
+        config: RuntimeConfig,
+        calibration: Option<EmgCalibration>,
+    ) -> Result<RuntimeHandle, RuntimeError> {
         let RuntimeConfig { scene, place, seed, params, backend, clock, user: source, recording } = config;
         let spec = TrialSpec {
             scene: scene.id.ok_or_else(|| RuntimeError("the runtime needs a library scene".into()))?,
@@ -273,7 +293,10 @@ impl Runtime {
             )),
             UserSource::External => None,
         };
-        let calibration = calibrate_emg(&params.emg, seed).map_err(RuntimeError)?;
+        let calibration = match calibration {
+            Some(c) => c,
+            None => calibrate_emg(&params.emg, seed).map_err(RuntimeError)?,
+        };
         let mut control = ControlStage::new(params.control, calibration);
         let started_at = clock.now();
         control.start_trial(started_at);
@@ -295,6 +318,7 @@ impl Runtime {
         let estop = Arc::new(AtomicBool::new(false));
         let world = Arc::new(Mutex::new(world));
         let frames: Slot<CameraFrame> = Slot::new();
+        let captured: Slot<Arc<CapturedFrame>> = Slot::new();
         let outputs: Slot<Arc<PerceptionOutput>> = Slot::new();
         let snapshots: Slot<ControlSnapshot> = Slot::new();
         let sim: Slot<SimControl> = Slot::new();
@@ -362,9 +386,10 @@ impl Runtime {
         };
 
         let camera_thread = {
-            let (world, frames, snapshots, stop, clock) = (
+            let (world, frames, captured, snapshots, stop, clock) = (
                 Arc::clone(&world),
                 frames.clone(),
+                captured.clone(),
                 snapshots.clone(),
                 Arc::clone(&stop),
                 Arc::clone(&clock),
@@ -390,6 +415,8 @@ impl Runtime {
                             if let Some(s) = &session {
                                 s.frame(&frame);
                             }
+                            let world_from_camera = job.world_from_camera;
+                            captured.publish(Arc::new(CapturedFrame { world_from_camera, frame: frame.clone() }));
                             frames.publish(frame);
                         }
                         index += 1;
@@ -494,6 +521,7 @@ impl Runtime {
             },
             world,
             frames,
+            captured,
             outputs,
             snapshots,
             sim,
@@ -535,6 +563,11 @@ impl RuntimeHandle {
             perception: self.outputs.latest().map(|(_, p)| p),
             world: self.world_snapshots.latest().map(|(_, w)| w),
         }
+    }
+
+    /// The newest camera frame with its pose (for display; perception takes its own copy).
+    pub fn latest_frame(&self) -> Option<Arc<CapturedFrame>> {
+        self.captured.latest().map(|(_, f)| f)
     }
 
     /// A copy of the scene as it is now (for display).
@@ -597,6 +630,7 @@ impl RuntimeHandle {
     fn signal_stop(&self) {
         self.stop.store(true, Ordering::Release);
         self.frames.close();
+        self.captured.close();
         self.outputs.close();
         self.snapshots.close();
         self.sim.close();
