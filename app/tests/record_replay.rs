@@ -247,3 +247,41 @@ fn the_ring_keeps_the_last_seconds_and_saves_them() {
     let report = replay(&r, &ReplayParams::Recorded).expect("a saved ring replays");
     assert_eq!(report.frames as u64, r.count(Channel::Perception));
 }
+
+fn dorsal(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dorsal")).args(args).output().expect("dorsal runs")
+}
+
+#[test]
+fn the_commands_record_replay_as_json_and_fit_a_recorded_frame() {
+    let out = tmp("cli.mcap");
+    let o = dorsal(&["record", "--source", "sim", "--scene", "phase1/03", "--seconds", "2", "--out", out.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(summary["dropped_full"], 0);
+    assert!(summary["messages"]["/dorsal/depth/z16"].as_u64().is_some_and(|n| n > 0), "{summary}");
+    assert!(summary["mb_per_minute"].as_f64().is_some_and(|m| m > 0.0));
+    let o = dorsal(&["replay", out.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(r["differences"], 0, "{}", r["differing_frames"]);
+    assert_eq!(r["differing_frames"], serde_json::json!([]));
+    let frames = r["frames"].as_u64().expect("frames");
+    let reader = SessionReader::open(&out).expect("opens");
+    assert_eq!(frames, reader.count(Channel::Perception));
+    // What-if from the command line: a partial parameter file.
+    let p = tmp("offset.json");
+    std::fs::write(&p, r#"{"decision": {"size_offset_mm": 1.0}}"#).expect("write");
+    let o = dorsal(&["replay", out.to_str().expect("utf-8"), "--params", p.to_str().expect("utf-8"), "--json"]);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    let decided = reader.count(Channel::DecisionRaw);
+    assert_eq!(r["differences"].as_u64(), Some(decided));
+    // `dorsal fit` on a recorded frame, and an out-of-range frame named in the error.
+    let sample = sample("phase1_03.mcap");
+    let o = dorsal(&["fit", sample.to_str().expect("utf-8"), "--frame", "60", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = dorsal(&["fit", sample.to_str().expect("utf-8"), "--frame", "100000"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("phase1_03.mcap") && err.contains("frame 100000"), "{err}");
+}
