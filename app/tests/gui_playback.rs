@@ -164,3 +164,30 @@ fn what_if_with_recorded_parameters_matches_and_an_edit_marks_frames() {
     h.run();
     h.get_by_label_contains("differs:");
 }
+
+/// Writes `playback.png` (the window on a sample session at a flagged frame, after a what-if
+/// re-run) into `$DORSAL_SCREENSHOTS` when it is set; rendered on wgpu (lavapipe here).
+#[test]
+fn screenshot() {
+    let Some(dir) = std::env::var_os("DORSAL_SCREENSHOTS") else { return };
+    let dir = PathBuf::from(dir);
+    std::fs::create_dir_all(&dir).expect("screenshot folder");
+    let path = sample("phase1_03.mcap");
+    let mut h = Harness::builder().with_size(egui::vec2(1280.0, 800.0)).wgpu().build_eframe(move |cc| {
+        let ctx = cc.egui_ctx.clone();
+        let mut b = PlaybackBackend::open(&path, &ctx, PlaybackParams::default()).expect("opens");
+        b.edited_params_mut().decision.size_offset_mm = 15.0;
+        b.rerun();
+        b.wait_rerun();
+        if let Some(i) = b.flags().iter().position(|f| f.kind == FlagKind::GraspVoteFlip) {
+            b.jump_to_flag(i);
+        }
+        DorsalApp::new(cc, Box::new(b))
+    });
+    h.run_steps(4);
+    let img = h.render().expect("render");
+    let first = img.get_pixel(0, 0);
+    assert!(img.pixels().any(|p| p != first), "the window is drawn");
+    let out = dir.join("playback.png");
+    img.save(&out).unwrap_or_else(|e| panic!("cannot write {}: {e}", out.display()));
+}

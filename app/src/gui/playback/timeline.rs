@@ -75,21 +75,23 @@ pub fn timeline_ui(b: &mut PlaybackBackend, ui: &mut egui::Ui) {
     plots_ui(b, ui);
 }
 
+/// The time marks drawn on every plot (unnamed, so they stay out of the legends): flags
+/// (orange), bookmarks (blue), frames where the re-run differs (red), the cursor (white).
 fn marks(b: &PlaybackBackend) -> Vec<VLine> {
     let d = &b.data;
     let mut v = Vec::new();
     for f in &d.flags {
-        v.push(VLine::new(f.kind.name(), d.secs(f.timestamp)).color(FLAG_COLOR).width(1.0));
+        v.push(VLine::new("", d.secs(f.timestamp)).color(FLAG_COLOR).width(1.0));
     }
     for m in d.bookmarks.iter().chain(&b.pending) {
-        v.push(VLine::new("bookmark", d.secs(m.timestamp)).color(BOOKMARK_COLOR).width(1.5));
+        v.push(VLine::new("", d.secs(m.timestamp)).color(BOOKMARK_COLOR).width(1.5));
     }
     if let Some(r) = &b.report {
         for c in r.comparisons.iter().filter(|c| c.differs()) {
-            v.push(VLine::new("differs", d.secs(c.timestamp)).color(DIFF_COLOR).width(1.0));
+            v.push(VLine::new("", d.secs(c.timestamp)).color(DIFF_COLOR).width(1.0));
         }
     }
-    v.push(VLine::new("cursor", b.cursor_s).color(CURSOR_COLOR).width(1.5));
+    v.push(VLine::new("", b.cursor_s).color(CURSOR_COLOR).width(1.5));
     v
 }
 
