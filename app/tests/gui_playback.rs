@@ -1,5 +1,6 @@
 //! Playback in the GUI (issue 6), headless with kittest: a sample session opens in the shell
-//! with its timeline; stepping, scrubbing, jumping to a flag, adding and saving a bookmark, and
+//! with its timeline; stepping, scrubbing (dragging the time slider), jumping to a flag, adding
+//! and saving a bookmark, playing in a loop, and
 //! a what-if re-run work through the widgets.
 
 use std::path::PathBuf;
@@ -23,11 +24,12 @@ fn harness(path: &std::path::Path) -> Harness<'static, PlaybackBackend> {
     Harness::builder().with_size(egui::vec2(1200.0, 900.0)).build_ui_state(
         |ui, b: &mut PlaybackBackend| {
             b.update(ui.ctx());
+            let w = ui.available_width();
+            ui.allocate_ui(egui::vec2(w, 260.0), |ui| timeline::timeline_ui(b, ui));
             egui::ScrollArea::vertical().show(ui, |ui| {
                 for p in [PanelId::Source, PanelId::Perception, PanelId::Decision, PanelId::Experiment] {
                     b.panel_ui(ui, p);
                 }
-                timeline::timeline_ui(b, ui);
             });
         },
         backend,
@@ -64,10 +66,27 @@ fn step_scrub_and_flags_move_the_cursor_to_frames() {
     h.get_by_label("< Step").click();
     h.run();
     assert_eq!(h.state().frame_position(), Some(0));
-    // Scrub: the cursor moves to the middle; the scene shows that frame.
-    let mid = h.state().data().duration_secs() / 2.0;
-    h.state_mut().seek(mid);
+    // Scrub by dragging the time slider from its start to its middle.
+    let rect = h.get_by_role(egui::accesskit::Role::Slider).rect();
+    let (from, to) = (egui::pos2(rect.left() + 2.0, rect.center().y), rect.center());
+    let button = |pos, pressed| egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Primary,
+        pressed,
+        modifiers: egui::Modifiers::NONE,
+    };
+    h.event(egui::Event::PointerMoved(from));
+    h.event(button(from, true));
+    h.step();
+    for k in 1..=5 {
+        h.event(egui::Event::PointerMoved(from + (to - from) * (k as f32 / 5.0)));
+        h.step();
+    }
+    h.event(button(to, false));
     h.run();
+    let dur = h.state().data().duration_secs();
+    let mid = h.state().cursor_secs();
+    assert!((0.3 * dur..=0.7 * dur).contains(&mid), "dragged to {mid} of {dur} s");
     let pos = h.state().frame_position().expect("a frame");
     assert!(pos > 1 && pos + 1 < h.state().data().frames.len(), "{pos}");
     assert!(h.state().data().secs(h.state().data().frames[pos].timestamp) <= mid);
