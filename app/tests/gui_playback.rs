@@ -1,7 +1,6 @@
 //! Playback in the GUI (issue 6), headless with kittest: a sample session opens in the shell
 //! with its timeline; stepping, scrubbing (dragging the time slider), jumping to a flag, adding
-//! and saving a bookmark, playing in a loop, and
-//! a what-if re-run work through the widgets.
+//! and saving a bookmark, playing in a loop, and a what-if re-run work through the widgets.
 
 use std::path::PathBuf;
 
