@@ -229,8 +229,11 @@ impl Shared {
             write_errors: l(&self.write_errors),
             bytes: l(&self.bytes),
             chunks: l(&self.chunks),
-            queue_depth: self.depth.load(Ordering::Relaxed),
-            max_queue_depth: self.max_depth.load(Ordering::Relaxed),
+            // The counter runs ahead of the channel by the message the writer has just received
+            // but not yet counted off (a few nanoseconds); the channel never holds more than
+            // its capacity, so neither figure may show more.
+            queue_depth: self.depth.load(Ordering::Relaxed).min(self.capacity),
+            max_queue_depth: self.max_depth.load(Ordering::Relaxed).min(self.capacity),
             queue_capacity: self.capacity,
             failure: self.failure.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone(),
         }
