@@ -19,14 +19,20 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Measure the perception pipeline's accuracy on every simulated Table 1 target.
     Eval(cli::eval::EvalArgs),
-    /// Run the perception pipeline on one frame from a PCD or PLY file.
+    /// Run the perception pipeline on one frame from a PCD/PLY file or a recording (MCAP, .bag, .db3).
     Fit(cli::fit::FitArgs),
     /// Run the simulated hand behind the Michelangelo bridge's UDP protocol.
     HandSim(cli::hand_sim::HandSimArgs),
+    /// Record a session headless to MCAP (simulator and scripted user, or a depth recording).
+    Record(cli::record::RecordArgs),
+    /// Re-run a recorded session through the pipeline and compare the decisions.
+    Replay(cli::replay::ReplayArgs),
     /// Render one simulated D435 frame of a scene to a PCD file.
     Render(cli::render::RenderArgs),
     /// The simulated scenes.
     Scene(cli::scene::SceneArgs),
+    /// Open a session recording in the GUI (timeline, plots, flags, what-if).
+    View(cli::view::ViewArgs),
     /// Run one headless trial: approach, pre-shape, EMG takeover, grasp, carry to B, release.
     Trial(cli::trial::TrialArgs),
 }
@@ -38,9 +44,12 @@ fn main() -> std::process::ExitCode {
         Some(Command::Eval(args)) => cli::eval::run(args),
         Some(Command::Fit(args)) => cli::fit::run(args),
         Some(Command::HandSim(args)) => cli::hand_sim::run(args),
+        Some(Command::Record(args)) => cli::record::run(args),
+        Some(Command::Replay(args)) => cli::replay::run(args),
         Some(Command::Render(args)) => cli::render::run(args),
         Some(Command::Scene(args)) => cli::scene::run(args),
         Some(Command::Trial(args)) => cli::trial::run(args),
+        Some(Command::View(args)) => cli::view::run(args),
         None => dorsal_app::gui::run(),
     };
     match result {

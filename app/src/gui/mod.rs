@@ -8,6 +8,7 @@
 pub mod app;
 pub mod demo;
 pub mod live;
+pub mod playback;
 pub mod viewport;
 
 pub use app::{AppState, Backend, DepthImageRef, DorsalApp, PanelId, PanelSide, Repaint};

@@ -84,6 +84,11 @@ pub struct WriterParams {
     /// measured on the 2-core machine it makes the depth stream 18 % smaller after zstd
     /// (223.5 against 274.1 MB per minute) at the same CPU.
     pub depth_filter: DepthFilter,
+    /// Write `foxglove.PointCloud` messages (`/perception/cloud`). Default true. A cloud is the
+    /// voxelised scene as base64 JSON (20 bytes per voxel, several thousand voxels near an
+    /// object), so at the perception rate it can outweigh the depth stream; small sample
+    /// sessions switch it off (Dorsal's replay does not need it).
+    pub foxglove_clouds: bool,
 }
 
 impl Default for WriterParams {
@@ -98,6 +103,7 @@ impl Default for WriterParams {
             zstd_threads: 0,
             foxglove_image_interval_ns: Some(100_000_000),
             depth_filter: DepthFilter::DeltaPlanes,
+            foxglove_clouds: true,
         }
     }
 }
@@ -223,8 +229,11 @@ impl Shared {
             write_errors: l(&self.write_errors),
             bytes: l(&self.bytes),
             chunks: l(&self.chunks),
-            queue_depth: self.depth.load(Ordering::Relaxed),
-            max_queue_depth: self.max_depth.load(Ordering::Relaxed),
+            // The counter runs ahead of the channel by the message the writer has just received
+            // but not yet counted off (a few nanoseconds); the channel never holds more than
+            // its capacity, so neither figure may show more.
+            queue_depth: self.depth.load(Ordering::Relaxed).min(self.capacity),
+            max_queue_depth: self.max_depth.load(Ordering::Relaxed).min(self.capacity),
             queue_capacity: self.capacity,
             failure: self.failure.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone(),
         }
@@ -584,9 +593,15 @@ impl Sink {
                 self.put(*channel, log_ns, json)?;
                 n += 1;
             }
-            Record::Cloud(c) => {
-                self.put(Channel::FoxgloveCloud, log_ns, &foxglove::point_cloud_json(c))?;
+            Record::Raw { channel, data, .. } => {
+                self.put(*channel, log_ns, data)?;
                 n += 1;
+            }
+            Record::Cloud(c) => {
+                if self.params.foxglove_clouds {
+                    self.put(Channel::FoxgloveCloud, log_ns, &foxglove::point_cloud_json(c))?;
+                    n += 1;
+                }
             }
             Record::Scene(s) => {
                 self.put(Channel::FoxgloveScene, log_ns, &foxglove::scene_update_json(s))?;

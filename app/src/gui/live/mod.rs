@@ -420,7 +420,7 @@ impl LiveBackend {
         let spec = TrialSpec { scene: id, place, seed, params: params.clone() };
         let (perception_sent, _) = seeded(&spec);
         let config =
-            RuntimeConfig { scene: scene.clone(), place, seed, params: params.clone(), backend, clock: Arc::clone(&self.clock), user };
+            RuntimeConfig { scene: scene.clone(), place, seed, params: params.clone(), backend, clock: Arc::clone(&self.clock), user, recording: None };
         let handle =
             Runtime::start_with_calibration(config, self.calibration.applied).map_err(|e| e.to_string())?;
         handle.set_emergency_stop(self.stopped);
