@@ -93,7 +93,8 @@ fn step_scrub_and_flags_move_the_cursor_to_frames() {
     let flag = h.state().flags().iter().find(|f| f.kind == FlagKind::ModelKindFlip).cloned().expect("a model flip");
     h.state_mut().seek(0.0);
     h.run();
-    h.get_by_label_contains("model flip: ").click();
+    // The first model flip in the list is the first in time (the list is in time order).
+    h.query_all_by_label_contains("model flip: ").next().expect("a model flip listed").click();
     h.run();
     let at = h.state().data().secs(flag.timestamp);
     assert!((h.state().cursor_secs() - at).abs() < 1e-6, "{} vs {at}", h.state().cursor_secs());

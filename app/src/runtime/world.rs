@@ -37,6 +37,7 @@ const JOINED_OBJECTS: [[u8; 2]; 1] = [[2, 3]];
 
 /// Parameters of the simulated world.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct WorldParams {
     /// The simulated D435. Default [`D435SimParams::default`] (all artefacts on).
     pub camera: D435SimParams,

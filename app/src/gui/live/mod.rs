@@ -18,6 +18,7 @@
 //! runtime's scripted user for the current target.
 
 pub mod panels;
+pub mod recording;
 pub mod scene;
 pub mod settings;
 
@@ -227,6 +228,12 @@ pub struct LiveBackend {
     pub(crate) depth_quality: Option<DepthQuality>,
     pub(crate) show_ground_truth: bool,
     view_request: Option<crate::gui::viewport::OrbitCamera>,
+    /// The session file being recorded, if any (else the loop records into the ring).
+    pub(crate) recording_file: Option<std::path::PathBuf>,
+    /// A ring save being written.
+    pub(crate) ring_save: Option<recording::RingSave>,
+    /// The backend that takes over after this frame (an opened recording).
+    pub(crate) replacement: Option<Box<dyn Backend>>,
 }
 
 impl std::fmt::Debug for LiveBackend {
@@ -257,7 +264,7 @@ const MOVE_KEYS: [(egui::Key, Vec3, f32, bool); 12] = [
 ];
 
 /// The key lines of the Help window.
-pub const KEY_HELP: [&str; 7] = [
+pub const KEY_HELP: [&str; 8] = [
     "W / S: move the hand forward / back along the forearm",
     "A / D: left / right;  R / V: up / down",
     "I / K: tilt down / up;  J / L: turn left / right",
@@ -265,6 +272,7 @@ pub const KEY_HELP: [&str; 7] = [
     "H: back to the approach pose of the target",
     "Hold E: wrist extension (takeover, opens);  hold F: flexion (closes)",
     "E and F together: co-contraction (switches palmar / lateral / rotation)",
+    "B: save the ring buffer's last seconds to a recording",
 ];
 
 impl LiveBackend {
@@ -302,8 +310,26 @@ impl LiveBackend {
             depth_quality: None,
             show_ground_truth: false,
             view_request: None,
+            recording_file: None,
+            ring_save: None,
+            replacement: None,
         };
         me.restart(true, UserSource::External);
+        me
+    }
+
+    /// Like [`Self::new`], with an EMG calibration already applied (coming back from a
+    /// recording keeps the calibration the user made).
+    pub fn new_with_calibration(
+        ctx: Option<egui::Context>,
+        settings: LiveSettings,
+        calibration: Option<EmgCalibration>,
+    ) -> Self {
+        let mut me = Self::new(ctx, settings);
+        if calibration.is_some() {
+            me.calibration.applied = calibration;
+            me.restart(true, UserSource::External);
+        }
         me
     }
 
@@ -420,7 +446,7 @@ impl LiveBackend {
         let spec = TrialSpec { scene: id, place, seed, params: params.clone() };
         let (perception_sent, _) = seeded(&spec);
         let config =
-            RuntimeConfig { scene: scene.clone(), place, seed, params: params.clone(), backend, clock: Arc::clone(&self.clock), user, recording: None };
+            RuntimeConfig { scene: scene.clone(), place, seed, params: params.clone(), backend, clock: Arc::clone(&self.clock), user, recording: self.recording_sink() };
         let handle =
             Runtime::start_with_calibration(config, self.calibration.applied).map_err(|e| e.to_string())?;
         handle.set_emergency_stop(self.stopped);
@@ -700,6 +726,7 @@ impl Backend for LiveBackend {
         self.move_hand(dt);
         self.record_calibration();
         self.read_loop();
+        self.poll_ring_save();
         if self.handle.is_some() { Repaint::After(self.params.repaint_interval) } else { Repaint::OnInput }
     }
 
@@ -750,6 +777,9 @@ impl Backend for LiveBackend {
         if pressed {
             if key == egui::Key::H {
                 self.pose = self.home_pose;
+            }
+            if key == egui::Key::B {
+                self.save_ring();
             }
             self.held.insert(key);
         } else {
@@ -832,5 +862,9 @@ impl Backend for LiveBackend {
 
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         Some(self)
+    }
+
+    fn take_replacement(&mut self) -> Option<Box<dyn Backend>> {
+        self.replacement.take()
     }
 }

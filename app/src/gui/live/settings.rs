@@ -126,6 +126,27 @@ pub struct LiveSettings {
     pub coloring: PointColoring,
     /// Virtual hand key speeds.
     pub keys: HandKeyParams,
+    /// Where recordings go and how much the ring keeps.
+    pub recording: RecordingSettings,
+}
+
+/// Recording from the workbench.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RecordingSettings {
+    /// Folder of saved rings and session files (created when first needed). Default
+    /// `recordings` (relative to where Dorsal was started: the repository's sample folder).
+    pub dir: std::path::PathBuf,
+    /// Length of the ring buffer, seconds; 0 turns it off. Default 15 s: the writer's
+    /// `RingParams` default, enough for an approach, takeover and grasp (TAT 5-7 s in simulation),
+    /// about 65 MB of memory at 90 fps.
+    pub ring_secs: f64,
+}
+
+impl Default for RecordingSettings {
+    fn default() -> Self {
+        Self { dir: "recordings".into(), ring_secs: 15.0 }
+    }
 }
 
 impl Default for LiveSettings {
@@ -139,6 +160,7 @@ impl Default for LiveSettings {
             params: TrialParams::default(),
             coloring: PointColoring::Segment,
             keys: HandKeyParams::default(),
+            recording: RecordingSettings::default(),
         }
     }
 }

@@ -35,6 +35,10 @@ pub fn open_recording(path: &Path, ctx: &egui::Context) -> Result<Box<dyn Backen
     Ok(Box::new(PlaybackBackend::open(path, ctx, PlaybackParams::default())?))
 }
 
+/// Makes the backend that takes over when a recording is closed (the live simulator, with the
+/// settings it had when the recording was opened).
+pub type ReturnTo = Box<dyn FnOnce(&egui::Context) -> Box<dyn Backend>>;
+
 /// How long one playback frame is drawn before the next, when playing: 60 Hz.
 pub const PLAY_REPAINT: std::time::Duration = std::time::Duration::from_millis(16);
 
@@ -59,6 +63,8 @@ pub struct PlaybackBackend {
     bookmark_note: String,
     pending: Vec<Bookmark>,
     message: String,
+    return_to: Option<ReturnTo>,
+    close_requested: bool,
 }
 
 impl std::fmt::Debug for PlaybackBackend {
@@ -97,9 +103,36 @@ impl PlaybackBackend {
             bookmark_note: String::new(),
             pending: Vec::new(),
             message: String::new(),
+            return_to: None,
+            close_requested: false,
         };
         b.refresh_scene();
         Ok(b)
+    }
+
+    /// Gives the backend to return to when the recording is closed ([`Self::close`]); without
+    /// one, the recording cannot be closed (as under `dorsal view`).
+    pub fn set_return_to(&mut self, return_to: ReturnTo) {
+        self.return_to = Some(return_to);
+    }
+
+    /// True when [`Self::close`] has somewhere to go back to.
+    pub fn can_close(&self) -> bool {
+        self.return_to.is_some()
+    }
+
+    /// Closes the recording: the shell swaps to the backend given by [`Self::set_return_to`]
+    /// after this frame. Bookmarks not yet saved are saved first, so none is lost; if that
+    /// fails the recording stays open and says why.
+    pub fn close(&mut self) {
+        if !self.pending.is_empty()
+            && let Err(e) = self.save_bookmarks()
+        {
+            self.message = format!("bookmarks not saved, recording kept open: {e:#}");
+            return;
+        }
+        self.stop();
+        self.close_requested = self.return_to.is_some();
     }
 
     /// The session.
@@ -395,5 +428,14 @@ impl Backend for PlaybackBackend {
 
     fn timeline_ui(&mut self, ui: &mut egui::Ui) {
         timeline_ui(self, ui);
+    }
+
+    fn take_replacement(&mut self) -> Option<Box<dyn Backend>> {
+        if !self.close_requested {
+            return None;
+        }
+        self.close_requested = false;
+        let back = self.return_to.take()?;
+        Some(back(&self.ctx))
     }
 }

@@ -187,6 +187,9 @@ pub fn panel_ui(b: &mut PlaybackBackend, ui: &mut egui::Ui, panel: PanelId) {
 }
 
 fn source_ui(b: &mut PlaybackBackend, ui: &mut egui::Ui) {
+    if b.can_close() && ui.button("Close recording (back to the simulator)").clicked() {
+        b.close();
+    }
     let d = &b.data;
     ui.label(RichText::new(d.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()).strong());
     ui.label(format!("Recording, {:.2} s", d.duration_secs()));

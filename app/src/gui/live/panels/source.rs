@@ -117,9 +117,79 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         warn(ui, e.clone());
     }
 
-    // Recordings: opening a recording is wired here by the playback backend (it replaces this
-    // backend through `Backend::take_replacement`). Keep this section last and separate.
     ui.separator();
+    recordings_ui(ui, b);
+}
+
+/// Recording this session (ring buffer, session file) and opening recordings as the source.
+fn recordings_ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     ui.label(RichText::new("Recordings").strong());
-    ui.weak("No recording open.");
+    let stats = b.handle.as_ref().and_then(|h| h.recording()).map(|r| r.stats());
+    match b.recording_file().map(std::path::Path::to_path_buf) {
+        Some(path) => {
+            ui.label(format!("recording to {}", path.display()));
+            if ui.button("Stop recording").clicked() {
+                b.stop_file_recording();
+            }
+        }
+        None => {
+            ui.horizontal(|ui| {
+                let secs = b.settings.recording.ring_secs;
+                if ui
+                    .add_enabled(secs > 0.0 && b.ring_save.is_none(), egui::Button::new(format!("Save last {secs:.0} s (B)")))
+                    .on_hover_text("Write the ring buffer to a new file in the recordings folder")
+                    .clicked()
+                {
+                    b.save_ring();
+                }
+                if ui.button("Record session").on_hover_text("Restart the loop recording to a new file").clicked() {
+                    b.start_file_recording();
+                }
+            });
+            let mut secs = b.settings.recording.ring_secs;
+            let changed = ui
+                .add(egui::Slider::new(&mut secs, 0.0..=60.0).step_by(1.0).text("ring buffer s (0 = off)"))
+                .drag_stopped();
+            b.settings.recording.ring_secs = secs;
+            if changed {
+                let user = b.running.as_ref().map_or(crate::runtime::UserSource::External, |r| r.user);
+                b.restart(false, user);
+            }
+        }
+    }
+    if let Some(s) = stats {
+        egui::Grid::new("source_recording_stats").num_columns(2).show(ui, |ui| {
+            row(ui, "messages written", s.written.to_string());
+            row(ui, "queue (max / capacity)", format!("{} / {}", s.max_queue_depth, s.queue_capacity));
+            row(ui, "dropped (queue full)", s.dropped_full.to_string());
+            row(ui, "file MB", format!("{:.1}", s.bytes as f64 / 1e6));
+        });
+        if s.dropped_full > 0 {
+            warn(ui, format!("{} messages lost to a full recording queue", s.dropped_full));
+        }
+    }
+    let dir = b.settings.recording.dir.clone();
+    ui.label(format!("in {}", dir.display()));
+    let files = super::super::recording::list_recordings(&dir);
+    if files.is_empty() {
+        ui.weak("No recordings there yet.");
+    }
+    let mut open = None;
+    for f in &files {
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        ui.horizontal(|ui| {
+            if ui.small_button("Open").on_hover_text(format!("Play back {}", f.display())).clicked() {
+                open = Some(f.clone());
+            }
+            ui.label(name);
+        });
+    }
+    if ui.button("Open recording…").on_hover_text("MCAP session recorded by Dorsal").clicked()
+        && let Some(p) = rfd::FileDialog::new().add_filter("MCAP", &["mcap"]).set_directory(&dir).pick_file()
+    {
+        open = Some(p);
+    }
+    if let Some(p) = open {
+        b.open_recording(&p);
+    }
 }

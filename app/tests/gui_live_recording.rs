@@ -1,0 +1,118 @@
+//! Recording from the live workbench, headless on lavapipe with the real loop: the Source panel
+//! lists the recordings folder and opens a recording, which replaces the live backend by the
+//! playback backend (timeline shown) until "Close recording" comes back to the simulator; key B
+//! saves the ring buffer's last seconds to a new file that reads back with depth frames and hand
+//! states; "Record session" writes a whole session file.
+//!
+//! Waits poll for a state with generous limits (a loaded 2-core machine); nothing asserts a time.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use dorsal_app::gui::DorsalApp;
+use dorsal_app::gui::live::{LiveBackend, LiveSettings};
+use dorsal_drivers::recording::{Channel, SessionReader};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+
+/// Longest wait for a state of the loop or the writer.
+const WAIT: Duration = Duration::from_secs(90);
+/// Pause between GUI frames while waiting.
+const STEP_PAUSE: Duration = Duration::from_millis(30);
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dorsal-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn harness(dir: &Path) -> Harness<'static, DorsalApp> {
+    let mut settings = LiveSettings::default();
+    settings.recording.dir = dir.to_path_buf();
+    Harness::builder().with_size(egui::vec2(1280.0, 1000.0)).wgpu().build_eframe(move |cc| {
+        DorsalApp::new(cc, Box::new(LiveBackend::new(Some(cc.egui_ctx.clone()), settings)))
+    })
+}
+
+fn live<'a>(h: &'a mut Harness<'static, DorsalApp>) -> Option<&'a mut LiveBackend> {
+    h.state_mut().backend_mut().as_any_mut().and_then(|a| a.downcast_mut::<LiveBackend>())
+}
+
+fn wait_for(h: &mut Harness<'static, DorsalApp>, what: &str, mut pred: impl FnMut(&mut Harness<'static, DorsalApp>) -> bool) {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        h.run_steps(1);
+        if pred(h) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "timed out waiting for {what}; status: {}", h.state().backend().status());
+        std::thread::sleep(STEP_PAUSE);
+    }
+}
+
+fn mcaps(dir: &Path, prefix: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .expect("dir")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(prefix)))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_listed_recording_opens_as_the_source_and_closing_it_comes_back_to_the_simulator() {
+    let dir = temp_dir("open-recording");
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recordings/phase1_03.mcap");
+    std::fs::copy(&sample, dir.join("phase1_03.mcap")).expect("copy the sample session");
+    let mut h = harness(&dir);
+    h.run_steps(2);
+    h.get_by_label("phase1_03.mcap");
+    assert!(!h.state().backend().has_timeline(), "the simulator has no timeline");
+    h.get_by_label("Open").click();
+    wait_for(&mut h, "the playback backend", |h| h.state().backend().has_timeline());
+    assert!(live(&mut h).is_none(), "the live backend was replaced");
+    assert!(h.state().backend().status().contains("phase1_03.mcap"), "{}", h.state().backend().status());
+    h.get_by_label("Close recording (back to the simulator)").click();
+    wait_for(&mut h, "the simulator again", |h| live(h).is_some());
+    assert!(!h.state().backend().has_timeline());
+    let b = live(&mut h).expect("live");
+    assert_eq!(b.running().map(|r| r.scene.to_string()), Some("phase1/01".to_owned()));
+    drop(h);
+    std::fs::remove_dir_all(&dir).expect("clean up");
+}
+
+#[test]
+fn key_b_saves_the_ring_and_record_session_writes_a_file() {
+    let dir = temp_dir("ring-save");
+    let mut h = harness(&dir);
+    wait_for(&mut h, "a perception result", |h| {
+        live(h).is_some_and(|b| b.snapshot().perception.is_some())
+    });
+    h.key_press(egui::Key::B);
+    wait_for(&mut h, "the ring save", |h| live(h).and_then(|b| b.notice()).is_some_and(|n| n.starts_with("saved")));
+    let rings = mcaps(&dir, "ring-");
+    assert_eq!(rings.len(), 1, "one ring file in {}", dir.display());
+    let r = SessionReader::open(&rings[0]).expect("the saved ring opens");
+    assert!(r.is_intact());
+    assert!(r.count(Channel::DepthZ16) > 0, "depth frames saved");
+    assert!(r.count(Channel::HandState) > 0, "hand states saved");
+
+    h.get_by_label("Record session").click();
+    h.run_steps(1);
+    let file = live(&mut h).and_then(|b| b.recording_file().map(Path::to_path_buf)).expect("recording to a file");
+    wait_for(&mut h, "frames in the session file", |h| {
+        live(h).and_then(|b| b.handle()).and_then(|x| x.recording()).is_some_and(|r| r.stats().written > 200)
+    });
+    h.get_by_label("Stop recording").click();
+    h.run_steps(1);
+    assert!(live(&mut h).is_some_and(|b| b.recording_file().is_none()));
+    let r = SessionReader::open(&file).expect("the session file opens");
+    assert!(r.is_intact(), "finished cleanly");
+    assert!(r.count(Channel::DepthZ16) > 0);
+    assert_eq!(mcaps(&dir, "session-"), vec![file]);
+    drop(h);
+    std::fs::remove_dir_all(&dir).expect("clean up");
+}
