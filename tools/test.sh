@@ -35,7 +35,7 @@ fi
 echo "== build"
 cargo build --workspace --all-targets --locked
 echo "== live RealSense source type-checks without librealsense (docs-only bindings)"
-cargo check -p dorsal-drivers --features realsense-docs-only --locked
+cargo check -p dorsal-drivers -p dorsal --features dorsal-drivers/realsense-docs-only,dorsal/realsense-docs-only --locked
 echo "== clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== tests"
