@@ -23,7 +23,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
-use super::describe::{describe, median};
+use super::describe::{Summary, describe, median};
 use super::friedman::friedman;
 use super::shapiro::shapiro_wilk;
 use super::trial::{ObjectId, TrialRecord};
@@ -250,6 +250,16 @@ fn subject_medians<K: Ord + Clone>(trials: &[&TrialRecord], key: impl Fn(&TrialR
         .collect()
 }
 
+/// Median, quartiles and IQR of each group's per-subject medians, in key order, with the
+/// medians themselves (in subject order). Groups without a value are skipped (`describe` needs
+/// one; `subject_medians` never makes an empty group).
+fn summaries<K: Ord + Copy>(groups: &SubjectMedians<K>) -> impl Iterator<Item = (K, Summary, Vec<f64>)> + '_ {
+    groups.iter().filter_map(|(&key, subjects)| {
+        let values: Vec<f64> = subjects.values().copied().collect();
+        describe(&values).ok().map(|s| (key, s, values))
+    })
+}
+
 /// Friedman over subjects x `blocks`, subjects with every block; notes name those left out.
 fn friedman_over_blocks(
     by_block: &BTreeMap<u32, BTreeMap<String, f64>>,
@@ -325,21 +335,20 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
     let by_object = subject_medians(trials, |t| t.object);
     let by_object_block = subject_medians(trials, |t| (t.object, t.block));
 
-    let mut blocks = Vec::new();
+    let blocks: Vec<BlockSummary> = summaries(&by_block)
+        .map(|(block, s, _)| BlockSummary {
+            block,
+            median_s: s.median,
+            iqr_s: s.iqr,
+            q1_s: s.q1,
+            q3_s: s.q3,
+            n_subjects: s.n,
+        })
+        .collect();
     let mut shapiro_blocks = Vec::new();
     let mut subject_blocks = Vec::new();
     for (&block, subjects) in &by_block {
         let values: Vec<f64> = subjects.values().copied().collect();
-        if let Ok(s) = describe(&values) {
-            blocks.push(BlockSummary {
-                block,
-                median_s: s.median,
-                iqr_s: s.iqr,
-                q1_s: s.q1,
-                q3_s: s.q3,
-                n_subjects: s.n,
-            });
-        }
         let sw = shapiro_wilk(&values).ok();
         shapiro_blocks.push(ShapiroBlock {
             block,
@@ -356,20 +365,16 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
     let friedman_blocks = friedman_over_blocks(&by_block, &label, &mut notes);
     let wilcoxon_blocks = wilcoxon_over_block_pairs(&by_block, &params.wilcoxon);
 
-    let mut objects = Vec::new();
-    for (&object, subjects) in &by_object {
-        let values: Vec<f64> = subjects.values().copied().collect();
-        if let Ok(s) = describe(&values) {
-            objects.push(ObjectSummary {
-                object,
-                median_s: s.median,
-                iqr_s: s.iqr,
-                q1_s: s.q1,
-                q3_s: s.q3,
-                n_subjects: s.n,
-            });
-        }
-    }
+    let objects: Vec<ObjectSummary> = summaries(&by_object)
+        .map(|(object, s, _)| ObjectSummary {
+            object,
+            median_s: s.median,
+            iqr_s: s.iqr,
+            q1_s: s.q1,
+            q3_s: s.q3,
+            n_subjects: s.n,
+        })
+        .collect();
 
     let (tested, too_small): (Vec<_>, Vec<_>) = by_object.iter().partition(|(_, subjects)| subjects.len() >= 2);
     if !too_small.is_empty() {
@@ -399,22 +404,18 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
         Err(e) => notes.push(format!("{label}: Tukey HSD not computed ({e})")),
     }
 
-    let mut object_blocks = Vec::new();
-    for (&(object, block), subjects) in &by_object_block {
-        let values: Vec<f64> = subjects.values().copied().collect();
-        if let Ok(s) = describe(&values) {
-            object_blocks.push(ObjectBlockSummary {
-                object,
-                block,
-                median_s: s.median,
-                iqr_s: s.iqr,
-                q1_s: s.q1,
-                q3_s: s.q3,
-                n_subjects: s.n,
-                values_s: values,
-            });
-        }
-    }
+    let object_blocks: Vec<ObjectBlockSummary> = summaries(&by_object_block)
+        .map(|((object, block), s, values)| ObjectBlockSummary {
+            object,
+            block,
+            median_s: s.median,
+            iqr_s: s.iqr,
+            q1_s: s.q1,
+            q3_s: s.q3,
+            n_subjects: s.n,
+            values_s: values,
+        })
+        .collect();
     let mut object_block_tests = Vec::new();
     for &object in by_object.keys() {
         let per_block: BTreeMap<u32, BTreeMap<String, f64>> = by_object_block
