@@ -101,6 +101,9 @@ pub struct ObjectSummary {
     pub q3_s: f64,
     /// Number of subjects.
     pub n_subjects: usize,
+    /// Each subject's median over all blocks, in subject order (the Figure 8C/9C box plot's
+    /// points, and Tukey's observations), seconds.
+    pub values_s: Vec<f64>,
 }
 
 /// One pair of objects in Tukey's HSD.
@@ -366,13 +369,14 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
     let wilcoxon_blocks = wilcoxon_over_block_pairs(&by_block, &params.wilcoxon);
 
     let objects: Vec<ObjectSummary> = summaries(&by_object)
-        .map(|(object, s, _)| ObjectSummary {
+        .map(|(object, s, values)| ObjectSummary {
             object,
             median_s: s.median,
             iqr_s: s.iqr,
             q1_s: s.q1,
             q3_s: s.q3,
             n_subjects: s.n,
+            values_s: values,
         })
         .collect();
 
