@@ -15,8 +15,12 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Analyse a trial table as the paper does (2.7): tables, statistics and box plots.
+    Analyze(cli::analyze::AnalyzeArgs),
     /// Time the perception pipeline per stage over the simulated test set (one core).
     Bench(cli::bench::BenchArgs),
+    /// Run the virtual experiment: simulated subjects, Phase I and/or II, analysis and figures.
+    Experiment(cli::experiment::ExperimentArgs),
     /// Measure the perception pipeline's accuracy on every simulated Table 1 target.
     Eval(cli::eval::EvalArgs),
     /// Run the perception pipeline on one frame from a PCD or PLY file.
@@ -34,8 +38,10 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Some(Command::Analyze(args)) => cli::analyze::run(args),
         Some(Command::Bench(args)) => cli::bench::run(args),
         Some(Command::Eval(args)) => cli::eval::run(args),
+        Some(Command::Experiment(args)) => cli::experiment::run(args),
         Some(Command::Fit(args)) => cli::fit::run(args),
         Some(Command::HandSim(args)) => cli::hand_sim::run(args),
         Some(Command::Render(args)) => cli::render::run(args),

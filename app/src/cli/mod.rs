@@ -1,8 +1,10 @@
 //! The headless subcommands of `dorsal`.
 
+pub mod analyze;
 pub mod args;
 pub mod bench;
 pub mod eval;
+pub mod experiment;
 pub mod fit;
 pub mod hand_sim;
 pub mod render;

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use dorsal_core::control::{Mode, Reference};
 use dorsal_core::geometry::Isometry3;
-use dorsal_core::hand::HandState;
+use dorsal_core::hand::{GraspType, HandState};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::emg::EmgActivation;
 use dorsal_drivers::sim::ApproachPath;
@@ -87,6 +87,28 @@ pub struct UserParams {
     /// Longest wait, relaxed, for the controller to return to autonomous mode, seconds.
     /// Default 1 s.
     pub relax_timeout_secs: f64,
+    /// Reaction time from the start command to the first movement, seconds. Default 0 (the
+    /// scripted user of single trials starts at once; simulated subjects draw their own).
+    pub reaction_secs: f64,
+    /// Factor on the durations of the approach, reach, lift, carry and lowering. Default 1.
+    pub movement_scale: f64,
+    /// Aiming error: the optical axis passes this far from the aim point, metres, along two
+    /// directions perpendicular to the approach (see [`ScriptedUser::aim_basis`]). Default 0.
+    pub aim_offset_m: [f32; 2],
+    /// Amplitude of a slow sinusoidal sway of the aim around the offset, metres. Default 0.
+    pub aim_sway_m: f32,
+    /// Frequency of the sway, hertz. Default 0.5 Hz (postural sway of the arm is below 1 Hz).
+    pub aim_sway_hz: f32,
+    /// Phases of the sway along the two directions, radians. Default 0.
+    pub aim_sway_phase_rad: [f32; 2],
+    /// The grasp the experimenter indicated (paper 2.6). When set, the user takes over only once
+    /// the settled pre-shape shows it; a settled pre-shape with the other grasp makes them
+    /// re-aim (see [`UserParams::correction_fraction`]). Default `None`: any settled pre-shape.
+    pub instructed_grasp: Option<GraspType>,
+    /// Part of the aiming error removed at each correction (the user looks at the hand and the
+    /// target and moves the aim toward the target). Default 0.6 (own choice: two corrections
+    /// remove 84 %).
+    pub correction_fraction: f32,
 }
 
 impl Default for UserParams {
@@ -109,6 +131,14 @@ impl Default for UserParams {
             open_level: 0.6,
             open_timeout_secs: 2.0,
             relax_timeout_secs: 1.0,
+            reaction_secs: 0.0,
+            movement_scale: 1.0,
+            aim_offset_m: [0.0; 2],
+            aim_sway_m: 0.0,
+            aim_sway_hz: 0.5,
+            aim_sway_phase_rad: [0.0; 2],
+            instructed_grasp: None,
+            correction_fraction: 0.6,
         }
     }
 }
@@ -192,6 +222,13 @@ pub struct ScriptedUser {
     pose: Isometry3,
     reach_m: Vec3,
     was_holding: bool,
+    /// Current aiming error (shrinks with each correction), metres.
+    aim_offset_m: [f32; 2],
+    /// Two unit vectors perpendicular to the approach direction.
+    aim_basis: [Vec3; 2],
+    /// When the pre-shape first settled (and stayed settled) in the current aim.
+    first_settled: Option<Timestamp>,
+    corrections: u32,
     gave_up: Option<String>,
     events: Vec<(Timestamp, &'static str, Option<String>)>,
 }
@@ -206,6 +243,7 @@ impl ScriptedUser {
         initial_wrist_rad: f32,
     ) -> Self {
         let pose = path.pose_at(0.0, initial_wrist_rad).world_from_socket;
+        let aim_basis = Self::aim_basis(&path);
         Self {
             params,
             path,
@@ -218,6 +256,10 @@ impl ScriptedUser {
             pose,
             reach_m: Vec3::ZERO,
             was_holding: false,
+            aim_offset_m: params.aim_offset_m,
+            aim_basis,
+            first_settled: None,
+            corrections: 0,
             gave_up: None,
             events: Vec::new(),
         }
@@ -241,6 +283,44 @@ impl ScriptedUser {
     /// Why the user gave up, if they did.
     pub fn gave_up(&self) -> Option<&str> {
         self.gave_up.as_deref()
+    }
+
+    /// Two unit vectors perpendicular to the path's approach direction: the first horizontal
+    /// (world z up), the second completing a right-handed frame; for a vertical approach world x
+    /// and y.
+    pub fn aim_basis(path: &ApproachPath) -> [Vec3; 2] {
+        let d = path.approach_dir().get();
+        let u = d.cross(Vec3::Z);
+        let u = if u.length() > 1e-3 { u.normalize() } else { Vec3::X };
+        [u, d.cross(u).normalize_or(Vec3::Y)]
+    }
+
+    /// Aim corrections made so far.
+    pub fn corrections(&self) -> u32 {
+        self.corrections
+    }
+
+    /// When the pre-shape first settled in the final aim (the start of the confirmation look).
+    pub fn first_settled(&self) -> Option<Timestamp> {
+        self.first_settled
+    }
+
+    /// The aiming error now (offset plus sway), world frame, metres.
+    fn aim_error_m(&self, now: Timestamp) -> Vec3 {
+        let p = &self.params;
+        let t = self.start.map_or(0.0, |s| now.secs_since(s)) as f32;
+        let w = std::f32::consts::TAU * p.aim_sway_hz * t;
+        let e = [
+            self.aim_offset_m[0] + p.aim_sway_m * (w + p.aim_sway_phase_rad[0]).sin(),
+            self.aim_offset_m[1] + p.aim_sway_m * (w + p.aim_sway_phase_rad[1]).sin(),
+        ];
+        self.aim_basis[0] * e[0] + self.aim_basis[1] * e[1]
+    }
+
+    /// The path pose at `progress`, shifted by the aiming error.
+    fn aimed_pose(&self, progress: f32, wrist_rad: f32, now: Timestamp) -> Isometry3 {
+        let pose = self.path.pose_at(progress, wrist_rad).world_from_socket;
+        Isometry3::new(pose.rotation, pose.translation_m + self.aim_error_m(now))
     }
 
     /// Events since the last call: (time, kind, detail).
@@ -290,23 +370,38 @@ impl ScriptedUser {
         if obs.mode == Mode::Holding {
             self.was_holding = true;
         }
+        let scale = if p.movement_scale.is_finite() && p.movement_scale > 0.0 { p.movement_scale } else { 1.0 };
         match self.phase {
             UserPhase::Approach => {
-                let s = ease(progress(in_phase, p.approach_secs));
-                self.pose = self.path.pose_at(s, wrist).world_from_socket;
-                if in_phase >= p.approach_secs {
+                let moving = in_phase - p.reaction_secs.max(0.0);
+                let s = ease(progress(moving, p.approach_secs * scale));
+                self.pose = self.aimed_pose(s, wrist, now);
+                if moving >= p.approach_secs * scale {
                     self.go(now, UserPhase::Aim, "approach_done");
                 }
             }
             UserPhase::Aim => {
-                self.pose = self.path.pose_at(1.0, wrist).world_from_socket;
+                self.pose = self.aimed_pose(1.0, wrist, now);
                 if self.settled(obs) {
                     let since = *self.settled_since.get_or_insert(now);
+                    self.first_settled.get_or_insert(since);
                     if now.secs_since(since) >= p.settle_secs {
-                        self.go(now, UserPhase::TakeOver, "settled");
+                        let wrong = p.instructed_grasp.zip(obs.hand).is_some_and(|(g, h)| h.grasp_type != g);
+                        if wrong && in_phase < p.settle_timeout_secs {
+                            // The hand shows the other grasp: aim closer to the target, look again.
+                            let keep = 1.0 - p.correction_fraction.clamp(0.0, 1.0);
+                            self.aim_offset_m = self.aim_offset_m.map(|o| o * keep);
+                            self.corrections += 1;
+                            self.settled_since = None;
+                            self.first_settled = None;
+                            self.events.push((now, "re_aim", Some(format!("hand shows {}", obs.hand.map_or("none", |h| h.grasp_type.name())))));
+                        } else {
+                            self.go(now, UserPhase::TakeOver, "settled");
+                        }
                     }
                 } else {
                     self.settled_since = None;
+                    self.first_settled = None;
                     if in_phase >= p.settle_timeout_secs {
                         self.go(now, UserPhase::TakeOver, "settle_timeout");
                     }
@@ -320,13 +415,13 @@ impl ScriptedUser {
                 } else if in_phase >= p.takeover_timeout_secs {
                     self.give_up(now, "the extension burst did not take over");
                 } else {
-                    self.pose = self.path.pose_at(1.0, wrist).world_from_socket;
+                    self.pose = self.aimed_pose(1.0, wrist, now);
                     activation = EmgActivation::new(0.0, p.takeover_level);
                 }
             }
             UserPhase::Reach => {
-                self.pose = self.moved(self.reach_m * ease(progress(in_phase, p.reach_secs)));
-                if in_phase >= p.reach_secs {
+                self.pose = self.moved(self.reach_m * ease(progress(in_phase, p.reach_secs * scale)));
+                if in_phase >= p.reach_secs * scale {
                     self.go(now, UserPhase::Close, "reached");
                 }
             }
@@ -341,20 +436,20 @@ impl ScriptedUser {
                 }
             }
             UserPhase::Lift => {
-                self.pose = self.moved(Vec3::Z * (p.lift_m * ease(progress(in_phase, p.lift_secs))));
-                if in_phase >= p.lift_secs {
+                self.pose = self.moved(Vec3::Z * (p.lift_m * ease(progress(in_phase, p.lift_secs * scale))));
+                if in_phase >= p.lift_secs * scale {
                     self.go(now, UserPhase::Carry, "lifted");
                 }
             }
             UserPhase::Carry => {
-                self.pose = self.moved((AREA_B_M - AREA_A_M) * ease(progress(in_phase, p.carry_secs)));
-                if in_phase >= p.carry_secs {
+                self.pose = self.moved((AREA_B_M - AREA_A_M) * ease(progress(in_phase, p.carry_secs * scale)));
+                if in_phase >= p.carry_secs * scale {
                     self.go(now, UserPhase::Lower, "at_area_b");
                 }
             }
             UserPhase::Lower => {
-                self.pose = self.moved(Vec3::NEG_Z * (p.lift_m * ease(progress(in_phase, p.lift_secs))));
-                if in_phase >= p.lift_secs {
+                self.pose = self.moved(Vec3::NEG_Z * (p.lift_m * ease(progress(in_phase, p.lift_secs * scale))));
+                if in_phase >= p.lift_secs * scale {
                     self.go(now, UserPhase::Open, "lowered");
                 }
             }

@@ -18,6 +18,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use dorsal_core::control::{Mode, ModeCause, TrialSummary};
+use dorsal_core::geometry::Isometry3;
 use dorsal_core::hand::GraspType;
 use dorsal_core::rng::SeededRng;
 use dorsal_core::shapes::ModelKind;
@@ -82,6 +83,17 @@ pub struct TrialParams {
     /// Render and perceive frames also while the controller is volitional (its reference is
     /// then unused). Default false in headless trials, to save time.
     pub perceive_when_volitional: bool,
+    /// Lockstep only: the perception pipeline's processing period, seconds. `None` (default):
+    /// every camera frame is perceived and its result used in the same tick (no latency).
+    /// `Some(p)`: the pipeline takes `p` per frame, pipelined as on the real system: it takes the
+    /// newest camera frame when it is free and its result (decision, reference) reaches the
+    /// controller `p` after the capture; frames that arrive meanwhile are dropped. The paper's
+    /// pipeline ran at 5-16 Hz (3.1).
+    pub lockstep_perception_period_secs: Option<f64>,
+    /// Places of the scene whose objects were already taken to area B in earlier trials (Phase
+    /// II: the four targets of a scene are grasped one after another). Their parts stand at area
+    /// B, where the user dropped them. Default none.
+    pub removed_places: Vec<u8>,
     /// Faults to inject.
     pub faults: TrialFaults,
 }
@@ -99,6 +111,8 @@ impl Default for TrialParams {
             link_loss_abort_secs: 1.0,
             placement_tolerance_m: 0.05,
             perceive_when_volitional: false,
+            lockstep_perception_period_secs: None,
+            removed_places: Vec::new(),
             faults: TrialFaults::default(),
         }
     }
@@ -126,6 +140,19 @@ impl TrialParams {
             if !(v.is_finite() && v > 0.0) {
                 return Err(TrialError(format!(
                     "TrialParams.{name} = {v} must be a positive number of seconds"
+                )));
+            }
+        }
+        if let Some(p) = self.lockstep_perception_period_secs {
+            // Longest gap between two results: the processing time, the wait for the next
+            // frame, and the control tick that picks it up.
+            let gap = p + 1.0 / self.world.frame_rate_hz + period;
+            let max_age = self.control.controller.max_reference_age_secs;
+            if !(p.is_finite() && p > 0.0 && gap <= max_age) {
+                return Err(TrialError(format!(
+                    "TrialParams.lockstep_perception_period_secs = {p} must be positive, and with a frame \
+                     and a control period ({gap:.3} s) within control.controller.max_reference_age_secs \
+                     ({max_age} s), or autonomous motion stops between results"
                 )));
             }
         }
@@ -292,10 +319,43 @@ pub struct TrialReport {
     pub perception: PerceptionReport,
     /// Link statistics.
     pub link_stats: LinkReport,
+    /// The hand at the end of the trial (the next trial starts from it, paper 2.6).
+    pub final_hand: Option<FinalHand>,
+    /// Changes of the reference's grasp type while autonomous control drove the hand.
+    pub decision_flips: u32,
+    /// When the pre-shape first settled for good (the start of the user's confirmation look
+    /// before the takeover), seconds since the start; `None` if it never settled.
+    pub settled_s: Option<f64>,
+    /// When the user reached the grasping distance and aimed (end of the approach), seconds.
+    pub aiming_s: Option<f64>,
+    /// Times the user re-aimed because the settled pre-shape showed the wrong grasp.
+    pub aim_corrections: u32,
     /// Trial time, seconds (simulated in lockstep, real otherwise).
     pub trial_secs: f64,
     /// Wall time of the run, seconds.
     pub wall_secs: f64,
+}
+
+/// The hand's configuration at the end of a trial.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FinalHand {
+    /// Wrist angle, radians (pronation positive).
+    pub wrist_rad: f32,
+    /// Main drive position, raw counts (palmar 160-255, lateral 0-90; between: thumb moving).
+    pub main_drive_raw: u8,
+    /// Grasp type.
+    pub grasp_type: GraspType,
+}
+
+impl FinalHand {
+    /// `hand` with its initial wrist and main drive set to this configuration.
+    pub fn carried_into(&self, hand: &SimHandParams) -> SimHandParams {
+        SimHandParams {
+            initial_wrist_rad: self.wrist_rad,
+            initial_main_drive_raw: f32::from(self.main_drive_raw),
+            ..*hand
+        }
+    }
 }
 
 /// Collects what a report needs while a trial runs.
@@ -309,6 +369,9 @@ pub(crate) struct TrialRecorder {
     held_grasp_type: Option<GraspType>,
     placement_error_m: Option<f32>,
     link: LinkReport,
+    last_hand: Option<FinalHand>,
+    last_reference_grasp: Option<GraspType>,
+    decision_flips: u32,
 }
 
 impl TrialRecorder {
@@ -322,6 +385,9 @@ impl TrialRecorder {
             held_grasp_type: None,
             placement_error_m: None,
             link: LinkReport::default(),
+            last_hand: None,
+            last_reference_grasp: None,
+            decision_flips: 0,
         }
     }
 
@@ -341,6 +407,18 @@ impl TrialRecorder {
     }
 
     pub(crate) fn ticked(&mut self, tick: &ControlTick) {
+        if let Some(h) = tick.hand {
+            self.last_hand =
+                Some(FinalHand { wrist_rad: h.wrist_rad, main_drive_raw: h.main_drive_raw, grasp_type: h.grasp_type });
+        }
+        if tick.output.mode == Mode::Autonomous
+            && let Some(r) = tick.reference
+        {
+            if self.last_reference_grasp.is_some_and(|g| g != r.grasp_type) {
+                self.decision_flips += 1;
+            }
+            self.last_reference_grasp = Some(r.grasp_type);
+        }
         for e in &tick.output.events {
             match (e.from, e.to, e.cause) {
                 (Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand) => {
@@ -419,6 +497,13 @@ impl TrialRecorder {
             None
         };
         let start = self.start;
+        let user_event = |kind: &str| {
+            events.iter().find(|e| e.source == EventSource::User && e.kind == kind).map(|e| e.timestamp.secs_since(start))
+        };
+        let settled_s = user_event("settled").map(|t| (t - spec.params.user.settle_secs).max(0.0));
+        let aiming_s = user_event("approach_done");
+        let aim_corrections =
+            events.iter().filter(|e| e.source == EventSource::User && e.kind == "re_aim").count() as u32;
         TrialReport {
             scene: spec.scene.to_string(),
             target: truth.tag.clone(),
@@ -449,6 +534,11 @@ impl TrialRecorder {
             seed: spec.seed,
             perception: self.perception,
             link_stats: self.link,
+            final_hand: self.last_hand,
+            decision_flips: self.decision_flips,
+            settled_s,
+            aiming_s,
+            aim_corrections,
             trial_secs,
             wall_secs,
         }
@@ -486,7 +576,8 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
     let wall = Instant::now();
     let params = &spec.params;
     params.validate()?;
-    let scene = build_scene(spec.scene).map_err(|e| TrialError(e.to_string()))?;
+    let mut scene = build_scene(spec.scene).map_err(|e| TrialError(e.to_string()))?;
+    remove_places(&mut scene, spec.place, &params.removed_places)?;
     let (perception_params, camera_seed) = seeded(spec);
     let initial_wrist = params.hand.initial_wrist_rad;
     let mut world = World::new(scene, spec.place, params.world, camera_seed, initial_wrist)
@@ -510,6 +601,9 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
     let mut link_down_since: Option<Timestamp> = None;
     let mut cut = false;
     let mut now = start;
+    let processing_ns = params.lockstep_perception_period_secs.map(|p| (p * 1e9).round().max(1.0) as u64);
+    // A result in the pipeline: (ready at, output).
+    let mut pending: Option<(Timestamp, PerceptionOutput)> = None;
     loop {
         clock.set(now);
         let hand = last.as_ref().and_then(|t| t.hand);
@@ -546,14 +640,38 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
         let perceive = params.perceive_when_volitional || !control.mode().is_volitional();
         let reported_wrist = hand.map_or(f32::NAN, |h| h.wrist_rad);
         let mut newest: Option<PerceptionOutput> = None;
-        while world.frame_time(next_frame) <= now {
-            if perceive {
-                let frame = world.render(next_frame, world.frame_time(next_frame), reported_wrist);
-                let out = perception.process(&frame, &clock);
-                recorder.perceived(&out);
-                newest = Some(out);
+        match processing_ns {
+            None => {
+                while world.frame_time(next_frame) <= now {
+                    if perceive {
+                        let frame = world.render(next_frame, world.frame_time(next_frame), reported_wrist);
+                        let out = perception.process(&frame, &clock);
+                        recorder.perceived(&out);
+                        newest = Some(out);
+                    }
+                    next_frame += 1;
+                }
             }
-            next_frame += 1;
+            Some(processing_ns) => {
+                if pending.as_ref().is_some_and(|(ready, _)| *ready <= now) {
+                    newest = pending.take().map(|(_, out)| out);
+                }
+                // The newest frame captured by now; older ones were dropped while busy.
+                while world.frame_time(next_frame + 1) <= now {
+                    next_frame += 1;
+                }
+                if pending.is_none() && perceive && world.frame_time(next_frame) <= now {
+                    let captured = world.frame_time(next_frame);
+                    let ready = captured.plus_ns(processing_ns);
+                    let frame = world.render(next_frame, captured, reported_wrist);
+                    clock.set(ready);
+                    let out = perception.process(&frame, &clock);
+                    clock.set(now);
+                    recorder.perceived(&out);
+                    pending = Some((ready, out));
+                    next_frame += 1;
+                }
+            }
         }
         let tick = control.tick(now, &mut backend, newest.as_ref(), false);
         recorder.ticked(&tick);
@@ -596,6 +714,25 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
         now.secs_since(start),
         wall.elapsed().as_secs_f64(),
     ))
+}
+
+/// Moves the objects at `removed` places (not `place` itself) of `scene` to area B, where the
+/// user dropped them in earlier trials.
+fn remove_places(scene: &mut dorsal_drivers::sim::Scene, place: u8, removed: &[u8]) -> Result<(), TrialError> {
+    for &r in removed {
+        if r == place {
+            return Err(TrialError(format!("TrialParams.removed_places lists the target's own place {r}")));
+        }
+        let object = scene.target_or_err(r).map_err(|e| TrialError(format!("TrialParams.removed_places: {e}")))?;
+        let object_id = object.ground_truth.object_id;
+        for part in scene.parts.iter_mut().filter(|p| p.object_id == object_id) {
+            part.world_from_part = Isometry3::new(
+                part.world_from_part.rotation,
+                part.world_from_part.translation_m + (AREA_B_M - AREA_A_M),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Runs one trial on the threaded runtime in real time against `backend` (see the module

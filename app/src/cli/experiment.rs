@@ -1,0 +1,157 @@
+//! `dorsal experiment --phase 1|2|both --subjects N --seed S --out DIR [--protocol FILE]`:
+//! the virtual experiment (paper 2.6-2.7, `dorsal_app::experiment`). Simulated subjects run
+//! the protocol headless, in lockstep through the real pipeline, controller and simulated hand;
+//! subjects run in parallel on every core, with the same result for a seed on any machine.
+//! Writes into DIR: `trials.csv` (the trial table), `system.json` and a system-side table, the
+//! analysis (`results.json`, `results.md`) and the figures (SVG, PNG), and `experiment.json`
+//! (the settings, the subjects, the run time).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::Serialize;
+
+use dorsal_app::experiment::protocol::{Protocol, phase1, phase2};
+use dorsal_app::experiment::subject::Subject;
+use dorsal_app::experiment::{ExperimentParams, SystemFacts, run_experiment};
+use dorsal_app::results::{ResultsParams, write_results};
+use dorsal_core::stats::{AnalysisParams, TrialRecord, analyse};
+use dorsal_drivers::trials::write_trials;
+
+/// Which phases to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PhaseArg {
+    /// Phase I: objects 01-10 alone, 5 blocks.
+    #[value(name = "1")]
+    One,
+    /// Phase II: scenes A-D, 3 blocks.
+    #[value(name = "2")]
+    Two,
+    /// Phase I, then Phase II.
+    Both,
+}
+
+/// Options of `dorsal experiment`.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// The phases (ignored with --protocol).
+    #[arg(long, value_enum, default_value_t = PhaseArg::Both)]
+    pub phase: PhaseArg,
+    /// A custom protocol file (JSON, see `dorsal_app::experiment::protocol`) instead of --phase.
+    #[arg(long)]
+    pub protocol: Option<PathBuf>,
+    /// Number of simulated subjects.
+    #[arg(long, default_value_t = 10)]
+    pub subjects: usize,
+    /// Seed of everything (subjects, Phase II scene order, camera, EMG, RANSAC).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Experiment parameters as JSON (an `ExperimentParams` object; missing fields default).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Serialize)]
+struct ExperimentFile<'a> {
+    protocols: Vec<&'a str>,
+    subjects: &'a [Subject],
+    seed: u64,
+    trials: usize,
+    successes: usize,
+    wall_secs: f64,
+    threads: usize,
+    params: &'a ExperimentParams,
+}
+
+/// Runs the command.
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    if args.subjects == 0 {
+        bail!("--subjects must be at least 1");
+    }
+    let params: ExperimentParams = match &args.params {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}: not a valid experiment parameter file", p.display()))?
+        }
+        None => ExperimentParams::default(),
+    };
+    let protocols: Vec<Protocol> = match (&args.protocol, args.phase) {
+        (Some(file), _) => vec![Protocol::from_file(file)?],
+        (None, PhaseArg::One) => vec![phase1()?],
+        (None, PhaseArg::Two) => vec![phase2(args.seed)?],
+        (None, PhaseArg::Both) => vec![phase1()?, phase2(args.seed)?],
+    };
+    let total: usize = protocols.iter().map(|p| p.trials.len()).sum::<usize>() * args.subjects;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr()) };
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} trials ({per_sec}, eta {eta}) {msg}")
+            .context("progress bar template")?
+            .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let result = run_experiment(&protocols, args.subjects, args.seed, &params, &|t| {
+        bar.inc(1);
+        if !t.record.success {
+            bar.set_message(format!("last failure: {} {} {}", t.record.subject, t.record.object, t.report.failure.as_deref().unwrap_or("")));
+        }
+    })?;
+    bar.finish_and_clear();
+    let wall_secs = started.elapsed().as_secs_f64();
+
+    let records: Vec<TrialRecord> = result.trials.iter().map(|t| t.record.clone()).collect();
+    let trials_csv = args.out.join("trials.csv");
+    write_trials(&trials_csv, &records)?;
+    let facts = SystemFacts::of(&result.trials);
+    std::fs::write(args.out.join("system.json"), serde_json::to_string_pretty(&facts)?)
+        .context("cannot write system.json")?;
+    let analysis = analyse(&records, &AnalysisParams::default());
+    let written = write_results(&args.out, &analysis, &[facts.markdown()], &ResultsParams::default())?;
+    let successes = records.iter().filter(|r| r.success).count();
+    let file = ExperimentFile {
+        protocols: protocols.iter().map(|p| p.name.as_str()).collect(),
+        subjects: &result.subjects,
+        seed: args.seed,
+        trials: records.len(),
+        successes,
+        wall_secs,
+        threads: rayon::current_num_threads(),
+        params: &params,
+    };
+    std::fs::write(args.out.join("experiment.json"), serde_json::to_string_pretty(&file)?)
+        .context("cannot write experiment.json")?;
+
+    println!(
+        "{} subjects, {} trials ({} successful) in {:.1} s on {} threads; wrote {} and {} result files to {}",
+        args.subjects,
+        records.len(),
+        successes,
+        wall_secs,
+        rayon::current_num_threads(),
+        trials_csv.display(),
+        written.len(),
+        args.out.display()
+    );
+    for p in &analysis.phases {
+        let blocks: Vec<String> = p.blocks.iter().map(|b| format!("{}{{{:.2}}}", format_args!("{:.2}", b.median_s), b.iqr_s)).collect();
+        println!("phase {}: block median TAT {{IQR}} s: {}", p.phase, blocks.join(", "));
+    }
+    if let Some((phase, object, rate)) = facts.worst_grasp_rate() {
+        println!(
+            "held with the Table 1 grasp type: {:.1} % of all trials; lowest object: phase {phase} object {object} {:.1} %",
+            100.0 * facts.held_with_expected_grasp as f64 / facts.trials.max(1) as f64,
+            100.0 * rate
+        );
+    }
+    Ok(())
+}
