@@ -1,0 +1,107 @@
+//! The virtual experiment: determinism serial and parallel, the hand carried between trials,
+//! the command's files.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use dorsal_app::experiment::protocol::Protocol;
+use dorsal_app::experiment::{ExperimentParams, SystemFacts, run_experiment};
+use dorsal_app::runtime::trial::{TrialParams, TrialSpec, run_lockstep_trial};
+
+fn small_protocol() -> Protocol {
+    Protocol::from_json(
+        r#"{"name": "small", "blocks": 1, "items": [{"object": "03"}, {"object": "02"}, {"scene": "B", "place": 2}]}"#,
+        "small.json",
+    )
+    .unwrap()
+}
+
+#[test]
+fn an_experiment_is_the_same_serial_and_parallel() {
+    let protocols = [small_protocol()];
+    let params = ExperimentParams::default();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| run_experiment(&protocols, 2, 11, &params, &|_| {}).unwrap())
+    };
+    let (serial, parallel) = (run(1), run(2));
+    let records = |r: &dorsal_app::experiment::ExperimentResult| -> Vec<_> { r.trials.iter().map(|t| t.record.clone()).collect() };
+    assert_eq!(records(&serial), records(&parallel));
+    assert_eq!(serial.subjects, parallel.subjects);
+    assert_eq!(serial.trials.len(), 6);
+    // Ordered by subject, then protocol order.
+    let order: Vec<(String, u32)> = serial.trials.iter().map(|t| (t.record.subject.clone(), t.record.trial)).collect();
+    assert_eq!(order[0], ("S01".to_string(), 1));
+    assert_eq!(order[5], ("S02".to_string(), 3));
+    // Every trial grasped with its Table 1 type; the facts count them.
+    let facts = SystemFacts::of(&serial.trials);
+    assert_eq!(facts.trials, 6);
+    assert!(facts.held_with_expected_grasp >= 5, "{}", facts.markdown());
+    assert_eq!(facts.objects.len(), 3);
+    // The subjects' session clocks run on: each trial starts after the previous one ended.
+    let s1: Vec<_> = serial.trials.iter().filter(|t| t.record.subject == "S01").collect();
+    assert!(s1.windows(2).all(|w| w[1].record.t_start_s > w[0].record.t_end_s));
+}
+
+#[test]
+fn the_hand_keeps_its_configuration_into_the_next_trial() {
+    let first = run_lockstep_trial(&TrialSpec {
+        scene: "phase1/02".parse().unwrap(),
+        place: 1,
+        seed: 3,
+        params: TrialParams::default(),
+    })
+    .unwrap();
+    assert!(first.success, "{:?}", first.failure);
+    let end = first.final_hand.expect("a final hand state");
+    // Object 02 is grasped laterally: the hand ends in the lateral grip, not the default palmar.
+    assert_eq!(end.grasp_type, dorsal_core::hand::GraspType::Lateral);
+    let mut params = TrialParams::default();
+    params.hand = end.carried_into(&params.hand);
+    assert_eq!(params.hand.initial_wrist_rad, end.wrist_rad);
+    let carried = run_lockstep_trial(&TrialSpec { scene: "phase1/03".parse().unwrap(), place: 1, seed: 3, params }).unwrap();
+    let fresh = run_lockstep_trial(&TrialSpec {
+        scene: "phase1/03".parse().unwrap(),
+        place: 1,
+        seed: 3,
+        params: TrialParams::default(),
+    })
+    .unwrap();
+    assert!(carried.success && fresh.success, "{:?} {:?}", carried.failure, fresh.failure);
+    // From the lateral grip the hand must first cross the thumb transition to the palmar grasp
+    // of object 03: the takeover comes later than from the default palmar start.
+    assert!(carried.takeover_s.unwrap() > fresh.takeover_s.unwrap(), "{:?} vs {:?}", carried.takeover_s, fresh.takeover_s);
+}
+
+#[test]
+fn the_command_writes_the_table_the_analysis_and_the_facts() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let protocol = dir.join("p.json");
+    std::fs::write(&protocol, r#"{"blocks": 2, "items": [{"object": "05"}, {"object": "10"}]}"#).unwrap();
+    let out = dir.join("out");
+    let run = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["experiment", "--protocol", protocol.to_str().unwrap(), "--subjects", "3", "--seed", "2"])
+        .args(["--out", out.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let trials = dorsal_drivers::trials::read_trials(out.join("trials.csv")).unwrap();
+    assert_eq!(trials.len(), 12);
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("## System-side facts per object") && md.contains("### Friedman across blocks"));
+    for f in ["results.json", "system.json", "experiment.json", "phase1_blocks.svg", "phase1_blocks.png"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    // A bad protocol is an error naming the file and field.
+    std::fs::write(&protocol, r#"{"blocks": 1, "items": [{"object": "13"}]}"#).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["experiment", "--protocol", protocol.to_str().unwrap(), "--subjects", "1", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("p.json: items[0].object"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
