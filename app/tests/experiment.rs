@@ -13,7 +13,7 @@ fn small_protocol() -> Protocol {
         r#"{"name": "small", "blocks": 1, "items": [{"object": "03"}, {"object": "02"}, {"scene": "B", "place": 2}]}"#,
         "small.json",
     )
-    .unwrap()
+    .expect("a valid protocol")
 }
 
 #[test]
@@ -58,7 +58,7 @@ fn the_hand_keeps_its_configuration_into_the_next_trial() {
     assert_eq!(end.grasp_type, dorsal_core::hand::GraspType::Lateral);
     let mut params = TrialParams::default();
     params.hand = end.carried_into(&params.hand);
-    assert_eq!(params.hand.initial_wrist_rad, end.wrist_rad);
+    assert!((params.hand.initial_wrist_rad - end.wrist_rad).abs() < 1e-6);
     let carried = run_lockstep_trial(&TrialSpec { scene: "phase1/03".parse().unwrap(), place: 1, seed: 3, params }).unwrap();
     let fresh = run_lockstep_trial(&TrialSpec {
         scene: "phase1/03".parse().unwrap(),

@@ -69,6 +69,7 @@ struct ExperimentFile<'a> {
     successes: usize,
     wall_secs: f64,
     threads: usize,
+    failures: Vec<String>,
     params: &'a ExperimentParams,
 }
 
@@ -126,6 +127,23 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         successes,
         wall_secs,
         threads: rayon::current_num_threads(),
+        failures: result
+            .trials
+            .iter()
+            .filter(|t| !t.record.success)
+            .map(|t| {
+                let r = &t.record;
+                format!(
+                    "{} phase {} block {} trial {} object {}: {}",
+                    r.subject,
+                    r.phase,
+                    r.block,
+                    r.trial,
+                    r.object,
+                    t.report.failure.as_deref().unwrap_or("unknown")
+                )
+            })
+            .collect(),
         params: &params,
     };
     std::fs::write(args.out.join("experiment.json"), serde_json::to_string_pretty(&file)?)

@@ -61,9 +61,14 @@ pub const EXPERIMENT_MAX_REFERENCE_AGE_SECS: f64 = 0.25;
 
 impl Default for ExperimentParams {
     fn default() -> Self {
-        let mut trial = TrialParams::default();
-        trial.lockstep_perception_period_secs = Some(1.0 / PERCEPTION_RATE_HZ);
-        trial.control.controller.max_reference_age_secs = EXPERIMENT_MAX_REFERENCE_AGE_SECS;
+        let defaults = TrialParams::default();
+        let mut control = defaults.control;
+        control.controller.max_reference_age_secs = EXPERIMENT_MAX_REFERENCE_AGE_SECS;
+        let trial = TrialParams {
+            lockstep_perception_period_secs: Some(1.0 / PERCEPTION_RATE_HZ),
+            control,
+            ..defaults
+        };
         Self { trial, subjects: SubjectParams::default(), inter_trial_secs: 5.0 }
     }
 }
@@ -115,7 +120,14 @@ fn run_subject(
             let trial_seed = rng.next_u64();
             let mut trial = params.trial.clone();
             trial.user =
-                subject.user_for_trial(n, plan.expected_grasp, &params.subjects, &params.trial.user, &mut rng);
+                subject.user_for_trial(
+                n,
+                plan.expected_grasp,
+                plan.grasp_dim_mm,
+                &params.subjects,
+                &params.trial.user,
+                &mut rng,
+            );
             if let Some(h) = hand {
                 trial.hand = h.carried_into(&params.trial.hand);
             }

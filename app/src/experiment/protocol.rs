@@ -51,6 +51,8 @@ pub struct PlannedTrial {
     pub object: ObjectId,
     /// Table 1 grasp type (the experimenter indicates it, paper 2.6).
     pub expected_grasp: GraspType,
+    /// Table 1 grasping dimension, millimetres (what the hand must open around).
+    pub grasp_dim_mm: f32,
     /// Phase II scene letter for the trial table; `None` for Phase I scenes.
     pub scene_letter: Option<String>,
 }
@@ -133,6 +135,7 @@ struct Target {
     place: u8,
     object: ObjectId,
     grasp: GraspType,
+    grasp_dim_mm: f32,
     letter: Option<String>,
 }
 
@@ -142,7 +145,14 @@ fn table() -> Result<Vec<Table1Entry>, ProtocolError> {
 
 fn phase1_target(entry: &Table1Entry) -> Result<Target, ProtocolError> {
     let object = ObjectId::new(entry.id).ok_or_else(|| ProtocolError(format!("Table 1 id {}", entry.id)))?;
-    Ok(Target { scene: SceneId::Phase1(entry.id), place: 1, object, grasp: entry.grasp, letter: None })
+    Ok(Target {
+        scene: SceneId::Phase1(entry.id),
+        place: 1,
+        object,
+        grasp: entry.grasp,
+        grasp_dim_mm: entry.grasp_dim_mm,
+        letter: None,
+    })
 }
 
 /// The four targets of Phase II scene `letter`, in place order.
@@ -159,6 +169,7 @@ fn scene_targets(rows: &[Table1Entry], letter: char) -> Result<Vec<Target>, Prot
                 place,
                 object,
                 grasp: e.grasp,
+                grasp_dim_mm: e.grasp_dim_mm,
                 letter: Some(letter.to_string()),
             });
         }
@@ -212,6 +223,7 @@ fn build(
                 place: t.place,
                 object: t.object,
                 expected_grasp: t.grasp,
+                grasp_dim_mm: t.grasp_dim_mm,
                 scene_letter: t.letter,
             });
         }

@@ -7,11 +7,12 @@
 //! direction of that trial's aiming error and the phase of the sway.
 //!
 //! **Practice.** The four "novice" quantities improve with the number `n` of trials done so far
-//! (Phase I and Phase II count together) by the power law of practice (Newell & Rosenbloom 1981,
-//! "Mechanisms of skill acquisition and the law of practice"): `x(n) = x_expert + (x_novice -
-//! x_expert) · n^(-alpha)`. With `alpha` near 0.4 most of the gain comes in the first ten to
-//! twenty trials, the shape of the paper's Figure 8A (9.9 s in block 1 down to 6.8 s in block 5,
-//! most of it by block 3).
+//! (Phase I and Phase II count together) by the exponential law of practice, which fits
+//! individual learners better than the power law (Heathcote, Brown & Mewhort 2000, "The power law
+//! repealed: the case for an exponential law of practice"): `x(n) = x_expert + (x_novice -
+//! x_expert) · exp(-(n - 1) / tau)`. With `tau` near 30 trials the gain spreads over the five
+//! Phase I blocks with most of it by block 3, the shape of the paper's Figure 8A (9.9 s in block
+//! 1, 7.9 s in block 3, 6.8 s in block 5).
 //!
 //! **What the subject sees.** The experimenter names the grasp (paper 2.6), so the subject takes
 //! over only when the settled pre-shape shows it ([`UserParams::instructed_grasp`]); a settled
@@ -33,7 +34,7 @@ use dorsal_core::rng::SeededRng;
 
 use crate::runtime::scripted_user::UserParams;
 
-/// A quantity that improves with practice: `expert + (novice - expert) · n^(-alpha)`.
+/// A quantity that improves with practice: `expert + (novice - expert) · exp(-(n - 1) / tau)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PracticeCurve {
     /// Value at the first trial.
@@ -43,10 +44,10 @@ pub struct PracticeCurve {
 }
 
 impl PracticeCurve {
-    /// The value at trial `n` (from 1) with learning exponent `alpha`.
-    pub fn at(&self, n: u32, alpha: f64) -> f64 {
-        let n = f64::from(n.max(1));
-        self.expert + (self.novice - self.expert) * n.powf(-alpha.max(0.0))
+    /// The value at trial `n` (from 1) with time constant `tau_trials` (trials).
+    pub fn at(&self, n: u32, tau_trials: f64) -> f64 {
+        let done = f64::from(n.max(1) - 1);
+        self.expert + (self.novice - self.expert) * (-done / tau_trials.max(1e-3)).exp()
     }
 }
 
@@ -54,18 +55,20 @@ impl PracticeCurve {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SubjectParams {
-    /// Reaction time to the verbal start command, seconds. Default 0.55 s novice, 0.30 s
+    /// Reaction time to the verbal start command, seconds. Default 0.6 s novice, 0.30 s
     /// expert: simple auditory reaction times are 0.15-0.2 s; a command that starts a whole
     /// reach with an unfamiliar device adds a decision (choice reaction times 0.3-0.5 s).
     pub reaction_secs: PracticeCurve,
     /// Factor on the scripted user's movement durations (approach 1.5 s, reach 0.6 s, lift and
-    /// lower 0.4 s, carry 1.0 s). Default 1.6 novice, 1.0 expert: a first-time user of a
-    /// prosthesis on a bypass socket moves carefully; the expert level is the brisk reach of
-    /// [`UserParams::default`]. Chosen, with the confirmation look, so that block medians land
-    /// in the paper's range (Figure 8A).
+    /// lower 0.4 s, carry 1.0 s). Default 1.87 novice, 0.92 expert: a first-time user of a
+    /// prosthesis on a bypass socket moves carefully; the expert moves a little faster than the
+    /// brisk reach of [`UserParams::default`]. Calibrated, with the confirmation look and the
+    /// reaction time, so that block medians land near the paper's (Figure 8A): with the system's
+    /// own share of a trial measured at about 1.5 s (pre-shape, takeover, closing, release),
+    /// the novice-to-expert gap of these three is about 4.9 s of TAT.
     pub movement_scale: PracticeCurve,
     /// How long the subject watches a settled pre-shape before taking over, seconds. Default
-    /// 0.9 s novice, 0.3 s expert (the scripted user's 0.3 s: a reaction to a seen event plus a
+    /// 1.2 s novice, 0.3 s expert (the scripted user's 0.3 s: a reaction to a seen event plus a
     /// short check; a novice checks longer, paper 2.6 "when they judged that the prosthesis was
     /// properly configured").
     pub confirm_secs: PracticeCurve,
@@ -79,11 +82,12 @@ pub struct SubjectParams {
     pub sway_m: f32,
     /// Sway frequency range, hertz. Default 0.3-0.8 Hz (postural sway lies below 1 Hz).
     pub sway_hz: [f32; 2],
-    /// Mean learning exponent. Default 0.4 (Newell & Rosenbloom report exponents of 0.2-0.6
-    /// for perceptual-motor tasks).
-    pub alpha: f64,
-    /// Between-subject spread of the learning exponent (standard deviation). Default 0.08.
-    pub alpha_sd: f64,
+    /// Median learning time constant, trials. Default 30: two thirds of the gain within the
+    /// first 30 trials (three Phase I blocks), as in the paper's Figure 8A.
+    pub tau_trials: f64,
+    /// Between-subject spread of the time constant (standard deviation of its logarithm).
+    /// Default 0.3 (some learn twice as fast as others).
+    pub tau_sd: f64,
     /// Between-subject spread of speed, aiming and confirmation (log-normal factor, standard
     /// deviation of its logarithm). Default 0.15 (subjects differ by about ±15 %; the paper's
     /// block IQRs are 1-2 s on medians of 7-10 s).
@@ -99,14 +103,14 @@ pub struct SubjectParams {
 impl Default for SubjectParams {
     fn default() -> Self {
         Self {
-            reaction_secs: PracticeCurve { novice: 0.55, expert: 0.30 },
-            movement_scale: PracticeCurve { novice: 1.6, expert: 1.0 },
-            confirm_secs: PracticeCurve { novice: 0.9, expert: 0.3 },
+            reaction_secs: PracticeCurve { novice: 0.6, expert: 0.30 },
+            movement_scale: PracticeCurve { novice: 1.87, expert: 0.92 },
+            confirm_secs: PracticeCurve { novice: 1.2, expert: 0.3 },
             aim_sd_m: PracticeCurve { novice: 0.020, expert: 0.007 },
             sway_m: 0.003,
             sway_hz: [0.3, 0.8],
-            alpha: 0.4,
-            alpha_sd: 0.08,
+            tau_trials: 30.0,
+            tau_sd: 0.3,
             skill_sd: 0.15,
             trial_sd: 0.08,
             correction_fraction: 0.6,
@@ -119,8 +123,8 @@ impl Default for SubjectParams {
 pub struct Subject {
     /// Identifier, `S01`...
     pub id: String,
-    /// Learning exponent.
-    pub alpha: f64,
+    /// Learning time constant, trials.
+    pub tau_trials: f64,
     /// Factor on movement durations (log-normal around 1).
     pub speed_factor: f64,
     /// Factor on the aiming error (log-normal around 1).
@@ -143,9 +147,9 @@ impl Subject {
         let speed_factor = lognormal(params.skill_sd);
         let aim_factor = lognormal(params.skill_sd);
         let confirm_factor = lognormal(params.skill_sd);
-        let alpha = (params.alpha + params.alpha_sd * rng.gaussian()).max(0.05);
+        let tau_trials = params.tau_trials * (params.tau_sd * rng.gaussian()).exp();
         let sway_hz = rng.uniform_range(f64::from(params.sway_hz[0]), f64::from(params.sway_hz[1])) as f32;
-        Self { id: format!("S{:02}", k + 1), alpha, speed_factor, aim_factor, confirm_factor, sway_hz }
+        Self { id: format!("S{:02}", k + 1), tau_trials, speed_factor, aim_factor, confirm_factor, sway_hz }
     }
 
     /// The scripted user for this subject's `n`-th trial (from 1), drawing the trial's own
@@ -154,11 +158,12 @@ impl Subject {
         &self,
         n: u32,
         instructed: GraspType,
+        width_mm: f32,
         params: &SubjectParams,
         base: &UserParams,
         rng: &mut SeededRng,
     ) -> UserParams {
-        let a = self.alpha;
+        let a = self.tau_trials;
         let trial_factor = (params.trial_sd * rng.gaussian()).exp();
         let aim_sd = params.aim_sd_m.at(n, a) * self.aim_factor;
         let direction = rng.uniform_range(0.0, std::f64::consts::TAU);
@@ -175,6 +180,7 @@ impl Subject {
             aim_sway_hz: self.sway_hz,
             aim_sway_phase_rad: phase,
             instructed_grasp: Some(instructed),
+            instructed_width_mm: Some(width_mm),
             correction_fraction: params.correction_fraction,
             ..*base
         }
@@ -188,11 +194,12 @@ mod tests {
     #[test]
     fn practice_curve_falls_from_novice_to_expert() {
         let c = PracticeCurve { novice: 2.0, expert: 1.0 };
-        assert!((c.at(1, 0.4) - 2.0).abs() < 1e-12);
-        assert!((c.at(0, 0.4) - 2.0).abs() < 1e-12, "n = 0 counts as the first trial");
-        let later: Vec<f64> = [2, 10, 50, 1000].iter().map(|&n| c.at(n, 0.4)).collect();
+        assert!((c.at(1, 30.0) - 2.0).abs() < 1e-12);
+        assert!((c.at(0, 30.0) - 2.0).abs() < 1e-12, "n = 0 counts as the first trial");
+        assert!((c.at(31, 30.0) - (1.0 + (-1f64).exp())).abs() < 1e-12, "one time constant");
+        let later: Vec<f64> = [2, 10, 50, 1000].iter().map(|&n| c.at(n, 30.0)).collect();
         assert!(later.windows(2).all(|w| w[1] < w[0]));
-        assert!(later[3] > 1.0 && later[3] < 1.1);
+        assert!(later[3] > 1.0 && later[3] < 1.001);
     }
 
     #[test]
@@ -206,13 +213,13 @@ mod tests {
         assert_ne!(a, c);
         assert_eq!(c.id, "S02");
         let base = UserParams::default();
-        let u1 = a.user_for_trial(1, GraspType::Lateral, &p, &base, &mut SeededRng::new(1));
-        let u50 = a.user_for_trial(50, GraspType::Lateral, &p, &base, &mut SeededRng::new(1));
+        let u1 = a.user_for_trial(1, GraspType::Lateral, 34.0, &p, &base, &mut SeededRng::new(1));
+        let u50 = a.user_for_trial(50, GraspType::Lateral, 34.0, &p, &base, &mut SeededRng::new(1));
         assert!(u50.movement_scale < u1.movement_scale && u50.settle_secs < u1.settle_secs);
         assert!(u50.reaction_secs < u1.reaction_secs);
         let e = |u: &UserParams| u.aim_offset_m[0].hypot(u.aim_offset_m[1]);
         assert!(e(&u50) < e(&u1), "same draws, smaller spread");
         assert_eq!(u1.instructed_grasp, Some(GraspType::Lateral));
-        assert_eq!(u1.takeover_level, base.takeover_level);
+        assert!((u1.takeover_level - base.takeover_level).abs() < f32::EPSILON);
     }
 }

@@ -105,6 +105,10 @@ pub struct UserParams {
     /// the settled pre-shape shows it; a settled pre-shape with the other grasp makes them
     /// re-aim (see [`UserParams::correction_fraction`]). Default `None`: any settled pre-shape.
     pub instructed_grasp: Option<GraspType>,
+    /// The width of the indicated target, millimetres (the user sees the object). When set, a
+    /// settled pre-shape narrower than this does not look right either: the user re-aims.
+    /// Default `None`.
+    pub instructed_width_mm: Option<f32>,
     /// Part of the aiming error removed at each correction (the user looks at the hand and the
     /// target and moves the aim toward the target). Default 0.6 (own choice: two corrections
     /// remove 84 %).
@@ -138,6 +142,7 @@ impl Default for UserParams {
             aim_sway_hz: 0.5,
             aim_sway_phase_rad: [0.0; 2],
             instructed_grasp: None,
+            instructed_width_mm: None,
             correction_fraction: 0.6,
         }
     }
@@ -386,7 +391,9 @@ impl ScriptedUser {
                     let since = *self.settled_since.get_or_insert(now);
                     self.first_settled.get_or_insert(since);
                     if now.secs_since(since) >= p.settle_secs {
-                        let wrong = p.instructed_grasp.zip(obs.hand).is_some_and(|(g, h)| h.grasp_type != g);
+                        let wrong_grasp = p.instructed_grasp.zip(obs.hand).is_some_and(|(g, h)| h.grasp_type != g);
+                        let too_narrow = p.instructed_width_mm.zip(obs.hand).is_some_and(|(w, h)| h.aperture_mm < w);
+                        let wrong = wrong_grasp || too_narrow;
                         if wrong && in_phase < p.settle_timeout_secs {
                             // The hand shows the other grasp: aim closer to the target, look again.
                             let keep = 1.0 - p.correction_fraction.clamp(0.0, 1.0);
@@ -394,7 +401,10 @@ impl ScriptedUser {
                             self.corrections += 1;
                             self.settled_since = None;
                             self.first_settled = None;
-                            self.events.push((now, "re_aim", Some(format!("hand shows {}", obs.hand.map_or("none", |h| h.grasp_type.name())))));
+                            self.events.push((now, "re_aim", Some(match obs.hand {
+                                Some(h) => format!("hand shows {} at {:.0} mm", h.grasp_type.name(), h.aperture_mm),
+                                None => "no hand state".to_string(),
+                            })));
                         } else {
                             self.go(now, UserPhase::TakeOver, "settled");
                         }
