@@ -565,6 +565,62 @@ mod tests {
     }
 
     #[test]
+    fn re_aims_when_the_pre_shape_shows_the_wrong_grasp_or_is_too_narrow() {
+        let scene = build_scene(SceneId::Phase1(3)).expect("scene");
+        let path = ApproachPath::new(
+            scene.target(1).expect("target"),
+            &ApproachParams::default(),
+            WristRange::default(),
+            CameraMount::default(),
+        )
+        .expect("path");
+        let params = UserParams {
+            aim_offset_m: [0.02, 0.0],
+            instructed_grasp: Some(GraspType::Lateral),
+            instructed_width_mm: Some(53.0),
+            ..UserParams::default()
+        };
+        let mut u = ScriptedUser::new(params, path, Vec3::new(0.0, 0.0, 0.1), 0.0);
+        let r = |g| Reference { wrist_rad: 0.0, size_mm: 83.0, grasp_type: g, timestamp: Timestamp::ZERO };
+        let palmar = hand(0.0, 83.0, 0.0);
+        // Aiming 20 mm off: the optical axis misses the aim point by the offset.
+        let a = u.step(&obs(0.0, palmar, None, Mode::Autonomous));
+        let on_target = path.pose_at(0.0, 0.0).world_from_socket.translation_m;
+        assert!(((a.world_from_socket.translation_m - on_target).length() - 0.02).abs() < 1e-4);
+        let mut t = 1.5;
+        while t < 2.0 {
+            u.step(&obs(t, palmar, Some(r(GraspType::Palmar)), Mode::Autonomous));
+            t += 0.01;
+        }
+        assert_eq!(u.phase(), UserPhase::Aim, "a settled palmar pre-shape is not the lateral one asked for");
+        assert!(u.corrections() >= 1);
+        let kinds: Vec<&str> = u.take_events().into_iter().map(|e| e.1).collect();
+        assert!(kinds.contains(&"re_aim"), "{kinds:?}");
+        let b = u.step(&obs(t, palmar, Some(r(GraspType::Palmar)), Mode::Autonomous));
+        let aimed = path.pose_at(1.0, 0.0).world_from_socket.translation_m;
+        assert!((b.world_from_socket.translation_m - aimed).length() < 0.02 * 0.4 + 1e-4, "the aim moved closer");
+        // A lateral pre-shape narrower than the 53 mm object does not look right either.
+        let mut lateral_narrow = hand(0.0, 40.0, 0.0);
+        lateral_narrow.grasp_type = GraspType::Lateral;
+        let narrow_ref = Reference { size_mm: 40.0, ..r(GraspType::Lateral) };
+        let before = u.corrections();
+        for _ in 0..60 {
+            t += 0.01;
+            u.step(&obs(t, lateral_narrow, Some(narrow_ref), Mode::Autonomous));
+        }
+        assert_eq!(u.phase(), UserPhase::Aim);
+        assert!(u.corrections() > before);
+        let mut lateral_wide = lateral_narrow;
+        lateral_wide.aperture_mm = 70.0;
+        let wide_ref = Reference { size_mm: 70.0, ..narrow_ref };
+        for _ in 0..60 {
+            t += 0.01;
+            u.step(&obs(t, lateral_wide, Some(wide_ref), Mode::Autonomous));
+        }
+        assert_eq!(u.phase(), UserPhase::TakeOver);
+    }
+
+    #[test]
     fn re_aims_when_the_wrist_turns() {
         let mut u = user();
         let h0 = hand(0.0, 40.0, 0.0);
