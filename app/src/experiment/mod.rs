@@ -319,7 +319,7 @@ impl SystemFacts {
             "| phase | object | model | grasp | trials | success | held | model right | grasp right | aim to settled (s) | never settled | flips/trial | trials with flips | re-aims/trial | TAT median (s) |"
         );
         let _ = writeln!(out, "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-        let pct = |a: usize, b: usize| if b == 0 { "-".to_string() } else { format!("{:.0} %", 100.0 * a as f64 / b as f64) };
+        let pct = |a: usize, b: usize| if b == 0 { "-".to_string() } else { format!("{:.1} %", 100.0 * a as f64 / b as f64) };
         for o in &self.objects {
             let settle = match (o.aim_to_settled_median_s, o.aim_to_settled_iqr_s) {
                 (Some(m), Some(i)) => format!("{m:.2}{{{i:.2}}}"),
