@@ -9,6 +9,8 @@
 //!   subject and trial seeded from the experiment seed, so the result is the same serial or
 //!   parallel and on any machine. The hand keeps its configuration from one trial to the next
 //!   (paper 2.6), and in Phase II the objects of a scene already carried to area B stay there.
+//! - [`session`]: an experimenter's trial session as plain data (TAT timer, takeover, redo,
+//!   abort, failed; append-only rows).
 //! - [`SystemFacts`]: what the system did per object (model and grasp type at takeover, time
 //!   from the start of aiming to a settled pre-shape, decision flips).
 //!
@@ -18,6 +20,7 @@
 //! ignores perception in volitional mode, 2.2).
 
 pub mod protocol;
+pub mod session;
 pub mod subject;
 
 use std::collections::BTreeMap;
