@@ -6,6 +6,7 @@
 
 pub mod app;
 pub mod demo;
+pub mod trials;
 pub mod viewport;
 
 pub use app::{AppState, Backend, DepthImageRef, DorsalApp, PanelId, PanelSide, Repaint};
