@@ -38,7 +38,7 @@ struct State {
 
 fn harness() -> Harness<'static, State> {
     let state = State {
-        session: TrialSession::new("S03", phase1().unwrap()),
+        session: TrialSession::new("S03", phase1().expect("Phase I")),
         runtime: FakeRuntime::default(),
         runner: RunnerState::default(),
         stops: 0,
