@@ -9,6 +9,7 @@ pub mod app;
 pub mod demo;
 pub mod live;
 pub mod playback;
+pub mod trials;
 pub mod viewport;
 
 pub use app::{AppState, Backend, DepthImageRef, DorsalApp, PanelId, PanelSide, Repaint};
