@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use dorsal_app::gui::DorsalApp;
+use dorsal_app::experiment::session::SessionState;
 use dorsal_app::gui::live::{LiveBackend, LiveSettings};
 use dorsal_drivers::recording::{Channel, SessionReader};
 use egui_kittest::Harness;
@@ -113,6 +114,54 @@ fn key_b_saves_the_ring_and_record_session_writes_a_file() {
     assert!(r.is_intact(), "finished cleanly");
     assert!(r.count(Channel::DepthZ16) > 0);
     assert_eq!(mcaps(&dir, "session-"), vec![file]);
+    drop(h);
+    std::fs::remove_dir_all(&dir).expect("clean up");
+}
+
+#[test]
+fn the_trial_runner_records_each_trial_into_the_table_with_its_recording() {
+    let dir = temp_dir("trial-runner");
+    let mut settings = LiveSettings::default();
+    settings.recording.dir = dir.clone();
+    settings.trials.table = dir.join("trials.csv");
+    settings.trials.subject = "S07".into();
+    let mut h = Harness::builder().with_size(egui::vec2(1280.0, 2400.0)).wgpu().build_eframe(move |cc| {
+        DorsalApp::new(cc, Box::new(LiveBackend::new(Some(cc.egui_ctx.clone()), settings)))
+    });
+    wait_for(&mut h, "a perception result", |h| live(h).is_some_and(|b| b.snapshot().perception.is_some()));
+    h.get_by_label("Begin session").click();
+    h.run_steps(2);
+    assert!(live(&mut h).is_some_and(|b| b.trial_runner().is_some()), "{}", h.state().backend().status());
+    h.get_by_label("Subject S07");
+    h.get_by_label("Target 01");
+    h.get_by_label("Start (Space)");
+    h.key_press(egui::Key::Space);
+    h.run_steps(2);
+    let state = live(&mut h).and_then(|b| b.trial_runner()).map(|t| (t.session.state(), t.session.rows().len()));
+    assert!(matches!(state, Some((SessionState::Running { .. }, 0))), "{state:?}");
+    h.key_press(egui::Key::X);
+    h.run_steps(2);
+    let rows = live(&mut h).and_then(|b| b.trial_runner()).map(|t| (t.session.rows().len(), t.unwritten.len(), t.written));
+    assert_eq!(rows.map(|r| r.0), Some(1), "{rows:?} {}", h.state().backend().status());
+    wait_for(&mut h, "the row in the table", |h| {
+        live(h).and_then(|b| b.trial_runner()).is_some_and(|t| t.written == 1)
+    });
+    let rows = dorsal_drivers::trials::read_trials(dir.join("trials.csv")).expect("the table reads back");
+    assert_eq!(rows.len(), 1);
+    let r = &rows[0];
+    assert_eq!((r.subject.as_str(), r.phase, r.block, r.trial, r.object.number()), ("S07", 1, 1, 1, 1));
+    assert!(!r.success);
+    let file = PathBuf::from(r.recording.clone().expect("the trial's recording"));
+    assert!(file.file_name().is_some_and(|n| n.to_string_lossy().starts_with("trial-S07-p1-b1-t1-")), "{}", file.display());
+    wait_for(&mut h, "the trial's ring save", |h| live(h).and_then(|b| b.notice()).is_some_and(|n| n.starts_with("saved")));
+    let rec = SessionReader::open(&file).expect("the trial's recording opens");
+    let (t0, t1) = rec.time_range().expect("messages");
+    assert!(t0.as_secs() <= r.t_end_s + 1e-3 && r.t_start_s <= t1.as_secs() + 1e-3, "the row's range lies in the file");
+    // The next planned trial is object 02: the simulator follows it.
+    h.get_by_label("Target 02");
+    wait_for(&mut h, "the scene of object 02", |h| {
+        live(h).and_then(|b| b.running().map(|r| r.scene.to_string())).as_deref() == Some("phase1/02")
+    });
     drop(h);
     std::fs::remove_dir_all(&dir).expect("clean up");
 }

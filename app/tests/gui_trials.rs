@@ -83,7 +83,7 @@ fn the_runner_shows_the_trial_and_records_it_from_keys_and_force() {
     h.state_mut().runtime.force = None;
     h.key_press(egui::Key::Space);
     h.run();
-    h.key_press(egui::Key::F);
+    h.key_press(egui::Key::X);
     h.run();
     let rows = h.state().session.rows();
     assert_eq!(rows.len(), 2);

@@ -65,6 +65,11 @@ impl TrialSession {
         Self { subject: subject.to_string(), protocol, current: 0, state, takeover: None, session_start: None, rows: Vec::new() }
     }
 
+    /// When the first trial was started (the origin of the rows' `t_start_s` / `t_end_s`).
+    pub fn session_start(&self) -> Option<Timestamp> {
+        self.session_start
+    }
+
     /// The subject.
     pub fn subject(&self) -> &str {
         &self.subject

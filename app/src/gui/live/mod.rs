@@ -21,6 +21,7 @@ pub mod panels;
 pub mod recording;
 pub mod scene;
 pub mod settings;
+pub mod trials;
 
 use std::collections::{BTreeSet, VecDeque};
 use std::net::SocketAddr;
@@ -234,6 +235,8 @@ pub struct LiveBackend {
     pub(crate) ring_save: Option<recording::RingSave>,
     /// The backend that takes over after this frame (an opened recording).
     pub(crate) replacement: Option<Box<dyn Backend>>,
+    /// The trial runner's session, while one runs.
+    pub(crate) trials: Option<trials::TrialRunner>,
 }
 
 impl std::fmt::Debug for LiveBackend {
@@ -313,6 +316,7 @@ impl LiveBackend {
             recording_file: None,
             ring_save: None,
             replacement: None,
+            trials: None,
         };
         me.restart(true, UserSource::External);
         me
@@ -727,6 +731,7 @@ impl Backend for LiveBackend {
         self.record_calibration();
         self.read_loop();
         self.poll_ring_save();
+        self.poll_trials();
         if self.handle.is_some() { Repaint::After(self.params.repaint_interval) } else { Repaint::OnInput }
     }
 
@@ -765,7 +770,10 @@ impl Backend for LiveBackend {
             PanelId::Hand => panels::hand_link::ui(ui, self),
             PanelId::Control => panels::controller::ui(ui, self),
             PanelId::Emg => panels::emg::ui(ui, self),
-            PanelId::Experiment => panels::virtual_hand::ui(ui, self),
+            PanelId::Experiment => {
+                panels::virtual_hand::ui(ui, self);
+                trials::ui(ui, self);
+            }
         }
     }
 

@@ -127,26 +127,37 @@ impl LiveBackend {
     /// Saves the ring's last seconds to a new file (key B). Reports through the notice line
     /// when the writer is done.
     pub fn save_ring(&mut self) {
+        self.save_ring_as("ring");
+    }
+
+    /// Saves the ring's last seconds to a new file `prefix-<UTC>.mcap` in the recordings folder
+    /// and returns its path (`None`, with the reason shown, when there is no ring or a save is
+    /// still being written).
+    pub fn save_ring_as(&mut self, prefix: &str) -> Option<PathBuf> {
         if self.ring_save.is_some() {
             self.notice = Some("a ring save is still being written".into());
-            return;
+            return None;
         }
         let Some(rec) = self.handle.as_ref().and_then(|h| h.recording()) else {
             self.error = Some("no ring buffer: set its length above 0 s (Source panel)".into());
-            return;
+            return None;
         };
         let dir = self.settings.recording.dir.clone();
         if let Err(e) = std::fs::create_dir_all(&dir) {
             self.error = Some(format!("cannot create the recordings folder {}: {e}", dir.display()));
-            return;
+            return None;
         }
-        let path = new_session_path(&dir, "ring");
+        let path = new_session_path(&dir, prefix);
         match rec.save_ring(&path) {
             Ok(job) => {
                 self.notice = Some(format!("saving the last {:.0} s to {}", self.settings.recording.ring_secs, path.display()));
-                self.ring_save = Some(RingSave { path, job });
+                self.ring_save = Some(RingSave { path: path.clone(), job });
+                Some(path)
             }
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => {
+                self.error = Some(e.to_string());
+                None
+            }
         }
     }
 

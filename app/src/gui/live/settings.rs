@@ -128,6 +128,8 @@ pub struct LiveSettings {
     pub keys: HandKeyParams,
     /// Where recordings go and how much the ring keeps.
     pub recording: RecordingSettings,
+    /// The trial runner's subject, protocol and table.
+    pub trials: super::trials::TrialSettings,
 }
 
 /// Recording from the workbench.
@@ -137,15 +139,15 @@ pub struct RecordingSettings {
     /// Folder of saved rings and session files (created when first needed). Default
     /// `recordings` (relative to where Dorsal was started: the repository's sample folder).
     pub dir: std::path::PathBuf,
-    /// Length of the ring buffer, seconds; 0 turns it off. Default 15 s: the writer's
-    /// `RingParams` default, enough for an approach, takeover and grasp (TAT 5-7 s in simulation),
-    /// about 65 MB of memory at 90 fps.
+    /// Length of the ring buffer, seconds; 0 turns it off. Default 30 s: every trial is saved
+    /// from it when it ends, and the paper's slowest trial times stay under 30 s (Figures 8-10);
+    /// about 130 MB of memory at 90 fps (recording at 261 MB per minute).
     pub ring_secs: f64,
 }
 
 impl Default for RecordingSettings {
     fn default() -> Self {
-        Self { dir: "recordings".into(), ring_secs: 15.0 }
+        Self { dir: "recordings".into(), ring_secs: 30.0 }
     }
 }
 
@@ -161,6 +163,7 @@ impl Default for LiveSettings {
             coloring: PointColoring::Segment,
             keys: HandKeyParams::default(),
             recording: RecordingSettings::default(),
+            trials: super::trials::TrialSettings::default(),
         }
     }
 }

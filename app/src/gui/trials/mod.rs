@@ -1,8 +1,10 @@
 //! Experimenter panels of the trial runner (paper 2.6-2.7), on a
 //! [`crate::experiment::session::TrialSession`]:
 //! - [`runner_panel`]: subject, block, trial, target, approach side and expected grasp in large
-//!   text; keys Space = start, R = redo, A = abort, F = failed. The stop of the TAT timer (loss
-//!   of contact force) is signalled by a visual flash (no audio crate in the workspace).
+//!   text; keys Space = start, Backspace = redo, Escape = abort, X = failed (none of them moves
+//!   the virtual hand or drives the simulated EMG), and a button for each. The stop of the TAT
+//!   timer (loss of contact force) is signalled by a visual flash (no audio crate in the
+//!   workspace).
 //! - [`results_panel`]: box plots of the recorded TATs per block (egui_plot).
 //!
 //! The runtime reaches the panels through [`TrialEvents`]; the live backend implements it.
@@ -24,6 +26,15 @@ pub trait TrialEvents {
     fn grip_force(&self) -> Option<(Timestamp, f32)>;
 }
 
+/// Starts the TAT timer (the experimenter's verbal command).
+pub const START_KEY: egui::Key = egui::Key::Space;
+/// Runs the last recorded trial again (a new row; the old one stays, marked superseded).
+pub const REDO_KEY: egui::Key = egui::Key::Backspace;
+/// Abandons the running trial without a row.
+pub const ABORT_KEY: egui::Key = egui::Key::Escape;
+/// Records the running trial as failed.
+pub const FAILED_KEY: egui::Key = egui::Key::X;
+
 /// How long the stop flash stays, seconds (a clearly visible cue, shorter than a reaction to it).
 pub const FLASH_SECS: f64 = 0.6;
 
@@ -41,8 +52,20 @@ pub struct RunnerState {
 /// (the beep moment).
 pub fn runner_panel(ui: &mut egui::Ui, session: &mut TrialSession, events: &mut dyn TrialEvents, state: &mut RunnerState) -> bool {
     let now = events.now();
-    let (start, redo, abort, fail) = ui.input(|i| {
-        (i.key_pressed(egui::Key::Space), i.key_pressed(egui::Key::R), i.key_pressed(egui::Key::A), i.key_pressed(egui::Key::F))
+    let keys_free = !ui.ctx().egui_wants_keyboard_input();
+    let (mut start, mut redo, mut abort, mut fail) = ui.input(|i| {
+        (
+            keys_free && i.key_pressed(START_KEY),
+            keys_free && i.key_pressed(REDO_KEY),
+            keys_free && i.key_pressed(ABORT_KEY),
+            keys_free && i.key_pressed(FAILED_KEY),
+        )
+    });
+    ui.horizontal(|ui| {
+        start |= ui.button("Start (Space)").clicked();
+        redo |= ui.button("Redo (Backspace)").clicked();
+        abort |= ui.button("Abort (Esc)").clicked();
+        fail |= ui.button("Failed (X)").clicked();
     });
     if start {
         session.start(now);
@@ -107,7 +130,6 @@ pub fn runner_panel(ui: &mut egui::Ui, session: &mut TrialSession, events: &mut 
             if r.success { "success" } else { "failed" }
         ));
     }
-    ui.label("Space start · R redo · A abort · F failed");
     stopped
 }
 
