@@ -16,6 +16,8 @@ use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
 use crate::perception::segmentation::{Segmentation, SegmentationParams, segment};
+use crate::perception::normals::estimate_normals;
+use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::target::{TargetParams, select_target};
 use crate::point_cloud::PointCloud;
 use crate::shapes::Primitive;
@@ -37,6 +39,11 @@ pub struct PipelineParams {
     pub seed: u64,
     /// Fit the three models on parallel threads (the paper did); results are identical either way.
     pub parallel_fit: bool,
+    /// When the segmentation ran on a coarser VCCS grid than the voxel grid
+    /// ([`SegmentationParams::vccs_voxel_m`]), re-estimate the target's voxel normals on the
+    /// voxel grid (from the target's own voxels, with the segmentation's normal parameters)
+    /// instead of giving each voxel its coarse cell's normal.
+    pub fine_target_normals: bool,
 }
 
 /// One segment, summarised.
@@ -127,6 +134,14 @@ fn ms_since(t: Instant) -> f32 {
     t.elapsed().as_secs_f32() * 1e3
 }
 
+/// Normals of voxel centroids `points_m` estimated on the voxel grid of these points alone (each
+/// centroid falls in its own voxel, so this is the voxel grid restricted to them).
+fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
+    let (grid, map) = voxel_grid_indexed(points_m, &params.voxel);
+    let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params.normals);
+    map.iter().map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN)).collect()
+}
+
 /// Runs the pipeline on one cloud (camera frame, metres). `socket_from_camera` places the
 /// camera in the socket frame (from the wrist angle, see [`crate::frames::socket_from_camera`]);
 /// it is used for the aimed face's ray along the socket z axis.
@@ -156,11 +171,15 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
         Some(seg) => {
             let points: Vec<Vec3> =
                 seg.indices.iter().filter_map(|&i| segmentation.voxels_m.get(i as usize).copied()).collect();
-            let normals: Vec<Vec3> = seg
-                .indices
-                .iter()
-                .map(|&i| segmentation.normals.get(i as usize).copied().unwrap_or(Vec3::NAN))
-                .collect();
+            let coarse = params.segmentation.vccs_voxel_m > params.segmentation.voxel.leaf_m;
+            let normals: Vec<Vec3> = if coarse && params.fine_target_normals {
+                fine_normals(&points, &params.segmentation)
+            } else {
+                seg.indices
+                    .iter()
+                    .map(|&i| segmentation.normals.get(i as usize).copied().unwrap_or(Vec3::NAN))
+                    .collect()
+            };
             let report = fit_primitives(&points, &normals, &params.fit, params.seed, params.parallel_fit);
             let face = match report.best.and_then(|i| report.fits.get(i)).map(|f| f.primitive) {
                 Some(Primitive::Cuboid(cuboid)) => aimed_face(&cuboid, socket_from_camera, &params.face),

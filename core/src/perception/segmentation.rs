@@ -16,8 +16,8 @@ use serde::{Deserialize, Serialize};
 use super::crop::{CropBoxParams, crop_box};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
-use super::supervoxel::{SupervoxelParams, supervoxels};
-use super::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid};
+use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
+use super::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid, voxel_grid_indexed};
 use crate::point_cloud::PointCloud;
 
 #[cfg(test)]
@@ -28,18 +28,37 @@ use crate::{camera::Intrinsics, rng::SeededRng};
 pub(crate) mod synthetic_scene;
 
 /// Parameters of every segmentation stage.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct SegmentationParams {
     /// Crop box (the paper's scene).
     pub crop: CropBoxParams,
-    /// Voxel grid.
+    /// Voxel grid (the points the fits see).
     pub voxel: VoxelGridParams,
+    /// VCCS voxel resolution `R_voxel`, metres: the edge of the cells that adjacency, normals,
+    /// supervoxels and LCCP work on (see the module docs). At most `voxel.leaf_m` (or not
+    /// finite) runs them on the voxel grid itself.
+    pub vccs_voxel_m: f32,
     /// Voxel normals.
     pub normals: NormalParams,
     /// Supervoxels (VCCS).
     pub supervoxel: SupervoxelParams,
     /// LCCP.
     pub lccp: LccpParams,
+}
+
+impl Default for SegmentationParams {
+    /// The stages' defaults; `vccs_voxel_m`: see [`DEFAULT_VCCS_VOXEL_M`].
+    fn default() -> Self {
+        Self {
+            crop: CropBoxParams::default(),
+            voxel: VoxelGridParams::default(),
+            vccs_voxel_m: DEFAULT_VCCS_VOXEL_M,
+            normals: NormalParams::default(),
+            supervoxel: SupervoxelParams::default(),
+            lccp: LccpParams::default(),
+        }
+    }
 }
 
 /// Wall-clock time of the stages of one [`segment`] call, milliseconds.
@@ -88,6 +107,9 @@ fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// Default VCCS voxel resolution, metres (see [`SegmentationParams::vccs_voxel_m`]).
+pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.004;
+
 /// Segments one cloud (camera frame) into locally convex segments.
 pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation {
     let t0 = Instant::now();
@@ -101,38 +123,75 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         timings: SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 },
         ..Segmentation::default()
     };
-    if grid.is_empty() || grid.len() < params.lccp.min_segment_voxels.max(1) as usize {
+    let min_voxels = params.lccp.min_segment_voxels;
+    if grid.is_empty() || grid.len() < min_voxels.max(1) as usize {
         return out;
     }
     let t2 = Instant::now();
-    let adjacency = voxel_adjacency(&grid);
-    let normals = estimate_normals(&grid, &adjacency, &params.normals);
-    let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
-    let seg = lccp(&sv, &params.lccp);
-    let mut voxel_labels = vec![u32::MAX; grid.len()];
-    let mut segments: Vec<Segment> = Vec::with_capacity(seg.labels.len());
-    // Kept labels are increasing, so a label's position is found by binary search.
-    for &label in &seg.labels {
-        segments.push(Segment { label, indices: Vec::new(), centroid_m: Vec3::ZERO });
+    // The VCCS grid: the voxel grid itself, or a coarser grid of its centroids with the map
+    // from each voxel to its cell.
+    let coarse = params.vccs_voxel_m.is_finite() && params.vccs_voxel_m > grid.leaf_m;
+    let (cells, cell_of) = if coarse {
+        let (cells, map) = voxel_grid_indexed(&grid.centroids_m, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
+        (Some(cells), map)
+    } else {
+        (None, Vec::new())
+    };
+    let vccs_grid = cells.as_ref().unwrap_or(&grid);
+    let adjacency = voxel_adjacency(vccs_grid);
+    let cell_normals = estimate_normals(vccs_grid, &adjacency, &params.normals);
+    let mut sv = supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
+    if coarse {
+        // A supervoxel spans only a few cells, too few for its plane: fit it to its voxels.
+        let voxel_sv: Vec<u32> =
+            cell_of.iter().map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX)).collect();
+        sv.normals = plane_normals_of_points(&sv, &grid.centroids_m, &voxel_sv, grid.leaf_m);
     }
-    for (v, &s) in sv.voxel_labels.iter().enumerate() {
-        if s == u32::MAX {
-            continue;
+    // The minimum size counts voxels of the voxel grid, so it is applied below, after the
+    // labels are carried back to them.
+    let seg = lccp(&sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });
+    // LCCP region of each voxel.
+    let region_of_cell = |c: u32| -> u32 {
+        match sv.voxel_labels.get(c as usize) {
+            Some(&s) if s != u32::MAX => seg.supervoxel_labels.get(s as usize).copied().unwrap_or(u32::MAX),
+            _ => u32::MAX,
         }
-        let label = seg.supervoxel_labels[s as usize];
-        if label == u32::MAX {
-            continue;
+    };
+    let mut voxel_labels: Vec<u32> = if coarse {
+        cell_of.iter().map(|&c| region_of_cell(c)).collect()
+    } else {
+        (0..grid.len() as u32).map(region_of_cell).collect()
+    };
+    let normals: Vec<Vec3> = if coarse {
+        cell_of.iter().map(|&c| cell_normals.get(c as usize).copied().unwrap_or(Vec3::NAN)).collect()
+    } else {
+        cell_normals
+    };
+    // Regions are numbered 0 .. labels.len() (LCCP keeps them all at size 0).
+    let mut sizes = vec![0u32; seg.labels.len()];
+    for &l in &voxel_labels {
+        if let Some(n) = sizes.get_mut(l as usize) {
+            *n += 1;
         }
-        voxel_labels[v] = label;
-        if let Ok(k) = seg.labels.binary_search(&label) {
-            segments[k].indices.push(v as u32);
+    }
+    let mut position = vec![u32::MAX; sizes.len()];
+    let mut segments: Vec<Segment> = Vec::new();
+    for (r, &n) in sizes.iter().enumerate() {
+        if n > 0 && n >= min_voxels {
+            position[r] = segments.len() as u32;
+            segments.push(Segment { label: r as u32, indices: Vec::with_capacity(n as usize), centroid_m: Vec3::ZERO });
+        }
+    }
+    for (v, l) in voxel_labels.iter_mut().enumerate() {
+        match position.get(*l as usize) {
+            Some(&k) if k != u32::MAX => segments[k as usize].indices.push(v as u32),
+            _ => *l = u32::MAX,
         }
     }
     for s in &mut segments {
         let sum: Vec3 = s.indices.iter().map(|&v| grid.centroids_m[v as usize]).sum();
         s.centroid_m = sum / s.indices.len().max(1) as f32;
     }
-    segments.retain(|s| !s.indices.is_empty());
     out.supervoxel_count = sv.len();
     out.voxel_labels = voxel_labels;
     out.segments = segments;
@@ -356,7 +415,7 @@ pub(crate) mod tests {
 /// Robustness report, not a pass/fail test (`cargo test -p dorsal-core --lib sweep -- --ignored
 /// --nocapture`): each scene seen from 16 directions, with Gaussian and with 1 mm-stepped depth,
 /// and how often every listed surface came out as one segment of its own (80 % coverage, 90 %
-/// purity). `SWEEP_K`, `SWEEP_SANITY=0|1` override LCCP settings; `SWEEP_VERBOSE` prints misses.
+/// purity). `SWEEP_K`, `SWEEP_SANITY=0|1` override LCCP settings, `SWEEP_VCCS_M` the VCCS voxel resolution; `SWEEP_VERBOSE` prints misses.
 #[cfg(test)]
 mod sweep {
     use super::synthetic_scene::*;
@@ -403,6 +462,9 @@ mod sweep {
         let mut params = SegmentationParams::default();
         if let Ok(k) = std::env::var("SWEEP_K") {
             params.lccp.k_factor = k.parse().unwrap();
+        }
+        if let Ok(m) = std::env::var("SWEEP_VCCS_M") {
+            params.vccs_voxel_m = m.parse().unwrap();
         }
         if let Ok(r) = std::env::var("SWEEP_SANITY") {
             params.lccp.use_sanity_criterion = r == "1";

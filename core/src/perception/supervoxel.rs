@@ -481,27 +481,87 @@ fn finish(
     out
 }
 
-/// The smallest principal axis of the member voxels' centroids, when they spread over at least
-/// [`PLANE_MIN_VOXELS`] voxels and their second principal spread is at least
-/// [`PLANE_MIN_SECOND_SPREAD_VOXELS`] voxel edges (a patch, not a strip).
+/// The smallest principal axis of the member voxels' centroids (see [`plane_normal`]).
 fn member_plane_normal(grid: &VoxelGrid, members: &[u32], centroid_m: Vec3) -> Option<Vec3> {
-    if members.len() < PLANE_MIN_VOXELS {
-        return None;
-    }
-    let mut c = [0.0f64; 6];
+    let mut acc = PlaneSums::default();
     for &v in members {
-        let p = (grid.centroids_m[v as usize] - centroid_m).as_dvec3();
-        c[0] += p.x * p.x;
-        c[1] += p.x * p.y;
-        c[2] += p.x * p.z;
-        c[3] += p.y * p.y;
-        c[4] += p.y * p.z;
-        c[5] += p.z * p.z;
+        acc.add(grid.centroids_m[v as usize] - centroid_m);
     }
-    let inv = 1.0 / members.len() as f64;
-    let fit = plane_fit(c.map(|x| x * inv))?;
-    let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * grid.leaf_m);
-    (fit.values[1] >= min_spread * min_spread).then(|| fit.normal.as_vec3())
+    acc.plane_normal(grid.leaf_m)
+}
+
+/// Second moments of points about a fixed origin, for a patch's plane.
+#[derive(Clone, Copy, Debug, Default)]
+struct PlaneSums {
+    /// `(x, y, z)` sums.
+    first: glam::DVec3,
+    /// `[xx, xy, xz, yy, yz, zz]` sums.
+    second: [f64; 6],
+    count: usize,
+}
+
+impl PlaneSums {
+    fn add(&mut self, d: Vec3) {
+        let p = d.as_dvec3();
+        self.first += p;
+        self.second[0] += p.x * p.x;
+        self.second[1] += p.x * p.y;
+        self.second[2] += p.x * p.z;
+        self.second[3] += p.y * p.y;
+        self.second[4] += p.y * p.z;
+        self.second[5] += p.z * p.z;
+        self.count += 1;
+    }
+
+    /// The smallest principal axis of the points, when there are at least [`PLANE_MIN_VOXELS`]
+    /// and their second principal spread is at least [`PLANE_MIN_SECOND_SPREAD_VOXELS`] edges of
+    /// `leaf_m` (a patch, not a strip).
+    fn plane_normal(&self, leaf_m: f32) -> Option<Vec3> {
+        if self.count < PLANE_MIN_VOXELS {
+            return None;
+        }
+        let inv = 1.0 / self.count as f64;
+        let m = self.first * inv;
+        let c = [
+            self.second[0] * inv - m.x * m.x,
+            self.second[1] * inv - m.x * m.y,
+            self.second[2] * inv - m.x * m.z,
+            self.second[3] * inv - m.y * m.y,
+            self.second[4] * inv - m.y * m.z,
+            self.second[5] * inv - m.z * m.z,
+        ];
+        let fit = plane_fit(c)?;
+        let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * leaf_m);
+        (fit.values[1] >= min_spread * min_spread).then(|| fit.normal.as_vec3())
+    }
+}
+
+/// Supervoxel normals from finer points than the grid the supervoxels were built on: point `p`
+/// belongs to supervoxel `labels[p]` (`u32::MAX` = none), and each supervoxel's normal becomes
+/// the plane of its points under the rules of the module docs ("Output normals") with
+/// `leaf_m` the points' voxel edge, oriented like its current normal (or towards the camera
+/// origin when it has none); a supervoxel whose points make no plane keeps its current normal.
+/// Mismatched lengths return the current normals.
+pub fn plane_normals_of_points(sv: &Supervoxels, points_m: &[Vec3], labels: &[u32], leaf_m: f32) -> Vec<Vec3> {
+    if points_m.len() != labels.len() {
+        return sv.normals.clone();
+    }
+    let mut sums = vec![PlaneSums::default(); sv.len()];
+    for (p, &l) in points_m.iter().zip(labels) {
+        if let (Some(acc), Some(&c)) = (sums.get_mut(l as usize), sv.centroids_m.get(l as usize)) {
+            acc.add(*p - c);
+        }
+    }
+    sums.iter()
+        .zip(sv.normals.iter().zip(&sv.centroids_m))
+        .map(|(acc, (&current, &c))| match acc.plane_normal(leaf_m) {
+            Some(nrm) => {
+                let reference = if current.is_finite() { current } else { -c };
+                if nrm.dot(reference) < 0.0 { -nrm } else { nrm }
+            }
+            None => current,
+        })
+        .collect()
 }
 
 #[cfg(test)]

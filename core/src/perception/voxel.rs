@@ -70,18 +70,36 @@ const RADIX_MAX_DIGIT_BITS: u32 = 11;
 /// Down-samples the finite points of `points_m` to one centroid per occupied voxel. A non-finite
 /// or non-positive leaf, or more than `u32::MAX` points, gives an empty grid.
 pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
+    build_grid(points_m, params, false).0
+}
+
+/// [`voxel_grid`] and, for each input point, the index of its voxel in the grid (`u32::MAX` for
+/// a non-finite point, and for every point when the grid is empty). Used to bin a fine grid's
+/// centroids into a coarse grid and carry the coarse grid's results back to the fine voxels.
+pub fn voxel_grid_indexed(points_m: &[Vec3], params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
+    build_grid(points_m, params, true)
+}
+
+/// The grid, and the point-to-voxel map when `want_map` (else an empty map).
+fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (VoxelGrid, Vec<u32>) {
     let leaf = params.leaf_m;
     let empty = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    let empty_map = || if want_map { vec![u32::MAX; points_m.len()] } else { Vec::new() };
     if !(leaf.is_finite() && leaf > 0.0) || u32::try_from(points_m.len()).is_err() {
-        return empty;
+        return (empty, empty_map());
     }
     let inv = 1.0 / leaf;
     // Runs of consecutive points in the same voxel (neighbouring pixels of an organized cloud
     // often are) are summed first, so the sort sees fewer items.
     let mut keys: Vec<VoxelKey> = Vec::with_capacity(points_m.len());
     let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points_m.len());
+    // With `want_map`: the run of each input point (`u32::MAX` when not finite).
+    let mut run_of_point: Vec<u32> = Vec::with_capacity(if want_map { points_m.len() } else { 0 });
     for p in points_m {
         if !p.is_finite() {
+            if want_map {
+                run_of_point.push(u32::MAX);
+            }
             continue;
         }
         let k = [floor_to_i32(p.x * inv), floor_to_i32(p.y * inv), floor_to_i32(p.z * inv)];
@@ -95,9 +113,12 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
                 sums.push((*p, 1));
             }
         }
+        if want_map {
+            run_of_point.push(keys.len() as u32 - 1);
+        }
     }
     if keys.is_empty() {
-        return empty;
+        return (empty, empty_map());
     }
     let order = sort_by_key3(&keys);
     let mut grid = VoxelGrid {
@@ -106,6 +127,8 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
         centroids_m: Vec::with_capacity(keys.len()),
         point_counts: Vec::with_capacity(keys.len()),
     };
+    // With `want_map`: the voxel of each run.
+    let mut voxel_of_run: Vec<u32> = vec![0; if want_map { keys.len() } else { 0 }];
     let mut run_key: Option<VoxelKey> = None;
     let mut sum = Vec3::ZERO;
     let mut count = 0u32;
@@ -121,6 +144,9 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
             sum = Vec3::ZERO;
             count = 0;
         }
+        if let Some(slot) = voxel_of_run.get_mut(t as usize) {
+            *slot = grid.keys.len() as u32;
+        }
         let (s, c) = sums[t as usize];
         sum += s;
         count += c;
@@ -130,7 +156,11 @@ pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
         grid.centroids_m.push(sum / count as f32);
         grid.point_counts.push(count);
     }
-    grid
+    let map = run_of_point
+        .iter()
+        .map(|&r| if r == u32::MAX { u32::MAX } else { voxel_of_run[r as usize] })
+        .collect();
+    (grid, map)
 }
 
 /// `floor(t)` as an `i32` (saturating; `t` finite), without a libm call.
@@ -467,6 +497,28 @@ mod tests {
             assert!(grid.centroids_m[v].cmple(lo + params.leaf_m + 1e-6).all());
         }
         assert_eq!(grid.point_counts.iter().sum::<u32>() as usize, points.len());
+    }
+
+    #[test]
+    fn indexed_grid_maps_every_point_to_the_voxel_holding_it() {
+        let mut rng = SeededRng::new(4);
+        let mut points = random_points(&mut rng, 5_000, 0.02);
+        points[17] = Vec3::NAN;
+        let params = VoxelGridParams { leaf_m: 0.004 };
+        let (grid, map) = voxel_grid_indexed(&points, &params);
+        assert_eq!(grid, voxel_grid(&points, &params));
+        assert_eq!(map.len(), points.len());
+        assert_eq!(map[17], u32::MAX);
+        let mut counts = vec![0u32; grid.len()];
+        for (p, &v) in points.iter().zip(&map) {
+            if p.is_finite() {
+                assert_eq!(grid.keys[v as usize], key(*p, params.leaf_m));
+                counts[v as usize] += 1;
+            }
+        }
+        assert_eq!(counts, grid.point_counts);
+        let (empty, map) = voxel_grid_indexed(&points, &VoxelGridParams { leaf_m: 0.0 });
+        assert!(empty.is_empty() && map.iter().all(|&v| v == u32::MAX));
     }
 
     #[test]
