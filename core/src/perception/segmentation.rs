@@ -2,6 +2,20 @@
 //! voxel grid, voxel normals, VCCS supervoxels and LCCP, from one depth frame's cloud to the
 //! labelled segments that target selection ([`super::target`]) chooses from.
 //!
+//! ## Two resolutions
+//! VCCS separates the voxel resolution `R_voxel`, the scale of the adjacency graph and the voxel
+//! normals, from the seed resolution `R_seed`, the size of the supervoxels (Papon et al. CVPR
+//! 2013, section 3), and LCCP only ever looks at supervoxels (Stein et al. CVPR 2014): neither
+//! needs the 2 mm voxels the fits see. With `vccs_voxel_m > voxel.leaf_m` the voxel centroids
+//! are binned again into cells of `vccs_voxel_m` ([`super::voxel::voxel_grid_indexed`], each
+//! voxel counting once); adjacency, normals, supervoxels and LCCP run on the cells, and every
+//! voxel takes its cell's supervoxel, segment and normal. Each supervoxel's plane normal, which
+//! LCCP compares, is fitted to its 2 mm voxels
+//! ([`super::supervoxel::plane_normals_of_points`]): a supervoxel of 8-9 mm spans too few cells
+//! for a plane. The minimum segment size counts 2 mm voxels, as before. `vccs_voxel_m <=
+//! voxel.leaf_m` runs the stages on the voxel grid itself (the result is then identical to the
+//! single-resolution pipeline). See [`DEFAULT_VCCS_VOXEL_M`] for the measured choice.
+//!
 //! Each stage is a pure function of its input and its `...Params`; see the stage modules for the
 //! maths and the sources of the defaults: [`super::crop`], [`super::voxel`], [`super::normals`],
 //! [`super::supervoxel`], [`super::lccp`]. Degenerate input (an empty cloud, no finite point,
@@ -107,8 +121,23 @@ fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Default VCCS voxel resolution, metres (see [`SegmentationParams::vccs_voxel_m`]).
-pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.004;
+/// Default VCCS voxel resolution, metres (see [`SegmentationParams::vccs_voxel_m`]): 3 mm, with
+/// the 8 mm seeds (`round(8 / 3) = 3` cells per seed cell, so the seed spacing becomes 9 mm).
+///
+/// Measured on this repository's tests (2-core machine; callgrind instructions per frame over
+/// `dorsal bench --frames 2`, 52 frames, whole pipeline):
+///
+/// | `vccs_voxel_m` | instructions | `sweep_scenes` | `dorsal eval` kind / hit / dim. median, p90 |
+/// |---|---|---|---|
+/// | 2 mm (the voxel grid itself) | 24.6 M | 211/224 | 100 % / 99.8 % / 0.11, 0.28 mm |
+/// | 3 mm | 20.2 M | 222/224 | 100 % / 99.4 % / 0.12, 0.28 mm |
+/// | 4 mm | 18.7 M | 210/224 | 100 % / 99.4 % / 0.12, 0.31 mm |
+/// | 5 mm | - | - | 100 % / 98.3 % / 0.11, 0.30 mm |
+///
+/// 4 mm saves more but segments the synthetic sweep worse than the 2 mm grid (the cap on the
+/// can, the ball and the two touching boxes lose views); 3 mm is the coarsest tried that is
+/// no worse anywhere on the sweep.
+pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.003;
 
 /// Segments one cloud (camera frame) into locally convex segments.
 pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation {
@@ -328,6 +357,27 @@ pub(crate) mod tests {
         let pose = orbit(Vec3::new(0.0, 0.0, 0.04), 0.22, 35f32.to_radians(), 0.0);
         let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 5), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[0, 1], "cylinder");
+    }
+
+    #[test]
+    fn vccs_resolution_at_or_below_the_leaf_is_the_single_resolution_path_and_coarser_still_separates() {
+        let (scene, pose) = ball_scene();
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 10);
+        let d = SegmentationParams::default();
+        let mut at_leaf = segment(&cloud, &SegmentationParams { vccs_voxel_m: d.voxel.leaf_m, ..d });
+        let mut zero = segment(&cloud, &SegmentationParams { vccs_voxel_m: 0.0, ..d });
+        at_leaf.timings = SegmentationTimings::default();
+        zero.timings = SegmentationTimings::default();
+        at_leaf.normals.clear();
+        zero.normals.clear();
+        assert!(at_leaf == zero);
+        for vccs_voxel_m in [0.002, 0.003, 0.004] {
+            let seg = segment(&cloud, &SegmentationParams { vccs_voxel_m, ..d });
+            assert_separate(&scene, &pose, &seg, &[0, 1], &format!("ball, VCCS at {vccs_voxel_m} m"));
+            // Fewer supervoxel cells than voxels on the coarse grids, but every voxel is labelled
+            // through its cell.
+            assert_eq!(seg.voxel_labels.len(), seg.voxels_m.len());
+        }
     }
 
     #[test]

@@ -1,8 +1,11 @@
 //! Supervoxels: Voxel Cloud Connectivity Segmentation (VCCS; Papon, Abramov, Schoeler,
 //! Woergoetter, CVPR 2013), the over-segmentation LCCP works on (paper 2.3).
 //!
-//! The voxel resolution `R_voxel` is the grid's own leaf (PCL's supervoxel class voxelises the
-//! cloud itself, hence its separate parameter; here the voxel grid stage has done it).
+//! The voxel resolution `R_voxel` is the leaf of the grid passed in (PCL's supervoxel class
+//! voxelises the cloud itself, hence its separate parameter; here the caller does it: the
+//! segmentation may pass a grid coarser than the fits' 2 mm voxels, see
+//! [`super::segmentation`], and then refits the supervoxel planes to the 2 mm voxels with
+//! [`plane_normals_of_points`]).
 //!
 //! ## Seeding (VCCS section 3.2)
 //! The voxels are binned into seed cells of `s = round(R_seed / R_voxel)` voxels per edge
@@ -490,11 +493,9 @@ fn member_plane_normal(grid: &VoxelGrid, members: &[u32], centroid_m: Vec3) -> O
     acc.plane_normal(grid.leaf_m)
 }
 
-/// Second moments of points about a fixed origin, for a patch's plane.
+/// Second moments of points about their mean, for a patch's plane.
 #[derive(Clone, Copy, Debug, Default)]
 struct PlaneSums {
-    /// `(x, y, z)` sums.
-    first: glam::DVec3,
     /// `[xx, xy, xz, yy, yz, zz]` sums.
     second: [f64; 6],
     count: usize,
@@ -503,7 +504,6 @@ struct PlaneSums {
 impl PlaneSums {
     fn add(&mut self, d: Vec3) {
         let p = d.as_dvec3();
-        self.first += p;
         self.second[0] += p.x * p.x;
         self.second[1] += p.x * p.y;
         self.second[2] += p.x * p.z;
@@ -515,22 +515,14 @@ impl PlaneSums {
 
     /// The smallest principal axis of the points, when there are at least [`PLANE_MIN_VOXELS`]
     /// and their second principal spread is at least [`PLANE_MIN_SECOND_SPREAD_VOXELS`] edges of
-    /// `leaf_m` (a patch, not a strip).
+    /// `leaf_m` (a patch, not a strip). The origin must be the points' mean (the covariance is
+    /// the second moments about it).
     fn plane_normal(&self, leaf_m: f32) -> Option<Vec3> {
         if self.count < PLANE_MIN_VOXELS {
             return None;
         }
         let inv = 1.0 / self.count as f64;
-        let m = self.first * inv;
-        let c = [
-            self.second[0] * inv - m.x * m.x,
-            self.second[1] * inv - m.x * m.y,
-            self.second[2] * inv - m.x * m.z,
-            self.second[3] * inv - m.y * m.y,
-            self.second[4] * inv - m.y * m.z,
-            self.second[5] * inv - m.z * m.z,
-        ];
-        let fit = plane_fit(c)?;
+        let fit = plane_fit(self.second.map(|x| x * inv))?;
         let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * leaf_m);
         (fit.values[1] >= min_spread * min_spread).then(|| fit.normal.as_vec3())
     }
@@ -546,9 +538,18 @@ pub fn plane_normals_of_points(sv: &Supervoxels, points_m: &[Vec3], labels: &[u3
     if points_m.len() != labels.len() {
         return sv.normals.clone();
     }
+    // The points' mean per supervoxel, then their second moments about it.
+    let mut means = vec![(glam::DVec3::ZERO, 0u32); sv.len()];
+    for (p, &l) in points_m.iter().zip(labels) {
+        if let Some(m) = means.get_mut(l as usize) {
+            m.0 += p.as_dvec3();
+            m.1 += 1;
+        }
+    }
+    let means: Vec<Vec3> = means.iter().map(|&(s, n)| (s / f64::from(n.max(1))).as_vec3()).collect();
     let mut sums = vec![PlaneSums::default(); sv.len()];
     for (p, &l) in points_m.iter().zip(labels) {
-        if let (Some(acc), Some(&c)) = (sums.get_mut(l as usize), sv.centroids_m.get(l as usize)) {
+        if let (Some(acc), Some(&c)) = (sums.get_mut(l as usize), means.get(l as usize)) {
             acc.add(*p - c);
         }
     }

@@ -235,9 +235,13 @@ mod tests {
         let (scene, pose) = ball_scene(0.0);
         let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 50), &SegmentationParams::default());
         let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
-        // Aim 60 mm to the side of the ball, over the table (camera frame).
+        // Aim 60 mm to the side of the ball, over the table (camera frame), on the side of the
+        // table's centroid (which the crop box puts near the ball: aiming the other way could
+        // leave the ball's centroid the nearer one, which the paper's rule rightly picks).
         let ball_c = seg.segments[ball].centroid_m;
-        let aim = Vec2::new(ball_c.x + 0.06, ball_c.y);
+        let table_c = seg.segments[table].centroid_m;
+        let towards_table = Vec2::new(table_c.x - ball_c.x, table_c.y - ball_c.y).try_normalize().unwrap_or(Vec2::X);
+        let aim = Vec2::new(ball_c.x, ball_c.y) + 0.06 * towards_table;
         let params = TargetParams { aim_m: aim, ..TargetParams::default() };
         let t = select_target(&seg, &CropBoxParams::default(), &params).expect("segments");
         assert_eq!(t.segment, table, "{t:?}");
