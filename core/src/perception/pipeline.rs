@@ -43,7 +43,7 @@ pub struct PipelineParams {
     /// ([`SegmentationParams::vccs_voxel_m`]), re-estimate the target's voxel normals on the
     /// voxel grid (from the target's own voxels, with the segmentation's normal parameters)
     /// instead of giving each voxel its coarse cell's normal. Default off: measured with
-    /// `dorsal eval` (520 frames) at a 4 mm VCCS grid, the fine normals changed nothing in model
+    /// `dorsal eval` (520 frames) with `vccs_voxel_m = 4 mm`, the fine normals changed nothing in model
     /// kind (100 %) or target hit (99.4 %) and moved the dimension error from median 0.12 / p90
     /// 0.31 mm to 0.12 / 0.32 mm, at extra cost; the fits' normal tests (tolerances of 30-60 deg)
     /// do not need the finer normals.

@@ -121,23 +121,28 @@ fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Default VCCS voxel resolution, metres (see [`SegmentationParams::vccs_voxel_m`]): 3 mm, with
-/// the 8 mm seeds (`round(8 / 3) = 3` cells per seed cell, so the seed spacing becomes 9 mm).
+/// Default VCCS voxel resolution, metres (see [`SegmentationParams::vccs_voxel_m`]): the 2 mm
+/// voxel grid itself, i.e. VCCS and LCCP at robin's voxel resolution (facts.md "Perception
+/// pipeline"), because no coarser grid tried keeps every accuracy check.
 ///
-/// Measured on this repository's tests (2-core machine; callgrind instructions per frame over
-/// `dorsal bench --frames 2`, 52 frames, whole pipeline):
+/// Measured (2-core machine; instructions per frame by callgrind over `dorsal bench --frames 2`,
+/// 52 frames, whole pipeline; `sweep_scenes` = views of the synthetic scenes segmented right;
+/// `dorsal eval` = model kind / target hit / grasping-dimension error median, p90 over 520
+/// frames; real captures of `data/pcl` with the README's crop boxes and aim points):
 ///
-/// | `vccs_voxel_m` | instructions | `sweep_scenes` | `dorsal eval` kind / hit / dim. median, p90 |
-/// |---|---|---|---|
-/// | 2 mm (the voxel grid itself) | 24.6 M | 211/224 | 100 % / 99.8 % / 0.11, 0.28 mm |
-/// | 3 mm | 20.2 M | 222/224 | 100 % / 99.4 % / 0.12, 0.28 mm |
-/// | 4 mm | 18.7 M | 210/224 | 100 % / 99.4 % / 0.12, 0.31 mm |
-/// | 5 mm | - | - | 100 % / 98.3 % / 0.11, 0.30 mm |
+/// | `vccs_voxel_m` | instructions | `sweep_scenes` | `dorsal eval` | milk carton | mug |
+/// |---|---|---|---|---|---|
+/// | 2 mm | 24.6 M | 211/224 | 100 % / 99.8 % / 0.11, 0.28 mm | cuboid 47 x 34 x 60 mm (part) | cylinder 84.3 mm |
+/// | 2.5 mm | - | - | - | cuboid 198 x 100 x 102 mm | cuboid 17 mm (a fragment) |
+/// | 3 mm | 20.2 M | 222/224 | 100 % / 99.4 % / 0.12, 0.28 mm | cuboid 195 x 98 x 90 mm | cuboid 13 mm (a fragment) |
+/// | 4 mm | 18.7 M | 210/224 | 100 % / 99.4 % / 0.12, 0.31 mm | cuboid 198 x 102 x 99 mm | cylinder 81.2 mm |
+/// | 5 mm | - | - | 100 % / 98.3 % / 0.11, 0.30 mm | - | - |
 ///
-/// 4 mm saves more but segments the synthetic sweep worse than the 2 mm grid (the cap on the
-/// can, the ball and the two touching boxes lose views); 3 mm is the coarsest tried that is
-/// no worse anywhere on the sweep.
-pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.003;
+/// 4 mm is the only coarse grid that keeps both real captures right (and it finds the whole
+/// half-gallon carton, where 2 mm takes a part of it), but it segments the synthetic sweep
+/// slightly worse (the ball and the two touching boxes lose views, the cap on the can gains)
+/// and on the 25 mm pill box (object 13) the dimension error's p90 grows from 5.9 to 39.5 mm.
+pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.002;
 
 /// Segments one cloud (camera frame) into locally convex segments.
 pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation {
@@ -377,6 +382,15 @@ pub(crate) mod tests {
             // Fewer supervoxel cells than voxels on the coarse grids, but every voxel is labelled
             // through its cell.
             assert_eq!(seg.voxel_labels.len(), seg.voxels_m.len());
+            let mut again = segment(&cloud, &SegmentationParams { vccs_voxel_m, ..d });
+            let mut first = seg;
+            first.timings = SegmentationTimings::default();
+            again.timings = SegmentationTimings::default();
+            let bits = |s: &Segmentation| s.normals.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+            assert_eq!(bits(&first), bits(&again));
+            first.normals.clear();
+            again.normals.clear();
+            assert!(first == again, "VCCS at {vccs_voxel_m} m is not deterministic");
         }
     }
 
