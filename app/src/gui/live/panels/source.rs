@@ -157,12 +157,15 @@ fn recordings_ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
             }
         }
     }
+    let to_file = b.recording_file().is_some();
     if let Some(s) = stats {
         egui::Grid::new("source_recording_stats").num_columns(2).show(ui, |ui| {
-            row(ui, "messages written", s.written.to_string());
+            row(ui, if to_file { "messages written" } else { "messages into the ring" }, s.written.to_string());
             row(ui, "queue (max / capacity)", format!("{} / {}", s.max_queue_depth, s.queue_capacity));
             row(ui, "dropped (queue full)", s.dropped_full.to_string());
-            row(ui, "file MB", format!("{:.1}", s.bytes as f64 / 1e6));
+            if to_file {
+                row(ui, "file MB", format!("{:.1}", s.bytes as f64 / 1e6));
+            }
         });
         if s.dropped_full > 0 {
             warn(ui, format!("{} messages lost to a full recording queue", s.dropped_full));
