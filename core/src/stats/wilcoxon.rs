@@ -112,7 +112,8 @@ pub fn wilcoxon_signed_rank(d: &[f64], params: &WilcoxonParams) -> Result<Wilcox
     let (ranks, groups) = average_ranks(&magnitudes);
     let w_plus: f64 = nonzero.iter().zip(&ranks).filter(|(v, _)| **v > 0.0).map(|(_, r)| r).sum();
     let w_minus: f64 = nonzero.iter().zip(&ranks).filter(|(v, _)| **v < 0.0).map(|(_, r)| r).sum();
-    let statistic = w_plus.min(w_minus);
+    // `+ 0.0` turns a rank sum of -0.0 into 0.0, so that reports never print "-0".
+    let statistic = w_plus.min(w_minus) + 0.0;
     let has_ties = groups.iter().any(|&t| t > 1);
     let has_zeros = m < n;
     let method = if n > params.exact_max_n {
