@@ -125,7 +125,6 @@ fn plots_ui(b: &mut PlaybackBackend, ui: &mut egui::Ui) {
                 .collect()
         })
         .unwrap_or_default();
-    let mut clicked: Option<f64> = None;
     let plot = |name: &str| {
         Plot::new(name)
             .height(h)
@@ -137,37 +136,38 @@ fn plots_ui(b: &mut PlaybackBackend, ui: &mut egui::Ui) {
             .allow_boxed_zoom(false)
             .legend(egui_plot::Legend::default())
     };
-    let r = plot("playback_hand").show(ui, |p| {
-        p.line(Line::new("wrist, deg", series(wrist)));
-        p.line(Line::new("aperture, mm", series(aperture)));
-        for v in marks(b) {
-            p.vline(v);
-        }
-    });
-    if r.response.clicked() {
-        clicked = r.response.interact_pointer_pos().map(|pos| r.transform.value_from_position(pos).x);
-    }
-    let r = plot("playback_emg").show(ui, |p| {
-        p.line(Line::new("flexor, 0-1", series(flex)));
-        p.line(Line::new("extensor, 0-1", series(ext)));
-        for v in marks(b) {
-            p.vline(v);
-        }
-    });
-    if r.response.clicked() {
-        clicked = r.response.interact_pointer_pos().map(|pos| r.transform.value_from_position(pos).x);
-    }
-    let r = plot("playback_decision").show(ui, |p| {
-        p.line(Line::new("size before filters, mm", series(raw_size)));
-        p.line(Line::new("size recorded, mm", series(size)));
-        p.line(Line::new("size re-run, mm", series(rerun)).color(RERUN_COLOR));
-        for v in marks(b) {
-            p.vline(v);
-        }
-    });
-    if r.response.clicked() {
-        clicked = r.response.interact_pointer_pos().map(|pos| r.transform.value_from_position(pos).x);
-    }
+    // One set of event marks for all three plots; a click on any plot gives the time under it.
+    let marks = marks(b);
+    let show = |ui: &mut egui::Ui, name: &str, lines: Vec<Line<'_>>| -> Option<f64> {
+        let r = plot(name).show(ui, |p| {
+            for l in lines {
+                p.line(l);
+            }
+            for v in &marks {
+                p.vline(v.clone());
+            }
+        });
+        r.response
+            .clicked()
+            .then(|| r.response.interact_pointer_pos().map(|pos| r.transform.value_from_position(pos).x))
+            .flatten()
+    };
+    let clicked = [
+        show(ui, "playback_hand", vec![Line::new("wrist, deg", series(wrist)), Line::new("aperture, mm", series(aperture))]),
+        show(ui, "playback_emg", vec![Line::new("flexor, 0-1", series(flex)), Line::new("extensor, 0-1", series(ext))]),
+        show(
+            ui,
+            "playback_decision",
+            vec![
+                Line::new("size before filters, mm", series(raw_size)),
+                Line::new("size recorded, mm", series(size)),
+                Line::new("size re-run, mm", series(rerun)).color(RERUN_COLOR),
+            ],
+        ),
+    ]
+    .into_iter()
+    .flatten()
+    .last();
     if let Some(x) = clicked {
         b.playing = false;
         b.seek(x);
