@@ -476,6 +476,13 @@ impl LiveBackend {
         Ok(())
     }
 
+    /// Restarts the loop with the current settings, keeping the hand where it is and whoever
+    /// moves it (the keyboard, or the scripted user).
+    pub fn restart_in_place(&mut self) {
+        let user = self.running.as_ref().map_or(UserSource::External, |r| r.user);
+        self.restart(false, user);
+    }
+
     /// Switches to another scene and place (restarts the loop, the hand goes to the new approach
     /// pose).
     pub fn select_scene(&mut self, scene: SceneId, place: u8) {

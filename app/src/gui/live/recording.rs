@@ -111,16 +111,14 @@ impl LiveBackend {
         }
         let path = new_session_path(&dir, "session");
         self.recording_file = Some(path.clone());
-        let user = self.running.as_ref().map_or(crate::runtime::UserSource::External, |r| r.user);
-        self.restart(false, user);
+        self.restart_in_place();
         self.notice = Some(format!("recording to {}", path.display()));
     }
 
     /// Ends the session file (the loop restarts with the ring); the file is complete on disk.
     pub fn stop_file_recording(&mut self) {
         let Some(path) = self.recording_file.take() else { return };
-        let user = self.running.as_ref().map_or(crate::runtime::UserSource::External, |r| r.user);
-        self.restart(false, user);
+        self.restart_in_place();
         self.notice = Some(format!("recorded {}", path.display()));
     }
 

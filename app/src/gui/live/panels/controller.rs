@@ -7,7 +7,6 @@ use dorsal_core::control::Mode;
 
 use super::super::LiveBackend;
 use super::{WARN_COLOR, row, scaled_slider};
-use crate::runtime::UserSource;
 
 /// rpm per rad/s.
 const RAD_S_TO_RPM: f32 = 60.0 / std::f32::consts::TAU;
@@ -74,8 +73,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     let pending = b.restart_pending();
     ui.horizontal(|ui| {
         if ui.add_enabled(pending, egui::Button::new("Apply (restarts the loop)")).clicked() {
-            let user = b.running.as_ref().map_or(UserSource::External, |r| r.user);
-            b.restart(false, user);
+            b.restart_in_place();
         }
         if ui.button("Defaults").clicked() {
             b.settings.params.control = Default::default();

@@ -5,7 +5,6 @@ use egui::RichText;
 
 use super::super::{LinkKind, LiveBackend};
 use super::{OK_COLOR, WARN_COLOR, labelled, opt, row};
-use crate::runtime::UserSource;
 
 /// Draws the Hand link panel.
 pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
@@ -28,9 +27,8 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         ui.weak("No sim port: a simulated hand gets no object contact and no muscle activations (E, F) from here.");
     }
     ui.horizontal(|ui| {
-        let user = b.running.as_ref().map_or(UserSource::External, |r| r.user);
         if ui.button("Connect").on_hover_text("Restart the loop with the chosen hand link").clicked() {
-            b.restart(false, user);
+            b.restart_in_place();
         }
         let can_disconnect = active == Some(LinkKind::UdpBridge);
         if ui
@@ -39,7 +37,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
             .clicked()
         {
             b.settings.link = LinkKind::Simulated;
-            b.restart(false, user);
+            b.restart_in_place();
         }
     });
     ui.label(format!("active link: {}", active.map_or("none", LinkKind::label)));

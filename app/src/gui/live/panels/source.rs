@@ -152,8 +152,7 @@ fn recordings_ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
                 .drag_stopped();
             b.settings.recording.ring_secs = secs;
             if changed {
-                let user = b.running.as_ref().map_or(crate::runtime::UserSource::External, |r| r.user);
-                b.restart(false, user);
+                b.restart_in_place();
             }
         }
     }
