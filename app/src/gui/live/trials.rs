@@ -165,13 +165,14 @@ impl LiveBackend {
         }
         let table = self.settings.trials.table.clone();
         let Some(t) = self.trials.as_mut() else { return };
+        if !t.unwritten.is_empty()
+            && let Some(dir) = table.parent().filter(|d| !d.as_os_str().is_empty())
+            && let Err(e) = std::fs::create_dir_all(dir)
+        {
+            self.error = Some(format!("cannot create {}: {e}", dir.display()));
+            return;
+        }
         while let Some(r) = t.unwritten.first() {
-            if let Some(dir) = table.parent().filter(|d| !d.as_os_str().is_empty())
-                && let Err(e) = std::fs::create_dir_all(dir)
-            {
-                self.error = Some(format!("cannot create {}: {e}", dir.display()));
-                return;
-            }
             match dorsal_drivers::trials::append_trial(&table, r) {
                 Ok(()) => {
                     t.unwritten.remove(0);
