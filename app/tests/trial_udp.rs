@@ -2,6 +2,12 @@
 //! that the command starts and stops, with the world's physics on the hand-sim's sim port and
 //! the EMG coming back in its state datagrams. The trials run one at a time (real time on a
 //! shared 2-core machine).
+//!
+//! The link timeout is 400 ms here, not the product's 100 ms: this 2-core VM stalls processes
+//! for up to 80 ms when idle (a 5 ms sleep loop measured gaps of 76-82 ms) and the control loop
+//! saw 124-138 ms between hand states while a release build ran beside the trial. The 100 ms
+//! rule itself is tested in `trial_link_loss.rs` (a killed hand-sim) and in the runtime's
+//! lockstep tests (a cut link), where the machine's scheduling cannot trip it.
 
 use std::process::Command;
 use std::sync::Mutex;
@@ -11,11 +17,15 @@ use serde_json::Value;
 
 static REAL_TIME: Mutex<()> = Mutex::new(());
 
+/// See the module docs.
+const LINK_TIMEOUT_MS: u32 = 400;
+
 fn udp_trial(scene: &str, place: &str) -> (Value, f64) {
     let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let start = Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_dorsal"))
         .args(["trial", "--scene", scene, "--target", place, "--link", "udp", "--seed", "2", "--json"])
+        .args(["--link-timeout-ms", &LINK_TIMEOUT_MS.to_string()])
         .output()
         .expect("dorsal runs");
     let wall = start.elapsed().as_secs_f64();
@@ -31,6 +41,8 @@ fn check(v: &Value, wall: f64) {
     assert_eq!(v["link_stats"]["lost"], false);
     assert_eq!(v["link_stats"]["malformed"], 0);
     assert!(v["link_stats"]["states"].as_u64().is_some_and(|n| n > 300), "100 states a second");
+    let gap_s = v["link_stats"]["max_state_gap_s"].as_f64().expect("a gap after 300 states");
+    assert!(gap_s > 0.005 && gap_s * 1000.0 < f64::from(LINK_TIMEOUT_MS), "longest silence {gap_s} s");
     assert!(wall < 12.0, "real-time trial took {wall:.1} s");
 }
 

@@ -1,6 +1,6 @@
 //! The queue never blocks a loop: a burst into a tiny queue is counted as dropped (never
 //! silently lost), everything accepted is written, and logging after the writer stopped is
-//! counted too.
+//! counted too. A writer for runs without a deadline waits instead and loses nothing.
 
 mod recording_support;
 
@@ -67,6 +67,31 @@ fn a_burst_into_a_tiny_queue_counts_every_drop() {
     let frames = r.depth_frames().expect("depth");
     assert!(frames.windows(2).all(|p| p[0].frame_index < p[1].frame_index));
     assert!(frames.iter().all(|f| f.z16 == frame.z16));
+    let _ = std::fs::remove_file(&path);
+}
+
+#[test]
+fn a_writer_that_waits_when_full_loses_nothing_of_the_same_burst() {
+    let path = temp_path("queue-wait");
+    let params = WriterParams { queue_capacity: 2, wait_when_full: true, ..WriterParams::default() };
+    let w = SessionWriter::create_with(&path, SessionInfo::default(), params).expect("create");
+    let mut rng = SeededRng::new(1);
+    let frame = synthetic_depth(&mut rng, 0, Timestamp::ZERO);
+    let n = 400u64;
+    for i in 0..n {
+        let mut f = frame.clone();
+        f.timestamp = Timestamp::from_ns(i * DEPTH_PERIOD_NS);
+        f.frame_index = i;
+        assert_eq!(w.log_depth(f), LogOutcome::Queued);
+        let s = w.stats();
+        assert!(s.queue_depth <= s.queue_capacity, "{s:?}");
+    }
+    let fin = w.finish().expect("finish");
+    assert_eq!(fin.dropped_full, 0);
+    assert_eq!(fin.queued, n);
+    assert_eq!(fin.written, n);
+    let r = SessionReader::open(&path).expect("open");
+    assert_eq!(r.count(Channel::DepthZ16), n);
     let _ = std::fs::remove_file(&path);
 }
 

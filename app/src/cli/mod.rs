@@ -16,4 +16,5 @@ pub mod sim_view;
 pub mod summary;
 pub mod sweep;
 pub mod trial;
+pub mod udp_hand;
 pub mod view;

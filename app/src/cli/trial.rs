@@ -12,28 +12,18 @@
 //! port; the EMG comes back in its state datagrams.
 
 use std::io::Write;
-use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use dorsal_app::runtime::hand_backend::HandBackend;
 use dorsal_app::runtime::perception_thread::PerceptionSource;
 use dorsal_app::runtime::trial::{TrialParams, TrialReport, TrialSpec, run_lockstep_trial, run_realtime_trial};
 use dorsal_core::time::{Clock, MonotonicClock};
-use dorsal_drivers::hand::{HandLink, UdpBridgeConfig, UdpBridgeLink};
+use dorsal_drivers::hand::DEFAULT_LINK_TIMEOUT_SECS;
 use dorsal_drivers::sim::SceneId;
 
-/// How long to listen for an already running hand-sim before starting one, seconds (it sends
-/// 100 states a second).
-const PROBE_SECS: f64 = 0.3;
-/// How long a started hand-sim may take to send its first state, seconds.
-const FIRST_STATE_SECS: f64 = 10.0;
-/// How often to look for the first state: half the hand-sim's 10 ms state period.
-const STATE_POLL: Duration = Duration::from_millis(5);
+use super::udp_hand::{UdpHand, UdpPorts};
 
 /// The hand link of a trial.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -83,6 +73,10 @@ pub struct TrialArgs {
     /// UDP: the hand-sim's simulation-control port.
     #[arg(long)]
     pub sim_port: Option<u16>,
+    /// UDP: no hand state for this long is a link loss (autonomous motion stops, the trial
+    /// fails), milliseconds. The default is issue 4's 100 ms (ten missed 100 Hz states).
+    #[arg(long, default_value_t = DEFAULT_LINK_TIMEOUT_SECS * 1000.0)]
+    pub link_timeout_ms: f64,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -104,83 +98,12 @@ fn load_params(args: &TrialArgs) -> Result<TrialParams> {
     Ok(params)
 }
 
-/// A started hand-sim process, killed on drop.
-struct HandSimProcess {
-    child: Child,
-}
-
-impl Drop for HandSimProcess {
-    fn drop(&mut self) {
-        // Closing its stdin stops it; kill it too in case it is stuck.
-        drop(self.child.stdin.take());
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn free_port() -> Result<u16> {
-    let s = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).context("cannot bind a free UDP port")?;
-    Ok(s.local_addr()?.port())
-}
-
-fn spawn_hand_sim(state_port: u16, command_port: u16, sim_port: u16, seed: u64) -> Result<HandSimProcess> {
-    let exe = std::env::current_exe().context("cannot find the dorsal executable")?;
-    let child = Command::new(exe)
-        .args(["hand-sim", "--stop-on-stdin-eof"])
-        .args(["--state-port", &state_port.to_string()])
-        .args(["--command-port", &command_port.to_string()])
-        .args(["--sim-port", &sim_port.to_string()])
-        .args(["--seed", &seed.to_string()])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .context("cannot start dorsal hand-sim")?;
-    Ok(HandSimProcess { child })
-}
-
-/// Polls `link` until a state arrives or `secs` pass.
-fn wait_for_state(link: &mut UdpBridgeLink, secs: f64) -> bool {
-    let start = Instant::now();
-    while start.elapsed().as_secs_f64() < secs {
-        if link.poll_state().is_some() {
-            return true;
-        }
-        std::thread::sleep(STATE_POLL);
-    }
-    false
-}
-
 fn run_udp(spec: &TrialSpec, args: &TrialArgs) -> Result<TrialReport> {
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
-    let explicit = match (args.state_port, args.command_port, args.sim_port) {
-        (Some(s), Some(c), Some(m)) => Some((s, c, m)),
-        (None, None, None) => None,
-        _ => bail!("--state-port, --command-port and --sim-port go together"),
-    };
-    let state_port = explicit.map_or(0, |p| p.0);
-    let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, state_port))
-        .with_context(|| format!("cannot bind the state port {state_port}"))?;
-    let state_port = socket.local_addr()?.port();
-    let (command_port, sim_port) = match explicit {
-        Some((_, c, m)) => (c, m),
-        None => (free_port()?, free_port()?),
-    };
-    let config = UdpBridgeConfig { command_port, state_port, ..UdpBridgeConfig::default() };
-    let mut link = UdpBridgeLink::with_socket(config, socket, Arc::clone(&clock))
-        .context("cannot open the hand link")?;
-    let mut process = None;
-    if explicit.is_none() || !wait_for_state(&mut link, PROBE_SECS) {
-        process = Some(spawn_hand_sim(state_port, command_port, sim_port, spec.seed)?);
-        if !wait_for_state(&mut link, FIRST_STATE_SECS) {
-            bail!("dorsal hand-sim sent no state within {FIRST_STATE_SECS} s (state port {state_port})");
-        }
-    }
-    let sim_addr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), sim_port);
-    let backend =
-        HandBackend::udp(link, Some(sim_addr)).context("cannot open the simulation-control socket")?;
-    let report = run_realtime_trial(spec, backend, clock, "udp")?;
-    drop(process);
+    let ports = UdpPorts { state: args.state_port, command: args.command_port, sim: args.sim_port };
+    let hand = UdpHand::open(ports, spec.seed, args.link_timeout_ms / 1000.0, &clock)?;
+    let report = run_realtime_trial(spec, hand.backend(&clock)?, clock, "udp")?;
+    drop(hand);
     Ok(report)
 }
 

@@ -13,6 +13,7 @@
 //! Success: the object was held with the Table 1 grasp type, carried to area B (within
 //! [`TrialParams::placement_tolerance_m`]) and released, and the link never failed.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -32,6 +33,7 @@ use super::control_thread::{ControlParams, ControlStage, ControlTick, calibrate_
 use super::hand_backend::HandBackend;
 use super::messages::{EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent};
 use super::perception_thread::{PerceptionParams, PerceptionSource, PerceptionStage};
+use super::recording::{RecordingOutcome, RecordingSink, SessionRecorder, session_extra};
 use super::scripted_user::{ScriptedUser, UserObservation, UserParams, UserPhase};
 use super::world::{ContactPhase, World, WorldEvent, WorldParams};
 use super::{Runtime, RuntimeConfig, RuntimeError, UserSource};
@@ -282,6 +284,8 @@ pub struct LinkReport {
     pub states: u64,
     /// Commands with motion sent while the link was down (the safety rules keep this 0).
     pub moving_while_down: u64,
+    /// The longest silence between two hand states, seconds (as the control loop saw it).
+    pub max_state_gap_s: Option<f64>,
 }
 
 /// What a trial gave (the `--json` output of `dorsal trial`).
@@ -446,6 +450,7 @@ impl TrialRecorder {
         }
         self.link.malformed = tick.link.malformed;
         self.link.states = tick.link.packets_received;
+        self.link.max_state_gap_s = tick.link.max_state_gap_secs;
     }
 
     pub(crate) fn world_event(&mut self, e: WorldEvent, world: &World) {
@@ -573,6 +578,19 @@ pub(crate) fn world_event_log(e: WorldEvent, t: Timestamp, log: &EventLog) {
 
 /// Runs one trial in-process in lockstep (see the module docs). Deterministic for a spec.
 pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
+    run_lockstep_trial_recorded(spec, None).map(|(report, _)| report)
+}
+
+/// [`run_lockstep_trial`], recording the session to `recording` when given: every rendered
+/// frame, perception result, control tick and event, as the threaded runtime records them
+/// (`docs/recording-format.md`), stamped with the trial's mocked clock. Set
+/// [`dorsal_drivers::recording::WriterParams::wait_when_full`] in the sink: a lockstep trial
+/// runs many times faster than real time and would otherwise overflow the writer's queue. The
+/// decisions are the same with or without a recording.
+pub fn run_lockstep_trial_recorded(
+    spec: &TrialSpec,
+    recording: Option<RecordingSink>,
+) -> Result<(TrialReport, Option<RecordingOutcome>), TrialError> {
     let wall = Instant::now();
     let params = &spec.params;
     params.validate()?;
@@ -585,14 +603,28 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
     let truth = world.target().ground_truth.clone();
     let mut user =
         ScriptedUser::new(params.user, *world.path(), params.world.grasp_center_in_socket_m, initial_wrist);
-    let mut perception = PerceptionStage::new(perception_params);
     let calibration = calibrate_emg(&params.emg, spec.seed).map_err(TrialError)?;
     let mut control = ControlStage::new(params.control, calibration);
     let mut backend =
         HandBackend::in_process(params.hand, params.emg, spec.seed).map_err(|e| TrialError(e.to_string()))?;
-    let clock = ManualClock::new(Timestamp::ZERO);
+    let clock = Arc::new(ManualClock::new(Timestamp::ZERO));
     let period_ns = (params.control.period_secs * 1e9).round().max(1.0) as u64;
     let log = EventLog::new(EVENT_LOG_CAPACITY);
+    let session = match recording {
+        Some(sink) => Some(
+            SessionRecorder::start(
+                sink,
+                &session_extra(world.scene(), spec.place, spec.seed),
+                Arc::clone(&clock) as Arc<dyn Clock>,
+                &perception_params,
+                params,
+                log.clone(),
+            )
+            .map_err(|e| TrialError(e.0))?,
+        ),
+        None => None,
+    };
+    let mut perception = PerceptionStage::new(perception_params);
     let start = Timestamp::ZERO;
     control.start_trial(start);
     let mut recorder = TrialRecorder::new(start, params.perception.source);
@@ -645,8 +677,12 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
                 while world.frame_time(next_frame) <= now {
                     if perceive {
                         let frame = world.render(next_frame, world.frame_time(next_frame), reported_wrist);
-                        let out = perception.process(&frame, &clock);
+                        let out = perception.process(&frame, &*clock);
                         recorder.perceived(&out);
+                        if let Some(s) = &session {
+                            s.frame(&frame);
+                            s.perceived(&out);
+                        }
                         newest = Some(out);
                     }
                     next_frame += 1;
@@ -665,9 +701,13 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
                     let ready = captured.plus_ns(processing_ns);
                     let frame = world.render(next_frame, captured, reported_wrist);
                     clock.set(ready);
-                    let out = perception.process(&frame, &clock);
+                    let out = perception.process(&frame, &*clock);
                     clock.set(now);
                     recorder.perceived(&out);
+                    if let Some(s) = &session {
+                        s.frame(&frame);
+                        s.perceived(&out);
+                    }
                     pending = Some((ready, out));
                     next_frame += 1;
                 }
@@ -675,6 +715,9 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
         }
         let tick = control.tick(now, &mut backend, newest.as_ref(), false);
         recorder.ticked(&tick);
+        if let Some(s) = &session {
+            s.ticked(&tick);
+        }
         for e in tick.events() {
             log.push(e);
         }
@@ -703,7 +746,8 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
         (UserPhase::Done, None) => None,
         (phase, None) => Some(format!("trial ended in phase {phase:?}")),
     };
-    Ok(recorder.finish(
+    let recorded = session.map(|s| s.finish(&control.trial()));
+    let report = recorder.finish(
         spec,
         &truth,
         "sim",
@@ -713,7 +757,8 @@ pub fn run_lockstep_trial(spec: &TrialSpec) -> Result<TrialReport, TrialError> {
         control.moving_while_link_down(),
         now.secs_since(start),
         wall.elapsed().as_secs_f64(),
-    ))
+    );
+    Ok((report, recorded))
 }
 
 /// Moves the objects at `removed` places (not `place` itself) of `scene` to area B, where the
@@ -740,7 +785,7 @@ fn remove_places(scene: &mut dorsal_drivers::sim::Scene, place: u8, removed: &[u
 pub fn run_realtime_trial(
     spec: &TrialSpec,
     backend: HandBackend,
-    clock: std::sync::Arc<dyn Clock>,
+    clock: Arc<dyn Clock>,
     link_name: &str,
 ) -> Result<TrialReport, TrialError> {
     let wall = Instant::now();
@@ -753,7 +798,7 @@ pub fn run_realtime_trial(
         seed: spec.seed,
         params: spec.params.clone(),
         backend,
-        clock: std::sync::Arc::clone(&clock),
+        clock: Arc::clone(&clock),
         user: UserSource::Scripted,
         recording: None,
     })?;

@@ -50,6 +50,22 @@ pub struct LinkStats {
     pub last_state_age_secs: Option<f64>,
     /// True while a valid state arrived within the link timeout (100 ms by default).
     pub link_up: bool,
+    /// The longest silence between two valid states seen so far, seconds (as the receiver saw
+    /// it: a stalled receiver counts too). `None` before the second state.
+    #[serde(default)]
+    pub max_state_gap_secs: Option<f64>,
+}
+
+impl LinkStats {
+    /// Counts one valid state received at `now`: the counter, the time and the longest gap.
+    pub fn record_state(&mut self, now: Timestamp) {
+        if let Some(last) = self.last_state_at {
+            let gap = now.secs_since(last).max(0.0);
+            self.max_state_gap_secs = Some(self.max_state_gap_secs.map_or(gap, |g| g.max(gap)));
+        }
+        self.packets_received += 1;
+        self.last_state_at = Some(now);
+    }
 }
 
 /// Why a link or the hand server failed.
@@ -169,8 +185,7 @@ impl SimHandLink {
         self.last_tick = Some(tick);
         if fresh && !self.cut {
             self.newest = Some(state);
-            self.stats.packets_received += 1;
-            self.stats.last_state_at = Some(now);
+            self.stats.record_state(now);
         }
         state
     }
@@ -229,5 +244,24 @@ impl HandLink for SimHandLink {
     fn reconnect(&mut self) -> Result<(), LinkError> {
         self.stats.reconnects += 1;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_longest_silence_between_states_is_kept() {
+        let mut s = LinkStats::default();
+        s.record_state(Timestamp::from_secs(1.0));
+        assert_eq!(s.max_state_gap_secs, None, "one state has no gap");
+        for t in [1.01, 1.02, 1.17, 1.18] {
+            s.record_state(Timestamp::from_secs(t));
+        }
+        assert_eq!(s.packets_received, 5);
+        assert_eq!(s.last_state_at, Some(Timestamp::from_secs(1.18)));
+        let gap = s.max_state_gap_secs.expect("a gap");
+        assert!((gap - 0.15).abs() < 1e-6, "{gap}");
     }
 }

@@ -249,8 +249,7 @@ impl HandLink for UdpBridgeLink {
             match socket.recv_from(&mut self.buf) {
                 Ok((n, _from)) => match decode_state(&self.buf[..n], &self.config.wire, now) {
                     Ok(state) => {
-                        self.stats.packets_received += 1;
-                        self.stats.last_state_at = Some(now);
+                        self.stats.record_state(now);
                         newest = Some(state);
                     }
                     Err(_) => self.stats.malformed += 1,

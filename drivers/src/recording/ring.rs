@@ -270,7 +270,7 @@ impl RingRecorder {
     ) -> Result<RingRecorderHandle, RecordingError> {
         writer.validate()?;
         let ring = RingBuffer::new(params)?;
-        let shared = Arc::new(Shared::new(writer.queue_capacity));
+        let shared = Arc::new(Shared::new(&writer));
         let ring_shared = Arc::new(RingShared::default());
         let (tx, rx) = std::sync::mpsc::sync_channel(writer.queue_capacity);
         let (s, rs) = (Arc::clone(&shared), Arc::clone(&ring_shared));

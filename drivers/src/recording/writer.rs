@@ -89,6 +89,11 @@ pub struct WriterParams {
     /// object), so at the perception rate it can outweigh the depth stream; small sample
     /// sessions switch it off (Dorsal's replay does not need it).
     pub foxglove_clouds: bool,
+    /// Wait for room when the queue is full instead of dropping the message. Default false:
+    /// the real-time loops never wait on the disk. Runs without a deadline (a lockstep trial
+    /// of the virtual experiment, which produces a session many times faster than real time)
+    /// set it, so that nothing they produce is lost; the caller then runs at the writer's pace.
+    pub wait_when_full: bool,
 }
 
 impl Default for WriterParams {
@@ -104,6 +109,7 @@ impl Default for WriterParams {
             foxglove_image_interval_ns: Some(100_000_000),
             depth_filter: DepthFilter::DeltaPlanes,
             foxglove_clouds: true,
+            wait_when_full: false,
         }
     }
 }
@@ -198,12 +204,13 @@ pub(crate) struct Shared {
     depth: AtomicUsize,
     max_depth: AtomicUsize,
     capacity: usize,
+    wait_when_full: bool,
     failure: Mutex<Option<String>>,
 }
 
 impl Shared {
-    pub(crate) fn new(capacity: usize) -> Self {
-        Self { capacity, ..Self::default() }
+    pub(crate) fn new(params: &WriterParams) -> Self {
+        Self { capacity: params.queue_capacity, wait_when_full: params.wait_when_full, ..Self::default() }
     }
 
     pub(crate) fn dequeued(&self) {
@@ -271,8 +278,8 @@ impl SessionLogger {
         self.tx.send(cmd).map_err(|_| RecordingError::Writer("the recorder thread has stopped".into()))
     }
 
-    /// Queues a message without blocking. A full queue or a stopped writer is counted, never
-    /// silent.
+    /// Queues a message without blocking (unless [`WriterParams::wait_when_full`]: then it
+    /// waits for room). A full queue or a stopped writer is counted, never silent.
     pub fn try_log(&self, record: Record) -> LogOutcome {
         if let Record::Json { channel, .. } = &record
             && !channel.is_json()
@@ -281,7 +288,12 @@ impl SessionLogger {
             return LogOutcome::EncodeFailed;
         }
         let depth = self.shared.depth.fetch_add(1, Ordering::Relaxed) + 1;
-        match self.tx.try_send(Cmd::Log(record)) {
+        let sent = if self.shared.wait_when_full {
+            self.tx.send(Cmd::Log(record)).map_err(|e| TrySendError::Disconnected(e.0))
+        } else {
+            self.tx.try_send(Cmd::Log(record))
+        };
+        match sent {
             Ok(()) => {
                 self.shared.queued.fetch_add(1, Ordering::Relaxed);
                 self.shared.max_depth.fetch_max(depth, Ordering::Relaxed);
@@ -699,7 +711,7 @@ impl SessionWriter {
     ) -> Result<SessionWriterHandle, RecordingError> {
         let path = path.as_ref().to_path_buf();
         let sink = Sink::create(&path, &info, &params)?;
-        let shared = Arc::new(Shared::new(params.queue_capacity));
+        let shared = Arc::new(Shared::new(&params));
         shared.bytes.store(sink.bytes(), Ordering::Relaxed);
         shared.chunks.store(sink.chunks(), Ordering::Relaxed);
         let (tx, rx) = std::sync::mpsc::sync_channel(params.queue_capacity);
