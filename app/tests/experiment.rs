@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use dorsal_app::experiment::protocol::Protocol;
-use dorsal_app::experiment::{ExperimentParams, SystemFacts, run_experiment};
+use dorsal_app::experiment::{ExperimentParams, RunOptions, SystemFacts, run_experiment};
 use dorsal_app::runtime::trial::{TrialParams, TrialSpec, run_lockstep_trial};
 
 fn small_protocol() -> Protocol {
@@ -22,7 +22,7 @@ fn an_experiment_is_the_same_serial_and_parallel() {
     let params = ExperimentParams::default();
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| run_experiment(&protocols, 2, 11, &params, &|_| {}).unwrap())
+        pool.install(|| run_experiment(&protocols, 2, 11, &params, &RunOptions::default(), &|_| {}).unwrap())
     };
     let (serial, parallel) = (run(1), run(2));
     let records = |r: &dorsal_app::experiment::ExperimentResult| -> Vec<_> { r.trials.iter().map(|t| t.record.clone()).collect() };
@@ -103,5 +103,62 @@ fn the_command_writes_the_table_the_analysis_and_the_facts() {
     assert!(!run.status.success());
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("p.json: items[0].object"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn run_dorsal(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_dorsal")).args(args).output().expect("dorsal runs")
+}
+
+/// Each recording named in the table opens intact and replays with zero differences.
+fn check_recordings(out: &std::path::Path, trials: &[dorsal_core::stats::TrialRecord]) {
+    use dorsal_app::session::replay::{ReplayParams, replay};
+    use dorsal_drivers::recording::{Channel, SessionReader};
+    for t in trials {
+        let name = t.recording.as_deref().expect("every trial names its recording");
+        assert_eq!(name, format!("recordings/trial-{}-p{}-b{}-t{}.mcap", t.subject, t.phase, t.block, t.trial));
+        let r = SessionReader::open(out.join(name)).expect("the recording opens");
+        assert!(r.is_intact(), "{name}");
+        assert!(r.count(Channel::HandState) > 300, "{name}: hand states at 100 Hz");
+        let report = replay(&r, &ReplayParams::Recorded).expect("replays");
+        assert!(report.frames > 10, "{name}: {} frames", report.frames);
+        assert_eq!(report.differences, 0, "{name}: {:?}", report.differing_frames);
+        assert!(report.missing_frames.is_empty(), "{name}: nothing lost");
+    }
+}
+
+#[test]
+fn recorded_trials_replay_exactly_and_recording_changes_no_decision() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-record-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let protocol = dir.join("p.json");
+    std::fs::write(&protocol, r#"{"blocks": 1, "items": [{"object": "02"}, {"scene": "A", "place": 4}]}"#).unwrap();
+    let p = protocol.to_str().unwrap();
+    let (plain, recorded) = (dir.join("plain"), dir.join("recorded"));
+    let common = ["experiment", "--protocol", p, "--subjects", "2", "--seed", "5", "--quiet"];
+    let run = run_dorsal(&[&common[..], &["--out", plain.to_str().unwrap()]].concat());
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let run = run_dorsal(&[&common[..], &["--out", recorded.to_str().unwrap(), "--record"]].concat());
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let a = dorsal_drivers::trials::read_trials(plain.join("trials.csv")).unwrap();
+    let b = dorsal_drivers::trials::read_trials(recorded.join("trials.csv")).unwrap();
+    assert_eq!(a.len(), 4);
+    assert!(a.iter().all(|t| t.recording.is_none()));
+    let without_file = |t: &dorsal_core::stats::TrialRecord| dorsal_core::stats::TrialRecord { recording: None, ..t.clone() };
+    assert_eq!(a, b.iter().map(without_file).collect::<Vec<_>>(), "recording changes no decision");
+    check_recordings(&recorded, &b);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(recorded.join("experiment.json")).unwrap()).unwrap();
+    assert_eq!(meta["link"], "sim");
+    assert_eq!(meta["recordings"], "recordings");
+
+    // Nothing recorded is overwritten: a second recorded run into the same folder is refused.
+    let before = std::fs::metadata(recorded.join(b[0].recording.as_deref().unwrap())).unwrap().len();
+    let run = run_dorsal(&[&common[..], &["--out", recorded.to_str().unwrap(), "--record"]].concat());
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("already holds recordings") && err.contains("recordings"), "{err}");
+    assert_eq!(std::fs::metadata(recorded.join(b[0].recording.as_deref().unwrap())).unwrap().len(), before);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,6 @@
-//! `dorsal trial --link udp`: the same trial in real time against a `dorsal hand-sim` process
-//! that the command starts and stops, with the world's physics on the hand-sim's sim port and
-//! the EMG coming back in its state datagrams. The trials run one at a time (real time on a
+//! `dorsal trial --link udp` and `dorsal experiment --link udp`: trials in real time against a
+//! `dorsal hand-sim` process that the command starts and stops, with the world's physics on the
+//! hand-sim's sim port and the EMG coming back in its state datagrams. The trials run one at a time (real time on a
 //! shared 2-core machine).
 //!
 //! The link timeout is 400 ms here, not the product's 100 ms: this 2-core VM stalls processes
@@ -9,6 +9,7 @@
 //! rule itself is tested in `trial_link_loss.rs` (a killed hand-sim) and in the runtime's
 //! lockstep tests (a cut link), where the machine's scheduling cannot trip it.
 
+use std::path::PathBuf;
 use std::process::Command;
 use std::sync::Mutex;
 use std::time::Instant;
@@ -60,4 +61,55 @@ fn the_blue_ball_in_clutter_is_grasped_palmar_over_udp() {
     let (v, wall) = udp_trial("phase2/A", "4");
     check(&v, wall);
     assert_eq!(v["expected"]["grasp_type"], "palmar");
+}
+
+/// Each recording named in the table opens intact and replays with zero differences.
+fn check_recordings(out: &std::path::Path, trials: &[dorsal_core::stats::TrialRecord]) {
+    use dorsal_app::session::replay::{ReplayParams, replay};
+    use dorsal_drivers::recording::{Channel, SessionReader};
+    for t in trials {
+        let name = t.recording.as_deref().expect("every trial names its recording");
+        assert_eq!(name, format!("recordings/trial-{}-p{}-b{}-t{}.mcap", t.subject, t.phase, t.block, t.trial));
+        let r = SessionReader::open(out.join(name)).expect("the recording opens");
+        assert!(r.is_intact(), "{name}");
+        assert!(r.count(Channel::HandState) > 300, "{name}: hand states at 100 Hz");
+        let report = replay(&r, &ReplayParams::Recorded).expect("replays");
+        assert!(report.frames > 10, "{name}: {} frames", report.frames);
+        assert_eq!(report.differences, 0, "{name}: {:?}", report.differing_frames);
+        assert!(report.missing_frames.is_empty(), "{name}: nothing lost");
+    }
+}
+
+/// `--link udp`: the trials run in real time against one hand-sim over UDP, which carries the
+/// hand from trial to trial. The link timeout is 400 ms for this shared 2-core VM (see the module
+/// docs).
+#[test]
+fn an_experiment_runs_over_udp_in_real_time_and_records_every_trial() {
+    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-udp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let protocol = dir.join("p.json");
+    std::fs::write(&protocol, r#"{"blocks": 1, "items": [{"object": "02"}, {"object": "03"}]}"#).unwrap();
+    let out = dir.join("out");
+    let started = Instant::now();
+    let run = Command::new(env!("CARGO_BIN_EXE_dorsal")).args([
+        "experiment", "--protocol", protocol.to_str().unwrap(), "--subjects", "1", "--seed", "3", "--quiet",
+        "--out", out.to_str().unwrap(), "--link", "udp", "--link-timeout-ms", &LINK_TIMEOUT_MS.to_string(), "--record",
+    ]).output().expect("dorsal runs");
+    let wall_s = started.elapsed().as_secs_f64();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let trials = dorsal_drivers::trials::read_trials(out.join("trials.csv")).unwrap();
+    assert_eq!(trials.len(), 2);
+    assert!(trials.iter().all(|t| t.success), "{trials:?}");
+    assert!(trials.iter().all(|t| t.grasp_at_takeover == Some(t.expected_grasp)), "{trials:?}");
+    // Real time: each trial takes its TAT and more on the wall clock.
+    let tats: f64 = trials.iter().map(|t| t.tat_s).sum();
+    assert!(wall_s > tats, "wall {wall_s:.1} s, TATs {tats:.1} s");
+    let meta: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("experiment.json")).unwrap()).unwrap();
+    assert_eq!(meta["link"], "udp");
+    assert_eq!(meta["failures"].as_array().map(Vec::len), Some(0));
+    check_recordings(&out, &trials);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,12 +1,23 @@
-//! `dorsal experiment --phase 1|2|both --subjects N --seed S --out DIR [--protocol FILE]`:
-//! the virtual experiment (paper 2.6-2.7, `dorsal_app::experiment`). Simulated subjects run
-//! the protocol headless, in lockstep through the real pipeline, controller and simulated hand;
-//! subjects run in parallel on every core, with the same result for a seed on any machine.
+//! `dorsal experiment --phase 1|2|both --subjects N --seed S --out DIR [--protocol FILE]
+//! [--link sim|udp] [--record]`: the virtual experiment (paper 2.6-2.7,
+//! `dorsal_app::experiment`). Simulated subjects run the protocol headless through the real
+//! pipeline, controller and simulated hand.
+//!
+//! - `--link sim` (default): in-process lockstep with a mocked clock; subjects run in parallel
+//!   on every core, with the same result for a seed on any machine.
+//! - `--link udp`: every trial in real time on the threaded runtime against one `dorsal
+//!   hand-sim` process over UDP (the real wire format), which keeps the hand's configuration
+//!   from trial to trial; subjects one after another, about 7 s per trial.
+//! - `--record`: one MCAP recording per trial in `DIR/recordings/` (opens in `dorsal view`,
+//!   replays with `dorsal replay`), named in the trial table's `recording` column. Refused if
+//!   that folder already holds recordings: nothing recorded is overwritten.
+//!
 //! Writes into DIR: `trials.csv` (the trial table), `system.json` and a system-side table, the
 //! analysis (`results.json`, `results.md`) and the figures (SVG, PNG), and `experiment.json`
-//! (the settings, the subjects, the run time).
+//! (the settings, the subjects, the link, the run time).
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -16,10 +27,19 @@ use serde::Serialize;
 
 use dorsal_app::experiment::protocol::{Protocol, phase1, phase2};
 use dorsal_app::experiment::subject::Subject;
-use dorsal_app::experiment::{ExperimentParams, SystemFacts, run_experiment};
+use dorsal_app::experiment::{ExperimentParams, RunOptions, SystemFacts, TrialMode, TrialRunner, run_experiment};
 use dorsal_app::results::{ResultsParams, write_results};
+use dorsal_app::runtime::trial::{TrialError, run_realtime_trial_recorded};
 use dorsal_core::stats::{AnalysisParams, TrialRecord, analyse};
+use dorsal_core::time::{Clock, MonotonicClock};
+use dorsal_drivers::hand::DEFAULT_LINK_TIMEOUT_SECS;
 use dorsal_drivers::trials::write_trials;
+
+use super::trial::LinkArg;
+use super::udp_hand::{UdpHand, UdpPorts};
+
+/// The folder of the trial recordings inside the output folder.
+pub const RECORDINGS_DIR: &str = "recordings";
 
 /// Which phases to run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -55,6 +75,16 @@ pub struct ExperimentArgs {
     /// Experiment parameters as JSON (an `ExperimentParams` object; missing fields default).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// The hand link: `sim` in-process lockstep (fast, deterministic), or `udp` real time
+    /// against a `dorsal hand-sim` process the command starts and stops.
+    #[arg(long, value_enum, default_value_t = LinkArg::Sim)]
+    pub link: LinkArg,
+    /// UDP: no hand state for this long is a link loss (the trial fails), milliseconds.
+    #[arg(long, default_value_t = DEFAULT_LINK_TIMEOUT_SECS * 1000.0)]
+    pub link_timeout_ms: f64,
+    /// Record every trial (one MCAP file each) into DIR/recordings.
+    #[arg(long)]
+    pub record: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -65,6 +95,8 @@ struct ExperimentFile<'a> {
     protocols: Vec<&'a str>,
     subjects: &'a [Subject],
     seed: u64,
+    link: &'a str,
+    recordings: Option<&'a str>,
     trials: usize,
     successes: usize,
     wall_secs: f64,
@@ -93,6 +125,33 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     };
     let total: usize = protocols.iter().map(|p| p.trials.len()).sum::<usize>() * args.subjects;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let record_dir = args.out.join(RECORDINGS_DIR);
+    if args.record {
+        let used = std::fs::read_dir(&record_dir).map(|mut d| d.next().is_some()).unwrap_or(false);
+        if used {
+            bail!(
+                "{} already holds recordings; choose another --out (nothing recorded is overwritten)",
+                record_dir.display()
+            );
+        }
+        std::fs::create_dir_all(&record_dir).with_context(|| format!("cannot create {}", record_dir.display()))?;
+    }
+    // The UDP hand serves every trial; the runner gives each its own link on it.
+    let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
+    let udp = match args.link {
+        LinkArg::Sim => None,
+        LinkArg::Udp => Some(UdpHand::open(UdpPorts::default(), args.seed, args.link_timeout_ms / 1000.0, &clock)?),
+    };
+    let runner = |spec: &dorsal_app::runtime::trial::TrialSpec, sink| {
+        let hand = udp.as_ref().ok_or_else(|| TrialError("no UDP hand".into()))?;
+        let backend = hand.backend(&clock).map_err(|e| TrialError(format!("{e:#}")))?;
+        run_realtime_trial_recorded(spec, backend, Arc::clone(&clock), "udp", sink)
+    };
+    let runner: &TrialRunner<'_> = &runner;
+    let options = RunOptions {
+        mode: if udp.is_some() { TrialMode::RealTime(runner) } else { TrialMode::Lockstep },
+        record_dir: args.record.then_some(record_dir.as_path()),
+    };
 
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr()) };
     bar.set_style(
@@ -101,7 +160,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     let started = Instant::now();
-    let result = run_experiment(&protocols, args.subjects, args.seed, &params, &|t| {
+    let result = run_experiment(&protocols, args.subjects, args.seed, &params, &options, &|t| {
         bar.inc(1);
         if !t.record.success {
             bar.set_message(format!("last failure: {} {} {}", t.record.subject, t.record.object, t.report.failure.as_deref().unwrap_or("")));
@@ -123,6 +182,11 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         protocols: protocols.iter().map(|p| p.name.as_str()).collect(),
         subjects: &result.subjects,
         seed: args.seed,
+        link: match args.link {
+            LinkArg::Sim => "sim",
+            LinkArg::Udp => "udp",
+        },
+        recordings: args.record.then_some(RECORDINGS_DIR),
         trials: records.len(),
         successes,
         wall_secs,

@@ -9,6 +9,10 @@
 //!   subject and trial seeded from the experiment seed, so the result is the same serial or
 //!   parallel and on any machine. The hand keeps its configuration from one trial to the next
 //!   (paper 2.6), and in Phase II the objects of a scene already carried to area B stay there.
+//!   [`RunOptions`] choose lockstep (above) or a real-time [`TrialRunner`] (the command's UDP
+//!   hand-sim, subjects one after another), and whether every trial is recorded (one MCAP file
+//!   per trial, named in the trial table; a lockstep recording waits for the writer so nothing
+//!   is lost, and replays with zero differences).
 //! - [`session`]: an experimenter's trial session as plain data (TAT timer, takeover, redo,
 //!   abort, failed; append-only rows).
 //! - [`SystemFacts`]: what the system did per object (model and grasp type at takeover, time
@@ -35,7 +39,11 @@ use dorsal_core::shapes::ModelKind;
 use dorsal_core::stats::describe::describe;
 use dorsal_core::stats::{ObjectId, TrialRecord};
 
-use crate::runtime::trial::{FinalHand, TrialError, TrialParams, TrialReport, TrialSpec, run_lockstep_trial};
+use crate::runtime::recording::{RecordingOutcome, RecordingSink};
+use crate::runtime::trial::{
+    FinalHand, TrialError, TrialParams, TrialReport, TrialSpec, run_lockstep_trial_recorded,
+};
+use dorsal_drivers::recording::{SessionInfo, WriterParams};
 use protocol::{PlannedTrial, Protocol};
 use subject::{Subject, SubjectParams, subject_stream};
 
@@ -101,12 +109,74 @@ pub struct ExperimentResult {
 /// Stream of the seeds of subject's trial `i` (forked from the subject's stream).
 const TRIAL_STREAM: u64 = 0x5452_0000_0000;
 
+/// A trial run outside the lockstep loop: the spec and where to record it, to the report and
+/// the recording's outcome. The command's real-time UDP runner is one
+/// (`dorsal experiment --link udp`).
+pub type TrialRunner<'a> = dyn Fn(&TrialSpec, Option<RecordingSink>) -> Result<(TrialReport, Option<RecordingOutcome>), TrialError>
+    + Sync
+    + 'a;
+
+/// How an experiment runs its trials.
+#[derive(Clone, Copy)]
+pub enum TrialMode<'a> {
+    /// In-process lockstep with a mocked clock: deterministic for the seed, subjects in
+    /// parallel.
+    Lockstep,
+    /// Through the runner, one trial at a time (real time shares one hand and the machine).
+    RealTime(&'a TrialRunner<'a>),
+}
+
+impl std::fmt::Debug for TrialMode<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Lockstep => "Lockstep",
+            Self::RealTime(_) => "RealTime",
+        })
+    }
+}
+
+/// How [`run_experiment`] runs and what it keeps.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions<'a> {
+    /// Lockstep or through a runner.
+    pub mode: TrialMode<'a>,
+    /// Record every trial into this folder, one MCAP file per trial named by
+    /// [`recording_name`]; the trial-table row's `recording` is the file's name relative to
+    /// the folder's parent (e.g. `recordings/trial-S01-p1-b1-t1.mcap`). Each recording's log
+    /// time starts at the trial's start (lockstep) or the runtime's start (real time).
+    pub record_dir: Option<&'a std::path::Path>,
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        Self { mode: TrialMode::Lockstep, record_dir: None }
+    }
+}
+
+/// The file name of a trial's recording: `trial-S01-p1-b2-t3.mcap` (subject, phase, block,
+/// trial), the GUI trial runner's names without its UTC suffix.
+pub fn recording_name(subject: &str, plan: &PlannedTrial) -> String {
+    format!("trial-{subject}-p{}-b{}-t{}.mcap", plan.phase, plan.block, plan.trial)
+}
+
+/// The writer of an experiment's recordings: no Foxglove point clouds (the largest channel;
+/// Dorsal's replay recomputes them), and in lockstep it waits for room rather than dropping,
+/// since a lockstep trial runs many times faster than real time.
+fn experiment_writer(mode: TrialMode<'_>) -> WriterParams {
+    WriterParams {
+        foxglove_clouds: false,
+        wait_when_full: matches!(mode, TrialMode::Lockstep),
+        ..WriterParams::default()
+    }
+}
+
 /// One subject's whole session: `protocols` one after another.
 fn run_subject(
     k: usize,
     protocols: &[Protocol],
     params: &ExperimentParams,
     seed: u64,
+    options: &RunOptions<'_>,
     progress: &(dyn Fn(&ExperimentTrial) + Sync),
 ) -> Result<(Subject, Vec<ExperimentTrial>), TrialError> {
     let root = SeededRng::new(seed).fork(subject_stream(k));
@@ -141,7 +211,42 @@ fn run_subject(
                 .collect();
             let reaction_secs = trial.user.reaction_secs;
             let spec = TrialSpec { scene: plan.scene, place: plan.place, seed: trial_seed, params: trial };
-            let report = run_lockstep_trial(&spec)?;
+            let name = recording_name(&subject.id, plan);
+            let sink = options.record_dir.map(|dir| RecordingSink::File {
+                path: dir.join(&name),
+                info: SessionInfo {
+                    session: name.trim_end_matches(".mcap").to_string(),
+                    subject: subject.id.clone(),
+                    description: format!(
+                        "virtual experiment ({}), phase {} block {} trial {}, object {}",
+                        protocol.name, plan.phase, plan.block, plan.trial, plan.object
+                    ),
+                    ..SessionInfo::default()
+                },
+                writer: experiment_writer(options.mode),
+            });
+            let (report, recorded) = match options.mode {
+                TrialMode::Lockstep => run_lockstep_trial_recorded(&spec, sink)?,
+                TrialMode::RealTime(run) => run(&spec, sink)?,
+            };
+            let recording = match (options.record_dir, recorded) {
+                (Some(dir), Some(r)) => {
+                    if let Some(e) = r.error {
+                        return Err(TrialError(format!("recording {}: {e}", dir.join(&name).display())));
+                    }
+                    if r.stats.dropped_full > 0 || r.stats.dropped_closed > 0 {
+                        return Err(TrialError(format!(
+                            "recording {}: {} messages lost to a full queue, {} to a stopped writer",
+                            dir.join(&name).display(),
+                            r.stats.dropped_full,
+                            r.stats.dropped_closed
+                        )));
+                    }
+                    let folder = dir.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+                    Some(if folder.is_empty() { name.clone() } else { format!("{folder}/{name}") })
+                }
+                _ => None,
+            };
             if report.final_hand.is_some() {
                 hand = report.final_hand;
             }
@@ -161,7 +266,7 @@ fn run_subject(
                 grasp_at_takeover: report.at_takeover.map(|t| t.grasp_type),
                 expected_grasp: plan.expected_grasp,
                 success: report.success,
-                recording: None,
+                recording,
                 t_start_s: clock_s,
                 t_end_s: clock_s + report.trial_secs,
             };
@@ -174,18 +279,22 @@ fn run_subject(
     Ok((subject, out))
 }
 
-/// Runs `protocols` for `subjects` simulated subjects (see the module docs). `progress` is
-/// called after every trial, from the worker threads.
+/// Runs `protocols` for `subjects` simulated subjects (see the module docs), as `options`
+/// say. `progress` is called after every trial, from the worker threads.
 pub fn run_experiment(
     protocols: &[Protocol],
     subjects: usize,
     seed: u64,
     params: &ExperimentParams,
+    options: &RunOptions<'_>,
     progress: &(dyn Fn(&ExperimentTrial) + Sync),
 ) -> Result<ExperimentResult, TrialError> {
     params.trial.validate()?;
-    let per_subject: Vec<Result<(Subject, Vec<ExperimentTrial>), TrialError>> =
-        (0..subjects).into_par_iter().map(|k| run_subject(k, protocols, params, seed, progress)).collect();
+    let subject = |k| run_subject(k, protocols, params, seed, options, progress);
+    let per_subject: Vec<Result<(Subject, Vec<ExperimentTrial>), TrialError>> = match options.mode {
+        TrialMode::Lockstep => (0..subjects).into_par_iter().map(subject).collect(),
+        TrialMode::RealTime(_) => (0..subjects).map(subject).collect(),
+    };
     let mut result = ExperimentResult { subjects: Vec::new(), trials: Vec::new() };
     for r in per_subject {
         let (s, t) = r?;

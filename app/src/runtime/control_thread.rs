@@ -26,7 +26,7 @@ use dorsal_core::decision::FilteredDecision;
 use dorsal_core::hand::{HandState, VelocityCommand};
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::{Clock, Timestamp};
-use dorsal_drivers::emg::{EmgChannel, EmgSimParams, EmgSimulator};
+use dorsal_drivers::emg::{EmgActivation, EmgChannel, EmgSimParams, EmgSimulator};
 use dorsal_drivers::hand::LinkStats;
 
 use super::channels::Slot;
@@ -379,8 +379,12 @@ pub fn spawn_control_thread(
                 next = now_i;
             }
         }
-        // Leave the hand still; its watchdog would stop it 100 ms later anyway.
-        let _ = backend.link().send(&VelocityCommand::stop(clock.now()));
+        // Leave the hand still (its watchdog would stop it 100 ms later anyway), the user's
+        // muscles at rest and nothing between the fingers: a hand that serves the next session
+        // (a hand-sim over UDP) must not start it with this one's extension burst or object.
+        let now = clock.now();
+        backend.apply_sim(&SimControl { timestamp: now, object_width_mm: None, activation: EmgActivation::REST });
+        let _ = backend.link().send(&VelocityCommand::stop(now));
         (stage, backend)
     })
 }

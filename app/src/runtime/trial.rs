@@ -788,6 +788,18 @@ pub fn run_realtime_trial(
     clock: Arc<dyn Clock>,
     link_name: &str,
 ) -> Result<TrialReport, TrialError> {
+    run_realtime_trial_recorded(spec, backend, clock, link_name, None).map(|(report, _)| report)
+}
+
+/// [`run_realtime_trial`], recording the session to `recording` when given
+/// ([`RuntimeConfig::recording`]).
+pub fn run_realtime_trial_recorded(
+    spec: &TrialSpec,
+    backend: HandBackend,
+    clock: Arc<dyn Clock>,
+    link_name: &str,
+    recording: Option<RecordingSink>,
+) -> Result<(TrialReport, Option<RecordingOutcome>), TrialError> {
     let wall = Instant::now();
     spec.params.validate()?;
     let scene = build_scene(spec.scene).map_err(|e| TrialError(e.to_string()))?;
@@ -800,7 +812,7 @@ pub fn run_realtime_trial(
         backend,
         clock: Arc::clone(&clock),
         user: UserSource::Scripted,
-        recording: None,
+        recording,
     })?;
     let params = &spec.params;
     let start = handle.started_at();
@@ -836,7 +848,7 @@ pub fn run_realtime_trial(
     if outcome.link_never_up {
         recorder.link.lost = true;
     }
-    Ok(recorder.finish(
+    let report = recorder.finish(
         spec,
         &truth,
         link_name,
@@ -846,7 +858,8 @@ pub fn run_realtime_trial(
         outcome.moving_while_link_down,
         end.secs_since(start),
         wall.elapsed().as_secs_f64(),
-    ))
+    );
+    Ok((report, outcome.recording))
 }
 
 #[cfg(test)]
