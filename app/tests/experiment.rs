@@ -8,6 +8,9 @@ use dorsal_app::experiment::protocol::Protocol;
 use dorsal_app::experiment::{ExperimentParams, RunOptions, SystemFacts, run_experiment};
 use dorsal_app::runtime::trial::{TrialParams, TrialSpec, run_lockstep_trial};
 
+mod recordings_check;
+use recordings_check::check_recordings;
+
 fn small_protocol() -> Protocol {
     Protocol::from_json(
         r#"{"name": "small", "blocks": 1, "items": [{"object": "03"}, {"object": "02"}, {"scene": "B", "place": 2}]}"#,
@@ -108,23 +111,6 @@ fn the_command_writes_the_table_the_analysis_and_the_facts() {
 
 fn run_dorsal(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_dorsal")).args(args).output().expect("dorsal runs")
-}
-
-/// Each recording named in the table opens intact and replays with zero differences.
-fn check_recordings(out: &std::path::Path, trials: &[dorsal_core::stats::TrialRecord]) {
-    use dorsal_app::session::replay::{ReplayParams, replay};
-    use dorsal_drivers::recording::{Channel, SessionReader};
-    for t in trials {
-        let name = t.recording.as_deref().expect("every trial names its recording");
-        assert_eq!(name, format!("recordings/trial-{}-p{}-b{}-t{}.mcap", t.subject, t.phase, t.block, t.trial));
-        let r = SessionReader::open(out.join(name)).expect("the recording opens");
-        assert!(r.is_intact(), "{name}");
-        assert!(r.count(Channel::HandState) > 300, "{name}: hand states at 100 Hz");
-        let report = replay(&r, &ReplayParams::Recorded).expect("replays");
-        assert!(report.frames > 10, "{name}: {} frames", report.frames);
-        assert_eq!(report.differences, 0, "{name}: {:?}", report.differing_frames);
-        assert!(report.missing_frames.is_empty(), "{name}: nothing lost");
-    }
 }
 
 #[test]

@@ -89,4 +89,20 @@ fn the_runner_shows_the_trial_and_records_it_from_keys_and_force() {
     assert_eq!(rows.len(), 2);
     assert!(rows[0].record.success && !rows[1].record.success);
     h.get_by_label("Target 03");
+    // The buttons do what the keys do: start, then abort (no row), then start and fail.
+    h.get_by_label("Start (Space)").click();
+    h.run();
+    assert!(matches!(h.state().session.state(), SessionState::Running { .. }));
+    h.get_by_label("Abort (Esc)").click();
+    h.run();
+    assert_eq!(h.state().session.rows().len(), 2, "an aborted trial adds no row");
+    h.get_by_label("Target 03");
+    h.get_by_label("Start (Space)").click();
+    h.run();
+    h.get_by_label("Failed (X)").click();
+    h.run();
+    let rows = h.state().session.rows();
+    assert_eq!(rows.len(), 3);
+    assert!(!rows[2].record.success);
+    h.get_by_label("Target 04");
 }

@@ -16,6 +16,9 @@ use std::time::Instant;
 
 use serde_json::Value;
 
+mod recordings_check;
+use recordings_check::check_recordings;
+
 static REAL_TIME: Mutex<()> = Mutex::new(());
 
 /// See the module docs.
@@ -61,23 +64,6 @@ fn the_blue_ball_in_clutter_is_grasped_palmar_over_udp() {
     let (v, wall) = udp_trial("phase2/A", "4");
     check(&v, wall);
     assert_eq!(v["expected"]["grasp_type"], "palmar");
-}
-
-/// Each recording named in the table opens intact and replays with zero differences.
-fn check_recordings(out: &std::path::Path, trials: &[dorsal_core::stats::TrialRecord]) {
-    use dorsal_app::session::replay::{ReplayParams, replay};
-    use dorsal_drivers::recording::{Channel, SessionReader};
-    for t in trials {
-        let name = t.recording.as_deref().expect("every trial names its recording");
-        assert_eq!(name, format!("recordings/trial-{}-p{}-b{}-t{}.mcap", t.subject, t.phase, t.block, t.trial));
-        let r = SessionReader::open(out.join(name)).expect("the recording opens");
-        assert!(r.is_intact(), "{name}");
-        assert!(r.count(Channel::HandState) > 300, "{name}: hand states at 100 Hz");
-        let report = replay(&r, &ReplayParams::Recorded).expect("replays");
-        assert!(report.frames > 10, "{name}: {} frames", report.frames);
-        assert_eq!(report.differences, 0, "{name}: {:?}", report.differing_frames);
-        assert!(report.missing_frames.is_empty(), "{name}: nothing lost");
-    }
 }
 
 /// `--link udp`: the trials run in real time against one hand-sim over UDP, which carries the

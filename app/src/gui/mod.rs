@@ -6,6 +6,7 @@
 //! [`run_demo`] opens the synthetic demo scene; [`run_with`] takes any [`app::Backend`].
 
 pub mod app;
+pub mod beep;
 pub mod demo;
 pub mod live;
 pub mod playback;

@@ -20,6 +20,7 @@ use dorsal_drivers::sim::SceneId;
 use super::LiveBackend;
 use crate::experiment::protocol::{Protocol, phase1, phase2};
 use crate::experiment::session::TrialSession;
+use crate::gui::beep::{BeepParams, BeepStatus, Beeper};
 use crate::gui::trials::{RunnerState, TrialEvents, results_panel, runner_panel};
 
 /// Which protocol the runner uses.
@@ -72,6 +73,9 @@ pub struct TrialRunner {
     takeover: Option<(Timestamp, GraspType)>,
     force: Option<(Timestamp, f32)>,
     now: Timestamp,
+    /// The beep at the stop of the timer, started at the first stop (so a session that never
+    /// stops a timer never opens the audio device).
+    beeper: Option<Beeper>,
 }
 
 /// The protocol of `choice`.
@@ -99,6 +103,7 @@ impl LiveBackend {
                     takeover: None,
                     force: None,
                     now: self.clock.now(),
+                    beeper: None,
                 });
                 self.follow_planned_trial();
             }
@@ -223,8 +228,13 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     if let Some(t) = b.trials.as_mut() {
         let TrialRunner { session, state, .. } = t;
         let mut events = EventsView { now: t.now, takeover: t.takeover.take(), force: t.force };
-        runner_panel(ui, session, &mut events, state);
+        if runner_panel(ui, session, &mut events, state) {
+            t.beeper.get_or_insert_with(|| Beeper::start(BeepParams::default())).beep();
+        }
         t.takeover = events.takeover;
+        if let Some(BeepStatus::Unavailable(why)) = t.beeper.as_ref().map(Beeper::status) {
+            ui.weak(format!("no beep ({why}): the stop is shown by the flash"));
+        }
         ui.label(format!("{} rows in {}", t.written, b.settings.trials.table.display()));
         if !t.unwritten.is_empty() {
             ui.colored_label(egui::Color32::from_rgb(230, 140, 40), format!("{} rows not yet in the table", t.unwritten.len()));

@@ -3,8 +3,8 @@
 //! - [`runner_panel`]: subject, block, trial, target, approach side and expected grasp in large
 //!   text; keys Space = start, Backspace = redo, Escape = abort, X = failed (none of them moves
 //!   the virtual hand or drives the simulated EMG), and a button for each. The stop of the TAT
-//!   timer (loss of contact force) is signalled by a visual flash (no audio crate in the
-//!   workspace).
+//!   timer (loss of contact force) is signalled by a visual flash, and the panel returns true
+//!   so the caller beeps ([`crate::gui::beep`]; the workbench does).
 //! - [`results_panel`]: box plots of the recorded TATs per block (egui_plot).
 //!
 //! The runtime reaches the panels through [`TrialEvents`]; the live backend implements it.
