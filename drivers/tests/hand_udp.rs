@@ -206,6 +206,24 @@ fn link_loss_is_detected_after_100_ms_and_recovers() {
 }
 
 #[test]
+fn a_stalled_receiver_is_not_a_link_loss() {
+    let (srv, mut link) = pair(Some(0.2));
+    poll_until(&mut link, 1.0, |l, _| l.stats().link_up).expect("states arrive");
+    let reconnects = link.stats().reconnects;
+    // The control thread stops polling for three link timeouts while the hand keeps sending:
+    // up as of the last poll, and the states queued in the meantime are there at the next one.
+    sleep(Duration::from_millis(300));
+    assert!(link.stats().link_up, "nobody looked, so nothing was lost");
+    assert!(link.stats().last_state_age_secs.is_some_and(|a| a > 0.25), "the age still grows");
+    assert!(link.poll_state().is_some(), "the queued states");
+    let st = link.stats();
+    assert!(st.link_up && st.last_state_age_secs.is_some_and(|a| a < 0.05), "{st:?}");
+    assert_eq!(st.reconnects, reconnects, "no re-bind over a stall: it would throw the queue away");
+    assert!(st.max_state_gap_secs.is_some_and(|g| g > 0.25), "the stall shows as the longest gap: {st:?}");
+    srv.stop().unwrap();
+}
+
+#[test]
 fn a_down_link_re_binds_by_itself() {
     let (srv, mut link) = pair(Some(0.2));
     poll_until(&mut link, 1.0, |l, _| l.stats().link_up).expect("states arrive");

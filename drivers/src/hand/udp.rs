@@ -6,7 +6,10 @@
 //! state, stamped with the link's clock at reception (the datagram carries no time). Datagrams
 //! from any sender are accepted; malformed ones are counted and dropped.
 //!
-//! Link loss: no valid state for `link_timeout_secs` (100 ms) sets `link_up = false`. The link
+//! Link loss: a poll that finds no valid state within `link_timeout_secs` (100 ms) sets
+//! `link_up = false`. The age is judged at the poll, after draining the socket, so a receiver
+//! that did not poll for a while (a stalled control thread) finds the queued states and is not
+//! down; the states' own silence is what counts. The link
 //! re-binds its socket when asked ([`HandLink::reconnect`]), when a socket error closed it, and,
 //! with `auto_reconnect_secs`, every that many seconds while the link is down. Re-binding keeps
 //! the port actually bound, so a link opened on port 0 keeps its port.
@@ -94,6 +97,8 @@ pub struct UdpBridgeLink {
     socket: Option<UdpSocket>,
     bound_port: u16,
     last_bind_at: Timestamp,
+    /// When [`HandLink::poll_state`] last looked at the socket.
+    last_poll_at: Option<Timestamp>,
     stats: LinkStats,
     buf: Vec<u8>,
 }
@@ -144,6 +149,7 @@ impl UdpBridgeLink {
             socket: Some(socket),
             bound_port: local.port(),
             last_bind_at: now,
+            last_poll_at: None,
             stats: LinkStats::default(),
             buf: vec![0u8; RECV_BUF_LEN],
         })
@@ -216,6 +222,15 @@ impl UdpBridgeLink {
         self.stats.last_state_at.map(|t| now.secs_since(t).max(0.0))
     }
 
+    /// Whether the link is up as of the newest poll: a valid state had arrived within the link
+    /// timeout when the socket was last looked at. A receiver that was not polling (a stalled
+    /// control thread) finds the states queued when it looks again, so its own stall is not a
+    /// loss; a hand that went silent is, at the first poll after the timeout.
+    fn up_at_last_poll(&self) -> bool {
+        let age = self.last_poll_at.and_then(|p| self.link_age_secs(p));
+        self.socket.is_some() && age.is_some_and(|a| a <= self.config.link_timeout_secs)
+    }
+
     fn maybe_auto_reconnect(&mut self, now: Timestamp) {
         let Some(every) = self.config.auto_reconnect_secs else {
             if self.socket.is_none() {
@@ -241,7 +256,29 @@ impl HandLink for UdpBridgeLink {
 
     fn poll_state(&mut self) -> Option<HandState> {
         let now = self.clock.now();
+        self.last_poll_at = Some(now);
+        let newest = self.drain(now);
+        // After the drain: states queued during a stall of this thread count as arrived.
         self.maybe_auto_reconnect(now);
+        newest
+    }
+
+    fn stats(&self) -> LinkStats {
+        LinkStats {
+            last_state_age_secs: self.link_age_secs(self.clock.now()),
+            link_up: self.up_at_last_poll(),
+            ..self.stats
+        }
+    }
+
+    fn reconnect(&mut self) -> Result<(), LinkError> {
+        self.rebind()
+    }
+}
+
+impl UdpBridgeLink {
+    /// Reads every queued datagram; returns the newest valid state.
+    fn drain(&mut self, now: Timestamp) -> Option<HandState> {
         let socket = self.socket.as_ref()?;
         let mut newest = None;
         let mut close = false;
@@ -271,18 +308,5 @@ impl HandLink for UdpBridgeLink {
             self.socket = None;
         }
         newest
-    }
-
-    fn stats(&self) -> LinkStats {
-        let age = self.link_age_secs(self.clock.now());
-        LinkStats {
-            last_state_age_secs: age,
-            link_up: self.socket.is_some() && age.is_some_and(|a| a <= self.config.link_timeout_secs),
-            ..self.stats
-        }
-    }
-
-    fn reconnect(&mut self) -> Result<(), LinkError> {
-        self.rebind()
     }
 }
