@@ -52,12 +52,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let list = targets()?;
     let jitter = JitterParams::default();
     let mut timings: Vec<StageTimings> = Vec::new();
+    let mut cpu_ms: Vec<f64> = Vec::new();
     for (i, (scene, place)) in list.iter().enumerate() {
         if !args.json {
             eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
         }
         let outcomes = pool.install(|| run_target(scene, *place, args.frames, args.seed, &params, &jitter))?;
         timings.extend(outcomes.iter().map(|o| o.result.timings));
+        cpu_ms.extend(outcomes.iter().map(|o| o.cpu_ms));
     }
     if !args.json {
         eprintln!();
@@ -70,13 +72,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ("fit", |t| t.fit_ms),
         ("total", |t| t.total_ms),
     ];
-    let rows: Vec<(&str, f64, f64, f64)> = stages
-        .iter()
-        .map(|(name, get)| {
-            let xs: Vec<f64> = timings.iter().map(|t| f64::from(get(t))).collect();
-            (*name, median(xs.clone()), quantile(xs.clone(), 0.99), xs.iter().copied().fold(0.0, f64::max))
-        })
-        .collect();
+    let row = |name, xs: Vec<f64>| {
+        (name, median(xs.clone()), quantile(xs.clone(), 0.99), xs.iter().copied().fold(0.0, f64::max))
+    };
+    let mut rows: Vec<(&str, f64, f64, f64)> =
+        stages.iter().map(|(name, get)| row(*name, timings.iter().map(|t| f64::from(get(t))).collect())).collect();
+    // The same total as thread CPU time: what the pipeline costs one core, without the time the
+    // scheduler kept the thread waiting (which the wall-clock p99 of a shared machine includes).
+    rows.push(row("total_cpu", cpu_ms));
     let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
     if args.json {
         let mut stages_json = serde_json::Map::new();
@@ -89,9 +92,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         return Ok(());
     }
     println!("{} frames, one thread, {profile} build, on {}", timings.len(), machine());
-    println!("{:<8} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
+    println!("{:<9} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
     for (name, med, p99, max) in rows {
-        println!("{name:<8} {med:>10.3} {p99:>10.3} {max:>10.3}");
+        println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }
+    println!("(crop .. total: wall clock per frame; total_cpu: the thread's CPU time per frame)");
     Ok(())
 }

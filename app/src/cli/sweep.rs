@@ -47,6 +47,9 @@ pub struct FrameOutcome {
     pub target_hit: bool,
     /// The measured grasping dimension (diameter, or aimed face width), millimetres.
     pub grasp_dim_mm: Option<f32>,
+    /// CPU time of this thread in the pipeline call (crop to chosen model), milliseconds: the
+    /// wall-clock total without the time the thread was not running.
+    pub cpu_ms: f64,
 }
 
 /// Every (scene, place) of the test set, in a fixed order.
@@ -125,13 +128,16 @@ pub fn run_target(
         let (frame, ideal) = sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
         let cloud = frame.to_point_cloud();
         let frame_params = PipelineParams { seed: params.seed.wrapping_add(k as u64), ..params.clone() };
+        let cpu = cpu_time::ThreadTime::now();
         let result = perceive(&cloud, &socket_from_camera, &frame_params);
+        let cpu_ms = cpu.elapsed().as_secs_f64() * 1e3;
         let hit = target_hit(&result, &ideal, &view, &frame.intrinsics);
         out.push(FrameOutcome {
             truth: view.target().ground_truth.clone(),
             grasp_dim_mm: grasp_dim_mm(&result),
             target_hit: hit,
             result,
+            cpu_ms,
         });
     }
     Ok(out)
