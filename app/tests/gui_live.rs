@@ -200,6 +200,49 @@ fn keys_move_the_virtual_hand() {
     assert_eq!(h.state().viewport.state.camera, home);
 }
 
+/// A drag with a button held and ctrl down, from `from` by `by` points, in small steps.
+fn ctrl_drag(h: &mut Harness<'static, DorsalApp>, button: egui::PointerButton, from: egui::Pos2, by: egui::Vec2) {
+    let press = |pos, pressed| egui::Event::PointerButton { pos, button, pressed, modifiers: egui::Modifiers::COMMAND };
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::COMMAND));
+    h.hover_at(from);
+    h.run_steps(1);
+    h.event(press(from, true));
+    h.run_steps(1);
+    for k in 1..=8 {
+        h.hover_at(from + by * (k as f32 / 8.0));
+        h.run_steps(1);
+    }
+    h.event(press(from + by, false));
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.run_steps(1);
+}
+
+#[test]
+fn ctrl_dragging_in_the_viewport_moves_and_turns_the_hand() {
+    let mut h = harness(WINDOW, LiveSettings::default());
+    h.run_steps(2);
+    let start = live(&mut h).pose();
+    let camera = h.state().viewport.state.camera;
+    let centre = egui::pos2(WINDOW.x / 2.0, WINDOW.y / 2.0);
+    ctrl_drag(&mut h, egui::PointerButton::Primary, centre, egui::vec2(60.0, 0.0));
+    let moved = live(&mut h).pose();
+    assert_eq!(h.state().viewport.state.camera, camera, "ctrl + drag moves the hand, not the view");
+    assert_eq!(moved.rotation, start.rotation);
+    let shift = moved.translation_m - start.translation_m;
+    assert!(shift.length() > 0.005, "moved {shift} m");
+    // In the plane through the hand facing the eye: across the view, not towards it (each
+    // frame's step faces the eye from where the hand then was, so the sum bends a little).
+    let hand = live(&mut h).scene().world_from_hand.expect("the hand in the scene").translation_m;
+    let towards = (hand - shift - camera.eye()).normalize();
+    assert!(shift.dot(towards).abs() < 0.05 * shift.length(), "{shift} against {towards}");
+    ctrl_drag(&mut h, egui::PointerButton::Secondary, centre, egui::vec2(0.0, 40.0));
+    let turned = live(&mut h).pose();
+    assert_eq!(turned.translation_m, moved.translation_m, "turning keeps the hand's origin");
+    let angle = turned.rotation.angle_between(moved.rotation);
+    assert!(angle > 0.05, "turned {angle} rad");
+    assert_eq!(h.state().viewport.state.camera, camera);
+}
+
 /// A live scene of Phase I object 03 made in lockstep (one rendered frame, one perception
 /// result): deterministic, so it can be a snapshot.
 fn lockstep_scene(id: SceneId) -> (ViewportScene, OrbitCamera) {

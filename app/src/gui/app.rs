@@ -123,6 +123,11 @@ pub trait Backend {
     /// The STOP button was pressed: stop the hand and any automatic control now.
     fn stop(&mut self);
 
+    /// A drag of the hand in the viewport (ctrl + drag). The default ignores it.
+    fn move_hand(&mut self, hand_move: super::viewport::HandMove) {
+        let _ = hand_move;
+    }
+
     /// A key was pressed or released while no text field had the keyboard.
     fn on_key(&mut self, key: egui::Key, pressed: bool, modifiers: egui::Modifiers) {
         let _ = (key, pressed, modifiers);
@@ -388,7 +393,10 @@ impl DorsalApp {
         egui::CentralPanel::default().show(ui, |ui| {
             self.viewport.toolbar_ui(ui, self.backend.scene());
             let rect = ui.available_rect_before_wrap();
-            self.viewport.ui(ui, self.backend.scene());
+            let response = self.viewport.ui(ui, self.backend.scene());
+            if let Some(m) = response.hand_move {
+                self.backend.move_hand(m);
+            }
             if self.state.show_depth_inset
                 && let Some(d) = self.backend.depth_image()
             {

@@ -267,7 +267,8 @@ const MOVE_KEYS: [(egui::Key, Vec3, f32, bool); 12] = [
 ];
 
 /// The key lines of the Help window.
-pub const KEY_HELP: [&str; 8] = [
+pub const KEY_HELP: [&str; 9] = [
+    "Ctrl + left drag in the 3D view: move the hand;  ctrl + right drag: turn it",
     "W / S: move the hand forward / back along the forearm",
     "A / D: left / right;  R / V: up / down",
     "I / K: tilt down / up;  J / L: turn left / right",
@@ -786,6 +787,14 @@ impl Backend for LiveBackend {
 
     fn stop(&mut self) {
         self.set_stopped(true);
+    }
+
+    /// Moves the virtual hand as dragged in the viewport (not while the scripted user has it).
+    fn move_hand(&mut self, hand_move: crate::gui::viewport::HandMove) {
+        let scripted = self.running.as_ref().is_some_and(|r| r.user == UserSource::Scripted);
+        if !scripted {
+            self.pose = hand_move.apply(&self.pose);
+        }
     }
 
     fn on_key(&mut self, key: egui::Key, pressed: bool, _modifiers: egui::Modifiers) {

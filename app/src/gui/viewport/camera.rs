@@ -251,6 +251,28 @@ impl RenderView {
         let dir = (b - a).normalize_or_zero();
         (a.is_finite() && dir != Vec3::ZERO).then_some((a, dir))
     }
+
+    /// The world translation that keeps `anchor_m` under the cursor as it moves from `from_px`
+    /// to `to_px` in a viewport of `size`: both cursor rays meet the plane through the anchor
+    /// facing the eye, and the translation is the difference of the two hits. `None` when a ray
+    /// misses the plane (parallel, or the anchor is behind the eye).
+    pub fn drag_in_plane(&self, from_px: Vec2, to_px: Vec2, size: Vec2, anchor_m: Vec3) -> Option<Vec3> {
+        let normal = (anchor_m - self.eye_m).normalize_or_zero();
+        if normal == Vec3::ZERO || !anchor_m.is_finite() {
+            return None;
+        }
+        let hit = |pos: Vec2| {
+            let (o, d) = self.ray(pos, size)?;
+            let along = d.dot(normal);
+            if along <= f32::EPSILON {
+                return None;
+            }
+            let t = (anchor_m - o).dot(normal) / along;
+            (t > 0.0).then_some(o + d * t)
+        };
+        let moved = hit(to_px)? - hit(from_px)?;
+        moved.is_finite().then_some(moved)
+    }
 }
 
 /// [`RenderView::project`] with a precomputed clip-from-world matrix (the picking loop).
@@ -317,6 +339,27 @@ mod tests {
 
     fn close(a: f32, b: f32, tol: f32) -> bool {
         (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn a_point_dragged_in_the_plane_facing_the_eye_follows_the_cursor() {
+        let params = CameraParams::default();
+        let cam = OrbitCamera { target_m: Vec3::new(0.1, 0.2, 0.3), yaw_rad: 0.7, pitch_rad: 0.4, distance_m: 0.8 };
+        let size = Vec2::new(640.0, 480.0);
+        let view = cam.render_view(size.x / size.y, &params);
+        let anchor = Vec3::new(0.15, 0.18, 0.32);
+        let from = view.project(anchor, size).expect("in view").pos;
+        let to = from + Vec2::new(37.0, -21.0);
+        let moved = view.drag_in_plane(from, to, size, anchor).expect("a translation");
+        let landed = view.project(anchor + moved, size).expect("still in view");
+        assert!((landed.pos - to).length() < 0.05, "{landed:?} vs {to}");
+        // The move stays in the plane facing the eye: no change of distance along the view.
+        let normal = (anchor - view.eye_m).normalize();
+        assert!(moved.dot(normal).abs() < 1e-5, "{moved}");
+        // No drag, no move; an anchor behind the eye has no plane in front of it.
+        assert!(view.drag_in_plane(from, from, size, anchor).is_some_and(|m| m.length() < 1e-6));
+        let behind = view.eye_m + (view.eye_m - anchor);
+        assert_eq!(view.drag_in_plane(from, to, size, behind), None);
     }
 
     #[test]

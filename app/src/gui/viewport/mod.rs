@@ -4,7 +4,11 @@
 //! Mouse: left drag orbits, right or middle drag (or shift + left drag) pans, the wheel zooms,
 //! a double click looks at the point under the cursor (or where the cursor's ray meets the
 //! horizontal plane through the current target). With the measure tool on, clicks pick the two
-//! ends. The viewport takes no keyboard input, so keys stay with the app.
+//! ends. Ctrl + left drag moves the scene's hand ([`ViewportScene::world_from_hand`]) in the
+//! plane facing the eye, so it follows the cursor; ctrl + right drag turns it about its origin
+//! (left-right about the world's vertical, up-down about the view's horizontal axis). The
+//! viewport only reports these ([`ViewportResponse::hand_move`]); the app moves its hand. The
+//! viewport takes no keyboard input, so keys stay with the app.
 //!
 //! The app owns the data; the viewport keeps GPU copies and re-uploads only when
 //! [`ViewportScene::generation`] (points) or [`ViewportScene::overlay_generation`] (everything
@@ -88,6 +92,9 @@ pub struct ViewportParams {
     pub label_font_px: f32,
     /// Length of the corner axis triad, points. Default 28.
     pub axes_len_px: f32,
+    /// Turn of the hand per point of a ctrl + right drag, radians. Default 0.008, the orbit
+    /// speed: the hand turns under the cursor as the scene does when orbiting.
+    pub hand_turn_rad_per_px: f32,
 }
 
 impl Default for ViewportParams {
@@ -100,6 +107,7 @@ impl Default for ViewportParams {
             background: [28, 30, 36],
             label_font_px: 12.0,
             axes_len_px: 28.0,
+            hand_turn_rad_per_px: 0.008,
         }
     }
 }
@@ -122,6 +130,28 @@ pub struct ViewportResponse {
     pub measured: Option<Measurement>,
     /// The user moved the camera this frame.
     pub camera_moved: bool,
+    /// The user dragged the hand this frame (ctrl + drag; see the module docs).
+    pub hand_move: Option<HandMove>,
+}
+
+/// A move of the hand asked by a drag in the viewport, in world axes about the hand's origin:
+/// the new pose is `translation_m + position`, `rotation * orientation`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HandMove {
+    /// Translation, world metres.
+    pub translation_m: Vec3,
+    /// Rotation about the hand's origin, world axes.
+    pub rotation: glam::Quat,
+}
+
+impl HandMove {
+    /// `world_from_hand` moved.
+    pub fn apply(&self, world_from_hand: &dorsal_core::geometry::Isometry3) -> dorsal_core::geometry::Isometry3 {
+        dorsal_core::geometry::Isometry3::new(
+            (self.rotation * world_from_hand.rotation).normalize(),
+            world_from_hand.translation_m + self.translation_m,
+        )
+    }
 }
 
 /// Ids of viewports, to tell their GPU targets apart.
@@ -315,6 +345,33 @@ impl Viewport {
         self.overlay_source = Some(scene.overlay_generation);
     }
 
+    /// A ctrl + drag of the hand (see the module docs), or `None`.
+    fn hand_drag(&self, ui: &egui::Ui, response: &egui::Response, scene: &ViewportScene, size: Vec2) -> Option<HandMove> {
+        if !ui.input(|i| i.modifiers.command) {
+            return None;
+        }
+        let hand = scene.world_from_hand?;
+        let delta = to_vec2(response.drag_delta());
+        if delta == Vec2::ZERO || !delta.is_finite() {
+            return None;
+        }
+        let view = self.render_view(scene, size);
+        if response.dragged_by(egui::PointerButton::Primary) {
+            let to = to_vec2(response.interact_pointer_pos()? - response.rect.min);
+            let translation_m = view.drag_in_plane(to - delta, to, size, hand.translation_m)?;
+            return Some(HandMove { translation_m, rotation: glam::Quat::IDENTITY });
+        }
+        if response.dragged_by(egui::PointerButton::Secondary) {
+            // The view's horizontal axis in the world: its first row of the view matrix.
+            let right = Vec3::new(view.view.x_axis.x, view.view.y_axis.x, view.view.z_axis.x).normalize_or_zero();
+            let rate = self.params.hand_turn_rad_per_px;
+            let rotation = glam::Quat::from_axis_angle(right, delta.y * rate)
+                * glam::Quat::from_axis_angle(Vec3::Z, delta.x * rate);
+            return rotation.is_finite().then_some(HandMove { translation_m: Vec3::ZERO, rotation });
+        }
+        None
+    }
+
     fn handle_input(&mut self, ui: &egui::Ui, response: &egui::Response, size: Vec2) -> bool {
         let mode = self.state.view_mode;
         if mode == ViewMode::CameraView {
@@ -368,9 +425,11 @@ impl Viewport {
         let size = to_vec2(rect.size());
         self.sync_points(scene);
         self.sync_overlay(scene);
-        let camera_moved = self.handle_input(ui, &response, size);
+        let hand_move = self.hand_drag(ui, &response, scene, size);
+        let holding_hand = ui.input(|i| i.modifiers.command) && scene.world_from_hand.is_some();
+        let camera_moved = !holding_hand && self.handle_input(ui, &response, size);
         let view = self.render_view(scene, size);
-        let mut out = ViewportResponse { camera_moved, ..Default::default() };
+        let mut out = ViewportResponse { camera_moved, hand_move, ..Default::default() };
 
         // Hover and clicks (not while dragging: the view is changing).
         let cursor = response.hover_pos().map(|p| to_vec2(p - rect.min));

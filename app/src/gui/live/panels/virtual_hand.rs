@@ -1,5 +1,5 @@
-//! Experiment: the virtual hand's pose (mouse: drag the values; keys: see Help), back to the
-//! approach pose, and the scripted approach of the current target.
+//! Experiment: the virtual hand's pose (mouse: ctrl + drag in the 3D view, or drag the values;
+//! keys: see Help), back to the approach pose, and the scripted approach of the current target.
 
 use glam::{EulerRot, Quat, Vec3};
 
@@ -56,4 +56,5 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         );
     });
     ui.weak("Keys: W/S A/D R/V move, I/K J/L U/O turn, H approach pose (Help lists them).");
+    ui.weak("Mouse: ctrl + left drag in the 3D view moves the hand, ctrl + right drag turns it.");
 }
