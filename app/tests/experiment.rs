@@ -139,12 +139,45 @@ fn recorded_trials_replay_exactly_and_recording_changes_no_decision() {
     assert_eq!(meta["link"], "sim");
     assert_eq!(meta["recordings"], "recordings");
 
-    // Nothing recorded is overwritten: a second recorded run into the same folder is refused.
+    // Nothing recorded is overwritten: a second run into the same folder is refused (its
+    // table), and so is a recorded run into a folder with recordings.
     let before = std::fs::metadata(recorded.join(b[0].recording.as_deref().unwrap())).unwrap().len();
     let run = run_dorsal(&[&common[..], &["--out", recorded.to_str().unwrap(), "--record"]].concat());
     assert!(!run.status.success());
     let err = String::from_utf8_lossy(&run.stderr);
-    assert!(err.contains("already holds recordings") && err.contains("recordings"), "{err}");
+    assert!(err.contains("trials.csv exists"), "{err}");
+    std::fs::rename(recorded.join("trials.csv"), dir.join("kept.csv")).unwrap();
+    let run = run_dorsal(&[&common[..], &["--out", recorded.to_str().unwrap(), "--record"]].concat());
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("already holds recordings"), "{err}");
     assert_eq!(std::fs::metadata(recorded.join(b[0].recording.as_deref().unwrap())).unwrap().len(), before);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_interrupted_experiment_keeps_the_trials_it_finished() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["experiment", "--phase", "1", "--subjects", "1", "--seed", "4", "--quiet"])
+        .args(["--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let table = out.join("trials.csv");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let lines = || std::fs::read_to_string(&table).map(|t| t.lines().count()).unwrap_or(0);
+    while lines() < 4 && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    let _ = child.wait();
+    let rows = dorsal_drivers::trials::read_trials(&table).expect("the rows written so far read back");
+    assert!(rows.len() >= 3, "{} rows", rows.len());
+    // In order for one subject, each a whole row.
+    assert!(rows.windows(2).all(|w| w[0].trial < w[1].trial || w[0].block < w[1].block), "{rows:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -12,12 +12,14 @@
 //!   replays with `dorsal replay`), named in the trial table's `recording` column. Refused if
 //!   that folder already holds recordings: nothing recorded is overwritten.
 //!
-//! Writes into DIR: `trials.csv` (the trial table), `system.json` and a system-side table, the
+//! Writes into DIR: `trials.csv` (the trial table: each row appended as its trial ends, so an
+//! interrupted run keeps its finished trials, then rewritten in protocol order; a DIR that
+//! already has one is refused), `system.json` and a system-side table, the
 //! analysis (`results.json`, `results.md`) and the figures (SVG, PNG), and `experiment.json`
 //! (the settings, the subjects, the link, the run time).
 
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -33,7 +35,7 @@ use dorsal_app::runtime::trial::{TrialError, run_realtime_trial_recorded};
 use dorsal_core::stats::{AnalysisParams, TrialRecord, analyse};
 use dorsal_core::time::{Clock, MonotonicClock};
 use dorsal_drivers::hand::DEFAULT_LINK_TIMEOUT_SECS;
-use dorsal_drivers::trials::write_trials;
+use dorsal_drivers::trials::{append_trial, write_trials};
 
 use super::trial::LinkArg;
 use super::udp_hand::{UdpHand, UdpPorts};
@@ -125,6 +127,12 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     };
     let total: usize = protocols.iter().map(|p| p.trials.len()).sum::<usize>() * args.subjects;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    // Rows are appended as trials finish (an interrupted run keeps them), then the whole table
+    // is rewritten in protocol order at the end; an earlier run's table is never overwritten.
+    let trials_csv = args.out.join("trials.csv");
+    if trials_csv.exists() {
+        bail!("{} exists; choose another --out (nothing recorded is overwritten)", trials_csv.display());
+    }
     let record_dir = args.out.join(RECORDINGS_DIR);
     if args.record {
         let used = std::fs::read_dir(&record_dir).map(|mut d| d.next().is_some()).unwrap_or(false);
@@ -160,7 +168,12 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     let started = Instant::now();
+    let append_error: Mutex<Option<String>> = Mutex::new(None);
     let result = run_experiment(&protocols, args.subjects, args.seed, &params, &options, &|t| {
+        if let Err(e) = append_trial(&trials_csv, &t.record) {
+            let mut first = append_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            first.get_or_insert_with(|| e.to_string());
+        }
         bar.inc(1);
         if !t.record.success {
             bar.set_message(format!("last failure: {} {} {}", t.record.subject, t.record.object, t.report.failure.as_deref().unwrap_or("")));
@@ -170,8 +183,10 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let wall_secs = started.elapsed().as_secs_f64();
 
     let records: Vec<TrialRecord> = result.trials.iter().map(|t| t.record.clone()).collect();
-    let trials_csv = args.out.join("trials.csv");
     write_trials(&trials_csv, &records)?;
+    if let Some(e) = append_error.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner) {
+        eprintln!("warning: appending rows while running failed ({e}); the final table is complete");
+    }
     let facts = SystemFacts::of(&result.trials);
     std::fs::write(args.out.join("system.json"), serde_json::to_string_pretty(&facts)?)
         .context("cannot write system.json")?;
