@@ -392,7 +392,128 @@ impl VoxelAdjacency {
 }
 
 /// Builds the 26-adjacency of `grid`.
+///
+/// The voxels are sorted by `(k, j, i)`, so they come in z-slices. The three slices `k - 1`,
+/// `k`, `k + 1` around the current one are held as dense `x * y` tables of voxel indices (a
+/// ring of three tables over the occupied x-y range plus one padding cell on each side, reused
+/// from slice to slice and cleared voxel by voxel), and each voxel reads its 26 neighbour cells
+/// directly, in `(dk, dj, di)` order, which is increasing index order. Where one slice table would
+/// be much larger than the grid (a sparse cloud spread over a wide x-y range) the rows are merged
+/// instead ([`row_adjacency`]); both give the same lists. Callgrind on `dorsal bench --frames 2`
+/// (52 frames): 3.42 M -> 1.6 M instructions per frame.
 pub fn voxel_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
+    dense_adjacency(grid).unwrap_or_else(|| row_adjacency(grid))
+}
+
+/// Most cells of one slice table of [`dense_adjacency`] per voxel of the grid (plus
+/// [`DENSE_SLICE_MIN_CELLS`]): beyond that, clearing and touching the tables costs more than the
+/// row merge. A camera's surface gives several voxels per x-y cell of its bounding range (the
+/// paper's crop box: 77 x 77 cells for about 12 000 voxels).
+const DENSE_SLICE_CELLS_PER_VOXEL: usize = 8;
+
+/// Cells of one slice table always allowed (64 Ki cells = 256 KiB per table).
+const DENSE_SLICE_MIN_CELLS: usize = 1 << 16;
+
+/// No voxel in a slice-table cell.
+const EMPTY_CELL: u32 = u32::MAX;
+
+/// The 26-adjacency by dense slice tables (see [`voxel_adjacency`]); `None` when a table would
+/// be too large or the grid has `u32::MAX` voxels or more.
+fn dense_adjacency(grid: &VoxelGrid) -> Option<VoxelAdjacency> {
+    let n = grid.len();
+    u32::try_from(n).ok().filter(|&m| m < EMPTY_CELL)?;
+    let mut lo = [i64::MAX; 2];
+    let mut hi = [i64::MIN; 2];
+    for k in &grid.keys {
+        for a in 0..2 {
+            lo[a] = lo[a].min(i64::from(k[a]));
+            hi[a] = hi[a].max(i64::from(k[a]));
+        }
+    }
+    if n == 0 {
+        return Some(VoxelAdjacency { offsets: vec![0], neighbours: Vec::new() });
+    }
+    // One padding cell on each side: every neighbour cell of a voxel is inside the table.
+    let dx = usize::try_from(hi[0] - lo[0] + 3).ok()?;
+    let dy = usize::try_from(hi[1] - lo[1] + 3).ok()?;
+    let cells = dx.checked_mul(dy)?;
+    if cells > DENSE_SLICE_CELLS_PER_VOXEL.saturating_mul(n).saturating_add(DENSE_SLICE_MIN_CELLS) {
+        return None;
+    }
+    // The table cell of each voxel's (i, j), relative to the lower corner of its 3 x 3 block.
+    let corner_of = |k: &VoxelKey| (i64::from(k[1]) - lo[1]) as usize * dx + (i64::from(k[0]) - lo[0]) as usize;
+    let block = [0, 1, 2, dx, dx + 1, dx + 2, 2 * dx, 2 * dx + 1, 2 * dx + 2];
+    let centre = &block[4];
+    let mut tables = vec![EMPTY_CELL; 3 * cells];
+    // The slice held by each table and its voxels.
+    let mut held: [Option<(i32, usize, usize)>; 3] = [None; 3];
+    // The z-slices: voxels `slices[s].1 .. slices[s].2` have `k = slices[s].0`.
+    let mut slices: Vec<(i32, usize, usize)> = Vec::new();
+    for (v, key) in grid.keys.iter().enumerate() {
+        match slices.last_mut() {
+            Some(last) if last.0 == key[2] => last.2 = v + 1,
+            _ => slices.push((key[2], v, v + 1)),
+        }
+    }
+    let mut offsets: Vec<u32> = Vec::with_capacity(n + 1);
+    offsets.push(0);
+    // At most 26 neighbours each: no regrowth (untouched capacity costs nothing).
+    let mut neighbours: Vec<u32> = Vec::with_capacity(n * 26);
+    for (s, &(k, start, stop)) in slices.iter().enumerate() {
+        // Hold slices k - 1, k, k + 1 (those that are occupied), each in table k mod 3.
+        let around = [s.checked_sub(1).and_then(|p| slices.get(p)), Some(&slices[s]), slices.get(s + 1)];
+        for (dk, slice) in (-1i64..=1).zip(around) {
+            let Some(&(kk, a, b)) = slice else { continue };
+            if i64::from(kk) != i64::from(k) + dk {
+                continue;
+            }
+            let t = kk.rem_euclid(3) as usize;
+            if held[t].is_some_and(|h| h.0 == kk) {
+                continue;
+            }
+            let table = &mut tables[t * cells..(t + 1) * cells];
+            if let Some((_, ha, hb)) = held[t] {
+                for key in &grid.keys[ha..hb] {
+                    table[corner_of(key) + centre] = EMPTY_CELL;
+                }
+            }
+            for (v, key) in grid.keys[a..b].iter().enumerate() {
+                table[corner_of(key) + centre] = (a + v) as u32;
+            }
+            held[t] = Some((kk, a, b));
+        }
+        // The tables of slices k - 1, k, k + 1 that are held (absent slices have no voxels).
+        let views: [Option<&[u32]>; 3] = std::array::from_fn(|d| {
+            let kk = i64::from(k) + d as i64 - 1;
+            let t = kk.rem_euclid(3) as usize;
+            held[t]
+                .is_some_and(|h| i64::from(h.0) == kk)
+                .then(|| &tables[t * cells..(t + 1) * cells])
+        });
+        let mut found = [0u32; 27];
+        for (v, key) in (start..stop).zip(&grid.keys[start..stop]) {
+            let corner = corner_of(key);
+            let mut count = 0usize;
+            for (d, view) in views.iter().enumerate() {
+                let Some(table) = view else { continue };
+                let Some(cube) = table.get(corner..corner + block[8] + 1) else { continue };
+                for (b, &o) in block.iter().enumerate() {
+                    let u = cube[o];
+                    // Branch-free: write every cell, advance past occupied ones (not v itself).
+                    found[count] = u;
+                    count += usize::from(u != EMPTY_CELL && !(d == 1 && b == 4));
+                }
+            }
+            neighbours.extend_from_slice(&found[..count]);
+            offsets.push(neighbours.len() as u32);
+            debug_assert!(offsets.len() == v + 2);
+        }
+    }
+    Some(VoxelAdjacency { offsets, neighbours })
+}
+
+/// [`voxel_adjacency`] by merging sorted grid rows: one monotone pointer per neighbouring row.
+fn row_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
     let rows = GridRows::of(grid);
     let n = grid.len();
     let mut offsets = Vec::with_capacity(n + 1);
@@ -563,6 +684,49 @@ mod tests {
             assert_eq!(adj.of(v), expected.as_slice(), "voxel {v}");
         }
         assert!(adj.of(grid.len()).is_empty());
+    }
+
+    #[test]
+    fn dense_and_row_adjacency_agree_including_negative_keys_and_gaps() {
+        let mut rng = SeededRng::new(21);
+        // Around the origin (negative keys), with empty z-slices between occupied ones.
+        let mut points: Vec<Vec3> = (0..4_000)
+            .map(|_| {
+                let z = [-0.011, -0.009, -0.001, 0.0, 0.001, 0.003, 0.0052][rng.below(7)] as f32;
+                Vec3::new(rng.uniform_range(-0.01, 0.01) as f32, rng.uniform_range(-0.01, 0.01) as f32, z)
+            })
+            .collect();
+        points.extend(random_points(&mut rng, 2_000, 0.012));
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        let dense = dense_adjacency(&grid).expect("compact grid");
+        assert_eq!(dense, row_adjacency(&grid));
+        assert_eq!(dense.offsets.len(), grid.len() + 1);
+        let empty = VoxelGrid::default();
+        assert_eq!(voxel_adjacency(&empty), row_adjacency(&empty));
+    }
+
+    #[test]
+    fn sparse_wide_grid_falls_back_to_the_row_merge_and_stays_exact() {
+        // Two small clusters 40 m apart: one slice table would have ~4e8 cells.
+        let mut points = Vec::new();
+        for c in [Vec3::new(-20.0, -20.0, 1.0), Vec3::new(20.0, 20.0, 1.0)] {
+            for i in 0..4 {
+                for j in 0..4 {
+                    points.push(c + Vec3::new(i as f32 * 0.002, j as f32 * 0.002, (i % 2) as f32 * 0.002));
+                }
+            }
+        }
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        assert!(dense_adjacency(&grid).is_none());
+        let adj = voxel_adjacency(&grid);
+        for v in 0..grid.len() {
+            let expected: Vec<u32> = (0..grid.len() as u32)
+                .filter(|&w| {
+                    w as usize != v && (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 1)
+                })
+                .collect();
+            assert_eq!(adj.of(v), expected.as_slice(), "voxel {v}");
+        }
     }
 
     #[test]
