@@ -77,31 +77,43 @@ impl CroppedCloud {
 /// Keeps the finite points of `cloud` inside the box. An invalid box (non-finite or empty on
 /// some axis) or a cloud with more than `u32::MAX` slots keeps nothing.
 pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
+    let (points_m, source_indices) = crop_inner::<true>(cloud, params);
+    CroppedCloud { points_m, source_indices }
+}
+
+/// The points of [`crop_box`] without their source indices (what the segmentation needs).
+pub(crate) fn crop_points(cloud: &PointCloud, params: &CropBoxParams) -> Vec<Vec3> {
+    crop_inner::<false>(cloud, params).0
+}
+
+/// The kept points and, with `INDICES`, their source indices (else an empty vector).
+fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -> (Vec<Vec3>, Vec<u32>) {
     if !params.is_valid() || u32::try_from(cloud.len()).is_err() {
-        return CroppedCloud::default();
+        return (Vec::new(), Vec::new());
     }
     // Room for every point: no regrowth in the loop (untouched capacity costs no page faults).
-    let mut out = CroppedCloud {
-        points_m: Vec::with_capacity(cloud.len()),
-        source_indices: Vec::with_capacity(cloud.len()),
-    };
+    let mut points = Vec::with_capacity(cloud.len());
+    let mut indices = Vec::with_capacity(if INDICES { cloud.len() } else { 0 });
     let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
     let (z_lo, z_hi) = (params.min_m.z, params.max_m.z);
     for (i, &p) in cloud.points_m.iter().enumerate() {
         // Depth first: pixels without depth (NaN fails both comparisons) or beyond the box are
         // rejected by two scalar compares (callgrind on `dorsal bench`'s frames: 20.7 -> 18.5
-        // instructions per pixel). The bounds are finite, so NaN and infinite coordinates fail
-        // the full test too (two SIMD compares).
+        // instructions per pixel; a branch-free loop that writes every point and advances only
+        // past the kept ones costs more, 25). The bounds are finite, so NaN and infinite
+        // coordinates fail the full test too (two SIMD compares).
         if !(p.z >= z_lo && p.z <= z_hi) {
             continue;
         }
         let q = Vec3A::from(p);
         if (q.cmpge(lo) & q.cmple(hi)).all() {
-            out.points_m.push(p);
-            out.source_indices.push(i as u32);
+            points.push(p);
+            if INDICES {
+                indices.push(i as u32);
+            }
         }
     }
-    out
+    (points, indices)
 }
 
 #[cfg(test)]

@@ -326,22 +326,23 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
     let origin = grid.centroids_m.iter().map(|c| c.as_dvec3()).sum::<DVec3>() / n as f64;
     let origin = origin.as_vec3();
     let moments: Vec<Moments4> = grid.centroids_m.iter().map(|c| Moments4::of(*c, origin)).collect();
-    let ring_sum = |src: &[Moments4], v: usize, own: &Moments4| {
+    // The neighbour lists in order, one after the other (`offsets` has n + 1 entries).
+    let lists = adjacency.offsets.windows(2).map(|w| adjacency.neighbours.get(w[0] as usize..w[1] as usize).unwrap_or(&[]));
+    let ring_sum = |src: &[Moments4], list: &[u32], own: &Moments4| {
         let mut s = *own;
-        for &w in adjacency.of(v) {
+        for &w in list {
             if let Some(m) = src.get(w as usize) {
                 s.add(m);
             }
         }
         s
     };
-    let s1: Vec<Moments4> = moments.iter().enumerate().map(|(v, m)| ring_sum(&moments, v, m)).collect();
+    let s1: Vec<Moments4> = moments.iter().zip(lists.clone()).map(|(m, list)| ring_sum(&moments, list, m)).collect();
     moments
         .iter()
-        .enumerate()
-        .map(|(v, m)| {
-            normal_from_moments(&ring_sum(&s1, v, m).to_f64(), grid.centroids_m[v], params)
-        })
+        .zip(lists)
+        .zip(&grid.centroids_m)
+        .map(|((m, list), &c)| normal_from_moments(&ring_sum(&s1, list, m).to_f64(), c, params))
         .collect()
 }
 

@@ -27,7 +27,7 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use super::crop::{CropBoxParams, crop_box};
+use super::crop::{CropBoxParams, crop_points};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
@@ -147,10 +147,10 @@ pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.002;
 /// Segments one cloud (camera frame) into locally convex segments.
 pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation {
     let t0 = Instant::now();
-    let cropped = crop_box(cloud, &params.crop);
+    let cropped = crop_points(cloud, &params.crop);
     let crop_ms = ms_since(t0);
     let t1 = Instant::now();
-    let grid = voxel_grid(&cropped.points_m, &params.voxel);
+    let grid = voxel_grid(&cropped, &params.voxel);
     let voxel_ms = ms_since(t1);
     let mut out = Segmentation {
         points_in_crop: cropped.len(),
