@@ -19,7 +19,7 @@
 //! voxels in order and keeps one monotone pointer per neighbouring row, so finding every voxel's
 //! windows costs O(1) amortised per row instead of a search per neighbour cell.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the voxel grid.
@@ -95,14 +95,16 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
     let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points_m.len());
     // With `want_map`: the run of each input point (`u32::MAX` when not finite).
     let mut run_of_point: Vec<u32> = Vec::with_capacity(if want_map { points_m.len() } else { 0 });
+    let inv3 = Vec3A::splat(inv);
     for p in points_m {
-        if !p.is_finite() {
+        let q = Vec3A::from(*p);
+        if !q.is_finite() {
             if want_map {
                 run_of_point.push(u32::MAX);
             }
             continue;
         }
-        let k = [floor_to_i32(p.x * inv), floor_to_i32(p.y * inv), floor_to_i32(p.z * inv)];
+        let k = key_of(q * inv3);
         match (keys.last(), sums.last_mut()) {
             (Some(last), Some(run)) if *last == k => {
                 run.0 += *p;
@@ -163,11 +165,15 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
     (grid, map)
 }
 
-/// `floor(t)` as an `i32` (saturating; `t` finite), without a libm call.
+/// `floor(t)` per axis as `i32` (saturating; `t` finite), without a libm call: glam's SIMD
+/// floor (exact for every finite value: it truncates below 2^23 and corrects down, and passes
+/// larger values, which are integers already) and a saturating cast. The same keys as a scalar
+/// `t as i32` corrected by one below a negative fraction, in about half the instructions
+/// (callgrind: the point loop of the grid went from about 100 to about 70 instructions).
 #[inline]
-fn floor_to_i32(t: f32) -> i32 {
-    let i = t as i32;
-    i.saturating_sub(i32::from(t < i as f32))
+fn key_of(t: Vec3A) -> VoxelKey {
+    let f = t.floor();
+    [f.x as i32, f.y as i32, f.z as i32]
 }
 
 /// The indices `0..keys.len()` sorted by key in `(k, j, i)` order, equal keys in index order
@@ -655,6 +661,22 @@ mod tests {
         assert_eq!(grid.len(), 3);
         assert_eq!(grid.point_counts.iter().sum::<u32>(), 4);
         assert!(grid.keys.windows(2).all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0])));
+    }
+
+    #[test]
+    fn keys_are_the_saturated_floor_of_every_finite_value() {
+        let values = [
+            0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 0.999_999_9, -0.999_999_9, 1e-30, -1e-30, 123.456, -123.456,
+            8_388_607.5, -8_388_607.5, 8_388_608.0, -8_388_609.0, 3e9, -3e9, f32::MAX, f32::MIN, 2_147_483_520.0,
+            -2_147_483_648.0,
+        ];
+        for &x in &values {
+            let expected = (x.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+            let k = key_of(Vec3A::new(x, -x, x * 0.5));
+            assert_eq!(k[0], expected, "{x}");
+            assert_eq!(k[1], ((-x).floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32, "{x}");
+            assert_eq!(k[2], ((x * 0.5).floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32, "{x}");
+        }
     }
 
     #[test]
