@@ -82,16 +82,22 @@ impl DepthFrame {
     /// Deprojects every pixel into an organized cloud in the camera frame (NaN = no depth).
     pub fn to_point_cloud(&self) -> PointCloud {
         let k = &self.intrinsics;
-        let w = k.width_px as usize;
+        let w = (k.width_px as usize).max(1);
         let mut points = Vec::with_capacity(self.z16.len());
-        for (i, &raw) in self.z16.iter().enumerate() {
-            if raw == 0 {
-                points.push(glam::Vec3::NAN);
-            } else {
-                let u = (i % w) as f32;
-                let v = (i / w) as f32;
-                points.push(k.deproject(u, v, f32::from(raw) * self.depth_unit_m));
-            }
+        // `deproject` is `((u - ppx) / fx) * z`: the factor in brackets depends on the column
+        // only (and likewise for rows), so it is computed once per column and row, which gives
+        // the same points as calling `deproject` per pixel without a division per pixel.
+        let columns: Vec<f32> = (0..w).map(|u| (u as f32 - k.ppx_px) / k.fx_px).collect();
+        for (v, row) in self.z16.chunks(w).enumerate() {
+            let ry = (v as f32 - k.ppy_px) / k.fy_px;
+            points.extend(row.iter().zip(&columns).map(|(&raw, &rx)| {
+                if raw == 0 {
+                    glam::Vec3::NAN
+                } else {
+                    let z = f32::from(raw) * self.depth_unit_m;
+                    glam::Vec3::new(rx * z, ry * z, z)
+                }
+            }));
         }
         PointCloud {
             points_m: points,
@@ -120,5 +126,23 @@ mod tests {
         assert_eq!(cloud.finite_count(), 1);
         assert!((cloud.points_m[6] - glam::Vec3::new(0.0, 0.0, 0.5)).length() < 1e-6);
         assert!((f.valid_fraction() - 0.125).abs() < 1e-6);
+    }
+
+    #[test]
+    fn cloud_is_bit_identical_to_deprojecting_each_pixel() {
+        let k = Intrinsics::D435_424X240;
+        let (w, h) = (k.width_px as usize, k.height_px as usize);
+        // Every depth count from 0 up, wrapping, so all pixels and many depths are covered.
+        let z: Vec<u16> = (0..w * h).map(|i| ((i * 7919) % 4000) as u16).collect();
+        let f = DepthFrame::new(k, z.clone(), 0.001, Timestamp::ZERO, 0).expect("valid");
+        let cloud = f.to_point_cloud();
+        for (i, (&raw, p)) in z.iter().zip(&cloud.points_m).enumerate() {
+            if raw == 0 {
+                assert!(p.is_nan());
+            } else {
+                let q = k.deproject((i % w) as f32, (i / w) as f32, f32::from(raw) * 0.001);
+                assert_eq!(p.to_array().map(f32::to_bits), q.to_array().map(f32::to_bits), "pixel {i}");
+            }
+        }
     }
 }
