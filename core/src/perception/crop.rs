@@ -10,7 +10,7 @@
 //! The crop keeps, for every kept point, its index in the input cloud (for an organized cloud this
 //! is the pixel index `v * width + u`), so later stages can go back to the image grid.
 
-use glam::{Vec3, Vec3A};
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::point_cloud::PointCloud;
@@ -94,19 +94,20 @@ fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -
     // Room for every point: no regrowth in the loop (untouched capacity costs no page faults).
     let mut points = Vec::with_capacity(cloud.len());
     let mut indices = Vec::with_capacity(if INDICES { cloud.len() } else { 0 });
-    let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
+    let (lo, hi) = (params.min_m, params.max_m);
     let (z_lo, z_hi) = (params.min_m.z, params.max_m.z);
     for (i, &p) in cloud.points_m.iter().enumerate() {
         // Depth first: pixels without depth (NaN fails both comparisons) or beyond the box are
         // rejected by two scalar compares (callgrind on `dorsal bench`'s frames: 20.7 -> 18.5
         // instructions per pixel; a branch-free loop that writes every point and advances only
-        // past the kept ones costs more, 25). The bounds are finite, so NaN and infinite
-        // coordinates fail the full test too (two SIMD compares).
+        // past the kept ones costs more, 25). About half the pixels pass the depth test; most
+        // of those lie beside the box, which scalar compares of x, then y, reject sooner than
+        // one SIMD test of all three. The bounds are finite, so NaN and infinite coordinates
+        // fail.
         if !(p.z >= z_lo && p.z <= z_hi) {
             continue;
         }
-        let q = Vec3A::from(p);
-        if (q.cmpge(lo) & q.cmple(hi)).all() {
+        if p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y {
             points.push(p);
             if INDICES {
                 indices.push(i as u32);

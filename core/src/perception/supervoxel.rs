@@ -205,7 +205,7 @@ pub fn supervoxels(
         .centroids_m
         .iter()
         .zip(normals)
-        .map(|(&p, &nrm)| (p, if nrm.is_finite() { nrm } else { Vec3::ZERO }))
+        .map(|(&p, &nrm)| (p, if glam::Vec3A::from(nrm).is_finite() { nrm } else { Vec3::ZERO }))
         .collect();
     let mut centres: Vec<Centre> = seeds
         .iter()
