@@ -82,6 +82,8 @@ pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
 }
 
 /// The points of [`crop_box`] without their source indices (what the segmentation needs).
+/// Not inlined, so that profiles show the crop as a stage of its own.
+#[inline(never)]
 pub(crate) fn crop_points(cloud: &PointCloud, params: &CropBoxParams) -> Vec<Vec3> {
     crop_inner::<false>(cloud, params).0
 }
