@@ -327,7 +327,10 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
     let origin = origin.as_vec3();
     let moments: Vec<Moments4> = grid.centroids_m.iter().map(|c| Moments4::of(*c, origin)).collect();
     // The neighbour lists in order, one after the other (`offsets` has n + 1 entries).
-    let lists = adjacency.offsets.windows(2).map(|w| adjacency.neighbours.get(w[0] as usize..w[1] as usize).unwrap_or(&[]));
+    let lists = adjacency
+        .offsets
+        .windows(2)
+        .map(|w| adjacency.neighbours.get(w[0] as usize..w[1] as usize).unwrap_or(&[]));
     let ring_sum = |src: &[Moments4], list: &[u32], own: &Moments4| {
         let mut s = *own;
         for &w in list {
@@ -337,7 +340,8 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
         }
         s
     };
-    let s1: Vec<Moments4> = moments.iter().zip(lists.clone()).map(|(m, list)| ring_sum(&moments, list, m)).collect();
+    let s1: Vec<Moments4> =
+        moments.iter().zip(lists.clone()).map(|(m, list)| ring_sum(&moments, list, m)).collect();
     moments
         .iter()
         .zip(lists)

@@ -732,8 +732,9 @@ mod tests {
         });
         assert_eq!(got, expected);
         // Sparse over a wide range (10^6 rows for 400 keys): the radix sort runs, same order.
-        let sparse: Vec<VoxelKey> =
-            (0..400).map(|_| [rng.below(3) as i32, rng.below(1000) as i32, rng.below(1000) as i32 - 500]).collect();
+        let sparse: Vec<VoxelKey> = (0..400)
+            .map(|_| [rng.below(3) as i32, rng.below(1000) as i32, rng.below(1000) as i32 - 500])
+            .collect();
         let mut expected: Vec<u32> = (0..sparse.len() as u32).collect();
         expected.sort_by_key(|&t| {
             let k = sparse[t as usize];
@@ -767,12 +768,10 @@ mod tests {
             8_388_607.5, -8_388_607.5, 8_388_608.0, -8_388_609.0, 3e9, -3e9, f32::MAX, f32::MIN, 2_147_483_520.0,
             -2_147_483_648.0,
         ];
+        let floor_sat = |t: f32| (t.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
         for &x in &values {
-            let expected = (x.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
             let k = key_of(Vec3A::new(x, -x, x * 0.5));
-            assert_eq!(k[0], expected, "{x}");
-            assert_eq!(k[1], ((-x).floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32, "{x}");
-            assert_eq!(k[2], ((x * 0.5).floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32, "{x}");
+            assert_eq!(k, [floor_sat(x), floor_sat(-x), floor_sat(x * 0.5)], "{x}");
         }
     }
 
