@@ -19,7 +19,7 @@
 //! voxels in order and keeps one monotone pointer per neighbouring row, so finding every voxel's
 //! windows costs O(1) amortised per row instead of a search per neighbour cell.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the voxel grid.
@@ -95,14 +95,16 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
     let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points_m.len());
     // With `want_map`: the run of each input point (`u32::MAX` when not finite).
     let mut run_of_point: Vec<u32> = Vec::with_capacity(if want_map { points_m.len() } else { 0 });
+    let inv3 = Vec3A::splat(inv);
     for p in points_m {
-        if !p.is_finite() {
+        let q = Vec3A::from(*p);
+        if !q.is_finite() {
             if want_map {
                 run_of_point.push(u32::MAX);
             }
             continue;
         }
-        let k = [floor_to_i32(p.x * inv), floor_to_i32(p.y * inv), floor_to_i32(p.z * inv)];
+        let k = key_of(q * inv3);
         match (keys.last(), sums.last_mut()) {
             (Some(last), Some(run)) if *last == k => {
                 run.0 += *p;
@@ -163,11 +165,15 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
     (grid, map)
 }
 
-/// `floor(t)` as an `i32` (saturating; `t` finite), without a libm call.
+/// `floor(t)` per axis as `i32` (saturating; `t` finite), without a libm call: glam's SIMD
+/// floor (exact for every finite value: it truncates below 2^23 and corrects down, and passes
+/// larger values, which are integers already) and a saturating cast. The same keys as a scalar
+/// `t as i32` corrected by one below a negative fraction, in about half the instructions
+/// (callgrind: the point loop of the grid went from about 100 to about 70 instructions).
 #[inline]
-fn floor_to_i32(t: f32) -> i32 {
-    let i = t as i32;
-    i.saturating_sub(i32::from(t < i as f32))
+fn key_of(t: Vec3A) -> VoxelKey {
+    let f = t.floor();
+    [f.x as i32, f.y as i32, f.z as i32]
 }
 
 /// The indices `0..keys.len()` sorted by key in `(k, j, i)` order, equal keys in index order
@@ -187,6 +193,13 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
     }
     let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
     let cells = dims[0].checked_mul(dims[1]).and_then(|xy| xy.checked_mul(dims[2]));
+    let rows = dims[1].checked_mul(dims[2]);
+    if let Some(r) = rows
+        && r <= ROW_BUCKETS_PER_KEY * keys.len() as u64 + ROW_BUCKETS_MIN
+        && dims[0] <= 1u64 << 32
+    {
+        return sort_by_rows(keys, lo, dims, r as usize);
+    }
     match cells {
         Some(c) if c <= 1u64 << 32 => {
             let bits = 64 - (c - 1).leading_zeros();
@@ -210,6 +223,66 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
             });
             idx
         }
+    }
+}
+
+/// Most grid rows `(j, k)` in the keys' bounding range per key (plus [`ROW_BUCKETS_MIN`]) for
+/// [`sort_by_rows`]; beyond, the row buckets cost more than they save and the radix sort runs.
+/// The paper's crop box has 75 x 125 rows of 2 mm voxels for about 10 000 runs of points.
+const ROW_BUCKETS_PER_KEY: u64 = 4;
+
+/// Row buckets always allowed for [`sort_by_rows`].
+const ROW_BUCKETS_MIN: u64 = 4096;
+
+/// Rows with at most this many keys are insertion-sorted (for an organized cloud they are
+/// short and nearly sorted already: a row of voxels collects a few image rows, each in
+/// increasing x); longer ones go to `sort_unstable` (128 instead of 32 cost more: the long rows,
+/// a table seen at a grazing angle, are not nearly sorted).
+const INSERTION_SORT_MAX: usize = 32;
+
+/// [`sort_by_key3`] by one counting-sort pass over the grid rows `(j, k)` and a sort of each row
+/// by `(i, index)`: the same order as the radix sort over the whole linear key, which needs two
+/// passes over all keys (callgrind on `dorsal bench --frames 2`: grid 3.33 -> 3.24 M instructions
+/// per frame).
+fn sort_by_rows(keys: &[VoxelKey], lo: [i32; 3], dims: [u64; 3], rows: usize) -> Vec<u32> {
+    let off = |k: &VoxelKey, a: usize| (i64::from(k[a]) - i64::from(lo[a])) as u64;
+    let row_of = |k: &VoxelKey| (off(k, 2) * dims[1] + off(k, 1)) as usize;
+    let mut starts = vec![0u32; rows + 1];
+    for k in keys {
+        starts[row_of(k) + 1] += 1;
+    }
+    for r in 0..rows {
+        starts[r + 1] += starts[r];
+    }
+    // Each key as `(i offset << 32) | index`, bucketed by row in index order.
+    let mut fill = starts.clone();
+    let mut packed = vec![0u64; keys.len()];
+    for (t, k) in keys.iter().enumerate() {
+        let slot = &mut fill[row_of(k)];
+        packed[*slot as usize] = (off(k, 0) << 32) | t as u64;
+        *slot += 1;
+    }
+    for w in starts.windows(2) {
+        let row = &mut packed[w[0] as usize..w[1] as usize];
+        if row.len() <= INSERTION_SORT_MAX {
+            insertion_sort(row);
+        } else {
+            row.sort_unstable();
+        }
+    }
+    packed.iter().map(|&x| x as u32).collect()
+}
+
+/// Sorts a short slice ascending (the values are distinct: stability does not matter).
+fn insertion_sort(v: &mut [u64]) {
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && v[j - 1] > x {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = x;
     }
 }
 
@@ -392,7 +465,128 @@ impl VoxelAdjacency {
 }
 
 /// Builds the 26-adjacency of `grid`.
+///
+/// The voxels are sorted by `(k, j, i)`, so they come in z-slices. The three slices `k - 1`,
+/// `k`, `k + 1` around the current one are held as dense `x * y` tables of voxel indices (a
+/// ring of three tables over the occupied x-y range plus one padding cell on each side, reused
+/// from slice to slice and cleared voxel by voxel), and each voxel reads its 26 neighbour cells
+/// directly, in `(dk, dj, di)` order, which is increasing index order. Where one slice table would
+/// be much larger than the grid (a sparse cloud spread over a wide x-y range) the rows are merged
+/// instead ([`row_adjacency`]); both give the same lists. Callgrind on `dorsal bench --frames 2`
+/// (52 frames): 3.42 M -> 1.6 M instructions per frame.
 pub fn voxel_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
+    dense_adjacency(grid).unwrap_or_else(|| row_adjacency(grid))
+}
+
+/// Most cells of one slice table of [`dense_adjacency`] per voxel of the grid (plus
+/// [`DENSE_SLICE_MIN_CELLS`]): beyond that, clearing and touching the tables costs more than the
+/// row merge. A camera's surface gives several voxels per x-y cell of its bounding range (the
+/// paper's crop box: 77 x 77 cells for about 12 000 voxels).
+const DENSE_SLICE_CELLS_PER_VOXEL: usize = 8;
+
+/// Cells of one slice table always allowed (64 Ki cells = 256 KiB per table).
+const DENSE_SLICE_MIN_CELLS: usize = 1 << 16;
+
+/// No voxel in a slice-table cell.
+const EMPTY_CELL: u32 = u32::MAX;
+
+/// The 26-adjacency by dense slice tables (see [`voxel_adjacency`]); `None` when a table would
+/// be too large or the grid has `u32::MAX` voxels or more.
+fn dense_adjacency(grid: &VoxelGrid) -> Option<VoxelAdjacency> {
+    let n = grid.len();
+    u32::try_from(n).ok().filter(|&m| m < EMPTY_CELL)?;
+    let mut lo = [i64::MAX; 2];
+    let mut hi = [i64::MIN; 2];
+    for k in &grid.keys {
+        for a in 0..2 {
+            lo[a] = lo[a].min(i64::from(k[a]));
+            hi[a] = hi[a].max(i64::from(k[a]));
+        }
+    }
+    if n == 0 {
+        return Some(VoxelAdjacency { offsets: vec![0], neighbours: Vec::new() });
+    }
+    // One padding cell on each side: every neighbour cell of a voxel is inside the table.
+    let dx = usize::try_from(hi[0] - lo[0] + 3).ok()?;
+    let dy = usize::try_from(hi[1] - lo[1] + 3).ok()?;
+    let cells = dx.checked_mul(dy)?;
+    if cells > DENSE_SLICE_CELLS_PER_VOXEL.saturating_mul(n).saturating_add(DENSE_SLICE_MIN_CELLS) {
+        return None;
+    }
+    // The table cell of each voxel's (i, j), relative to the lower corner of its 3 x 3 block.
+    let corner_of = |k: &VoxelKey| (i64::from(k[1]) - lo[1]) as usize * dx + (i64::from(k[0]) - lo[0]) as usize;
+    let block = [0, 1, 2, dx, dx + 1, dx + 2, 2 * dx, 2 * dx + 1, 2 * dx + 2];
+    let centre = &block[4];
+    let mut tables = vec![EMPTY_CELL; 3 * cells];
+    // The slice held by each table and its voxels.
+    let mut held: [Option<(i32, usize, usize)>; 3] = [None; 3];
+    // The z-slices: voxels `slices[s].1 .. slices[s].2` have `k = slices[s].0`.
+    let mut slices: Vec<(i32, usize, usize)> = Vec::new();
+    for (v, key) in grid.keys.iter().enumerate() {
+        match slices.last_mut() {
+            Some(last) if last.0 == key[2] => last.2 = v + 1,
+            _ => slices.push((key[2], v, v + 1)),
+        }
+    }
+    let mut offsets: Vec<u32> = Vec::with_capacity(n + 1);
+    offsets.push(0);
+    // At most 26 neighbours each: no regrowth (untouched capacity costs nothing).
+    let mut neighbours: Vec<u32> = Vec::with_capacity(n * 26);
+    for (s, &(k, start, stop)) in slices.iter().enumerate() {
+        // Hold slices k - 1, k, k + 1 (those that are occupied), each in table k mod 3.
+        let around = [s.checked_sub(1).and_then(|p| slices.get(p)), Some(&slices[s]), slices.get(s + 1)];
+        for (dk, slice) in (-1i64..=1).zip(around) {
+            let Some(&(kk, a, b)) = slice else { continue };
+            if i64::from(kk) != i64::from(k) + dk {
+                continue;
+            }
+            let t = kk.rem_euclid(3) as usize;
+            if held[t].is_some_and(|h| h.0 == kk) {
+                continue;
+            }
+            let table = &mut tables[t * cells..(t + 1) * cells];
+            if let Some((_, ha, hb)) = held[t] {
+                for key in &grid.keys[ha..hb] {
+                    table[corner_of(key) + centre] = EMPTY_CELL;
+                }
+            }
+            for (v, key) in grid.keys[a..b].iter().enumerate() {
+                table[corner_of(key) + centre] = (a + v) as u32;
+            }
+            held[t] = Some((kk, a, b));
+        }
+        // The tables of slices k - 1, k, k + 1 that are held (absent slices have no voxels).
+        let views: [Option<&[u32]>; 3] = std::array::from_fn(|d| {
+            let kk = i64::from(k) + d as i64 - 1;
+            let t = kk.rem_euclid(3) as usize;
+            held[t]
+                .is_some_and(|h| i64::from(h.0) == kk)
+                .then(|| &tables[t * cells..(t + 1) * cells])
+        });
+        let mut found = [0u32; 27];
+        for (v, key) in (start..stop).zip(&grid.keys[start..stop]) {
+            let corner = corner_of(key);
+            let mut count = 0usize;
+            for (d, view) in views.iter().enumerate() {
+                let Some(table) = view else { continue };
+                let Some(cube) = table.get(corner..corner + block[8] + 1) else { continue };
+                for (b, &o) in block.iter().enumerate() {
+                    let u = cube[o];
+                    // Branch-free: write every cell, advance past occupied ones (not v itself).
+                    found[count] = u;
+                    count += usize::from(u != EMPTY_CELL && !(d == 1 && b == 4));
+                }
+            }
+            neighbours.extend_from_slice(&found[..count]);
+            offsets.push(neighbours.len() as u32);
+            debug_assert!(offsets.len() == v + 2);
+        }
+    }
+    Some(VoxelAdjacency { offsets, neighbours })
+}
+
+/// [`voxel_adjacency`] by merging sorted grid rows: one monotone pointer per neighbouring row.
+fn row_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
     let rows = GridRows::of(grid);
     let n = grid.len();
     let mut offsets = Vec::with_capacity(n + 1);
@@ -522,6 +716,37 @@ mod tests {
     }
 
     #[test]
+    fn row_bucket_sort_matches_a_reference_sort_with_ties_in_index_order() {
+        let mut rng = SeededRng::new(31);
+        // Duplicated keys (ties keep index order), negative keys, long rows (> 32 keys) and
+        // short ones, in random order.
+        let mut keys: Vec<VoxelKey> = (0..3_000)
+            .map(|_| [rng.below(200) as i32 - 100, rng.below(5) as i32 - 2, rng.below(4) as i32 - 1])
+            .collect();
+        keys.extend((0..500).map(|i| [i % 7, 40, 3]));
+        let got = sort_by_key3(&keys);
+        let mut expected: Vec<u32> = (0..keys.len() as u32).collect();
+        expected.sort_by_key(|&t| {
+            let k = keys[t as usize];
+            (k[2], k[1], k[0], t)
+        });
+        assert_eq!(got, expected);
+        // Sparse over a wide range (10^6 rows for 400 keys): the radix sort runs, same order.
+        let sparse: Vec<VoxelKey> = (0..400)
+            .map(|_| [rng.below(3) as i32, rng.below(1000) as i32, rng.below(1000) as i32 - 500])
+            .collect();
+        let mut expected: Vec<u32> = (0..sparse.len() as u32).collect();
+        expected.sort_by_key(|&t| {
+            let k = sparse[t as usize];
+            (k[2], k[1], k[0], t)
+        });
+        assert_eq!(sort_by_key3(&sparse), expected);
+        let mut v = vec![5u64, 3, 9, 1, 1 << 40, 0];
+        insertion_sort(&mut v);
+        assert_eq!(v, vec![0, 1, 3, 5, 9, 1 << 40]);
+    }
+
+    #[test]
     fn huge_extent_uses_the_fallback_sort_and_stays_exact() {
         // 2^40 cells: too many for the 32-bit radix key.
         let points = vec![
@@ -534,6 +759,20 @@ mod tests {
         assert_eq!(grid.len(), 3);
         assert_eq!(grid.point_counts.iter().sum::<u32>(), 4);
         assert!(grid.keys.windows(2).all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0])));
+    }
+
+    #[test]
+    fn keys_are_the_saturated_floor_of_every_finite_value() {
+        let values = [
+            0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 0.999_999_9, -0.999_999_9, 1e-30, -1e-30, 123.456, -123.456,
+            8_388_607.5, -8_388_607.5, 8_388_608.0, -8_388_609.0, 3e9, -3e9, f32::MAX, f32::MIN, 2_147_483_520.0,
+            -2_147_483_648.0,
+        ];
+        let floor_sat = |t: f32| (t.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        for &x in &values {
+            let k = key_of(Vec3A::new(x, -x, x * 0.5));
+            assert_eq!(k, [floor_sat(x), floor_sat(-x), floor_sat(x * 0.5)], "{x}");
+        }
     }
 
     #[test]
@@ -563,6 +802,49 @@ mod tests {
             assert_eq!(adj.of(v), expected.as_slice(), "voxel {v}");
         }
         assert!(adj.of(grid.len()).is_empty());
+    }
+
+    #[test]
+    fn dense_and_row_adjacency_agree_including_negative_keys_and_gaps() {
+        let mut rng = SeededRng::new(21);
+        // Around the origin (negative keys), with empty z-slices between occupied ones.
+        let mut points: Vec<Vec3> = (0..4_000)
+            .map(|_| {
+                let z = [-0.011, -0.009, -0.001, 0.0, 0.001, 0.003, 0.0052][rng.below(7)] as f32;
+                Vec3::new(rng.uniform_range(-0.01, 0.01) as f32, rng.uniform_range(-0.01, 0.01) as f32, z)
+            })
+            .collect();
+        points.extend(random_points(&mut rng, 2_000, 0.012));
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        let dense = dense_adjacency(&grid).expect("compact grid");
+        assert_eq!(dense, row_adjacency(&grid));
+        assert_eq!(dense.offsets.len(), grid.len() + 1);
+        let empty = VoxelGrid::default();
+        assert_eq!(voxel_adjacency(&empty), row_adjacency(&empty));
+    }
+
+    #[test]
+    fn sparse_wide_grid_falls_back_to_the_row_merge_and_stays_exact() {
+        // Two small clusters 40 m apart: one slice table would have ~4e8 cells.
+        let mut points = Vec::new();
+        for c in [Vec3::new(-20.0, -20.0, 1.0), Vec3::new(20.0, 20.0, 1.0)] {
+            for i in 0..4 {
+                for j in 0..4 {
+                    points.push(c + Vec3::new(i as f32 * 0.002, j as f32 * 0.002, (i % 2) as f32 * 0.002));
+                }
+            }
+        }
+        let grid = voxel_grid(&points, &VoxelGridParams::default());
+        assert!(dense_adjacency(&grid).is_none());
+        let adj = voxel_adjacency(&grid);
+        for v in 0..grid.len() {
+            let expected: Vec<u32> = (0..grid.len() as u32)
+                .filter(|&w| {
+                    w as usize != v && (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 1)
+                })
+                .collect();
+            assert_eq!(adj.of(v), expected.as_slice(), "voxel {v}");
+        }
     }
 
     #[test]
