@@ -31,7 +31,8 @@ use super::crop::{CropBoxParams, crop_box};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
-use super::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid, voxel_grid_indexed};
+use super::normals::plane_fit;
+use super::voxel::{VoxelGrid, VoxelGridParams, voxel_adjacency, voxel_grid, voxel_grid_indexed};
 use crate::point_cloud::PointCloud;
 
 #[cfg(test)]
@@ -59,6 +60,40 @@ pub struct SegmentationParams {
     pub supervoxel: SupervoxelParams,
     /// LCCP.
     pub lccp: LccpParams,
+    /// When to redo a coarse-grid segmentation on the voxel grid.
+    pub fallback: FallbackParams,
+}
+
+/// The check that makes a coarse VCCS grid safe: when `vccs_voxel_m > voxel.leaf_m` and some
+/// kept segment looks like a support surface merged with an object standing on it (it reaches at
+/// least `min_crop_faces` crop-box faces, within `crop_face_tolerance_m`, and its voxels' RMS
+/// distance to their best-fit plane is above `max_planar_thickness_m`), the segmentation is
+/// redone on the voxel grid itself (`vccs_voxel_m = voxel.leaf_m`) and that result is returned
+/// ([`Segmentation::fell_back_to_leaf`]). A coarse cell can bridge the concave crease where a
+/// thin object meets the table (the 25 mm pill box seen from a low elevation), and LCCP then
+/// merges both; the voxel grid resolves the crease. Planar supports alone and objects that do
+/// not reach the crop faces never trigger it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FallbackParams {
+    /// Check at all (only on a coarse grid).
+    pub enabled: bool,
+    /// Fewest crop-box faces a merged support reaches.
+    pub min_crop_faces: u32,
+    /// A voxel within this distance of a crop-box face reaches it, metres.
+    pub crop_face_tolerance_m: f32,
+    /// A segment at most this thick (RMS distance to its plane, metres) is a plain plane.
+    pub max_planar_thickness_m: f32,
+}
+
+impl Default for FallbackParams {
+    /// The same geometry as target selection's background surfaces
+    /// ([`super::target::TargetParams`], whose defaults give the sources): 2 crop faces (a
+    /// surface cut on two sides extends across the scene), 4 mm tolerance (two voxels), 3 mm
+    /// thickness (three times the depth noise plus voxel rounding of a flat surface).
+    fn default() -> Self {
+        Self { enabled: true, min_crop_faces: 2, crop_face_tolerance_m: 0.004, max_planar_thickness_m: 0.003 }
+    }
 }
 
 impl Default for SegmentationParams {
@@ -71,6 +106,7 @@ impl Default for SegmentationParams {
             normals: NormalParams::default(),
             supervoxel: SupervoxelParams::default(),
             lccp: LccpParams::default(),
+            fallback: FallbackParams::default(),
         }
     }
 }
@@ -113,6 +149,8 @@ pub struct Segmentation {
     pub segments: Vec<Segment>,
     /// Number of supervoxels.
     pub supervoxel_count: usize,
+    /// True when a coarse-grid segmentation was redone on the voxel grid ([`FallbackParams`]).
+    pub fell_back_to_leaf: bool,
     /// Stage times.
     pub timings: SegmentationTimings,
 }
@@ -162,16 +200,82 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         return out;
     }
     let t2 = Instant::now();
+    let mut labelled = label_voxels(&grid, params, params.vccs_voxel_m);
+    let coarse = params.vccs_voxel_m.is_finite() && params.vccs_voxel_m > grid.leaf_m;
+    if coarse && params.fallback.enabled && labelled.segments.iter().any(|s| is_merged_support(&grid.centroids_m, &s.indices, &params.crop, &params.fallback)) {
+        labelled = label_voxels(&grid, params, grid.leaf_m);
+        out.fell_back_to_leaf = true;
+    }
+    out.supervoxel_count = labelled.supervoxel_count;
+    out.voxel_labels = labelled.voxel_labels;
+    out.segments = labelled.segments;
+    out.normals = labelled.normals;
+    out.voxels_m = grid.centroids_m;
+    out.timings.segment_ms = ms_since(t2);
+    out
+}
+
+/// Labels, segments, normals and supervoxel count of one VCCS + LCCP run.
+struct Labelled {
+    voxel_labels: Vec<u32>,
+    segments: Vec<Segment>,
+    normals: Vec<Vec3>,
+    supervoxel_count: usize,
+}
+
+/// A kept segment that looks like a support surface merged with what stands on it: it reaches
+/// at least `min_crop_faces` faces of the crop box (it extends across the scene, as a table
+/// does) and it is not planar (RMS distance to its best-fit plane above
+/// `max_planar_thickness_m`). See [`FallbackParams`].
+fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
+    let tol = params.crop_face_tolerance_m;
+    let mut faces = [false; 6];
+    let mut sum = glam::DVec3::ZERO;
+    let mut n = 0usize;
+    for &v in indices {
+        let Some(&p) = points_m.get(v as usize) else { continue };
+        for a in 0..3 {
+            faces[2 * a] |= p[a] <= crop.min_m[a] + tol;
+            faces[2 * a + 1] |= p[a] >= crop.max_m[a] - tol;
+        }
+        sum += p.as_dvec3();
+        n += 1;
+    }
+    if n < 3 || (faces.iter().filter(|&&f| f).count() as u32) < params.min_crop_faces {
+        return false;
+    }
+    let mean = sum / n as f64;
+    let mut c = [0.0f64; 6];
+    for &v in indices {
+        let Some(&p) = points_m.get(v as usize) else { continue };
+        let d = p.as_dvec3() - mean;
+        c[0] += d.x * d.x;
+        c[1] += d.x * d.y;
+        c[2] += d.x * d.z;
+        c[3] += d.y * d.y;
+        c[4] += d.y * d.z;
+        c[5] += d.z * d.z;
+    }
+    match plane_fit(c.map(|x| x / n as f64)) {
+        Some(fit) => fit.values[0].max(0.0).sqrt() as f32 > params.max_planar_thickness_m,
+        None => false,
+    }
+}
+
+/// Adjacency, normals, supervoxels and LCCP on the VCCS grid of cell `vccs_voxel_m` (the voxel
+/// grid itself when at most its leaf), labels carried back to the voxels, small segments dropped.
+fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams, vccs_voxel_m: f32) -> Labelled {
+    let min_voxels = params.lccp.min_segment_voxels;
     // The VCCS grid: the voxel grid itself, or a coarser grid of its centroids with the map
     // from each voxel to its cell.
-    let coarse = params.vccs_voxel_m.is_finite() && params.vccs_voxel_m > grid.leaf_m;
+    let coarse = vccs_voxel_m.is_finite() && vccs_voxel_m > grid.leaf_m;
     let (cells, cell_of) = if coarse {
-        let (cells, map) = voxel_grid_indexed(&grid.centroids_m, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
+        let (cells, map) = voxel_grid_indexed(&grid.centroids_m, &VoxelGridParams { leaf_m: vccs_voxel_m });
         (Some(cells), map)
     } else {
         (None, Vec::new())
     };
-    let vccs_grid = cells.as_ref().unwrap_or(&grid);
+    let vccs_grid = cells.as_ref().unwrap_or(grid);
     let adjacency = voxel_adjacency(vccs_grid);
     let cell_normals = estimate_normals(vccs_grid, &adjacency, &params.normals);
     let mut sv = supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
@@ -226,13 +330,7 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         let sum: Vec3 = s.indices.iter().map(|&v| grid.centroids_m[v as usize]).sum();
         s.centroid_m = sum / s.indices.len().max(1) as f32;
     }
-    out.supervoxel_count = sv.len();
-    out.voxel_labels = voxel_labels;
-    out.segments = segments;
-    out.normals = normals;
-    out.voxels_m = grid.centroids_m;
-    out.timings.segment_ms = ms_since(t2);
-    out
+    Labelled { voxel_labels, segments, normals, supervoxel_count: sv.len() }
 }
 
 #[cfg(test)]
@@ -392,6 +490,73 @@ pub(crate) mod tests {
             again.normals.clear();
             assert!(first == again, "VCCS at {vccs_voxel_m} m is not deterministic");
         }
+    }
+
+    /// Object 13 (the 25 x 65 x 101 mm pill box) lying flat, seen from its 65 x 25 mm end at
+    /// the elevations of a front approach (Phase II scene B place 1).
+    fn pill_box_scene(elevation_deg: f32, azimuth_rad: f32) -> (Scene, CameraPose) {
+        let scene = Scene {
+            table_z_m: Some(0.0),
+            solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.065, 0.101, 0.025), 0.0)],
+        };
+        (scene, orbit(Vec3::new(0.0, -0.03, 0.0125), 0.2, elevation_deg.to_radians(), azimuth_rad))
+    }
+
+    #[test]
+    fn pill_box_target_on_the_coarse_grid_is_the_box_not_box_and_table() {
+        use super::super::target::{TargetParams, select_target};
+        let d = SegmentationParams::default();
+        for vccs_voxel_m in [0.002, 0.004] {
+            let params = SegmentationParams { vccs_voxel_m, ..d };
+            for (k, (elevation_deg, azimuth_rad)) in [(10.0, 0.0), (15.0, 0.1), (20.0, 0.0), (25.0, -0.1), (30.0, 0.15), (40.0, -0.15)].into_iter().enumerate() {
+                let (scene, pose) = pill_box_scene(elevation_deg, azimuth_rad);
+                let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 20 + k as u64), &params);
+                let target = select_target(&seg, &params.crop, &TargetParams::default());
+                let what = format!("pill box at {elevation_deg} deg, VCCS at {vccs_voxel_m} m");
+                let target = target.unwrap_or_else(|| panic!("{what}: no target"));
+                let truth: Vec<i32> = seg.voxels_m.iter().map(|&p| nearest_surface(&scene, &pose, p)).collect();
+                let indices = &seg.segments[target.segment].indices;
+                let on_box = indices.iter().filter(|&&v| truth[v as usize] == 1).count();
+                let box_total = truth.iter().filter(|&&t| t == 1).count();
+                // Pure: not the box with the table. The 4 mm grid keeps the box whole; the 2 mm
+                // grid may keep only the face the camera sees most frontally.
+                let purity = on_box as f32 / indices.len() as f32;
+                let m = matches(&scene, &pose, &seg);
+                eprintln!("{what}: target {} ({} vox) purity {purity} box cov {} segs {} matches {m:?}", target.segment, indices.len(), on_box as f32 / box_total as f32, seg.segments.len());
+                if std::env::var_os("PILL_DIAG").is_some() { continue; }
+                assert!(purity >= 0.9, "{what}: purity {purity}");
+                if vccs_voxel_m > d.voxel.leaf_m {
+                    let coverage = on_box as f32 / box_total as f32;
+                    assert!(coverage >= 0.8, "{what}: coverage {coverage}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_inputs_on_the_coarse_grid_give_no_target() {
+        use super::super::target::{TargetParams, select_target};
+        let params = SegmentationParams { vccs_voxel_m: 0.004, ..SegmentationParams::default() };
+        let few: Vec<Vec3> = (0..40).map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2)).collect();
+        let flat_line: Vec<Vec3> = (0..400).map(|i| Vec3::new((i % 200) as f32 * 0.0005, 0.0, 0.2)).collect();
+        for (what, points) in [
+            ("empty", vec![]),
+            ("all NaN", vec![Vec3::NAN; 500]),
+            ("infinite", vec![Vec3::new(f32::INFINITY, 0.0, 0.2); 500]),
+            ("outside the crop", vec![Vec3::new(0.0, 0.0, 1.0); 500]),
+            ("few voxels", few),
+            ("a line", flat_line),
+        ] {
+            let seg = segment(&PointCloud::unorganized(points), &params);
+            assert!(seg.segments.is_empty(), "{what}: {} segments", seg.segments.len());
+            assert!(select_target(&seg, &params.crop, &TargetParams::default()).is_none(), "{what}");
+        }
+        // A coarse cell larger than the crop box: one cell, no segment.
+        let (scene, pose) = ball_scene();
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 9);
+        let huge = SegmentationParams { vccs_voxel_m: 1.0, ..params };
+        let seg = segment(&cloud, &huge);
+        assert!(select_target(&seg, &huge.crop, &TargetParams::default()).is_none() || seg.segments.len() == 1);
     }
 
     #[test]
