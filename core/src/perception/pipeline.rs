@@ -15,7 +15,7 @@ use crate::geometry::Isometry3;
 use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
-use crate::perception::segmentation::{Segmentation, SegmentationParams, segment};
+use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, segment};
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::target::{TargetParams, select_target};
@@ -151,10 +151,28 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
 /// it is used for the aimed face's ray along the socket z axis.
 pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &PipelineParams) -> PerceptionResult {
     let start = Instant::now();
-    let segmentation = segment(cloud, &params.segmentation);
+    let mut segmentation = segment(cloud, &params.segmentation);
     let t_target = Instant::now();
-    let target = select_target(&segmentation, &params.segmentation.crop, &params.target);
-    let target_ms = ms_since(t_target);
+    let mut target = select_target(&segmentation, &params.segmentation.crop, &params.target);
+    let mut target_ms = ms_since(t_target);
+    // A coarse VCCS grid whose target looks like a support merged with an object: redo the
+    // segmentation on the voxel grid and choose again (see `FallbackParams`).
+    let seg_params = &params.segmentation;
+    let coarse = seg_params.vccs_voxel_m.is_finite() && seg_params.vccs_voxel_m > seg_params.voxel.leaf_m;
+    let merged = target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
+        is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
+    });
+    if coarse && seg_params.fallback.enabled && merged {
+        let coarse_timings = segmentation.timings;
+        segmentation = segment(cloud, &SegmentationParams { vccs_voxel_m: seg_params.voxel.leaf_m, ..*seg_params });
+        segmentation.fell_back_to_leaf = true;
+        segmentation.timings.crop_ms += coarse_timings.crop_ms;
+        segmentation.timings.voxel_ms += coarse_timings.voxel_ms;
+        segmentation.timings.segment_ms += coarse_timings.segment_ms;
+        let t_again = Instant::now();
+        target = select_target(&segmentation, &seg_params.crop, &params.target);
+        target_ms += ms_since(t_again);
+    }
     let segments: Vec<SegmentSummary> = segmentation
         .segments
         .iter()

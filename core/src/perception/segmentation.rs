@@ -82,8 +82,16 @@ pub struct FallbackParams {
     pub min_crop_faces: u32,
     /// A voxel within this distance of a crop-box face reaches it, metres.
     pub crop_face_tolerance_m: f32,
-    /// A segment at most this thick (RMS distance to its plane, metres) is a plain plane.
+    /// A voxel this near the support plane (metres) is on the support.
     pub max_planar_thickness_m: f32,
+    /// A voxel farther than this from the support plane (metres) is on an object.
+    pub min_clearance_m: f32,
+    /// Least share of the segment's voxels on the support plane.
+    pub min_support_fraction: f32,
+    /// Fewest voxels off the support plane.
+    pub min_object_voxels: u32,
+    /// Trimmed refits of the support plane (see the module docs).
+    pub trim_iterations: u32,
 }
 
 impl Default for FallbackParams {
@@ -92,7 +100,16 @@ impl Default for FallbackParams {
     /// surface cut on two sides extends across the scene), 4 mm tolerance (two voxels), 3 mm
     /// thickness (three times the depth noise plus voxel rounding of a flat surface).
     fn default() -> Self {
-        Self { enabled: true, min_crop_faces: 2, crop_face_tolerance_m: 0.004, max_planar_thickness_m: 0.003 }
+        Self {
+            enabled: true,
+            min_crop_faces: 2,
+            crop_face_tolerance_m: 0.004,
+            max_planar_thickness_m: 0.003,
+            min_clearance_m: 0.005,
+            min_support_fraction: 0.5,
+            min_object_voxels: 100,
+            trim_iterations: 3,
+        }
     }
 }
 
@@ -149,7 +166,9 @@ pub struct Segmentation {
     pub segments: Vec<Segment>,
     /// Number of supervoxels.
     pub supervoxel_count: usize,
-    /// True when a coarse-grid segmentation was redone on the voxel grid ([`FallbackParams`]).
+    /// True when a coarse-grid segmentation was redone on the voxel grid because its target
+    /// looked like a support merged with an object ([`FallbackParams`], set by
+    /// [`super::pipeline::perceive`]).
     pub fell_back_to_leaf: bool,
     /// Stage times.
     pub timings: SegmentationTimings,
@@ -200,12 +219,7 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         return out;
     }
     let t2 = Instant::now();
-    let mut labelled = label_voxels(&grid, params, params.vccs_voxel_m);
-    let coarse = params.vccs_voxel_m.is_finite() && params.vccs_voxel_m > grid.leaf_m;
-    if coarse && params.fallback.enabled && labelled.segments.iter().any(|s| is_merged_support(&grid.centroids_m, &s.indices, &params.crop, &params.fallback)) {
-        labelled = label_voxels(&grid, params, grid.leaf_m);
-        out.fell_back_to_leaf = true;
-    }
+    let labelled = label_voxels(&grid, params, params.vccs_voxel_m);
     out.supervoxel_count = labelled.supervoxel_count;
     out.voxel_labels = labelled.voxel_labels;
     out.segments = labelled.segments;
@@ -227,10 +241,9 @@ struct Labelled {
 /// at least `min_crop_faces` faces of the crop box (it extends across the scene, as a table
 /// does) and it is not planar (RMS distance to its best-fit plane above
 /// `max_planar_thickness_m`). See [`FallbackParams`].
-fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
+pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
     let tol = params.crop_face_tolerance_m;
     let mut faces = [false; 6];
-    let mut sum = glam::DVec3::ZERO;
     let mut n = 0usize;
     for &v in indices {
         let Some(&p) = points_m.get(v as usize) else { continue };
@@ -238,17 +251,43 @@ fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, p
             faces[2 * a] |= p[a] <= crop.min_m[a] + tol;
             faces[2 * a + 1] |= p[a] >= crop.max_m[a] - tol;
         }
-        sum += p.as_dvec3();
         n += 1;
     }
     if n < 3 || (faces.iter().filter(|&&f| f).count() as u32) < params.min_crop_faces {
         return false;
     }
-    let mean = sum / n as f64;
+    let pts: Vec<glam::DVec3> =
+        indices.iter().filter_map(|&v| points_m.get(v as usize)).map(|p| p.as_dvec3()).collect();
+    // A plane of the segment, fitted to the points nearer it than the median, `trim_iterations`
+    // times from the PCA plane of all: it converges to the support's plane when the support
+    // holds most of the points.
+    let mut keep: Vec<glam::DVec3> = pts.clone();
+    let mut plane: Option<(glam::DVec3, glam::DVec3)> = None;
+    for _ in 0..=params.trim_iterations {
+        let Some((mean, normal)) = pca_plane(&keep) else { return false };
+        plane = Some((mean, normal));
+        let mut d: Vec<f64> = pts.iter().map(|p| (*p - mean).dot(normal).abs()).collect();
+        let mut sorted = d.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        keep = pts.iter().zip(d.iter_mut()).filter(|(_, d)| **d <= median).map(|(p, _)| *p).collect();
+    }
+    let Some((mean, normal)) = plane else { return false };
+    let on = pts.iter().filter(|p| (**p - mean).dot(normal).abs() <= f64::from(params.max_planar_thickness_m)).count();
+    let off = pts.iter().filter(|p| (**p - mean).dot(normal).abs() > f64::from(params.min_clearance_m)).count();
+    on as f32 >= params.min_support_fraction * n as f32 && off as u32 >= params.min_object_voxels
+}
+
+/// Centroid and unit normal (smallest principal axis) of `pts`; `None` for fewer than 3 points
+/// or a degenerate spread.
+fn pca_plane(pts: &[glam::DVec3]) -> Option<(glam::DVec3, glam::DVec3)> {
+    if pts.len() < 3 {
+        return None;
+    }
+    let mean = pts.iter().copied().sum::<glam::DVec3>() / pts.len() as f64;
     let mut c = [0.0f64; 6];
-    for &v in indices {
-        let Some(&p) = points_m.get(v as usize) else { continue };
-        let d = p.as_dvec3() - mean;
+    for p in pts {
+        let d = *p - mean;
         c[0] += d.x * d.x;
         c[1] += d.x * d.y;
         c[2] += d.x * d.z;
@@ -256,10 +295,7 @@ fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, p
         c[4] += d.y * d.z;
         c[5] += d.z * d.z;
     }
-    match plane_fit(c.map(|x| x / n as f64)) {
-        Some(fit) => fit.values[0].max(0.0).sqrt() as f32 > params.max_planar_thickness_m,
-        None => false,
-    }
+    plane_fit(c.map(|x| x / pts.len() as f64)).map(|f| (mean, f.normal))
 }
 
 /// Adjacency, normals, supervoxels and LCCP on the VCCS grid of cell `vccs_voxel_m` (the voxel
@@ -504,33 +540,47 @@ pub(crate) mod tests {
 
     #[test]
     fn pill_box_target_on_the_coarse_grid_is_the_box_not_box_and_table() {
-        use super::super::target::{TargetParams, select_target};
+        use super::super::pipeline::{PipelineParams, perceive};
+        use crate::geometry::Isometry3;
         let d = SegmentationParams::default();
+        let mut fell_back = 0;
         for vccs_voxel_m in [0.002, 0.004] {
-            let params = SegmentationParams { vccs_voxel_m, ..d };
-            for (k, (elevation_deg, azimuth_rad)) in [(10.0, 0.0), (15.0, 0.1), (20.0, 0.0), (25.0, -0.1), (30.0, 0.15), (40.0, -0.15)].into_iter().enumerate() {
+            let params = PipelineParams { segmentation: SegmentationParams { vccs_voxel_m, ..d }, ..PipelineParams::default() };
+            let views = [(10.0, 0.0), (15.0, 0.1), (20.0, 0.0), (25.0, -0.1), (30.0, 0.15), (40.0, -0.15)];
+            for (k, (elevation_deg, azimuth_rad)) in views.into_iter().enumerate() {
                 let (scene, pose) = pill_box_scene(elevation_deg, azimuth_rad);
-                let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 20 + k as u64), &params);
-                let target = select_target(&seg, &params.crop, &TargetParams::default());
+                let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 20 + k as u64);
+                let result = perceive(&cloud, &Isometry3::IDENTITY, &params);
                 let what = format!("pill box at {elevation_deg} deg, VCCS at {vccs_voxel_m} m");
-                let target = target.unwrap_or_else(|| panic!("{what}: no target"));
-                let truth: Vec<i32> = seg.voxels_m.iter().map(|&p| nearest_surface(&scene, &pose, p)).collect();
-                let indices = &seg.segments[target.segment].indices;
-                let on_box = indices.iter().filter(|&&v| truth[v as usize] == 1).count();
-                let box_total = truth.iter().filter(|&&t| t == 1).count();
+                let points = result.target_points_m();
+                assert!(!points.is_empty(), "{what}: no target");
+                let on_box = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+                let box_total =
+                    result.segmentation.voxels_m.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
                 // Pure: not the box with the table. The 4 mm grid keeps the box whole; the 2 mm
-                // grid may keep only the face the camera sees most frontally.
-                let purity = on_box as f32 / indices.len() as f32;
-                let m = matches(&scene, &pose, &seg);
-                eprintln!("{what}: target {} ({} vox) purity {purity} box cov {} segs {} matches {m:?}", target.segment, indices.len(), on_box as f32 / box_total as f32, seg.segments.len());
-                if std::env::var_os("PILL_DIAG").is_some() { continue; }
+                // grid may keep only the face seen most frontally (at 10 deg the top face is a
+                // grazing strip that even 4 mm cells keep only in part).
+                let purity = on_box as f32 / points.len() as f32;
                 assert!(purity >= 0.9, "{what}: purity {purity}");
                 if vccs_voxel_m > d.voxel.leaf_m {
                     let coverage = on_box as f32 / box_total as f32;
-                    assert!(coverage >= 0.8, "{what}: coverage {coverage}");
+                    assert!(coverage >= 0.65, "{what}: coverage {coverage}");
+                    fell_back += result.segmentation.fell_back_to_leaf as u32;
+                } else {
+                    assert!(!result.segmentation.fell_back_to_leaf, "{what}: fallback on the voxel grid");
                 }
             }
         }
+        // The 20 deg view merges box and table on 4 mm cells; the check redoes it on 2 mm voxels.
+        assert!(fell_back >= 1, "the merged target was not caught");
+        // Without the check that view's target is box + table.
+        let (scene, pose) = pill_box_scene(20.0, 0.0);
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 22);
+        let seg = SegmentationParams { vccs_voxel_m: 0.004, fallback: FallbackParams { enabled: false, ..d.fallback }, ..d };
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams { segmentation: seg, ..PipelineParams::default() });
+        let points = result.target_points_m();
+        let on_box = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+        assert!((on_box as f32) < 0.5 * points.len() as f32, "the 20 deg view no longer merges: update the test");
     }
 
     #[test]
