@@ -64,15 +64,14 @@ pub struct SegmentationParams {
     pub fallback: FallbackParams,
 }
 
-/// The check that makes a coarse VCCS grid safe: when `vccs_voxel_m > voxel.leaf_m` and some
-/// kept segment looks like a support surface merged with an object standing on it (it reaches at
-/// least `min_crop_faces` crop-box faces, within `crop_face_tolerance_m`, and its voxels' RMS
-/// distance to their best-fit plane is above `max_planar_thickness_m`), the segmentation is
-/// redone on the voxel grid itself (`vccs_voxel_m = voxel.leaf_m`) and that result is returned
+/// The check that guards a coarse VCCS grid, applied by [`super::pipeline::perceive`] to the
+/// chosen target when `vccs_voxel_m > voxel.leaf_m`: when the target looks like a support
+/// surface merged with an object standing on it ([`is_merged_support`]), the segmentation is
+/// redone on the voxel grid itself (`vccs_voxel_m = voxel.leaf_m`) and the target chosen again
 /// ([`Segmentation::fell_back_to_leaf`]). A coarse cell can bridge the concave crease where a
-/// thin object meets the table (the 25 mm pill box seen from a low elevation), and LCCP then
-/// merges both; the voxel grid resolves the crease. Planar supports alone and objects that do
-/// not reach the crop faces never trigger it.
+/// thin object meets the table (the 25 mm pill box seen from 20 deg elevation), and LCCP then
+/// merges both; the voxel grid resolves the crease. Measured effect: see
+/// [`DEFAULT_VCCS_VOXEL_M`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FallbackParams {
@@ -98,7 +97,11 @@ impl Default for FallbackParams {
     /// The same geometry as target selection's background surfaces
     /// ([`super::target::TargetParams`], whose defaults give the sources): 2 crop faces (a
     /// surface cut on two sides extends across the scene), 4 mm tolerance (two voxels), 3 mm
-    /// thickness (three times the depth noise plus voxel rounding of a flat surface).
+    /// on-plane distance (three times the depth noise plus voxel rounding of a flat surface),
+    /// 5 mm clearance (`min_clearance_m` there). Own choices: a support holds at least half of
+    /// a merged segment (the table holds 78 % of the merged 20 deg pill-box segment); 100 off-plane
+    /// voxels = twice LCCP's minimum segment (50 voxels, robin), so noise on a table never
+    /// counts as an object; 3 trimmed refits (they catch the 20 deg merge of the tests).
     fn default() -> Self {
         Self {
             enabled: true,
@@ -193,12 +196,38 @@ fn ms_since(t: Instant) -> f64 {
 /// | 2.5 mm | - | - | - | cuboid 198 x 100 x 102 mm | cuboid 17 mm (a fragment) |
 /// | 3 mm | 20.2 M | 222/224 | 100 % / 99.4 % / 0.12, 0.28 mm | cuboid 195 x 98 x 90 mm | cuboid 13 mm (a fragment) |
 /// | 4 mm | 18.7 M | 210/224 | 100 % / 99.4 % / 0.12, 0.31 mm | cuboid 198 x 102 x 99 mm | cylinder 81.2 mm |
+/// | 4 mm + fallback check | 22.2 M | 210/224 | 100 % / 99.4 % / 0.11, 0.30 mm | cuboid 198 x 102 x 99 mm | cylinder 81.2 mm |
 /// | 5 mm | - | - | 100 % / 98.3 % / 0.11, 0.30 mm | - | - |
 ///
 /// 4 mm is the only coarse grid that keeps both real captures right (and it finds the whole
 /// half-gallon carton, where 2 mm takes a part of it), but it segments the synthetic sweep
 /// slightly worse (the ball and the two touching boxes lose views, the cap on the can gains)
 /// and on the 25 mm pill box (object 13) the dimension error's p90 grows from 5.9 to 39.5 mm.
+///
+/// Why object 13 grows (measured 2026-12-12, `dorsal eval --frames 100`, and the paper's ray
+/// casting of [`super::aimed_face`] applied to the simulator's true box in each frame's camera
+/// frame): the error is not box + table. The 4 mm target is the whole box (hit 97 %, its
+/// cuboid 100 x 65 x 23-25 mm), but in 11 of 100 frames (4 of the 20 `dorsal eval` frames)
+/// the socket z axis, 35 mm from the optical axis (the camera mount) on the side the wrist
+/// angle turns it to, passes above the 25 mm end face and meets the 101 x 65 mm top face of
+/// the TRUE box, so the paper's rule gives width 65 mm against Table 1's 25 mm. The estimated
+/// face agrees with the true box's in 98 / 100 frames at 4 mm and 94 / 100 at 2 mm: 2 mm
+/// "fails" less often because its target often lacks the top face (a 64 x 25 x 5 mm end-face
+/// fragment). Over 100 frames the 2 mm p90 is 2.1 mm and the 4 mm p90 39.4 mm; no faithful
+/// segmentation gets object 13's 20-frame p90 below about 39 mm. A coarse grid can also merge
+/// the box with the table (synthetic pill box from 20 deg elevation, see the tests), which the
+/// pipeline's [`FallbackParams`] check catches.
+///
+/// With that check (4 mm, `fallback.enabled`): `dorsal eval` 100 % / 99.4 % / 0.11, 0.30 mm
+/// (object 13 p90 39.5 mm; 100 frames: 99.5 % hit, object 13 p90 39.4 mm), milk carton a
+/// 198 x 102 x 99 mm cuboid, mug a cylinder of 81.2 mm, 22.2 M instructions per frame: the
+/// check also fires on long or flat targets that cross the crop box (paper tube 05 on 100 %
+/// of frames, wallet 14 on 100 %, tube in scene D on 99 %, a few others on 0-4 %), which then
+/// pay for both grids. `sweep_scenes` (segmentation alone, no check) stays 210/224; the same
+/// check applied to every segment rather than the target gave 218/224 but fired on about half
+/// of the `dorsal eval` frames. `dorsal bench` medians (CPU per frame, load average 3.8-4.0 by
+/// `uptime`): 4.51 ms at 2 mm, 2.89 ms at 4 mm, 3.39 ms at 4 mm with the check. The default
+/// stays 2 mm: object 13's 6 mm p90 is not met by any coarse setting, for the reason above.
 pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.002;
 
 /// Segments one cloud (camera frame) into locally convex segments.
@@ -237,10 +266,14 @@ struct Labelled {
     supervoxel_count: usize,
 }
 
-/// A kept segment that looks like a support surface merged with what stands on it: it reaches
-/// at least `min_crop_faces` faces of the crop box (it extends across the scene, as a table
-/// does) and it is not planar (RMS distance to its best-fit plane above
-/// `max_planar_thickness_m`). See [`FallbackParams`].
+/// Whether segment `indices` (into `points_m`) looks like a support surface merged with what
+/// stands on it: it reaches at least `min_crop_faces` faces of the crop box (within
+/// `crop_face_tolerance_m`: it extends across the scene, as a table does), and its dominant
+/// plane holds at least `min_support_fraction` of its voxels (within `max_planar_thickness_m`)
+/// while at least `min_object_voxels` lie farther than `min_clearance_m` from it. The dominant
+/// plane starts as the PCA plane of all voxels and is refitted `trim_iterations` times to the
+/// voxels nearer it than the median distance (a trimmed least-squares fit, which converges to
+/// the support's plane when the support holds most voxels).
 pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
     let tol = params.crop_face_tolerance_m;
     let mut faces = [false; 6];
