@@ -31,7 +31,8 @@ use super::crop::{CropBoxParams, crop_points};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
-use super::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid, voxel_grid_indexed};
+use super::normals::plane_fit;
+use super::voxel::{VoxelGrid, VoxelGridParams, voxel_adjacency, voxel_grid, voxel_grid_indexed};
 use crate::point_cloud::PointCloud;
 
 #[cfg(test)]
@@ -59,6 +60,60 @@ pub struct SegmentationParams {
     pub supervoxel: SupervoxelParams,
     /// LCCP.
     pub lccp: LccpParams,
+    /// When to redo a coarse-grid segmentation on the voxel grid.
+    pub fallback: FallbackParams,
+}
+
+/// The check that guards a coarse VCCS grid, applied by [`super::pipeline::perceive`] to the
+/// chosen target when `vccs_voxel_m > voxel.leaf_m`: when the target looks like a support
+/// surface merged with an object standing on it ([`is_merged_support`]), the segmentation is
+/// redone on the voxel grid itself (`vccs_voxel_m = voxel.leaf_m`) and the target chosen again
+/// ([`Segmentation::fell_back_to_leaf`]). A coarse cell can bridge the concave crease where a
+/// thin object meets the table (the 25 mm pill box seen from 20 deg elevation), and LCCP then
+/// merges both; the voxel grid resolves the crease. Measured effect: see
+/// [`DEFAULT_VCCS_VOXEL_M`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FallbackParams {
+    /// Check at all (only on a coarse grid).
+    pub enabled: bool,
+    /// Fewest crop-box faces a merged support reaches.
+    pub min_crop_faces: u32,
+    /// A voxel within this distance of a crop-box face reaches it, metres.
+    pub crop_face_tolerance_m: f32,
+    /// A voxel this near the support plane (metres) is on the support.
+    pub max_planar_thickness_m: f32,
+    /// A voxel farther than this from the support plane (metres) is on an object.
+    pub min_clearance_m: f32,
+    /// Least share of the segment's voxels on the support plane.
+    pub min_support_fraction: f32,
+    /// Fewest voxels off the support plane.
+    pub min_object_voxels: u32,
+    /// Trimmed refits of the support plane (see the module docs).
+    pub trim_iterations: u32,
+}
+
+impl Default for FallbackParams {
+    /// The same geometry as target selection's background surfaces
+    /// ([`super::target::TargetParams`], whose defaults give the sources): 2 crop faces (a
+    /// surface cut on two sides extends across the scene), 4 mm tolerance (two voxels), 3 mm
+    /// on-plane distance (three times the depth noise plus voxel rounding of a flat surface),
+    /// 5 mm clearance (`min_clearance_m` there). Own choices: a support holds at least half of
+    /// a merged segment (the table holds 78 % of the merged 20 deg pill-box segment); 100 off-plane
+    /// voxels = twice LCCP's minimum segment (50 voxels, robin), so noise on a table never
+    /// counts as an object; 3 trimmed refits (they catch the 20 deg merge of the tests).
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            min_crop_faces: 2,
+            crop_face_tolerance_m: 0.004,
+            max_planar_thickness_m: 0.003,
+            min_clearance_m: 0.005,
+            min_support_fraction: 0.5,
+            min_object_voxels: 100,
+            trim_iterations: 3,
+        }
+    }
 }
 
 impl Default for SegmentationParams {
@@ -71,6 +126,7 @@ impl Default for SegmentationParams {
             normals: NormalParams::default(),
             supervoxel: SupervoxelParams::default(),
             lccp: LccpParams::default(),
+            fallback: FallbackParams::default(),
         }
     }
 }
@@ -113,6 +169,10 @@ pub struct Segmentation {
     pub segments: Vec<Segment>,
     /// Number of supervoxels.
     pub supervoxel_count: usize,
+    /// True when a coarse-grid segmentation was redone on the voxel grid because its target
+    /// looked like a support merged with an object ([`FallbackParams`], set by
+    /// [`super::pipeline::perceive`]).
+    pub fell_back_to_leaf: bool,
     /// Stage times.
     pub timings: SegmentationTimings,
 }
@@ -136,12 +196,38 @@ fn ms_since(t: Instant) -> f64 {
 /// | 2.5 mm | - | - | - | cuboid 198 x 100 x 102 mm | cuboid 17 mm (a fragment) |
 /// | 3 mm | 20.2 M | 222/224 | 100 % / 99.4 % / 0.12, 0.28 mm | cuboid 195 x 98 x 90 mm | cuboid 13 mm (a fragment) |
 /// | 4 mm | 18.7 M | 210/224 | 100 % / 99.4 % / 0.12, 0.31 mm | cuboid 198 x 102 x 99 mm | cylinder 81.2 mm |
+/// | 4 mm + fallback check | 22.2 M | 210/224 | 100 % / 99.4 % / 0.11, 0.30 mm | cuboid 198 x 102 x 99 mm | cylinder 81.2 mm |
 /// | 5 mm | - | - | 100 % / 98.3 % / 0.11, 0.30 mm | - | - |
 ///
 /// 4 mm is the only coarse grid that keeps both real captures right (and it finds the whole
 /// half-gallon carton, where 2 mm takes a part of it), but it segments the synthetic sweep
 /// slightly worse (the ball and the two touching boxes lose views, the cap on the can gains)
 /// and on the 25 mm pill box (object 13) the dimension error's p90 grows from 5.9 to 39.5 mm.
+///
+/// Why object 13 grows (measured 2026-12-12, `dorsal eval --frames 100`, and the paper's ray
+/// casting of [`super::aimed_face`] applied to the simulator's true box in each frame's camera
+/// frame): the error is not box + table. The 4 mm target is the whole box (hit 97 %, its
+/// cuboid 100 x 65 x 23-25 mm), but in 11 of 100 frames (4 of the 20 `dorsal eval` frames)
+/// the socket z axis, 35 mm from the optical axis (the camera mount) on the side the wrist
+/// angle turns it to, passes above the 25 mm end face and meets the 101 x 65 mm top face of
+/// the TRUE box, so the paper's rule gives width 65 mm against Table 1's 25 mm. The estimated
+/// face agrees with the true box's in 98 / 100 frames at 4 mm and 94 / 100 at 2 mm: 2 mm
+/// "fails" less often because its target often lacks the top face (a 64 x 25 x 5 mm end-face
+/// fragment). Over 100 frames the 2 mm p90 is 2.1 mm and the 4 mm p90 39.4 mm; no faithful
+/// segmentation gets object 13's 20-frame p90 below about 39 mm. A coarse grid can also merge
+/// the box with the table (synthetic pill box from 20 deg elevation, see the tests), which the
+/// pipeline's [`FallbackParams`] check catches.
+///
+/// With that check (4 mm, `fallback.enabled`): `dorsal eval` 100 % / 99.4 % / 0.11, 0.30 mm
+/// (object 13 p90 39.5 mm; 100 frames: 99.5 % hit, object 13 p90 39.4 mm), milk carton a
+/// 198 x 102 x 99 mm cuboid, mug a cylinder of 81.2 mm, 22.2 M instructions per frame: the
+/// check also fires on long or flat targets that cross the crop box (paper tube 05 on 100 %
+/// of frames, wallet 14 on 100 %, tube in scene D on 99 %, a few others on 0-4 %), which then
+/// pay for both grids. `sweep_scenes` (segmentation alone, no check) stays 210/224; the same
+/// check applied to every segment rather than the target gave 218/224 but fired on about half
+/// of the `dorsal eval` frames. `dorsal bench` medians (CPU per frame, load average 3.8-4.0 by
+/// `uptime`): 4.51 ms at 2 mm, 2.89 ms at 4 mm, 3.39 ms at 4 mm with the check. The default
+/// stays 2 mm: object 13's 6 mm p90 is not met by any coarse setting, for the reason above.
 pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.002;
 
 /// Segments one cloud (camera frame) into locally convex segments.
@@ -162,16 +248,103 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         return out;
     }
     let t2 = Instant::now();
+    let labelled = label_voxels(&grid, params, params.vccs_voxel_m);
+    out.supervoxel_count = labelled.supervoxel_count;
+    out.voxel_labels = labelled.voxel_labels;
+    out.segments = labelled.segments;
+    out.normals = labelled.normals;
+    out.voxels_m = grid.centroids_m;
+    out.timings.segment_ms = ms_since(t2);
+    out
+}
+
+/// Labels, segments, normals and supervoxel count of one VCCS + LCCP run.
+struct Labelled {
+    voxel_labels: Vec<u32>,
+    segments: Vec<Segment>,
+    normals: Vec<Vec3>,
+    supervoxel_count: usize,
+}
+
+/// Whether segment `indices` (into `points_m`) looks like a support surface merged with what
+/// stands on it: it reaches at least `min_crop_faces` faces of the crop box (within
+/// `crop_face_tolerance_m`: it extends across the scene, as a table does), and its dominant
+/// plane holds at least `min_support_fraction` of its voxels (within `max_planar_thickness_m`)
+/// while at least `min_object_voxels` lie farther than `min_clearance_m` from it. The dominant
+/// plane starts as the PCA plane of all voxels and is refitted `trim_iterations` times to the
+/// voxels nearer it than the median distance (a trimmed least-squares fit, which converges to
+/// the support's plane when the support holds most voxels).
+pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
+    let tol = params.crop_face_tolerance_m;
+    let mut faces = [false; 6];
+    let mut n = 0usize;
+    for &v in indices {
+        let Some(&p) = points_m.get(v as usize) else { continue };
+        for a in 0..3 {
+            faces[2 * a] |= p[a] <= crop.min_m[a] + tol;
+            faces[2 * a + 1] |= p[a] >= crop.max_m[a] - tol;
+        }
+        n += 1;
+    }
+    if n < 3 || (faces.iter().filter(|&&f| f).count() as u32) < params.min_crop_faces {
+        return false;
+    }
+    let pts: Vec<glam::DVec3> =
+        indices.iter().filter_map(|&v| points_m.get(v as usize)).map(|p| p.as_dvec3()).collect();
+    // A plane of the segment, fitted to the points nearer it than the median, `trim_iterations`
+    // times from the PCA plane of all: it converges to the support's plane when the support
+    // holds most of the points.
+    let mut keep: Vec<glam::DVec3> = pts.clone();
+    let mut plane: Option<(glam::DVec3, glam::DVec3)> = None;
+    for _ in 0..=params.trim_iterations {
+        let Some((mean, normal)) = pca_plane(&keep) else { return false };
+        plane = Some((mean, normal));
+        let mut d: Vec<f64> = pts.iter().map(|p| (*p - mean).dot(normal).abs()).collect();
+        let mut sorted = d.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        keep = pts.iter().zip(d.iter_mut()).filter(|(_, d)| **d <= median).map(|(p, _)| *p).collect();
+    }
+    let Some((mean, normal)) = plane else { return false };
+    let on = pts.iter().filter(|p| (**p - mean).dot(normal).abs() <= f64::from(params.max_planar_thickness_m)).count();
+    let off = pts.iter().filter(|p| (**p - mean).dot(normal).abs() > f64::from(params.min_clearance_m)).count();
+    on as f32 >= params.min_support_fraction * n as f32 && off as u32 >= params.min_object_voxels
+}
+
+/// Centroid and unit normal (smallest principal axis) of `pts`; `None` for fewer than 3 points
+/// or a degenerate spread.
+fn pca_plane(pts: &[glam::DVec3]) -> Option<(glam::DVec3, glam::DVec3)> {
+    if pts.len() < 3 {
+        return None;
+    }
+    let mean = pts.iter().copied().sum::<glam::DVec3>() / pts.len() as f64;
+    let mut c = [0.0f64; 6];
+    for p in pts {
+        let d = *p - mean;
+        c[0] += d.x * d.x;
+        c[1] += d.x * d.y;
+        c[2] += d.x * d.z;
+        c[3] += d.y * d.y;
+        c[4] += d.y * d.z;
+        c[5] += d.z * d.z;
+    }
+    plane_fit(c.map(|x| x / pts.len() as f64)).map(|f| (mean, f.normal))
+}
+
+/// Adjacency, normals, supervoxels and LCCP on the VCCS grid of cell `vccs_voxel_m` (the voxel
+/// grid itself when at most its leaf), labels carried back to the voxels, small segments dropped.
+fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams, vccs_voxel_m: f32) -> Labelled {
+    let min_voxels = params.lccp.min_segment_voxels;
     // The VCCS grid: the voxel grid itself, or a coarser grid of its centroids with the map
     // from each voxel to its cell.
-    let coarse = params.vccs_voxel_m.is_finite() && params.vccs_voxel_m > grid.leaf_m;
+    let coarse = vccs_voxel_m.is_finite() && vccs_voxel_m > grid.leaf_m;
     let (cells, cell_of) = if coarse {
-        let (cells, map) = voxel_grid_indexed(&grid.centroids_m, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
+        let (cells, map) = voxel_grid_indexed(&grid.centroids_m, &VoxelGridParams { leaf_m: vccs_voxel_m });
         (Some(cells), map)
     } else {
         (None, Vec::new())
     };
-    let vccs_grid = cells.as_ref().unwrap_or(&grid);
+    let vccs_grid = cells.as_ref().unwrap_or(grid);
     let adjacency = voxel_adjacency(vccs_grid);
     let cell_normals = estimate_normals(vccs_grid, &adjacency, &params.normals);
     let mut sv = supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
@@ -226,13 +399,7 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         let sum: Vec3 = s.indices.iter().map(|&v| grid.centroids_m[v as usize]).sum();
         s.centroid_m = sum / s.indices.len().max(1) as f32;
     }
-    out.supervoxel_count = sv.len();
-    out.voxel_labels = voxel_labels;
-    out.segments = segments;
-    out.normals = normals;
-    out.voxels_m = grid.centroids_m;
-    out.timings.segment_ms = ms_since(t2);
-    out
+    Labelled { voxel_labels, segments, normals, supervoxel_count: sv.len() }
 }
 
 #[cfg(test)]
@@ -392,6 +559,87 @@ pub(crate) mod tests {
             again.normals.clear();
             assert!(first == again, "VCCS at {vccs_voxel_m} m is not deterministic");
         }
+    }
+
+    /// Object 13 (the 25 x 65 x 101 mm pill box) lying flat, seen from its 65 x 25 mm end at
+    /// the elevations of a front approach (Phase II scene B place 1).
+    fn pill_box_scene(elevation_deg: f32, azimuth_rad: f32) -> (Scene, CameraPose) {
+        let scene = Scene {
+            table_z_m: Some(0.0),
+            solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.065, 0.101, 0.025), 0.0)],
+        };
+        (scene, orbit(Vec3::new(0.0, -0.03, 0.0125), 0.2, elevation_deg.to_radians(), azimuth_rad))
+    }
+
+    #[test]
+    fn pill_box_target_on_the_coarse_grid_is_the_box_not_box_and_table() {
+        use super::super::pipeline::{PipelineParams, perceive};
+        use crate::geometry::Isometry3;
+        let d = SegmentationParams::default();
+        let mut fell_back = 0;
+        for vccs_voxel_m in [0.002, 0.004] {
+            let params = PipelineParams { segmentation: SegmentationParams { vccs_voxel_m, ..d }, ..PipelineParams::default() };
+            let views = [(10.0, 0.0), (15.0, 0.1), (20.0, 0.0), (25.0, -0.1), (30.0, 0.15), (40.0, -0.15)];
+            for (k, (elevation_deg, azimuth_rad)) in views.into_iter().enumerate() {
+                let (scene, pose) = pill_box_scene(elevation_deg, azimuth_rad);
+                let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 20 + k as u64);
+                let result = perceive(&cloud, &Isometry3::IDENTITY, &params);
+                let what = format!("pill box at {elevation_deg} deg, VCCS at {vccs_voxel_m} m");
+                let points = result.target_points_m();
+                assert!(!points.is_empty(), "{what}: no target");
+                let on_box = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+                let box_total =
+                    result.segmentation.voxels_m.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+                // Pure: not the box with the table. The 4 mm grid keeps the box whole; the 2 mm
+                // grid may keep only the face seen most frontally (at 10 deg the top face is a
+                // grazing strip that even 4 mm cells keep only in part).
+                let purity = on_box as f32 / points.len() as f32;
+                assert!(purity >= 0.9, "{what}: purity {purity}");
+                if vccs_voxel_m > d.voxel.leaf_m {
+                    let coverage = on_box as f32 / box_total as f32;
+                    assert!(coverage >= 0.65, "{what}: coverage {coverage}");
+                    fell_back += result.segmentation.fell_back_to_leaf as u32;
+                } else {
+                    assert!(!result.segmentation.fell_back_to_leaf, "{what}: fallback on the voxel grid");
+                }
+            }
+        }
+        // The 20 deg view merges box and table on 4 mm cells; the check redoes it on 2 mm voxels.
+        assert!(fell_back >= 1, "the merged target was not caught");
+        // Without the check that view's target is box + table.
+        let (scene, pose) = pill_box_scene(20.0, 0.0);
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 22);
+        let seg = SegmentationParams { vccs_voxel_m: 0.004, fallback: FallbackParams { enabled: false, ..d.fallback }, ..d };
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams { segmentation: seg, ..PipelineParams::default() });
+        let points = result.target_points_m();
+        let on_box = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+        assert!((on_box as f32) < 0.5 * points.len() as f32, "the 20 deg view no longer merges: update the test");
+    }
+
+    #[test]
+    fn degenerate_inputs_on_the_coarse_grid_give_no_target() {
+        use super::super::target::{TargetParams, select_target};
+        let params = SegmentationParams { vccs_voxel_m: 0.004, ..SegmentationParams::default() };
+        let few: Vec<Vec3> = (0..40).map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2)).collect();
+        let flat_line: Vec<Vec3> = (0..400).map(|i| Vec3::new((i % 200) as f32 * 0.0005, 0.0, 0.2)).collect();
+        for (what, points) in [
+            ("empty", vec![]),
+            ("all NaN", vec![Vec3::NAN; 500]),
+            ("infinite", vec![Vec3::new(f32::INFINITY, 0.0, 0.2); 500]),
+            ("outside the crop", vec![Vec3::new(0.0, 0.0, 1.0); 500]),
+            ("few voxels", few),
+            ("a line", flat_line),
+        ] {
+            let seg = segment(&PointCloud::unorganized(points), &params);
+            assert!(seg.segments.is_empty(), "{what}: {} segments", seg.segments.len());
+            assert!(select_target(&seg, &params.crop, &TargetParams::default()).is_none(), "{what}");
+        }
+        // A coarse cell larger than the crop box: one cell, no segment.
+        let (scene, pose) = ball_scene();
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 9);
+        let huge = SegmentationParams { vccs_voxel_m: 1.0, ..params };
+        let seg = segment(&cloud, &huge);
+        assert!(select_target(&seg, &huge.crop, &TargetParams::default()).is_none() || seg.segments.len() == 1);
     }
 
     #[test]
