@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use dorsal_app::gui::live::scene::{OverlayInputs, SceneBuilder, framing_camera};
 use dorsal_app::gui::live::{LinkKind, LiveBackend, LiveSettings, PointColoring};
-use dorsal_app::gui::viewport::{OrbitCamera, Viewport, ViewportScene, ViewportState};
+use dorsal_app::gui::viewport::{OrbitCamera, ViewportScene, ViewportState};
 use dorsal_app::gui::{Backend, DorsalApp, PanelId, PanelSide};
 use dorsal_app::runtime::perception_thread::PerceptionStage;
 use dorsal_app::runtime::trial::TrialParams;
@@ -26,6 +26,8 @@ use dorsal_drivers::sim::{SceneId, build_scene};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use glam::Vec3;
+
+mod viewport_only;
 
 /// Longest wait for a state of the loop: the debug pipeline on a loaded 2-core machine takes
 /// well under a second per frame; 90 s leaves room for a machine shared with several builds.
@@ -273,28 +275,13 @@ fn lockstep_scene(id: SceneId) -> (ViewportScene, OrbitCamera) {
     (builder.scene().clone(), framing_camera(&pose.world_from_socket, world.aim_point_m()))
 }
 
-struct ViewportOnly {
-    viewport: Viewport,
-    scene: ViewportScene,
-}
-
-impl eframe::App for ViewportOnly {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        egui::CentralPanel::no_frame().show(ui, |ui| {
-            self.viewport.ui(ui, &self.scene);
-        });
-    }
-}
-
 #[test]
 fn live_scene_snapshot() {
     let (scene, camera) = lockstep_scene(SceneId::Phase1(3));
     assert!(scene.points.len() > 10_000);
     assert!(!scene.shapes.is_empty() && !scene.markers.is_empty());
     let state = ViewportState { camera, show_labels: false, ..Default::default() };
-    let mut harness = Harness::builder().with_size(egui::vec2(640.0, 420.0)).wgpu().build_eframe(move |cc| {
-        ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state), scene }
-    });
+    let mut harness = viewport_only::viewport_harness(egui::vec2(640.0, 420.0), state, scene);
     harness.run();
     harness.snapshot("viewport_live_phase1_03");
 }

@@ -10,19 +10,8 @@ use dorsal_app::gui::{DemoBackend, DemoParams, DorsalApp};
 use egui_kittest::Harness;
 use glam::{Vec2, Vec3};
 
-/// Just the viewport filling the window.
-struct ViewportOnly {
-    viewport: Viewport,
-    scene: ViewportScene,
-}
-
-impl eframe::App for ViewportOnly {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        egui::CentralPanel::no_frame().show(ui, |ui| {
-            self.viewport.ui(ui, &self.scene);
-        });
-    }
-}
+mod viewport_only;
+use viewport_only::ViewportOnly;
 
 const SIZE: egui::Vec2 = egui::vec2(320.0, 240.0);
 
@@ -33,10 +22,7 @@ fn camera() -> ViewportState {
 }
 
 fn viewport_harness(scene: ViewportScene) -> Harness<'static, ViewportOnly> {
-    Harness::builder().with_size(SIZE).wgpu().build_eframe(move |cc| ViewportOnly {
-        viewport: Viewport::new(cc.wgpu_render_state.as_ref(), camera()),
-        scene,
-    })
+    viewport_only::viewport_harness(SIZE, camera(), scene)
 }
 
 /// A 2 cm square of red points at the origin, facing the camera (the y-z plane).
@@ -151,10 +137,7 @@ fn demo_window_snapshot() {
 fn viewport_only_snapshot_of_the_demo_scene() {
     let scene = DemoBackend::new(DemoParams::default());
     let scene = dorsal_app::gui::Backend::scene(&scene).clone();
-    let mut harness = Harness::builder().with_size(egui::vec2(640.0, 420.0)).wgpu().build_eframe(move |cc| {
-        let state = ViewportState::default();
-        ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state), scene }
-    });
+    let mut harness = viewport_only::viewport_harness(egui::vec2(640.0, 420.0), ViewportState::default(), scene);
     harness.run();
     harness.snapshot("viewport_demo_scene");
 }
@@ -163,10 +146,8 @@ fn viewport_only_snapshot_of_the_demo_scene() {
 fn camera_view_snapshot_of_the_demo_scene() {
     let demo = DemoBackend::new(DemoParams::default());
     let scene = dorsal_app::gui::Backend::scene(&demo).clone();
-    let mut harness = Harness::builder().with_size(egui::vec2(640.0, 420.0)).wgpu().build_eframe(move |cc| {
-        let state = ViewportState { view_mode: ViewMode::CameraView, ..Default::default() };
-        ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state), scene }
-    });
+    let state = ViewportState { view_mode: ViewMode::CameraView, ..Default::default() };
+    let mut harness = viewport_only::viewport_harness(egui::vec2(640.0, 420.0), state, scene);
     harness.run();
     harness.snapshot("viewport_camera_view");
 }
@@ -209,10 +190,7 @@ fn frame_time_100k_points() {
     let pick_us = t.elapsed().as_secs_f64() * 1e6 / 1000.0;
     println!("pick grid build, 100k points: {build_ms:.2} ms ({} in view); one pick: {pick_us:.1} us ({hits} hits in 1000)", grid.len());
 
-    let mut harness = Harness::builder().with_size(size).wgpu().build_eframe(move |cc| ViewportOnly {
-        viewport: Viewport::new(cc.wgpu_render_state.as_ref(), ViewportState::default()),
-        scene,
-    });
+    let mut harness = viewport_only::viewport_harness(size, ViewportState::default(), scene);
     harness.run();
     harness.render().unwrap();
     let frames: u32 = 10;
