@@ -35,6 +35,21 @@ impl Default for CropBoxParams {
 }
 
 impl CropBoxParams {
+    /// How many of the box's six faces the points reach, each within `tolerance_m` (a segment
+    /// that reaches several extends across the scene, as a support surface does).
+    pub fn faces_reached(&self, points_m: impl IntoIterator<Item = Vec3>, tolerance_m: f32) -> u32 {
+        let mut faces = [false; 6];
+        for p in points_m {
+            for a in 0..3 {
+                faces[2 * a] |= p[a] <= self.min_m[a] + tolerance_m;
+                faces[2 * a + 1] |= p[a] >= self.max_m[a] - tolerance_m;
+            }
+        }
+        faces.iter().filter(|&&f| f).count() as u32
+    }
+}
+
+impl CropBoxParams {
     /// True when `p_m` is finite and inside the box (bounds inclusive).
     pub fn contains(&self, p_m: Vec3) -> bool {
         p_m.is_finite()

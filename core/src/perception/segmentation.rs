@@ -31,7 +31,7 @@ use super::crop::{CropBoxParams, crop_points};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
-use super::normals::plane_fit;
+use super::normals::{outer_product_sums, plane_fit};
 use super::voxel::{VoxelGrid, VoxelGridParams, voxel_adjacency, voxel_grid, voxel_grid_indexed};
 use crate::point_cloud::PointCloud;
 
@@ -275,22 +275,12 @@ struct Labelled {
 /// voxels nearer it than the median distance (a trimmed least-squares fit, which converges to
 /// the support's plane when the support holds most voxels).
 pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
-    let tol = params.crop_face_tolerance_m;
-    let mut faces = [false; 6];
-    let mut n = 0usize;
-    for &v in indices {
-        let Some(&p) = points_m.get(v as usize) else { continue };
-        for a in 0..3 {
-            faces[2 * a] |= p[a] <= crop.min_m[a] + tol;
-            faces[2 * a + 1] |= p[a] >= crop.max_m[a] - tol;
-        }
-        n += 1;
-    }
-    if n < 3 || (faces.iter().filter(|&&f| f).count() as u32) < params.min_crop_faces {
+    let points = || indices.iter().filter_map(|&v| points_m.get(v as usize).copied());
+    let n = points().count();
+    if n < 3 || crop.faces_reached(points(), params.crop_face_tolerance_m) < params.min_crop_faces {
         return false;
     }
-    let pts: Vec<glam::DVec3> =
-        indices.iter().filter_map(|&v| points_m.get(v as usize)).map(|p| p.as_dvec3()).collect();
+    let pts: Vec<glam::DVec3> = points().map(|p| p.as_dvec3()).collect();
     // A plane of the segment, fitted to the points nearer it than the median, `trim_iterations`
     // times from the PCA plane of all: it converges to the support's plane when the support
     // holds most of the points.
@@ -318,16 +308,7 @@ fn pca_plane(pts: &[glam::DVec3]) -> Option<(glam::DVec3, glam::DVec3)> {
         return None;
     }
     let mean = pts.iter().copied().sum::<glam::DVec3>() / pts.len() as f64;
-    let mut c = [0.0f64; 6];
-    for p in pts {
-        let d = *p - mean;
-        c[0] += d.x * d.x;
-        c[1] += d.x * d.y;
-        c[2] += d.x * d.z;
-        c[3] += d.y * d.y;
-        c[4] += d.y * d.z;
-        c[5] += d.z * d.z;
-    }
+    let c = outer_product_sums(pts.iter().map(|p| *p - mean));
     plane_fit(c.map(|x| x / pts.len() as f64)).map(|f| (mean, f.normal))
 }
 

@@ -43,7 +43,7 @@ use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::crop::CropBoxParams;
-use super::normals::plane_fit;
+use super::normals::{outer_product_sums, plane_fit};
 use super::segmentation::Segmentation;
 
 /// Parameters of target selection.
@@ -117,26 +117,16 @@ fn background_plane(
     crop: &CropBoxParams,
     params: &TargetParams,
 ) -> Option<Background> {
-    let tol = params.crop_face_tolerance_m;
-    let mut faces = [false; 6];
-    let mut c = [0.0f64; 6];
-    for &v in indices {
-        let p = *seg.voxels_m.get(v as usize)?;
-        for a in 0..3 {
-            faces[2 * a] |= p[a] <= crop.min_m[a] + tol;
-            faces[2 * a + 1] |= p[a] >= crop.max_m[a] - tol;
-        }
-        let d = (p - centroid_m).as_dvec3();
-        c[0] += d.x * d.x;
-        c[1] += d.x * d.y;
-        c[2] += d.x * d.z;
-        c[3] += d.y * d.y;
-        c[4] += d.y * d.z;
-        c[5] += d.z * d.z;
-    }
-    if (faces.iter().filter(|&&f| f).count() as u32) < params.background_min_crop_faces || indices.len() < 3 {
+    if indices.iter().any(|&v| v as usize >= seg.voxels_m.len()) {
         return None;
     }
+    let points = || indices.iter().filter_map(|&v| seg.voxels_m.get(v as usize).copied());
+    if crop.faces_reached(points(), params.crop_face_tolerance_m) < params.background_min_crop_faces
+        || indices.len() < 3
+    {
+        return None;
+    }
+    let c = outer_product_sums(points().map(|p| (p - centroid_m).as_dvec3()));
     let inv = 1.0 / indices.len() as f64;
     let fit = plane_fit(c.map(|x| x * inv))?;
     let thickness = fit.values[0].max(0.0).sqrt() as f32;
