@@ -243,6 +243,22 @@ fn ctrl_dragging_in_the_viewport_moves_and_turns_the_hand() {
     let angle = turned.rotation.angle_between(moved.rotation);
     assert!(angle > 0.05, "turned {angle} rad");
     assert_eq!(h.state().viewport.state.camera, camera);
+    // Ctrl + wheel still zooms the view (only a ctrl drag belongs to the hand).
+    h.hover_at(centre);
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::COMMAND));
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: egui::vec2(0.0, 50.0),
+        modifiers: egui::Modifiers::COMMAND,
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Unknown,
+    });
+    h.run_steps(30);
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.run_steps(1);
+    let zoomed = h.state().viewport.state.camera;
+    assert!((zoomed.distance_m - camera.distance_m).abs() > 1e-4, "{} vs {}", zoomed.distance_m, camera.distance_m);
+    assert_eq!(live(&mut h).pose(), turned, "the wheel does not move the hand");
 }
 
 /// A live scene of Phase I object 03 made in lockstep (one rendered frame, one perception

@@ -372,7 +372,9 @@ impl Viewport {
         None
     }
 
-    fn handle_input(&mut self, ui: &egui::Ui, response: &egui::Response, size: Vec2) -> bool {
+    /// Orbit, pan and zoom. `drag_moves_hand`: this frame's drag belongs to the hand (ctrl +
+    /// drag), so it neither orbits nor pans; the wheel still zooms.
+    fn handle_input(&mut self, ui: &egui::Ui, response: &egui::Response, size: Vec2, drag_moves_hand: bool) -> bool {
         let mode = self.state.view_mode;
         if mode == ViewMode::CameraView {
             return false;
@@ -384,11 +386,10 @@ impl Viewport {
         let panning = response.dragged_by(egui::PointerButton::Secondary)
             || response.dragged_by(egui::PointerButton::Middle)
             || (shift && response.dragged_by(egui::PointerButton::Primary));
-        if panning {
-            if mode == ViewMode::Free {
-                self.state.camera.pan(delta, size.y, &params);
-            }
-        } else if response.dragged_by(egui::PointerButton::Primary) {
+        let orbiting = response.dragged_by(egui::PointerButton::Primary) && !panning;
+        if panning && !drag_moves_hand && mode == ViewMode::Free {
+            self.state.camera.pan(delta, size.y, &params);
+        } else if orbiting && !drag_moves_hand {
             self.state.camera.orbit(delta, &params);
         }
         if response.hovered() {
@@ -426,8 +427,9 @@ impl Viewport {
         self.sync_points(scene);
         self.sync_overlay(scene);
         let hand_move = self.hand_drag(ui, &response, scene, size);
-        let holding_hand = ui.input(|i| i.modifiers.command) && scene.world_from_hand.is_some();
-        let camera_moved = !holding_hand && self.handle_input(ui, &response, size);
+        let drag_moves_hand =
+            response.dragged() && ui.input(|i| i.modifiers.command) && scene.world_from_hand.is_some();
+        let camera_moved = self.handle_input(ui, &response, size, drag_moves_hand);
         let view = self.render_view(scene, size);
         let mut out = ViewportResponse { camera_moved, hand_move, ..Default::default() };
 
