@@ -678,11 +678,7 @@ pub fn run_lockstep_trial_recorded(
                     if perceive {
                         let frame = world.render(next_frame, world.frame_time(next_frame), reported_wrist);
                         let out = perception.process(&frame, &*clock);
-                        recorder.perceived(&out);
-                        if let Some(s) = &session {
-                            s.frame(&frame);
-                            s.perceived(&out);
-                        }
+                        log_perceived(&mut recorder, session.as_deref(), &frame, &out);
                         newest = Some(out);
                     }
                     next_frame += 1;
@@ -703,11 +699,7 @@ pub fn run_lockstep_trial_recorded(
                     clock.set(ready);
                     let out = perception.process(&frame, &*clock);
                     clock.set(now);
-                    recorder.perceived(&out);
-                    if let Some(s) = &session {
-                        s.frame(&frame);
-                        s.perceived(&out);
-                    }
+                    log_perceived(&mut recorder, session.as_deref(), &frame, &out);
                     pending = Some((ready, out));
                     next_frame += 1;
                 }
@@ -759,6 +751,20 @@ pub fn run_lockstep_trial_recorded(
         wall.elapsed().as_secs_f64(),
     );
     Ok((report, recorded))
+}
+
+/// A perceived frame into the trial's report and, when recording, into the session.
+fn log_perceived(
+    recorder: &mut TrialRecorder,
+    session: Option<&SessionRecorder>,
+    frame: &super::messages::CameraFrame,
+    out: &PerceptionOutput,
+) {
+    recorder.perceived(out);
+    if let Some(s) = session {
+        s.frame(frame);
+        s.perceived(out);
+    }
 }
 
 /// Moves the objects at `removed` places (not `place` itself) of `scene` to area B, where the
