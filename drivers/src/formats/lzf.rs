@@ -23,9 +23,13 @@
 //! # This compressor
 //!
 //! A greedy single-pass matcher: a hash of the next three bytes indexes a table holding the last
-//! position where that hash was seen; if the bytes there match and lie within the 8192-byte
-//! window, the match is extended as far as it goes (up to 264 bytes) and emitted as a back
-//! reference, otherwise the byte joins the pending literal run (flushed in runs of at most 32).
+//! position where that hash was seen, and each entered position links to the one entered
+//! before it with the same hash. The newest [`CHAIN_DEPTH`] of them within the 8192-byte window
+//! whose bytes match are extended as far as they go (up to 264 bytes) and the longest is emitted
+//! as a back reference; with none, the byte joins the pending literal run (flushed in runs of
+//! at most 32). Re-encoding `data/pcl/milk_cartoon_all_small_clorox.pcd` (`drivers/benches/
+//! formats.rs`) this gives 2,321,559 bytes, where the newest position alone gave 2,508,872 and
+//! PCL's own file has 2,547,006 (own measurement).
 //! Of the positions inside an emitted match only the last two are entered in the table: on the
 //! PCL captures this was both faster and 0.4 % smaller than entering all of them (older entries
 //! survive and keep matching; own measurement). The output is always valid LZF and is never
@@ -50,6 +54,11 @@ pub const MAX_EXPANSION: usize = MAX_MATCH / 3;
 /// measurement, re-encoding `data/pcl/milk_cartoon_all_small_clorox.pcd`: 2^14 gives 2,508,872
 /// bytes (PCL's own file: 2,547,006), 2^16 only 0.4 % less, 2^12 1.6 % more, at the same speed.
 const HASH_LOG: u32 = 14;
+/// Positions with the same hash the compressor tries at each byte, newest first, keeping the
+/// longest match. Default 16: with only the newest (liblzf's single probe), periodic data whose
+/// three-byte prefix recurs within a period locks onto a wrong-phase occurrence and stays at
+/// 3-byte matches (a 9-byte pattern repeated 112 times packed to 674 of 1008 bytes).
+const CHAIN_DEPTH: usize = 16;
 /// Positions at the end of each match entered in the compressor's hash table (see the module
 /// docs).
 const HASHED_AT_MATCH_END: usize = 2;
@@ -189,26 +198,50 @@ fn push_reference(out: &mut Vec<u8>, len: usize, distance: usize) {
 pub fn compress(input: &[u8]) -> Vec<u8> {
     let n = input.len();
     let mut out = Vec::with_capacity(n / 2 + n / MAX_LITERAL + 1);
-    let mut table = vec![NO_POSITION; 1 << HASH_LOG];
+    // `head[h]`: the newest position entered with hash `h`; `older[j]`: the one entered before
+    // `j` with the same hash (a chain per hash, newest first).
+    let mut head = vec![NO_POSITION; 1 << HASH_LOG];
+    let mut older = vec![NO_POSITION; n];
+    let enter = |head: &mut [usize], older: &mut [usize], j: usize| {
+        let h = hash(read3(input, j));
+        older[j] = head[h];
+        head[h] = j;
+    };
     let mut literal_start = 0;
     let mut i = 0;
     while i + MIN_MATCH <= n {
         let v = read3(input, i);
-        let h = hash(v);
-        let candidate = table[h];
-        table[h] = i;
-        let usable = candidate != NO_POSITION && i - candidate <= MAX_DISTANCE && read3(input, candidate) == v;
-        if !usable {
+        let max_len = MAX_MATCH.min(n - i);
+        // The longest match among the newest `CHAIN_DEPTH` positions with this hash (the
+        // nearest on a tie).
+        let mut best: Option<(usize, usize)> = None;
+        let mut candidate = head[hash(v)];
+        for _ in 0..CHAIN_DEPTH {
+            if candidate == NO_POSITION || i - candidate > MAX_DISTANCE {
+                break;
+            }
+            if read3(input, candidate) == v {
+                let len =
+                    MIN_MATCH + common_prefix(input, candidate + MIN_MATCH, i + MIN_MATCH, max_len - MIN_MATCH);
+                if best.is_none_or(|(l, _)| len > l) {
+                    best = Some((len, candidate));
+                }
+                if len == max_len {
+                    break;
+                }
+            }
+            candidate = older[candidate];
+        }
+        enter(&mut head, &mut older, i);
+        let Some((len, from)) = best else {
             i += 1;
             continue;
-        }
-        let max_len = MAX_MATCH.min(n - i);
-        let len = MIN_MATCH + common_prefix(input, candidate + MIN_MATCH, i + MIN_MATCH, max_len - MIN_MATCH);
+        };
         push_literals(&mut out, &input[literal_start..i]);
-        push_reference(&mut out, len, i - candidate);
+        push_reference(&mut out, len, i - from);
         let end = i + len;
         for j in (i + 1).max(end.saturating_sub(HASHED_AT_MATCH_END))..end.min(n.saturating_sub(MIN_MATCH - 1)) {
-            table[hash(read3(input, j))] = j;
+            enter(&mut head, &mut older, j);
         }
         i = end;
         literal_start = end;
@@ -298,6 +331,16 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn periodic_data_whose_prefix_recurs_within_the_period_still_packs() {
+        // The case proptest found: the pattern's first three bytes recur three bytes in, so the
+        // newest position with that prefix is in the wrong phase.
+        let data: Vec<u8> = [2u8, 0, 3, 2, 0, 3, 3, 3, 3].iter().copied().cycle().take(9 * 112).collect();
+        let packed = compress(&data);
+        assert!(packed.len() * 2 < data.len(), "{} -> {}", data.len(), packed.len());
+        assert_eq!(decompress(&packed, data.len()).unwrap(), data);
+    }
 
     #[test]
     fn empty_round_trip() {
