@@ -24,7 +24,7 @@
 //!
 //! A greedy single-pass matcher: a hash of the next three bytes indexes a table holding the last
 //! position where that hash was seen, and each entered position links to the one entered
-//! before it with the same hash. The newest [`CHAIN_DEPTH`] of them within the 8192-byte window
+//! before it with the same hash. The newest `CHAIN_DEPTH` (16) of them within the 8192-byte window
 //! whose bytes match are extended as far as they go (up to 264 bytes) and the longest is emitted
 //! as a back reference; with none, the byte joins the pending literal run (flushed in runs of
 //! at most 32). Re-encoding `data/pcl/milk_cartoon_all_small_clorox.pcd` (`drivers/benches/
