@@ -1,4 +1,8 @@
 //! `dorsal eval`: accuracy of the perception pipeline on every simulated Table 1 target.
+//!
+//! Columns: `dim` is Table 1's grasping dimension; `err_med` / `err_p90` the absolute error of
+//! the measured grasping dimension against each frame's true one (for a box, the width of the true
+//! box's aimed face from that frame, see [`super::sweep`]); `t1_p90` the p90 against Table 1's.
 
 use anyhow::Result;
 use clap::Args;
@@ -36,11 +40,16 @@ pub struct Accuracy {
     pub target_hit_rate: f64,
     /// Fraction of frames with no model at all.
     pub no_model_rate: f64,
-    /// Median absolute grasping-dimension error over frames with the right kind, mm.
+    /// Median absolute grasping-dimension error over frames with the right kind, against each
+    /// frame's true grasping dimension ([`super::sweep`]), mm.
     pub size_error_median_mm: f64,
     /// 90th percentile of the same, mm.
     pub size_error_p90_mm: f64,
-    /// Median signed error (bias), mm.
+    /// Median absolute error against Table 1's grasping dimension instead, mm.
+    pub table1_error_median_mm: f64,
+    /// 90th percentile of the same, mm.
+    pub table1_error_p90_mm: f64,
+    /// Median signed error against the true dimension (bias), mm.
     pub size_bias_mm: f64,
     /// Median total pipeline time, ms.
     pub total_median_ms: f64,
@@ -54,8 +63,10 @@ pub fn accuracy(frames: &[&FrameOutcome]) -> Accuracy {
     let right: Vec<&&FrameOutcome> =
         frames.iter().filter(|f| f.result.primitive().map(|p| p.kind()) == Some(f.truth.kind)).collect();
     let signed: Vec<f64> =
-        right.iter().filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.truth.grasp_dim_mm))).collect();
+        right.iter().filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.true_grasp_dim_mm))).collect();
     let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
+    let table1: Vec<f64> =
+        right.iter().filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.truth.grasp_dim_mm).abs())).collect();
     let totals: Vec<f64> = frames.iter().map(|f| f64::from(f.result.timings.total_ms)).collect();
     Accuracy {
         frames: frames.len(),
@@ -64,6 +75,8 @@ pub fn accuracy(frames: &[&FrameOutcome]) -> Accuracy {
         no_model_rate: frames.iter().filter(|f| f.result.primitive().is_none()).count() as f64 / n,
         size_error_median_mm: median(abs.clone()),
         size_error_p90_mm: quantile(abs, 0.9),
+        table1_error_median_mm: median(table1.clone()),
+        table1_error_p90_mm: quantile(table1, 0.9),
         size_bias_mm: median(signed),
         total_median_ms: median(totals.clone()),
         total_p99_ms: quantile(totals, 0.99),
@@ -77,6 +90,7 @@ fn accuracy_json(a: &Accuracy) -> Value {
         "no_model_rate": a.no_model_rate,
         "size_error_mm": {"median": num(a.size_error_median_mm), "p90": num(a.size_error_p90_mm),
                           "bias_median": num(a.size_bias_mm)},
+        "table1_error_mm": {"median": num(a.table1_error_median_mm), "p90": num(a.table1_error_p90_mm)},
         "total_ms": {"median": num(a.total_median_ms), "p99": num(a.total_p99_ms)},
     })
 }
@@ -139,12 +153,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>7}  models",
-        "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t_med"
+        "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>8} {:>7}  models",
+        "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t1_p90", "t_med"
     );
     for (scene, place, t, a, kinds) in &rows {
         println!(
-            "{:<10} {:>2} {:02} {:<17} {:<8} {:>5.0} {:>7.1} {:>7.1} {:>8.2} {:>8.2} {:>7.3}  {}",
+            "{:<10} {:>2} {:02} {:<17} {:<8} {:>5.0} {:>7.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>7.3}  {}",
             scene,
             place,
             t.object_id,
@@ -155,18 +169,21 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             a.target_hit_rate * 100.0,
             a.size_error_median_mm,
             a.size_error_p90_mm,
+            a.table1_error_p90_mm,
             a.total_median_ms,
             kinds.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
         );
     }
     println!(
-        "overall: {} frames, model kind right {:.1} %, target hit {:.1} %, grasping dimension error median {:.2} mm, p90 {:.2} mm (bias {:+.2} mm), total time median {:.3} ms, p99 {:.3} ms",
+        "overall: {} frames, model kind right {:.1} %, target hit {:.1} %, grasping dimension error median {:.2} mm, p90 {:.2} mm (bias {:+.2} mm; against Table 1: median {:.2} mm, p90 {:.2} mm), total time median {:.3} ms, p99 {:.3} ms",
         overall.frames,
         overall.kind_accuracy * 100.0,
         overall.target_hit_rate * 100.0,
         overall.size_error_median_mm,
         overall.size_error_p90_mm,
         overall.size_bias_mm,
+        overall.table1_error_median_mm,
+        overall.table1_error_p90_mm,
         overall.total_median_ms,
         overall.total_p99_ms
     );

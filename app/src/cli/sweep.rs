@@ -7,14 +7,24 @@
 //! further out than the grasp), the camera displaced up to 8 mm sideways from the aim line (a
 //! user's aim is never exact; the paper notes aiming "in the vicinity" works), and the wrist at
 //! any angle of its range (the pipeline must not depend on the camera's roll).
+//!
+//! ## The grasping dimension's ground truth, per frame
+//! For a sphere or cylinder it is Table 1's diameter. For a box it is the width of the face of
+//! the TRUE box that the paper's ray casting (section 2.4, [`aimed_face`]) picks from this frame's
+//! socket pose: the measurement the pipeline is asked for. Table 1's width is the face of the
+//! intended approach; the socket Z axis sits 35 mm from the optical axis (the camera mount) and
+//! turns with the wrist, so on a thin box (the 25 mm pill box 13) it passes over the end face onto
+//! the top face in some frames, and Table 1's 25 mm is then not what a perfect perception would
+//! report (65 mm). `dorsal eval` reports the error against both.
 
 use anyhow::Result;
-use dorsal_core::geometry::Isometry3;
+use dorsal_core::geometry::{Isometry3, UnitVec3};
+use dorsal_core::perception::aimed_face::{AimedFaceParams, aimed_face};
 use dorsal_core::perception::pipeline::{PerceptionResult, PipelineParams, perceive};
 use dorsal_core::rng::SeededRng;
-use dorsal_core::shapes::Primitive;
+use dorsal_core::shapes::{Cuboid, ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::sim::{D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, scene_ids};
+use dorsal_drivers::sim::{D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, ScenePart, scene_ids};
 use glam::Vec3;
 
 use super::sim_view::SimView;
@@ -47,6 +57,8 @@ pub struct FrameOutcome {
     pub target_hit: bool,
     /// The measured grasping dimension (diameter, or aimed face width), millimetres.
     pub grasp_dim_mm: Option<f32>,
+    /// This frame's true grasping dimension, millimetres (module docs).
+    pub true_grasp_dim_mm: f32,
     /// CPU time of this thread in the pipeline call (crop to chosen model), milliseconds: the
     /// wall-clock total without the time the thread was not running.
     pub cpu_ms: f64,
@@ -79,6 +91,28 @@ pub fn grasp_dim_mm(result: &PerceptionResult) -> Option<f32> {
             }
         }),
     }
+}
+
+/// The true grasping dimension of `part` seen from this frame (module docs), millimetres:
+/// `table1_mm` for a part that is not a box of the expected kind cuboid, else the width of the true
+/// box's aimed face (`table1_mm` when the box is degenerate).
+pub fn true_grasp_dim_mm(
+    part: &ScenePart,
+    truth: &GroundTruth,
+    world_from_camera: &Isometry3,
+    socket_from_camera: &Isometry3,
+    face: &AimedFaceParams,
+) -> f32 {
+    let table1_mm = truth.grasp_dim_mm;
+    if truth.kind != ModelKind::Cuboid {
+        return table1_mm;
+    }
+    let Some(Primitive::Cuboid(world)) = part.true_primitive() else { return table1_mm };
+    let camera_from_world = world_from_camera.inverse();
+    let [a, b, c] = world.axes.map(|a| UnitVec3::new(camera_from_world.transform_vector(a.get())));
+    let (Some(a), Some(b), Some(c)) = (a, b, c) else { return table1_mm };
+    let camera = Cuboid { center_m: camera_from_world.transform_point(world.center_m), axes: [a, b, c], dims_m: world.dims_m };
+    aimed_face(&camera, socket_from_camera, face).map_or(table1_mm, |f| f.width_m * 1e3)
 }
 
 fn target_hit(result: &PerceptionResult, ideal: &RayCastImage, view: &SimView, k: &dorsal_core::Intrinsics) -> bool {
@@ -132,8 +166,11 @@ pub fn run_target(
         let result = perceive(&cloud, &socket_from_camera, &frame_params);
         let cpu_ms = cpu.elapsed().as_secs_f64() * 1e3;
         let hit = target_hit(&result, &ideal, &view, &frame.intrinsics);
+        let truth = &view.target().ground_truth;
+        let part = &view.scene.parts[view.target().part];
         out.push(FrameOutcome {
-            truth: view.target().ground_truth.clone(),
+            true_grasp_dim_mm: true_grasp_dim_mm(part, truth, &world_from_camera, &socket_from_camera, &params.face),
+            truth: truth.clone(),
             grasp_dim_mm: grasp_dim_mm(&result),
             target_hit: hit,
             result,

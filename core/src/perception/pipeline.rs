@@ -159,10 +159,13 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
     // segmentation on the voxel grid and choose again (see `FallbackParams`).
     let seg_params = &params.segmentation;
     let coarse = seg_params.vccs_voxel_m.is_finite() && seg_params.vccs_voxel_m > seg_params.voxel.leaf_m;
-    let merged = target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
-        is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
-    });
-    if coarse && seg_params.fallback.enabled && merged {
+    // Checked only where it can act: the check costs about 1.2 M instructions per frame.
+    let merged = coarse
+        && seg_params.fallback.enabled
+        && target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
+            is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
+        });
+    if merged {
         let coarse_timings = segmentation.timings;
         segmentation = segment(cloud, &SegmentationParams { vccs_voxel_m: seg_params.voxel.leaf_m, ..*seg_params });
         segmentation.fell_back_to_leaf = true;
