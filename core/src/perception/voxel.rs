@@ -80,6 +80,156 @@ pub fn voxel_grid_indexed(points_m: &[Vec3], params: &VoxelGridParams) -> (Voxel
     build_grid(points_m, params, true)
 }
 
+/// Most cells of [`coarse_grid`]'s per-slab table (256 KiB): a wider x-y key range takes the
+/// general path.
+const COARSE_SLAB_MAX_CELLS: u64 = 1 << 16;
+
+/// How close `leaf / fine leaf` must be to a whole number for [`coarse_grid`] to nest the grids
+/// (relative): 2 mm and 4 mm are exact in binary to this.
+const NESTED_RATIO_TOLERANCE: f32 = 1e-4;
+
+/// The grid of `fine`'s voxels at the coarser `params.leaf_m`, and the coarse cell of each fine
+/// voxel; each cell's centroid is the mean of its fine voxels' centroids (unweighted), its count
+/// their number.
+///
+/// When `params.leaf_m` is a whole multiple `f` of the fine leaf, the grids nest: a fine voxel
+/// `(i, j, k)` belongs to the coarse cell `(i div f, j div f, k div f)` that contains it. (Binning
+/// the fine centroids, [`voxel_grid_indexed`], gives the same cells except where a centroid lies on
+/// a cell face: with depth quantised to 1 mm, a whole slab of centroids lies exactly on a 4 mm face,
+/// and rounding then splits it between two cells.) Along the fine `(k, j, i)` order the coarse `K`
+/// never decreases, so the cells come slab by slab: a slab's fine voxels are binned through a dense
+/// `(J, I)` table of the key range (a few KiB, kept in cache and cleared cell by cell), and only the
+/// slab's occupied cells are sorted: no sort of all voxels. Other leaves (or a very wide x-y range)
+/// bin the fine centroids with [`voxel_grid_indexed`].
+pub fn coarse_grid(fine: &VoxelGrid, params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
+    coarse_by_slabs(fine, params).unwrap_or_else(|| voxel_grid_indexed(&fine.centroids_m, params))
+}
+
+fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelGrid, Vec<u32>)> {
+    let leaf = params.leaf_m;
+    let n = fine.len();
+    let ratio = leaf / fine.leaf_m;
+    let factor = ratio.round();
+    if !(ratio.is_finite() && factor >= 1.0 && (ratio - factor).abs() <= NESTED_RATIO_TOLERANCE * ratio)
+        || n == 0
+        || u32::try_from(n).ok()? == u32::MAX
+        || fine.centroids_m.len() != n
+    {
+        return None;
+    }
+    let factor = factor as i32;
+    let mut keys: Vec<VoxelKey> = Vec::with_capacity(n);
+    let mut lo = [i32::MAX; 2];
+    let mut hi = [i32::MIN; 2];
+    for k in &fine.keys {
+        let k = k.map(|c| c.div_euclid(factor));
+        for a in 0..2 {
+            lo[a] = lo[a].min(k[a]);
+            hi[a] = hi[a].max(k[a]);
+        }
+        keys.push(k);
+    }
+    let dx = (i64::from(hi[0]) - i64::from(lo[0]) + 1) as u64;
+    let dy = (i64::from(hi[1]) - i64::from(lo[1]) + 1) as u64;
+    if dx.checked_mul(dy)? > COARSE_SLAB_MAX_CELLS {
+        return Some(nested_by_sort(fine, &keys, leaf));
+    }
+    let cell_of = |k: &VoxelKey| ((i64::from(k[1]) - i64::from(lo[1])) as u64 * dx + (i64::from(k[0]) - i64::from(lo[0])) as u64) as usize;
+    // Per (J, I) cell of the current slab: 0, or the open cell's slot + 1.
+    let mut table = vec![0u32; (dx * dy) as usize];
+    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    let mut map = vec![0u32; n];
+    // The current slab's open cells: table cell, sum, count; and the slot of each fine voxel.
+    let mut open: Vec<(u32, Vec3, u32)> = Vec::new();
+    let mut slot_of: Vec<u32> = Vec::new();
+    let mut order: Vec<u64> = Vec::new();
+    let mut rank_of_slot: Vec<u32> = Vec::new();
+    let mut start = 0;
+    while start < n {
+        let slab = keys[start][2];
+        let mut end = start;
+        open.clear();
+        slot_of.clear();
+        // Runs of consecutive voxels with the same key are summed first, as the general path does.
+        while end < n && keys[end][2] == slab {
+            let k = keys[end];
+            let mut run_sum = fine.centroids_m[end];
+            let mut run_len = 1u32;
+            let mut next = end + 1;
+            while next < n && keys[next] == k {
+                run_sum += fine.centroids_m[next];
+                run_len += 1;
+                next += 1;
+            }
+            let cell = cell_of(&k);
+            let slot = match table[cell] {
+                0 => {
+                    open.push((cell as u32, Vec3::ZERO + run_sum, run_len));
+                    table[cell] = open.len() as u32;
+                    open.len() - 1
+                }
+                t => {
+                    let o = &mut open[t as usize - 1];
+                    o.1 += run_sum;
+                    o.2 += run_len;
+                    t as usize - 1
+                }
+            };
+            slot_of.extend(std::iter::repeat_n(slot as u32, (next - end) as usize));
+            end = next;
+        }
+        order.clear();
+        order.extend(open.iter().enumerate().map(|(slot, o)| (u64::from(o.0) << 32) | slot as u64));
+        order.sort_unstable();
+        rank_of_slot.clear();
+        rank_of_slot.resize(open.len(), 0);
+        let base = grid.keys.len() as u32;
+        for (rank, &x) in order.iter().enumerate() {
+            let slot = (x & u64::from(u32::MAX)) as usize;
+            let (cell, sum, count) = open[slot];
+            table[cell as usize] = 0;
+            let cell = u64::from(cell);
+            grid.keys.push([(cell % dx) as i32 + lo[0], (cell / dx) as i32 + lo[1], slab]);
+            grid.centroids_m.push(sum / count as f32);
+            grid.point_counts.push(count);
+            rank_of_slot[slot] = base + rank as u32;
+        }
+        for (v, &slot) in (start..end).zip(&slot_of) {
+            map[v] = rank_of_slot[slot as usize];
+        }
+        start = end;
+    }
+    Some((grid, map))
+}
+
+/// [`coarse_grid`]'s nested cells for a wide x-y range: the fine voxels sorted by their parent
+/// keys `parents` and summed in that order.
+fn nested_by_sort(fine: &VoxelGrid, parents: &[VoxelKey], leaf: f32) -> (VoxelGrid, Vec<u32>) {
+    let order = sort_by_key3(parents);
+    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    let mut map = vec![0u32; parents.len()];
+    for &t in &order {
+        let k = parents[t as usize];
+        let c = fine.centroids_m[t as usize];
+        match (grid.keys.last(), grid.centroids_m.last_mut(), grid.point_counts.last_mut()) {
+            (Some(last), Some(sum), Some(count)) if *last == k => {
+                *sum += c;
+                *count += 1;
+            }
+            _ => {
+                grid.keys.push(k);
+                grid.centroids_m.push(c);
+                grid.point_counts.push(1);
+            }
+        }
+        map[t as usize] = grid.keys.len() as u32 - 1;
+    }
+    for (sum, &count) in grid.centroids_m.iter_mut().zip(&grid.point_counts) {
+        *sum /= count as f32;
+    }
+    (grid, map)
+}
+
 /// The grid, and the point-to-voxel map when `want_map` (else an empty map).
 fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (VoxelGrid, Vec<u32>) {
     let leaf = params.leaf_m;
@@ -691,6 +841,51 @@ mod tests {
             assert!(grid.centroids_m[v].cmple(lo + params.leaf_m + 1e-6).all());
         }
         assert_eq!(grid.point_counts.iter().sum::<u32>() as usize, points.len());
+    }
+
+    #[test]
+    fn coarse_grid_nests_the_fine_voxels_in_their_parent_cells() {
+        let mut rng = SeededRng::new(11);
+        // A dense blob, a sparse spread (wider than the slab table at 2 mm x 2), and a noisy slanted surface whose depths are quantised to
+        // 1 mm like a D435's (whole slabs of centroids on 4 mm faces).
+        let mut clouds = vec![random_points(&mut rng, 20_000, 0.02), random_points(&mut rng, 3_000, 0.6)];
+        clouds.push(
+            (0..8_000)
+                .map(|i| {
+                    let (u, v) = ((i % 100) as f32 * 1e-3, (i / 100) as f32 * 1e-3);
+                    let z = 0.2 + 0.3 * u + (5e-4 * rng.gaussian()) as f32;
+                    Vec3::new(u - 0.05, v - 0.04, (z * 1e3).round() * 1e-3)
+                })
+                .collect(),
+        );
+        for (c, points) in clouds.iter().enumerate() {
+            let fine = voxel_grid(points, &VoxelGridParams::default());
+            for factor in [2, 3, 4] {
+                let params = VoxelGridParams { leaf_m: fine.leaf_m * factor as f32 };
+                let (coarse, map) = coarse_grid(&fine, &params);
+                let mut reference = std::collections::BTreeMap::<(i32, i32, i32), (glam::DVec3, u32)>::new();
+                for (k, p) in fine.keys.iter().zip(&fine.centroids_m) {
+                    let q = k.map(|x| x.div_euclid(factor));
+                    let e = reference.entry((q[2], q[1], q[0])).or_insert((glam::DVec3::ZERO, 0));
+                    e.0 += p.as_dvec3();
+                    e.1 += 1;
+                }
+                assert_eq!(coarse.len(), reference.len(), "cloud {c} factor {factor}");
+                for (v, ((kk, kj, ki), (sum, count))) in reference.iter().enumerate() {
+                    assert_eq!(coarse.keys[v], [*ki, *kj, *kk]);
+                    assert_eq!(coarse.point_counts[v], *count);
+                    assert!((coarse.centroids_m[v] - (*sum / f64::from(*count)).as_vec3()).length() < 1e-6);
+                }
+                for (f, &cell) in map.iter().enumerate() {
+                    assert_eq!(coarse.keys[cell as usize], fine.keys[f].map(|x| x.div_euclid(factor)));
+                }
+            }
+            // A leaf that is not a whole multiple bins the centroids instead.
+            let odd = VoxelGridParams { leaf_m: 0.005 };
+            assert_eq!(coarse_grid(&fine, &odd), voxel_grid_indexed(&fine.centroids_m, &odd));
+        }
+        let empty = coarse_grid(&VoxelGrid::default(), &VoxelGridParams { leaf_m: 0.004 });
+        assert!(empty.0.is_empty() && empty.1.is_empty());
     }
 
     #[test]
