@@ -179,3 +179,57 @@ pub fn run_target(
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The true dimensions of `scene`/`place` over the wrist range at the grasping distance, with
+    /// the camera moved `lateral_m` along the approach's `up` direction.
+    fn true_dims(scene: &str, place: u8, lateral_m: f32) -> Vec<f32> {
+        let view = SimView::new(scene, Some(place)).expect("scene");
+        let dir = view.target().approach_dir.get();
+        let up = dir.cross(dir.any_orthonormal_vector());
+        let part = &view.scene.parts[view.target().part];
+        (0..=8)
+            .map(|i| {
+                let mut pose = view.pose(view.path.end_distance_m(), view.range.denormalise(i as f32 / 8.0));
+                pose.world_from_socket = Isometry3::from_translation(up * lateral_m) * pose.world_from_socket;
+                let (world_from_camera, socket_from_camera) = view.camera(&pose);
+                true_grasp_dim_mm(
+                    part,
+                    &view.target().ground_truth,
+                    &world_from_camera,
+                    &socket_from_camera,
+                    &AimedFaceParams::default(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_box_is_measured_by_the_face_the_socket_ray_meets() {
+        // Object 13, the 101 x 65 x 25 mm pill box lying flat, approached from its 65 x 25 mm end:
+        // every face the ray can meet has width 25 mm (the end face, the long sides) or 65 mm (the
+        // top); aimed at its centre the end face, Table 1's 25 mm, is met at some wrist angle.
+        let mut seen = Vec::new();
+        for lateral_m in [-0.02, -0.01, 0.0, 0.01, 0.02] {
+            for d in true_dims("phase2/B", 1, lateral_m) {
+                assert!((d - 25.0).abs() < 0.5 || (d - 65.0).abs() < 0.5, "pill box face width {d} mm");
+                seen.push(d);
+            }
+        }
+        assert!(seen.iter().any(|d| (d - 25.0).abs() < 0.5), "{seen:?}");
+        // Raised 20 mm over the aim line the socket ray runs above the 25 mm end onto the top.
+        assert!(true_dims("phase2/B", 1, 0.02).iter().chain(&true_dims("phase2/B", 1, -0.02)).any(|d| (d - 65.0).abs() < 0.5), "{seen:?}");
+    }
+
+    #[test]
+    fn spheres_and_cylinders_keep_table_1s_diameter() {
+        for (scene, place, table1_mm) in [("phase1/04", 1, 33.0), ("phase1/03", 1, 53.0)] {
+            for d in true_dims(scene, place, 0.01) {
+                assert!((d - table1_mm).abs() < 1e-3, "{scene}: {d} mm");
+            }
+        }
+    }
+}

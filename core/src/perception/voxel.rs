@@ -175,7 +175,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
                     t as usize - 1
                 }
             };
-            slot_of.extend(std::iter::repeat_n(slot as u32, (next - end) as usize));
+            slot_of.extend(std::iter::repeat_n(slot as u32, next - end));
             end = next;
         }
         order.clear();
@@ -246,6 +246,14 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
     // With `want_map`: the run of each input point (`u32::MAX` when not finite).
     let mut run_of_point: Vec<u32> = Vec::with_capacity(if want_map { points_m.len() } else { 0 });
     let inv3 = Vec3A::splat(inv);
+    // The current run, kept in registers: the floor of its scaled points (NaN before the first
+    // point, equal to nothing), their sum and count. A point continues the run when its floor
+    // equals the run's, one SIMD compare; the integer key is made once per run. (Equal floors are
+    // equal keys; two floors beyond the i32 range that saturate to one key make two runs, which the
+    // sort then merges.) Callgrind: see the README's Measured section.
+    let mut run_floor = Vec3A::NAN;
+    let mut run_sum = Vec3A::ZERO;
+    let mut run_len = 0u32;
     for p in points_m {
         let q = Vec3A::from(*p);
         if !q.is_finite() {
@@ -254,32 +262,49 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
             }
             continue;
         }
-        let k = key_of(q * inv3);
-        match (keys.last(), sums.last_mut()) {
-            (Some(last), Some(run)) if *last == k => {
-                run.0 += *p;
-                run.1 += 1;
+        let f = (q * inv3).floor();
+        if f.cmpeq(run_floor).all() {
+            run_sum += q;
+            run_len += 1;
+        } else {
+            if run_len > 0 {
+                keys.push(key_of_floor(run_floor));
+                sums.push((Vec3::from(run_sum), run_len));
             }
-            _ => {
-                keys.push(k);
-                sums.push((*p, 1));
-            }
+            run_floor = f;
+            run_sum = q;
+            run_len = 1;
         }
         if want_map {
-            run_of_point.push(keys.len() as u32 - 1);
+            // The current run is pushed next, at index `keys.len()`.
+            run_of_point.push(keys.len() as u32);
         }
+    }
+    if run_len > 0 {
+        keys.push(key_of_floor(run_floor));
+        sums.push((Vec3::from(run_sum), run_len));
     }
     if keys.is_empty() {
         return (empty, empty_map());
     }
-    let order = sort_by_key3(&keys);
+    let (grid, voxel_of_run) = runs_by_sort(&keys, &sums, leaf, want_map);
+    let map = run_of_point
+        .iter()
+        .map(|&r| if r == u32::MAX { u32::MAX } else { voxel_of_run[r as usize] })
+        .collect();
+    (grid, map)
+}
+
+/// The grid of the runs (keys and sums) by sorting them ([`sort_by_key3`]), and with `want_map`
+/// the voxel of each run.
+fn runs_by_sort(keys: &[VoxelKey], sums: &[(Vec3, u32)], leaf: f32, want_map: bool) -> (VoxelGrid, Vec<u32>) {
+    let order = sort_by_key3(keys);
     let mut grid = VoxelGrid {
         leaf_m: leaf,
         keys: Vec::with_capacity(keys.len()),
         centroids_m: Vec::with_capacity(keys.len()),
         point_counts: Vec::with_capacity(keys.len()),
     };
-    // With `want_map`: the voxel of each run.
     let mut voxel_of_run: Vec<u32> = vec![0; if want_map { keys.len() } else { 0 }];
     let mut run_key: Option<VoxelKey> = None;
     let mut sum = Vec3::ZERO;
@@ -308,21 +333,16 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
         grid.centroids_m.push(sum / count as f32);
         grid.point_counts.push(count);
     }
-    let map = run_of_point
-        .iter()
-        .map(|&r| if r == u32::MAX { u32::MAX } else { voxel_of_run[r as usize] })
-        .collect();
-    (grid, map)
+    (grid, voxel_of_run)
 }
 
-/// `floor(t)` per axis as `i32` (saturating; `t` finite), without a libm call: glam's SIMD
-/// floor (exact for every finite value: it truncates below 2^23 and corrects down, and passes
-/// larger values, which are integers already) and a saturating cast. The same keys as a scalar
-/// `t as i32` corrected by one below a negative fraction, in about half the instructions
-/// (callgrind: the point loop of the grid went from about 100 to about 70 instructions).
+/// The key of `f = t.floor()`: `floor(t)` per axis as `i32` (saturating; `t` finite). The floor is
+/// glam's SIMD floor, without a libm call (exact for every finite value: it truncates below 2^23
+/// and corrects down, and passes larger values, which are integers already); then saturating
+/// casts. The same keys as a scalar `t as i32` corrected by one below a negative fraction, in
+/// about half the instructions.
 #[inline]
-fn key_of(t: Vec3A) -> VoxelKey {
-    let f = t.floor();
+fn key_of_floor(f: Vec3A) -> VoxelKey {
     [f.x as i32, f.y as i32, f.z as i32]
 }
 
@@ -965,7 +985,7 @@ mod tests {
         ];
         let floor_sat = |t: f32| (t.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
         for &x in &values {
-            let k = key_of(Vec3A::new(x, -x, x * 0.5));
+            let k = key_of_floor(Vec3A::new(x, -x, x * 0.5).floor());
             assert_eq!(k, [floor_sat(x), floor_sat(-x), floor_sat(x * 0.5)], "{x}");
         }
     }
