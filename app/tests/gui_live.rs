@@ -91,6 +91,11 @@ fn starts_on_phase1_object_01_perceives_and_a_pipeline_slider_reaches_the_runtim
     wait_for(&mut h, "the perception thread applying the update", |b| {
         b.snapshot().perception.as_ref().is_some_and(|p| p.params_generation >= 1)
     });
+    // The supervoxel cell (4 mm by default) is tuned the same way.
+    h.query_all_by_label("supervoxel cell mm").next().expect("the cell slider").set_value_accesskit(2.0);
+    h.run_steps(2);
+    let sent = live(&mut h).running().map(|r| r.perception_sent.pipeline.segmentation.vccs_voxel_m);
+    assert!(sent.is_some_and(|v| (v - 0.002).abs() < 1e-6), "the new cell size was queued: {sent:?}");
 }
 
 #[test]

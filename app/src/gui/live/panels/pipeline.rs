@@ -23,6 +23,8 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         changed |= scaled_slider(ui, &mut seg.crop.max_m.z, 1e3, 150.0..=800.0, "crop far z mm");
         ui.label(RichText::new("Segmentation").strong());
         changed |= scaled_slider(ui, &mut seg.voxel.leaf_m, 1e3, 1.0..=10.0, "voxel leaf mm");
+        // At most the leaf runs VCCS and LCCP on the voxels themselves.
+        changed |= scaled_slider(ui, &mut seg.vccs_voxel_m, 1e3, 1.0..=10.0, "supervoxel cell mm");
         changed |= scaled_slider(ui, &mut seg.supervoxel.seed_resolution_m, 1e3, 2.0..=40.0, "supervoxel seed mm");
         changed |= ui.add(egui::Slider::new(&mut seg.supervoxel.spatial_importance, 0.0..=10.0).text("spatial importance")).changed();
         changed |= ui.add(egui::Slider::new(&mut seg.supervoxel.normal_importance, 0.0..=10.0).text("normal importance")).changed();
