@@ -22,6 +22,11 @@ pub struct BenchArgs {
     /// Pipeline parameters (JSON); defaults otherwise.
     #[arg(long)]
     pub params: Option<std::path::PathBuf>,
+    /// Pipeline runs per frame; each frame counts its fastest run (the same result every run).
+    /// More than 1 filters out the stalls of a shared or virtual machine, which single runs
+    /// include; the p99 then shows the pipeline's own heavy frames.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -45,6 +50,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if args.frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
+    if args.repeat == 0 {
+        anyhow::bail!("--repeat must be at least 1");
+    }
     let mut params = load_params(args.params.as_ref())?;
     params.seed = args.seed;
     params.parallel_fit = false;
@@ -57,7 +65,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         if !args.json {
             eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
         }
-        let outcomes = pool.install(|| run_target(scene, *place, args.frames, args.seed, &params, &jitter))?;
+        let outcomes =
+            pool.install(|| run_target(scene, *place, args.frames, args.seed, &params, &jitter, args.repeat))?;
         timings.extend(outcomes.iter().map(|o| o.result.timings));
         cpu_ms.extend(outcomes.iter().map(|o| o.cpu_ms));
     }
@@ -86,12 +95,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         for (name, med, p99, max) in &rows {
             stages_json.insert((*name).to_owned(), json!({"median_ms": med, "p99_ms": p99, "max_ms": max}));
         }
-        let out = json!({"frames": timings.len(), "machine": machine(), "threads": 1, "build": profile,
-                         "stages": Value::Object(stages_json)});
+        let out = json!({"frames": timings.len(), "repeat": args.repeat, "machine": machine(), "threads": 1,
+                         "build": profile, "stages": Value::Object(stages_json)});
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!("{} frames, one thread, {profile} build, on {}", timings.len(), machine());
+    let runs = if args.repeat > 1 { format!(", each the fastest of {} runs", args.repeat) } else { String::new() };
+    println!("{} frames{runs}, one thread, {profile} build, on {}", timings.len(), machine());
     println!("{:<9} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
     for (name, med, p99, max) in rows {
         println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");

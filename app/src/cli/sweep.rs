@@ -132,7 +132,10 @@ fn target_hit(result: &PerceptionResult, ideal: &RayCastImage, view: &SimView, k
     2 * on_part > points.len()
 }
 
-/// Runs `frames` frames of one target.
+/// Runs `frames` frames of one target. Each frame runs through the pipeline `repeat` times (at
+/// least once): the result is the same every time (the pipeline is deterministic), and the frame
+/// keeps the stage timings of its fastest run and the smallest CPU time, which filters out the
+/// stalls a shared machine adds to single runs.
 pub fn run_target(
     scene: &str,
     place: u8,
@@ -140,6 +143,7 @@ pub fn run_target(
     seed: u64,
     params: &PipelineParams,
     jitter: &JitterParams,
+    repeat: usize,
 ) -> Result<Vec<FrameOutcome>> {
     let view = SimView::new(scene, Some(place))?;
     let sim = D435Sim::new(D435SimParams::default(), seed)?;
@@ -163,8 +167,16 @@ pub fn run_target(
         let cloud = frame.to_point_cloud();
         let frame_params = PipelineParams { seed: params.seed.wrapping_add(k as u64), ..params.clone() };
         let cpu = cpu_time::ThreadTime::now();
-        let result = perceive(&cloud, &socket_from_camera, &frame_params);
-        let cpu_ms = cpu.elapsed().as_secs_f64() * 1e3;
+        let mut result = perceive(&cloud, &socket_from_camera, &frame_params);
+        let mut cpu_ms = cpu.elapsed().as_secs_f64() * 1e3;
+        for _ in 1..repeat {
+            let cpu = cpu_time::ThreadTime::now();
+            let again = perceive(&cloud, &socket_from_camera, &frame_params);
+            cpu_ms = cpu_ms.min(cpu.elapsed().as_secs_f64() * 1e3);
+            if again.timings.total_ms < result.timings.total_ms {
+                result.timings = again.timings;
+            }
+        }
         let hit = target_hit(&result, &ideal, &view, &frame.intrinsics);
         let truth = &view.target().ground_truth;
         let part = &view.scene.parts[view.target().part];
