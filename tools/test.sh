@@ -34,6 +34,15 @@ if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "${XDG_RUNTIME_DIR}" ]; then
   XDG_RUNTIME_DIR="$(mktemp -d)"; chmod 700 "$XDG_RUNTIME_DIR"; export XDG_RUNTIME_DIR
 fi
 
+# Property tests draw new cases for every commit but the same cases for the same commit: the
+# seed comes from the commit hash, and a red run is reproduced by exporting the printed seed.
+if [ -z "${PROPTEST_RNG_SEED:-}" ]; then
+  head_hex=$(git rev-parse --short=15 HEAD 2>/dev/null || echo 1)
+  PROPTEST_RNG_SEED=$((16#$head_hex))
+fi
+export PROPTEST_RNG_SEED
+echo "== property tests seeded with PROPTEST_RNG_SEED=$PROPTEST_RNG_SEED"
+
 echo "== build"
 cargo build --workspace --all-targets --locked
 echo "== live RealSense source type-checks without librealsense (docs-only bindings)"
