@@ -8,8 +8,8 @@
 //! 2013, section 3), and LCCP only ever looks at supervoxels (Stein et al. CVPR 2014): neither
 //! needs the 2 mm voxels the fits see. With `vccs_voxel_m > voxel.leaf_m` (the default, 4 mm)
 //! the voxels are grouped again into cells of `vccs_voxel_m` ([`super::voxel::coarse_grid`]: each
-//! 2 mm voxel in the 4 mm cell that contains it, counting once); adjacency, normals, supervoxels and LCCP run on the cells, and every
-//! voxel takes its cell's supervoxel, segment and normal. Each supervoxel's plane normal, which
+//! 2 mm voxel in the 4 mm cell that contains it, counting once); adjacency, normals, supervoxels
+//! and LCCP run on the cells, and every voxel takes its cell's supervoxel, segment and normal. Each supervoxel's plane normal, which
 //! LCCP compares, is fitted to its 2 mm voxels
 //! ([`super::supervoxel::plane_normals_of_points`]): a supervoxel of 8-9 mm spans too few cells
 //! for a plane. The minimum segment size counts 2 mm voxels, as before. `vccs_voxel_m <=
@@ -282,11 +282,13 @@ pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParam
     let Some(mut plane) = pca_plane(&pts) else { return false };
     let mut keep: Vec<glam::DVec3> = Vec::with_capacity(n);
     let mut d: Vec<f64> = Vec::with_capacity(n);
+    let mut selected: Vec<f64> = Vec::with_capacity(n);
     for _ in 0..params.trim_iterations {
         let (mean, normal) = plane;
         d.clear();
         d.extend(pts.iter().map(|p| (*p - mean).dot(normal).abs()));
-        let median = *d.clone().select_nth_unstable_by(pts.len() / 2, f64::total_cmp).1;
+        selected.clone_from(&d);
+        let median = *selected.select_nth_unstable_by(pts.len() / 2, f64::total_cmp).1;
         keep.clear();
         keep.extend(pts.iter().zip(&d).filter(|(_, d)| **d <= median).map(|(p, _)| *p));
         let Some(refit) = pca_plane(&keep) else { return false };

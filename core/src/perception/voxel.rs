@@ -134,7 +134,10 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     if dx.checked_mul(dy)? > COARSE_SLAB_MAX_CELLS {
         return Some(nested_by_sort(fine, &keys, leaf));
     }
-    let cell_of = |k: &VoxelKey| ((i64::from(k[1]) - i64::from(lo[1])) as u64 * dx + (i64::from(k[0]) - i64::from(lo[0])) as u64) as usize;
+    let cell_of = |k: &VoxelKey| {
+        let (i, j) = ((i64::from(k[0]) - i64::from(lo[0])) as u64, (i64::from(k[1]) - i64::from(lo[1])) as u64);
+        (j * dx + i) as usize
+    };
     // Per (J, I) cell of the current slab: 0, or the open cell's slot + 1.
     let mut table = vec![0u32; (dx * dy) as usize];
     let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
@@ -250,7 +253,8 @@ fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (V
     // point, equal to nothing), their sum and count. A point continues the run when its floor
     // equals the run's, one SIMD compare; the integer key is made once per run. (Equal floors are
     // equal keys; two floors beyond the i32 range that saturate to one key make two runs, which the
-    // sort then merges.) Callgrind: see the README's Measured section.
+    // sort then merges.) Callgrind over `dorsal bench --frames 2`: 17.25 -> 17.04 M
+    // instructions per frame for the whole pipeline.
     let mut run_floor = Vec3A::NAN;
     let mut run_sum = Vec3A::ZERO;
     let mut run_len = 0u32;
@@ -866,8 +870,9 @@ mod tests {
     #[test]
     fn coarse_grid_nests_the_fine_voxels_in_their_parent_cells() {
         let mut rng = SeededRng::new(11);
-        // A dense blob, a sparse spread (wider than the slab table at 2 mm x 2), and a noisy slanted surface whose depths are quantised to
-        // 1 mm like a D435's (whole slabs of centroids on 4 mm faces).
+        // A dense blob, a sparse spread (wider than the slab table at 2 mm x 2), and a noisy
+        // slanted surface whose depths are quantised to 1 mm like a D435's (whole slabs of
+        // centroids on 4 mm faces).
         let mut clouds = vec![random_points(&mut rng, 20_000, 0.02), random_points(&mut rng, 3_000, 0.6)];
         clouds.push(
             (0..8_000)
