@@ -9,7 +9,7 @@ use dorsal_app::experiment::{ExperimentParams, RunOptions, SystemFacts, run_expe
 use dorsal_app::runtime::trial::{TrialParams, TrialSpec, run_lockstep_trial};
 
 mod recordings_check;
-use recordings_check::check_recordings;
+use recordings_check::{check_recordings, protocol_dir};
 
 fn small_protocol() -> Protocol {
     Protocol::from_json(
@@ -78,11 +78,7 @@ fn the_hand_keeps_its_configuration_into_the_next_trial() {
 
 #[test]
 fn the_command_writes_the_table_the_analysis_and_the_facts() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let protocol = dir.join("p.json");
-    std::fs::write(&protocol, r#"{"blocks": 2, "items": [{"object": "05"}, {"object": "10"}]}"#).unwrap();
+    let (dir, protocol) = protocol_dir("command", r#"{"blocks": 2, "items": [{"object": "05"}, {"object": "10"}]}"#);
     let out = dir.join("out");
     let run = Command::new(env!("CARGO_BIN_EXE_dorsal"))
         .args(["experiment", "--protocol", protocol.to_str().unwrap(), "--subjects", "3", "--seed", "2"])
@@ -115,11 +111,8 @@ fn run_dorsal(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn recorded_trials_replay_exactly_and_recording_changes_no_decision() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-record-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let protocol = dir.join("p.json");
-    std::fs::write(&protocol, r#"{"blocks": 1, "items": [{"object": "02"}, {"scene": "A", "place": 4}]}"#).unwrap();
+    let (dir, protocol) =
+        protocol_dir("record", r#"{"blocks": 1, "items": [{"object": "02"}, {"scene": "A", "place": 4}]}"#);
     let p = protocol.to_str().unwrap();
     let (plain, recorded) = (dir.join("plain"), dir.join("recorded"));
     let common = ["experiment", "--protocol", p, "--subjects", "2", "--seed", "5", "--quiet"];

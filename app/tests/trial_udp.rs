@@ -9,7 +9,6 @@
 //! rule itself is tested in `trial_link_loss.rs` (a killed hand-sim) and in the runtime's
 //! lockstep tests (a cut link), where the machine's scheduling cannot trip it.
 
-use std::path::PathBuf;
 use std::process::Command;
 use std::sync::Mutex;
 use std::time::Instant;
@@ -17,7 +16,7 @@ use std::time::Instant;
 use serde_json::Value;
 
 mod recordings_check;
-use recordings_check::check_recordings;
+use recordings_check::{check_recordings, protocol_dir};
 
 static REAL_TIME: Mutex<()> = Mutex::new(());
 
@@ -75,11 +74,7 @@ fn the_blue_ball_in_clutter_is_grasped_palmar_over_udp() {
 #[test]
 fn an_experiment_runs_over_udp_in_real_time_and_records_every_trial() {
     let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    let dir: PathBuf = std::env::temp_dir().join(format!("dorsal-experiment-udp-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let protocol = dir.join("p.json");
-    std::fs::write(&protocol, r#"{"blocks": 1, "items": [{"object": "02"}, {"object": "03"}]}"#).unwrap();
+    let (dir, protocol) = protocol_dir("udp", r#"{"blocks": 1, "items": [{"object": "02"}, {"object": "03"}]}"#);
     let out = dir.join("out");
     let started = Instant::now();
     let run = Command::new(env!("CARGO_BIN_EXE_dorsal")).args([

@@ -1,5 +1,16 @@
-//! Shared by the experiment tests: every trial recording named in a trial table opens intact
-//! and replays with zero differences.
+//! Shared by the experiment tests: a fresh folder holding a protocol file, and the check that
+//! every trial recording named in a trial table opens intact and replays with zero differences.
+
+/// An empty folder `dorsal-experiment-<tag>-<pid>` in the temp dir holding `p.json` with
+/// `protocol_json`; returns the folder and the protocol's path.
+pub fn protocol_dir(tag: &str, protocol_json: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("dorsal-experiment-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("the temp folder");
+    let protocol = dir.join("p.json");
+    std::fs::write(&protocol, protocol_json).expect("the protocol file");
+    (dir, protocol)
+}
 
 /// Each recording named in the table opens intact and replays with zero differences.
 pub fn check_recordings(out: &std::path::Path, trials: &[dorsal_core::stats::TrialRecord]) {
