@@ -68,25 +68,31 @@ pub fn symmetric_eigen3(m: DMat3) -> SymmetricEigen3 {
     }
 }
 
+/// The sums of the outer products `d d^T` of `deltas` (offsets from a centre), as the entries
+/// `[xx, xy, xz, yy, yz, zz]` of a symmetric matrix (divide by the count for a covariance; the
+/// form `crate::perception::normals::plane_fit` takes).
+pub fn outer_product_sums(deltas: impl IntoIterator<Item = DVec3>) -> [f64; 6] {
+    let mut c = [0.0f64; 6];
+    for d in deltas {
+        c[0] += d.x * d.x;
+        c[1] += d.x * d.y;
+        c[2] += d.x * d.z;
+        c[3] += d.y * d.y;
+        c[4] += d.y * d.z;
+        c[5] += d.z * d.z;
+    }
+    c
+}
+
 /// Mean and covariance (divided by n) of the finite points; `None` when there are none.
 pub fn covariance_of(points: impl IntoIterator<Item = Vec3>) -> Option<(DVec3, DMat3)> {
     let mut n = 0usize;
     let mut sum = DVec3::ZERO;
-    let mut outer = [0.0f64; 6];
-    for p in points {
-        if !p.is_finite() {
-            continue;
-        }
-        let d = p.as_dvec3();
+    let finite = points.into_iter().filter(|p| p.is_finite()).map(|p| p.as_dvec3()).inspect(|d| {
         n += 1;
-        sum += d;
-        outer[0] += d.x * d.x;
-        outer[1] += d.x * d.y;
-        outer[2] += d.x * d.z;
-        outer[3] += d.y * d.y;
-        outer[4] += d.y * d.z;
-        outer[5] += d.z * d.z;
-    }
+        sum += *d;
+    });
+    let outer = outer_product_sums(finite);
     if n == 0 {
         return None;
     }

@@ -83,21 +83,6 @@ pub struct PlaneFit {
     pub values: [f64; 3],
 }
 
-/// The sums of the outer products `d d^T` of `deltas` (offsets from a centre), as the entries
-/// `[xx, xy, xz, yy, yz, zz]` that [`plane_fit`] takes (divide by the count for a covariance).
-pub fn outer_product_sums(deltas: impl IntoIterator<Item = DVec3>) -> [f64; 6] {
-    let mut c = [0.0f64; 6];
-    for d in deltas {
-        c[0] += d.x * d.x;
-        c[1] += d.x * d.y;
-        c[2] += d.x * d.z;
-        c[3] += d.y * d.y;
-        c[4] += d.y * d.z;
-        c[5] += d.z * d.z;
-    }
-    c
-}
-
 /// The smallest principal axis and the eigenvalues of the symmetric matrix with entries
 /// `[xx, xy, xz, yy, yz, zz]`; `None` for a non-finite, zero or isotropic matrix.
 pub fn plane_fit(c: [f64; 6]) -> Option<PlaneFit> {

@@ -158,9 +158,8 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
     // A coarse VCCS grid whose target looks like a support merged with an object: redo the
     // segmentation on the voxel grid and choose again (see `FallbackParams`).
     let seg_params = &params.segmentation;
-    let coarse = seg_params.vccs_voxel_m.is_finite() && seg_params.vccs_voxel_m > seg_params.voxel.leaf_m;
-    // Checked only where it can act: the check costs about 1.2 M instructions per frame.
-    let merged = coarse
+    // Checked only where it can act: the check costs about 0.4 M instructions per frame.
+    let merged = seg_params.segments_on_cells()
         && seg_params.fallback.enabled
         && target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
             is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
@@ -196,8 +195,7 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
         Some(seg) => {
             let points: Vec<Vec3> =
                 seg.indices.iter().filter_map(|&i| segmentation.voxels_m.get(i as usize).copied()).collect();
-            let coarse = params.segmentation.vccs_voxel_m > params.segmentation.voxel.leaf_m;
-            let normals: Vec<Vec3> = if coarse && params.fine_target_normals {
+            let normals: Vec<Vec3> = if seg_params.segments_on_cells() && params.fine_target_normals {
                 fine_normals(&points, &params.segmentation)
             } else {
                 seg.indices

@@ -31,7 +31,8 @@ use super::crop::{CropBoxParams, crop_points};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
-use super::normals::{outer_product_sums, plane_fit};
+use super::normals::plane_fit;
+use crate::geometry::outer_product_sums;
 use super::voxel::{VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid};
 use crate::point_cloud::PointCloud;
 
@@ -120,6 +121,14 @@ impl Default for FallbackParams {
             max_object_crop_faces: 1,
             trim_iterations: 3,
         }
+    }
+}
+
+impl SegmentationParams {
+    /// True when adjacency, normals, supervoxels and LCCP run on cells coarser than the voxel
+    /// grid (`vccs_voxel_m` finite and above `voxel.leaf_m`), false when on the voxels themselves.
+    pub fn segments_on_cells(&self) -> bool {
+        self.vccs_voxel_m.is_finite() && self.vccs_voxel_m > self.voxel.leaf_m
     }
 }
 
@@ -241,7 +250,7 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
         return out;
     }
     let t2 = Instant::now();
-    let labelled = label_voxels(&grid, params, params.vccs_voxel_m);
+    let labelled = label_voxels(&grid, params);
     out.supervoxel_count = labelled.supervoxel_count;
     out.voxel_labels = labelled.voxel_labels;
     out.segments = labelled.segments;
@@ -317,13 +326,13 @@ fn pca_plane(pts: &[glam::DVec3]) -> Option<(glam::DVec3, glam::DVec3)> {
 
 /// Adjacency, normals, supervoxels and LCCP on the VCCS grid of cell `vccs_voxel_m` (the voxel
 /// grid itself when at most its leaf), labels carried back to the voxels, small segments dropped.
-fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams, vccs_voxel_m: f32) -> Labelled {
+fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     let min_voxels = params.lccp.min_segment_voxels;
     // The VCCS grid: the voxel grid itself, or a coarser grid of its centroids with the map
     // from each voxel to its cell.
-    let coarse = vccs_voxel_m.is_finite() && vccs_voxel_m > grid.leaf_m;
+    let coarse = params.segments_on_cells();
     let (cells, cell_of) = if coarse {
-        let (cells, map) = coarse_grid(grid, &VoxelGridParams { leaf_m: vccs_voxel_m });
+        let (cells, map) = coarse_grid(grid, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
         (Some(cells), map)
     } else {
         (None, Vec::new())

@@ -43,7 +43,8 @@ use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::crop::CropBoxParams;
-use super::normals::{outer_product_sums, plane_fit};
+use super::normals::plane_fit;
+use crate::geometry::outer_product_sums;
 use super::segmentation::Segmentation;
 
 /// Parameters of target selection.

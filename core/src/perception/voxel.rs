@@ -132,7 +132,9 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     let dx = (i64::from(hi[0]) - i64::from(lo[0]) + 1) as u64;
     let dy = (i64::from(hi[1]) - i64::from(lo[1]) + 1) as u64;
     if dx.checked_mul(dy)? > COARSE_SLAB_MAX_CELLS {
-        return Some(nested_by_sort(fine, &keys, leaf));
+        // A wide x-y range: the fine voxels sorted by their parent keys, each a run of one.
+        let runs: Vec<(Vec3, u32)> = fine.centroids_m.iter().map(|&c| (c, 1)).collect();
+        return Some(runs_by_sort(&keys, &runs, leaf, true));
     }
     let cell_of = |k: &VoxelKey| {
         let (i, j) = ((i64::from(k[0]) - i64::from(lo[0])) as u64, (i64::from(k[1]) - i64::from(lo[1])) as u64);
@@ -153,7 +155,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         let mut end = start;
         open.clear();
         slot_of.clear();
-        // Runs of consecutive voxels with the same key are summed first, as the general path does.
+        // Runs of consecutive voxels with the same parent are summed first: one table look-up each.
         while end < n && keys[end][2] == slab {
             let k = keys[end];
             let mut run_sum = fine.centroids_m[end];
@@ -167,7 +169,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
             let cell = cell_of(&k);
             let slot = match table[cell] {
                 0 => {
-                    open.push((cell as u32, Vec3::ZERO + run_sum, run_len));
+                    open.push((cell as u32, run_sum, run_len));
                     table[cell] = open.len() as u32;
                     open.len() - 1
                 }
@@ -203,34 +205,6 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         start = end;
     }
     Some((grid, map))
-}
-
-/// [`coarse_grid`]'s nested cells for a wide x-y range: the fine voxels sorted by their parent
-/// keys `parents` and summed in that order.
-fn nested_by_sort(fine: &VoxelGrid, parents: &[VoxelKey], leaf: f32) -> (VoxelGrid, Vec<u32>) {
-    let order = sort_by_key3(parents);
-    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
-    let mut map = vec![0u32; parents.len()];
-    for &t in &order {
-        let k = parents[t as usize];
-        let c = fine.centroids_m[t as usize];
-        match (grid.keys.last(), grid.centroids_m.last_mut(), grid.point_counts.last_mut()) {
-            (Some(last), Some(sum), Some(count)) if *last == k => {
-                *sum += c;
-                *count += 1;
-            }
-            _ => {
-                grid.keys.push(k);
-                grid.centroids_m.push(c);
-                grid.point_counts.push(1);
-            }
-        }
-        map[t as usize] = grid.keys.len() as u32 - 1;
-    }
-    for (sum, &count) in grid.centroids_m.iter_mut().zip(&grid.point_counts) {
-        *sum /= count as f32;
-    }
-    (grid, map)
 }
 
 /// The grid, and the point-to-voxel map when `want_map` (else an empty map).
