@@ -18,11 +18,12 @@
 //! report (65 mm). `dorsal eval` reports the error against both.
 
 use anyhow::Result;
-use dorsal_core::geometry::{Isometry3, UnitVec3};
+use dorsal_app::runtime::world::transform_primitive;
+use dorsal_core::geometry::Isometry3;
 use dorsal_core::perception::aimed_face::{AimedFaceParams, aimed_face};
 use dorsal_core::perception::pipeline::{PerceptionResult, PipelineParams, perceive};
 use dorsal_core::rng::SeededRng;
-use dorsal_core::shapes::{Cuboid, ModelKind, Primitive};
+use dorsal_core::shapes::{ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::sim::{D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, ScenePart, scene_ids};
 use glam::Vec3;
@@ -93,9 +94,9 @@ pub fn grasp_dim_mm(result: &PerceptionResult) -> Option<f32> {
     }
 }
 
-/// The true grasping dimension of `part` seen from this frame (module docs), millimetres:
-/// `table1_mm` for a part that is not a box of the expected kind cuboid, else the width of the true
-/// box's aimed face (`table1_mm` when the box is degenerate).
+/// The true grasping dimension of `part` seen from this frame (module docs), millimetres: Table
+/// 1's when the expected model is not a cuboid, else the width of the true box's aimed face
+/// (Table 1's when the box is degenerate).
 pub fn true_grasp_dim_mm(
     part: &ScenePart,
     truth: &GroundTruth,
@@ -107,11 +108,8 @@ pub fn true_grasp_dim_mm(
     if truth.kind != ModelKind::Cuboid {
         return table1_mm;
     }
-    let Some(Primitive::Cuboid(world)) = part.true_primitive() else { return table1_mm };
-    let camera_from_world = world_from_camera.inverse();
-    let [a, b, c] = world.axes.map(|a| UnitVec3::new(camera_from_world.transform_vector(a.get())));
-    let (Some(a), Some(b), Some(c)) = (a, b, c) else { return table1_mm };
-    let camera = Cuboid { center_m: camera_from_world.transform_point(world.center_m), axes: [a, b, c], dims_m: world.dims_m };
+    let in_camera = part.true_primitive().and_then(|p| transform_primitive(&p, &world_from_camera.inverse()));
+    let Some(Primitive::Cuboid(camera)) = in_camera else { return table1_mm };
     aimed_face(&camera, socket_from_camera, face).map_or(table1_mm, |f| f.width_m * 1e3)
 }
 
