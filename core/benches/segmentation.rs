@@ -15,8 +15,10 @@ use dorsal_core::perception::crop::crop_box;
 use dorsal_core::perception::lccp::lccp;
 use dorsal_core::perception::normals::estimate_normals;
 use dorsal_core::perception::segmentation::{SegmentationParams, segment};
-use dorsal_core::perception::supervoxel::supervoxels;
-use dorsal_core::perception::voxel::{voxel_adjacency, voxel_grid};
+use dorsal_core::perception::supervoxel::{Supervoxels, plane_normals_of_points, supervoxels};
+use dorsal_core::perception::voxel::{
+    VoxelAdjacency, VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid,
+};
 use dorsal_core::{Intrinsics, PointCloud, rng::SeededRng};
 use glam::Vec3;
 
@@ -28,13 +30,19 @@ mod synthetic_scene;
 use synthetic_scene::{CameraPose, Noise, Scene, Solid, orbit, render};
 
 /// Depth noise like a D435 below 300 mm: 0.5 mm Gaussian, 1 mm Z16 steps.
-const NOISE: Noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+const NOISE: Noise = Noise {
+    sigma_m: 0.0005,
+    quantum_m: Some(0.001),
+};
 
 fn scenes() -> Vec<(&'static str, Scene, CameraPose)> {
     vec![
         (
             "ball_on_table",
-            Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)] },
+            Scene {
+                table_z_m: Some(0.0),
+                solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)],
+            },
             orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 60f32.to_radians(), 0.3),
         ),
         (
@@ -64,7 +72,10 @@ fn scenes() -> Vec<(&'static str, Scene, CameraPose)> {
         (
             // The table fills the box at a grazing angle: the most voxels.
             "table_oblique",
-            Scene { table_z_m: Some(0.0), solids: vec![] },
+            Scene {
+                table_z_m: Some(0.0),
+                solids: vec![],
+            },
             orbit(Vec3::new(0.0, 0.0, 0.0), 0.24, 35f32.to_radians(), 0.0),
         ),
     ]
@@ -72,7 +83,16 @@ fn scenes() -> Vec<(&'static str, Scene, CameraPose)> {
 
 fn frames(scene: &Scene, pose: &CameraPose, count: u64) -> Vec<PointCloud> {
     (0..count)
-        .map(|seed| render(scene, pose, &Intrinsics::D435_424X240, NOISE, &mut SeededRng::new(seed)).0)
+        .map(|seed| {
+            render(
+                scene,
+                pose,
+                &Intrinsics::D435_424X240,
+                NOISE,
+                &mut SeededRng::new(seed),
+            )
+            .0
+        })
         .collect()
 }
 
@@ -109,6 +129,61 @@ fn cpu_ms_per_call<T>(min_cpu_secs: f64, mut f: impl FnMut() -> T) -> Option<f64
     }
 }
 
+/// Each stage's input for one frame, built as `segment` builds it: stages 3-6 run on the VCCS
+/// cells (4 mm by default; the voxel grid itself when `vccs_voxel_m` is at most its leaf), and
+/// the supervoxel planes are refitted to the voxels.
+struct StageInputs {
+    points_m: Vec<Vec3>,
+    grid: VoxelGrid,
+    cell_params: VoxelGridParams,
+    cells: VoxelGrid,
+    adjacency: VoxelAdjacency,
+    normals: Vec<Vec3>,
+    sv: Supervoxels,
+    voxel_sv: Vec<u32>,
+}
+
+impl StageInputs {
+    fn new(cloud: &PointCloud, params: &SegmentationParams) -> Self {
+        let points_m = crop_box(cloud, &params.crop).points_m;
+        let grid = voxel_grid(&points_m, &params.voxel);
+        let cell_params = VoxelGridParams {
+            leaf_m: params.vccs_voxel_m,
+        };
+        let (cells, cell_of) = if params.segments_on_cells() {
+            coarse_grid(&grid, &cell_params)
+        } else {
+            (grid.clone(), (0..grid.len() as u32).collect())
+        };
+        let adjacency = voxel_adjacency(&cells);
+        let normals = estimate_normals(&cells, &adjacency, &params.normals);
+        let sv = supervoxels(&cells, &adjacency, &normals, &params.supervoxel);
+        let voxel_sv = cell_of
+            .iter()
+            .map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX))
+            .collect();
+        Self {
+            points_m,
+            grid,
+            cell_params,
+            cells,
+            adjacency,
+            normals,
+            sv,
+            voxel_sv,
+        }
+    }
+
+    fn refit_planes(&self) -> Vec<Vec3> {
+        plane_normals_of_points(
+            &self.sv,
+            &self.grid.centroids_m,
+            &self.voxel_sv,
+            self.grid.leaf_m,
+        )
+    }
+}
+
 /// Per-stage mean CPU time, and the per-frame distribution of the whole call.
 fn print_profiles() {
     let params = SegmentationParams::default();
@@ -116,11 +191,7 @@ fn print_profiles() {
     for (name, scene, pose) in scenes() {
         let clouds = frames(&scene, &pose, 40);
         let cloud = &clouds[0];
-        let cropped = crop_box(cloud, &params.crop);
-        let grid = voxel_grid(&cropped.points_m, &params.voxel);
-        let adjacency = voxel_adjacency(&grid);
-        let normals = estimate_normals(&grid, &adjacency, &params.normals);
-        let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
+        let st = StageInputs::new(cloud, &params);
         let seg = segment(cloud, &params);
         println!(
             "  {name}: {} points in crop, {} voxels, {} supervoxels, {} segments",
@@ -130,14 +201,44 @@ fn print_profiles() {
             seg.segments.len()
         );
         let budget = 0.4;
-        let stages: [(&str, Option<f64>); 7] = [
-            ("crop", cpu_ms_per_call(budget, || crop_box(cloud, &params.crop))),
-            ("voxel", cpu_ms_per_call(budget, || voxel_grid(&cropped.points_m, &params.voxel))),
-            ("adjacency", cpu_ms_per_call(budget, || voxel_adjacency(&grid))),
-            ("normals", cpu_ms_per_call(budget, || estimate_normals(&grid, &adjacency, &params.normals))),
-            ("supervoxels", cpu_ms_per_call(budget, || supervoxels(&grid, &adjacency, &normals, &params.supervoxel))),
-            ("lccp", cpu_ms_per_call(budget, || lccp(&sv, &params.lccp))),
-            ("segment()", cpu_ms_per_call(budget, || segment(cloud, &params))),
+        let stages: [(&str, Option<f64>); 9] = [
+            (
+                "crop",
+                cpu_ms_per_call(budget, || crop_box(cloud, &params.crop)),
+            ),
+            (
+                "voxel",
+                cpu_ms_per_call(budget, || voxel_grid(&st.points_m, &params.voxel)),
+            ),
+            (
+                "cells",
+                cpu_ms_per_call(budget, || coarse_grid(&st.grid, &st.cell_params)),
+            ),
+            (
+                "adjacency",
+                cpu_ms_per_call(budget, || voxel_adjacency(&st.cells)),
+            ),
+            (
+                "normals",
+                cpu_ms_per_call(budget, || {
+                    estimate_normals(&st.cells, &st.adjacency, &params.normals)
+                }),
+            ),
+            (
+                "supervoxels",
+                cpu_ms_per_call(budget, || {
+                    supervoxels(&st.cells, &st.adjacency, &st.normals, &params.supervoxel)
+                }),
+            ),
+            ("plane refit", cpu_ms_per_call(budget, || st.refit_planes())),
+            (
+                "lccp",
+                cpu_ms_per_call(budget, || lccp(&st.sv, &params.lccp)),
+            ),
+            (
+                "segment()",
+                cpu_ms_per_call(budget, || segment(cloud, &params)),
+            ),
         ];
         let line: Vec<String> = stages
             .iter()
@@ -203,21 +304,42 @@ fn bench_stages(c: &mut Criterion) {
     let params = SegmentationParams::default();
     for (name, scene, pose) in scenes() {
         let cloud = frames(&scene, &pose, 1).remove(0);
-        let cropped = crop_box(&cloud, &params.crop);
-        let grid = voxel_grid(&cropped.points_m, &params.voxel);
-        let adjacency = voxel_adjacency(&grid);
-        let normals = estimate_normals(&grid, &adjacency, &params.normals);
-        let sv = supervoxels(&grid, &adjacency, &normals, &params.supervoxel);
+        let st = StageInputs::new(&cloud, &params);
         let mut group = c.benchmark_group(name);
-        group.bench_function("segment_total", |b| b.iter(|| segment(black_box(&cloud), &params)));
-        group.bench_function("1_crop", |b| b.iter(|| crop_box(black_box(&cloud), &params.crop)));
-        group.bench_function("2_voxel_grid", |b| b.iter(|| voxel_grid(black_box(&cropped.points_m), &params.voxel)));
-        group.bench_function("3_adjacency", |b| b.iter(|| voxel_adjacency(black_box(&grid))));
-        group.bench_function("4_normals", |b| b.iter(|| estimate_normals(black_box(&grid), &adjacency, &params.normals)));
-        group.bench_function("5_supervoxels", |b| {
-            b.iter(|| supervoxels(black_box(&grid), &adjacency, &normals, &params.supervoxel))
+        group.bench_function("segment_total", |b| {
+            b.iter(|| segment(black_box(&cloud), &params))
         });
-        group.bench_function("6_lccp", |b| b.iter(|| lccp(black_box(&sv), &params.lccp)));
+        group.bench_function("1_crop", |b| {
+            b.iter(|| crop_box(black_box(&cloud), &params.crop))
+        });
+        group.bench_function("2_voxel_grid", |b| {
+            b.iter(|| voxel_grid(black_box(&st.points_m), &params.voxel))
+        });
+        group.bench_function("2b_vccs_cells", |b| {
+            b.iter(|| coarse_grid(black_box(&st.grid), &st.cell_params))
+        });
+        group.bench_function("3_adjacency", |b| {
+            b.iter(|| voxel_adjacency(black_box(&st.cells)))
+        });
+        group.bench_function("4_normals", |b| {
+            b.iter(|| estimate_normals(black_box(&st.cells), &st.adjacency, &params.normals))
+        });
+        group.bench_function("5_supervoxels", |b| {
+            b.iter(|| {
+                supervoxels(
+                    black_box(&st.cells),
+                    &st.adjacency,
+                    &st.normals,
+                    &params.supervoxel,
+                )
+            })
+        });
+        group.bench_function("5b_plane_refit", |b| {
+            b.iter(|| black_box(&st).refit_planes())
+        });
+        group.bench_function("6_lccp", |b| {
+            b.iter(|| lccp(black_box(&st.sv), &params.lccp))
+        });
         group.finish();
     }
 }

@@ -10,7 +10,7 @@
 //! The crop keeps, for every kept point, its index in the input cloud (for an organized cloud this
 //! is the pixel index `v * width + u`), so later stages can go back to the image grid.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
 use crate::point_cloud::PointCloud;
@@ -30,7 +30,10 @@ impl Default for CropBoxParams {
     /// [0.115, 0.365] m). robin uses a wider, shallower box (x, y in [-0.10, 0.10], z in
     /// [0.115, 0.315]); the paper describes what was evaluated, so it is the default.
     fn default() -> Self {
-        Self { min_m: Vec3::new(-0.075, -0.075, 0.115), max_m: Vec3::new(0.075, 0.075, 0.365) }
+        Self {
+            min_m: Vec3::new(-0.075, -0.075, 0.115),
+            max_m: Vec3::new(0.075, 0.075, 0.365),
+        }
     }
 }
 
@@ -93,8 +96,14 @@ impl CroppedCloud {
 /// some axis) or a cloud with more than `u32::MAX` slots keeps nothing.
 pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
     let (points_m, source_indices) = crop_inner::<true>(cloud, params);
-    CroppedCloud { points_m, source_indices }
+    CroppedCloud {
+        points_m,
+        source_indices,
+    }
 }
+
+/// Points in [`crop_inner`]'s buffer (3 KiB, on the stack).
+const CROP_BUFFER: usize = 256;
 
 /// The points of [`crop_box`] without their source indices (what the segmentation needs).
 /// Not inlined, so that profiles show the crop as a stage of its own.
@@ -104,32 +113,48 @@ pub(crate) fn crop_points(cloud: &PointCloud, params: &CropBoxParams) -> Vec<Vec
 }
 
 /// The kept points and, with `INDICES`, their source indices (else an empty vector).
-fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -> (Vec<Vec3>, Vec<u32>) {
+fn crop_inner<const INDICES: bool>(
+    cloud: &PointCloud,
+    params: &CropBoxParams,
+) -> (Vec<Vec3>, Vec<u32>) {
     if !params.is_valid() || u32::try_from(cloud.len()).is_err() {
         return (Vec::new(), Vec::new());
     }
     // Room for every point: no regrowth in the loop (untouched capacity costs no page faults).
     let mut points = Vec::with_capacity(cloud.len());
     let mut indices = Vec::with_capacity(if INDICES { cloud.len() } else { 0 });
-    let (lo, hi) = (params.min_m, params.max_m);
-    let (z_lo, z_hi) = (params.min_m.z, params.max_m.z);
+    let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
+    // Whether a pixel is kept changes along a row wherever depth noise moves it across a face of
+    // the box, so a branch on it is often mispredicted. The loop has none: each point is written
+    // to the next slot of a small buffer, which advances only when the point is inside (one SIMD
+    // test of the three axes; the bounds are finite, so NaN and infinite coordinates fail), and
+    // full buffers are flushed. This replaces a loop that tested depth first and branched on
+    // each axis: fewer instructions (callgrind), but more time. Criterion `1_crop` medians on the
+    // 2-core machine, branching -> branch-free: ball_on_table 162 -> 129 us, cap_on_can 114 -> 128
+    // us, clutter_4_objects 147 -> 129 us, table_oblique 152 -> 136 us; `dorsal bench --repeat 3`
+    // crop median 0.142-0.154 -> 0.119-0.123 ms.
+    let mut slot_points = [Vec3::ZERO; CROP_BUFFER];
+    let mut slot_indices = [0u32; CROP_BUFFER];
+    let mut slot = 0usize;
     for (i, &p) in cloud.points_m.iter().enumerate() {
-        // Depth first: pixels without depth (NaN fails both comparisons) or beyond the box are
-        // rejected by two scalar compares (callgrind on `dorsal bench`'s frames: 20.7 -> 18.5
-        // instructions per pixel; a branch-free loop that writes every point and advances only
-        // past the kept ones costs more, 25). About half the pixels pass the depth test; most
-        // of those lie beside the box, which scalar compares of x, then y, reject sooner than
-        // one SIMD test of all three. The bounds are finite, so NaN and infinite coordinates
-        // fail.
-        if !(p.z >= z_lo && p.z <= z_hi) {
-            continue;
+        let q = Vec3A::from(p);
+        let inside = (q.cmpge(lo) & q.cmple(hi)).all();
+        slot_points[slot] = p;
+        if INDICES {
+            slot_indices[slot] = i as u32;
         }
-        if p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y {
-            points.push(p);
+        slot += usize::from(inside);
+        if slot == CROP_BUFFER {
+            points.extend_from_slice(&slot_points);
             if INDICES {
-                indices.push(i as u32);
+                indices.extend_from_slice(&slot_indices);
             }
+            slot = 0;
         }
+    }
+    points.extend_from_slice(&slot_points[..slot]);
+    if INDICES {
+        indices.extend_from_slice(&slot_indices[..slot]);
     }
     (points, indices)
 }
@@ -142,17 +167,53 @@ mod tests {
     fn keeps_points_inside_inclusive_bounds_and_their_source_indices() {
         let params = CropBoxParams::default();
         let points = vec![
-            Vec3::new(0.0, 0.0, 0.2),      // inside
-            Vec3::new(0.0, 0.0, 0.1),      // too near
-            Vec3::new(0.076, 0.0, 0.2),    // too far right
+            Vec3::new(0.0, 0.0, 0.2),        // inside
+            Vec3::new(0.0, 0.0, 0.1),        // too near
+            Vec3::new(0.076, 0.0, 0.2),      // too far right
             Vec3::new(-0.075, 0.075, 0.115), // on the lower/upper bounds: inside
-            Vec3::new(0.0, 0.0, 0.366),    // too far
-            Vec3::new(0.0, -0.08, 0.3),    // too high
-            Vec3::new(0.01, 0.02, 0.365),  // on the far face: inside
+            Vec3::new(0.0, 0.0, 0.366),      // too far
+            Vec3::new(0.0, -0.08, 0.3),      // too high
+            Vec3::new(0.01, 0.02, 0.365),    // on the far face: inside
         ];
         let out = crop_box(&PointCloud::unorganized(points.clone()), &params);
         assert_eq!(out.source_indices, vec![0, 3, 6]);
         assert_eq!(out.points_m, vec![points[0], points[3], points[6]]);
+    }
+
+    #[test]
+    fn large_clouds_keep_exactly_the_points_inside_in_order() {
+        // More points than the loop's buffer holds, kept and dropped in runs of every length.
+        let mut rng = crate::rng::SeededRng::new(8);
+        let params = CropBoxParams::default();
+        let points: Vec<Vec3> = (0..20_000)
+            .map(|i| match i % 13 {
+                0 => Vec3::NAN,
+                1 => Vec3::new(0.0, f32::INFINITY, 0.2),
+                _ => Vec3::new(
+                    rng.uniform_range(-0.1, 0.1) as f32,
+                    rng.uniform_range(-0.1, 0.1) as f32,
+                    rng.uniform_range(0.0, 0.5) as f32,
+                ),
+            })
+            .collect();
+        let cloud = PointCloud::unorganized(points.clone());
+        let out = crop_box(&cloud, &params);
+        let expected: Vec<(u32, Vec3)> = points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| params.contains(**p))
+            .map(|(i, p)| (i as u32, *p))
+            .collect();
+        assert!(expected.len() > 1_000);
+        assert_eq!(
+            out.points_m,
+            expected.iter().map(|e| e.1).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            out.source_indices,
+            expected.iter().map(|e| e.0).collect::<Vec<_>>()
+        );
+        assert_eq!(crop_points(&cloud, &params), out.points_m);
     }
 
     #[test]
@@ -164,9 +225,15 @@ mod tests {
             Vec3::new(0.0, 0.0, 0.2),
         ];
         let cloud = PointCloud::unorganized(points);
-        assert_eq!(crop_box(&cloud, &CropBoxParams::default()).source_indices, vec![3]);
+        assert_eq!(
+            crop_box(&cloud, &CropBoxParams::default()).source_indices,
+            vec![3]
+        );
         // A box with infinite bounds is invalid and keeps nothing rather than letting inf through.
-        let open = CropBoxParams { min_m: Vec3::splat(f32::NEG_INFINITY), max_m: Vec3::splat(f32::INFINITY) };
+        let open = CropBoxParams {
+            min_m: Vec3::splat(f32::NEG_INFINITY),
+            max_m: Vec3::splat(f32::INFINITY),
+        };
         assert!(crop_box(&cloud, &open).is_empty());
     }
 
@@ -186,7 +253,10 @@ mod tests {
     fn empty_and_inverted_boxes_keep_nothing() {
         let cloud = PointCloud::unorganized(vec![Vec3::new(0.0, 0.0, 0.2)]);
         let d = CropBoxParams::default();
-        let inverted = CropBoxParams { min_m: d.max_m, max_m: d.min_m };
+        let inverted = CropBoxParams {
+            min_m: d.max_m,
+            max_m: d.min_m,
+        };
         assert!(crop_box(&cloud, &inverted).is_empty());
         assert!(crop_box(&PointCloud::unorganized(vec![]), &d).is_empty());
     }
