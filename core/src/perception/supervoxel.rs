@@ -32,10 +32,13 @@
 //!
 //! Within a layer a supervoxel's centre is fixed, so its distance to a voxel is too, and a
 //! voxel's owner distance only falls during a pass; so once supervoxel `c` has evaluated voxel
-//! `w` in a layer (claiming it or not), evaluating it again from another of `c`'s frontier
-//! voxels in that layer cannot claim it. A per-voxel stamp `(layer, c)` skips those repeats:
-//! the result is identical, and callgrind counts 4 % fewer instructions in [`supervoxels`]
-//! (9.13 M -> 8.76 M per ball-on-table frame, 11.39 M -> 10.94 M per oblique-table frame).
+//! `w` in a layer, evaluating it again from another of `c`'s frontier voxels in that layer cannot
+//! claim it. (A per-voxel stamp `(layer, c)` that skipped those repeats saved 4 % of the
+//! instructions but cost time, a load, a store and a hard-to-predict branch per neighbour:
+//! criterion `5_supervoxels` on 4 mm cells, best of three alternated runs on the 2-core machine,
+//! with -> without it: ball_on_table 424 -> 388 us, cap_on_can 163 -> 112 us, clutter_4_objects
+//! 523 -> 465 us, table_oblique 557 -> 517 us. The repeats are evaluated again; the result is
+//! the same.)
 //!
 //! `refine_iterations` more passes re-seed each supervoxel at its voxel nearest its centroid,
 //! release all voxels and grow again from the current centres (PCL's `refineSupervoxels`).
@@ -238,12 +241,6 @@ pub fn supervoxels(
     // voxels change hands, so the per-layer centre update costs O(supervoxels).
     let mut sums = vec![Sums::default(); centres.len()];
     let mut current_seeds = seeds;
-    // `tried[w] = (layer << 32) | s` once supervoxel `s` has evaluated `w` in that layer (layers
-    // numbered across passes from 1). Within a layer `s`'s centre is fixed, so its distance to
-    // `w` is too, while the owner's distance only ever falls: a second evaluation of `w` by `s`
-    // in the same layer can never claim it, and is skipped (exact; see the module docs).
-    let mut tried: Vec<u64> = vec![0; n];
-    let mut layer_id: u64 = 0;
     for pass in 0..=params.refine_iterations {
         if pass > 0 {
             let owners: Vec<u32> = owner.iter().map(|o| o.0).collect();
@@ -265,7 +262,6 @@ pub fn supervoxels(
             }
         }
         for _ in 0..layers {
-            layer_id += 1;
             next.clear();
             for &(s, v) in &frontier {
                 if owner[v as usize].0 != s {
@@ -275,11 +271,9 @@ pub fn supervoxels(
                 for &w in adjacency.of(v as usize) {
                     let w = w as usize;
                     let (old, old_d) = owner[w];
-                    let stamp = (layer_id << 32) | u64::from(s);
-                    if old == s || tried[w] == stamp {
+                    if old == s {
                         continue;
                     }
-                    tried[w] = stamp;
                     let (p, nrm) = data[w];
                     let dn = 1.0 - nrm.dot(c.normal).abs();
                     let d = spatial_scale * (p - c.xyz_m).length_squared() + wn * dn * dn;
