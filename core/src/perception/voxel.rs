@@ -438,13 +438,6 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
     let cells = dims[0]
         .checked_mul(dims[1])
         .and_then(|xy| xy.checked_mul(dims[2]));
-    let rows = dims[1].checked_mul(dims[2]);
-    if let Some(r) = rows
-        && r <= ROW_BUCKETS_PER_KEY * keys.len() as u64 + ROW_BUCKETS_MIN
-        && dims[0] <= 1u64 << 32
-    {
-        return sort_by_rows(keys, lo, dims, r as usize);
-    }
     match cells {
         Some(c) if c <= 1u64 << 32 => {
             let bits = 64 - (c - 1).leading_zeros();
@@ -471,65 +464,10 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
     }
 }
 
-/// Most grid rows `(j, k)` in the keys' bounding range per key (plus [`ROW_BUCKETS_MIN`]) for
-/// [`sort_by_rows`]; beyond, the row buckets cost more than they save and the radix sort runs.
-/// The paper's crop box has 75 x 125 rows of 2 mm voxels for about 10 000 runs of points.
-const ROW_BUCKETS_PER_KEY: u64 = 4;
-
-/// Row buckets always allowed for [`sort_by_rows`].
-const ROW_BUCKETS_MIN: u64 = 4096;
-
-/// Rows with at most this many keys are insertion-sorted (for an organized cloud they are
-/// short and nearly sorted already: a row of voxels collects a few image rows, each in
-/// increasing x); longer ones go to `sort_unstable` (128 instead of 32 cost more: the long rows,
-/// a table seen at a grazing angle, are not nearly sorted).
-const INSERTION_SORT_MAX: usize = 32;
-
-/// [`sort_by_key3`] by one counting-sort pass over the grid rows `(j, k)` and a sort of each row
-/// by `(i, index)`: the same order as the radix sort over the whole linear key, which needs two
-/// passes over all keys (callgrind on `dorsal bench --frames 2`: grid 3.33 -> 3.24 M instructions
-/// per frame).
-fn sort_by_rows(keys: &[VoxelKey], lo: [i32; 3], dims: [u64; 3], rows: usize) -> Vec<u32> {
-    let off = |k: &VoxelKey, a: usize| (i64::from(k[a]) - i64::from(lo[a])) as u64;
-    let row_of = |k: &VoxelKey| (off(k, 2) * dims[1] + off(k, 1)) as usize;
-    let mut starts = vec![0u32; rows + 1];
-    for k in keys {
-        starts[row_of(k) + 1] += 1;
-    }
-    for r in 0..rows {
-        starts[r + 1] += starts[r];
-    }
-    // Each key as `(i offset << 32) | index`, bucketed by row in index order.
-    let mut fill = starts.clone();
-    let mut packed = vec![0u64; keys.len()];
-    for (t, k) in keys.iter().enumerate() {
-        let slot = &mut fill[row_of(k)];
-        packed[*slot as usize] = (off(k, 0) << 32) | t as u64;
-        *slot += 1;
-    }
-    for w in starts.windows(2) {
-        let row = &mut packed[w[0] as usize..w[1] as usize];
-        if row.len() <= INSERTION_SORT_MAX {
-            insertion_sort(row);
-        } else {
-            row.sort_unstable();
-        }
-    }
-    packed.iter().map(|&x| x as u32).collect()
-}
-
-/// Sorts a short slice ascending (the values are distinct: stability does not matter).
-fn insertion_sort(v: &mut [u64]) {
-    for i in 1..v.len() {
-        let x = v[i];
-        let mut j = i;
-        while j > 0 && v[j - 1] > x {
-            v[j] = v[j - 1];
-            j -= 1;
-        }
-        v[j] = x;
-    }
-}
+// (A counting sort over the grid rows `(j, k)` with a sort of each row, used before, took one
+// pass over the keys instead of two and 3 % fewer instructions, but was slower: `dorsal bench
+// --repeat 3` voxel stage median 0.305-0.334 -> 0.274-0.287 ms with the radix sort, alternated
+// runs on the 2-core machine; criterion `2_voxel_grid` table_oblique 503-539 -> 419-467 us.)
 
 /// Stable LSD radix sort of `v` by bits `32 .. 32 + key_bits` (the payload in the low 32 bits
 /// keeps its order among equal keys).
@@ -1129,7 +1067,7 @@ mod tests {
     }
 
     #[test]
-    fn row_bucket_sort_matches_a_reference_sort_with_ties_in_index_order() {
+    fn key_sort_matches_a_reference_sort_with_ties_in_index_order() {
         let mut rng = SeededRng::new(31);
         // Duplicated keys (ties keep index order), negative keys, long rows (> 32 keys) and
         // short ones, in random order.
@@ -1150,7 +1088,7 @@ mod tests {
             (k[2], k[1], k[0], t)
         });
         assert_eq!(got, expected);
-        // Sparse over a wide range (10^6 rows for 400 keys): the radix sort runs, same order.
+        // Sparse over a wide range (10^6 rows for 400 keys): same order.
         let sparse: Vec<VoxelKey> = (0..400)
             .map(|_| {
                 [
@@ -1166,9 +1104,6 @@ mod tests {
             (k[2], k[1], k[0], t)
         });
         assert_eq!(sort_by_key3(&sparse), expected);
-        let mut v = vec![5u64, 3, 9, 1, 1 << 40, 0];
-        insertion_sort(&mut v);
-        assert_eq!(v, vec![0, 1, 3, 5, 9, 1 << 40]);
     }
 
     #[test]
