@@ -371,7 +371,10 @@ fn runs_by_sort(
     leaf: f32,
     want_map: bool,
 ) -> (VoxelGrid, Vec<u32>) {
-    let order = sort_by_key3(keys);
+    let order = match key_order(keys) {
+        KeyOrder::Linear(packed) => return merge_sorted_runs(&packed, keys, sums, leaf, want_map),
+        KeyOrder::Indices(order) => order,
+    };
     let mut grid = VoxelGrid {
         leaf_m: leaf,
         keys: Vec::with_capacity(keys.len()),
@@ -409,6 +412,76 @@ fn runs_by_sort(
     (grid, voxel_of_run)
 }
 
+/// [`runs_by_sort`] on the radix-sorted runs `packed` (`linear key << 32 | run`): a run joins the
+/// voxel before it when its linear key is the same. Most voxels hold one or two runs, so that
+/// test is close to a coin toss, and the loop has no branch on it: each run writes its key and
+/// the voxel's running sum into the current slot of a small buffer, which advances by one at a
+/// new key, and full buffers are flushed. The sums are added in the same order as one add per run
+/// from zero, so the grid is the same as the branching loop's. `dorsal bench --repeat 3` voxel
+/// stage median, branching -> branch-free, alternated runs on the 2-core machine: 0.274-0.294 ->
+/// 0.266-0.271 ms.
+fn merge_sorted_runs(
+    packed: &[u64],
+    keys: &[VoxelKey],
+    sums: &[(Vec3, u32)],
+    leaf: f32,
+    want_map: bool,
+) -> (VoxelGrid, Vec<u32>) {
+    let mut grid = VoxelGrid {
+        leaf_m: leaf,
+        keys: Vec::with_capacity(keys.len()),
+        centroids_m: Vec::with_capacity(keys.len()),
+        point_counts: Vec::with_capacity(keys.len()),
+    };
+    let mut voxel_of_run: Vec<u32> = vec![0; if want_map { keys.len() } else { 0 }];
+    let Some((&first, rest)) = packed.split_first() else {
+        return (grid, voxel_of_run);
+    };
+    let run = |x: u64| (x & u64::from(u32::MAX)) as usize;
+    let mut voxel_lin = first >> 32;
+    let (s0, c0) = sums[run(first)];
+    let mut sum = Vec3A::ZERO + Vec3A::from(s0);
+    let mut count = c0;
+    let mut slot_keys = [[0i32; 3]; RUN_BUFFER];
+    let mut slot_sums = [(Vec3A::ZERO, 0u32); RUN_BUFFER];
+    let mut slot = 0usize;
+    slot_keys[0] = keys[run(first)];
+    let mut flushed = 0u32;
+    if let Some(v) = voxel_of_run.get_mut(run(first)) {
+        *v = 0;
+    }
+    let flush = |grid: &mut VoxelGrid, keys: &[VoxelKey], sums: &[(Vec3A, u32)]| {
+        grid.keys.extend_from_slice(keys);
+        grid.centroids_m
+            .extend(sums.iter().map(|&(s, n)| Vec3::from(s / n as f32)));
+        grid.point_counts.extend(sums.iter().map(|&(_, n)| n));
+    };
+    for &x in rest {
+        let t = run(x);
+        let same = x >> 32 == voxel_lin;
+        slot_sums[slot] = (sum, count);
+        slot += usize::from(!same);
+        voxel_lin = x >> 32;
+        let (s, c) = sums[t];
+        let s = Vec3A::from(s);
+        sum = Vec3A::select(glam::BVec3A::splat(same), sum + s, Vec3A::ZERO + s);
+        count = u32::from(same) * count + c;
+        slot_keys[slot] = keys[t];
+        if want_map {
+            voxel_of_run[t] = flushed + slot as u32;
+        }
+        if slot == RUN_BUFFER - 1 {
+            flush(&mut grid, &slot_keys[..slot], &slot_sums[..slot]);
+            flushed += slot as u32;
+            slot_keys[0] = slot_keys[slot];
+            slot = 0;
+        }
+    }
+    slot_sums[slot] = (sum, count);
+    flush(&mut grid, &slot_keys[..=slot], &slot_sums[..=slot]);
+    (grid, voxel_of_run)
+}
+
 /// The key of `f = t.floor()`: `floor(t)` per axis as `i32` (saturating; `t` finite). The floor is
 /// glam's SIMD floor, without a libm call (exact for every finite value: it truncates below 2^23
 /// and corrects down, and passes larger values, which are integers already); then saturating
@@ -419,10 +492,27 @@ fn key_of_floor(f: Vec3A) -> VoxelKey {
     [f.x as i32, f.y as i32, f.z as i32]
 }
 
+/// The order of keys in `(k, j, i)` order, equal keys in index order.
+#[derive(Debug)]
+enum KeyOrder {
+    /// Radix-sorted `linear key << 32 | index` (the linear key over the keys' bounding range).
+    Linear(Vec<u64>),
+    /// Sorted indices (a bounding range of more than 2^32 cells, or no keys).
+    Indices(Vec<u32>),
+}
+
 /// The indices `0..keys.len()` sorted by key in `(k, j, i)` order, equal keys in index order
 /// (so runs of equal keys are contiguous). A radix sort on a dense linear key over the keys'
 /// bounding range when it has at most 2^32 cells, else a comparison sort.
 pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
+    match key_order(keys) {
+        KeyOrder::Linear(packed) => packed.iter().map(|&x| x as u32).collect(),
+        KeyOrder::Indices(order) => order,
+    }
+}
+
+/// See [`sort_by_key3`].
+fn key_order(keys: &[VoxelKey]) -> KeyOrder {
     let mut lo = [i32::MAX; 3];
     let mut hi = [i32::MIN; 3];
     for k in keys {
@@ -432,7 +522,7 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
         }
     }
     if keys.is_empty() || u32::try_from(keys.len()).is_err() {
-        return Vec::new();
+        return KeyOrder::Indices(Vec::new());
     }
     let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
     let cells = dims[0]
@@ -451,7 +541,7 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
                 })
                 .collect();
             radix_sort_high(&mut packed, bits);
-            packed.iter().map(|&x| x as u32).collect()
+            KeyOrder::Linear(packed)
         }
         _ => {
             let mut idx: Vec<u32> = (0..keys.len() as u32).collect();
@@ -459,7 +549,7 @@ pub(crate) fn sort_by_key3(keys: &[VoxelKey]) -> Vec<u32> {
                 let k = keys[t as usize];
                 (k[2], k[1], k[0], t)
             });
-            idx
+            KeyOrder::Indices(idx)
         }
     }
 }
