@@ -174,7 +174,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         let backend = hand
             .backend(&clock)
             .map_err(|e| TrialError(format!("{e:#}")))?;
-        run_realtime_trial_recorded(spec, backend, Arc::clone(&clock), "udp", sink)
+        run_realtime_trial_recorded(spec, backend, Arc::clone(&clock), LinkArg::Udp.name(), sink)
     };
     let runner: &TrialRunner<'_> = &runner;
     let options = RunOptions {
@@ -255,10 +255,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         protocols: protocols.iter().map(|p| p.name.as_str()).collect(),
         subjects: &result.subjects,
         seed: args.seed,
-        link: match args.link {
-            LinkArg::Sim => "sim",
-            LinkArg::Udp => "udp",
-        },
+        link: args.link.name(),
         recordings: args.record.then_some(RECORDINGS_DIR),
         trials: records.len(),
         successes,

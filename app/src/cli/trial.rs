@@ -36,6 +36,16 @@ pub enum LinkArg {
     Udp,
 }
 
+impl LinkArg {
+    /// The link's name as on the command line, in reports and result files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sim => "sim",
+            Self::Udp => "udp",
+        }
+    }
+}
+
 /// Where primitives come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum PerceptionArg {
@@ -109,7 +119,7 @@ fn run_udp(spec: &TrialSpec, args: &TrialArgs) -> Result<TrialReport> {
         sim: args.sim_port,
     };
     let hand = UdpHand::open(ports, spec.seed, args.link_timeout_ms / 1000.0, &clock)?;
-    let report = run_realtime_trial(spec, hand.backend(&clock)?, clock, "udp")?;
+    let report = run_realtime_trial(spec, hand.backend(&clock)?, clock, LinkArg::Udp.name())?;
     drop(hand);
     Ok(report)
 }
@@ -216,5 +226,18 @@ pub fn run(args: &TrialArgs) -> Result<()> {
     match &report.failure {
         None => Ok(()),
         Some(f) => bail!("trial {} place {} failed: {f}", report.scene, report.place),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn link_names_are_the_command_line_values() {
+        for link in LinkArg::value_variants() {
+            let value = link.to_possible_value().expect("every link is a value");
+            assert_eq!(link.name(), value.get_name());
+        }
     }
 }
