@@ -120,11 +120,22 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         return None;
     }
     let factor = factor as i32;
+    // The parent key is the floor division by the factor. For a power of two (the default 2)
+    // that is an arithmetic shift, which also floors negative keys; an integer division costs
+    // tens of cycles, and took a fifth of this function's time (`perf record`). Criterion
+    // `2b_vccs_cells`, best of three alternated runs on the 2-core machine, with the key kept
+    // below too: ball_on_table 119 -> 94 us, cap_on_can 41 -> 36 us, clutter_4_objects 136 ->
+    // 115 us, table_oblique 147 -> 120 us.
+    let shift = (factor.count_ones() == 1).then(|| factor.trailing_zeros());
+    let parent = |c: i32| match shift {
+        Some(sh) => c >> sh,
+        None => c.div_euclid(factor),
+    };
     let mut keys: Vec<VoxelKey> = Vec::with_capacity(n);
     let mut lo = [i32::MAX; 2];
     let mut hi = [i32::MIN; 2];
     for k in &fine.keys {
-        let k = k.map(|c| c.div_euclid(factor));
+        let k = k.map(parent);
         for a in 0..2 {
             lo[a] = lo[a].min(k[a]);
             hi[a] = hi[a].max(k[a]);
@@ -152,8 +163,10 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         ..VoxelGrid::default()
     };
     let mut map = vec![0u32; n];
-    // The current slab's open cells: table cell, sum, count; and the slot of each fine voxel.
-    let mut open: Vec<(u32, Vec3, u32)> = Vec::new();
+    // The current slab's open cells: table cell, sum, count, key; and the slot of each fine
+    // voxel. (The key is kept rather than made from the table cell again, which takes an
+    // integer division and remainder per cell.)
+    let mut open: Vec<(u32, Vec3, u32, VoxelKey)> = Vec::new();
     let mut slot_of: Vec<u32> = Vec::new();
     let mut order: Vec<u64> = Vec::new();
     let mut rank_of_slot: Vec<u32> = Vec::new();
@@ -177,7 +190,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
             let cell = cell_of(&k);
             let slot = match table[cell] {
                 0 => {
-                    open.push((cell as u32, run_sum, run_len));
+                    open.push((cell as u32, run_sum, run_len, k));
                     table[cell] = open.len() as u32;
                     open.len() - 1
                 }
@@ -203,11 +216,9 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         let base = grid.keys.len() as u32;
         for (rank, &x) in order.iter().enumerate() {
             let slot = (x & u64::from(u32::MAX)) as usize;
-            let (cell, sum, count) = open[slot];
+            let (cell, sum, count, key) = open[slot];
             table[cell as usize] = 0;
-            let cell = u64::from(cell);
-            grid.keys
-                .push([(cell % dx) as i32 + lo[0], (cell / dx) as i32 + lo[1], slab]);
+            grid.keys.push(key);
             grid.centroids_m.push(sum / count as f32);
             grid.point_counts.push(count);
             rank_of_slot[slot] = base + rank as u32;
