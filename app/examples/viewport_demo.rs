@@ -29,9 +29,7 @@ impl Backend for Bench {
     fn update(&mut self, ctx: &egui::Context) -> Repaint {
         let _ = self.inner.update(ctx);
         let inner = self.inner.scene();
-        if inner.generation != self.scene.generation
-            || inner.overlay_generation != self.inner_overlay_generation
-        {
+        if inner.generation != self.scene.generation || inner.overlay_generation != self.inner_overlay_generation {
             self.inner_overlay_generation = inner.overlay_generation;
             self.scene = inner.clone();
         }
@@ -40,11 +38,7 @@ impl Backend for Bench {
         let elapsed = self.since.elapsed();
         if elapsed >= REPORT_EVERY {
             let fps = f64::from(self.frames) / elapsed.as_secs_f64();
-            println!(
-                "{fps:.1} fps ({} points, {:.1} ms per frame)",
-                self.inner.scene().points.len(),
-                1e3 / fps
-            );
+            println!("{fps:.1} fps ({} points, {:.1} ms per frame)", self.inner.scene().points.len(), 1e3 / fps);
             self.frames = 0;
             self.since = Instant::now();
         }
@@ -80,18 +74,12 @@ fn main() -> anyhow::Result<()> {
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "--points" => {
-                let n = args
-                    .next()
-                    .ok_or_else(|| anyhow::anyhow!("--points needs a number"))?;
-                params.point_count = n
-                    .parse()
-                    .map_err(|e| anyhow::anyhow!("--points {n}: {e}"))?;
+                let n = args.next().ok_or_else(|| anyhow::anyhow!("--points needs a number"))?;
+                params.point_count = n.parse().map_err(|e| anyhow::anyhow!("--points {n}: {e}"))?;
             }
             "--animate" => animate = true,
             "--bench" => bench = true,
-            other => {
-                anyhow::bail!("unknown argument {other:?} (try --points N, --animate, --bench)")
-            }
+            other => anyhow::bail!("unknown argument {other:?} (try --points N, --animate, --bench)"),
         }
     }
     dorsal_app::gui::run_with(move |_| {
@@ -100,13 +88,7 @@ fn main() -> anyhow::Result<()> {
         if bench {
             let scene = demo.scene().clone();
             let inner_overlay_generation = scene.overlay_generation;
-            Box::new(Bench {
-                inner: demo,
-                scene,
-                inner_overlay_generation,
-                frames: 0,
-                since: Instant::now(),
-            })
+            Box::new(Bench { inner: demo, scene, inner_overlay_generation, frames: 0, since: Instant::now() })
         } else {
             Box::new(demo)
         }

@@ -13,35 +13,26 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
 fn sample(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../recordings")
-        .join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../recordings").join(name)
 }
 
 /// The backend's timeline and its side panels, drawn into one UI (the state is the backend).
 fn harness(path: &std::path::Path) -> Harness<'static, PlaybackBackend> {
     let ctx = egui::Context::default();
     let backend = PlaybackBackend::open(path, &ctx, PlaybackParams::default()).expect("opens");
-    Harness::builder()
-        .with_size(egui::vec2(1200.0, 900.0))
-        .build_ui_state(
-            |ui, b: &mut PlaybackBackend| {
-                b.update(ui.ctx());
-                let w = ui.available_width();
-                ui.allocate_ui(egui::vec2(w, 260.0), |ui| timeline::timeline_ui(b, ui));
-                egui::ScrollArea::vertical().show(ui, |ui| {
-                    for p in [
-                        PanelId::Source,
-                        PanelId::Perception,
-                        PanelId::Decision,
-                        PanelId::Experiment,
-                    ] {
-                        b.panel_ui(ui, p);
-                    }
-                });
-            },
-            backend,
-        )
+    Harness::builder().with_size(egui::vec2(1200.0, 900.0)).build_ui_state(
+        |ui, b: &mut PlaybackBackend| {
+            b.update(ui.ctx());
+            let w = ui.available_width();
+            ui.allocate_ui(egui::vec2(w, 260.0), |ui| timeline::timeline_ui(b, ui));
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                for p in [PanelId::Source, PanelId::Perception, PanelId::Decision, PanelId::Experiment] {
+                    b.panel_ui(ui, p);
+                }
+            });
+        },
+        backend,
+    )
 }
 
 #[test]
@@ -49,26 +40,15 @@ fn the_shell_opens_a_recording_with_its_timeline() {
     let path = sample("phase1_03.mcap");
     let mut harness = Harness::builder()
         .with_size(egui::vec2(1280.0, 800.0))
-        .build_eframe(move |cc| {
-            DorsalApp::new(cc, open_recording(&path, &cc.egui_ctx).expect("opens"))
-        });
+        .build_eframe(move |cc| DorsalApp::new(cc, open_recording(&path, &cc.egui_ctx).expect("opens")));
     harness.run();
     harness.get_by_label("Play");
     harness.get_by_label("Step >");
     harness.get_by_label("Add bookmark");
     harness.get_by_label("Re-run");
     assert!(harness.state().backend().has_timeline());
-    assert!(
-        !harness.state().backend().scene().points.is_empty(),
-        "the first frame's cloud is shown"
-    );
-    assert!(
-        harness
-            .state()
-            .backend()
-            .status()
-            .contains("phase1_03.mcap")
-    );
+    assert!(!harness.state().backend().scene().points.is_empty(), "the first frame's cloud is shown");
+    assert!(harness.state().backend().status().contains("phase1_03.mcap"));
 }
 
 #[test]
@@ -81,19 +61,13 @@ fn step_scrub_and_flags_move_the_cursor_to_frames() {
     assert_eq!(h.state().frame_position(), Some(1));
     let t1 = h.state().cursor_secs();
     let f1 = &h.state().data().frames[1];
-    assert!(
-        (t1 - h.state().data().secs(f1.timestamp)).abs() < 1e-9,
-        "the cursor sits on the frame"
-    );
+    assert!((t1 - h.state().data().secs(f1.timestamp)).abs() < 1e-9, "the cursor sits on the frame");
     h.get_by_label("< Step").click();
     h.run();
     assert_eq!(h.state().frame_position(), Some(0));
     // Scrub by dragging the time slider from its start to its middle.
     let rect = h.get_by_role(egui::accesskit::Role::Slider).rect();
-    let (from, to) = (
-        egui::pos2(rect.left() + 2.0, rect.center().y),
-        rect.center(),
-    );
+    let (from, to) = (egui::pos2(rect.left() + 2.0, rect.center().y), rect.center());
     let button = |pos, pressed| egui::Event::PointerButton {
         pos,
         button: egui::PointerButton::Primary,
@@ -104,55 +78,28 @@ fn step_scrub_and_flags_move_the_cursor_to_frames() {
     h.event(button(from, true));
     h.step();
     for k in 1..=5 {
-        h.event(egui::Event::PointerMoved(
-            from + (to - from) * (k as f32 / 5.0),
-        ));
+        h.event(egui::Event::PointerMoved(from + (to - from) * (k as f32 / 5.0)));
         h.step();
     }
     h.event(button(to, false));
     h.run();
     let dur = h.state().data().duration_secs();
     let mid = h.state().cursor_secs();
-    assert!(
-        (0.3 * dur..=0.7 * dur).contains(&mid),
-        "dragged to {mid} of {dur} s"
-    );
+    assert!((0.3 * dur..=0.7 * dur).contains(&mid), "dragged to {mid} of {dur} s");
     let pos = h.state().frame_position().expect("a frame");
     assert!(pos > 1 && pos + 1 < h.state().data().frames.len(), "{pos}");
-    assert!(
-        h.state()
-            .data()
-            .secs(h.state().data().frames[pos].timestamp)
-            <= mid
-    );
+    assert!(h.state().data().secs(h.state().data().frames[pos].timestamp) <= mid);
     // A flag: the list shows it and clicking it jumps to its frame.
-    let flag = h
-        .state()
-        .flags()
-        .iter()
-        .find(|f| f.kind == FlagKind::ModelKindFlip)
-        .cloned()
-        .expect("a model flip");
+    let flag = h.state().flags().iter().find(|f| f.kind == FlagKind::ModelKindFlip).cloned().expect("a model flip");
     h.state_mut().seek(0.0);
     h.run();
     // The first model flip in the list is the first in time (the list is in time order).
-    h.query_all_by_label_contains("model flip: ")
-        .next()
-        .expect("a model flip listed")
-        .click();
+    h.query_all_by_label_contains("model flip: ").next().expect("a model flip listed").click();
     h.run();
     let at = h.state().data().secs(flag.timestamp);
-    assert!(
-        (h.state().cursor_secs() - at).abs() < 1e-6,
-        "{} vs {at}",
-        h.state().cursor_secs()
-    );
+    assert!((h.state().cursor_secs() - at).abs() < 1e-6, "{} vs {at}", h.state().cursor_secs());
     let shown = &h.state().data().frames[h.state().frame_position().expect("frame")];
-    assert_eq!(
-        Some(shown.frame_index),
-        flag.frame_index,
-        "the flagged frame is shown"
-    );
+    assert_eq!(Some(shown.frame_index), flag.frame_index, "the flagged frame is shown");
     // Next-flag from the start reaches the first flag.
     h.state_mut().seek(0.0);
     h.run();
@@ -195,8 +142,7 @@ fn a_bookmark_with_a_note_is_added_and_saved_into_the_file() {
     h.run();
     h.get_by_role(egui::accesskit::Role::TextInput).click();
     h.run();
-    h.get_by_role(egui::accesskit::Role::TextInput)
-        .type_text("aim drifts");
+    h.get_by_role(egui::accesskit::Role::TextInput).type_text("aim drifts");
     h.run();
     h.get_by_label("Add bookmark").click();
     h.run();
@@ -205,11 +151,7 @@ fn a_bookmark_with_a_note_is_added_and_saved_into_the_file() {
     h.get_by_label_contains("Save 1 bookmarks").click();
     h.run();
     assert!(h.state().pending_bookmarks().is_empty());
-    assert_eq!(
-        h.state().data().bookmarks.len(),
-        1,
-        "reloaded from the file"
-    );
+    assert_eq!(h.state().data().bookmarks.len(), 1, "reloaded from the file");
     let r = dorsal_drivers::recording::SessionReader::open(&path).expect("opens");
     let marks = r.bookmarks().expect("bookmarks");
     assert_eq!(marks.len(), 1);
@@ -224,29 +166,18 @@ fn what_if_with_recorded_parameters_matches_and_an_edit_marks_frames() {
     h.get_by_label("Re-run").click();
     h.run();
     let r = h.state_mut().wait_rerun().expect("a report").clone();
-    assert_eq!(
-        r.differences, 0,
-        "recorded parameters reproduce the recording"
-    );
+    assert_eq!(r.differences, 0, "recorded parameters reproduce the recording");
     assert!(r.frames > 50);
     h.state_mut().edited_params_mut().decision.size_offset_mm = 0.0;
     h.state_mut().rerun();
     let r = h.state_mut().wait_rerun().expect("a report").clone();
     assert!(r.differences > 0);
-    let decided = r
-        .comparisons
-        .iter()
-        .filter(|c| c.recorded.raw.is_some())
-        .count();
+    let decided = r.comparisons.iter().filter(|c| c.recorded.raw.is_some()).count();
     assert_eq!(r.differences, decided);
     h.run();
     h.get_by_label_contains("Re-run differs on");
     // The side-by-side shows the re-run next to the recording for a differing frame.
-    let c = r
-        .comparisons
-        .iter()
-        .find(|c| c.differs())
-        .expect("a differing frame");
+    let c = r.comparisons.iter().find(|c| c.differs()).expect("a differing frame");
     let at = h.state().data().secs(c.timestamp);
     h.state_mut().seek(at);
     h.run();
@@ -257,36 +188,25 @@ fn what_if_with_recorded_parameters_matches_and_an_edit_marks_frames() {
 /// re-run) into `$DORSAL_SCREENSHOTS` when it is set; rendered on wgpu (lavapipe here).
 #[test]
 fn screenshot() {
-    let Some(dir) = std::env::var_os("DORSAL_SCREENSHOTS") else {
-        return;
-    };
+    let Some(dir) = std::env::var_os("DORSAL_SCREENSHOTS") else { return };
     let dir = PathBuf::from(dir);
     std::fs::create_dir_all(&dir).expect("screenshot folder");
     let path = sample("phase1_03.mcap");
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .wgpu()
-        .build_eframe(move |cc| {
-            let ctx = cc.egui_ctx.clone();
-            let mut b =
-                PlaybackBackend::open(&path, &ctx, PlaybackParams::default()).expect("opens");
-            b.edited_params_mut().decision.size_offset_mm = 15.0;
-            b.rerun();
-            b.wait_rerun();
-            if let Some(i) = b
-                .flags()
-                .iter()
-                .position(|f| f.kind == FlagKind::GraspVoteFlip)
-            {
-                b.jump_to_flag(i);
-            }
-            DorsalApp::new(cc, Box::new(b))
-        });
+    let mut h = Harness::builder().with_size(egui::vec2(1280.0, 800.0)).wgpu().build_eframe(move |cc| {
+        let ctx = cc.egui_ctx.clone();
+        let mut b = PlaybackBackend::open(&path, &ctx, PlaybackParams::default()).expect("opens");
+        b.edited_params_mut().decision.size_offset_mm = 15.0;
+        b.rerun();
+        b.wait_rerun();
+        if let Some(i) = b.flags().iter().position(|f| f.kind == FlagKind::GraspVoteFlip) {
+            b.jump_to_flag(i);
+        }
+        DorsalApp::new(cc, Box::new(b))
+    });
     h.run_steps(4);
     let img = h.render().expect("render");
     let first = img.get_pixel(0, 0);
     assert!(img.pixels().any(|p| p != first), "the window is drawn");
     let out = dir.join("playback.png");
-    img.save(&out)
-        .unwrap_or_else(|e| panic!("cannot write {}: {e}", out.display()));
+    img.save(&out).unwrap_or_else(|e| panic!("cannot write {}: {e}", out.display()));
 }

@@ -50,9 +50,7 @@ impl Backend for TestBackend {
     }
     fn take_replacement(&mut self) -> Option<Box<dyn Backend>> {
         if self.calls.replace.swap(false, Ordering::SeqCst) {
-            Some(Box::new(TimelineBackend {
-                scene: self.scene.clone(),
-            }))
+            Some(Box::new(TimelineBackend { scene: self.scene.clone() }))
         } else {
             None
         }
@@ -90,16 +88,10 @@ fn test_harness() -> (Harness<'static, DorsalApp>, Arc<Calls>) {
     let calls = Arc::new(Calls::default());
     let scene = ViewportScene {
         generation: 1,
-        points: vec![ScenePoint {
-            position_m: [0.0, 0.0, 0.8],
-            color: [255, 0, 0, 255],
-        }],
+        points: vec![ScenePoint { position_m: [0.0, 0.0, 0.8], color: [255, 0, 0, 255] }],
         ..Default::default()
     };
-    let backend = TestBackend {
-        calls: calls.clone(),
-        scene,
-    };
+    let backend = TestBackend { calls: calls.clone(), scene };
     let harness = Harness::builder()
         .with_size(egui::vec2(1100.0, 700.0))
         .build_eframe(move |cc| DorsalApp::new(cc, Box::new(backend)));
@@ -121,17 +113,9 @@ fn a_backend_can_hand_over_to_another_with_a_timeline() {
 
 #[test]
 fn the_demo_window_builds_and_shows_its_widgets() {
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1100.0, 700.0))
-        .build_eframe(|cc| {
-            DorsalApp::new(
-                cc,
-                Box::new(DemoBackend::new(DemoParams {
-                    point_count: 2000,
-                    ..Default::default()
-                })),
-            )
-        });
+    let mut harness = Harness::builder().with_size(egui::vec2(1100.0, 700.0)).build_eframe(|cc| {
+        DorsalApp::new(cc, Box::new(DemoBackend::new(DemoParams { point_count: 2000, ..Default::default() })))
+    });
     harness.run();
     harness.get_by_label("STOP");
     harness.get_by_label("Measure");
@@ -178,23 +162,14 @@ fn switching_views_changes_state() {
     harness.run();
     harness.get_by_label("Camera view").click();
     harness.run();
-    assert_eq!(
-        harness.state().viewport.state.view_mode,
-        ViewMode::CameraView
-    );
+    assert_eq!(harness.state().viewport.state.view_mode, ViewMode::CameraView);
     // The persisted state follows.
-    assert_eq!(
-        harness.state().state.viewport.view_mode,
-        ViewMode::CameraView
-    );
+    assert_eq!(harness.state().state.viewport.view_mode, ViewMode::CameraView);
     harness.get_by_label("View mode").click();
     harness.run();
     harness.get_by_label("Follow hand").click();
     harness.run();
-    assert_eq!(
-        harness.state().viewport.state.view_mode,
-        ViewMode::FollowHand
-    );
+    assert_eq!(harness.state().viewport.state.view_mode, ViewMode::FollowHand);
 }
 
 #[test]
@@ -222,19 +197,13 @@ fn keys_go_to_the_backend_even_after_clicking_buttons() {
     harness.key_press(egui::Key::F);
     harness.run();
     let keys = calls.keys.lock().unwrap().clone();
-    assert!(
-        keys.contains(&(egui::Key::E, true)) && keys.contains(&(egui::Key::E, false)),
-        "{keys:?}"
-    );
+    assert!(keys.contains(&(egui::Key::E, true)) && keys.contains(&(egui::Key::E, false)), "{keys:?}");
     assert!(keys.contains(&(egui::Key::F, true)), "{keys:?}");
 }
 
 #[test]
 fn app_state_round_trips_and_fills_missing_fields() {
-    let mut state = AppState {
-        show_left: false,
-        ..Default::default()
-    };
+    let mut state = AppState { show_left: false, ..Default::default() };
     state.viewport.view_mode = ViewMode::CameraView;
     state.viewport.point_size_px = 5.0;
     let json = serde_json::to_string(&state).unwrap();

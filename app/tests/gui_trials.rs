@@ -58,23 +58,14 @@ fn harness() -> Harness<'static, State> {
 fn the_runner_shows_the_trial_and_records_it_from_keys_and_force() {
     let mut h = harness();
     h.run();
-    for label in [
-        "Subject S03",
-        "Phase 1  Block 1  Trial 1",
-        "Target 01",
-        "Approach: side",
-        "Grasp: palmar",
-    ] {
+    for label in ["Subject S03", "Phase 1  Block 1  Trial 1", "Target 01", "Approach: side", "Grasp: palmar"] {
         h.get_by_label(label);
     }
     h.get_by_label("Ready: Space to start");
     h.state_mut().runtime.now_s = 2.0;
     h.key_press(egui::Key::Space);
     h.run();
-    assert!(matches!(
-        h.state().session.state(),
-        SessionState::Running { .. }
-    ));
+    assert!(matches!(h.state().session.state(), SessionState::Running { .. }));
     h.state_mut().runtime.now_s = 4.0;
     h.state_mut().runtime.takeover = Some((Timestamp::from_secs(4.0), GraspType::Palmar));
     h.state_mut().runtime.force = Some((Timestamp::from_secs(5.0), 25.0));
@@ -82,11 +73,7 @@ fn the_runner_shows_the_trial_and_records_it_from_keys_and_force() {
     h.state_mut().runtime.now_s = 9.5;
     h.state_mut().runtime.force = Some((Timestamp::from_secs(9.5), 0.0));
     h.run();
-    assert_eq!(
-        h.state().stops,
-        1,
-        "the loss of contact force stopped the timer once"
-    );
+    assert_eq!(h.state().stops, 1, "the loss of contact force stopped the timer once");
     let row = &h.state().session.rows()[0].record;
     assert!((row.tat_s - 7.5).abs() < 1e-9 && row.grasp_at_takeover == Some(GraspType::Palmar));
     h.get_by_label("Target 02");
@@ -105,17 +92,10 @@ fn the_runner_shows_the_trial_and_records_it_from_keys_and_force() {
     // The buttons do what the keys do: start, then abort (no row), then start and fail.
     h.get_by_label("Start (Space)").click();
     h.run();
-    assert!(matches!(
-        h.state().session.state(),
-        SessionState::Running { .. }
-    ));
+    assert!(matches!(h.state().session.state(), SessionState::Running { .. }));
     h.get_by_label("Abort (Esc)").click();
     h.run();
-    assert_eq!(
-        h.state().session.rows().len(),
-        2,
-        "an aborted trial adds no row"
-    );
+    assert_eq!(h.state().session.rows().len(), 2, "an aborted trial adds no row");
     h.get_by_label("Target 03");
     h.get_by_label("Start (Space)").click();
     h.run();

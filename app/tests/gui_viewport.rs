@@ -4,8 +4,7 @@
 use std::time::Instant;
 
 use dorsal_app::gui::viewport::{
-    OrbitCamera, PickGrid, PickParams, ScenePoint, SceneShape, ShapeKind, ViewMode, Viewport,
-    ViewportScene, ViewportState,
+    OrbitCamera, PickGrid, ViewMode, PickParams, ScenePoint, SceneShape, ShapeKind, Viewport, ViewportScene, ViewportState,
 };
 use dorsal_app::gui::{DemoBackend, DemoParams, DorsalApp};
 use egui_kittest::Harness;
@@ -18,18 +17,8 @@ const SIZE: egui::Vec2 = egui::vec2(320.0, 240.0);
 
 /// Looking from +x at the origin from 1 m.
 fn camera() -> ViewportState {
-    let camera = OrbitCamera {
-        target_m: Vec3::ZERO,
-        yaw_rad: 0.0,
-        pitch_rad: 0.0,
-        distance_m: 1.0,
-    };
-    ViewportState {
-        camera,
-        show_axes: false,
-        show_labels: false,
-        ..Default::default()
-    }
+    let camera = OrbitCamera { target_m: Vec3::ZERO, yaw_rad: 0.0, pitch_rad: 0.0, distance_m: 1.0 };
+    ViewportState { camera, show_axes: false, show_labels: false, ..Default::default() }
 }
 
 fn viewport_harness(scene: ViewportScene) -> Harness<'static, ViewportOnly> {
@@ -41,10 +30,7 @@ fn red_patch() -> Vec<ScenePoint> {
     let mut pts = Vec::new();
     for i in -10..=10 {
         for j in -10..=10 {
-            pts.push(ScenePoint {
-                position_m: [0.0, i as f32 * 0.001, j as f32 * 0.001],
-                color: [255, 0, 0, 255],
-            });
+            pts.push(ScenePoint { position_m: [0.0, i as f32 * 0.001, j as f32 * 0.001], color: [255, 0, 0, 255] });
         }
     }
     pts
@@ -56,11 +42,7 @@ fn centre_pixel(img: &image::RgbaImage) -> [u8; 4] {
 
 #[test]
 fn points_are_drawn_where_the_camera_looks() {
-    let scene = ViewportScene {
-        generation: 1,
-        points: red_patch(),
-        ..Default::default()
-    };
+    let scene = ViewportScene { generation: 1, points: red_patch(), ..Default::default() };
     let mut harness = viewport_harness(scene);
     harness.run();
     assert!(harness.state().viewport.has_renderer());
@@ -75,11 +57,7 @@ fn points_are_drawn_where_the_camera_looks() {
 #[test]
 fn an_opaque_box_hides_points_behind_it_and_a_translucent_one_tints_them() {
     let box_in_front = |alpha: u8| SceneShape {
-        kind: ShapeKind::Box {
-            center_m: Vec3::new(0.3, 0.0, 0.0),
-            axes: [Vec3::X, Vec3::Y, Vec3::Z],
-            dims_m: Vec3::splat(0.05),
-        },
+        kind: ShapeKind::Box { center_m: Vec3::new(0.3, 0.0, 0.0), axes: [Vec3::X, Vec3::Y, Vec3::Z], dims_m: Vec3::splat(0.05) },
         color: [0, 0, 255, alpha],
         wireframe: false,
     };
@@ -110,11 +88,7 @@ fn an_opaque_box_hides_points_behind_it_and_a_translucent_one_tints_them() {
 
 #[test]
 fn unchanged_frames_skip_the_3d_pass() {
-    let scene = ViewportScene {
-        generation: 1,
-        points: red_patch(),
-        ..Default::default()
-    };
+    let scene = ViewportScene { generation: 1, points: red_patch(), ..Default::default() };
     let mut harness = viewport_harness(scene);
     harness.run();
     harness.render().unwrap();
@@ -122,37 +96,22 @@ fn unchanged_frames_skip_the_3d_pass() {
     assert!(after_first >= 1);
     harness.step();
     harness.render().unwrap();
-    assert_eq!(
-        harness.state().viewport.passes_rendered().unwrap(),
-        after_first,
-        "nothing changed"
-    );
+    assert_eq!(harness.state().viewport.passes_rendered().unwrap(), after_first, "nothing changed");
     harness.state_mut().viewport.state.camera.yaw_rad += 0.1;
     harness.step();
     harness.render().unwrap();
-    assert_eq!(
-        harness.state().viewport.passes_rendered().unwrap(),
-        after_first + 1,
-        "camera moved"
-    );
+    assert_eq!(harness.state().viewport.passes_rendered().unwrap(), after_first + 1, "camera moved");
     harness.state_mut().scene.generation += 1;
     harness.step();
     harness.render().unwrap();
-    assert_eq!(
-        harness.state().viewport.passes_rendered().unwrap(),
-        after_first + 2,
-        "new points"
-    );
+    assert_eq!(harness.state().viewport.passes_rendered().unwrap(), after_first + 2, "new points");
 }
 
 #[test]
 fn hovering_a_point_reports_it() {
     let scene = ViewportScene {
         generation: 1,
-        points: vec![ScenePoint {
-            position_m: [0.0, 0.0, 0.0],
-            color: [255; 4],
-        }],
+        points: vec![ScenePoint { position_m: [0.0, 0.0, 0.0], color: [255; 4] }],
         point_labels: vec![7],
         ..Default::default()
     };
@@ -160,22 +119,16 @@ fn hovering_a_point_reports_it() {
     harness.run();
     harness.hover_at(egui::pos2(SIZE.x / 2.0 + 2.0, SIZE.y / 2.0 + 1.0));
     harness.run();
-    let hover = harness
-        .state()
-        .viewport
-        .hovered()
-        .cloned()
-        .expect("a point under the cursor");
+    let hover = harness.state().viewport.hovered().cloned().expect("a point under the cursor");
     assert_eq!(hover.pick.index, 0);
     assert_eq!(hover.label.as_deref(), Some("segment 7"));
 }
 
 #[test]
 fn demo_window_snapshot() {
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(1200.0, 720.0))
-        .wgpu()
-        .build_eframe(|cc| DorsalApp::new(cc, Box::new(DemoBackend::new(DemoParams::default()))));
+    let mut harness = Harness::builder().with_size(egui::vec2(1200.0, 720.0)).wgpu().build_eframe(|cc| {
+        DorsalApp::new(cc, Box::new(DemoBackend::new(DemoParams::default())))
+    });
     harness.run();
     harness.snapshot("demo_window");
 }
@@ -184,8 +137,7 @@ fn demo_window_snapshot() {
 fn viewport_only_snapshot_of_the_demo_scene() {
     let scene = DemoBackend::new(DemoParams::default());
     let scene = dorsal_app::gui::Backend::scene(&scene).clone();
-    let mut harness =
-        viewport_only::viewport_harness(egui::vec2(640.0, 420.0), ViewportState::default(), scene);
+    let mut harness = viewport_only::viewport_harness(egui::vec2(640.0, 420.0), ViewportState::default(), scene);
     harness.run();
     harness.snapshot("viewport_demo_scene");
 }
@@ -194,10 +146,7 @@ fn viewport_only_snapshot_of_the_demo_scene() {
 fn camera_view_snapshot_of_the_demo_scene() {
     let demo = DemoBackend::new(DemoParams::default());
     let scene = dorsal_app::gui::Backend::scene(&demo).clone();
-    let state = ViewportState {
-        view_mode: ViewMode::CameraView,
-        ..Default::default()
-    };
+    let state = ViewportState { view_mode: ViewMode::CameraView, ..Default::default() };
     let mut harness = viewport_only::viewport_harness(egui::vec2(640.0, 420.0), state, scene);
     harness.run();
     harness.snapshot("viewport_camera_view");
@@ -221,10 +170,7 @@ fn process_cpu_secs() -> Option<f64> {
 /// `cargo test -p dorsal --test gui_viewport -- --nocapture frame_time`.
 #[test]
 fn frame_time_100k_points() {
-    let params = DemoParams {
-        point_count: 100_000,
-        ..Default::default()
-    };
+    let params = DemoParams { point_count: 100_000, ..Default::default() };
     let demo = DemoBackend::new(params);
     let scene = dorsal_app::gui::Backend::scene(&demo).clone();
     let size = egui::vec2(1000.0, 700.0);
@@ -233,27 +179,16 @@ fn frame_time_100k_points() {
     let cam = OrbitCamera::default();
     let view = cam.render_view(size.x / size.y, &Default::default());
     let t = Instant::now();
-    let grid = PickGrid::build(
-        &scene.points,
-        &view.view_proj(),
-        Vec2::new(size.x, size.y),
-        &PickParams::default(),
-    );
+    let grid = PickGrid::build(&scene.points, &view.view_proj(), Vec2::new(size.x, size.y), &PickParams::default());
     let build_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let mut hits = 0;
     for k in 0..1000 {
         let c = Vec2::new((k * 37 % 1000) as f32, (k * 53 % 700) as f32);
-        hits += usize::from(
-            grid.pick(&scene.points, c, 1.5, &PickParams::default())
-                .is_some(),
-        );
+        hits += usize::from(grid.pick(&scene.points, c, 1.5, &PickParams::default()).is_some());
     }
     let pick_us = t.elapsed().as_secs_f64() * 1e6 / 1000.0;
-    println!(
-        "pick grid build, 100k points: {build_ms:.2} ms ({} in view); one pick: {pick_us:.1} us ({hits} hits in 1000)",
-        grid.len()
-    );
+    println!("pick grid build, 100k points: {build_ms:.2} ms ({} in view); one pick: {pick_us:.1} us ({hits} hits in 1000)", grid.len());
 
     let mut harness = viewport_only::viewport_harness(size, ViewportState::default(), scene);
     harness.run();
@@ -269,9 +204,7 @@ fn frame_time_100k_points() {
             harness.render().unwrap();
         }
         let wall_ms = t.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
-        let cpu_ms = cpu
-            .zip(process_cpu_secs())
-            .map(|(a, b)| (b - a) * 1e3 / f64::from(frames));
+        let cpu_ms = cpu.zip(process_cpu_secs()).map(|(a, b)| (b - a) * 1e3 / f64::from(frames));
         (wall_ms, cpu_ms.unwrap_or(f64::NAN))
     };
     let (moving_ms, moving_cpu_ms) = time_frames(&mut harness, true);
@@ -290,10 +223,7 @@ fn frame_time_100k_points() {
          {square_ms:.1} / {square_cpu_ms:.1} ms; no points {empty_ms:.1} / {empty_cpu_ms:.1} ms",
         size.x, size.y
     );
-    assert!(
-        rendered >= u64::from(frames),
-        "the 3D pass ran for every moved frame"
-    );
+    assert!(rendered >= u64::from(frames), "the 3D pass ran for every moved frame");
 }
 
 /// The viewport without wgpu (picking and the camera work on the CPU).
@@ -303,20 +233,13 @@ fn cpu_viewport_harness(scene: ViewportScene) -> Harness<'static, ViewportOnly> 
     Harness::builder()
         .with_size(SIZE)
         .with_step_dt(1.0 / 60.0)
-        .build_eframe(move |cc| ViewportOnly {
-            viewport: Viewport::new(cc.wgpu_render_state.as_ref(), camera()),
-            scene,
-        })
+        .build_eframe(move |cc| ViewportOnly { viewport: Viewport::new(cc.wgpu_render_state.as_ref(), camera()), scene })
 }
 
 fn screen_of(harness: &Harness<'_, ViewportOnly>, p: Vec3) -> egui::Pos2 {
     let app = harness.state();
     let size = Vec2::new(SIZE.x, SIZE.y);
-    let s = app
-        .viewport
-        .render_view(&app.scene, size)
-        .project(p, size)
-        .expect("the point is in view");
+    let s = app.viewport.render_view(&app.scene, size).project(p, size).expect("the point is in view");
     egui::pos2(s.pos.x, s.pos.y)
 }
 
@@ -338,17 +261,8 @@ fn click(harness: &mut Harness<'_, ViewportOnly>, pos: egui::Pos2) {
 fn measuring_two_clicked_points() {
     let a = Vec3::new(0.0, -0.03, 0.0);
     let b = Vec3::new(0.0, 0.05, 0.06);
-    let points = [a, b]
-        .map(|p| ScenePoint {
-            position_m: p.to_array(),
-            color: [255; 4],
-        })
-        .to_vec();
-    let mut harness = cpu_viewport_harness(ViewportScene {
-        generation: 1,
-        points,
-        ..Default::default()
-    });
+    let points = [a, b].map(|p| ScenePoint { position_m: p.to_array(), color: [255; 4] }).to_vec();
+    let mut harness = cpu_viewport_harness(ViewportScene { generation: 1, points, ..Default::default() });
     harness.run();
     harness.state_mut().viewport.measure.enabled = true;
     let (pa, pb) = (screen_of(&harness, a), screen_of(&harness, b));
@@ -357,17 +271,8 @@ fn measuring_two_clicked_points() {
     // Wait out egui's double-click window (0.3 s) so the second click is a click of its own.
     harness.run_steps(30);
     click(&mut harness, pb - egui::vec2(0.0, 1.0));
-    let m = harness
-        .state()
-        .viewport
-        .measure
-        .result
-        .expect("a measurement");
-    assert!(
-        (m.distance_mm() - 100.0).abs() < 1e-3,
-        "{}",
-        m.distance_mm()
-    );
+    let m = harness.state().viewport.measure.result.expect("a measurement");
+    assert!((m.distance_mm() - 100.0).abs() < 1e-3, "{}", m.distance_mm());
 }
 
 #[test]
@@ -387,10 +292,7 @@ fn dragging_orbits_and_the_wheel_zooms() {
     // (egui may swallow the first pixels before it calls the gesture a drag).
     let turned = (before.yaw_rad - after.yaw_rad).rem_euclid(std::f32::consts::TAU);
     let full = 40.0 * harness.state().viewport.params.camera.orbit_rad_per_px;
-    assert!(
-        turned > 0.5 * full && turned <= full + 1e-4,
-        "turned {turned} rad, expected up to {full}"
-    );
+    assert!(turned > 0.5 * full && turned <= full + 1e-4, "turned {turned} rad, expected up to {full}");
     assert_eq!(after.target_m, before.target_m, "orbiting keeps the target");
     // `drop_at` removes the cursor; the wheel acts only over the viewport.
     harness.hover_at(centre);
@@ -410,15 +312,8 @@ fn dragging_orbits_and_the_wheel_zooms() {
 #[test]
 fn double_click_looks_at_the_point_under_the_cursor() {
     let p = Vec3::new(0.0, 0.04, -0.02);
-    let points = vec![ScenePoint {
-        position_m: p.to_array(),
-        color: [255; 4],
-    }];
-    let mut harness = cpu_viewport_harness(ViewportScene {
-        generation: 1,
-        points,
-        ..Default::default()
-    });
+    let points = vec![ScenePoint { position_m: p.to_array(), color: [255; 4] }];
+    let mut harness = cpu_viewport_harness(ViewportScene { generation: 1, points, ..Default::default() });
     harness.run();
     let pos = screen_of(&harness, p);
     click(&mut harness, pos);

@@ -15,12 +15,7 @@ fn specs() -> Vec<TrialSpec> {
             scene
                 .targets
                 .iter()
-                .map(|t| TrialSpec {
-                    scene: id,
-                    place: t.place,
-                    seed: 0,
-                    params: TrialParams::default(),
-                })
+                .map(|t| TrialSpec { scene: id, place: t.place, seed: 0, params: TrialParams::default() })
                 .collect::<Vec<_>>()
         })
         .collect()
@@ -47,15 +42,9 @@ fn row(r: &TrialReport) -> String {
 #[test]
 fn every_table1_target_is_grasped_with_its_table1_grasp_type() {
     let specs = specs();
-    assert_eq!(
-        specs.len(),
-        26,
-        "10 Phase I objects and 4 x 4 Phase II places"
-    );
-    let reports: Vec<TrialReport> = specs
-        .par_iter()
-        .map(|s| run_lockstep_trial(s).expect("the trial runs"))
-        .collect();
+    assert_eq!(specs.len(), 26, "10 Phase I objects and 4 x 4 Phase II places");
+    let reports: Vec<TrialReport> =
+        specs.par_iter().map(|s| run_lockstep_trial(s).expect("the trial runs")).collect();
     let mut failures = Vec::new();
     for r in &reports {
         println!("{}", row(r));
@@ -71,9 +60,5 @@ fn every_table1_target_is_grasped_with_its_table1_grasp_type() {
             assert!((3.0..30.0).contains(&tat), "{}", row(r));
         }
     }
-    assert!(
-        failures.is_empty(),
-        "failed trials:\n{}",
-        failures.join("\n")
-    );
+    assert!(failures.is_empty(), "failed trials:\n{}", failures.join("\n"));
 }

@@ -20,60 +20,14 @@ fn targets() -> Vec<(&'static str, Capture)> {
     let sensor = Sensor::default();
     let c = Vec3::new(0.0, 0.03, 0.22);
     let cases: Vec<(&'static str, Solid)> = vec![
-        (
-            "ball_33mm",
-            Solid::Ball {
-                center: c,
-                radius: 0.0165,
-            },
-        ),
-        (
-            "cap_34x27",
-            Solid::Can {
-                center: c,
-                axis: Quat::from_rotation_x(-0.3) * Vec3::Y,
-                radius: 0.017,
-                length: 0.027,
-            },
-        ),
-        (
-            "ball_85mm",
-            Solid::Ball {
-                center: c + Vec3::Z * 0.03,
-                radius: 0.0425,
-            },
-        ),
-        (
-            "can_53x132",
-            Solid::Can {
-                center: c,
-                axis: Quat::from_rotation_z(0.4) * Vec3::Y,
-                radius: 0.0265,
-                length: 0.132,
-            },
-        ),
-        (
-            "box_52x91x143",
-            Solid::Block(block(
-                c + Vec3::Z * 0.03,
-                Quat::from_rotation_y(0.5) * Quat::from_rotation_x(-0.3),
-                [0.091, 0.143, 0.052],
-            )),
-        ),
-        (
-            "can_75x230",
-            Solid::Can {
-                center: c + Vec3::Z * 0.03,
-                axis: Vec3::X,
-                radius: 0.0375,
-                length: 0.23,
-            },
-        ),
+        ("ball_33mm", Solid::Ball { center: c, radius: 0.0165 }),
+        ("cap_34x27", Solid::Can { center: c, axis: Quat::from_rotation_x(-0.3) * Vec3::Y, radius: 0.017, length: 0.027 }),
+        ("ball_85mm", Solid::Ball { center: c + Vec3::Z * 0.03, radius: 0.0425 }),
+        ("can_53x132", Solid::Can { center: c, axis: Quat::from_rotation_z(0.4) * Vec3::Y, radius: 0.0265, length: 0.132 }),
+        ("box_52x91x143", Solid::Block(block(c + Vec3::Z * 0.03, Quat::from_rotation_y(0.5) * Quat::from_rotation_x(-0.3), [0.091, 0.143, 0.052]))),
+        ("can_75x230", Solid::Can { center: c + Vec3::Z * 0.03, axis: Vec3::X, radius: 0.0375, length: 0.23 }),
     ];
-    cases
-        .into_iter()
-        .map(|(name, s)| (name, capture(&[s], 0, &sensor, &mut rng)))
-        .collect()
+    cases.into_iter().map(|(name, s)| (name, capture(&[s], 0, &sensor, &mut rng))).collect()
 }
 
 fn bench_fitting(c: &mut Criterion) {
@@ -85,26 +39,14 @@ fn bench_fitting(c: &mut Criterion) {
             let mut seed = 0u64;
             b.iter(|| {
                 seed = seed.wrapping_add(1);
-                std::hint::black_box(fit_primitives(
-                    &cap.points,
-                    &cap.normals,
-                    &params,
-                    seed,
-                    false,
-                ))
+                std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false))
             })
         });
         group.bench_function(format!("{name}_{}pts_parallel", cap.points.len()), |b| {
             let mut seed = 0u64;
             b.iter(|| {
                 seed = seed.wrapping_add(1);
-                std::hint::black_box(fit_primitives(
-                    &cap.points,
-                    &cap.normals,
-                    &params,
-                    seed,
-                    true,
-                ))
+                std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, true))
             })
         });
     }
@@ -118,31 +60,19 @@ fn bench_per_kind(c: &mut Criterion) {
         let data = PointSet::new(&cap.points, &cap.normals).expect("same length");
         group.bench_function(format!("{name}_sphere"), |b| {
             let mut rng = SeededRng::new(1);
-            b.iter(|| {
-                std::hint::black_box(fit_sphere(&data, &params.sphere, &params.ransac, &mut rng))
-            })
+            b.iter(|| std::hint::black_box(fit_sphere(&data, &params.sphere, &params.ransac, &mut rng)))
         });
         group.bench_function(format!("{name}_cylinder"), |b| {
             let mut rng = SeededRng::new(1);
-            b.iter(|| {
-                std::hint::black_box(fit_cylinder(
-                    &data,
-                    &params.cylinder,
-                    &params.ransac,
-                    &mut rng,
-                ))
-            })
+            b.iter(|| std::hint::black_box(fit_cylinder(&data, &params.cylinder, &params.ransac, &mut rng)))
         });
         group.bench_function(format!("{name}_cuboid"), |b| {
             let mut rng = SeededRng::new(1);
-            b.iter(|| {
-                std::hint::black_box(fit_cuboid(&data, &params.cuboid, &params.ransac, &mut rng))
-            })
+            b.iter(|| std::hint::black_box(fit_cuboid(&data, &params.cuboid, &params.ransac, &mut rng)))
         });
         let mut rng = SeededRng::new(1);
         let s = fit_sphere(&data, &params.sphere, &params.ransac, &mut rng).map(|o| o.iterations);
-        let cy =
-            fit_cylinder(&data, &params.cylinder, &params.ransac, &mut rng).map(|o| o.iterations);
+        let cy = fit_cylinder(&data, &params.cylinder, &params.ransac, &mut rng).map(|o| o.iterations);
         println!("{name}: iterations sphere {s:?} cylinder {cy:?}");
     }
     group.finish();
@@ -151,12 +81,7 @@ fn bench_per_kind(c: &mut Criterion) {
 /// On-CPU time of this thread, nanoseconds (`/proc/thread-self/schedstat`, first field), so that
 /// a machine shared with other jobs does not inflate the figures; `None` off Linux.
 fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }
 
 /// `FIT_CPU_BATCHES=n` (optionally `FIT_CPU_TARGET=name`, `FIT_CPU_PER_BATCH=fits`): instead of
@@ -166,10 +91,7 @@ fn thread_cpu_ns() -> Option<u64> {
 /// (4 ms), so a batch of 200 fits resolves 20 us.
 fn cpu_time_report(batches: usize) {
     let params = FitParams::default();
-    let per_batch: u64 = std::env::var("FIT_CPU_PER_BATCH")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(200);
+    let per_batch: u64 = std::env::var("FIT_CPU_PER_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let only = std::env::var("FIT_CPU_TARGET").ok();
     for (name, cap) in targets() {
         if only.as_deref().is_some_and(|o| o != name) {
@@ -183,13 +105,7 @@ fn cpu_time_report(batches: usize) {
             let (c0, w0) = (thread_cpu_ns(), std::time::Instant::now());
             for _ in 0..per_batch {
                 seed += 1;
-                let r = std::hint::black_box(fit_primitives(
-                    &cap.points,
-                    &cap.normals,
-                    &params,
-                    seed,
-                    false,
-                ));
+                let r = std::hint::black_box(fit_primitives(&cap.points, &cap.normals, &params, seed, false));
                 fit_ms.push(r.fit_ms);
             }
             let wall = w0.elapsed().as_secs_f64() * 1e6 / per_batch as f64;
@@ -200,11 +116,7 @@ fn cpu_time_report(batches: usize) {
         }
         let stats = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
-            if v.is_empty() {
-                (f64::NAN, f64::NAN)
-            } else {
-                (v[v.len() / 2], v[(v.len() * 9).div_ceil(10) - 1])
-            }
+            if v.is_empty() { (f64::NAN, f64::NAN) } else { (v[v.len() / 2], v[(v.len() * 9).div_ceil(10) - 1]) }
         };
         let (cm, c9) = stats(&mut cpu_us);
         let (wm, w9) = stats(&mut wall_us);
@@ -220,10 +132,7 @@ fn cpu_time_report(batches: usize) {
 criterion_group!(benches, bench_fitting, bench_per_kind);
 
 fn main() {
-    if let Some(batches) = std::env::var("FIT_CPU_BATCHES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-    {
+    if let Some(batches) = std::env::var("FIT_CPU_BATCHES").ok().and_then(|s| s.parse().ok()) {
         cpu_time_report(batches);
         return;
     }

@@ -30,19 +30,13 @@ mod synthetic_scene;
 use synthetic_scene::{CameraPose, Noise, Scene, Solid, orbit, render};
 
 /// Depth noise like a D435 below 300 mm: 0.5 mm Gaussian, 1 mm Z16 steps.
-const NOISE: Noise = Noise {
-    sigma_m: 0.0005,
-    quantum_m: Some(0.001),
-};
+const NOISE: Noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
 
 fn scenes() -> Vec<(&'static str, Scene, CameraPose)> {
     vec![
         (
             "ball_on_table",
-            Scene {
-                table_z_m: Some(0.0),
-                solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)],
-            },
+            Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)] },
             orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 60f32.to_radians(), 0.3),
         ),
         (
@@ -72,10 +66,7 @@ fn scenes() -> Vec<(&'static str, Scene, CameraPose)> {
         (
             // The table fills the box at a grazing angle: the most voxels.
             "table_oblique",
-            Scene {
-                table_z_m: Some(0.0),
-                solids: vec![],
-            },
+            Scene { table_z_m: Some(0.0), solids: vec![] },
             orbit(Vec3::new(0.0, 0.0, 0.0), 0.24, 35f32.to_radians(), 0.0),
         ),
     ]
@@ -83,16 +74,7 @@ fn scenes() -> Vec<(&'static str, Scene, CameraPose)> {
 
 fn frames(scene: &Scene, pose: &CameraPose, count: u64) -> Vec<PointCloud> {
     (0..count)
-        .map(|seed| {
-            render(
-                scene,
-                pose,
-                &Intrinsics::D435_424X240,
-                NOISE,
-                &mut SeededRng::new(seed),
-            )
-            .0
-        })
+        .map(|seed| render(scene, pose, &Intrinsics::D435_424X240, NOISE, &mut SeededRng::new(seed)).0)
         .collect()
 }
 
@@ -202,43 +184,18 @@ fn print_profiles() {
         );
         let budget = 0.4;
         let stages: [(&str, Option<f64>); 9] = [
-            (
-                "crop",
-                cpu_ms_per_call(budget, || crop_box(cloud, &params.crop)),
-            ),
-            (
-                "voxel",
-                cpu_ms_per_call(budget, || voxel_grid(&st.points_m, &params.voxel)),
-            ),
-            (
-                "cells",
-                cpu_ms_per_call(budget, || coarse_grid(&st.grid, &st.cell_params)),
-            ),
-            (
-                "adjacency",
-                cpu_ms_per_call(budget, || voxel_adjacency(&st.cells)),
-            ),
-            (
-                "normals",
-                cpu_ms_per_call(budget, || {
-                    estimate_normals(&st.cells, &st.adjacency, &params.normals)
-                }),
-            ),
+            ("crop", cpu_ms_per_call(budget, || crop_box(cloud, &params.crop))),
+            ("voxel", cpu_ms_per_call(budget, || voxel_grid(&st.points_m, &params.voxel))),
+            ("cells", cpu_ms_per_call(budget, || coarse_grid(&st.grid, &st.cell_params))),
+            ("adjacency", cpu_ms_per_call(budget, || voxel_adjacency(&st.cells))),
+            ("normals", cpu_ms_per_call(budget, || estimate_normals(&st.cells, &st.adjacency, &params.normals))),
             (
                 "supervoxels",
-                cpu_ms_per_call(budget, || {
-                    supervoxels(&st.cells, &st.adjacency, &st.normals, &params.supervoxel)
-                }),
+                cpu_ms_per_call(budget, || supervoxels(&st.cells, &st.adjacency, &st.normals, &params.supervoxel)),
             ),
             ("plane refit", cpu_ms_per_call(budget, || st.refit_planes())),
-            (
-                "lccp",
-                cpu_ms_per_call(budget, || lccp(&st.sv, &params.lccp)),
-            ),
-            (
-                "segment()",
-                cpu_ms_per_call(budget, || segment(cloud, &params)),
-            ),
+            ("lccp", cpu_ms_per_call(budget, || lccp(&st.sv, &params.lccp))),
+            ("segment()", cpu_ms_per_call(budget, || segment(cloud, &params))),
         ];
         let line: Vec<String> = stages
             .iter()
@@ -306,40 +263,19 @@ fn bench_stages(c: &mut Criterion) {
         let cloud = frames(&scene, &pose, 1).remove(0);
         let st = StageInputs::new(&cloud, &params);
         let mut group = c.benchmark_group(name);
-        group.bench_function("segment_total", |b| {
-            b.iter(|| segment(black_box(&cloud), &params))
-        });
-        group.bench_function("1_crop", |b| {
-            b.iter(|| crop_box(black_box(&cloud), &params.crop))
-        });
-        group.bench_function("2_voxel_grid", |b| {
-            b.iter(|| voxel_grid(black_box(&st.points_m), &params.voxel))
-        });
-        group.bench_function("2b_vccs_cells", |b| {
-            b.iter(|| coarse_grid(black_box(&st.grid), &st.cell_params))
-        });
-        group.bench_function("3_adjacency", |b| {
-            b.iter(|| voxel_adjacency(black_box(&st.cells)))
-        });
+        group.bench_function("segment_total", |b| b.iter(|| segment(black_box(&cloud), &params)));
+        group.bench_function("1_crop", |b| b.iter(|| crop_box(black_box(&cloud), &params.crop)));
+        group.bench_function("2_voxel_grid", |b| b.iter(|| voxel_grid(black_box(&st.points_m), &params.voxel)));
+        group.bench_function("2b_vccs_cells", |b| b.iter(|| coarse_grid(black_box(&st.grid), &st.cell_params)));
+        group.bench_function("3_adjacency", |b| b.iter(|| voxel_adjacency(black_box(&st.cells))));
         group.bench_function("4_normals", |b| {
             b.iter(|| estimate_normals(black_box(&st.cells), &st.adjacency, &params.normals))
         });
         group.bench_function("5_supervoxels", |b| {
-            b.iter(|| {
-                supervoxels(
-                    black_box(&st.cells),
-                    &st.adjacency,
-                    &st.normals,
-                    &params.supervoxel,
-                )
-            })
+            b.iter(|| supervoxels(black_box(&st.cells), &st.adjacency, &st.normals, &params.supervoxel))
         });
-        group.bench_function("5b_plane_refit", |b| {
-            b.iter(|| black_box(&st).refit_planes())
-        });
-        group.bench_function("6_lccp", |b| {
-            b.iter(|| lccp(black_box(&st.sv), &params.lccp))
-        });
+        group.bench_function("5b_plane_refit", |b| b.iter(|| black_box(&st).refit_planes()));
+        group.bench_function("6_lccp", |b| b.iter(|| lccp(black_box(&st.sv), &params.lccp)));
         group.finish();
     }
 }

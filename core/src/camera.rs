@@ -23,14 +23,8 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// One D435i's depth stream at 424 x 240 (librealsense issue #3474, see
     /// `shared/reference/facts.md`): fx = fy = 211.403, ppx = 212.560, ppy = 117.725.
-    pub const D435_424X240: Self = Self {
-        width_px: 424,
-        height_px: 240,
-        fx_px: 211.403,
-        fy_px: 211.403,
-        ppx_px: 212.560,
-        ppy_px: 117.725,
-    };
+    pub const D435_424X240: Self =
+        Self { width_px: 424, height_px: 240, fx_px: 211.403, fy_px: 211.403, ppx_px: 212.560, ppy_px: 117.725 };
 
     /// Number of pixels.
     pub fn pixel_count(&self) -> usize {
@@ -41,11 +35,7 @@ impl Intrinsics {
     /// convention is *not* used: `(0, 0)` is the first pixel's centre, as librealsense does) and
     /// depth `z_m`.
     pub fn deproject(&self, u_px: f32, v_px: f32, z_m: f32) -> Vec3 {
-        Vec3::new(
-            (u_px - self.ppx_px) / self.fx_px * z_m,
-            (v_px - self.ppy_px) / self.fy_px * z_m,
-            z_m,
-        )
+        Vec3::new((u_px - self.ppx_px) / self.fx_px * z_m, (v_px - self.ppy_px) / self.fy_px * z_m, z_m)
     }
 
     /// The pixel coordinates of a camera-frame point; `None` behind or on the image plane.
@@ -53,25 +43,17 @@ impl Intrinsics {
         if !p_m.is_finite() || p_m.z <= 0.0 {
             return None;
         }
-        Some((
-            p_m.x / p_m.z * self.fx_px + self.ppx_px,
-            p_m.y / p_m.z * self.fy_px + self.ppy_px,
-        ))
+        Some((p_m.x / p_m.z * self.fx_px + self.ppx_px, p_m.y / p_m.z * self.fy_px + self.ppy_px))
     }
 
     /// Checks that the values are usable; the error names the field.
     pub fn validate(&self) -> Result<(), String> {
         if self.width_px == 0 || self.height_px == 0 {
-            return Err(format!(
-                "intrinsics: image size {}x{} px is empty",
-                self.width_px, self.height_px
-            ));
+            return Err(format!("intrinsics: image size {}x{} px is empty", self.width_px, self.height_px));
         }
         for (name, v) in [("fx_px", self.fx_px), ("fy_px", self.fy_px)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
-                    "intrinsics: {name} = {v} must be a positive number"
-                ));
+                return Err(format!("intrinsics: {name} = {v} must be a positive number"));
             }
         }
         for (name, v) in [("ppx_px", self.ppx_px), ("ppy_px", self.ppy_px)] {
@@ -95,11 +77,6 @@ mod tests {
         assert!((u - 100.0).abs() < 1e-3 && (v - 50.0).abs() < 1e-3);
         assert!(k.project(Vec3::new(0.0, 0.0, -1.0)).is_none());
         assert!(k.validate().is_ok());
-        assert!(
-            Intrinsics { fx_px: 0.0, ..k }
-                .validate()
-                .unwrap_err()
-                .contains("fx_px")
-        );
+        assert!(Intrinsics { fx_px: 0.0, ..k }.validate().unwrap_err().contains("fx_px"));
     }
 }

@@ -57,17 +57,9 @@ impl DepthFrame {
             )));
         }
         if !(depth_unit_m.is_finite() && depth_unit_m > 0.0) {
-            return Err(DepthFrameError(format!(
-                "depth frame: depth_unit_m = {depth_unit_m} must be positive"
-            )));
+            return Err(DepthFrameError(format!("depth frame: depth_unit_m = {depth_unit_m} must be positive")));
         }
-        Ok(Self {
-            intrinsics,
-            z16,
-            depth_unit_m,
-            timestamp,
-            frame_index,
-        })
+        Ok(Self { intrinsics, z16, depth_unit_m, timestamp, frame_index })
     }
 
     /// Depth at pixel `(u, v)` in metres; `None` for no depth or outside the image.
@@ -109,10 +101,7 @@ impl DepthFrame {
         }
         PointCloud {
             points_m: points,
-            layout: CloudLayout::Organized {
-                width: k.width_px,
-                height: k.height_px,
-            },
+            layout: CloudLayout::Organized { width: k.width_px, height: k.height_px },
             timestamp: self.timestamp,
         }
     }
@@ -124,14 +113,7 @@ mod tests {
 
     #[test]
     fn rejects_mismatched_buffers_and_deprojects() {
-        let k = Intrinsics {
-            width_px: 4,
-            height_px: 2,
-            fx_px: 2.0,
-            fy_px: 2.0,
-            ppx_px: 2.0,
-            ppy_px: 1.0,
-        };
+        let k = Intrinsics { width_px: 4, height_px: 2, fx_px: 2.0, fy_px: 2.0, ppx_px: 2.0, ppy_px: 1.0 };
         assert!(DepthFrame::new(k, vec![0; 7], 0.001, Timestamp::ZERO, 0).is_err());
         assert!(DepthFrame::new(k, vec![0; 8], 0.0, Timestamp::ZERO, 0).is_err());
         let mut z = vec![0u16; 8];
@@ -159,11 +141,7 @@ mod tests {
                 assert!(p.is_nan());
             } else {
                 let q = k.deproject((i % w) as f32, (i / w) as f32, f32::from(raw) * 0.001);
-                assert_eq!(
-                    p.to_array().map(f32::to_bits),
-                    q.to_array().map(f32::to_bits),
-                    "pixel {i}"
-                );
+                assert_eq!(p.to_array().map(f32::to_bits), q.to_array().map(f32::to_bits), "pixel {i}");
             }
         }
     }

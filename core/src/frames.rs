@@ -24,10 +24,7 @@ pub struct WristRange {
 
 impl Default for WristRange {
     fn default() -> Self {
-        Self {
-            supination_max_rad: 70f32.to_radians(),
-            pronation_max_rad: 90f32.to_radians(),
-        }
+        Self { supination_max_rad: 70f32.to_radians(), pronation_max_rad: 90f32.to_radians() }
     }
 }
 
@@ -66,9 +63,7 @@ pub struct CameraMount {
 
 impl Default for CameraMount {
     fn default() -> Self {
-        Self {
-            offset_m: Vec3::new(0.0, -0.035, 0.060),
-        }
+        Self { offset_m: Vec3::new(0.0, -0.035, 0.060) }
     }
 }
 

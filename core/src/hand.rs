@@ -83,10 +83,7 @@ pub struct VelocityCommand {
 impl VelocityCommand {
     /// All zero: stop.
     pub fn stop(timestamp: Timestamp) -> Self {
-        Self {
-            timestamp,
-            ..Self::default()
-        }
+        Self { timestamp, ..Self::default() }
     }
 
     /// True when every channel is zero.
@@ -110,13 +107,7 @@ impl VelocityCommand {
 
     /// From the eight channels in wire order (each clamped to [0, 1]; NaN becomes 0).
     pub fn from_channels(timestamp: Timestamp, c: [f32; 8]) -> Self {
-        let k = |v: f32| {
-            if v.is_finite() {
-                v.clamp(0.0, 1.0)
-            } else {
-                0.0
-            }
-        };
+        let k = |v: f32| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
         Self {
             timestamp,
             palmar_close: k(c[0]),

@@ -33,11 +33,7 @@ pub struct PointCloud {
 impl PointCloud {
     /// An unorganized cloud.
     pub fn unorganized(points_m: Vec<Vec3>) -> Self {
-        Self {
-            points_m,
-            layout: CloudLayout::Unorganized,
-            timestamp: Timestamp::ZERO,
-        }
+        Self { points_m, layout: CloudLayout::Unorganized, timestamp: Timestamp::ZERO }
     }
 
     /// An organized cloud; `None` when `points_m.len() != width * height`.

@@ -5,9 +5,7 @@ use serde::{Deserialize, Serialize};
 
 /// A point in time in nanoseconds since an arbitrary epoch (the session start, a recording's
 /// first message, or the Unix epoch for live devices).
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct Timestamp {
     ns: u64,
 }
@@ -24,9 +22,7 @@ impl Timestamp {
     /// From seconds; negative and non-finite inputs clamp to zero.
     pub fn from_secs(secs: f64) -> Self {
         if secs.is_finite() && secs > 0.0 {
-            Self {
-                ns: (secs * 1e9).round() as u64,
-            }
+            Self { ns: (secs * 1e9).round() as u64 }
         } else {
             Self::ZERO
         }
@@ -54,9 +50,7 @@ impl Timestamp {
 
     /// This time plus `ns` nanoseconds (saturating).
     pub const fn plus_ns(self, ns: u64) -> Self {
-        Self {
-            ns: self.ns.saturating_add(ns),
-        }
+        Self { ns: self.ns.saturating_add(ns) }
     }
 }
 
@@ -75,21 +69,17 @@ pub struct ManualClock {
 impl ManualClock {
     /// A clock standing at `start`.
     pub fn new(start: Timestamp) -> Self {
-        Self {
-            now_ns: std::sync::atomic::AtomicU64::new(start.as_ns()),
-        }
+        Self { now_ns: std::sync::atomic::AtomicU64::new(start.as_ns()) }
     }
 
     /// Sets the time.
     pub fn set(&self, t: Timestamp) {
-        self.now_ns
-            .store(t.as_ns(), std::sync::atomic::Ordering::SeqCst);
+        self.now_ns.store(t.as_ns(), std::sync::atomic::Ordering::SeqCst);
     }
 
     /// Moves the time forward by `ns`.
     pub fn advance_ns(&self, ns: u64) {
-        self.now_ns
-            .fetch_add(ns, std::sync::atomic::Ordering::SeqCst);
+        self.now_ns.fetch_add(ns, std::sync::atomic::Ordering::SeqCst);
     }
 }
 
@@ -108,9 +98,7 @@ pub struct MonotonicClock {
 impl MonotonicClock {
     /// A clock whose epoch is now.
     pub fn new() -> Self {
-        Self {
-            start: std::time::Instant::now(),
-        }
+        Self { start: std::time::Instant::now() }
     }
 }
 

@@ -111,9 +111,7 @@ impl SimHand {
         // `drive_mm` is where the finger drive is; an object stops the fingers, and the
         // drive's travel past the object is the squeeze (a spring of STIFFNESS_N_MM). The
         // drive stalls at the hand's maximum force.
-        let lowest = self
-            .object_mm
-            .map_or(0.0, |o| o - self.grip.max_force_n() / STIFFNESS_N_MM);
+        let lowest = self.object_mm.map_or(0.0, |o| o - self.grip.max_force_n() / STIFFNESS_N_MM);
         let next = (self.drive_mm + self.grip_vel * DT_SECS).clamp(lowest.max(0.0), max);
         if (next - (self.drive_mm + self.grip_vel * DT_SECS)).abs() > 0.0 {
             self.grip_vel = 0.0;
@@ -156,20 +154,11 @@ fn track(
         .map(|i| {
             let now = t(i);
             let state = hand.state(now);
-            let reference = Reference {
-                wrist_rad: r.0.to_radians(),
-                size_mm: r.1,
-                grasp_type: r.2,
-                timestamp: now,
-            };
+            let reference =
+                Reference { wrist_rad: r.0.to_radians(), size_mm: r.1, grasp_type: r.2, timestamp: now };
             let out = c.step(
                 now,
-                &ControlInputs {
-                    hand: Some(state),
-                    reference: Some(reference),
-                    emg: None,
-                    stop: false,
-                },
+                &ControlInputs { hand: Some(state), reference: Some(reference), emg: None, stop: false },
             );
             hand.step(&out.command);
             (out, state)
@@ -178,40 +167,23 @@ fn track(
 }
 
 fn within_limits(out: &ControlOutput) -> bool {
-    out.command
-        .channels()
-        .iter()
-        .all(|&v| (0.0..=0.5 + 1e-6).contains(&v))
+    out.command.channels().iter().all(|&v| (0.0..=0.5 + 1e-6).contains(&v))
 }
 
 #[test]
 fn converges_in_about_a_second_without_overshoot() {
     // Linear region: 15 deg and 15 mm of error stay below the speed limits.
-    let params = ControllerParams {
-        wrist_deadband_rad: 0.0,
-        size_deadband_mm: 0.0,
-        ..ControllerParams::default()
-    };
+    let params =
+        ControllerParams { wrist_deadband_rad: 0.0, size_deadband_mm: 0.0, ..ControllerParams::default() };
     let mut hand = SimHand::new(0.0, 60.0, GraspType::Palmar);
     let run = track(&mut hand, params, (15.0, 75.0, GraspType::Palmar), 2.0);
     assert!(run.iter().all(|(o, _)| within_limits(o)));
     // No overshoot on either axis.
-    assert!(
-        run.iter()
-            .all(|(_, h)| h.wrist_rad.to_degrees() <= 15.0 + 1e-3 && h.aperture_mm <= 75.0 + 1e-3)
-    );
+    assert!(run.iter().all(|(_, h)| h.wrist_rad.to_degrees() <= 15.0 + 1e-3 && h.aperture_mm <= 75.0 + 1e-3));
     // Within 2 % of the step after 1 s.
     let (_, at_1s) = run[100];
-    assert!(
-        (at_1s.wrist_rad.to_degrees() - 15.0).abs() < 0.3,
-        "wrist {}",
-        at_1s.wrist_rad.to_degrees()
-    );
-    assert!(
-        (at_1s.aperture_mm - 75.0).abs() < 0.3,
-        "aperture {}",
-        at_1s.aperture_mm
-    );
+    assert!((at_1s.wrist_rad.to_degrees() - 15.0).abs() < 0.3, "wrist {}", at_1s.wrist_rad.to_degrees());
+    assert!((at_1s.aperture_mm - 75.0).abs() < 0.3, "aperture {}", at_1s.aperture_mm);
     // Not much earlier: the gain is not so high that the motion is abrupt.
     let (_, at_300ms) = run[30];
     assert!((at_300ms.wrist_rad.to_degrees() - 15.0).abs() > 2.0);
@@ -231,31 +203,20 @@ fn large_steps_saturate_at_half_speed_and_settle_in_the_deadband() {
         assert!((b.aperture_mm - a.aperture_mm).abs() / DT_SECS <= 162.5 * 1.001);
     }
     // 140 deg at 75 deg/s: about 1.9 s, then the tail.
-    let saturated = run
-        .iter()
-        .filter(|(o, _)| (o.command.pronation - 0.5).abs() < 1e-6)
-        .count();
+    let saturated = run.iter().filter(|(o, _)| (o.command.pronation - 0.5).abs() < 1e-6).count();
     assert!(saturated > 150, "saturated for {saturated} steps");
     let (last_out, last) = run.last().unwrap();
     assert!((last.wrist_rad.to_degrees() - 80.0).abs() <= 3.0);
     assert!((last.aperture_mm - 110.0).abs() <= 3.0);
     assert_eq!(last_out.status, ControlStatus::Converged);
     assert!(last_out.command.is_stop());
-    assert!(
-        run.iter()
-            .all(|(_, h)| h.wrist_rad.to_degrees() <= 80.0 + 0.5)
-    );
+    assert!(run.iter().all(|(_, h)| h.wrist_rad.to_degrees() <= 80.0 + 0.5));
 }
 
 #[test]
 fn grasp_type_change_goes_through_the_thumb_transition() {
     let mut hand = SimHand::new(0.0, 50.0, GraspType::Palmar);
-    let run = track(
-        &mut hand,
-        ControllerParams::default(),
-        (0.0, 45.0, GraspType::Lateral),
-        3.0,
-    );
+    let run = track(&mut hand, ControllerParams::default(), (0.0, 45.0, GraspType::Lateral), 3.0);
     assert!(run.iter().all(|(o, _)| within_limits(o)));
     // The statuses come in order: opening, switching, then tracking / converged.
     let mut phases: Vec<ControlStatus> = Vec::new();
@@ -274,24 +235,15 @@ fn grasp_type_change_goes_through_the_thumb_transition() {
         ]
     );
     // Opening is "palmar open"; the switch is "lateral open" from a fully open palmar hand.
-    let first_switch = run
-        .iter()
-        .position(|(o, _)| o.status == ControlStatus::ThumbSwitching)
-        .unwrap();
+    let first_switch = run.iter().position(|(o, _)| o.status == ControlStatus::ThumbSwitching).unwrap();
     assert!(
-        run[..first_switch]
-            .iter()
-            .all(|(o, _)| o.command.palmar_open > 0.0 && o.command.lateral_open <= 0.0)
+        run[..first_switch].iter().all(|(o, _)| o.command.palmar_open > 0.0 && o.command.lateral_open <= 0.0)
     );
     assert!(run[first_switch].1.aperture_mm >= 107.0);
     assert!(run[first_switch].0.command.lateral_open > 0.0);
     let (_, last) = run.last().unwrap();
     assert_eq!(last.grasp_type, GraspType::Lateral);
-    assert!(
-        (last.aperture_mm - 45.0).abs() <= 3.0,
-        "{}",
-        last.aperture_mm
-    );
+    assert!((last.aperture_mm - 45.0).abs() <= 3.0, "{}", last.aperture_mm);
 }
 
 /// The whole trial: perception at 10 Hz through `decide` and the filters, autonomous
@@ -345,10 +297,7 @@ fn a_whole_trial_from_pre_shaping_to_release() {
             &ControlInputs {
                 hand: Some(hand.state(now)),
                 reference,
-                emg: Some(EmgNormalised {
-                    timestamp: now,
-                    values: emg,
-                }),
+                emg: Some(EmgNormalised { timestamp: now, values: emg }),
                 stop: false,
             },
         );
@@ -370,24 +319,12 @@ fn a_whole_trial_from_pre_shaping_to_release() {
     );
     let s = timer.summary();
     // Takeover 150 ms after the extension onset at 2.5 s.
-    assert!(
-        (s.takeover_secs.unwrap() - 2.65).abs() < 0.011,
-        "{:?}",
-        s.takeover_secs
-    );
+    assert!((s.takeover_secs.unwrap() - 2.65).abs() < 0.011, "{:?}", s.takeover_secs);
     // By then autonomous control had pre-shaped: hand vertical, palmar, 53 + 30 mm.
     let g = s.grasp_at_takeover.unwrap();
     assert_eq!(g.grasp_type, GraspType::Palmar);
-    assert!(
-        g.wrist_rad.to_degrees().abs() <= 3.5,
-        "wrist {}",
-        g.wrist_rad.to_degrees()
-    );
-    assert!(
-        (g.aperture_mm - 83.0).abs() <= 3.5,
-        "aperture {}",
-        g.aperture_mm
-    );
+    assert!(g.wrist_rad.to_degrees().abs() <= 3.5, "wrist {}", g.wrist_rad.to_degrees());
+    assert!((g.aperture_mm - 83.0).abs() <= 3.5, "aperture {}", g.aperture_mm);
     // The TAT ends when the force is lost, after the user starts opening at 5 s.
     let tat = s.tat_secs.unwrap();
     assert!((5.0..5.5).contains(&tat), "TAT {tat}");

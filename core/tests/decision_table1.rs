@@ -78,25 +78,13 @@ fn cases() -> Vec<Case> {
     };
     vec![
         // 01: 52 x 91 x 143 box standing, seen from the side: the 91 x 143 face.
-        c(
-            1,
-            "box_rs_front",
-            "I/II side",
-            vertical_face(143.0, 91.0, 52.0),
-            Palmar,
-            91.0,
-            Some(0.0),
-        ),
+        c(1, "box_rs_front", "I/II side", vertical_face(143.0, 91.0, 52.0), Palmar, 91.0, Some(0.0)),
         // 02: the 34 x 27 spray cap on top of the upright can, from the front.
         c(
             2,
             "cap_wd_spray",
             "I/II front",
-            Ideal::Cylinder {
-                d_mm: 34.0,
-                l_mm: 27.0,
-                axis: Vec3::Y,
-            },
+            Ideal::Cylinder { d_mm: 34.0, l_mm: 27.0, axis: Vec3::Y },
             Lateral,
             34.0,
             Some(90.0),
@@ -105,33 +93,17 @@ fn cases() -> Vec<Case> {
             3,
             "can_wd_spray",
             "I/II front",
-            Ideal::Cylinder {
-                d_mm: 53.0,
-                l_mm: 132.0,
-                axis: Vec3::Y,
-            },
+            Ideal::Cylinder { d_mm: 53.0, l_mm: 132.0, axis: Vec3::Y },
             Palmar,
             53.0,
             Some(0.0),
         ),
-        c(
-            4,
-            "ball_deo_rolon",
-            "I/II top",
-            Ideal::Sphere { d_mm: 33.0 },
-            Lateral,
-            33.0,
-            Some(0.0),
-        ),
+        c(4, "ball_deo_rolon", "I/II top", Ideal::Sphere { d_mm: 33.0 }, Lateral, 33.0, Some(0.0)),
         c(
             5,
             "tube_paper",
             "I front (vertical)",
-            Ideal::Cylinder {
-                d_mm: 31.0,
-                l_mm: VISIBLE_MAX_MM,
-                axis: Vec3::Y,
-            },
+            Ideal::Cylinder { d_mm: 31.0, l_mm: VISIBLE_MAX_MM, axis: Vec3::Y },
             Palmar,
             31.0,
             Some(0.0),
@@ -140,11 +112,7 @@ fn cases() -> Vec<Case> {
             5,
             "tube_paper",
             "II top (horizontal)",
-            Ideal::Cylinder {
-                d_mm: 31.0,
-                l_mm: VISIBLE_MAX_MM,
-                axis: Vec3::X,
-            },
+            Ideal::Cylinder { d_mm: 31.0, l_mm: VISIBLE_MAX_MM, axis: Vec3::X },
             Palmar,
             31.0,
             Some(90.0),
@@ -153,11 +121,7 @@ fn cases() -> Vec<Case> {
             6,
             "can_potato_chips",
             "I top (horizontal)",
-            Ideal::Cylinder {
-                d_mm: 75.0,
-                l_mm: VISIBLE_MAX_MM,
-                axis: Vec3::X,
-            },
+            Ideal::Cylinder { d_mm: 75.0, l_mm: VISIBLE_MAX_MM, axis: Vec3::X },
             Palmar,
             75.0,
             Some(90.0),
@@ -166,11 +130,7 @@ fn cases() -> Vec<Case> {
             6,
             "can_potato_chips",
             "II front (vertical)",
-            Ideal::Cylinder {
-                d_mm: 75.0,
-                l_mm: VISIBLE_MAX_MM,
-                axis: Vec3::Y,
-            },
+            Ideal::Cylinder { d_mm: 75.0, l_mm: VISIBLE_MAX_MM, axis: Vec3::Y },
             Palmar,
             75.0,
             Some(0.0),
@@ -216,24 +176,12 @@ fn cases() -> Vec<Case> {
             9,
             "bottle_pepsi_transp",
             "I/II front",
-            Ideal::Cylinder {
-                d_mm: 63.0,
-                l_mm: 55.0,
-                axis: Vec3::Y,
-            },
+            Ideal::Cylinder { d_mm: 63.0, l_mm: 55.0, axis: Vec3::Y },
             Palmar,
             63.0,
             Some(0.0),
         ),
-        c(
-            10,
-            "ball_yarn",
-            "I/II top",
-            Ideal::Sphere { d_mm: 85.0 },
-            Palmar,
-            85.0,
-            Some(90.0),
-        ),
+        c(10, "ball_yarn", "I/II top", Ideal::Sphere { d_mm: 85.0 }, Palmar, 85.0, Some(90.0)),
         c(
             11,
             "mini_milk_carton",
@@ -243,15 +191,7 @@ fn cases() -> Vec<Case> {
             55.0,
             Some(0.0),
         ),
-        c(
-            12,
-            "ball_blue",
-            "II top",
-            Ideal::Sphere { d_mm: 65.0 },
-            Palmar,
-            65.0,
-            Some(90.0),
-        ),
+        c(12, "ball_blue", "II top", Ideal::Sphere { d_mm: 65.0 }, Palmar, 65.0, Some(90.0)),
         // 13: pill box lying flat with its long edge pointing away: the 65 x 25 end face,
         // 65 left-right, 25 high.
         c(
@@ -274,11 +214,7 @@ fn cases() -> Vec<Case> {
             14,
             "large_wallet",
             "II front (tilted 20 deg)",
-            Ideal::Cylinder {
-                d_mm: 26.0,
-                l_mm: VISIBLE_MAX_MM,
-                axis: tilted(-20.0),
-            },
+            Ideal::Cylinder { d_mm: 26.0, l_mm: VISIBLE_MAX_MM, axis: tilted(-20.0) },
             Palmar,
             26.0,
             Some(-20.0),
@@ -293,25 +229,14 @@ fn cases() -> Vec<Case> {
             17.0,
             Some(90.0),
         ),
-        c(
-            16,
-            "cap_deo_transp",
-            "II top",
-            Ideal::Sphere { d_mm: 38.0 },
-            Lateral,
-            38.0,
-            Some(0.0),
-        ),
+        c(16, "cap_deo_transp", "II top", Ideal::Sphere { d_mm: 38.0 }, Lateral, 38.0, Some(0.0)),
     ]
 }
 
 /// The ideal primitive in the camera frame of a frame taken at `wrist_deg`.
 fn seen_at(ideal: &Ideal, wrist_deg: f32) -> (Primitive, Option<AimedFace>, Isometry3) {
-    let s_from_c = socket_from_camera(
-        wrist_deg.to_radians(),
-        &WristRange::default(),
-        &CameraMount::default(),
-    );
+    let s_from_c =
+        socket_from_camera(wrist_deg.to_radians(), &WristRange::default(), &CameraMount::default());
     let c_from_s = s_from_c.inverse();
     let p = |v: Vec3| c_from_s.transform_point(v);
     let u = |v: Vec3| {
@@ -319,8 +244,8 @@ fn seen_at(ideal: &Ideal, wrist_deg: f32) -> (Primitive, Option<AimedFace>, Isom
     };
     match *ideal {
         Ideal::Sphere { d_mm } => {
-            let s = Sphere::new(p(OBJECT_CENTRE_M), d_mm * 0.0005)
-                .unwrap_or_else(|| panic!("bad sphere {d_mm}"));
+            let s =
+                Sphere::new(p(OBJECT_CENTRE_M), d_mm * 0.0005).unwrap_or_else(|| panic!("bad sphere {d_mm}"));
             (Primitive::Sphere(s), None, s_from_c)
         }
         Ideal::Cylinder { d_mm, l_mm, axis } => (
@@ -333,13 +258,7 @@ fn seen_at(ideal: &Ideal, wrist_deg: f32) -> (Primitive, Option<AimedFace>, Isom
             None,
             s_from_c,
         ),
-        Ideal::Cuboid {
-            length_mm,
-            width_mm,
-            depth_mm,
-            length_axis,
-            width_axis,
-        } => {
+        Ideal::Cuboid { length_mm, width_mm, depth_mm, length_axis, width_axis } => {
             let depth_axis = length_axis.cross(width_axis).normalize();
             let cuboid = Cuboid {
                 center_m: p(OBJECT_CENTRE_M),
@@ -379,12 +298,7 @@ fn every_table1_object_gets_its_expected_grasp_type() {
                 "{:02} {} ({}), captured at {capture_deg} deg: {why:?}",
                 case.id, case.tag, case.phase
             );
-            assert!(
-                (d.grasp_dim_m * 1000.0 - case.grasp_dim_mm).abs() < 1e-3,
-                "{:02} {}",
-                case.id,
-                case.tag
-            );
+            assert!((d.grasp_dim_m * 1000.0 - case.grasp_dim_mm).abs() < 1e-3, "{:02} {}", case.id, case.tag);
             let expected_size = (case.grasp_dim_mm + 30.0).min(case.grasp.max_aperture_mm());
             assert!(
                 (d.size_mm - expected_size).abs() < 1e-3,
@@ -404,13 +318,7 @@ fn every_table1_object_gets_its_expected_grasp_type() {
                 );
             }
             if let Primitive::Cylinder(_) = seen_at(&case.ideal, 0.0).0 {
-                assert_eq!(
-                    d.approach,
-                    Some(Approach::Frontal),
-                    "{:02} {}",
-                    case.id,
-                    case.tag
-                );
+                assert_eq!(d.approach, Some(Approach::Frontal), "{:02} {}", case.id, case.tag);
             }
         }
     }

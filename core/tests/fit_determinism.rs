@@ -7,9 +7,7 @@ mod fit_common;
 use dorsal_core::perception::fit::{FitParams, FitReport, fit_primitives};
 use dorsal_core::rng::SeededRng;
 use dorsal_core::shapes::ModelKind;
-use fit_common::{
-    Solid, block, capture, random_axis_away_from, random_center, random_rotation, uncropped,
-};
+use fit_common::{Solid, block, capture, random_axis_away_from, random_center, random_rotation, uncropped};
 use glam::Vec3;
 use proptest::prelude::*;
 
@@ -21,10 +19,7 @@ fn key(r: &FitReport) -> String {
 fn scene(kind: u8, rng: &mut SeededRng) -> Solid {
     let center = random_center(rng, 0.25, 0.2);
     match kind % 3 {
-        0 => Solid::Ball {
-            center,
-            radius: rng.uniform_range(0.01, 0.045) as f32,
-        },
+        0 => Solid::Ball { center, radius: rng.uniform_range(0.01, 0.045) as f32 },
         1 => Solid::Can {
             center,
             axis: random_axis_away_from(rng, center, 1.0),
@@ -98,15 +93,7 @@ proptest! {
 #[test]
 fn nan_points_are_ignored_and_wrong_length_normals_mean_unknown() {
     let mut rng = SeededRng::new(5);
-    let cap = capture(
-        &[Solid::Ball {
-            center: Vec3::new(0.0, 0.0, 0.25),
-            radius: 0.03,
-        }],
-        0,
-        &uncropped(0.0005),
-        &mut rng,
-    );
+    let cap = capture(&[Solid::Ball { center: Vec3::new(0.0, 0.0, 0.25), radius: 0.03 }], 0, &uncropped(0.0005), &mut rng);
     let p = FitParams::default();
     let clean = fit_primitives(&cap.points, &cap.normals, &p, 9, false);
     // NaN and infinite points mixed in: the same points are fitted (the finite ones keep their order).
@@ -116,11 +103,7 @@ fn nan_points_are_ignored_and_wrong_length_normals_mean_unknown() {
         noisy_pts.push(*pt);
         noisy_nrm.push(*n);
         if i % 7 == 0 {
-            noisy_pts.push(if i % 2 == 0 {
-                Vec3::NAN
-            } else {
-                Vec3::new(f32::INFINITY, 0.0, 1.0)
-            });
+            noisy_pts.push(if i % 2 == 0 { Vec3::NAN } else { Vec3::new(f32::INFINITY, 0.0, 1.0) });
             noisy_nrm.push(Vec3::Z);
         }
     }
@@ -128,21 +111,12 @@ fn nan_points_are_ignored_and_wrong_length_normals_mean_unknown() {
     assert_eq!(key(&clean), key(&noisy));
     // Normals of the wrong length are ignored: the sphere falls back to 4-point samples.
     let no_normals = fit_primitives(&cap.points, &cap.normals[..10], &p, 9, false);
-    assert_eq!(
-        no_normals.best_fit().map(|f| f.primitive.kind()),
-        Some(ModelKind::Sphere)
-    );
-    assert!(
-        no_normals.fit_of(ModelKind::Cylinder).is_none(),
-        "the cylinder needs normals"
-    );
+    assert_eq!(no_normals.best_fit().map(|f| f.primitive.kind()), Some(ModelKind::Sphere));
+    assert!(no_normals.fit_of(ModelKind::Cylinder).is_none(), "the cylinder needs normals");
     // All normals NaN: same.
     let nan_normals = vec![Vec3::NAN; cap.points.len()];
     let r = fit_primitives(&cap.points, &nan_normals, &p, 9, true);
-    assert_eq!(
-        r.best_fit().map(|f| f.primitive.kind()),
-        Some(ModelKind::Sphere)
-    );
+    assert_eq!(r.best_fit().map(|f| f.primitive.kind()), Some(ModelKind::Sphere));
 }
 
 #[test]
@@ -156,9 +130,5 @@ fn a_flat_patch_is_a_cuboid_not_a_large_sphere_or_cylinder() {
     }
     let normals = vec![-Vec3::Z; pts.len()];
     let r = fit_primitives(&pts, &normals, &FitParams::default(), 3, false);
-    assert_eq!(
-        r.best_fit().map(|f| f.primitive.kind()),
-        Some(ModelKind::Cuboid),
-        "{r:?}"
-    );
+    assert_eq!(r.best_fit().map(|f| f.primitive.kind()), Some(ModelKind::Cuboid), "{r:?}");
 }

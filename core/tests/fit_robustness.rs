@@ -23,14 +23,12 @@ use glam::{Quat, Vec3};
 /// Width error of the face the ray from the camera through `center` enters (0 where that face
 /// is ambiguous: the hit within 6 mm of an edge, or the face seen at more than 70 deg).
 fn aimed_width_error_mm(truth: &Cuboid, fitted: &Cuboid, center: Vec3) -> f32 {
-    let camera_from_socket =
-        Isometry3::from_rotation(Quat::from_rotation_arc(Vec3::Z, center.normalize()));
+    let camera_from_socket = Isometry3::from_rotation(Quat::from_rotation_arc(Vec3::Z, center.normalize()));
     let socket_from_camera = camera_from_socket.inverse();
     let params = AimedFaceParams::default();
-    let (Some(want), Some(got)) = (
-        aimed_face(truth, &socket_from_camera, &params),
-        aimed_face(fitted, &socket_from_camera, &params),
-    ) else {
+    let (Some(want), Some(got)) =
+        (aimed_face(truth, &socket_from_camera, &params), aimed_face(fitted, &socket_from_camera, &params))
+    else {
         return f32::INFINITY;
     };
     let off = want.hit_m - want.center_m;
@@ -38,19 +36,12 @@ fn aimed_width_error_mm(truth: &Cuboid, fitted: &Cuboid, center: Vec3) -> f32 {
         .filter(|&k| k != want.normal_axis)
         .all(|k| off.dot(truth.axes[k].get()).abs() <= 0.5 * truth.dims_m[k] - 0.006);
     let frontal = want.normal.get().dot(-center.normalize()) >= 70f32.to_radians().cos();
-    if inside && frontal {
-        (got.width_m - want.width_m) * 1000.0
-    } else {
-        0.0
-    }
+    if inside && frontal { (got.width_m - want.width_m) * 1000.0 } else { 0.0 }
 }
 
 /// Scenes per kind (`FIT_ROBUST_SCENES` overrides).
 fn scenes_per_kind() -> usize {
-    std::env::var("FIT_ROBUST_SCENES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(60)
+    std::env::var("FIT_ROBUST_SCENES").ok().and_then(|s| s.parse().ok()).unwrap_or(60)
 }
 
 #[test]
@@ -86,35 +77,13 @@ fn objects_on_a_table_with_leaky_segments_keep_the_right_model() {
             }
             1 => {
                 // Standing can.
-                let (r, l) = (
-                    rng.uniform_range(0.012, 0.04) as f32,
-                    rng.uniform_range(0.04, 0.15) as f32,
-                );
-                (
-                    Solid::Can {
-                        center,
-                        axis: up,
-                        radius: r,
-                        length: l,
-                    },
-                    0.5 * l,
-                )
+                let (r, l) = (rng.uniform_range(0.012, 0.04) as f32, rng.uniform_range(0.04, 0.15) as f32);
+                (Solid::Can { center, axis: up, radius: r, length: l }, 0.5 * l)
             }
             2 => {
                 // Can lying on its side.
-                let (r, l) = (
-                    rng.uniform_range(0.012, 0.04) as f32,
-                    rng.uniform_range(0.04, 0.15) as f32,
-                );
-                (
-                    Solid::Can {
-                        center,
-                        axis: yaw * up.any_orthonormal_vector(),
-                        radius: r,
-                        length: l,
-                    },
-                    r,
-                )
+                let (r, l) = (rng.uniform_range(0.012, 0.04) as f32, rng.uniform_range(0.04, 0.15) as f32);
+                (Solid::Can { center, axis: yaw * up.any_orthonormal_vector(), radius: r, length: l }, r)
             }
             _ => {
                 // Box standing on a face.
@@ -135,99 +104,49 @@ fn objects_on_a_table_with_leaky_segments_keep_the_right_model() {
             continue;
         }
         let table_top = center - up * height;
-        let table = Solid::Block(block(
-            table_top - up * 0.005,
-            Quat::from_rotation_arc(Vec3::Z, up),
-            [0.6, 0.6, 0.01],
-        ));
+        let table = Solid::Block(block(table_top - up * 0.005, Quat::from_rotation_arc(Vec3::Z, up), [0.6, 0.6, 0.01]));
         let target_distance = |p: Vec3| match solid {
-            Solid::Ball { center, radius } => Sphere {
-                center_m: center,
-                radius_m: radius,
-            }
-            .surface_distance_m(p),
-            Solid::Can {
-                center,
-                axis,
-                radius,
-                length,
-            } => {
-                let c = Cylinder {
-                    center_m: center,
-                    axis: dorsal_core::UnitVec3::new(axis).expect("unit"),
-                    radius_m: radius,
-                    length_m: length,
-                };
+            Solid::Ball { center, radius } => Sphere { center_m: center, radius_m: radius }.surface_distance_m(p),
+            Solid::Can { center, axis, radius, length } => {
+                let c = Cylinder { center_m: center, axis: dorsal_core::UnitVec3::new(axis).expect("unit"), radius_m: radius, length_m: length };
                 dorsal_core::perception::fit_cylinder::closed_cylinder_distance_m(&c, p).0
             }
             Solid::Block(b) => b.surface_distance_m(p),
         };
-        let mut cap = capture_with_leak(
-            &[solid, table],
-            0,
-            target_distance,
-            leak_mm / 1000.0,
-            &uncropped(0.0005),
-            &mut rng,
-        );
+        let mut cap = capture_with_leak(&[solid, table], 0, target_distance, leak_mm / 1000.0, &uncropped(0.0005), &mut rng);
         let n = cap.points.len();
         if n < 60 {
             continue;
         }
         // More than 30 % table is a failed segmentation, not a leaky one.
-        let leaked = cap
-            .points
-            .iter()
-            .filter(|p| target_distance(**p) > 0.002)
-            .count();
+        let leaked = cap.points.iter().filter(|p| target_distance(**p) > 0.002).count();
         if leaked as f32 > 0.3 * n as f32 {
             continue;
         }
         let (bc, _) = solid.bounds();
         for _ in 0..(scatter_fraction * n as f32) as usize {
-            let q = bc
-                + Vec3::new(
-                    rng.uniform_range(-0.08, 0.08) as f32,
-                    rng.uniform_range(-0.08, 0.08) as f32,
-                    rng.uniform_range(-0.05, 0.05) as f32,
-                );
+            let q = bc + Vec3::new(
+                rng.uniform_range(-0.08, 0.08) as f32,
+                rng.uniform_range(-0.08, 0.08) as f32,
+                rng.uniform_range(-0.05, 0.05) as f32,
+            );
             cap.points.push(q);
             cap.normals.push(random_rotation(&mut rng) * Vec3::Z);
         }
 
-        let r = fit_primitives(
-            &cap.points,
-            &cap.normals,
-            &FitParams::default(),
-            seed,
-            false,
-        );
-        let want = [
-            ModelKind::Sphere,
-            ModelKind::Cylinder,
-            ModelKind::Cylinder,
-            ModelKind::Cuboid,
-        ][kind];
+        let r = fit_primitives(&cap.points, &cap.normals, &FitParams::default(), seed, false);
+        let want = [ModelKind::Sphere, ModelKind::Cylinder, ModelKind::Cylinder, ModelKind::Cuboid][kind];
         total[kind] += 1;
         let got = r.best_fit().map(|f| f.primitive.kind());
         if got == Some(want) {
             right[kind] += 1;
         } else {
-            failures.push_str(&format!(
-                "  {} (seed {seed}, leak {leak_mm:.1} mm, scatter {scatter_fraction:.3}): {:?}\n",
-                kinds[kind], got
-            ));
+            failures.push_str(&format!("  {} (seed {seed}, leak {leak_mm:.1} mm, scatter {scatter_fraction:.3}): {:?}\n", kinds[kind], got));
         }
         let size_err_mm = match (solid, r.fit_of(want).map(|f| f.primitive)) {
-            (Solid::Ball { radius, .. }, Some(Primitive::Sphere(s))) => {
-                (s.radius_m - radius) * 2000.0
-            }
-            (Solid::Can { radius, .. }, Some(Primitive::Cylinder(c))) => {
-                (c.radius_m - radius) * 2000.0
-            }
-            (Solid::Block(truth), Some(Primitive::Cuboid(fitted))) => {
-                aimed_width_error_mm(&truth, &fitted, center)
-            }
+            (Solid::Ball { radius, .. }, Some(Primitive::Sphere(s))) => (s.radius_m - radius) * 2000.0,
+            (Solid::Can { radius, .. }, Some(Primitive::Cylinder(c))) => (c.radius_m - radius) * 2000.0,
+            (Solid::Block(truth), Some(Primitive::Cuboid(fitted))) => aimed_width_error_mm(&truth, &fitted, center),
             _ => f32::INFINITY,
         };
         size_errors[kind].push(size_err_mm.abs());
@@ -235,11 +154,7 @@ fn objects_on_a_table_with_leaky_segments_keep_the_right_model() {
     let mut report = String::new();
     for k in 0..4 {
         let within = size_errors[k].iter().filter(|e| **e <= 3.0).count();
-        let worst = size_errors[k]
-            .iter()
-            .copied()
-            .filter(|e| e.is_finite())
-            .fold(0.0f32, f32::max);
+        let worst = size_errors[k].iter().copied().filter(|e| e.is_finite()).fold(0.0f32, f32::max);
         report.push_str(&format!(
             "{:<13} right {:>3}/{:<3}  size within 3 mm {:>3}/{:<3} (worst finite {:.2} mm)\n",
             kinds[k], right[k], total[k], within, total[k], worst
@@ -247,14 +162,8 @@ fn objects_on_a_table_with_leaky_segments_keep_the_right_model() {
     }
     println!("{report}{failures}");
     for k in 0..4 {
-        assert!(
-            right[k] as f32 >= 0.97 * total[k] as f32,
-            "{report}{failures}"
-        );
+        assert!(right[k] as f32 >= 0.97 * total[k] as f32, "{report}{failures}");
         let within = size_errors[k].iter().filter(|e| **e <= 3.0).count();
-        assert!(
-            within as f32 >= 0.95 * total[k] as f32,
-            "{report}{failures}"
-        );
+        assert!(within as f32 >= 0.95 * total[k] as f32, "{report}{failures}");
     }
 }

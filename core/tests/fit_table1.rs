@@ -38,17 +38,10 @@ enum Placement {
 
 #[derive(Clone, Copy, Debug)]
 enum Shape {
-    Ball {
-        diameter_mm: f32,
-    },
-    Can {
-        diameter_mm: f32,
-        length_mm: f32,
-    },
+    Ball { diameter_mm: f32 },
+    Can { diameter_mm: f32, length_mm: f32 },
     /// Edges along the object's local x, y (the long axis when vertical), z (towards the camera).
-    Box {
-        dims_mm: [f32; 3],
-    },
+    Box { dims_mm: [f32; 3] },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -61,138 +54,21 @@ struct Object {
 }
 
 const OBJECTS: [Object; 15] = [
-    Object {
-        id: 1,
-        tag: "box_rs_front",
-        shape: Shape::Box {
-            dims_mm: [91.0, 143.0, 52.0],
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 91.0,
-    },
-    Object {
-        id: 2,
-        tag: "cap_wd_spray",
-        shape: Shape::Can {
-            diameter_mm: 34.0,
-            length_mm: 27.0,
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 34.0,
-    },
-    Object {
-        id: 3,
-        tag: "can_wd_spray",
-        shape: Shape::Can {
-            diameter_mm: 53.0,
-            length_mm: 132.0,
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 53.0,
-    },
-    Object {
-        id: 4,
-        tag: "ball_deo_rolon",
-        shape: Shape::Ball { diameter_mm: 33.0 },
-        placement: Placement::HorizontalTop,
-        grasp_mm: 33.0,
-    },
-    Object {
-        id: 5,
-        tag: "tube_paper",
-        shape: Shape::Can {
-            diameter_mm: 31.0,
-            length_mm: 300.0,
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 31.0,
-    },
-    Object {
-        id: 6,
-        tag: "can_potato_chips",
-        shape: Shape::Can {
-            diameter_mm: 75.0,
-            length_mm: 230.0,
-        },
-        placement: Placement::HorizontalTop,
-        grasp_mm: 75.0,
-    },
-    Object {
-        id: 7,
-        tag: "box_slim_white",
-        shape: Shape::Box {
-            dims_mm: [34.0, 175.0, 67.0],
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 34.0,
-    },
-    Object {
-        id: 8,
-        tag: "box_rs_top",
-        shape: Shape::Box {
-            dims_mm: [52.0, 143.0, 91.0],
-        },
-        placement: Placement::HorizontalTop,
-        grasp_mm: 52.0,
-    },
-    Object {
-        id: 9,
-        tag: "bottle_pepsi_transp",
-        shape: Shape::Can {
-            diameter_mm: 63.0,
-            length_mm: 55.0,
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 63.0,
-    },
-    Object {
-        id: 10,
-        tag: "ball_yarn",
-        shape: Shape::Ball { diameter_mm: 85.0 },
-        placement: Placement::HorizontalTop,
-        grasp_mm: 85.0,
-    },
-    Object {
-        id: 11,
-        tag: "mini_milk_carton",
-        shape: Shape::Box {
-            dims_mm: [55.0, 95.0, 55.0],
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 55.0,
-    },
-    Object {
-        id: 12,
-        tag: "ball_blue",
-        shape: Shape::Ball { diameter_mm: 65.0 },
-        placement: Placement::HorizontalTop,
-        grasp_mm: 65.0,
-    },
-    Object {
-        id: 13,
-        tag: "box_brufen_pills",
-        shape: Shape::Box {
-            dims_mm: [101.0, 25.0, 65.0],
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 25.0,
-    },
-    Object {
-        id: 15,
-        tag: "box_matches",
-        shape: Shape::Box {
-            dims_mm: [17.0, 58.0, 36.0],
-        },
-        placement: Placement::Vertical,
-        grasp_mm: 17.0,
-    },
-    Object {
-        id: 16,
-        tag: "cap_deo_transp",
-        shape: Shape::Ball { diameter_mm: 38.0 },
-        placement: Placement::HorizontalTop,
-        grasp_mm: 38.0,
-    },
+    Object { id: 1, tag: "box_rs_front", shape: Shape::Box { dims_mm: [91.0, 143.0, 52.0] }, placement: Placement::Vertical, grasp_mm: 91.0 },
+    Object { id: 2, tag: "cap_wd_spray", shape: Shape::Can { diameter_mm: 34.0, length_mm: 27.0 }, placement: Placement::Vertical, grasp_mm: 34.0 },
+    Object { id: 3, tag: "can_wd_spray", shape: Shape::Can { diameter_mm: 53.0, length_mm: 132.0 }, placement: Placement::Vertical, grasp_mm: 53.0 },
+    Object { id: 4, tag: "ball_deo_rolon", shape: Shape::Ball { diameter_mm: 33.0 }, placement: Placement::HorizontalTop, grasp_mm: 33.0 },
+    Object { id: 5, tag: "tube_paper", shape: Shape::Can { diameter_mm: 31.0, length_mm: 300.0 }, placement: Placement::Vertical, grasp_mm: 31.0 },
+    Object { id: 6, tag: "can_potato_chips", shape: Shape::Can { diameter_mm: 75.0, length_mm: 230.0 }, placement: Placement::HorizontalTop, grasp_mm: 75.0 },
+    Object { id: 7, tag: "box_slim_white", shape: Shape::Box { dims_mm: [34.0, 175.0, 67.0] }, placement: Placement::Vertical, grasp_mm: 34.0 },
+    Object { id: 8, tag: "box_rs_top", shape: Shape::Box { dims_mm: [52.0, 143.0, 91.0] }, placement: Placement::HorizontalTop, grasp_mm: 52.0 },
+    Object { id: 9, tag: "bottle_pepsi_transp", shape: Shape::Can { diameter_mm: 63.0, length_mm: 55.0 }, placement: Placement::Vertical, grasp_mm: 63.0 },
+    Object { id: 10, tag: "ball_yarn", shape: Shape::Ball { diameter_mm: 85.0 }, placement: Placement::HorizontalTop, grasp_mm: 85.0 },
+    Object { id: 11, tag: "mini_milk_carton", shape: Shape::Box { dims_mm: [55.0, 95.0, 55.0] }, placement: Placement::Vertical, grasp_mm: 55.0 },
+    Object { id: 12, tag: "ball_blue", shape: Shape::Ball { diameter_mm: 65.0 }, placement: Placement::HorizontalTop, grasp_mm: 65.0 },
+    Object { id: 13, tag: "box_brufen_pills", shape: Shape::Box { dims_mm: [101.0, 25.0, 65.0] }, placement: Placement::Vertical, grasp_mm: 25.0 },
+    Object { id: 15, tag: "box_matches", shape: Shape::Box { dims_mm: [17.0, 58.0, 36.0] }, placement: Placement::Vertical, grasp_mm: 17.0 },
+    Object { id: 16, tag: "cap_deo_transp", shape: Shape::Ball { diameter_mm: 38.0 }, placement: Placement::HorizontalTop, grasp_mm: 38.0 },
 ];
 
 fn kind_of(shape: Shape) -> ModelKind {
@@ -212,20 +88,13 @@ struct Frame {
 
 fn make_frame(obj: &Object, rng: &mut SeededRng) -> Frame {
     let range = WristRange::default();
-    let wrist = rng.uniform_range(
-        -f64::from(range.supination_max_rad),
-        f64::from(range.pronation_max_rad),
-    ) as f32;
+    let wrist = rng.uniform_range(-f64::from(range.supination_max_rad), f64::from(range.pronation_max_rad)) as f32;
     let socket_from_camera = socket_from_camera(wrist, &range, &CameraMount::default());
     let camera_from_socket = socket_from_camera.inverse();
     let mount = CameraMount::default();
     let camera_distance = rng.uniform_range(0.17, 0.28) as f32;
     // Centre on the socket z axis, with aiming error, in the socket frame.
-    let aim_error = Vec3::new(
-        rng.uniform_range(-0.006, 0.006) as f32,
-        rng.uniform_range(-0.006, 0.006) as f32,
-        0.0,
-    );
+    let aim_error = Vec3::new(rng.uniform_range(-0.006, 0.006) as f32, rng.uniform_range(-0.006, 0.006) as f32, 0.0);
     let center_socket = Vec3::new(0.0, 0.0, mount.offset_m.z + camera_distance) + aim_error;
     // Object orientation in the socket frame: local y is the long axis, local -z faces the hand.
     let base = match obj.placement {
@@ -246,28 +115,13 @@ fn make_frame(obj: &Object, rng: &mut SeededRng) -> Frame {
     let rot_camera = camera_from_socket.rotation * base;
     let center = to_camera(center_socket);
     let solid = match obj.shape {
-        Shape::Ball { diameter_mm } => Solid::Ball {
-            center,
-            radius: diameter_mm / 2000.0,
-        },
-        Shape::Can {
-            diameter_mm,
-            length_mm,
-        } => Solid::Can {
-            center,
-            axis: rot_camera * Vec3::Y,
-            radius: diameter_mm / 2000.0,
-            length: length_mm / 1000.0,
-        },
-        Shape::Box { dims_mm } => {
-            Solid::Block(block(center, rot_camera, dims_mm.map(|d| d / 1000.0)))
+        Shape::Ball { diameter_mm } => Solid::Ball { center, radius: diameter_mm / 2000.0 },
+        Shape::Can { diameter_mm, length_mm } => {
+            Solid::Can { center, axis: rot_camera * Vec3::Y, radius: diameter_mm / 2000.0, length: length_mm / 1000.0 }
         }
+        Shape::Box { dims_mm } => Solid::Block(block(center, rot_camera, dims_mm.map(|d| d / 1000.0))),
     };
-    Frame {
-        solid,
-        socket_from_camera,
-        camera_distance_m: center.z,
-    }
+    Frame { solid, socket_from_camera, camera_distance_m: center.z }
 }
 
 fn truth_width_mm(b: &Cuboid, t: &Isometry3) -> Option<f32> {
@@ -296,10 +150,7 @@ struct Tally {
 
 #[test]
 fn table1_objects_get_the_right_model_and_size() {
-    let frames: usize = std::env::var("FIT_FRAMES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(40);
+    let frames: usize = std::env::var("FIT_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
     let params = FitParams::default();
     let mut all_errors = Vec::new();
     let (mut total, mut right) = (0usize, 0usize);
@@ -312,19 +163,13 @@ fn table1_objects_get_the_right_model_and_size() {
             let frame = make_frame(obj, &mut rng);
             if let Solid::Block(b) = frame.solid {
                 // Keep poses where the ray enters the approach face of Table 1.
-                if truth_width_mm(&b, &frame.socket_from_camera)
-                    .is_none_or(|w| (w - obj.grasp_mm).abs() > 0.01)
-                {
+                if truth_width_mm(&b, &frame.socket_from_camera).is_none_or(|w| (w - obj.grasp_mm).abs() > 0.01) {
                     continue;
                 }
             }
-            let sensor = Sensor {
-                noise_m: d435_noise_m(frame.camera_distance_m),
-                ..Sensor::default()
-            };
+            let sensor = Sensor { noise_m: d435_noise_m(frame.camera_distance_m), ..Sensor::default() };
             let cap = capture(&[frame.solid], 0, &sensor, &mut rng);
-            let report_fit =
-                fit_primitives(&cap.points, &cap.normals, &params, rng.next_u64(), false);
+            let report_fit = fit_primitives(&cap.points, &cap.normals, &params, rng.next_u64(), false);
             tally.frames += 1;
             tally.points.push(cap.points.len());
             tally.fit_ms.push(report_fit.fit_ms);
@@ -339,21 +184,10 @@ fn table1_objects_get_the_right_model_and_size() {
                         .map(|f| {
                             let size = match f.primitive {
                                 Primitive::Sphere(s) => format!("d {:.1}", s.diameter_m() * 1e3),
-                                Primitive::Cylinder(c) => format!(
-                                    "d {:.1} l {:.1}",
-                                    c.diameter_m() * 1e3,
-                                    c.length_m * 1e3
-                                ),
-                                Primitive::Cuboid(b) => {
-                                    format!("{:.1?}", b.dims_m.map(|d| d * 1e3))
-                                }
+                                Primitive::Cylinder(c) => format!("d {:.1} l {:.1}", c.diameter_m() * 1e3, c.length_m * 1e3),
+                                Primitive::Cuboid(b) => format!("{:.1?}", b.dims_m.map(|d| d * 1e3)),
                             };
-                            format!(
-                                "{} {size} score {:.3} rms {:.2}",
-                                f.primitive.kind(),
-                                f.score,
-                                f.rms_m * 1e3
-                            )
+                            format!("{} {size} score {:.3} rms {:.2}", f.primitive.kind(), f.score, f.rms_m * 1e3)
                         })
                         .collect();
                     println!("{} wrong ({} points): {brief:?}", obj.tag, cap.points.len());
@@ -366,10 +200,7 @@ fn table1_objects_get_the_right_model_and_size() {
             if let Some(f) = report_fit.fit_of(want) {
                 tally.rms_mm.push(f.rms_m * 1000.0);
             }
-            if let Some(g) = report_fit
-                .fit_of(want)
-                .and_then(|f| fitted_grasp_mm(&f.primitive, &frame.socket_from_camera))
-            {
+            if let Some(g) = report_fit.fit_of(want).and_then(|f| fitted_grasp_mm(&f.primitive, &frame.socket_from_camera)) {
                 if let (true, Solid::Block(b), Some(Primitive::Cuboid(fb))) = (
                     std::env::var("FIT_DEBUG").is_ok() && (g - obj.grasp_mm).abs() > 5.0,
                     frame.solid,
@@ -377,13 +208,8 @@ fn table1_objects_get_the_right_model_and_size() {
                 ) {
                     let t = &frame.socket_from_camera;
                     let face = |c: &Cuboid| {
-                        aimed_face(c, t, &AimedFaceParams::default()).map(|f| {
-                            (
-                                f.width_m * 1e3,
-                                f.length_m * 1e3,
-                                f.normal.get().dot(Vec3::Z),
-                            )
-                        })
+                        aimed_face(c, t, &AimedFaceParams::default())
+                            .map(|f| (f.width_m * 1e3, f.length_m * 1e3, f.normal.get().dot(Vec3::Z)))
                     };
                     println!(
                         "{} big error {:.1} mm ({} points): truth face {:?} fitted dims {:?} face {:?}",
@@ -402,12 +228,7 @@ fn table1_objects_get_the_right_model_and_size() {
         }
         let abs: Vec<f32> = tally.errors_mm.iter().map(|e| e.abs()).collect();
         let (med, p90) = median_p90(&abs);
-        let finite: Vec<f32> = tally
-            .errors_mm
-            .iter()
-            .copied()
-            .filter(|e| e.is_finite())
-            .collect();
+        let finite: Vec<f32> = tally.errors_mm.iter().copied().filter(|e| e.is_finite()).collect();
         let bias = finite.iter().sum::<f32>() / finite.len().max(1) as f32;
         let worst = abs.iter().copied().fold(0.0f32, f32::max);
         let (pts_med, _) = median_p90(&tally.points.iter().map(|&n| n as f32).collect::<Vec<_>>());
@@ -428,13 +249,6 @@ fn table1_objects_get_the_right_model_and_size() {
         100.0 * accuracy
     ));
     println!("{report}");
-    assert!(
-        accuracy >= 0.99,
-        "right model on {:.2} % of frames\n{report}",
-        100.0 * accuracy
-    );
-    assert!(
-        med <= 2.0 && p90 <= 5.0,
-        "grasp-dimension error median {med} p90 {p90}\n{report}"
-    );
+    assert!(accuracy >= 0.99, "right model on {:.2} % of frames\n{report}", 100.0 * accuracy);
+    assert!(med <= 2.0 && p90 <= 5.0, "grasp-dimension error median {med} p90 {p90}\n{report}");
 }

@@ -41,11 +41,9 @@ mod json {
     impl Value {
         pub fn get(&self, key: &str) -> &Value {
             match self {
-                Value::Obj(fields) => fields
-                    .iter()
-                    .find(|(k, _)| k == key)
-                    .map(|(_, v)| v)
-                    .unwrap_or_else(|| panic!("no key {key}")),
+                Value::Obj(fields) => {
+                    fields.iter().find(|(k, _)| k == key).map(|(_, v)| v).unwrap_or_else(|| panic!("no key {key}"))
+                }
                 other => panic!("not an object looking up {key}: {other:?}"),
             }
         }
@@ -94,11 +92,7 @@ mod json {
     }
 
     fn expect(b: &[u8], pos: &mut usize, lit: &str) {
-        assert!(
-            b[*pos..].starts_with(lit.as_bytes()),
-            "expected {lit} at {}",
-            *pos
-        );
+        assert!(b[*pos..].starts_with(lit.as_bytes()), "expected {lit} at {}", *pos);
         *pos += lit.len();
     }
 
@@ -162,9 +156,7 @@ mod json {
             }
             _ => {
                 let start = *pos;
-                while *pos < b.len()
-                    && matches!(b[*pos], b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9')
-                {
+                while *pos < b.len() && matches!(b[*pos], b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9') {
                     *pos += 1;
                 }
                 let s = std::str::from_utf8(&b[start..*pos]).expect("ASCII number");
@@ -192,11 +184,9 @@ mod json {
                         b't' => '\t',
                         b'r' => '\r',
                         b'u' => {
-                            let hex =
-                                std::str::from_utf8(&b[*pos..*pos + 4]).expect("ASCII escape");
+                            let hex = std::str::from_utf8(&b[*pos..*pos + 4]).expect("ASCII escape");
                             *pos += 4;
-                            char::from_u32(u32::from_str_radix(hex, 16).expect("hex escape"))
-                                .expect("code point")
+                            char::from_u32(u32::from_str_radix(hex, 16).expect("hex escape")).expect("code point")
                         }
                         other => panic!("escape {other}"),
                     });
@@ -232,11 +222,7 @@ fn fixture(name: &str) -> Value {
     let path = format!("{}/tests/fixtures/stats/{name}", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let v = json::parse(&text);
-    assert_eq!(
-        v.get("meta").get("scipy").str(),
-        "1.17.1",
-        "{name} was made with another SciPy"
-    );
+    assert_eq!(v.get("meta").get("scipy").str(), "1.17.1", "{name} was made with another SciPy");
     v
 }
 
@@ -261,32 +247,18 @@ fn relative(a: f64, b: f64) -> f64 {
 }
 
 /// Both `None`, or both present and within tolerance (`rel` relative or `abs` absolute).
-fn check_opt(
-    label: &str,
-    got: Option<f64>,
-    want: Option<f64>,
-    rel: f64,
-    abs: f64,
-    worst: &mut Worst,
-) {
+fn check_opt(label: &str, got: Option<f64>, want: Option<f64>, rel: f64, abs: f64, worst: &mut Worst) {
     match (got, want) {
         (None, None) => {}
         (Some(g), Some(w)) => {
             // rel > 0: relative tolerance (abs only rescues values near zero); else absolute.
             let (diff, ok) = if rel > 0.0 {
-                (
-                    relative(g, w),
-                    relative(g, w) <= rel || (g - w).abs() <= abs,
-                )
+                (relative(g, w), relative(g, w) <= rel || (g - w).abs() <= abs)
             } else {
                 ((g - w).abs(), (g - w).abs() <= abs)
             };
             worst.see(diff, label);
-            assert!(
-                ok,
-                "{label}: got {g:e}, SciPy {w:e} (diff {:e})",
-                (g - w).abs()
-            );
+            assert!(ok, "{label}: got {g:e}, SciPy {w:e} (diff {:e})", (g - w).abs());
         }
         _ => panic!("{label}: got {got:?}, SciPy {want:?}"),
     }
@@ -302,14 +274,7 @@ fn distributions_match_scipy() {
         let label = format!("normal z={z}");
         for (got, want) in [(normal_cdf(z), cdf), (normal_sf(z), sf)] {
             let ok = (got - want).abs() <= 1e-15 || relative(got, want) <= 1e-12;
-            worst_cdf.see(
-                if want.abs() > 1e-3 {
-                    (got - want).abs()
-                } else {
-                    relative(got, want)
-                },
-                &label,
-            );
+            worst_cdf.see(if want.abs() > 1e-3 { (got - want).abs() } else { relative(got, want) }, &label);
             assert!(ok, "{label}: {got:e} vs {want:e}");
         }
     }
@@ -319,35 +284,21 @@ fn distributions_match_scipy() {
         let label = format!("chi2 x={x} df={df}");
         let got = chi2_sf(x, df);
         worst_chi2.see(relative(got, sf), &label);
-        assert!(
-            relative(got, sf) <= 1e-12 || (got - sf).abs() < 1e-300,
-            "{label}: {got:e} vs {sf:e}"
-        );
+        assert!(relative(got, sf) <= 1e-12 || (got - sf).abs() < 1e-300, "{label}: {got:e} vs {sf:e}");
     }
     let params = StudentizedRangeParams::default();
     let mut worst_q = Worst::default();
     let started = std::time::Instant::now();
     let cases = fx.get("studentized_range_cdf").arr();
     for c in cases {
-        let (q, k, df, cdf) = (
-            c.get("q").f64(),
-            c.get("k").f64() as usize,
-            c.get("df").f64(),
-            c.get("cdf").f64(),
-        );
+        let (q, k, df, cdf) = (c.get("q").f64(), c.get("k").f64() as usize, c.get("df").f64(), c.get("cdf").f64());
         let label = format!("studentized range q={q} k={k} df={df}");
         let got = studentized_range_cdf(q, k, df, &params);
         worst_q.see((got - cdf).abs(), &label);
-        assert!(
-            (got - cdf).abs() <= TUKEY_P_ABS,
-            "{label}: {got} vs SciPy {cdf}"
-        );
+        assert!((got - cdf).abs() <= TUKEY_P_ABS, "{label}: {got} vs SciPy {cdf}");
     }
     println!("normal: worst {:e} ({})", worst_cdf.value, worst_cdf.case);
-    println!(
-        "chi2 sf: worst relative {:e} ({})",
-        worst_chi2.value, worst_chi2.case
-    );
+    println!("chi2 sf: worst relative {:e} ({})", worst_chi2.value, worst_chi2.case);
     println!(
         "studentized range cdf: worst |diff| {:e} ({}); {} points in {:?}",
         worst_q.value,
@@ -364,26 +315,11 @@ fn describe_matches_numpy() {
     for c in fx.get("cases").arr() {
         let name = c.get("name").str();
         let s = describe(&c.get("values").f64s()).unwrap();
-        for (field, got) in [
-            ("median", s.median),
-            ("q1", s.q1),
-            ("q3", s.q3),
-            ("iqr", s.iqr),
-        ] {
-            check_opt(
-                &format!("{name} {field}"),
-                Some(got),
-                c.get(field).opt_f64(),
-                STAT_REL,
-                1e-12,
-                &mut worst,
-            );
+        for (field, got) in [("median", s.median), ("q1", s.q1), ("q3", s.q3), ("iqr", s.iqr)] {
+            check_opt(&format!("{name} {field}"), Some(got), c.get(field).opt_f64(), STAT_REL, 1e-12, &mut worst);
         }
     }
-    println!(
-        "describe: worst relative {:e} ({})",
-        worst.value, worst.case
-    );
+    println!("describe: worst relative {:e} ({})", worst.value, worst.case);
 }
 
 #[test]
@@ -393,27 +329,10 @@ fn shapiro_matches_scipy() {
     for c in fx.get("cases").arr() {
         let name = c.get("name").str();
         let r = shapiro_wilk(&c.get("values").f64s()).unwrap();
-        check_opt(
-            &format!("{name} W"),
-            r.w,
-            c.get("w").opt_f64(),
-            STAT_REL,
-            0.0,
-            &mut worst_w,
-        );
-        check_opt(
-            &format!("{name} p"),
-            r.p,
-            c.get("p").opt_f64(),
-            0.0,
-            P_ABS,
-            &mut worst_p,
-        );
+        check_opt(&format!("{name} W"), r.w, c.get("w").opt_f64(), STAT_REL, 0.0, &mut worst_w);
+        check_opt(&format!("{name} p"), r.p, c.get("p").opt_f64(), 0.0, P_ABS, &mut worst_p);
     }
-    println!(
-        "shapiro: worst W relative {:e} ({}), worst p {:e} ({})",
-        worst_w.value, worst_w.case, worst_p.value, worst_p.case
-    );
+    println!("shapiro: worst W relative {:e} ({}), worst p {:e} ({})", worst_w.value, worst_w.case, worst_p.value, worst_p.case);
 }
 
 #[test]
@@ -424,27 +343,10 @@ fn friedman_matches_scipy() {
         let name = c.get("name").str();
         let rows: Vec<Vec<f64>> = c.get("rows").arr().iter().map(Value::f64s).collect();
         let r = friedman(&rows).unwrap();
-        check_opt(
-            &format!("{name} statistic"),
-            r.statistic,
-            c.get("statistic").opt_f64(),
-            STAT_REL,
-            1e-12,
-            &mut worst_s,
-        );
-        check_opt(
-            &format!("{name} p"),
-            r.p,
-            c.get("p").opt_f64(),
-            0.0,
-            P_ABS,
-            &mut worst_p,
-        );
+        check_opt(&format!("{name} statistic"), r.statistic, c.get("statistic").opt_f64(), STAT_REL, 1e-12, &mut worst_s);
+        check_opt(&format!("{name} p"), r.p, c.get("p").opt_f64(), 0.0, P_ABS, &mut worst_p);
     }
-    println!(
-        "friedman: worst statistic relative {:e} ({}), worst p {:e} ({})",
-        worst_s.value, worst_s.case, worst_p.value, worst_p.case
-    );
+    println!("friedman: worst statistic relative {:e} ({}), worst p {:e} ({})", worst_s.value, worst_s.case, worst_p.value, worst_p.case);
 }
 
 #[test]
@@ -456,32 +358,11 @@ fn wilcoxon_matches_scipy() {
         let name = c.get("name").str();
         let r = wilcoxon_paired(&c.get("x").f64s(), &c.get("y").f64s(), &params).unwrap();
         let path = c.get("scipy_path").str();
-        assert_eq!(
-            format!("{:?}", r.method).to_lowercase(),
-            path,
-            "{name}: method"
-        );
-        check_opt(
-            &format!("{name} statistic"),
-            Some(r.statistic),
-            c.get("statistic").opt_f64(),
-            STAT_REL,
-            1e-12,
-            &mut worst_s,
-        );
-        check_opt(
-            &format!("{name} p"),
-            r.p,
-            c.get("p").opt_f64(),
-            0.0,
-            P_ABS,
-            &mut worst_p,
-        );
+        assert_eq!(format!("{:?}", r.method).to_lowercase(), path, "{name}: method");
+        check_opt(&format!("{name} statistic"), Some(r.statistic), c.get("statistic").opt_f64(), STAT_REL, 1e-12, &mut worst_s);
+        check_opt(&format!("{name} p"), r.p, c.get("p").opt_f64(), 0.0, P_ABS, &mut worst_p);
     }
-    println!(
-        "wilcoxon: worst statistic relative {:e} ({}), worst p {:e} ({})",
-        worst_s.value, worst_s.case, worst_p.value, worst_p.case
-    );
+    println!("wilcoxon: worst statistic relative {:e} ({}), worst p {:e} ({})", worst_s.value, worst_s.case, worst_p.value, worst_p.case);
 }
 
 #[test]
@@ -498,35 +379,11 @@ fn tukey_matches_scipy() {
         let want = c.get("pairs").arr();
         assert_eq!(r.pairs.len(), want.len(), "{name}");
         for (got, w) in r.pairs.iter().zip(want) {
-            assert_eq!(
-                (got.a, got.b),
-                (w.get("a").f64() as usize, w.get("b").f64() as usize)
-            );
+            assert_eq!((got.a, got.b), (w.get("a").f64() as usize, w.get("b").f64() as usize));
             let label = format!("{name} ({}, {})", got.a, got.b);
-            check_opt(
-                &format!("{label} mean difference"),
-                Some(got.mean_difference),
-                w.get("mean_difference").opt_f64(),
-                STAT_REL,
-                1e-12,
-                &mut worst_s,
-            );
-            check_opt(
-                &format!("{label} q"),
-                got.statistic,
-                w.get("statistic").opt_f64(),
-                STAT_REL,
-                1e-12,
-                &mut worst_s,
-            );
-            check_opt(
-                &format!("{label} p"),
-                got.p,
-                w.get("p").opt_f64(),
-                0.0,
-                TUKEY_P_ABS,
-                &mut worst_p,
-            );
+            check_opt(&format!("{label} mean difference"), Some(got.mean_difference), w.get("mean_difference").opt_f64(), STAT_REL, 1e-12, &mut worst_s);
+            check_opt(&format!("{label} q"), got.statistic, w.get("statistic").opt_f64(), STAT_REL, 1e-12, &mut worst_s);
+            check_opt(&format!("{label} p"), got.p, w.get("p").opt_f64(), 0.0, TUKEY_P_ABS, &mut worst_p);
             pairs_n += 1;
         }
     }

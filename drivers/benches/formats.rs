@@ -11,18 +11,10 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dorsal_drivers::formats::{
-    PcdEncoding, PlyEncoding, encode_pcd, encode_ply, lzf, parse_pcd, read_pcd,
-};
+use dorsal_drivers::formats::{PcdEncoding, PlyEncoding, encode_pcd, encode_ply, lzf, parse_pcd, read_pcd};
 
-const SCENE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../data/pcl/milk_cartoon_all_small_clorox.pcd"
-);
-const CYLINDER: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../data/synthetic/cyl53x132_z250.pcd"
-);
+const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pcl/milk_cartoon_all_small_clorox.pcd");
+const CYLINDER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/synthetic/cyl53x132_z250.pcd");
 /// Rounds and iterations per round for the CPU-time figure; the fastest round is printed (the
 /// least disturbed by other jobs on the machine).
 const CPU_ROUNDS: u32 = 5;
@@ -30,12 +22,7 @@ const CPU_ITERATIONS: u32 = 10;
 
 /// Nanoseconds this thread has run on a CPU, if the kernel tells.
 fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }
 
 /// Runs `f` in rounds of a fixed number of iterations and prints the smallest CPU time per
@@ -55,25 +42,12 @@ fn print_cpu_time<T>(name: &str, mut f: impl FnMut() -> T) {
 }
 
 fn formats(c: &mut Criterion) {
-    let Ok(scene_bytes) = std::fs::read(SCENE) else {
-        return;
-    };
-    let Ok(cylinder_bytes) = std::fs::read(CYLINDER) else {
-        return;
-    };
-    let Ok(scene) = parse_pcd(&scene_bytes, SCENE) else {
-        return;
-    };
-    let Ok(packed) = encode_pcd(&scene.cloud, &scene.fields, PcdEncoding::BinaryCompressed) else {
-        return;
-    };
-    let Ok(ascii) = encode_pcd(&scene.cloud, &scene.fields, PcdEncoding::Ascii) else {
-        return;
-    };
-    let header_end = packed
-        .windows(23)
-        .position(|w| w == b"DATA binary_compressed\n")
-        .map_or(0, |p| p + 23);
+    let Ok(scene_bytes) = std::fs::read(SCENE) else { return };
+    let Ok(cylinder_bytes) = std::fs::read(CYLINDER) else { return };
+    let Ok(scene) = parse_pcd(&scene_bytes, SCENE) else { return };
+    let Ok(packed) = encode_pcd(&scene.cloud, &scene.fields, PcdEncoding::BinaryCompressed) else { return };
+    let Ok(ascii) = encode_pcd(&scene.cloud, &scene.fields, PcdEncoding::Ascii) else { return };
+    let header_end = packed.windows(23).position(|w| w == b"DATA binary_compressed\n").map_or(0, |p| p + 23);
     let stream = &packed[header_end + 8..];
     let plain_len = scene.cloud.len() * 16;
     println!(
@@ -102,14 +76,7 @@ fn formats(c: &mut Criterion) {
         black_box(parse_pcd(black_box(&ascii), "scene.pcd").is_ok());
     });
     case("encode_pcd scene binary_compressed", &mut || {
-        black_box(
-            encode_pcd(
-                black_box(&scene.cloud),
-                &scene.fields,
-                PcdEncoding::BinaryCompressed,
-            )
-            .is_ok(),
-        );
+        black_box(encode_pcd(black_box(&scene.cloud), &scene.fields, PcdEncoding::BinaryCompressed).is_ok());
     });
     case("encode_pcd scene binary", &mut || {
         black_box(encode_pcd(black_box(&scene.cloud), &scene.fields, PcdEncoding::Binary).is_ok());
@@ -118,14 +85,7 @@ fn formats(c: &mut Criterion) {
         black_box(encode_pcd(black_box(&scene.cloud), &scene.fields, PcdEncoding::Ascii).is_ok());
     });
     case("encode_ply scene binary_little_endian", &mut || {
-        black_box(
-            encode_ply(
-                black_box(&scene.cloud),
-                &scene.fields,
-                PlyEncoding::BinaryLittleEndian,
-            )
-            .is_ok(),
-        );
+        black_box(encode_ply(black_box(&scene.cloud), &scene.fields, PlyEncoding::BinaryLittleEndian).is_ok());
     });
 }
 

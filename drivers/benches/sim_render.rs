@@ -13,9 +13,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use dorsal_core::frames::{CameraMount, WristRange};
 use dorsal_core::geometry::Isometry3;
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::sim::{
-    ApproachParams, ApproachPath, D435Sim, D435SimParams, Scene, SceneId, build_scene,
-};
+use dorsal_drivers::sim::{ApproachParams, ApproachPath, D435Sim, D435SimParams, Scene, SceneId, build_scene};
 
 /// Camera-to-target distance of the benchmark views, metres.
 const BENCH_DISTANCE_M: f32 = 0.25;
@@ -62,11 +60,8 @@ fn view(id: SceneId, place: u8) -> (Scene, Isometry3) {
     let scene = build_scene(id).expect("library scene");
     let target = scene.target(place).expect("target place").clone();
     let (range, mount) = (WristRange::default(), CameraMount::default());
-    let path =
-        ApproachPath::new(&target, &ApproachParams::default(), range, mount).expect("approach");
-    let pose = path
-        .pose_at_distance(BENCH_DISTANCE_M, 0.0)
-        .world_from_camera(&range, &mount);
+    let path = ApproachPath::new(&target, &ApproachParams::default(), range, mount).expect("approach");
+    let pose = path.pose_at_distance(BENCH_DISTANCE_M, 0.0).world_from_camera(&range, &mount);
     (scene, pose)
 }
 
@@ -75,22 +70,13 @@ fn bench_render(c: &mut Criterion) {
     let mut views = vec![("phase1/03".to_string(), view(SceneId::Phase1(3), 1))];
     for letter in ['A', 'B', 'C', 'D'] {
         for place in 1..=4 {
-            views.push((
-                format!("phase2/{letter} target {place}"),
-                view(SceneId::Phase2(letter), place),
-            ));
+            views.push((format!("phase2/{letter} target {place}"), view(SceneId::Phase2(letter), place)));
         }
     }
-    let cpu: Vec<Option<f64>> = views
-        .iter()
-        .map(|(name, (scene, pose))| {
-            print_cpu_time(&format!("render {name} at 0.25 m"), &sim, scene, pose)
-        })
-        .collect();
+    let cpu: Vec<Option<f64>> =
+        views.iter().map(|(name, (scene, pose))| print_cpu_time(&format!("render {name} at 0.25 m"), &sim, scene, pose)).collect();
     // The heaviest Phase II view by CPU time (the first view is phase1/03).
-    let heaviest = (1..views.len())
-        .max_by(|&a, &b| cpu[a].unwrap_or(0.0).total_cmp(&cpu[b].unwrap_or(0.0)))
-        .unwrap_or(1);
+    let heaviest = (1..views.len()).max_by(|&a, &b| cpu[a].unwrap_or(0.0).total_cmp(&cpu[b].unwrap_or(0.0))).unwrap_or(1);
     println!("heaviest Phase II view: {}", views[heaviest].0);
     let mut group = c.benchmark_group("d435_sim");
     for (i, (name, (scene, pose))) in views.iter().enumerate() {
@@ -100,9 +86,7 @@ fn bench_render(c: &mut Criterion) {
         group.bench_function(format!("render {name} at 0.25 m"), |b| {
             b.iter(|| black_box(sim.render(scene, pose, Timestamp::ZERO, 0)))
         });
-        group.bench_function(format!("ray_cast {name} at 0.25 m"), |b| {
-            b.iter(|| black_box(sim.ray_cast(scene, pose)))
-        });
+        group.bench_function(format!("ray_cast {name} at 0.25 m"), |b| b.iter(|| black_box(sim.ray_cast(scene, pose))));
         if i == heaviest {
             group.bench_function(format!("render_parallel {name} at 0.25 m"), |b| {
                 b.iter(|| black_box(sim.render_parallel(scene, pose, Timestamp::ZERO, 0)))

@@ -92,10 +92,7 @@ pub enum TrialsError {
 pub fn read_trials(path: impl AsRef<Path>) -> Result<Vec<TrialRecord>, TrialsError> {
     let path = path.as_ref();
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| TrialsError::Io {
-        file: file.clone(),
-        source,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| TrialsError::Io { file: file.clone(), source })?;
     parse_trials(&text, &file)
 }
 
@@ -105,15 +102,10 @@ pub fn parse_trials(text: &str, file: &str) -> Result<Vec<TrialRecord>, TrialsEr
     let records = split_records(text, file)?;
     let mut iter = records.into_iter();
     let Some((header_line, header)) = iter.next() else {
-        return Err(TrialsError::Line {
-            file: file.to_string(),
-            line: 1,
-            message: "empty file, no header".into(),
-        });
+        return Err(TrialsError::Line { file: file.to_string(), line: 1, message: "empty file, no header".into() });
     };
     check_header(&header, header_line, file)?;
-    iter.map(|(line, fields)| parse_record(&fields, line, file))
-        .collect()
+    iter.map(|(line, fields)| parse_record(&fields, line, file)).collect()
 }
 
 /// The table as CSV text, header first.
@@ -138,20 +130,14 @@ pub fn format_row(t: &TrialRecord) -> String {
         t.scene.clone().unwrap_or_default(),
         t.tat_s.to_string(),
         opt_num(t.takeover_s),
-        t.grasp_at_takeover
-            .map(|g| g.name().to_string())
-            .unwrap_or_default(),
+        t.grasp_at_takeover.map(|g| g.name().to_string()).unwrap_or_default(),
         t.expected_grasp.name().to_string(),
         t.success.to_string(),
         t.recording.clone().unwrap_or_default(),
         t.t_start_s.to_string(),
         t.t_end_s.to_string(),
     ];
-    let mut line = fields
-        .iter()
-        .map(|f| quote(f))
-        .collect::<Vec<_>>()
-        .join(",");
+    let mut line = fields.iter().map(|f| quote(f)).collect::<Vec<_>>().join(",");
     line.push('\n');
     line
 }
@@ -165,18 +151,12 @@ pub fn write_trials(path: impl AsRef<Path>, trials: &[TrialRecord]) -> Result<()
     for (index, t) in trials.iter().enumerate() {
         validate(t, index, &file)?;
     }
-    let io = |source| TrialsError::Io {
-        file: file.clone(),
-        source,
-    };
+    let io = |source| TrialsError::Io { file: file.clone(), source };
     let tmp = temporary_sibling(path);
     std::fs::write(&tmp, format_trials(trials)).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(|source| {
         let _ = std::fs::remove_file(&tmp);
-        TrialsError::Io {
-            file: file.clone(),
-            source,
-        }
+        TrialsError::Io { file: file.clone(), source }
     })
 }
 
@@ -187,16 +167,8 @@ pub fn append_trial(path: impl AsRef<Path>, trial: &TrialRecord) -> Result<(), T
     let path = path.as_ref();
     let file = path.display().to_string();
     validate(trial, 0, &file)?;
-    let io = |source| TrialsError::Io {
-        file: file.clone(),
-        source,
-    };
-    let mut f = std::fs::OpenOptions::new()
-        .read(true)
-        .append(true)
-        .create(true)
-        .open(path)
-        .map_err(io)?;
+    let io = |source| TrialsError::Io { file: file.clone(), source };
+    let mut f = std::fs::OpenOptions::new().read(true).append(true).create(true).open(path).map_err(io)?;
     let len = f.metadata().map_err(io)?.len();
     let mut out = String::new();
     if len == 0 {
@@ -230,23 +202,15 @@ pub fn append_trial(path: impl AsRef<Path>, trial: &TrialRecord) -> Result<(), T
 
 /// `path` with `.tmp-<pid>` appended to its file name.
 fn temporary_sibling(path: &Path) -> PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
+    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
     name.push(format!(".tmp-{}", std::process::id()));
     path.with_file_name(name)
 }
 
 /// A field quoted when it must be.
 fn quote(field: &str) -> String {
-    let needs =
-        field.contains([',', '"', '\n', '\r']) || field.starts_with(' ') || field.ends_with(' ');
-    if needs {
-        format!("\"{}\"", field.replace('"', "\"\""))
-    } else {
-        field.to_string()
-    }
+    let needs = field.contains([',', '"', '\n', '\r']) || field.starts_with(' ') || field.ends_with(' ');
+    if needs { format!("\"{}\"", field.replace('"', "\"\"")) } else { field.to_string() }
 }
 
 /// Splits CSV text into records `(first line number, fields)`, skipping blank lines.
@@ -336,11 +300,7 @@ fn check_header(header: &[String], line: usize, file: &str) -> Result<(), Trials
     Err(TrialsError::Line {
         file: file.to_string(),
         line,
-        message: format!(
-            "expected header {:?}, found {:?}",
-            COLUMNS.join(","),
-            header.join(",")
-        ),
+        message: format!("expected header {:?}, found {:?}", COLUMNS.join(","), header.join(",")),
     })
 }
 
@@ -357,19 +317,12 @@ impl Row<'_> {
     }
 
     fn error(&self, column: usize, message: String) -> TrialsError {
-        TrialsError::Field {
-            file: self.file.to_string(),
-            line: self.line,
-            column: COLUMNS[column],
-            message,
-        }
+        TrialsError::Field { file: self.file.to_string(), line: self.line, column: COLUMNS[column], message }
     }
 
     fn count(&self, column: usize) -> Result<u32, TrialsError> {
         let s = self.raw(column).trim();
-        let v: u32 = s
-            .parse()
-            .map_err(|_| self.error(column, format!("{s:?} is not a whole number")))?;
+        let v: u32 = s.parse().map_err(|_| self.error(column, format!("{s:?} is not a whole number")))?;
         if v == 0 {
             return Err(self.error(column, format!("{s:?} must be at least 1")));
         }
@@ -378,9 +331,7 @@ impl Row<'_> {
 
     fn seconds(&self, column: usize) -> Result<f64, TrialsError> {
         let s = self.raw(column).trim();
-        let v: f64 = s
-            .parse()
-            .map_err(|_| self.error(column, format!("{s:?} is not a number")))?;
+        let v: f64 = s.parse().map_err(|_| self.error(column, format!("{s:?} is not a number")))?;
         if !v.is_finite() {
             return Err(self.error(column, format!("{s:?} is not finite")));
         }
@@ -390,30 +341,18 @@ impl Row<'_> {
     fn duration(&self, column: usize) -> Result<f64, TrialsError> {
         let v = self.seconds(column)?;
         if v < 0.0 {
-            return Err(self.error(
-                column,
-                format!("{:?} must not be negative", self.raw(column).trim()),
-            ));
+            return Err(self.error(column, format!("{:?} must not be negative", self.raw(column).trim())));
         }
         Ok(v)
     }
 
-    fn optional<T>(
-        &self,
-        column: usize,
-        parse: impl Fn(usize) -> Result<T, TrialsError>,
-    ) -> Result<Option<T>, TrialsError> {
-        if self.raw(column).trim().is_empty() {
-            Ok(None)
-        } else {
-            parse(column).map(Some)
-        }
+    fn optional<T>(&self, column: usize, parse: impl Fn(usize) -> Result<T, TrialsError>) -> Result<Option<T>, TrialsError> {
+        if self.raw(column).trim().is_empty() { Ok(None) } else { parse(column).map(Some) }
     }
 
     fn grasp(&self, column: usize) -> Result<GraspType, TrialsError> {
         let s = self.raw(column).trim();
-        GraspType::parse(s)
-            .ok_or_else(|| self.error(column, format!("{s:?} is not palmar or lateral")))
+        GraspType::parse(s).ok_or_else(|| self.error(column, format!("{s:?} is not palmar or lateral")))
     }
 
     fn text(&self, column: usize) -> Option<String> {
@@ -436,8 +375,8 @@ fn parse_record(fields: &[String], line: usize, file: &str) -> Result<TrialRecor
         return Err(row.error(0, "subject is empty".into()));
     }
     let object_raw = row.raw(4).trim();
-    let object = ObjectId::parse(object_raw)
-        .ok_or_else(|| row.error(4, format!("{object_raw:?} is not an object 01..16")))?;
+    let object =
+        ObjectId::parse(object_raw).ok_or_else(|| row.error(4, format!("{object_raw:?} is not an object 01..16")))?;
     let success = match row.raw(10).trim() {
         "true" => true,
         "false" => false,
@@ -446,10 +385,7 @@ fn parse_record(fields: &[String], line: usize, file: &str) -> Result<TrialRecor
     let t_start_s = row.seconds(12)?;
     let t_end_s = row.seconds(13)?;
     if t_end_s < t_start_s {
-        return Err(row.error(
-            13,
-            format!("{:?} is before t_start_s {t_start_s}", row.raw(13).trim()),
-        ));
+        return Err(row.error(13, format!("{:?} is before t_start_s {t_start_s}", row.raw(13).trim())));
     }
     Ok(TrialRecord {
         subject,
@@ -479,10 +415,7 @@ fn validate(t: &TrialRecord, index: usize, file: &str) -> Result<(), TrialsError
         message,
     };
     if t.subject.trim().is_empty() || t.subject.trim() != t.subject {
-        return Err(err(
-            "subject",
-            "must be non-empty without surrounding spaces".into(),
-        ));
+        return Err(err("subject", "must be non-empty without surrounding spaces".into()));
     }
     for (column, v) in [("phase", t.phase), ("block", t.block), ("trial", t.trial)] {
         if v == 0 {
@@ -502,10 +435,7 @@ fn validate(t: &TrialRecord, index: usize, file: &str) -> Result<(), TrialsError
         }
     }
     if t.t_end_s < t.t_start_s {
-        return Err(err(
-            "t_end_s",
-            format!("{} is before t_start_s {}", t.t_end_s, t.t_start_s),
-        ));
+        return Err(err("t_end_s", format!("{} is before t_start_s {}", t.t_end_s, t.t_start_s)));
     }
     for (column, v) in [("scene", &t.scene), ("recording", &t.recording)] {
         if v.as_deref() == Some("") {
@@ -525,30 +455,17 @@ mod tests {
     #[test]
     fn splits_quoted_fields() {
         let r = split_records("a,\"b,\"\"c\"\"\",\n\n\"x\ny\",,\"\"\r\nlast", "t.csv").unwrap();
-        assert_eq!(
-            r[0],
-            (
-                1,
-                vec!["a".to_string(), "b,\"c\"".to_string(), String::new()]
-            )
-        );
-        assert_eq!(
-            r[1],
-            (3, vec!["x\ny".to_string(), String::new(), String::new()])
-        );
+        assert_eq!(r[0], (1, vec!["a".to_string(), "b,\"c\"".to_string(), String::new()]));
+        assert_eq!(r[1], (3, vec!["x\ny".to_string(), String::new(), String::new()]));
         assert_eq!(r[2], (5, vec!["last".to_string()]));
         assert_eq!(r.len(), 3);
     }
 
     #[test]
     fn bad_quoting_is_reported_with_its_line() {
-        let e = split_records("a\n\"open,\n", "t.csv")
-            .unwrap_err()
-            .to_string();
+        let e = split_records("a\n\"open,\n", "t.csv").unwrap_err().to_string();
         assert_eq!(e, "t.csv line 2: quoted field is not closed");
-        let e = split_records("a\n\"x\"y\n", "t.csv")
-            .unwrap_err()
-            .to_string();
+        let e = split_records("a\n\"x\"y\n", "t.csv").unwrap_err().to_string();
         assert_eq!(e, "t.csv line 2: unexpected 'y' after a closing quote");
     }
 

@@ -10,11 +10,7 @@ fn sim(params: EmgSimParams, seed: u64) -> EmgSimulator {
 fn mean_std(samples: &[[u16; 2]], ch: usize) -> (f64, f64) {
     let n = samples.len() as f64;
     let mean = samples.iter().map(|s| f64::from(s[ch])).sum::<f64>() / n;
-    let var = samples
-        .iter()
-        .map(|s| (f64::from(s[ch]) - mean).powi(2))
-        .sum::<f64>()
-        / n;
+    let var = samples.iter().map(|s| (f64::from(s[ch]) - mean).powi(2)).sum::<f64>() / n;
     (mean, var.sqrt())
 }
 
@@ -39,10 +35,7 @@ fn maximum_contraction_reads_the_full_activation_counts_with_cross_talk() {
     assert_eq!(max.len(), 300);
     let (flexor, spread) = mean_std(&max[20..], 0);
     assert!((flexor - 640.0).abs() < 40.0, "flexor max {flexor}");
-    assert!(
-        spread > 10.0 && spread < 120.0,
-        "envelope fluctuates: {spread}"
-    );
+    assert!(spread > 10.0 && spread < 120.0, "envelope fluctuates: {spread}");
     let (extensor, _) = mean_std(&max[20..], 1);
     // Cross-talk 0.1 of 640 plus rest noise, combined: sqrt(0.1^2 + 0.02^2) * 640 = 65.
     assert!((extensor - 65.3).abs() < 10.0, "cross-talk {extensor}");
@@ -66,29 +59,19 @@ fn counts_grow_linearly_with_activation() {
     assert!(means.windows(2).all(|w| w[1] > w[0]), "{means:?}");
     for (&a, &m) in levels.iter().zip(&means) {
         let expected = (f64::from(a).powi(2) + 0.02f64.powi(2)).sqrt() * 640.0;
-        assert!(
-            (m - expected).abs() < 0.07 * expected,
-            "activation {a}: {m} vs {expected}"
-        );
+        assert!((m - expected).abs() < 0.07 * expected, "activation {a}: {m} vs {expected}");
     }
 }
 
 #[test]
 fn gains_scale_and_the_clamp_holds() {
-    let params = EmgSimParams {
-        gain: [0.5, 3.0],
-        crosstalk: 0.0,
-        ..EmgSimParams::default()
-    };
+    let params = EmgSimParams { gain: [0.5, 3.0], crosstalk: 0.0, ..EmgSimParams::default() };
     let mut e = sim(params, 9);
     let s = e.record(EmgActivation::new(1.0, 1.0), 200);
     let (half, _) = mean_std(&s[20..], 0);
     assert!((half - 320.0).abs() < 25.0, "gain 0.5: {half}");
     assert!(s.iter().all(|c| c[1] <= 856));
-    assert!(
-        s[20..].iter().filter(|c| c[1] == 856).count() > 150,
-        "gain 3 saturates at 856"
-    );
+    assert!(s[20..].iter().filter(|c| c[1] == 856).count() > 150, "gain 3 saturates at 856");
 }
 
 #[test]
@@ -97,20 +80,12 @@ fn the_envelope_follows_a_step_within_100_ms() {
     e.record(EmgActivation::REST, 30);
     let step = e.record(EmgActivation::new(0.0, 1.0), 30);
     // The 100 ms moving average ramps over 10 samples: about half way after 50 ms.
-    assert!(
-        step[4][1] > 180 && step[4][1] < 460,
-        "50 ms after onset: {}",
-        step[4][1]
-    );
+    assert!(step[4][1] > 180 && step[4][1] < 460, "50 ms after onset: {}", step[4][1]);
     assert!(step[0][1] < step[9][1]);
     let (full, _) = mean_std(&step[10..], 1);
     assert!(full > 560.0, "after 100 ms: {full}");
     let off = e.record(EmgActivation::REST, 15);
-    assert!(
-        off[12][1] < 30,
-        "back at rest 120 ms after the offset: {}",
-        off[12][1]
-    );
+    assert!(off[12][1] < 30, "back at rest 120 ms after the offset: {}", off[12][1]);
 }
 
 #[test]
@@ -128,49 +103,19 @@ fn same_seed_same_counts_other_seed_other_counts() {
 #[test]
 fn bad_parameters_are_refused() {
     for params in [
-        EmgSimParams {
-            output_rate_hz: 300.0,
-            ..EmgSimParams::default()
-        },
-        EmgSimParams {
-            crosstalk: f32::NAN,
-            ..EmgSimParams::default()
-        },
-        EmgSimParams {
-            crosstalk: 1.5,
-            ..EmgSimParams::default()
-        },
-        EmgSimParams {
-            shaping_centre_hz: 600.0,
-            ..EmgSimParams::default()
-        },
-        EmgSimParams {
-            envelope_window_secs: 0.0,
-            ..EmgSimParams::default()
-        },
-        EmgSimParams {
-            gain: [1.0, -1.0],
-            ..EmgSimParams::default()
-        },
-        EmgSimParams {
-            full_activation_counts: 0.0,
-            ..EmgSimParams::default()
-        },
+        EmgSimParams { output_rate_hz: 300.0, ..EmgSimParams::default() },
+        EmgSimParams { crosstalk: f32::NAN, ..EmgSimParams::default() },
+        EmgSimParams { crosstalk: 1.5, ..EmgSimParams::default() },
+        EmgSimParams { shaping_centre_hz: 600.0, ..EmgSimParams::default() },
+        EmgSimParams { envelope_window_secs: 0.0, ..EmgSimParams::default() },
+        EmgSimParams { gain: [1.0, -1.0], ..EmgSimParams::default() },
+        EmgSimParams { full_activation_counts: 0.0, ..EmgSimParams::default() },
     ] {
-        assert!(
-            EmgSimulator::new(params, SeededRng::new(0)).is_err(),
-            "{params:?}"
-        );
+        assert!(EmgSimulator::new(params, SeededRng::new(0)).is_err(), "{params:?}");
     }
     // NaN and out-of-range activations are clamped, not propagated.
     let mut e = sim(EmgSimParams::default(), 0);
-    let s = e.record(
-        EmgActivation {
-            flexor: f32::NAN,
-            extensor: 7.0,
-        },
-        30,
-    );
+    let s = e.record(EmgActivation { flexor: f32::NAN, extensor: 7.0 }, 30);
     assert!(s[29][0] < 120 && s[29][1] > 450, "{:?}", s[29]);
 }
 

@@ -1,10 +1,7 @@
 //! Property tests: no input makes a reader panic (random bytes, random truncations and random
 //! single-byte corruptions of valid files in every encoding), and LZF round-trips any data.
 
-#![allow(
-    clippy::unwrap_used,
-    reason = "test helpers: a panic is a failed test, as clippy.toml allows in #[test]s"
-)]
+#![allow(clippy::unwrap_used, reason = "test helpers: a panic is a failed test, as clippy.toml allows in #[test]s")]
 
 use dorsal_core::PointCloud;
 use dorsal_drivers::formats::lzf::{MAX_EXPANSION, compress, decompress};
@@ -17,77 +14,30 @@ use proptest::prelude::*;
 /// A small organized cloud with NaN holes and three extra fields, encoded in all five ways.
 fn valid_files() -> Vec<(&'static str, Vec<u8>, bool)> {
     let points: Vec<Vec3> = (0..24)
-        .map(|i| {
-            if i % 5 == 0 {
-                Vec3::NAN
-            } else {
-                Vec3::new(i as f32 * 0.1, 1.0 - i as f32, 0.5 + i as f32)
-            }
-        })
+        .map(|i| if i % 5 == 0 { Vec3::NAN } else { Vec3::new(i as f32 * 0.1, 1.0 - i as f32, 0.5 + i as f32) })
         .collect();
     let cloud = PointCloud::organized(points, 6, 4).unwrap();
     let extras = vec![
-        ExtraField::from_u32(
-            "rgba",
-            &(0..24).map(|i| i * 0x0101_0101).collect::<Vec<_>>(),
-        ),
-        ExtraField {
-            name: "normal".into(),
-            scalar: ScalarType::F32,
-            count: 3,
-            bits: (0..72).map(|i| u64::from((i as f32).to_bits())).collect(),
-        },
-        ExtraField {
-            name: "label".into(),
-            scalar: ScalarType::I16,
-            count: 1,
-            bits: (0..24).map(|i| i * 1000 % 65536).collect(),
-        },
+        ExtraField::from_u32("rgba", &(0..24).map(|i| i * 0x0101_0101).collect::<Vec<_>>()),
+        ExtraField { name: "normal".into(), scalar: ScalarType::F32, count: 3, bits: (0..72).map(|i| u64::from((i as f32).to_bits())).collect() },
+        ExtraField { name: "label".into(), scalar: ScalarType::I16, count: 1, bits: (0..24).map(|i| i * 1000 % 65536).collect() },
     ];
     // (name, bytes, every truncation must fail)
     vec![
-        (
-            "a.pcd",
-            encode_pcd(&cloud, &extras, PcdEncoding::Ascii).unwrap(),
-            false,
-        ),
-        (
-            "b.pcd",
-            encode_pcd(&cloud, &extras, PcdEncoding::Binary).unwrap(),
-            true,
-        ),
-        (
-            "c.pcd",
-            encode_pcd(&cloud, &extras, PcdEncoding::BinaryCompressed).unwrap(),
-            true,
-        ),
-        (
-            "a.ply",
-            encode_ply(&cloud, &extras, PlyEncoding::Ascii).unwrap(),
-            false,
-        ),
-        (
-            "b.ply",
-            encode_ply(&cloud, &extras, PlyEncoding::BinaryLittleEndian).unwrap(),
-            true,
-        ),
+        ("a.pcd", encode_pcd(&cloud, &extras, PcdEncoding::Ascii).unwrap(), false),
+        ("b.pcd", encode_pcd(&cloud, &extras, PcdEncoding::Binary).unwrap(), true),
+        ("c.pcd", encode_pcd(&cloud, &extras, PcdEncoding::BinaryCompressed).unwrap(), true),
+        ("a.ply", encode_ply(&cloud, &extras, PlyEncoding::Ascii).unwrap(), false),
+        ("b.ply", encode_ply(&cloud, &extras, PlyEncoding::BinaryLittleEndian).unwrap(), true),
     ]
 }
 
 /// Parses with the reader the name asks for; an error must name the file.
 fn parse(name: &str, bytes: &[u8]) -> Result<usize, String> {
-    let result = if name.ends_with(".pcd") {
-        parse_pcd(bytes, name)
-    } else {
-        parse_ply(bytes, name)
-    };
+    let result = if name.ends_with(".pcd") { parse_pcd(bytes, name) } else { parse_ply(bytes, name) };
     match result {
         Ok(f) => {
-            assert!(
-                f.fields
-                    .iter()
-                    .all(|x| x.bits.len() == f.cloud.len() * x.count)
-            );
+            assert!(f.fields.iter().all(|x| x.bits.len() == f.cloud.len() * x.count));
             Ok(f.cloud.len())
         }
         Err(e) => {

@@ -18,10 +18,7 @@ fn commands_move_the_hand_and_states_come_back() {
     let mut l = link();
     assert!(l.poll_state().is_none());
     assert!(!l.stats().link_up, "no state yet");
-    let close = VelocityCommand {
-        palmar_close: 1.0,
-        ..VelocityCommand::default()
-    };
+    let close = VelocityCommand { palmar_close: 1.0, ..VelocityCommand::default() };
     let mut apertures = Vec::new();
     for k in 0..30 {
         l.send(&close).unwrap();
@@ -46,10 +43,7 @@ fn commands_move_the_hand_and_states_come_back() {
 #[test]
 fn a_cut_link_goes_down_the_hand_stops_and_both_recover() {
     let mut l = link();
-    let close = VelocityCommand {
-        palmar_close: 0.5,
-        ..VelocityCommand::default()
-    };
+    let close = VelocityCommand { palmar_close: 0.5, ..VelocityCommand::default() };
     for k in 0..10 {
         l.send(&close).unwrap();
         l.advance(t(k));
@@ -65,10 +59,7 @@ fn a_cut_link_goes_down_the_hand_stops_and_both_recover() {
         assert!(l.poll_state().is_none());
     }
     assert!(!l.stats().link_up);
-    assert!(
-        l.hand().watchdog_tripped(),
-        "commands were lost, the watchdog stopped the hand"
-    );
+    assert!(l.hand().watchdog_tripped(), "commands were lost, the watchdog stopped the hand");
     let parked = l.hand().truth().main_drive_raw;
     l.reconnect().unwrap();
     assert!(!l.stats().link_up, "reconnect does not mend a cut radio");

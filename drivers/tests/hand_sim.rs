@@ -51,18 +51,12 @@ fn full_palmar_close_takes_about_0_37_s() {
     let mut h = hand();
     let close = vel(|c| c.palmar_close = 1.0);
     let trace = drive(&mut h, 0, 100, Some(close));
-    let done = trace
-        .iter()
-        .find(|(_, _, tr)| tr.main_drive_raw <= 160.0)
-        .expect("closes within 1 s");
+    let done = trace.iter().find(|(_, _, tr)| tr.main_drive_raw <= 160.0).expect("closes within 1 s");
     let secs = done.0 as f64 * 0.01;
     // 0.37 s of travel, plus the 20 ms velocity lag and one tick of command latency.
     assert!((0.37..=0.42).contains(&secs), "full close took {secs} s");
     let last = trace.last().unwrap();
-    assert_eq!(
-        last.2.main_drive_raw, 160.0,
-        "palmar close stops at palmar closed"
-    );
+    assert_eq!(last.2.main_drive_raw, 160.0, "palmar close stops at palmar closed");
     assert!(!last.1.thumb_in_transition);
     assert_eq!(last.1.grasp_type, GraspType::Palmar);
     assert_eq!(last.1.aperture_mm, 0.0);
@@ -76,18 +70,12 @@ fn speeds_scale_with_the_command() {
         let trace = drive(&mut h, 0, 30, Some(vel(|c| c.pronation = level)));
         let w = trace.last().unwrap().2.wrist_velocity_rad_per_s;
         let expected = level * 25.0 * std::f32::consts::TAU / 60.0;
-        assert!(
-            (w - expected).abs() < 1e-3 * expected,
-            "wrist speed {w} rad/s at {level}"
-        );
+        assert!((w - expected).abs() < 1e-3 * expected, "wrist speed {w} rad/s at {level}");
         let mut h = hand();
         let trace = drive(&mut h, 0, 15, Some(vel(|c| c.palmar_close = level)));
         let v = trace.last().unwrap().2.main_drive_velocity_raw_per_s;
         let expected = -level * 95.0 / 0.37;
-        assert!(
-            (v - expected).abs() < 1e-3 * expected.abs(),
-            "drive speed {v} raw/s at {level}"
-        );
+        assert!((v - expected).abs() < 1e-3 * expected.abs(), "drive speed {v} raw/s at {level}");
     }
 }
 
@@ -107,14 +95,10 @@ fn wrist_stops_at_the_paper_range() {
 fn other_grip_command_moves_the_thumb_through_the_transition() {
     let mut h = hand();
     let trace = drive(&mut h, 0, 150, Some(vel(|c| c.lateral_open = 1.0)));
-    let first_transition = trace
-        .iter()
-        .position(|(_, s, _)| s.thumb_in_transition)
-        .expect("passes the transition");
-    let first_lateral = trace
-        .iter()
-        .position(|(_, s, _)| s.grasp_type == GraspType::Lateral)
-        .expect("reaches lateral");
+    let first_transition =
+        trace.iter().position(|(_, s, _)| s.thumb_in_transition).expect("passes the transition");
+    let first_lateral =
+        trace.iter().position(|(_, s, _)| s.grasp_type == GraspType::Lateral).expect("reaches lateral");
     assert!(first_transition < first_lateral);
     // Through the transition the reported grip stays palmar and the aperture is 0.
     for (_, s, _) in trace.iter().filter(|(_, s, _)| s.thumb_in_transition) {
@@ -126,11 +110,7 @@ fn other_grip_command_moves_the_thumb_through_the_transition() {
     assert_eq!(end.1.grasp_type, GraspType::Lateral);
     assert!((end.1.aperture_mm - 68.985).abs() < 0.01);
     // 255 raw counts at 256.8 raw/s: about 1 s.
-    let arrived = trace
-        .iter()
-        .find(|(_, _, tr)| tr.main_drive_raw == 0.0)
-        .unwrap()
-        .0;
+    let arrived = trace.iter().find(|(_, _, tr)| tr.main_drive_raw == 0.0).unwrap().0;
     assert!((99..=106).contains(&arrived), "arrived at tick {arrived}");
 
     // Lateral close stops at lateral closed; palmar open goes back through.
@@ -148,38 +128,21 @@ fn closing_on_an_object_builds_force_holds_and_drops_it_on_opening() {
     h.set_contact(ContactModel::object(60.0)).unwrap();
     let trace = drive(&mut h, 0, 80, Some(vel(|c| c.palmar_close = 0.5)));
     let tr = h.truth();
-    assert!(
-        (tr.grip_force_n - 70.0).abs() < 1e-3,
-        "stalls at the palmar maximum, {}",
-        tr.grip_force_n
-    );
-    assert!(
-        (tr.aperture_mm - 53.0).abs() < 0.01,
-        "60 mm - 70 N / 10 N/mm, got {}",
-        tr.aperture_mm
-    );
+    assert!((tr.grip_force_n - 70.0).abs() < 1e-3, "stalls at the palmar maximum, {}", tr.grip_force_n);
+    assert!((tr.aperture_mm - 53.0).abs() < 0.01, "60 mm - 70 N / 10 N/mm, got {}", tr.aperture_mm);
     assert_eq!(tr.grip, GripStatus::Held);
     assert!((h.state().grip_force_n - 70.0).abs() < 1e-3);
     // Force rises with the squeeze over several ticks.
-    let rising: Vec<f32> = trace
-        .iter()
-        .map(|(_, _, tr)| tr.grip_force_n)
-        .filter(|&f| f > 0.0 && f < 70.0)
-        .collect();
-    assert!(
-        rising.len() >= 2 && rising.windows(2).all(|w| w[1] > w[0]),
-        "force {rising:?}"
-    );
+    let rising: Vec<f32> =
+        trace.iter().map(|(_, _, tr)| tr.grip_force_n).filter(|&f| f > 0.0 && f < 70.0).collect();
+    assert!(rising.len() >= 2 && rising.windows(2).all(|w| w[1] > w[0]), "force {rising:?}");
     assert!(trace.iter().all(|(_, _, tr)| tr.aperture_mm >= 53.0 - 1e-3));
     assert_eq!(h.releases(), 0);
 
     let open = drive(&mut h, 80, 120, Some(vel(|c| c.palmar_open = 0.5)));
     assert_eq!(h.releases(), 1);
     let dropped_at = h.last_release_at().unwrap();
-    let first_free = open
-        .iter()
-        .find(|(_, _, tr)| tr.grip == GripStatus::Free)
-        .unwrap();
+    let first_free = open.iter().find(|(_, _, tr)| tr.grip == GripStatus::Free).unwrap();
     assert_eq!(t(first_free.0), dropped_at);
     assert_eq!(h.contact().object_width_mm, None, "the object fell away");
 
@@ -214,22 +177,13 @@ fn watchdog_stops_the_hand_100_ms_after_the_last_command() {
     h.step(t(0), None);
     h.step_velocity(t(0), &vel(|c| c.palmar_close = 1.0));
     let trace = drive(&mut h, 1, 100, None);
-    let stopped = trace
-        .iter()
-        .find(|(_, _, tr)| tr.watchdog_tripped)
-        .expect("the watchdog trips");
-    assert_eq!(
-        stopped.0, 11,
-        "first tick more than 100 ms after the command"
-    );
+    let stopped = trace.iter().find(|(_, _, tr)| tr.watchdog_tripped).expect("the watchdog trips");
+    assert_eq!(stopped.0, 11, "first tick more than 100 ms after the command");
     let end = trace.last().unwrap().2;
     assert_eq!(end.main_drive_velocity_raw_per_s, 0.0);
     // About 0.1 s of motion (less the acceleration), not the 1 s the command would give.
     let travelled = 255.0 - end.main_drive_raw;
-    assert!(
-        (15.0..=30.0).contains(&travelled),
-        "travelled {travelled} raw"
-    );
+    assert!((15.0..=30.0).contains(&travelled), "travelled {travelled} raw");
     // A steady stream keeps it moving.
     let mut h = hand();
     drive(&mut h, 0, 100, Some(vel(|c| c.palmar_close = 1.0)));
@@ -250,21 +204,9 @@ fn position_commands_move_to_targets() {
         h.step(t(k), Some(&HandCommand::Position(p)));
     }
     let tr = h.truth();
-    assert!(
-        (tr.main_drive_raw - 207.5).abs() < 1e-3,
-        "drive at {}",
-        tr.main_drive_raw
-    );
-    assert!(
-        (tr.wrist_rad - 40f32.to_radians()).abs() < 1e-4,
-        "wrist at {}",
-        tr.wrist_rad.to_degrees()
-    );
-    let lateral = PositionCommand {
-        grasp_type: GraspType::Lateral,
-        closure_percent: 0,
-        ..p
-    };
+    assert!((tr.main_drive_raw - 207.5).abs() < 1e-3, "drive at {}", tr.main_drive_raw);
+    assert!((tr.wrist_rad - 40f32.to_radians()).abs() < 1e-4, "wrist at {}", tr.wrist_rad.to_degrees());
+    let lateral = PositionCommand { grasp_type: GraspType::Lateral, closure_percent: 0, ..p };
     for k in 200..400 {
         h.step(t(k), Some(&HandCommand::Position(lateral)));
     }
@@ -325,32 +267,16 @@ fn long_gaps_and_bad_parameters_do_not_panic() {
     assert_eq!(h.ticks(), before);
 
     for params in [
-        SimHandParams {
-            tick_secs: f64::NAN,
-            ..SimHandParams::default()
-        },
-        SimHandParams {
-            initial_main_drive_raw: 300.0,
-            ..SimHandParams::default()
-        },
-        SimHandParams {
-            initial_wrist_rad: 2.0,
-            ..SimHandParams::default()
-        },
-        SimHandParams {
-            position_speed: 0.0,
-            ..SimHandParams::default()
-        },
+        SimHandParams { tick_secs: f64::NAN, ..SimHandParams::default() },
+        SimHandParams { initial_main_drive_raw: 300.0, ..SimHandParams::default() },
+        SimHandParams { initial_wrist_rad: 2.0, ..SimHandParams::default() },
+        SimHandParams { position_speed: 0.0, ..SimHandParams::default() },
     ] {
         assert!(SimHand::new(params).is_err());
     }
     assert!(h.set_contact(ContactModel::object(-1.0)).is_err());
     assert!(
-        h.set_contact(ContactModel {
-            object_width_mm: Some(50.0),
-            stiffness_n_per_mm: f32::NAN
-        })
-        .is_err()
+        h.set_contact(ContactModel { object_width_mm: Some(50.0), stiffness_n_per_mm: f32::NAN }).is_err()
     );
     // NaN command channels count as zero.
     let mut h = hand();

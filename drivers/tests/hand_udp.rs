@@ -16,17 +16,12 @@ use dorsal_core::hand::{GraspType, HandState, VelocityCommand};
 use dorsal_core::time::MonotonicClock;
 use dorsal_drivers::hand::wire::{HandCommand, PositionCommand};
 use dorsal_drivers::hand::{
-    HandLink, HandSimServer, HandSimServerConfig, UdpBridgeConfig, UdpBridgeLink,
-    run_hand_sim_server,
+    HandLink, HandSimServer, HandSimServerConfig, UdpBridgeConfig, UdpBridgeLink, run_hand_sim_server,
 };
 
 fn server(state_port: u16, command_port: u16) -> HandSimServer {
-    HandSimServer::start(HandSimServerConfig {
-        state_port,
-        command_port,
-        ..HandSimServerConfig::default()
-    })
-    .expect("the server starts")
+    HandSimServer::start(HandSimServerConfig { state_port, command_port, ..HandSimServerConfig::default() })
+        .expect("the server starts")
 }
 
 /// A server and a link wired to each other on free loopback ports.
@@ -39,8 +34,8 @@ fn pair(auto_reconnect_secs: Option<f64>) -> (HandSimServer, UdpBridgeLink) {
         auto_reconnect_secs,
         ..UdpBridgeConfig::default()
     };
-    let link = UdpBridgeLink::with_socket(config, socket, Arc::new(MonotonicClock::new()))
-        .expect("the link opens");
+    let link =
+        UdpBridgeLink::with_socket(config, socket, Arc::new(MonotonicClock::new())).expect("the link opens");
     (srv, link)
 }
 
@@ -70,17 +65,9 @@ fn commands_round_trip_through_the_server_and_move_the_hand() {
     let first = poll_until(&mut link, 1.0, |l, _| l.stats().link_up).expect("states arrive");
     assert_eq!(first.main_drive_raw, 255, "starts palmar open");
     assert_eq!(first.grasp_type, GraspType::Palmar);
-    assert!(
-        first.emg_counts[0] > 0 && first.emg_counts[0] < 60,
-        "resting EMG {:?}",
-        first.emg_counts
-    );
+    assert!(first.emg_counts[0] > 0 && first.emg_counts[0] < 60, "resting EMG {:?}", first.emg_counts);
 
-    let close = VelocityCommand {
-        palmar_close: 1.0,
-        pronation: 1.0,
-        ..VelocityCommand::default()
-    };
+    let close = VelocityCommand { palmar_close: 1.0, pronation: 1.0, ..VelocityCommand::default() };
     let start = Instant::now();
     let mut newest = first;
     while start.elapsed() < Duration::from_millis(200) {
@@ -99,10 +86,7 @@ fn commands_round_trip_through_the_server_and_move_the_hand() {
     assert!(st.commands_received >= 10, "{st:?}");
     assert_eq!(st.malformed, 0);
     let ls = link.stats();
-    assert!(
-        ls.sent >= 10 && ls.packets_received >= 30 && ls.malformed == 0,
-        "{ls:?}"
-    );
+    assert!(ls.sent >= 10 && ls.packets_received >= 30 && ls.malformed == 0, "{ls:?}");
 
     // A position command goes through too.
     let p = PositionCommand {
@@ -117,10 +101,7 @@ fn commands_round_trip_through_the_server_and_move_the_hand() {
         sleep(Duration::from_millis(10));
     }
     let truth = srv.truth().unwrap();
-    assert!(
-        truth.main_drive_raw > f32::from(s.main_drive_raw),
-        "opens towards the position target"
-    );
+    assert!(truth.main_drive_raw > f32::from(s.main_drive_raw), "opens towards the position target");
     srv.stop().unwrap();
 }
 
@@ -135,27 +116,16 @@ fn malformed_states_are_counted_and_dropped() {
     bad_grasp[5] = 7;
     let mut bad_emg = [0u8; 35];
     bad_emg[15..17].copy_from_slice(&900u16.to_le_bytes());
-    for junk in [
-        &[1u8, 2, 3][..],
-        &bad_grasp[..],
-        &bad_emg[..],
-        &[0u8; 100][..],
-        &[][..],
-    ] {
+    for junk in [&[1u8, 2, 3][..], &bad_grasp[..], &bad_emg[..], &[0u8; 100][..], &[][..]] {
         intruder.send_to(junk, to).unwrap();
     }
-    let s = poll_until(&mut link, 0.5, |l, _| {
-        l.stats().malformed >= 5 && l.stats().packets_received > before
-    });
+    let s =
+        poll_until(&mut link, 0.5, |l, _| l.stats().malformed >= 5 && l.stats().packets_received > before);
     let st = link.stats();
     assert_eq!(st.malformed, 5, "{st:?}");
     assert!(st.link_up);
     assert!(st.packets_received > before);
-    assert_eq!(
-        s.map(|s| s.grasp_type),
-        Some(GraspType::Palmar),
-        "garbage never becomes a state"
-    );
+    assert_eq!(s.map(|s| s.grasp_type), Some(GraspType::Palmar), "garbage never becomes a state");
     srv.stop().unwrap();
 }
 
@@ -191,10 +161,7 @@ fn malformed_commands_are_counted_and_never_acted_on() {
 fn the_server_hand_stops_100_ms_after_the_last_command() {
     let (srv, mut link) = pair(None);
     poll_until(&mut link, 1.0, |l, _| l.stats().link_up).expect("states arrive");
-    let slow_close = VelocityCommand {
-        palmar_close: 0.3,
-        ..VelocityCommand::default()
-    };
+    let slow_close = VelocityCommand { palmar_close: 0.3, ..VelocityCommand::default() };
     link.send(&slow_close).unwrap();
     sleep(Duration::from_millis(350));
     let a = srv.truth().unwrap();
@@ -204,10 +171,7 @@ fn the_server_hand_stops_100_ms_after_the_last_command() {
     assert_eq!(a.main_drive_raw, b.main_drive_raw, "stopped");
     // About 0.1 s at 77 raw/s: a few counts, not the 27 of 350 ms.
     let travelled = 255.0 - b.main_drive_raw;
-    assert!(
-        travelled > 2.0 && travelled < 14.0,
-        "travelled {travelled} raw"
-    );
+    assert!(travelled > 2.0 && travelled < 14.0, "travelled {travelled} raw");
     srv.stop().unwrap();
 }
 
@@ -224,10 +188,7 @@ fn link_loss_is_detected_after_100_ms_and_recovers() {
     assert!(!st.link_up);
     let age = st.last_state_age_secs.unwrap();
     assert!(age > 0.1, "age {age}");
-    assert!(
-        lost.elapsed() >= Duration::from_millis(50),
-        "not down long before the timeout"
-    );
+    assert!(lost.elapsed() >= Duration::from_millis(50), "not down long before the timeout");
     // Sending while the bridge is gone is not an error (UDP), and does not kill the link.
     link.send(&VelocityCommand::default()).unwrap();
     let srv = server(state_port, command_port);
@@ -238,9 +199,7 @@ fn link_loss_is_detected_after_100_ms_and_recovers() {
     link.reconnect().unwrap();
     assert_eq!(link.local_state_port(), state_port);
     let before = link.stats().packets_received;
-    poll_until(&mut link, 1.0, |l, _| {
-        l.stats().packets_received > before + 3
-    });
+    poll_until(&mut link, 1.0, |l, _| l.stats().packets_received > before + 3);
     let st = link.stats();
     assert!(st.link_up && st.reconnects == 1, "{st:?}");
     srv.stop().unwrap();
@@ -255,24 +214,12 @@ fn a_stalled_receiver_is_not_a_link_loss() {
     // up as of the last poll, and the states queued in the meantime are there at the next one.
     sleep(Duration::from_millis(300));
     assert!(link.stats().link_up, "nobody looked, so nothing was lost");
-    assert!(
-        link.stats().last_state_age_secs.is_some_and(|a| a > 0.25),
-        "the age still grows"
-    );
+    assert!(link.stats().last_state_age_secs.is_some_and(|a| a > 0.25), "the age still grows");
     assert!(link.poll_state().is_some(), "the queued states");
     let st = link.stats();
-    assert!(
-        st.link_up && st.last_state_age_secs.is_some_and(|a| a < 0.05),
-        "{st:?}"
-    );
-    assert_eq!(
-        st.reconnects, reconnects,
-        "no re-bind over a stall: it would throw the queue away"
-    );
-    assert!(
-        st.max_state_gap_secs.is_some_and(|g| g > 0.25),
-        "the stall shows as the longest gap: {st:?}"
-    );
+    assert!(st.link_up && st.last_state_age_secs.is_some_and(|a| a < 0.05), "{st:?}");
+    assert_eq!(st.reconnects, reconnects, "no re-bind over a stall: it would throw the queue away");
+    assert!(st.max_state_gap_secs.is_some_and(|g| g > 0.25), "the stall shows as the longest gap: {st:?}");
     srv.stop().unwrap();
 }
 
@@ -292,15 +239,9 @@ fn a_down_link_re_binds_by_itself() {
 fn run_hand_sim_server_serves_until_stopped() {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let state_port = socket.local_addr().unwrap().port();
-    socket
-        .set_read_timeout(Some(Duration::from_secs(1)))
-        .unwrap();
+    socket.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
     let stop = Arc::new(AtomicBool::new(false));
-    let config = HandSimServerConfig {
-        state_port,
-        command_port: 0,
-        ..HandSimServerConfig::default()
-    };
+    let config = HandSimServerConfig { state_port, command_port: 0, ..HandSimServerConfig::default() };
     let thread = {
         let stop = Arc::clone(&stop);
         std::thread::spawn(move || run_hand_sim_server(config, stop))
@@ -318,10 +259,6 @@ fn run_hand_sim_server_serves_until_stopped() {
     stop.store(true, Ordering::Release);
     thread.join().unwrap().unwrap();
     // Bad configuration is refused before any thread starts.
-    let bad = HandSimServerConfig {
-        rate_hz: 0.0,
-        state_port,
-        ..HandSimServerConfig::default()
-    };
+    let bad = HandSimServerConfig { rate_hz: 0.0, state_port, ..HandSimServerConfig::default() };
     assert!(run_hand_sim_server(bad, Arc::new(AtomicBool::new(false))).is_err());
 }

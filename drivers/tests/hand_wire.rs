@@ -8,9 +8,9 @@
 use dorsal_core::hand::{GraspType, VelocityCommand};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::hand::wire::{
-    self, ByteOrder, DriveRegion, HandCommand, PositionCommand, STATE_LEN, StateDatagram,
-    StateLayout, WireError, WireParams, aperture_from_main_drive, decode_command, decode_state,
-    decode_velocity, encode_velocity,
+    self, ByteOrder, DriveRegion, HandCommand, PositionCommand, STATE_LEN, StateDatagram, StateLayout,
+    WireError, WireParams, aperture_from_main_drive, decode_command, decode_state, decode_velocity,
+    encode_velocity,
 };
 use proptest::prelude::*;
 
@@ -63,47 +63,24 @@ fn emg_block_sits_where_the_layout_says() {
     let d = sample_datagram();
     let le = d.encode(&StateLayout::DORSAL).unwrap();
     assert_eq!(le.len(), STATE_LEN);
-    assert_eq!(
-        (le[15], le[16]),
-        (0x02, 0x01),
-        "channel 0 little-endian at byte 15"
-    );
+    assert_eq!((le[15], le[16]), (0x02, 0x01), "channel 0 little-endian at byte 15");
     assert_eq!(u16::from_le_bytes([le[17], le[18]]), 856);
     assert_eq!(le[31], 9, "spare byte 31 with offset 15");
     assert_eq!(&le[32..35], &[7, 8, 9]);
     assert_eq!(le[5], 1, "lateral");
     assert_eq!(le[7] as i8, -37);
 
-    let robin16 = StateLayout {
-        emg_offset: 16,
-        emg_byte_order: ByteOrder::Big,
-    };
+    let robin16 = StateLayout { emg_offset: 16, emg_byte_order: ByteOrder::Big };
     let be = d.encode(&robin16).unwrap();
-    assert_eq!(
-        (be[16], be[17]),
-        (0x01, 0x02),
-        "channel 0 big-endian at byte 16"
-    );
+    assert_eq!((be[16], be[17]), (0x01, 0x02), "channel 0 big-endian at byte 16");
     assert_eq!(be[15], 9, "spare byte 15 with offset 16");
     assert_eq!(StateDatagram::decode(&be, &robin16).unwrap(), d);
     // Read with the wrong layout, the counts differ (or are rejected).
-    assert_ne!(
-        StateDatagram::decode(&be, &StateLayout::DORSAL).ok(),
-        Some(d)
-    );
+    assert_ne!(StateDatagram::decode(&be, &StateLayout::DORSAL).ok(), Some(d));
 
     for bad in [14, 17] {
-        let layout = StateLayout {
-            emg_offset: bad,
-            emg_byte_order: ByteOrder::Little,
-        };
-        assert!(matches!(
-            layout.validate(),
-            Err(WireError::OutOfRange {
-                field: "EMG offset",
-                ..
-            })
-        ));
+        let layout = StateLayout { emg_offset: bad, emg_byte_order: ByteOrder::Little };
+        assert!(matches!(layout.validate(), Err(WireError::OutOfRange { field: "EMG offset", .. })));
         assert!(d.encode(&layout).is_err());
     }
 }
@@ -117,10 +94,7 @@ fn state_decodes_into_physical_units() {
     d.main_drive = 120;
     let t = Timestamp::from_secs(2.0);
     let s = d.to_hand_state(&params, t);
-    assert!(
-        (s.wrist_rad - 160f32.to_radians()).abs() < 1e-5,
-        "robin: +100 % = 160 deg"
-    );
+    assert!((s.wrist_rad - 160f32.to_radians()).abs() < 1e-5, "robin: +100 % = 160 deg");
     assert!((s.grip_force_n - 60.0).abs() < 1e-4, "lateral 100 % = 60 N");
     assert!(s.thumb_in_transition);
     assert_eq!(s.aperture_mm, 0.0);
@@ -163,24 +137,14 @@ fn impossible_state_values_are_named_errors() {
     }
     let mut b = good;
     b[21..23].copy_from_slice(&857u16.to_le_bytes());
-    assert!(matches!(
-        StateDatagram::decode(&b, &layout),
-        Err(WireError::OutOfRange { field: "EMG 3", .. })
-    ));
+    assert!(matches!(StateDatagram::decode(&b, &layout), Err(WireError::OutOfRange { field: "EMG 3", .. })));
     assert!(matches!(
         StateDatagram::decode(&good[..34], &layout),
-        Err(WireError::Length {
-            expected: 35,
-            got: 34,
-            ..
-        })
+        Err(WireError::Length { expected: 35, got: 34, .. })
     ));
     let mut long = good.to_vec();
     long.push(0);
-    assert!(matches!(
-        StateDatagram::decode(&long, &layout),
-        Err(WireError::Length { got: 36, .. })
-    ));
+    assert!(matches!(StateDatagram::decode(&long, &layout), Err(WireError::Length { got: 36, .. })));
     let mut d = sample_datagram();
     d.force_percent = 120;
     assert!(d.encode(&layout).is_err(), "encode validates too");
@@ -205,10 +169,7 @@ fn velocity_command_bytes() {
     assert!(decode_velocity(&b[..8], t).is_err());
     let mut wrong_id = b;
     wrong_id[0] = 3;
-    assert_eq!(
-        decode_velocity(&wrong_id, t),
-        Err(WireError::UnknownCommand(Some(3)))
-    );
+    assert_eq!(decode_velocity(&wrong_id, t), Err(WireError::UnknownCommand(Some(3))));
     assert_eq!(decode_command(&[], t), Err(WireError::UnknownCommand(None)));
     assert_eq!(decode_command(&b, t), Ok(HandCommand::Velocity(back)));
 }
@@ -223,39 +184,17 @@ fn position_command_bytes() {
     };
     let b = p.encode().unwrap();
     assert_eq!(b, [2, 1, 40, (-20i8) as u8, 0]);
-    assert_eq!(
-        decode_command(&b, Timestamp::ZERO),
-        Ok(HandCommand::Position(p))
-    );
-    for (at, v) in [
-        (1usize, 2u8),
-        (2, 101),
-        (2, (-1i8) as u8),
-        (3, (-101i8) as u8),
-        (4, 101),
-    ] {
+    assert_eq!(decode_command(&b, Timestamp::ZERO), Ok(HandCommand::Position(p)));
+    for (at, v) in [(1usize, 2u8), (2, 101), (2, (-1i8) as u8), (3, (-101i8) as u8), (4, 101)] {
         let mut bad = b;
         bad[at] = v;
         assert!(
-            matches!(
-                PositionCommand::decode(&bad),
-                Err(WireError::OutOfRange { .. })
-            ),
+            matches!(PositionCommand::decode(&bad), Err(WireError::OutOfRange { .. })),
             "byte {at} = {v}"
         );
     }
-    assert!(
-        PositionCommand {
-            closure_percent: 101,
-            ..p
-        }
-        .encode()
-        .is_err()
-    );
-    assert!(matches!(
-        PositionCommand::decode(&b[..4]),
-        Err(WireError::Length { .. })
-    ));
+    assert!(PositionCommand { closure_percent: 101, ..p }.encode().is_err());
+    assert!(matches!(PositionCommand::decode(&b[..4]), Err(WireError::Length { .. })));
 }
 
 fn any_grasp() -> impl Strategy<Value = GraspType> {
@@ -263,14 +202,8 @@ fn any_grasp() -> impl Strategy<Value = GraspType> {
 }
 
 fn any_layout() -> impl Strategy<Value = StateLayout> {
-    (
-        15usize..=16,
-        prop_oneof![Just(ByteOrder::Little), Just(ByteOrder::Big)],
-    )
-        .prop_map(|(emg_offset, emg_byte_order)| StateLayout {
-            emg_offset,
-            emg_byte_order,
-        })
+    (15usize..=16, prop_oneof![Just(ByteOrder::Little), Just(ByteOrder::Big)])
+        .prop_map(|(emg_offset, emg_byte_order)| StateLayout { emg_offset, emg_byte_order })
 }
 
 prop_compose! {

@@ -1,33 +1,22 @@
 //! Damaged RealSense recordings: cut files, flipped bytes and edited messages give errors that
 //! name the file and the problem; nothing panics.
 
-#![allow(
-    clippy::unwrap_used,
-    reason = "test helpers: a panic is a failed test, as clippy.toml allows in #[test]s"
-)]
+#![allow(clippy::unwrap_used, reason = "test helpers: a panic is a failed test, as clippy.toml allows in #[test]s")]
 
 use std::path::{Path, PathBuf};
 
 use dorsal_core::rng::SeededRng;
 use dorsal_drivers::realsense::{DepthRecording, RecordingError, RecordingErrorKind};
 
-const FIXTURES: [&str; 4] = [
-    "d435_sdk255_lz4.bag",
-    "d435_sdk255_none.bag",
-    "d435_sdk259_png.db3",
-    "d435_sdk259_raw.db3",
-];
+const FIXTURES: [&str; 4] = ["d435_sdk255_lz4.bag", "d435_sdk255_none.bag", "d435_sdk259_png.db3", "d435_sdk259_raw.db3"];
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/realsense")
-        .join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/realsense").join(name)
 }
 
 /// A scratch copy path, unique per test and process.
 fn scratch(tag: &str, name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("rs_corrupt_{}", std::process::id()));
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("rs_corrupt_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(format!("{tag}_{name}"))
 }
@@ -44,12 +33,7 @@ fn read_all(path: &Path) -> Result<usize, RecordingError> {
 }
 
 fn find(haystack: &[u8], needle: &[u8]) -> Vec<usize> {
-    haystack
-        .windows(needle.len())
-        .enumerate()
-        .filter(|(_, w)| *w == needle)
-        .map(|(i, _)| i)
-        .collect()
+    haystack.windows(needle.len()).enumerate().filter(|(_, w)| *w == needle).map(|(i, _)| i).collect()
 }
 
 #[test]
@@ -69,16 +53,10 @@ fn cut_files_give_errors_naming_the_file() {
                 let text = err.to_string();
                 assert!(text.contains(&path.display().to_string()), "{text}");
                 if name.ends_with(".bag") && cut > 4096 {
-                    assert!(
-                        matches!(err.kind(), RecordingErrorKind::Truncated(_)),
-                        "{name} cut at {cut}: {text}"
-                    );
+                    assert!(matches!(err.kind(), RecordingErrorKind::Truncated(_)), "{name} cut at {cut}: {text}");
                 }
             } else if let Err(err) = result {
-                assert!(
-                    err.to_string().contains(&path.display().to_string()),
-                    "{err}"
-                );
+                assert!(err.to_string().contains(&path.display().to_string()), "{err}");
             }
         }
         std::fs::remove_file(&path).unwrap();
@@ -97,11 +75,7 @@ fn flipped_bytes_never_panic() {
             // One to three bytes, biased to the first 8 KiB where the headers, connection
             // records, the first chunk's messages and the SQLite schema are.
             for _ in 0..1 + rng.below(3) {
-                let limit = if rng.chance(0.6) {
-                    bytes.len().min(8192)
-                } else {
-                    bytes.len()
-                };
+                let limit = if rng.chance(0.6) { bytes.len().min(8192) } else { bytes.len() };
                 let at = rng.below(limit);
                 bytes[at] ^= 1 << rng.below(8);
             }
@@ -115,10 +89,7 @@ fn flipped_bytes_never_panic() {
             }
         }
         // Not every flip matters (padding, descriptions), but many must be noticed.
-        assert!(
-            refused > 0 && read > 0,
-            "{name}: {refused} refused, {read} read"
-        );
+        assert!(refused > 0 && read > 0, "{name}: {refused} refused, {read} read");
         std::fs::remove_file(&path).unwrap();
     }
 }
@@ -131,10 +102,7 @@ fn an_unclosed_bag_is_reported_as_such() {
     let path = scratch("unclosed", "d435.bag");
     std::fs::write(&path, &bytes).unwrap();
     let err = DepthRecording::open(&path).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::Truncated(_)),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::Truncated(_)), "{err}");
     assert!(err.to_string().contains("not closed"), "{err}");
 }
 
@@ -151,15 +119,8 @@ fn a_bag_without_camera_info_names_the_missing_topic() {
     let path = scratch("noinfo", "d435.bag");
     std::fs::write(&path, &bytes).unwrap();
     let err = DepthRecording::open(&path).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::TopicMissing(_)),
-        "{err}"
-    );
-    assert!(
-        err.to_string()
-            .contains("/device_0/sensor_1/Depth_0/info/camera_info"),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::TopicMissing(_)), "{err}");
+    assert!(err.to_string().contains("/device_0/sensor_1/Depth_0/info/camera_info"), "{err}");
 }
 
 #[test]
@@ -192,10 +153,7 @@ fn a_bag_frame_with_the_wrong_encoding_or_size_is_refused() {
     std::fs::write(&path, &bytes).unwrap();
     let rec = DepthRecording::open(&path).unwrap();
     let err = rec.frame(0).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::Frame { frame: 0, .. }),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::Frame { frame: 0, .. }), "{err}");
     assert!(err.to_string().contains("240 rows x 1000 bytes"), "{err}");
 }
 
@@ -211,57 +169,26 @@ fn edited_db3(name: &str, tag: &str, sql: &str) -> PathBuf {
 
 #[test]
 fn db3_without_camera_info_or_metadata() {
-    let path = edited_db3(
-        "d435_sdk259_png.db3",
-        "noinfo",
-        "DELETE FROM topics WHERE name LIKE '%camera_info';",
-    );
+    let path = edited_db3("d435_sdk259_png.db3", "noinfo", "DELETE FROM topics WHERE name LIKE '%camera_info';");
     let err = DepthRecording::open(&path).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::TopicMissing(_)),
-        "{err}"
-    );
-    assert!(
-        err.to_string()
-            .contains("/device_0/sensor_0/Depth_0/image/camera_info"),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::TopicMissing(_)), "{err}");
+    assert!(err.to_string().contains("/device_0/sensor_0/Depth_0/image/camera_info"), "{err}");
 
     // Without the per-frame camera_info, the text stream info gives the same intrinsics.
     let reference = DepthRecording::open(fixture("d435_sdk259_png.db3")).unwrap();
-    let path = edited_db3(
-        "d435_sdk259_png.db3",
-        "textinfo",
-        "DELETE FROM topics WHERE name LIKE '%image/camera_info';",
-    );
+    let path = edited_db3("d435_sdk259_png.db3", "textinfo", "DELETE FROM topics WHERE name LIKE '%image/camera_info';");
     let rec = DepthRecording::open(&path).unwrap();
     let (a, b) = (rec.intrinsics(), reference.intrinsics());
     assert_eq!((a.width_px, a.height_px), (b.width_px, b.height_px));
-    assert!(
-        (a.fx_px - b.fx_px).abs() < 1e-3 && (a.ppy_px - b.ppy_px).abs() < 1e-3,
-        "{a:?} vs {b:?}"
-    );
+    assert!((a.fx_px - b.fx_px).abs() < 1e-3 && (a.ppy_px - b.ppy_px).abs() < 1e-3, "{a:?} vs {b:?}");
 
     // Without metadata, frames fall back to recording time and position numbers.
-    let path = edited_db3(
-        "d435_sdk259_png.db3",
-        "nometa",
-        "DELETE FROM topics WHERE name LIKE '%image/metadata';",
-    );
+    let path = edited_db3("d435_sdk259_png.db3", "nometa", "DELETE FROM topics WHERE name LIKE '%image/metadata';");
     let rec = DepthRecording::open(&path).unwrap();
     let numbers: Vec<u64> = rec.frame_infos().iter().map(|f| f.frame_number).collect();
     assert_eq!(numbers, vec![0, 1, 2, 3, 4]);
-    assert!(
-        rec.timestamps()
-            .zip(reference.timestamps())
-            .all(|(a, b)| a != b)
-    );
-    assert!(
-        rec.timestamps()
-            .collect::<Vec<_>>()
-            .windows(2)
-            .all(|w| w[0] <= w[1])
-    );
+    assert!(rec.timestamps().zip(reference.timestamps()).all(|(a, b)| a != b));
+    assert!(rec.timestamps().collect::<Vec<_>>().windows(2).all(|w| w[0] <= w[1]));
     assert_eq!(rec.frame(2).unwrap().z16, reference.frame(2).unwrap().z16);
 }
 
@@ -279,10 +206,7 @@ fn db3_damaged_depth_payloads() {
     );
     let rec = DepthRecording::open(&path).unwrap();
     let err = rec.frame(3).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::Frame { frame: 3, .. }),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::Frame { frame: 3, .. }), "{err}");
     assert!(err.to_string().contains("PNG"), "{err}");
 
     // Cut messages.
@@ -314,14 +238,8 @@ fn db3_damaged_depth_payloads() {
          WHERE topic_id = (SELECT id FROM topics WHERE name LIKE '%Depth_0/image/data');",
     );
     let err = DepthRecording::open(&path).unwrap().frame(0).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::Message { .. }),
-        "{err}"
-    );
-    assert!(
-        err.to_string().contains("data announces 203520 elements"),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::Message { .. }), "{err}");
+    assert!(err.to_string().contains("data announces 203520 elements"), "{err}");
 }
 
 #[test]
@@ -329,10 +247,7 @@ fn files_that_are_not_recordings() {
     let path = scratch("text", "notes.bag");
     std::fs::write(&path, "hello, this is not a bag\n").unwrap();
     let err = DepthRecording::open(&path).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::UnknownFormat(_)),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::UnknownFormat(_)), "{err}");
     assert!(err.to_string().contains("#ROSBAG V2.0"), "{err}");
 
     let missing = scratch("missing", "nothing.db3");
@@ -343,28 +258,14 @@ fn files_that_are_not_recordings() {
     // A SQLite database that is not a rosbag2 file.
     let path = scratch("plain", "plain.db3");
     let _ = std::fs::remove_file(&path);
-    rusqlite::Connection::open(&path)
-        .unwrap()
-        .execute_batch("CREATE TABLE t(x INTEGER);")
-        .unwrap();
+    rusqlite::Connection::open(&path).unwrap().execute_batch("CREATE TABLE t(x INTEGER);").unwrap();
     let err = DepthRecording::open(&path).unwrap_err();
     assert!(matches!(err.kind(), RecordingErrorKind::Sqlite(_)), "{err}");
     assert!(err.to_string().contains("topics"), "{err}");
 
     // A rosbag2 file without depth.
-    let path = edited_db3(
-        "d435_sdk259_raw.db3",
-        "nodepth",
-        "DELETE FROM topics WHERE name LIKE '%Depth_0/image/data';",
-    );
+    let path = edited_db3("d435_sdk259_raw.db3", "nodepth", "DELETE FROM topics WHERE name LIKE '%Depth_0/image/data';");
     let err = DepthRecording::open(&path).unwrap_err();
-    assert!(
-        matches!(err.kind(), RecordingErrorKind::NoDepthStream(_)),
-        "{err}"
-    );
-    assert!(
-        err.to_string()
-            .contains("/device_0/sensor_0/Color_0/image/data"),
-        "{err}"
-    );
+    assert!(matches!(err.kind(), RecordingErrorKind::NoDepthStream(_)), "{err}");
+    assert!(err.to_string().contains("/device_0/sensor_0/Color_0/image/data"), "{err}");
 }

@@ -6,19 +6,14 @@ mod recording_support;
 
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::recording::{
-    RecordedMessage, SessionInfo, SessionReader, SessionWriter, WriterParams,
-};
+use dorsal_drivers::recording::{RecordedMessage, SessionInfo, SessionReader, SessionWriter, WriterParams};
 use recording_support::*;
 
 fn record(name: &str, params: WriterParams) -> std::path::PathBuf {
     let path = temp_path(name);
     let w = SessionWriter::create_with(
         &path,
-        SessionInfo {
-            session: "det".into(),
-            ..SessionInfo::default()
-        },
+        SessionInfo { session: "det".into(), ..SessionInfo::default() },
         params,
     )
     .expect("create");
@@ -28,11 +23,7 @@ fn record(name: &str, params: WriterParams) -> std::path::PathBuf {
         w.log_emg(&emg(i));
         w.log_command(&command(i));
         if i % 4 == 0 {
-            w.log_depth(synthetic_depth(
-                &mut rng,
-                i / 4,
-                Timestamp::from_ns(i * HAND_PERIOD_NS),
-            ));
+            w.log_depth(synthetic_depth(&mut rng, i / 4, Timestamp::from_ns(i * HAND_PERIOD_NS)));
         }
         if i % 20 == 0 {
             w.log_bookmark(Timestamp::from_ns(i * HAND_PERIOD_NS), "tick");
@@ -47,30 +38,17 @@ fn record(name: &str, params: WriterParams) -> std::path::PathBuf {
 }
 
 fn messages(path: &std::path::Path) -> Vec<RecordedMessage> {
-    SessionReader::open(path)
-        .expect("open")
-        .all_messages()
-        .collect::<Result<_, _>>()
-        .expect("messages")
+    SessionReader::open(path).expect("open").all_messages().collect::<Result<_, _>>().expect("messages")
 }
 
 #[test]
 fn same_messages_same_file() {
-    let p = WriterParams {
-        chunk_max_wall: None,
-        chunk_target_bytes: 1 << 20,
-        ..WriterParams::default()
-    };
+    let p = WriterParams { chunk_max_wall: None, chunk_target_bytes: 1 << 20, ..WriterParams::default() };
     let a = record("det-a", p.clone());
     let b = record("det-b", p);
     let (fa, fb) = (std::fs::read(&a).expect("a"), std::fs::read(&b).expect("b"));
     assert!(fa.len() > 1 << 20);
-    assert!(
-        fa == fb,
-        "recordings of the same messages differ ({} vs {} bytes)",
-        fa.len(),
-        fb.len()
-    );
+    assert!(fa == fb, "recordings of the same messages differ ({} vs {} bytes)", fa.len(), fb.len());
 
     // Default parameters (wall-time chunk bound on): same messages, in the same order.
     let c = record("det-c", WriterParams::default());

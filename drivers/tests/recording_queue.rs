@@ -14,10 +14,7 @@ use recording_support::*;
 #[test]
 fn a_burst_into_a_tiny_queue_counts_every_drop() {
     let path = temp_path("queue-burst");
-    let params = WriterParams {
-        queue_capacity: 2,
-        ..WriterParams::default()
-    };
+    let params = WriterParams { queue_capacity: 2, ..WriterParams::default() };
     let w = SessionWriter::create_with(&path, SessionInfo::default(), params).expect("create");
     let mut rng = SeededRng::new(1);
     let frame = synthetic_depth(&mut rng, 0, Timestamp::ZERO);
@@ -48,10 +45,7 @@ fn a_burst_into_a_tiny_queue_counts_every_drop() {
     let live = w.stats();
     assert_eq!(live.queued, outcomes[0]);
     assert_eq!(live.dropped_full, outcomes[1]);
-    assert!(
-        live.dropped_full > 0,
-        "a burst into 2 slots must overflow: {live:?}"
-    );
+    assert!(live.dropped_full > 0, "a burst into 2 slots must overflow: {live:?}");
     assert!(live.max_queue_depth <= 2);
     assert_eq!(live.queue_capacity, 2);
 
@@ -71,11 +65,7 @@ fn a_burst_into_a_tiny_queue_counts_every_drop() {
     assert_eq!(std::fs::metadata(&path).expect("meta").len(), fin.bytes);
     // The frames that made it are in order and intact.
     let frames = r.depth_frames().expect("depth");
-    assert!(
-        frames
-            .windows(2)
-            .all(|p| p[0].frame_index < p[1].frame_index)
-    );
+    assert!(frames.windows(2).all(|p| p[0].frame_index < p[1].frame_index));
     assert!(frames.iter().all(|f| f.z16 == frame.z16));
     let _ = std::fs::remove_file(&path);
 }
@@ -83,11 +73,7 @@ fn a_burst_into_a_tiny_queue_counts_every_drop() {
 #[test]
 fn a_writer_that_waits_when_full_loses_nothing_of_the_same_burst() {
     let path = temp_path("queue-wait");
-    let params = WriterParams {
-        queue_capacity: 2,
-        wait_when_full: true,
-        ..WriterParams::default()
-    };
+    let params = WriterParams { queue_capacity: 2, wait_when_full: true, ..WriterParams::default() };
     let w = SessionWriter::create_with(&path, SessionInfo::default(), params).expect("create");
     let mut rng = SeededRng::new(1);
     let frame = synthetic_depth(&mut rng, 0, Timestamp::ZERO);
@@ -140,10 +126,7 @@ fn loggers_on_several_threads_share_the_counters() {
     assert_eq!(s.queued + s.dropped_full, 900);
     let fin = w.finish().expect("finish");
     let r = SessionReader::open(&path).expect("open");
-    let total: u64 = [Channel::HandState, Channel::Emg, Channel::Command]
-        .iter()
-        .map(|&c| r.count(c))
-        .sum();
+    let total: u64 = [Channel::HandState, Channel::Emg, Channel::Command].iter().map(|&c| r.count(c)).sum();
     assert_eq!(total, fin.written);
     // Per channel, messages keep their order.
     let hs = r.hand_states().expect("hand");

@@ -18,20 +18,12 @@ use recording_support::*;
 /// Two seconds of depth at 90 fps with hand state and EMG at 100 Hz, in 1 MiB chunks.
 fn write_session(name: &str) -> std::path::PathBuf {
     let path = temp_path(name);
-    let params = WriterParams {
-        chunk_target_bytes: 1 << 20,
-        chunk_max_wall: None,
-        ..WriterParams::default()
-    };
-    let info = SessionInfo {
-        session: name.into(),
-        ..SessionInfo::default()
-    };
+    let params =
+        WriterParams { chunk_target_bytes: 1 << 20, chunk_max_wall: None, ..WriterParams::default() };
+    let info = SessionInfo { session: name.into(), ..SessionInfo::default() };
     let w = SessionWriter::create_with(&path, info, params).expect("create");
     let mut rng = SeededRng::new(11);
-    let frames: Vec<_> = (0..6u64)
-        .map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO))
-        .collect();
+    let frames: Vec<_> = (0..6u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO)).collect();
     let (mut d, mut h) = (0u64, 0u64);
     while d < 180 || h < 200 {
         let (td, th) = (d * DEPTH_PERIOD_NS, h * HAND_PERIOD_NS);
@@ -60,26 +52,18 @@ fn write_session(name: &str) -> std::path::PathBuf {
 }
 
 fn messages(r: &SessionReader) -> Vec<RecordedMessage> {
-    r.all_messages()
-        .collect::<Result<_, _>>()
-        .expect("messages")
+    r.all_messages().collect::<Result<_, _>>().expect("messages")
 }
 
 /// Messages per chunk, read with the mcap crate's own indexed reader (independent of ours).
 fn messages_per_chunk(file: &[u8]) -> Vec<(u64, u64, usize)> {
-    let summary = mcap::Summary::read(file)
-        .expect("summary")
-        .expect("summary present");
+    let summary = mcap::Summary::read(file).expect("summary").expect("summary present");
     let mut v: Vec<_> = summary
         .chunk_indexes
         .iter()
         .map(|ci| {
             let n = summary.stream_chunk(file, ci).expect("chunk").count();
-            (
-                ci.chunk_start_offset,
-                ci.chunk_start_offset + ci.chunk_length,
-                n,
-            )
+            (ci.chunk_start_offset, ci.chunk_start_offset + ci.chunk_length, n)
         })
         .collect();
     v.sort_unstable();
@@ -93,16 +77,9 @@ fn truncated_files_recover_every_complete_chunk() {
     let intact = SessionReader::open(&path).expect("open intact");
     assert!(intact.is_intact());
     let all = messages(&intact);
-    assert_eq!(
-        all.len() as u64,
-        intact.message_counts().values().sum::<u64>()
-    );
+    assert_eq!(all.len() as u64, intact.message_counts().values().sum::<u64>());
     let chunks = messages_per_chunk(&file);
-    assert!(
-        chunks.len() >= 8,
-        "want several chunks, got {}",
-        chunks.len()
-    );
+    assert!(chunks.len() >= 8, "want several chunks, got {}", chunks.len());
     assert_eq!(chunks.len(), intact.chunk_count());
     let footer = mcap::read::footer(&file).expect("footer");
     let summary_start = footer.summary_start;
@@ -130,49 +107,25 @@ fn truncated_files_recover_every_complete_chunk() {
     for (cut, in_summary) in cuts {
         std::fs::write(&cut_path, &file[..cut as usize]).expect("write cut");
         let r = SessionReader::open(&cut_path).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
-        let report = r
-            .recovery()
-            .unwrap_or_else(|| panic!("cut at {cut} read as intact"))
-            .clone();
+        let report = r.recovery().unwrap_or_else(|| panic!("cut at {cut} read as intact")).clone();
         let complete: Vec<_> = chunks.iter().filter(|c| c.1 <= cut).collect();
         let expected_n: usize = complete.iter().map(|c| c.2).sum();
         let got = messages(&r);
-        assert_eq!(
-            report.complete_chunks,
-            complete.len(),
-            "cut at {cut}: {report:?}"
-        );
+        assert_eq!(report.complete_chunks, complete.len(), "cut at {cut}: {report:?}");
         assert_eq!(report.damaged_chunks, 0);
         assert_eq!(got.len(), expected_n, "cut at {cut}");
-        assert_eq!(
-            got[..],
-            all[..expected_n],
-            "cut at {cut}: recovered messages differ"
-        );
+        assert_eq!(got[..], all[..expected_n], "cut at {cut}: recovered messages differ");
         assert_eq!(report.good_end_offset + report.lost_bytes, cut);
         assert_eq!(report.file_len, cut);
         let last_complete_end = complete.last().map_or(8, |c| c.1);
-        assert!(
-            report.good_end_offset >= last_complete_end && report.good_end_offset <= cut,
-            "{report:?}"
-        );
+        assert!(report.good_end_offset >= last_complete_end && report.good_end_offset <= cut, "{report:?}");
         if let Some(cut_chunk) = chunks.iter().find(|c| c.0 < cut && cut < c.1) {
-            assert!(
-                report.good_end_offset <= cut_chunk.0,
-                "a cut chunk is never counted: {report:?}"
-            );
+            assert!(report.good_end_offset <= cut_chunk.0, "a cut chunk is never counted: {report:?}");
             assert!(report.lost_bytes >= cut - cut_chunk.0);
         }
-        assert_eq!(
-            report.last_good_time,
-            got.iter().map(|m| m.log_time).max(),
-            "cut at {cut}"
-        );
+        assert_eq!(report.last_good_time, got.iter().map(|m| m.log_time).max(), "cut at {cut}");
         assert_eq!(r.message_counts().values().sum::<u64>(), expected_n as u64);
-        assert_eq!(
-            report.data_section_complete, in_summary,
-            "cut at {cut}: {report:?}"
-        );
+        assert_eq!(report.data_section_complete, in_summary, "cut at {cut}: {report:?}");
         if in_summary {
             assert_eq!(got, all, "a cut in the summary loses no message");
             assert!(report.good_end_offset > data_end);
@@ -181,26 +134,13 @@ fn truncated_files_recover_every_complete_chunk() {
         // Typed accessors work on what was recovered.
         let frames = r.depth_frames().expect("depth");
         assert_eq!(frames.len() as u64, r.count(Channel::DepthZ16));
-        assert!(
-            frames
-                .iter()
-                .enumerate()
-                .all(|(i, f)| f.frame_index == i as u64)
-        );
-        assert_eq!(
-            r.hand_states().expect("hand").len() as u64,
-            r.count(Channel::HandState)
-        );
+        assert!(frames.iter().enumerate().all(|(i, f)| f.frame_index == i as u64));
+        assert_eq!(r.hand_states().expect("hand").len() as u64, r.count(Channel::HandState));
     }
 
     // Too short for the magic: an error naming the file. Just the magic: nothing, no panic.
     std::fs::write(&cut_path, &file[..5]).expect("write");
-    assert!(
-        SessionReader::open(&cut_path)
-            .expect_err("too short")
-            .to_string()
-            .contains("recovery-cut")
-    );
+    assert!(SessionReader::open(&cut_path).expect_err("too short").to_string().contains("recovery-cut"));
     std::fs::write(&cut_path, &file[..8]).expect("write");
     let r = SessionReader::open(&cut_path).expect("magic only");
     assert_eq!(r.recovery().map(|x| x.complete_chunks), Some(0));
@@ -287,14 +227,9 @@ fn a_killed_writer_loses_at_most_the_last_second() {
     let report = r.recovery().expect("no summary yet").clone();
     let recovered = report.last_good_time.expect("something recovered");
     let lost_secs = last.secs_since(recovered);
-    println!(
-        "killed writer: recovered up to {lost_secs:.3} s before the last message ({report:?})"
-    );
+    println!("killed writer: recovered up to {lost_secs:.3} s before the last message ({report:?})");
     assert!(lost_secs <= 1.0, "lost {lost_secs:.3} s");
-    assert_eq!(
-        r.count(Channel::HandState),
-        r.hand_states().expect("hand").len() as u64
-    );
+    assert_eq!(r.count(Channel::HandState), r.hand_states().expect("hand").len() as u64);
     let stats = w.finish().expect("finish");
     assert_eq!(stats.dropped_full, 0);
     let full = SessionReader::open(&path).expect("open finished");
@@ -322,15 +257,9 @@ fn corrupted_bytes_anywhere_never_panic() {
         // Both with the summary (trusted at open, chunk errors surface while reading) and
         // without (scan).
         for keep_footer in [true, false] {
-            let end = if keep_footer {
-                bad.len()
-            } else {
-                bad.len() - 8
-            };
+            let end = if keep_footer { bad.len() } else { bad.len() - 8 };
             std::fs::write(&out, &bad[..end]).expect("write");
-            let Ok(r) = SessionReader::open(&out) else {
-                continue;
-            };
+            let Ok(r) = SessionReader::open(&out) else { continue };
             let read: Vec<_> = r.all_messages().filter_map(Result::ok).collect();
             assert!(read.len() <= all, "byte {pos}: more messages than written");
             for m in read.iter().filter(|m| m.channel == Some(Channel::DepthZ16)) {

@@ -22,21 +22,13 @@ fn hand_record(i: u64) -> Record {
 
 #[test]
 fn the_ring_keeps_only_the_last_seconds() {
-    let mut ring = RingBuffer::new(RingParams {
-        max_span_secs: 5.0,
-        max_bytes: usize::MAX,
-    })
-    .expect("ring");
+    let mut ring = RingBuffer::new(RingParams { max_span_secs: 5.0, max_bytes: usize::MAX }).expect("ring");
     for i in 0..3000u64 {
         ring.push(hand_record(i)); // 30 s at 100 Hz
     }
     let (lo, hi) = ring.time_range().expect("range");
     assert_eq!(hi, Timestamp::from_ns(2999 * HAND_PERIOD_NS));
-    assert_eq!(
-        lo,
-        Timestamp::from_ns(2499 * HAND_PERIOD_NS),
-        "exactly 5 s kept"
-    );
+    assert_eq!(lo, Timestamp::from_ns(2499 * HAND_PERIOD_NS), "exactly 5 s kept");
     assert_eq!(ring.len(), 501);
     assert_eq!(ring.evicted(), 3000 - 501);
     assert_eq!(ring.snapshot().len(), 501);
@@ -64,11 +56,7 @@ fn the_byte_bound_evicts_the_oldest() {
     let mut rng = SeededRng::new(2);
     let frame = synthetic_depth(&mut rng, 0, Timestamp::ZERO);
     let one = Record::Depth(frame.clone()).approx_bytes();
-    let mut ring = RingBuffer::new(RingParams {
-        max_span_secs: 60.0,
-        max_bytes: 10 * one,
-    })
-    .expect("ring");
+    let mut ring = RingBuffer::new(RingParams { max_span_secs: 60.0, max_bytes: 10 * one }).expect("ring");
     for i in 0..50u64 {
         let mut f = frame.clone();
         f.timestamp = Timestamp::from_ns(i * DEPTH_PERIOD_NS);
@@ -85,48 +73,22 @@ fn the_byte_bound_evicts_the_oldest() {
         })
         .collect();
     assert_eq!(kept, (40..50).collect::<Vec<_>>());
-    assert!(
-        RingBuffer::new(RingParams {
-            max_span_secs: 0.0,
-            ..RingParams::default()
-        })
-        .is_err()
-    );
-    assert!(
-        RingBuffer::new(RingParams {
-            max_span_secs: f64::NAN,
-            ..RingParams::default()
-        })
-        .is_err()
-    );
-    assert!(
-        RingBuffer::new(RingParams {
-            max_bytes: 0,
-            ..RingParams::default()
-        })
-        .is_err()
-    );
+    assert!(RingBuffer::new(RingParams { max_span_secs: 0.0, ..RingParams::default() }).is_err());
+    assert!(RingBuffer::new(RingParams { max_span_secs: f64::NAN, ..RingParams::default() }).is_err());
+    assert!(RingBuffer::new(RingParams { max_bytes: 0, ..RingParams::default() }).is_err());
 }
 
 #[test]
 fn a_saved_ring_is_a_session_of_the_last_seconds() {
-    let info = SessionInfo {
-        session: "ring".into(),
-        ..SessionInfo::default()
-    };
+    let info = SessionInfo { session: "ring".into(), ..SessionInfo::default() };
     let ring = RingRecorder::start(
         info.clone(),
-        RingParams {
-            max_span_secs: 2.0,
-            ..RingParams::default()
-        },
+        RingParams { max_span_secs: 2.0, ..RingParams::default() },
         WriterParams::default(),
     )
     .expect("start");
     let mut rng = SeededRng::new(4);
-    let frames: Vec<_> = (0..3u64)
-        .map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO))
-        .collect();
+    let frames: Vec<_> = (0..3u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO)).collect();
     // 6 s of hand state and EMG at 100 Hz, depth at 30 fps.
     let mut queued = 0u64;
     for i in 0..600u64 {
@@ -164,11 +126,7 @@ fn a_saved_ring_is_a_session_of_the_last_seconds() {
     assert_eq!(r.count(Channel::HandState), 201);
     assert_eq!(r.count(Channel::Emg), 201);
     assert_eq!(r.count(Channel::DepthZ16), 67);
-    assert_eq!(
-        r.count(Channel::CameraInfo),
-        1,
-        "a fresh file starts with the camera info"
-    );
+    assert_eq!(r.count(Channel::CameraInfo), 1, "a fresh file starts with the camera info");
     assert_eq!(report.records, 201 + 201 + 67);
     assert_eq!(report.time_range, Some((lo, hi)));
     assert_eq!(report.bytes, std::fs::metadata(&path).expect("meta").len());
@@ -178,10 +136,7 @@ fn a_saved_ring_is_a_session_of_the_last_seconds() {
     // A second save includes what came after the first.
     let path2 = temp_path("ring-save-2");
     let report2 = ring.save(&path2).expect("save").wait().expect("saved");
-    assert_eq!(
-        report2.time_range.map(|r| r.1),
-        Some(Timestamp::from_ns(649 * HAND_PERIOD_NS))
-    );
+    assert_eq!(report2.time_range.map(|r| r.1), Some(Timestamp::from_ns(649 * HAND_PERIOD_NS)));
 
     // A new time epoch: clear, and the next save holds only the new messages.
     ring.clear().expect("clear");

@@ -2,10 +2,7 @@
 //! messages decodable by the Foxglove conventions (base64 bytes, 16UC1, packed point fields),
 //! schemas and encodings as Foxglove expects them, session metadata kept.
 
-#![allow(
-    clippy::float_cmp,
-    reason = "values read back must be bit-identical to those written"
-)]
+#![allow(clippy::float_cmp, reason = "values read back must be bit-identical to those written")]
 
 mod recording_support;
 
@@ -89,10 +86,7 @@ fn perception(t: Timestamp) -> PerceptionRecord {
         frame_index: 4,
         produced_at: Some(Timestamp::from_ns(t.as_ns() + 40_000_000)),
         wrist_rad: 0.25,
-        socket_from_camera: Isometry3::new(
-            Quat::from_rotation_z(0.25),
-            Vec3::new(0.0, -0.03, 0.01),
-        ),
+        socket_from_camera: Isometry3::new(Quat::from_rotation_z(0.25), Vec3::new(0.0, -0.03, 0.01)),
         seed: 0x1234_5678_9abc,
         source: "pipeline".into(),
         truth: None,
@@ -100,16 +94,8 @@ fn perception(t: Timestamp) -> PerceptionRecord {
         params_generation: 2,
         decision_error: None,
         segments: vec![
-            SegmentSummary {
-                label: 3,
-                points: 1200,
-                centroid_m: Vec3::new(0.0, 0.0, 0.22),
-            },
-            SegmentSummary {
-                label: 8,
-                points: 300,
-                centroid_m: Vec3::new(0.05, 0.02, 0.3),
-            },
+            SegmentSummary { label: 3, points: 1200, centroid_m: Vec3::new(0.0, 0.0, 0.22) },
+            SegmentSummary { label: 8, points: 300, centroid_m: Vec3::new(0.05, 0.02, 0.3) },
         ],
         target: Some(TargetSummary {
             segment: 0,
@@ -119,10 +105,7 @@ fn perception(t: Timestamp) -> PerceptionRecord {
             aim_distance_m: 0.004,
         }),
         fits: vec![
-            fit(
-                Primitive::Sphere(Sphere::new(Vec3::new(0.0, 0.0, 0.23), 0.04).expect("sphere")),
-                0.41,
-            ),
+            fit(Primitive::Sphere(Sphere::new(Vec3::new(0.0, 0.0, 0.23), 0.04).expect("sphere")), 0.41),
             fit(Primitive::Cylinder(cylinder()), 0.93),
             fit(Primitive::Cuboid(cuboid()), 0.55),
         ],
@@ -160,11 +143,7 @@ fn every_channel_round_trips() {
     // Depth: five frames, the depth unit changes at the fourth (a second camera-info record).
     let mut frames = Vec::new();
     for i in 0..5u64 {
-        let mut f = synthetic_depth(
-            &mut rng,
-            i,
-            Timestamp::from_ns(1_000_000 + i * DEPTH_PERIOD_NS),
-        );
+        let mut f = synthetic_depth(&mut rng, i, Timestamp::from_ns(1_000_000 + i * DEPTH_PERIOD_NS));
         f.z16[0] = 65535;
         f.z16[1] = 1;
         if i >= 3 {
@@ -191,13 +170,9 @@ fn every_channel_round_trips() {
 
     let range = WristRange::default();
     let socket_from_cam = socket_from_camera(0.3, &range, &CameraMount::default());
-    let decision = decide(
-        &Primitive::Cylinder(cylinder()),
-        None,
-        &socket_from_cam,
-        &DecisionParams::default(),
-    )
-    .expect("decision");
+    let decision =
+        decide(&Primitive::Cylinder(cylinder()), None, &socket_from_cam, &DecisionParams::default())
+            .expect("decision");
     assert!(!decision.path.is_empty());
     let filtered = DecisionFilter::new(FilterParams::default(), range).push(t_perc, &decision);
     writer.log_decision_raw(t_perc, &decision);
@@ -215,9 +190,7 @@ fn every_channel_round_trips() {
         timestamp: Timestamp::from_ns(60_000_000),
         from: Mode::Holding,
         to: Mode::Released,
-        cause: ModeCause::ContactReleased {
-            contact_lost_at: Timestamp::from_ns(59_000_000),
-        },
+        cause: ModeCause::ContactReleased { contact_lost_at: Timestamp::from_ns(59_000_000) },
         hand: None,
     };
     writer.log_mode_event(&released);
@@ -300,10 +273,7 @@ fn every_channel_round_trips() {
     writer.log_transform(tf_world);
     writer.log_transform(tf_cam);
     // A JSON value on the depth channel is refused, not written.
-    assert_eq!(
-        writer.write_json(Channel::DepthZ16, t_perc, &1u8),
-        LogOutcome::EncodeFailed
-    );
+    assert_eq!(writer.write_json(Channel::DepthZ16, t_perc, &1u8), LogOutcome::EncodeFailed);
 
     let stats = writer.finish().expect("finish");
     assert_eq!(stats.dropped_full, 0);
@@ -334,62 +304,30 @@ fn every_channel_round_trips() {
     // Records holding unit vectors: the stored JSON is exactly the serialised value; decoding
     // renormalises `UnitVec3` (its `Deserialize` goes through `UnitVec3::new`), which may move
     // the last bit, so typed values are compared through their JSON.
-    let stored =
-        |c: Channel| -> Vec<Vec<u8>> { r.messages(c).map(|m| m.expect("message").data).collect() };
+    let stored = |c: Channel| -> Vec<Vec<u8>> { r.messages(c).map(|m| m.expect("message").data).collect() };
     let as_json = |v: &dyn erased::Ser| v.value();
     assert_eq!(stored(Channel::Perception), vec![as_json(&perc)]);
     let typed = r.perception().expect("perception");
     assert_eq!(typed.len(), 1);
-    assert_eq!(
-        (typed[0].chosen, typed[0].fits.len(), typed[0].timings),
-        (perc.chosen, 3, perc.timings)
-    );
-    let raw_rec = DecisionRecord {
-        timestamp: t_perc,
-        decision: decision.clone(),
-    };
+    assert_eq!((typed[0].chosen, typed[0].fits.len(), typed[0].timings), (perc.chosen, 3, perc.timings));
+    let raw_rec = DecisionRecord { timestamp: t_perc, decision: decision.clone() };
     assert_eq!(stored(Channel::DecisionRaw), vec![as_json(&raw_rec)]);
-    let raw: Vec<DecisionRecord<GraspDecision>> =
-        r.json(Channel::DecisionRaw).expect("raw decisions");
+    let raw: Vec<DecisionRecord<GraspDecision>> = r.json(Channel::DecisionRaw).expect("raw decisions");
     assert_eq!(raw[0].decision.path, decision.path);
     assert_eq!(raw[0].decision.size_mm, decision.size_mm);
-    let filt: Vec<DecisionRecord<FilteredDecision>> =
-        r.json(Channel::DecisionFiltered).expect("filtered");
-    assert_eq!(
-        filt,
-        vec![DecisionRecord {
-            timestamp: t_perc,
-            decision: filtered
-        }]
-    );
-    assert_eq!(
-        r.json::<ModeEvent>(Channel::ControllerMode).expect("modes"),
-        vec![mode, released]
-    );
-    assert_eq!(
-        r.json::<ParamChange>(Channel::ParamChange).expect("params"),
-        vec![param]
-    );
-    assert_eq!(
-        r.json::<TrialEvent>(Channel::Trial).expect("trials"),
-        vec![trial_start, trial_end]
-    );
+    let filt: Vec<DecisionRecord<FilteredDecision>> = r.json(Channel::DecisionFiltered).expect("filtered");
+    assert_eq!(filt, vec![DecisionRecord { timestamp: t_perc, decision: filtered }]);
+    assert_eq!(r.json::<ModeEvent>(Channel::ControllerMode).expect("modes"), vec![mode, released]);
+    assert_eq!(r.json::<ParamChange>(Channel::ParamChange).expect("params"), vec![param]);
+    assert_eq!(r.json::<TrialEvent>(Channel::Trial).expect("trials"), vec![trial_start, trial_end]);
     assert_eq!(
         r.bookmarks().expect("bookmarks"),
-        vec![Bookmark {
-            timestamp: Timestamp::from_ns(61_000_000),
-            note: "thumb hit the rim".into()
-        }]
+        vec![Bookmark { timestamp: Timestamp::from_ns(61_000_000), note: "thumb hit the rim".into() }]
     );
     let tfs = r.transforms().expect("tf");
     assert_eq!(tfs.len(), 2);
-    assert_eq!(
-        (tfs[1].parent, tfs[1].child),
-        (Frame::Socket, Frame::Camera)
-    );
-    assert!(
-        (tfs[1].parent_from_child.translation_m - socket_from_cam.translation_m).length() < 1e-6
-    );
+    assert_eq!((tfs[1].parent, tfs[1].child), (Frame::Socket, Frame::Camera));
+    assert!((tfs[1].parent_from_child.translation_m - socket_from_cam.translation_m).length() < 1e-6);
 
     // Log time = each message's own timestamp.
     for m in r.messages(Channel::HandState) {
@@ -406,10 +344,7 @@ fn every_channel_round_trips() {
     assert_eq!(t1, Timestamp::from_ns(90_000_000));
 
     // Foxglove: the five frames span 44 ms, so at 10 Hz only the first became a RawImage.
-    let images: Vec<_> = r
-        .messages(Channel::FoxgloveDepthImage)
-        .map(|m| m.expect("image"))
-        .collect();
+    let images: Vec<_> = r.messages(Channel::FoxgloveDepthImage).map(|m| m.expect("image")).collect();
     assert_eq!(images.len(), 1);
     let img: Value = serde_json::from_slice(&images[0].data).expect("json");
     assert_eq!(img["encoding"], "16UC1");
@@ -419,58 +354,27 @@ fn every_channel_round_trips() {
     assert_eq!(img["timestamp"]["sec"], 0);
     assert_eq!(img["timestamp"]["nsec"], 1_000_000);
     let bytes = base64_decode(img["data"].as_str().expect("data")).expect("base64");
-    let counts16: Vec<u16> = bytes
-        .chunks_exact(2)
-        .map(|b| u16::from_le_bytes([b[0], b[1]]))
-        .collect();
+    let counts16: Vec<u16> = bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
     assert_eq!(counts16, frames[0].z16);
     let cal: Value = serde_json::from_slice(
-        &r.messages(Channel::FoxgloveCalibration)
-            .next()
-            .expect("cal")
-            .expect("cal")
-            .data,
+        &r.messages(Channel::FoxgloveCalibration).next().expect("cal").expect("cal").data,
     )
     .expect("json");
-    assert_eq!(
-        cal["K"][0].as_f64().map(|v| v as f32),
-        Some(frames[0].intrinsics.fx_px)
-    );
-    assert_eq!(
-        cal["K"][5].as_f64().map(|v| v as f32),
-        Some(frames[0].intrinsics.ppy_px)
-    );
+    assert_eq!(cal["K"][0].as_f64().map(|v| v as f32), Some(frames[0].intrinsics.fx_px));
+    assert_eq!(cal["K"][5].as_f64().map(|v| v as f32), Some(frames[0].intrinsics.ppy_px));
 
-    let pc: Value = serde_json::from_slice(
-        &r.messages(Channel::FoxgloveCloud)
-            .next()
-            .expect("pc")
-            .expect("pc")
-            .data,
-    )
-    .expect("json");
+    let pc: Value =
+        serde_json::from_slice(&r.messages(Channel::FoxgloveCloud).next().expect("pc").expect("pc").data)
+            .expect("json");
     assert_eq!(pc["point_stride"], CLOUD_POINT_STRIDE);
     let data = base64_decode(pc["data"].as_str().expect("data")).expect("base64");
-    assert_eq!(
-        data.len(),
-        3 * CLOUD_POINT_STRIDE,
-        "the NaN point is left out"
-    );
+    assert_eq!(data.len(), 3 * CLOUD_POINT_STRIDE, "the NaN point is left out");
     let f = |o: usize| f32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
     assert_eq!((f(0), f(4), f(8)), (0.01, 0.02, 0.2));
     assert_eq!(data[15], 255, "target segment opaque");
-    assert_eq!(
-        u32::from_le_bytes([data[36], data[37], data[38], data[39]]),
-        8
-    );
-    assert_eq!(
-        u32::from_le_bytes([data[56], data[57], data[58], data[59]]),
-        SegmentedCloud::UNLABELLED
-    );
-    assert_eq!(
-        &data[52..55],
-        &foxglove::segment_color(SegmentedCloud::UNLABELLED)
-    );
+    assert_eq!(u32::from_le_bytes([data[36], data[37], data[38], data[39]]), 8);
+    assert_eq!(u32::from_le_bytes([data[56], data[57], data[58], data[59]]), SegmentedCloud::UNLABELLED);
+    assert_eq!(&data[52..55], &foxglove::segment_color(SegmentedCloud::UNLABELLED));
 
     let scenes: Vec<Value> = r
         .messages(Channel::FoxgloveScene)
@@ -483,26 +387,14 @@ fn every_channel_round_trips() {
         .map(|e| e["id"].as_str().unwrap_or(""))
         .collect();
     assert_eq!(ids, ["primitive", "crop_box", "aimed_face"]);
-    assert_eq!(
-        scenes[0]["entities"][0]["cubes"][0]["size"]["y"]
-            .as_f64()
-            .map(|v| v as f32),
-        Some(0.10)
-    );
-    assert_eq!(
-        scenes[0]["entities"][1]["lines"][0]["points"]
-            .as_array()
-            .map(Vec::len),
-        Some(24)
-    );
+    assert_eq!(scenes[0]["entities"][0]["cubes"][0]["size"]["y"].as_f64().map(|v| v as f32), Some(0.10));
+    assert_eq!(scenes[0]["entities"][1]["lines"][0]["points"].as_array().map(Vec::len), Some(24));
     assert_eq!(scenes[1]["entities"].as_array().map(Vec::len), Some(0));
     assert_eq!(scenes[1]["deletions"].as_array().map(Vec::len), Some(3));
 
     // Schemas and encodings as Foxglove expects them, straight from the MCAP summary.
     let file = std::fs::read(&path).expect("read");
-    let summary = mcap::Summary::read(&file)
-        .expect("summary")
-        .expect("has a summary");
+    let summary = mcap::Summary::read(&file).expect("summary").expect("has a summary");
     for c in Channel::ALL {
         let ch = summary.channels.get(&c.id()).expect("channel");
         assert_eq!(ch.topic, c.topic());
@@ -534,10 +426,8 @@ fn every_channel_round_trips() {
     let chunk = summary.chunk_indexes.first().expect("chunks");
     let header_compression = {
         let start = chunk.chunk_start_offset as usize + 9;
-        match mcap::parse_record(
-            0x06,
-            &file[start..(chunk.chunk_start_offset + chunk.chunk_length) as usize],
-        ) {
+        match mcap::parse_record(0x06, &file[start..(chunk.chunk_start_offset + chunk.chunk_length) as usize])
+        {
             Ok(mcap::records::Record::Chunk { header, .. }) => header.compression,
             other => panic!("not a chunk: {other:?}"),
         }
@@ -549,9 +439,8 @@ fn every_channel_round_trips() {
 #[test]
 fn foxglove_images_follow_their_interval_and_can_be_switched_off() {
     let mut rng = SeededRng::new(3);
-    let frames: Vec<_> = (0..90u64)
-        .map(|i| synthetic_depth(&mut rng, i, Timestamp::from_ns(i * DEPTH_PERIOD_NS)))
-        .collect();
+    let frames: Vec<_> =
+        (0..90u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::from_ns(i * DEPTH_PERIOD_NS))).collect();
     let cases = [
         (Some(100_000_000), 10, DepthFilter::DeltaPlanes),
         (Some(0), 90, DepthFilter::Raw),
@@ -559,29 +448,19 @@ fn foxglove_images_follow_their_interval_and_can_be_switched_off() {
     ];
     for (interval, expected, depth_filter) in cases {
         let path = temp_path(&format!("fox-interval-{expected}"));
-        let params = WriterParams {
-            foxglove_image_interval_ns: interval,
-            depth_filter,
-            ..WriterParams::default()
-        };
+        let params =
+            WriterParams { foxglove_image_interval_ns: interval, depth_filter, ..WriterParams::default() };
         let w = SessionWriter::create_with(&path, SessionInfo::default(), params).expect("create");
         for f in &frames {
             assert_eq!(w.log_depth(f.clone()), LogOutcome::Queued);
         }
         w.finish().expect("finish");
         let r = SessionReader::open(&path).expect("open");
-        assert_eq!(
-            r.count(Channel::FoxgloveDepthImage),
-            expected,
-            "interval {interval:?}"
-        );
+        assert_eq!(r.count(Channel::FoxgloveDepthImage), expected, "interval {interval:?}");
         assert_eq!(r.count(Channel::FoxgloveCalibration), expected);
         assert_eq!(r.count(Channel::DepthZ16), 90);
         assert_eq!(r.count(Channel::CameraInfo), 1);
-        assert!(
-            r.depth_frames().expect("depth") == frames,
-            "{depth_filter:?} is not bit-exact"
-        );
+        assert!(r.depth_frames().expect("depth") == frames, "{depth_filter:?} is not bit-exact");
         let _ = std::fs::remove_file(&path);
     }
 }
@@ -595,18 +474,12 @@ fn bad_files_and_params_are_errors_not_panics() {
     std::fs::write(&path, b"\x89MC").expect("write");
     assert!(SessionReader::open(&path).is_err());
     assert!(SessionReader::open(temp_path("does-not-exist")).is_err());
-    let bad = WriterParams {
-        zstd_level: 0,
-        ..WriterParams::default()
-    };
+    let bad = WriterParams { zstd_level: 0, ..WriterParams::default() };
     let e = SessionWriter::create_with(temp_path("bad-params"), SessionInfo::default(), bad)
         .expect_err("bad level");
     assert!(e.to_string().contains("zstd_level"), "{e}");
-    let e = SessionWriter::create(
-        std::env::temp_dir().join("no/such/dir/x.mcap"),
-        SessionInfo::default(),
-    )
-    .expect_err("no dir");
+    let e = SessionWriter::create(std::env::temp_dir().join("no/such/dir/x.mcap"), SessionInfo::default())
+        .expect_err("no dir");
     assert!(e.to_string().contains("x.mcap"), "{e}");
     let _ = std::fs::remove_file(&path);
 }

@@ -17,9 +17,7 @@ use std::time::Instant;
 
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::recording::{
-    DepthFilter, SessionInfo, SessionReader, SessionWriter, WriterParams,
-};
+use dorsal_drivers::recording::{DepthFilter, SessionInfo, SessionReader, SessionWriter, WriterParams};
 use recording_support::*;
 
 /// Clock ticks per second of `/proc` CPU times (USER_HZ; 100 on Linux x86-64 and arm64).
@@ -61,10 +59,7 @@ fn run(
     let path = temp_path(name);
     let w = SessionWriter::create_with(
         &path,
-        SessionInfo {
-            session: name.into(),
-            ..SessionInfo::default()
-        },
+        SessionInfo { session: name.into(), ..SessionInfo::default() },
         params,
     )
     .expect("create");
@@ -106,29 +101,17 @@ fn run(
     let messages = r.message_counts().values().sum();
     let file_bytes = std::fs::metadata(&path).expect("meta").len();
     let _ = std::fs::remove_file(&path);
-    Figures {
-        sim_secs,
-        wall_secs,
-        file_bytes,
-        input_bytes,
-        writer_cpu_secs,
-        messages,
-        read_secs,
-    }
+    Figures { sim_secs, wall_secs, file_bytes, input_bytes, writer_cpu_secs, messages, read_secs }
 }
 
 fn frames() -> Vec<dorsal_core::depth::DepthFrame> {
     let mut rng = SeededRng::new(2024);
-    (0..90u64)
-        .map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO))
-        .collect()
+    (0..90u64).map(|i| synthetic_depth(&mut rng, i, Timestamp::ZERO)).collect()
 }
 
 fn print(label: &str, f: &Figures) {
     let mb_per_min = f.file_bytes as f64 / 1e6 / f.sim_secs * 60.0;
-    let cpu = f
-        .writer_cpu_secs
-        .map_or("n/a".to_string(), |c| format!("{:.3}", c / f.sim_secs));
+    let cpu = f.writer_cpu_secs.map_or("n/a".to_string(), |c| format!("{:.3}", c / f.sim_secs));
     println!(
         "{label:<34} {mb_per_min:>8.1} MB/min  ratio {:>5.2}  x{:>6.1} real time  {:>6.1} MB/s in  writer CPU {cpu} s/s  {} msgs",
         f.input_bytes as f64 / f.file_bytes as f64,
@@ -163,79 +146,22 @@ fn throughput_of_the_parameter_choices() {
     let secs = 10.0;
     let variants: Vec<(&str, WriterParams)> = vec![
         ("default (zstd 1, 4 MiB, img 10 Hz)", base.clone()),
-        (
-            "zstd level 3",
-            WriterParams {
-                zstd_level: 3,
-                ..base.clone()
-            },
-        ),
-        (
-            "zstd level 6",
-            WriterParams {
-                zstd_level: 6,
-                ..base.clone()
-            },
-        ),
-        (
-            "zstd 2 worker threads",
-            WriterParams {
-                zstd_threads: 2,
-                ..base.clone()
-            },
-        ),
-        (
-            "chunks 1 MiB",
-            WriterParams {
-                chunk_target_bytes: 1 << 20,
-                ..base.clone()
-            },
-        ),
-        (
-            "chunks 16 MiB",
-            WriterParams {
-                chunk_target_bytes: 16 << 20,
-                ..base.clone()
-            },
-        ),
-        (
-            "raw z16 layout (no delta filter)",
-            WriterParams {
-                depth_filter: DepthFilter::Raw,
-                ..base.clone()
-            },
-        ),
+        ("zstd level 3", WriterParams { zstd_level: 3, ..base.clone() }),
+        ("zstd level 6", WriterParams { zstd_level: 6, ..base.clone() }),
+        ("zstd 2 worker threads", WriterParams { zstd_threads: 2, ..base.clone() }),
+        ("chunks 1 MiB", WriterParams { chunk_target_bytes: 1 << 20, ..base.clone() }),
+        ("chunks 16 MiB", WriterParams { chunk_target_bytes: 16 << 20, ..base.clone() }),
+        ("raw z16 layout (no delta filter)", WriterParams { depth_filter: DepthFilter::Raw, ..base.clone() }),
         (
             "raw z16, zstd level 3",
-            WriterParams {
-                depth_filter: DepthFilter::Raw,
-                zstd_level: 3,
-                ..base.clone()
-            },
+            WriterParams { depth_filter: DepthFilter::Raw, zstd_level: 3, ..base.clone() },
         ),
-        (
-            "no Foxglove images",
-            WriterParams {
-                foxglove_image_interval_ns: None,
-                ..base.clone()
-            },
-        ),
-        (
-            "Foxglove image every frame",
-            WriterParams {
-                foxglove_image_interval_ns: Some(0),
-                ..base.clone()
-            },
-        ),
+        ("no Foxglove images", WriterParams { foxglove_image_interval_ns: None, ..base.clone() }),
+        ("Foxglove image every frame", WriterParams { foxglove_image_interval_ns: Some(0), ..base.clone() }),
     ];
     println!("{secs} s of 90 fps 424x240 depth + 100 Hz hand + 100 Hz EMG:");
     for (label, p) in variants {
-        let f = run(
-            &format!("variant-{}", label.replace(' ', "-")),
-            secs,
-            p,
-            &frames,
-        );
+        let f = run(&format!("variant-{}", label.replace(' ', "-")), secs, p, &frames);
         print(label, &f);
     }
 }

@@ -6,8 +6,7 @@ use dorsal_core::frames::{CameraMount, WristRange};
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::sim::raycast::PixelLabel;
 use dorsal_drivers::sim::{
-    Approach, ApproachParams, ApproachPath, D435Sim, D435SimParams, Scene, TargetSpec, build_scene,
-    scene_ids,
+    Approach, ApproachParams, ApproachPath, D435Sim, D435SimParams, Scene, TargetSpec, build_scene, scene_ids,
 };
 use glam::Vec3;
 
@@ -18,23 +17,13 @@ fn targets() -> Vec<(Scene, TargetSpec)> {
         .into_iter()
         .flat_map(|id| {
             let scene = build_scene(id).expect("library scene");
-            scene
-                .targets
-                .clone()
-                .into_iter()
-                .map(move |t| (scene.clone(), t))
+            scene.targets.clone().into_iter().map(move |t| (scene.clone(), t))
         })
         .collect()
 }
 
 fn path(t: &TargetSpec) -> ApproachPath {
-    ApproachPath::new(
-        t,
-        &ApproachParams::default(),
-        WristRange::default(),
-        CameraMount::default(),
-    )
-    .expect("approach")
+    ApproachPath::new(t, &ApproachParams::default(), WristRange::default(), CameraMount::default()).expect("approach")
 }
 
 #[test]
@@ -47,27 +36,14 @@ fn the_optical_axis_ends_on_the_aim_point_at_grasping_distance() {
             for (progress, distance) in [(0.0, 0.6), (0.5, 0.4), (1.0, 0.2)] {
                 let pose = p.pose_at(progress, wrist);
                 let direct = p.pose_at_distance(distance, wrist);
-                assert!(
-                    (pose.world_from_socket.translation_m - direct.world_from_socket.translation_m)
-                        .length()
-                        < 1e-6
-                );
+                assert!((pose.world_from_socket.translation_m - direct.world_from_socket.translation_m).length() < 1e-6);
                 let cam = pose.world_from_camera(&range, &mount);
                 let axis = cam.transform_vector(Vec3::Z);
                 let to_aim = t.aim_point_m - cam.translation_m;
                 let along = to_aim.dot(axis);
                 let off_axis = (to_aim - axis * along).length();
-                assert!(
-                    (along - distance).abs() < 1e-4,
-                    "{}: {along} m along the axis",
-                    scene.name()
-                );
-                assert!(
-                    off_axis < 1e-4,
-                    "{} place {}: axis misses by {off_axis} m",
-                    scene.name(),
-                    t.place
-                );
+                assert!((along - distance).abs() < 1e-4, "{}: {along} m along the axis", scene.name());
+                assert!(off_axis < 1e-4, "{} place {}: axis misses by {off_axis} m", scene.name(), t.place);
                 assert!((axis - t.approach_dir.get()).length() < 1e-5);
             }
             // The socket's roll stays put along the path and with the wrist.
@@ -83,11 +59,7 @@ fn socket_orientation_is_natural_for_each_approach_side() {
     for (_, t) in targets() {
         let pose = path(&t).pose_at(1.0, 0.0);
         let r = pose.world_from_socket;
-        let (x, y, z) = (
-            r.transform_vector(Vec3::X),
-            r.transform_vector(Vec3::Y),
-            r.transform_vector(Vec3::Z),
-        );
+        let (x, y, z) = (r.transform_vector(Vec3::X), r.transform_vector(Vec3::Y), r.transform_vector(Vec3::Z));
         assert!((x.cross(y) - z).length() < 1e-5, "right-handed");
         match t.approach {
             Approach::Front => {
@@ -111,15 +83,10 @@ fn socket_orientation_is_natural_for_each_approach_side() {
 #[test]
 fn the_wrist_turns_the_camera_about_the_optical_axis() {
     let (range, mount) = (WristRange::default(), CameraMount::default());
-    let (scene, t) = targets()
-        .into_iter()
-        .find(|(s, _)| s.name() == "phase1/03")
-        .unwrap();
+    let (scene, t) = targets().into_iter().find(|(s, _)| s.name() == "phase1/03").unwrap();
     let _ = scene;
     let p = path(&t);
-    let pronated = p
-        .pose_at(1.0, range.pronation_max_rad)
-        .world_from_camera(&range, &mount);
+    let pronated = p.pose_at(1.0, range.pronation_max_rad).world_from_camera(&range, &mount);
     let neutral = p.pose_at(1.0, 0.0).world_from_camera(&range, &mount);
     // Full pronation: camera x to the right (world +x); neutral: camera x points up.
     assert!(pronated.transform_vector(Vec3::X).x > 0.99);
@@ -134,19 +101,11 @@ fn the_wrist_turns_the_camera_about_the_optical_axis() {
 #[test]
 fn bad_approach_parameters_are_refused() {
     let (_, t) = targets().remove(0);
-    let bad = ApproachParams {
-        start_distance_m: 0.1,
-        ..ApproachParams::default()
-    };
-    let err =
-        ApproachPath::new(&t, &bad, WristRange::default(), CameraMount::default()).unwrap_err();
+    let bad = ApproachParams { start_distance_m: 0.1, ..ApproachParams::default() };
+    let err = ApproachPath::new(&t, &bad, WristRange::default(), CameraMount::default()).unwrap_err();
     assert!(err.to_string().contains("start_distance_m"), "{err}");
-    let bad = ApproachParams {
-        grasp_distance_m: -1.0,
-        ..ApproachParams::default()
-    };
-    let err =
-        ApproachPath::new(&t, &bad, WristRange::default(), CameraMount::default()).unwrap_err();
+    let bad = ApproachParams { grasp_distance_m: -1.0, ..ApproachParams::default() };
+    let err = ApproachPath::new(&t, &bad, WristRange::default(), CameraMount::default()).unwrap_err();
     assert!(err.to_string().contains("grasp_distance_m"), "{err}");
 }
 
@@ -161,9 +120,7 @@ fn every_target_is_seen_in_the_crop_box_at_the_end_of_its_approach() {
     let sim = D435Sim::new(D435SimParams::default(), 21).unwrap();
     for (scene, t) in targets() {
         for wrist_deg in [-70.0f32, 0.0, 90.0] {
-            let cam = path(&t)
-                .pose_at(1.0, wrist_deg.to_radians())
-                .world_from_camera(&range, &mount);
+            let cam = path(&t).pose_at(1.0, wrist_deg.to_radians()).world_from_camera(&range, &mount);
             let (frame, ideal) = sim.render_with_labels(&scene, &cam, Timestamp::ZERO, 0);
             // The pixel on the optical axis sees the target part.
             assert_eq!(
@@ -189,11 +146,6 @@ fn every_target_is_seen_in_the_crop_box_at_the_end_of_its_approach() {
         }
         // From the start of the path the target is in view too.
         let cam = path(&t).pose_at(0.0, 0.0).world_from_camera(&range, &mount);
-        assert!(
-            sim.ray_cast(&scene, &cam).count_part(t.part) > 50,
-            "{} place {} from 0.6 m",
-            scene.name(),
-            t.place
-        );
+        assert!(sim.ray_cast(&scene, &cam).count_part(t.part) > 50, "{} place {} from 0.6 m", scene.name(), t.place);
     }
 }

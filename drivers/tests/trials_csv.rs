@@ -11,9 +11,7 @@ use std::path::{Path, PathBuf};
 
 use dorsal_core::hand::GraspType;
 use dorsal_core::stats::{AnalysisParams, ObjectId, TrialRecord, analyse};
-use dorsal_drivers::trials::{
-    COLUMNS, TrialsError, append_trial, format_trials, parse_trials, read_trials, write_trials,
-};
+use dorsal_drivers::trials::{COLUMNS, TrialsError, append_trial, format_trials, parse_trials, read_trials, write_trials};
 use serde_json::Value;
 
 /// A fresh directory under the system temp dir, removed on drop.
@@ -48,11 +46,7 @@ fn sample(i: u32) -> TrialRecord {
         tat_s: 7.3 + f64::from(i) * 0.1,
         takeover_s: i.is_multiple_of(3).then_some(2.25 + f64::from(i)),
         grasp_at_takeover: i.is_multiple_of(3).then_some(GraspType::Lateral),
-        expected_grasp: if i.is_multiple_of(4) {
-            GraspType::Palmar
-        } else {
-            GraspType::Lateral
-        },
+        expected_grasp: if i.is_multiple_of(4) { GraspType::Palmar } else { GraspType::Lateral },
         success: i % 5 != 4,
         recording: match i % 4 {
             0 => None,
@@ -73,10 +67,7 @@ fn write_then_read_is_identity() {
     write_trials(&path, &trials).unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.starts_with(&(COLUMNS.join(",") + "\n")));
-    assert!(
-        text.contains("\"rec/with, comma and \"\"quotes\"\".bag\""),
-        "{text}"
-    );
+    assert!(text.contains("\"rec/with, comma and \"\"quotes\"\".bag\""), "{text}");
     assert_eq!(read_trials(&path).unwrap(), trials);
     // Replacing keeps nothing of the old table and leaves no temporary file behind.
     write_trials(&path, &trials[..2]).unwrap();
@@ -96,10 +87,7 @@ fn append_writes_the_header_once_and_never_overwrites() {
     assert!(all.starts_with(&first), "earlier bytes changed");
     let text = String::from_utf8(all).unwrap();
     assert_eq!(text.matches("subject,phase").count(), 1);
-    assert_eq!(
-        read_trials(&path).unwrap(),
-        vec![sample(0), sample(1), sample(2)]
-    );
+    assert_eq!(read_trials(&path).unwrap(), vec![sample(0), sample(1), sample(2)]);
 
     // A file whose last line has no line break gets one before the new row.
     let cut = text.trim_end_matches('\n').to_string();
@@ -118,10 +106,7 @@ fn append_writes_the_header_once_and_never_overwrites() {
     std::fs::write(&other, "name,value\nx,1\n").unwrap();
     let e = append_trial(&other, &sample(0)).unwrap_err();
     assert!(e.to_string().contains("not a trial table"), "{e}");
-    assert_eq!(
-        std::fs::read_to_string(&other).unwrap(),
-        "name,value\nx,1\n"
-    );
+    assert_eq!(std::fs::read_to_string(&other).unwrap(), "name,value\nx,1\n");
 }
 
 fn error_of(body: &str) -> String {
@@ -138,65 +123,24 @@ fn errors_name_file_line_and_column() {
         error_of(&rows("S01,1,1,1,01,,x,,,palmar,true,,0,8.2")),
         "trials.csv line 7, column tat_s: \"x\" is not a number"
     );
-    assert_eq!(
-        error_of("S01,1,1,1,17,,8.2,,,palmar,true,,0,8.2"),
-        "trials.csv line 2, column object: \"17\" is not an object 01..16"
-    );
-    assert_eq!(
-        error_of("S01,1,1,1,01,,8.2,,,fist,true,,0,8.2"),
-        "trials.csv line 2, column expected_grasp: \"fist\" is not palmar or lateral"
-    );
-    assert_eq!(
-        error_of("S01,1,1,1,01,,8.2,,,palmar,yes,,0,8.2"),
-        "trials.csv line 2, column success: \"yes\" is not true or false"
-    );
-    assert_eq!(
-        error_of("S01,0,1,1,01,,8.2,,,palmar,true,,0,8.2"),
-        "trials.csv line 2, column phase: \"0\" must be at least 1"
-    );
-    assert_eq!(
-        error_of("S01,1,1,1,01,,NaN,,,palmar,true,,0,8.2"),
-        "trials.csv line 2, column tat_s: \"NaN\" is not finite"
-    );
-    assert_eq!(
-        error_of("S01,1,1,1,01,,8.2,-1,,palmar,true,,0,8.2"),
-        "trials.csv line 2, column takeover_s: \"-1\" must not be negative"
-    );
-    assert_eq!(
-        error_of("S01,1,1,1,01,,8.2,,,palmar,true,,9,8.2"),
-        "trials.csv line 2, column t_end_s: \"8.2\" is before t_start_s 9"
-    );
-    assert_eq!(
-        error_of("S01,1,1,1,01,,8.2,,,palmar,true"),
-        "trials.csv line 2: expected 14 fields, found 11"
-    );
+    assert_eq!(error_of("S01,1,1,1,17,,8.2,,,palmar,true,,0,8.2"), "trials.csv line 2, column object: \"17\" is not an object 01..16");
+    assert_eq!(error_of("S01,1,1,1,01,,8.2,,,fist,true,,0,8.2"), "trials.csv line 2, column expected_grasp: \"fist\" is not palmar or lateral");
+    assert_eq!(error_of("S01,1,1,1,01,,8.2,,,palmar,yes,,0,8.2"), "trials.csv line 2, column success: \"yes\" is not true or false");
+    assert_eq!(error_of("S01,0,1,1,01,,8.2,,,palmar,true,,0,8.2"), "trials.csv line 2, column phase: \"0\" must be at least 1");
+    assert_eq!(error_of("S01,1,1,1,01,,NaN,,,palmar,true,,0,8.2"), "trials.csv line 2, column tat_s: \"NaN\" is not finite");
+    assert_eq!(error_of("S01,1,1,1,01,,8.2,-1,,palmar,true,,0,8.2"), "trials.csv line 2, column takeover_s: \"-1\" must not be negative");
+    assert_eq!(error_of("S01,1,1,1,01,,8.2,,,palmar,true,,9,8.2"), "trials.csv line 2, column t_end_s: \"8.2\" is before t_start_s 9");
+    assert_eq!(error_of("S01,1,1,1,01,,8.2,,,palmar,true"), "trials.csv line 2: expected 14 fields, found 11");
     // A quoted line break moves the line count on.
     assert_eq!(
-        error_of(
-            "S01,1,1,1,01,,8.2,,,palmar,true,\"a\nb\",0,8.2\nS01,1,1,1,01,,8.2,,,palmar,true,,0,z"
-        ),
+        error_of("S01,1,1,1,01,,8.2,,,palmar,true,\"a\nb\",0,8.2\nS01,1,1,1,01,,8.2,,,palmar,true,,0,z"),
         "trials.csv line 4, column t_end_s: \"z\" is not a number"
     );
-    let bad_header = parse_trials("subject,phase\n", "trials.csv")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        bad_header.starts_with("trials.csv line 1: expected header"),
-        "{bad_header}"
-    );
-    assert!(
-        parse_trials("", "trials.csv")
-            .unwrap_err()
-            .to_string()
-            .contains("no header")
-    );
+    let bad_header = parse_trials("subject,phase\n", "trials.csv").unwrap_err().to_string();
+    assert!(bad_header.starts_with("trials.csv line 1: expected header"), "{bad_header}");
+    assert!(parse_trials("", "trials.csv").unwrap_err().to_string().contains("no header"));
     let missing = read_trials("/nonexistent/dir/trials.csv").unwrap_err();
-    assert!(
-        matches!(missing, TrialsError::Io { .. })
-            && missing
-                .to_string()
-                .starts_with("/nonexistent/dir/trials.csv: ")
-    );
+    assert!(matches!(missing, TrialsError::Io { .. }) && missing.to_string().starts_with("/nonexistent/dir/trials.csv: "));
 }
 
 #[test]
@@ -206,13 +150,7 @@ fn invalid_records_are_not_written() {
     let mut bad = sample(0);
     bad.tat_s = f64::NAN;
     let e = write_trials(&path, &[sample(1), bad.clone()]).unwrap_err();
-    assert_eq!(
-        e.to_string(),
-        format!(
-            "{}: trial 1 (subject \"S01\"), column tat_s: NaN must be finite and not negative",
-            path.display()
-        )
-    );
+    assert_eq!(e.to_string(), format!("{}: trial 1 (subject \"S01\"), column tat_s: NaN must be finite and not negative", path.display()));
     assert!(!path.exists());
     assert!(append_trial(&path, &bad).is_err());
     assert!(!path.exists() || std::fs::read_to_string(&path).unwrap().is_empty());
@@ -239,9 +177,7 @@ fn compare(path: &str, got: &Value, want: &Value, worst: &mut (f64, f64)) {
     match (got, want) {
         (Value::Object(g), Value::Object(w)) => {
             for (k, wv) in w {
-                let gv = g
-                    .get(k)
-                    .unwrap_or_else(|| panic!("{path}: missing key {k:?}"));
+                let gv = g.get(k).unwrap_or_else(|| panic!("{path}: missing key {k:?}"));
                 compare(&format!("{path}.{k}"), gv, wv, worst);
             }
         }
@@ -261,10 +197,7 @@ fn compare(path: &str, got: &Value, want: &Value, worst: &mut (f64, f64)) {
             } else {
                 let rel = (g - w).abs() / w.abs().max(1e-300);
                 worst.0 = worst.0.max(rel.min((g - w).abs()));
-                assert!(
-                    rel <= 1e-9 || (g - w).abs() <= 1e-12,
-                    "{path}: {g:e} vs SciPy {w:e}"
-                );
+                assert!(rel <= 1e-9 || (g - w).abs() <= 1e-12, "{path}: {g:e} vs SciPy {w:e}");
             }
         }
         _ => assert_eq!(got, want, "{path}"),
@@ -297,63 +230,28 @@ fn analysis_of_the_synthetic_table_matches_scipy() {
 
     // The contract's field names, spelled out.
     let phase = &got["phases"][0];
-    for key in [
-        "phase",
-        "blocks",
-        "friedman_blocks",
-        "wilcoxon_blocks",
-        "objects",
-        "tukey_objects",
-    ] {
+    for key in ["phase", "blocks", "friedman_blocks", "wilcoxon_blocks", "objects", "tukey_objects"] {
         assert!(phase.get(key).is_some(), "phase lacks {key}");
     }
     for key in ["block", "median_s", "iqr_s"] {
         assert!(phase["blocks"][0].get(key).is_some(), "block lacks {key}");
     }
     for key in ["statistic", "p"] {
-        assert!(
-            phase["friedman_blocks"].get(key).is_some(),
-            "friedman lacks {key}"
-        );
-        assert!(
-            got["phase_comparison"][0].get(key).is_some(),
-            "phase comparison lacks {key}"
-        );
+        assert!(phase["friedman_blocks"].get(key).is_some(), "friedman lacks {key}");
+        assert!(got["phase_comparison"][0].get(key).is_some(), "phase comparison lacks {key}");
     }
     for key in ["a", "b", "statistic", "p", "p_bonferroni"] {
-        assert!(
-            phase["wilcoxon_blocks"][0].get(key).is_some(),
-            "wilcoxon lacks {key}"
-        );
+        assert!(phase["wilcoxon_blocks"][0].get(key).is_some(), "wilcoxon lacks {key}");
     }
     assert_eq!(phase["objects"][0]["object"], "01");
-    assert_eq!(
-        (
-            &phase["tukey_objects"][0]["a"],
-            &phase["tukey_objects"][0]["b"]
-        ),
-        (&Value::from("01"), &Value::from("02"))
-    );
+    assert_eq!((&phase["tukey_objects"][0]["a"], &phase["tukey_objects"][0]["b"]), (&Value::from("01"), &Value::from("02")));
     assert!(got["phase_comparison"][0].get("object").is_some());
-    assert_eq!(
-        got["phases"][0]["wilcoxon_blocks"]
-            .as_array()
-            .unwrap()
-            .len(),
-        10
-    );
+    assert_eq!(got["phases"][0]["wilcoxon_blocks"].as_array().unwrap().len(), 10);
     assert_eq!(got["phase_comparison"].as_array().unwrap().len(), 10);
 
     // Subject S10 has no Phase I block 4: left out of that Friedman test, and said so.
     assert_eq!(phase["friedman_blocks"]["n_subjects"], 9);
-    assert!(
-        analysis.phases[0]
-            .notes
-            .iter()
-            .any(|n| n.contains("S10 (missing block 4)")),
-        "{:?}",
-        analysis.phases[0].notes
-    );
+    assert!(analysis.phases[0].notes.iter().any(|n| n.contains("S10 (missing block 4)")), "{:?}", analysis.phases[0].notes);
 }
 
 #[test]
@@ -361,13 +259,7 @@ fn analysis_of_degenerate_data_gives_nulls_like_the_reference() {
     let (analysis, got) = analyse_fixture("analysis_degenerate");
     let p1 = &got["phases"][0];
     // Two blocks: no Friedman test. Constant block-2 medians: no Shapiro-Wilk.
-    assert_eq!(
-        (
-            &p1["friedman_blocks"]["statistic"],
-            &p1["friedman_blocks"]["p"]
-        ),
-        (&Value::Null, &Value::Null)
-    );
+    assert_eq!((&p1["friedman_blocks"]["statistic"], &p1["friedman_blocks"]["p"]), (&Value::Null, &Value::Null));
     assert_eq!(p1["shapiro_blocks"][1]["w"], Value::Null);
     // Object 01 is 5.0 s everywhere: zero differences, statistic 0 and no p.
     assert_eq!(p1["object_block_tests"][0]["wilcoxon"][0]["statistic"], 0.0);
@@ -375,21 +267,8 @@ fn analysis_of_degenerate_data_gives_nulls_like_the_reference() {
     assert_eq!(got["phase_comparison"][0]["p"], Value::Null);
     // Phase II objects are constant over subjects: zero pooled variance, no Tukey p.
     assert_eq!(got["phases"][1]["tukey_objects"][0]["p"], Value::Null);
-    let notes = analysis
-        .phases
-        .iter()
-        .flat_map(|p| &p.notes)
-        .cloned()
-        .collect::<Vec<_>>()
-        .join("\n");
-    assert!(
-        notes.contains("left out objects with fewer than 2 subjects: 03"),
-        "{notes}"
-    );
+    let notes = analysis.phases.iter().flat_map(|p| &p.notes).cloned().collect::<Vec<_>>().join("\n");
+    assert!(notes.contains("left out objects with fewer than 2 subjects: 03"), "{notes}");
     assert!(notes.contains("zero pooled variance"), "{notes}");
-    assert!(
-        analysis.notes.iter().any(|n| n.contains("3 unsuccessful")),
-        "{:?}",
-        analysis.notes
-    );
+    assert!(analysis.notes.iter().any(|n| n.contains("3 unsuccessful")), "{:?}", analysis.notes);
 }

@@ -7,49 +7,17 @@ use std::process::Command;
 
 /// Crates (or crate-name prefixes ending in `*`) that `dorsal-core` must not pull in.
 const FORBIDDEN: &[&str] = &[
-    "egui*",
-    "eframe",
-    "epaint",
-    "emath",
-    "wgpu*",
-    "winit",
-    "glutin*",
-    "rfd",
-    "glow",
-    "naga",
-    "tokio*",
-    "mio",
-    "socket2",
-    "async-std",
-    "serialport",
-    "btleplug",
-    "rusqlite",
-    "libsqlite3-sys",
-    "sqlx*",
-    "mcap",
-    "rosbag",
-    "serde_json",
-    "serde_yaml",
-    "toml",
-    "csv",
-    "ply-rs",
-    "las",
-    "png",
-    "image",
-    "zstd*",
-    "lz4*",
-    "flate2",
-    "realsense*",
-    "parry3d",
+    "egui*", "eframe", "epaint", "emath", "wgpu*", "winit", "glutin*", "rfd", "glow", "naga",
+    "tokio*", "mio", "socket2", "async-std", "serialport", "btleplug", "rusqlite", "libsqlite3-sys",
+    "sqlx*", "mcap", "rosbag", "serde_json", "serde_yaml", "toml", "csv", "ply-rs", "las", "png",
+    "image", "zstd*", "lz4*", "flate2", "realsense*", "parry3d",
 ];
 
 fn forbidden(name: &str) -> bool {
-    FORBIDDEN
-        .iter()
-        .any(|pattern| match pattern.strip_suffix('*') {
-            Some(prefix) => name.starts_with(prefix),
-            None => name == *pattern,
-        })
+    FORBIDDEN.iter().any(|pattern| match pattern.strip_suffix('*') {
+        Some(prefix) => name.starts_with(prefix),
+        None => name == *pattern,
+    })
 }
 
 #[test]
@@ -60,33 +28,18 @@ fn core_has_no_gui_io_or_format_dependencies() {
         .arg(dorsal_tests::repo_root().join("Cargo.toml"))
         .output()
         .expect("cargo metadata runs");
-    assert!(
-        out.status.success(),
-        "cargo metadata failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "cargo metadata failed: {}", String::from_utf8_lossy(&out.stderr));
     let meta: serde_json::Value = serde_json::from_slice(&out.stdout).expect("metadata is JSON");
 
     let packages = meta["packages"].as_array().expect("packages");
     let name_of: HashMap<&str, &str> = packages
         .iter()
-        .map(|p| {
-            (
-                p["id"].as_str().expect("id"),
-                p["name"].as_str().expect("name"),
-            )
-        })
+        .map(|p| (p["id"].as_str().expect("id"), p["name"].as_str().expect("name")))
         .collect();
     let nodes = meta["resolve"]["nodes"].as_array().expect("resolve graph");
-    let node_by_id: HashMap<&str, &serde_json::Value> = nodes
-        .iter()
-        .map(|n| (n["id"].as_str().expect("id"), n))
-        .collect();
-    let core_id = name_of
-        .iter()
-        .find(|(_, name)| **name == "dorsal-core")
-        .map(|(id, _)| *id)
-        .expect("core");
+    let node_by_id: HashMap<&str, &serde_json::Value> =
+        nodes.iter().map(|n| (n["id"].as_str().expect("id"), n)).collect();
+    let core_id = name_of.iter().find(|(_, name)| **name == "dorsal-core").map(|(id, _)| *id).expect("core");
 
     // Walk normal (non-dev, non-build) dependencies from dorsal-core.
     let mut seen = BTreeSet::new();
@@ -95,9 +48,7 @@ fn core_has_no_gui_io_or_format_dependencies() {
         if !seen.insert(id) {
             continue;
         }
-        let Some(node) = node_by_id.get(id) else {
-            continue;
-        };
+        let Some(node) = node_by_id.get(id) else { continue };
         for dep in node["deps"].as_array().into_iter().flatten() {
             let normal = dep["dep_kinds"]
                 .as_array()
@@ -109,15 +60,9 @@ fn core_has_no_gui_io_or_format_dependencies() {
             }
         }
     }
-    let names: BTreeSet<&str> = seen
-        .iter()
-        .filter_map(|id| name_of.get(id).copied())
-        .collect();
+    let names: BTreeSet<&str> = seen.iter().filter_map(|id| name_of.get(id).copied()).collect();
     let bad: Vec<&&str> = names.iter().filter(|n| forbidden(n)).collect();
-    assert!(
-        bad.is_empty(),
-        "dorsal-core depends on forbidden crates: {bad:?} (all: {names:?})"
-    );
+    assert!(bad.is_empty(), "dorsal-core depends on forbidden crates: {bad:?} (all: {names:?})");
     // The walk really covered the graph: glam is a known dependency.
     assert!(names.contains("glam"), "dependency walk found {names:?}");
 }

@@ -7,20 +7,14 @@ use glam::{Vec2, Vec3};
 pub fn parse_numbers(option: &str, text: &str, n: usize) -> Result<Vec<f32>, String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != n {
-        return Err(format!(
-            "{option}: expected {n} comma-separated numbers, got {} in \"{text}\"",
-            parts.len()
-        ));
+        return Err(format!("{option}: expected {n} comma-separated numbers, got {} in \"{text}\"", parts.len()));
     }
     parts
         .iter()
         .enumerate()
         .map(|(i, p)| match p.parse::<f32>() {
             Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(format!(
-                "{option}: value {} (\"{p}\") is not a finite number",
-                i + 1
-            )),
+            _ => Err(format!("{option}: value {} (\"{p}\") is not a finite number", i + 1)),
         })
         .collect()
 }
@@ -52,24 +46,9 @@ mod tests {
         let (min, max) = parse_box_m("--crop", "0.1,-0.2,0.9, -0.1,0.2,0.7").expect("valid box");
         assert_eq!(min, Vec3::new(-0.1, -0.2, 0.7));
         assert_eq!(max, Vec3::new(0.1, 0.2, 0.9));
-        assert!(
-            parse_box_m("--crop", "0,0,0,1,1")
-                .unwrap_err()
-                .contains("--crop")
-        );
-        assert!(
-            parse_box_m("--crop", "0,0,0,1,0,1")
-                .unwrap_err()
-                .contains("no volume")
-        );
-        assert!(
-            parse_vec2_m("--aim", "0.1,nan")
-                .unwrap_err()
-                .contains("value 2")
-        );
-        assert_eq!(
-            parse_vec2_m("--aim", "0.07, 0.07").expect("ok"),
-            Vec2::new(0.07, 0.07)
-        );
+        assert!(parse_box_m("--crop", "0,0,0,1,1").unwrap_err().contains("--crop"));
+        assert!(parse_box_m("--crop", "0,0,0,1,0,1").unwrap_err().contains("no volume"));
+        assert!(parse_vec2_m("--aim", "0.1,nan").unwrap_err().contains("value 2"));
+        assert_eq!(parse_vec2_m("--aim", "0.07, 0.07").expect("ok"), Vec2::new(0.07, 0.07));
     }
 }

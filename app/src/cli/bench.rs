@@ -39,11 +39,7 @@ type StageGetter = fn(&StageTimings) -> f32;
 pub fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
-        })
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned()))
         .unwrap_or_else(|| "unknown CPU".to_owned());
     let cores = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
     format!("{cpu}, {cores} cores")
@@ -60,10 +56,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let mut params = load_params(args.params.as_ref())?;
     params.seed = args.seed;
     params.parallel_fit = false;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .thread_name(|_| "bench".into())
-        .build()?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(|_| "bench".into()).build()?;
     let list = targets()?;
     let jitter = JitterParams::default();
     let mut timings: Vec<StageTimings> = Vec::new();
@@ -72,17 +65,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         if !args.json {
             eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
         }
-        let outcomes = pool.install(|| {
-            run_target(
-                scene,
-                *place,
-                args.frames,
-                args.seed,
-                &params,
-                &jitter,
-                args.repeat,
-            )
-        })?;
+        let outcomes =
+            pool.install(|| run_target(scene, *place, args.frames, args.seed, &params, &jitter, args.repeat))?;
         timings.extend(outcomes.iter().map(|o| o.result.timings));
         cpu_ms.extend(outcomes.iter().map(|o| o.cpu_ms));
     }
@@ -98,52 +82,27 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ("total", |t| t.total_ms),
     ];
     let row = |name, xs: Vec<f64>| {
-        (
-            name,
-            median(xs.clone()),
-            quantile(xs.clone(), 0.99),
-            xs.iter().copied().fold(0.0, f64::max),
-        )
+        (name, median(xs.clone()), quantile(xs.clone(), 0.99), xs.iter().copied().fold(0.0, f64::max))
     };
-    let mut rows: Vec<(&str, f64, f64, f64)> = stages
-        .iter()
-        .map(|(name, get)| row(*name, timings.iter().map(|t| f64::from(get(t))).collect()))
-        .collect();
+    let mut rows: Vec<(&str, f64, f64, f64)> =
+        stages.iter().map(|(name, get)| row(*name, timings.iter().map(|t| f64::from(get(t))).collect())).collect();
     // The same total as thread CPU time: what the pipeline costs one core, without the time the
     // scheduler kept the thread waiting (which the wall-clock p99 of a shared machine includes).
     rows.push(row("total_cpu", cpu_ms));
-    let profile = if cfg!(debug_assertions) {
-        "debug"
-    } else {
-        "release"
-    };
+    let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
     if args.json {
         let mut stages_json = serde_json::Map::new();
         for (name, med, p99, max) in &rows {
-            stages_json.insert(
-                (*name).to_owned(),
-                json!({"median_ms": med, "p99_ms": p99, "max_ms": max}),
-            );
+            stages_json.insert((*name).to_owned(), json!({"median_ms": med, "p99_ms": p99, "max_ms": max}));
         }
         let out = json!({"frames": timings.len(), "repeat": args.repeat, "machine": machine(), "threads": 1,
                          "build": profile, "stages": Value::Object(stages_json)});
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    let runs = if args.repeat > 1 {
-        format!(", each the fastest of {} runs", args.repeat)
-    } else {
-        String::new()
-    };
-    println!(
-        "{} frames{runs}, one thread, {profile} build, on {}",
-        timings.len(),
-        machine()
-    );
-    println!(
-        "{:<9} {:>10} {:>10} {:>10}",
-        "stage", "median ms", "p99 ms", "max ms"
-    );
+    let runs = if args.repeat > 1 { format!(", each the fastest of {} runs", args.repeat) } else { String::new() };
+    println!("{} frames{runs}, one thread, {profile} build, on {}", timings.len(), machine());
+    println!("{:<9} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
     for (name, med, p99, max) in rows {
         println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }

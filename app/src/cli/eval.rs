@@ -64,40 +64,20 @@ pub struct Accuracy {
 /// Computes the accuracy figures.
 pub fn accuracy(frames: &[&FrameOutcome]) -> Accuracy {
     let n = frames.len().max(1) as f64;
-    let right: Vec<&&FrameOutcome> = frames
-        .iter()
-        .filter(|f| f.result.primitive().map(|p| p.kind()) == Some(f.truth.kind))
-        .collect();
-    let signed: Vec<f64> = right
-        .iter()
-        .filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.true_grasp_dim_mm)))
-        .collect();
+    let right: Vec<&&FrameOutcome> =
+        frames.iter().filter(|f| f.result.primitive().map(|p| p.kind()) == Some(f.truth.kind)).collect();
+    let signed: Vec<f64> =
+        right.iter().filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.true_grasp_dim_mm))).collect();
     let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
-    let table1: Vec<f64> = right
-        .iter()
-        .filter_map(|f| {
-            f.grasp_dim_mm
-                .map(|d| f64::from(d - f.truth.grasp_dim_mm).abs())
-        })
-        .collect();
-    let totals: Vec<f64> = frames
-        .iter()
-        .map(|f| f64::from(f.result.timings.total_ms))
-        .collect();
+    let table1: Vec<f64> =
+        right.iter().filter_map(|f| f.grasp_dim_mm.map(|d| f64::from(d - f.truth.grasp_dim_mm).abs())).collect();
+    let totals: Vec<f64> = frames.iter().map(|f| f64::from(f.result.timings.total_ms)).collect();
     Accuracy {
         frames: frames.len(),
         kind_accuracy: right.len() as f64 / n,
         target_hit_rate: frames.iter().filter(|f| f.target_hit).count() as f64 / n,
-        no_model_rate: frames
-            .iter()
-            .filter(|f| f.result.primitive().is_none())
-            .count() as f64
-            / n,
-        fallback_rate: frames
-            .iter()
-            .filter(|f| f.result.segmentation.fell_back_to_leaf)
-            .count() as f64
-            / n,
+        no_model_rate: frames.iter().filter(|f| f.result.primitive().is_none()).count() as f64 / n,
+        fallback_rate: frames.iter().filter(|f| f.result.segmentation.fell_back_to_leaf).count() as f64 / n,
         size_error_median_mm: median(abs.clone()),
         size_error_p90_mm: quantile(abs, 0.9),
         table1_error_median_mm: median(table1.clone()),
@@ -148,20 +128,11 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let frames: Vec<&FrameOutcome> = all[start..start + n].iter().collect();
         start += n;
         let a = accuracy(&frames);
-        let Some(first) = frames.first() else {
-            continue;
-        };
+        let Some(first) = frames.first() else { continue };
         let t = &first.truth;
         let mut kinds = std::collections::BTreeMap::<String, usize>::new();
         for f in &frames {
-            *kinds
-                .entry(
-                    f.result
-                        .primitive()
-                        .map_or("none", |p| p.kind().name())
-                        .to_owned(),
-                )
-                .or_default() += 1;
+            *kinds.entry(f.result.primitive().map_or("none", |p| p.kind().name()).to_owned()).or_default() += 1;
         }
         rows.push((scene.clone(), *place, t.clone(), a, kinds));
     }
@@ -188,18 +159,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     println!(
         "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>8} {:>7} {:>5}  models",
-        "scene",
-        "pl",
-        "object",
-        "kind",
-        "dim",
-        "kind%",
-        "hit%",
-        "err_med",
-        "err_p90",
-        "t1_p90",
-        "t_med",
-        "fb%"
+        "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t1_p90", "t_med", "fb%"
     );
     for (scene, place, t, a, kinds) in &rows {
         println!(
@@ -217,11 +177,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             a.table1_error_p90_mm,
             a.total_median_ms,
             a.fallback_rate * 100.0,
-            kinds
-                .iter()
-                .map(|(k, n)| format!("{k} {n}"))
-                .collect::<Vec<_>>()
-                .join(", ")
+            kinds.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
         );
     }
     println!(

@@ -29,9 +29,7 @@ use serde::Serialize;
 
 use dorsal_app::experiment::protocol::{Protocol, phase1, phase2};
 use dorsal_app::experiment::subject::Subject;
-use dorsal_app::experiment::{
-    ExperimentParams, RunOptions, SystemFacts, TrialMode, TrialRunner, run_experiment,
-};
+use dorsal_app::experiment::{ExperimentParams, RunOptions, SystemFacts, TrialMode, TrialRunner, run_experiment};
 use dorsal_app::results::{ResultsParams, write_results};
 use dorsal_app::runtime::trial::{TrialError, run_realtime_trial_recorded};
 use dorsal_core::stats::{AnalysisParams, TrialRecord, analyse};
@@ -116,11 +114,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
     let params: ExperimentParams = match &args.params {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| {
-                format!("{}: not a valid experiment parameter file", p.display())
-            })?
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}: not a valid experiment parameter file", p.display()))?
         }
         None => ExperimentParams::default(),
     };
@@ -131,125 +126,72 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         (None, PhaseArg::Both) => vec![phase1()?, phase2(args.seed)?],
     };
     let total: usize = protocols.iter().map(|p| p.trials.len()).sum::<usize>() * args.subjects;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     // Rows are appended as trials finish (an interrupted run keeps them), then the whole table
     // is rewritten in protocol order at the end; an earlier run's table is never overwritten.
     let trials_csv = args.out.join("trials.csv");
     if trials_csv.exists() {
-        bail!(
-            "{} exists; choose another --out (nothing recorded is overwritten)",
-            trials_csv.display()
-        );
+        bail!("{} exists; choose another --out (nothing recorded is overwritten)", trials_csv.display());
     }
     let record_dir = args.out.join(RECORDINGS_DIR);
     if args.record {
-        let used = std::fs::read_dir(&record_dir)
-            .map(|mut d| d.next().is_some())
-            .unwrap_or(false);
+        let used = std::fs::read_dir(&record_dir).map(|mut d| d.next().is_some()).unwrap_or(false);
         if used {
             bail!(
                 "{} already holds recordings; choose another --out (nothing recorded is overwritten)",
                 record_dir.display()
             );
         }
-        std::fs::create_dir_all(&record_dir)
-            .with_context(|| format!("cannot create {}", record_dir.display()))?;
+        std::fs::create_dir_all(&record_dir).with_context(|| format!("cannot create {}", record_dir.display()))?;
     }
     // The UDP hand serves every trial; the runner gives each its own link on it.
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
     let udp = match args.link {
         LinkArg::Sim => None,
-        LinkArg::Udp => Some(UdpHand::open(
-            UdpPorts::default(),
-            args.seed,
-            args.link_timeout_ms / 1000.0,
-            &clock,
-        )?),
+        LinkArg::Udp => Some(UdpHand::open(UdpPorts::default(), args.seed, args.link_timeout_ms / 1000.0, &clock)?),
     };
     let runner = |spec: &dorsal_app::runtime::trial::TrialSpec, sink| {
-        let hand = udp
-            .as_ref()
-            .ok_or_else(|| TrialError("no UDP hand".into()))?;
-        let backend = hand
-            .backend(&clock)
-            .map_err(|e| TrialError(format!("{e:#}")))?;
+        let hand = udp.as_ref().ok_or_else(|| TrialError("no UDP hand".into()))?;
+        let backend = hand.backend(&clock).map_err(|e| TrialError(format!("{e:#}")))?;
         run_realtime_trial_recorded(spec, backend, Arc::clone(&clock), LinkArg::Udp.name(), sink)
     };
     let runner: &TrialRunner<'_> = &runner;
     let options = RunOptions {
-        mode: if udp.is_some() {
-            TrialMode::RealTime(runner)
-        } else {
-            TrialMode::Lockstep
-        },
+        mode: if udp.is_some() { TrialMode::RealTime(runner) } else { TrialMode::Lockstep },
         record_dir: args.record.then_some(record_dir.as_path()),
     };
 
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr())
-    };
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr()) };
     bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} trials ({per_sec}, eta {eta}) {msg}",
-        )
-        .context("progress bar template")?
-        .progress_chars("=> "),
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} trials ({per_sec}, eta {eta}) {msg}")
+            .context("progress bar template")?
+            .progress_chars("=> "),
     );
     let started = Instant::now();
     let append_error: Mutex<Option<String>> = Mutex::new(None);
-    let result = run_experiment(
-        &protocols,
-        args.subjects,
-        args.seed,
-        &params,
-        &options,
-        &|t| {
-            if let Err(e) = append_trial(&trials_csv, &t.record) {
-                let mut first = append_error
-                    .lock()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner);
-                first.get_or_insert_with(|| e.to_string());
-            }
-            bar.inc(1);
-            if !t.record.success {
-                bar.set_message(format!(
-                    "last failure: {} {} {}",
-                    t.record.subject,
-                    t.record.object,
-                    t.report.failure.as_deref().unwrap_or("")
-                ));
-            }
-        },
-    )?;
+    let result = run_experiment(&protocols, args.subjects, args.seed, &params, &options, &|t| {
+        if let Err(e) = append_trial(&trials_csv, &t.record) {
+            let mut first = append_error.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            first.get_or_insert_with(|| e.to_string());
+        }
+        bar.inc(1);
+        if !t.record.success {
+            bar.set_message(format!("last failure: {} {} {}", t.record.subject, t.record.object, t.report.failure.as_deref().unwrap_or("")));
+        }
+    })?;
     bar.finish_and_clear();
     let wall_secs = started.elapsed().as_secs_f64();
 
     let records: Vec<TrialRecord> = result.trials.iter().map(|t| t.record.clone()).collect();
     write_trials(&trials_csv, &records)?;
-    if let Some(e) = append_error
-        .into_inner()
-        .unwrap_or_else(std::sync::PoisonError::into_inner)
-    {
-        eprintln!(
-            "warning: appending rows while running failed ({e}); the final table is complete"
-        );
+    if let Some(e) = append_error.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner) {
+        eprintln!("warning: appending rows while running failed ({e}); the final table is complete");
     }
     let facts = SystemFacts::of(&result.trials);
-    std::fs::write(
-        args.out.join("system.json"),
-        serde_json::to_string_pretty(&facts)?,
-    )
-    .context("cannot write system.json")?;
+    std::fs::write(args.out.join("system.json"), serde_json::to_string_pretty(&facts)?)
+        .context("cannot write system.json")?;
     let analysis = analyse(&records, &AnalysisParams::default());
-    let written = write_results(
-        &args.out,
-        &analysis,
-        &[facts.markdown()],
-        &ResultsParams::default(),
-    )?;
+    let written = write_results(&args.out, &analysis, &[facts.markdown()], &ResultsParams::default())?;
     let successes = records.iter().filter(|r| r.success).count();
     let file = ExperimentFile {
         protocols: protocols.iter().map(|p| p.name.as_str()).collect(),
@@ -280,11 +222,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             .collect(),
         params: &params,
     };
-    std::fs::write(
-        args.out.join("experiment.json"),
-        serde_json::to_string_pretty(&file)?,
-    )
-    .context("cannot write experiment.json")?;
+    std::fs::write(args.out.join("experiment.json"), serde_json::to_string_pretty(&file)?)
+        .context("cannot write experiment.json")?;
 
     println!(
         "{} subjects, {} trials ({} successful) in {:.1} s on {} threads; wrote {} and {} result files to {}",
@@ -298,16 +237,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         args.out.display()
     );
     for p in &analysis.phases {
-        let blocks: Vec<String> = p
-            .blocks
-            .iter()
-            .map(|b| format!("{}{{{:.2}}}", format_args!("{:.2}", b.median_s), b.iqr_s))
-            .collect();
-        println!(
-            "phase {}: block median TAT {{IQR}} s: {}",
-            p.phase,
-            blocks.join(", ")
-        );
+        let blocks: Vec<String> = p.blocks.iter().map(|b| format!("{}{{{:.2}}}", format_args!("{:.2}", b.median_s), b.iqr_s)).collect();
+        println!("phase {}: block median TAT {{IQR}} s: {}", p.phase, blocks.join(", "));
     }
     if let Some((phase, object, rate)) = facts.worst_grasp_rate() {
         println!(

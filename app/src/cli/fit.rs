@@ -55,20 +55,14 @@ pub fn load_params(path: Option<&PathBuf>) -> Result<PipelineParams> {
     match path {
         None => Ok(PipelineParams::default()),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading parameters {}", p.display()))?;
-            serde_json::from_str(&text)
-                .with_context(|| format!("{}: not a valid parameter file", p.display()))
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading parameters {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}: not a valid parameter file", p.display()))
         }
     }
 }
 
 /// Applies `--crop` and `--aim` to the parameters.
-pub fn apply_crop_and_aim(
-    params: &mut PipelineParams,
-    crop: Option<&str>,
-    aim: Option<&str>,
-) -> Result<()> {
+pub fn apply_crop_and_aim(params: &mut PipelineParams, crop: Option<&str>, aim: Option<&str>) -> Result<()> {
     if let Some(text) = crop {
         let (min_m, max_m) = parse_box_m("--crop", text).map_err(anyhow::Error::msg)?;
         params.segmentation = SegmentationParams {
@@ -97,16 +91,13 @@ pub fn run(args: &FitArgs) -> Result<()> {
         dorsal_drivers::formats::read_cloud(&args.file)?.cloud
     };
     let range = WristRange::default();
-    let socket_from_camera =
-        socket_from_camera(args.wrist_deg.to_radians(), &range, &CameraMount::default());
+    let socket_from_camera = socket_from_camera(args.wrist_deg.to_radians(), &range, &CameraMount::default());
 
     let mut runs = Vec::with_capacity(args.repeat);
     for _ in 0..args.repeat {
         runs.push(perceive(&cloud, &socket_from_camera, &params));
     }
-    let pick = |f: fn(&StageTimings) -> f32| {
-        median(runs.iter().map(|r| f64::from(f(&r.timings))).collect())
-    };
+    let pick = |f: fn(&StageTimings) -> f32| median(runs.iter().map(|r| f64::from(f(&r.timings))).collect());
     let timings = StageTimings {
         crop_ms: pick(|t| t.crop_ms) as f32,
         voxel_ms: pick(|t| t.voxel_ms) as f32,
@@ -115,17 +106,10 @@ pub fn run(args: &FitArgs) -> Result<()> {
         fit_ms: pick(|t| t.fit_ms) as f32,
         total_ms: pick(|t| t.total_ms) as f32,
     };
-    let Some(result) = runs.pop() else {
-        bail!("no run")
-    };
+    let Some(result) = runs.pop() else { bail!("no run") };
     if let Some(path) = &args.save_target {
         let target = PointCloud::unorganized(result.target_points_m());
-        dorsal_drivers::formats::write_pcd(
-            path,
-            &target,
-            &[],
-            dorsal_drivers::formats::PcdEncoding::Binary,
-        )?;
+        dorsal_drivers::formats::write_pcd(path, &target, &[], dorsal_drivers::formats::PcdEncoding::Binary)?;
     }
     let name = if dorsal_app::session::source::is_recording(&args.file) {
         format!("{} frame {}", args.file.display(), args.frame)
@@ -133,10 +117,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
         args.file.display().to_string()
     };
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&result_json(&name, &result, &timings))?
-        );
+        println!("{}", serde_json::to_string_pretty(&result_json(&name, &result, &timings))?);
     } else {
         print!("{}", result_text(&name, &result, &timings));
         if args.repeat > 1 {

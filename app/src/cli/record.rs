@@ -12,9 +12,7 @@ use clap::Args;
 
 use dorsal_app::runtime::perception_thread::PerceptionParams;
 use dorsal_app::runtime::trial::TrialParams;
-use dorsal_app::session::record::{
-    RecordSummary, SimRecordOptions, SimUser, record_depth_file, record_sim,
-};
+use dorsal_app::session::record::{RecordSummary, SimRecordOptions, SimUser, record_depth_file, record_sim};
 use dorsal_drivers::recording::{SessionInfo, WriterParams};
 use dorsal_drivers::sim::SceneId;
 
@@ -72,21 +70,15 @@ fn writer_params(image_hz: f64, clouds: bool) -> Result<WriterParams> {
         bail!("--foxglove-image-hz must be 0 or a positive rate, got {image_hz}");
     }
     let interval = (image_hz > 0.0).then(|| (1e9 / image_hz).round() as u64);
-    Ok(WriterParams {
-        foxglove_image_interval_ns: interval,
-        foxglove_clouds: clouds,
-        ..WriterParams::default()
-    })
+    Ok(WriterParams { foxglove_image_interval_ns: interval, foxglove_clouds: clouds, ..WriterParams::default() })
 }
 
 fn load_params(path: Option<&PathBuf>) -> Result<TrialParams> {
     match path {
         None => Ok(TrialParams::default()),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading parameters {}", p.display()))?;
-            serde_json::from_str(&text)
-                .with_context(|| format!("{}: not a valid TrialParams file", p.display()))
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading parameters {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}: not a valid TrialParams file", p.display()))
         }
     }
 }
@@ -110,9 +102,7 @@ pub fn run(args: &RecordArgs) -> Result<()> {
                 eprintln!();
                 s
             }
-            _ => {
-                bail!("--source {other}: expected sim, realsense, bag:FILE, db3:FILE or mcap:FILE")
-            }
+            _ => bail!("--source {other}: expected sim, realsense, bag:FILE, db3:FILE or mcap:FILE"),
         },
     };
     print_summary(&summary, args.json)?;
@@ -128,20 +118,10 @@ fn frame_progress(i: usize, n: usize) {
 }
 
 fn record_sim_source(args: &RecordArgs, params: TrialParams) -> Result<RecordSummary> {
-    let scene: SceneId = args
-        .scene
-        .parse()
-        .map_err(|e| anyhow::anyhow!("--scene {}: {e}", args.scene))?;
+    let scene: SceneId = args.scene.parse().map_err(|e| anyhow::anyhow!("--scene {}: {e}", args.scene))?;
     let info = SessionInfo {
-        session: args
-            .out
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        description: format!(
-            "dorsal record --source sim --scene {scene} --place {}",
-            args.place
-        ),
+        session: args.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        description: format!("dorsal record --source sim --scene {scene} --place {}", args.place),
         ..SessionInfo::default()
     };
     let opts = SimRecordOptions {
@@ -151,11 +131,7 @@ fn record_sim_source(args: &RecordArgs, params: TrialParams) -> Result<RecordSum
         seconds: args.seconds,
         out: args.out.clone(),
         params,
-        user: if args.hold {
-            SimUser::HoldAtTarget
-        } else {
-            SimUser::Scripted
-        },
+        user: if args.hold { SimUser::HoldAtTarget } else { SimUser::Scripted },
         writer: writer_params(args.foxglove_image_hz, !args.no_clouds)?,
         info,
     };
@@ -230,11 +206,7 @@ fn print_summary(s: &RecordSummary, json: bool) -> Result<()> {
         s.stats.max_queue_depth,
         s.stats.queue_capacity
     );
-    println!(
-        "{:.2} MB, {:.1} MB/min",
-        s.file_bytes as f64 / 1e6,
-        s.mb_per_minute
-    );
+    println!("{:.2} MB, {:.1} MB/min", s.file_bytes as f64 / 1e6, s.mb_per_minute);
     if let Some(u) = &s.user_state {
         println!("scripted user: {u}");
     }

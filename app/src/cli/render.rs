@@ -42,15 +42,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         "ascii" => PcdEncoding::Ascii,
         "binary" => PcdEncoding::Binary,
         "binary_compressed" => PcdEncoding::BinaryCompressed,
-        other => {
-            anyhow::bail!("--encoding: \"{other}\" is not one of ascii, binary, binary_compressed")
-        }
+        other => anyhow::bail!("--encoding: \"{other}\" is not one of ascii, binary, binary_compressed"),
     };
     if !(args.distance_m.is_finite() && args.distance_m > 0.0) {
-        anyhow::bail!(
-            "--distance-m: {} must be a positive number of metres",
-            args.distance_m
-        );
+        anyhow::bail!("--distance-m: {} must be a positive number of metres", args.distance_m);
     }
     let view = SimView::new(&args.scene, args.target)?;
     let pose = view.pose(args.distance_m, args.wrist_deg.to_radians());

@@ -41,12 +41,7 @@ fn describe(d: &FrameDecisions) -> String {
             f.size_mm,
             f.wrist_rad.to_degrees()
         ),
-        (Some(r), None) => format!(
-            "{:<8} {:<7} {:5.1} mm",
-            r.model.name(),
-            r.grasp_type.name(),
-            r.size_mm
-        ),
+        (Some(r), None) => format!("{:<8} {:<7} {:5.1} mm", r.model.name(), r.grasp_type.name(), r.size_mm),
         _ => match d.model {
             Some(m) => format!("{} (no decision)", m.name()),
             None => "no model".into(),
@@ -59,10 +54,9 @@ pub fn load_override(path: Option<&PathBuf>) -> Result<ReplayParams> {
     match path {
         None => Ok(ReplayParams::Recorded),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading parameters {}", p.display()))?;
-            let v: serde_json::Value = serde_json::from_str(&text)
-                .with_context(|| format!("{}: not JSON", p.display()))?;
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading parameters {}", p.display()))?;
+            let v: serde_json::Value =
+                serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
             Ok(ReplayParams::Override(v))
         }
     }
@@ -74,14 +68,9 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         return super::view::open(&args.file);
     }
     let mode = load_override(args.params.as_ref())?;
-    let reader = SessionReader::open(&args.file)
-        .with_context(|| format!("opening {}", args.file.display()))?;
+    let reader = SessionReader::open(&args.file).with_context(|| format!("opening {}", args.file.display()))?;
     if let Some(r) = reader.recovery() {
-        eprintln!(
-            "note: {} was cut off: {} (replaying what is complete)",
-            args.file.display(),
-            r.reason
-        );
+        eprintln!("note: {} was cut off: {} (replaying what is complete)", args.file.display(), r.reason);
     }
     let report = replay(&reader, &mode)?;
     let flags = find_flags(&reader, &FlagParams::default())?;
@@ -93,19 +82,11 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     for c in &report.comparisons {
         let t = start.map_or(0.0, |s| c.timestamp.secs_since(s));
         if c.differs() {
-            println!(
-                "{:>6} {t:7.3} s DIFF [{}]",
-                c.frame_index,
-                c.differences.join(", ")
-            );
+            println!("{:>6} {t:7.3} s DIFF [{}]", c.frame_index, c.differences.join(", "));
             println!("         recorded: {}", describe(&c.recorded));
             println!("         replayed: {}", describe(&c.replayed));
         } else {
-            println!(
-                "{:>6} {t:7.3} s same  {}",
-                c.frame_index,
-                describe(&c.replayed)
-            );
+            println!("{:>6} {t:7.3} s same  {}", c.frame_index, describe(&c.replayed));
         }
     }
     println!(
@@ -119,24 +100,15 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         }
     );
     if !report.missing_frames.is_empty() {
-        println!(
-            "{} processed frames have no depth frame in the file: {:?}",
-            report.missing_frames.len(),
-            report.missing_frames
-        );
+        println!("{} processed frames have no depth frame in the file: {:?}", report.missing_frames.len(), report.missing_frames);
     }
     if report.missing_updates > 0 {
-        println!(
-            "{} recorded parameter updates are missing from the file",
-            report.missing_updates
-        );
+        println!("{} recorded parameter updates are missing from the file", report.missing_updates);
     }
     println!("{} flags in the recording", flags.len());
     for f in &flags {
         let t = start.map_or(0.0, |s| f.timestamp.secs_since(s));
-        let frame = f
-            .frame_index
-            .map_or(String::new(), |i| format!(" frame {i}"));
+        let frame = f.frame_index.map_or(String::new(), |i| format!(" frame {i}"));
         println!("  {t:7.3} s{frame}: {}: {}", f.kind.name(), f.detail);
     }
     Ok(())

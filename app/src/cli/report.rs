@@ -10,9 +10,7 @@ fn v3(v: glam::Vec3) -> Value {
 
 /// The chosen model as JSON (`null` when there is none).
 pub fn model_json(result: &PerceptionResult) -> Value {
-    let Some(fit) = result.model() else {
-        return Value::Null;
-    };
+    let Some(fit) = result.model() else { return Value::Null };
     let mut m = serde_json::Map::new();
     m.insert("kind".into(), json!(fit.primitive.kind().name()));
     m.insert("center_m".into(), v3(fit.primitive.center_m()));
@@ -28,10 +26,7 @@ pub fn model_json(result: &PerceptionResult) -> Value {
             m.insert("length_m".into(), json!(c.length_m));
         }
         Primitive::Cuboid(b) => {
-            m.insert(
-                "axes".into(),
-                json!(b.axes.iter().map(|a| v3(a.get())).collect::<Vec<_>>()),
-            );
+            m.insert("axes".into(), json!(b.axes.iter().map(|a| v3(a.get())).collect::<Vec<_>>()));
             m.insert("dims_m".into(), json!(b.dims_m));
             let face = result.face.map(|f| {
                 json!({"length_m": f.length_m, "width_m": f.width_m, "center_m": v3(f.center_m),
@@ -77,17 +72,15 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
         result.segments.len()
     );
     match result.target {
-        Some(t) => {
-            s += &format!(
-                "target: segment {} ({} points) at ({:.1}, {:.1}, {:.1}) mm, {:.1} mm from the aim point\n",
-                t.label,
-                t.points,
-                t.centroid_m.x * 1e3,
-                t.centroid_m.y * 1e3,
-                t.centroid_m.z * 1e3,
-                t.aim_distance_m * 1e3
-            )
-        }
+        Some(t) => s += &format!(
+            "target: segment {} ({} points) at ({:.1}, {:.1}, {:.1}) mm, {:.1} mm from the aim point\n",
+            t.label,
+            t.points,
+            t.centroid_m.x * 1e3,
+            t.centroid_m.y * 1e3,
+            t.centroid_m.z * 1e3,
+            t.aim_distance_m * 1e3
+        ),
         None => s += "target: none\n",
     }
     for f in &result.fits {
@@ -99,15 +92,9 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
         );
     }
     match result.primitive() {
-        Some(Primitive::Sphere(p)) => {
-            s += &format!("model: sphere, diameter {:.1} mm\n", p.diameter_m() * 1e3)
-        }
+        Some(Primitive::Sphere(p)) => s += &format!("model: sphere, diameter {:.1} mm\n", p.diameter_m() * 1e3),
         Some(Primitive::Cylinder(c)) => {
-            s += &format!(
-                "model: cylinder, diameter {:.1} mm, length {:.1} mm\n",
-                c.diameter_m() * 1e3,
-                c.length_m * 1e3
-            )
+            s += &format!("model: cylinder, diameter {:.1} mm, length {:.1} mm\n", c.diameter_m() * 1e3, c.length_m * 1e3)
         }
         Some(Primitive::Cuboid(b)) => {
             s += &format!(
@@ -117,11 +104,7 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
                 b.dims_m[2] * 1e3
             );
             if let Some(f) = result.face {
-                s += &format!(
-                    ", aimed face {:.1} x {:.1} mm (length x width)",
-                    f.length_m * 1e3,
-                    f.width_m * 1e3
-                );
+                s += &format!(", aimed face {:.1} x {:.1} mm (length x width)", f.length_m * 1e3, f.width_m * 1e3);
             }
             s += "\n";
         }
@@ -129,12 +112,7 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
     }
     s += &format!(
         "timings: crop {:.3} ms, voxel {:.3} ms, segment {:.3} ms, target {:.3} ms, fit {:.3} ms, total {:.3} ms\n",
-        timings.crop_ms,
-        timings.voxel_ms,
-        timings.segment_ms,
-        timings.target_ms,
-        timings.fit_ms,
-        timings.total_ms
+        timings.crop_ms, timings.voxel_ms, timings.segment_ms, timings.target_ms, timings.fit_ms, timings.total_ms
     );
     s
 }

@@ -4,9 +4,7 @@
 use anyhow::{Context, Result, anyhow};
 use dorsal_core::frames::{CameraMount, WristRange, socket_from_camera};
 use dorsal_core::geometry::Isometry3;
-use dorsal_drivers::sim::{
-    ApproachParams, ApproachPath, HandPose, Scene, SceneId, TargetSpec, build_scene,
-};
+use dorsal_drivers::sim::{ApproachParams, ApproachPath, HandPose, Scene, SceneId, TargetSpec, build_scene};
 
 /// A scene with one of its targets and the approach path to it.
 #[derive(Debug)]
@@ -33,25 +31,14 @@ impl SimView {
                 .targets
                 .iter()
                 .position(|t| t.place == p)
-                .ok_or_else(|| {
-                    anyhow!("--target {p}: scene {id} has places {:?}", places(&scene))
-                })?,
+                .ok_or_else(|| anyhow!("--target {p}: scene {id} has places {:?}", places(&scene)))?,
             None => 0,
         };
-        let target = scene
-            .targets
-            .get(target_index)
-            .ok_or_else(|| anyhow!("scene {id} has no target"))?;
+        let target = scene.targets.get(target_index).ok_or_else(|| anyhow!("scene {id} has no target"))?;
         let range = WristRange::default();
         let mount = CameraMount::default();
         let path = ApproachPath::new(target, &ApproachParams::default(), range, mount)?;
-        Ok(Self {
-            scene,
-            target_index,
-            path,
-            range,
-            mount,
-        })
+        Ok(Self { scene, target_index, path, range, mount })
     }
 
     /// The target.
@@ -66,10 +53,7 @@ impl SimView {
 
     /// `world_from_camera` and `socket_from_camera` for a pose.
     pub fn camera(&self, pose: &HandPose) -> (Isometry3, Isometry3) {
-        (
-            pose.world_from_camera(&self.range, &self.mount),
-            socket_from_camera(pose.wrist_rad, &self.range, &self.mount),
-        )
+        (pose.world_from_camera(&self.range, &self.mount), socket_from_camera(pose.wrist_rad, &self.range, &self.mount))
     }
 }
 

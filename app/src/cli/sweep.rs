@@ -25,9 +25,7 @@ use dorsal_core::perception::pipeline::{PerceptionResult, PipelineParams, percei
 use dorsal_core::rng::SeededRng;
 use dorsal_core::shapes::{ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::sim::{
-    D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, ScenePart, scene_ids,
-};
+use dorsal_drivers::sim::{D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, ScenePart, scene_ids};
 use glam::Vec3;
 
 use super::sim_view::SimView;
@@ -45,11 +43,7 @@ pub struct JitterParams {
 
 impl Default for JitterParams {
     fn default() -> Self {
-        Self {
-            distance_min_m: -0.030,
-            distance_max_m: 0.050,
-            lateral_max_m: 0.008,
-        }
+        Self { distance_min_m: -0.030, distance_max_m: 0.050, lateral_max_m: 0.008 }
     }
 }
 
@@ -114,21 +108,12 @@ pub fn true_grasp_dim_mm(
     if truth.kind != ModelKind::Cuboid {
         return table1_mm;
     }
-    let in_camera = part
-        .true_primitive()
-        .and_then(|p| transform_primitive(&p, &world_from_camera.inverse()));
-    let Some(Primitive::Cuboid(camera)) = in_camera else {
-        return table1_mm;
-    };
+    let in_camera = part.true_primitive().and_then(|p| transform_primitive(&p, &world_from_camera.inverse()));
+    let Some(Primitive::Cuboid(camera)) = in_camera else { return table1_mm };
     aimed_face(&camera, socket_from_camera, face).map_or(table1_mm, |f| f.width_m * 1e3)
 }
 
-fn target_hit(
-    result: &PerceptionResult,
-    ideal: &RayCastImage,
-    view: &SimView,
-    k: &dorsal_core::Intrinsics,
-) -> bool {
+fn target_hit(result: &PerceptionResult, ideal: &RayCastImage, view: &SimView, k: &dorsal_core::Intrinsics) -> bool {
     let part = view.target().part;
     let points = result.target_points_m();
     if points.is_empty() {
@@ -138,9 +123,7 @@ fn target_hit(
         .iter()
         .filter(|p| {
             k.project(**p).is_some_and(|(u, v)| {
-                u >= 0.0
-                    && v >= 0.0
-                    && ideal.label(u.round() as u32, v.round() as u32) == PixelLabel::Part(part)
+                u >= 0.0 && v >= 0.0 && ideal.label(u.round() as u32, v.round() as u32) == PixelLabel::Part(part)
             })
         })
         .count();
@@ -162,18 +145,14 @@ pub fn run_target(
 ) -> Result<Vec<FrameOutcome>> {
     let view = SimView::new(scene, Some(place))?;
     let sim = D435Sim::new(D435SimParams::default(), seed)?;
-    let mut rng = SeededRng::new(seed)
-        .fork(u64::from(place) + 16 * scene.bytes().map(u64::from).sum::<u64>());
+    let mut rng = SeededRng::new(seed).fork(u64::from(place) + 16 * scene.bytes().map(u64::from).sum::<u64>());
     let dir = view.target().approach_dir.get();
     let side = dir.any_orthonormal_vector();
     let up = dir.cross(side);
     let mut out = Vec::with_capacity(frames);
     for k in 0..frames {
         let distance = view.path.end_distance_m()
-            + rng.uniform_range(
-                f64::from(jitter.distance_min_m),
-                f64::from(jitter.distance_max_m),
-            ) as f32;
+            + rng.uniform_range(f64::from(jitter.distance_min_m), f64::from(jitter.distance_max_m)) as f32;
         let wrist = view.range.denormalise(rng.uniform() as f32);
         let mut pose = view.pose(distance, wrist);
         let angle = rng.uniform_range(0.0, std::f64::consts::TAU) as f32;
@@ -182,13 +161,9 @@ pub fn run_target(
         pose.world_from_socket = Isometry3::from_translation(offset) * pose.world_from_socket;
         let (world_from_camera, socket_from_camera) = view.camera(&pose);
         let timestamp = Timestamp::from_ns(k as u64 * 11_111_111);
-        let (frame, ideal) =
-            sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
+        let (frame, ideal) = sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
         let cloud = frame.to_point_cloud();
-        let frame_params = PipelineParams {
-            seed: params.seed.wrapping_add(k as u64),
-            ..params.clone()
-        };
+        let frame_params = PipelineParams { seed: params.seed.wrapping_add(k as u64), ..params.clone() };
         let cpu = cpu_time::ThreadTime::now();
         let mut result = perceive(&cloud, &socket_from_camera, &frame_params);
         let mut cpu_ms = cpu.elapsed().as_secs_f64() * 1e3;
@@ -204,13 +179,7 @@ pub fn run_target(
         let truth = &view.target().ground_truth;
         let part = &view.scene.parts[view.target().part];
         out.push(FrameOutcome {
-            true_grasp_dim_mm: true_grasp_dim_mm(
-                part,
-                truth,
-                &world_from_camera,
-                &socket_from_camera,
-                &params.face,
-            ),
+            true_grasp_dim_mm: true_grasp_dim_mm(part, truth, &world_from_camera, &socket_from_camera, &params.face),
             truth: truth.clone(),
             grasp_dim_mm: grasp_dim_mm(&result),
             target_hit: hit,
@@ -234,12 +203,8 @@ mod tests {
         let part = &view.scene.parts[view.target().part];
         (0..=8)
             .map(|i| {
-                let mut pose = view.pose(
-                    view.path.end_distance_m(),
-                    view.range.denormalise(i as f32 / 8.0),
-                );
-                pose.world_from_socket =
-                    Isometry3::from_translation(up * lateral_m) * pose.world_from_socket;
+                let mut pose = view.pose(view.path.end_distance_m(), view.range.denormalise(i as f32 / 8.0));
+                pose.world_from_socket = Isometry3::from_translation(up * lateral_m) * pose.world_from_socket;
                 let (world_from_camera, socket_from_camera) = view.camera(&pose);
                 true_grasp_dim_mm(
                     part,
@@ -260,22 +225,13 @@ mod tests {
         let mut seen = Vec::new();
         for lateral_m in [-0.02, -0.01, 0.0, 0.01, 0.02] {
             for d in true_dims("phase2/B", 1, lateral_m) {
-                assert!(
-                    (d - 25.0).abs() < 0.5 || (d - 65.0).abs() < 0.5,
-                    "pill box face width {d} mm"
-                );
+                assert!((d - 25.0).abs() < 0.5 || (d - 65.0).abs() < 0.5, "pill box face width {d} mm");
                 seen.push(d);
             }
         }
         assert!(seen.iter().any(|d| (d - 25.0).abs() < 0.5), "{seen:?}");
         // Raised 20 mm over the aim line the socket ray runs above the 25 mm end onto the top.
-        assert!(
-            true_dims("phase2/B", 1, 0.02)
-                .iter()
-                .chain(&true_dims("phase2/B", 1, -0.02))
-                .any(|d| (d - 65.0).abs() < 0.5),
-            "{seen:?}"
-        );
+        assert!(true_dims("phase2/B", 1, 0.02).iter().chain(&true_dims("phase2/B", 1, -0.02)).any(|d| (d - 65.0).abs() < 0.5), "{seen:?}");
     }
 
     #[test]

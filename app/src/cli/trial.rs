@@ -18,9 +18,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use dorsal_app::runtime::perception_thread::PerceptionSource;
-use dorsal_app::runtime::trial::{
-    TrialParams, TrialReport, TrialSpec, run_lockstep_trial, run_realtime_trial,
-};
+use dorsal_app::runtime::trial::{TrialParams, TrialReport, TrialSpec, run_lockstep_trial, run_realtime_trial};
 use dorsal_core::time::{Clock, MonotonicClock};
 use dorsal_drivers::hand::DEFAULT_LINK_TIMEOUT_SECS;
 use dorsal_drivers::sim::SceneId;
@@ -97,8 +95,7 @@ pub struct TrialArgs {
 fn load_params(args: &TrialArgs) -> Result<TrialParams> {
     let mut params = match &args.params {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
             serde_json::from_str(&text)
                 .with_context(|| format!("{}: not a valid trial parameter file", p.display()))?
         }
@@ -113,11 +110,7 @@ fn load_params(args: &TrialArgs) -> Result<TrialParams> {
 
 fn run_udp(spec: &TrialSpec, args: &TrialArgs) -> Result<TrialReport> {
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
-    let ports = UdpPorts {
-        state: args.state_port,
-        command: args.command_port,
-        sim: args.sim_port,
-    };
+    let ports = UdpPorts { state: args.state_port, command: args.command_port, sim: args.sim_port };
     let hand = UdpHand::open(ports, spec.seed, args.link_timeout_ms / 1000.0, &clock)?;
     let report = run_realtime_trial(spec, hand.backend(&clock)?, clock, LinkArg::Udp.name())?;
     drop(hand);
@@ -126,17 +119,9 @@ fn run_udp(spec: &TrialSpec, args: &TrialArgs) -> Result<TrialReport> {
 
 fn print_text(r: &TrialReport) -> Result<()> {
     let mut out = std::io::stdout().lock();
-    writeln!(
-        out,
-        "trial {} place {} ({}), link {}, seed {}",
-        r.scene, r.place, r.target, r.link, r.seed
-    )?;
+    writeln!(out, "trial {} place {} ({}), link {}, seed {}", r.scene, r.place, r.target, r.link, r.seed)?;
     for e in &r.events {
-        let detail = e
-            .detail
-            .as_deref()
-            .map(|d| format!(" ({d})"))
-            .unwrap_or_default();
+        let detail = e.detail.as_deref().map(|d| format!(" ({d})")).unwrap_or_default();
         writeln!(
             out,
             "  {:>7.3} s  {:<6} {}{detail}",
@@ -195,11 +180,7 @@ fn print_text(r: &TrialReport) -> Result<()> {
         None => writeln!(out, "TAT: none (not released)")?,
     }
     match &r.failure {
-        None => writeln!(
-            out,
-            "success ({:.2} s of trial in {:.1} s wall time)",
-            r.trial_secs, r.wall_secs
-        )?,
+        None => writeln!(out, "success ({:.2} s of trial in {:.1} s wall time)", r.trial_secs, r.wall_secs)?,
         Some(f) => writeln!(out, "FAILED: {f}")?,
     }
     Ok(())
@@ -208,12 +189,7 @@ fn print_text(r: &TrialReport) -> Result<()> {
 /// Runs the command; a trial that ran but failed is an error after its report is printed.
 pub fn run(args: &TrialArgs) -> Result<()> {
     let scene: SceneId = args.scene.parse()?;
-    let spec = TrialSpec {
-        scene,
-        place: args.target,
-        seed: args.seed,
-        params: load_params(args)?,
-    };
+    let spec = TrialSpec { scene, place: args.target, seed: args.seed, params: load_params(args)? };
     let report = match args.link {
         LinkArg::Sim => run_lockstep_trial(&spec)?,
         LinkArg::Udp => run_udp(&spec, args)?,

@@ -59,12 +59,7 @@ fn free_port() -> Result<u16> {
     Ok(s.local_addr()?.port())
 }
 
-fn spawn_hand_sim(
-    state_port: u16,
-    command_port: u16,
-    sim_port: u16,
-    seed: u64,
-) -> Result<HandSimProcess> {
+fn spawn_hand_sim(state_port: u16, command_port: u16, sim_port: u16, seed: u64) -> Result<HandSimProcess> {
     let exe = std::env::current_exe().context("cannot find the dorsal executable")?;
     let child = Command::new(exe)
         .args(["hand-sim", "--stop-on-stdin-eof"])
@@ -106,12 +101,7 @@ impl UdpHand {
     /// Opens the hand: the running hand-sim at `ports` if all three are given and it answers,
     /// else one started on free ports with `seed`. `link_timeout_secs` is the link-loss rule of
     /// every trial's link.
-    pub fn open(
-        ports: UdpPorts,
-        seed: u64,
-        link_timeout_secs: f64,
-        clock: &Arc<dyn Clock>,
-    ) -> Result<Self> {
+    pub fn open(ports: UdpPorts, seed: u64, link_timeout_secs: f64, clock: &Arc<dyn Clock>) -> Result<Self> {
         let explicit = match (ports.state, ports.command, ports.sim) {
             (Some(s), Some(c), Some(m)) => Some((s, c, m)),
             (None, None, None) => None,
@@ -125,21 +115,12 @@ impl UdpHand {
             Some((_, c, m)) => (c, m),
             None => (free_port()?, free_port()?),
         };
-        let mut hand = Self {
-            socket,
-            state_port,
-            command_port,
-            sim_port,
-            link_timeout_secs,
-            process: None,
-        };
+        let mut hand = Self { socket, state_port, command_port, sim_port, link_timeout_secs, process: None };
         let mut link = hand.link(clock)?;
         if explicit.is_none() || !wait_for_state(&mut link, PROBE_SECS) {
             hand.process = Some(spawn_hand_sim(state_port, command_port, sim_port, seed)?);
             if !wait_for_state(&mut link, FIRST_STATE_SECS) {
-                bail!(
-                    "dorsal hand-sim sent no state within {FIRST_STATE_SECS} s (state port {state_port})"
-                );
+                bail!("dorsal hand-sim sent no state within {FIRST_STATE_SECS} s (state port {state_port})");
             }
         }
         Ok(hand)
@@ -152,12 +133,8 @@ impl UdpHand {
             link_timeout_secs: self.link_timeout_secs,
             ..UdpBridgeConfig::default()
         };
-        let socket = self
-            .socket
-            .try_clone()
-            .context("cannot share the state socket")?;
-        UdpBridgeLink::with_socket(config, socket, Arc::clone(clock))
-            .context("cannot open the hand link")
+        let socket = self.socket.try_clone().context("cannot share the state socket")?;
+        UdpBridgeLink::with_socket(config, socket, Arc::clone(clock)).context("cannot open the hand link")
     }
 
     /// A backend for one trial: a link on the shared socket that has drained the states queued
@@ -165,10 +142,7 @@ impl UdpHand {
     pub fn backend(&self, clock: &Arc<dyn Clock>) -> Result<HandBackend> {
         let mut link = self.link(clock)?;
         if !wait_for_state(&mut link, NEXT_STATE_SECS) {
-            bail!(
-                "the hand-sim (state port {}) sent no state within {NEXT_STATE_SECS} s",
-                self.state_port
-            );
+            bail!("the hand-sim (state port {}) sent no state within {NEXT_STATE_SECS} s", self.state_port);
         }
         let sim_addr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), self.sim_port);
         HandBackend::udp(link, Some(sim_addr)).context("cannot open the simulation-control socket")

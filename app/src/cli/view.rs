@@ -19,13 +19,11 @@ pub fn open(path: &Path) -> Result<()> {
     let data = dorsal_app::gui::playback::SessionData::load(path, &Default::default())?;
     drop(data);
     let path = path.to_path_buf();
-    dorsal_app::gui::run_with(move |ctx| {
-        match dorsal_app::gui::playback::open_recording(&path, ctx) {
-            Ok(b) => b,
-            Err(e) => {
-                eprintln!("dorsal view: {e:#}");
-                Box::new(dorsal_app::gui::DemoBackend::new(Default::default()))
-            }
+    dorsal_app::gui::run_with(move |ctx| match dorsal_app::gui::playback::open_recording(&path, ctx) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("dorsal view: {e:#}");
+            Box::new(dorsal_app::gui::DemoBackend::new(Default::default()))
         }
     })
 }

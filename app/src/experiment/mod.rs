@@ -80,11 +80,7 @@ impl Default for ExperimentParams {
             control,
             ..defaults
         };
-        Self {
-            trial,
-            subjects: SubjectParams::default(),
-            inter_trial_secs: 5.0,
-        }
+        Self { trial, subjects: SubjectParams::default(), inter_trial_secs: 5.0 }
     }
 }
 
@@ -116,10 +112,7 @@ const TRIAL_STREAM: u64 = 0x5452_0000_0000;
 /// A trial run outside the lockstep loop: the spec and where to record it, to the report and
 /// the recording's outcome. The command's real-time UDP runner is one
 /// (`dorsal experiment --link udp`).
-pub type TrialRunner<'a> = dyn Fn(
-        &TrialSpec,
-        Option<RecordingSink>,
-    ) -> Result<(TrialReport, Option<RecordingOutcome>), TrialError>
+pub type TrialRunner<'a> = dyn Fn(&TrialSpec, Option<RecordingSink>) -> Result<(TrialReport, Option<RecordingOutcome>), TrialError>
     + Sync
     + 'a;
 
@@ -156,20 +149,14 @@ pub struct RunOptions<'a> {
 
 impl Default for RunOptions<'_> {
     fn default() -> Self {
-        Self {
-            mode: TrialMode::Lockstep,
-            record_dir: None,
-        }
+        Self { mode: TrialMode::Lockstep, record_dir: None }
     }
 }
 
 /// The file name of a trial's recording: `trial-S01-p1-b2-t3.mcap` (subject, phase, block,
 /// trial), the GUI trial runner's names without its UTC suffix.
 pub fn recording_name(subject: &str, plan: &PlannedTrial) -> String {
-    format!(
-        "trial-{subject}-p{}-b{}-t{}.mcap",
-        plan.phase, plan.block, plan.trial
-    )
+    format!("trial-{subject}-p{}-b{}-t{}.mcap", plan.phase, plan.block, plan.trial)
 }
 
 /// The writer of an experiment's recordings: no Foxglove point clouds (the largest channel;
@@ -205,7 +192,8 @@ fn run_subject(
             let mut rng = root.fork(TRIAL_STREAM + u64::from(n));
             let trial_seed = rng.next_u64();
             let mut trial = params.trial.clone();
-            trial.user = subject.user_for_trial(
+            trial.user =
+                subject.user_for_trial(
                 n,
                 plan.expected_grasp,
                 plan.grasp_dim_mm,
@@ -222,12 +210,7 @@ fn run_subject(
                 .map(|t| t.2)
                 .collect();
             let reaction_secs = trial.user.reaction_secs;
-            let spec = TrialSpec {
-                scene: plan.scene,
-                place: plan.place,
-                seed: trial_seed,
-                params: trial,
-            };
+            let spec = TrialSpec { scene: plan.scene, place: plan.place, seed: trial_seed, params: trial };
             let name = recording_name(&subject.id, plan);
             let sink = options.record_dir.map(|dir| RecordingSink::File {
                 path: dir.join(&name),
@@ -249,10 +232,7 @@ fn run_subject(
             let recording = match (options.record_dir, recorded) {
                 (Some(dir), Some(r)) => {
                     if let Some(e) = r.error {
-                        return Err(TrialError(format!(
-                            "recording {}: {e}",
-                            dir.join(&name).display()
-                        )));
+                        return Err(TrialError(format!("recording {}: {e}", dir.join(&name).display())));
                     }
                     if r.stats.dropped_full > 0 || r.stats.dropped_closed > 0 {
                         return Err(TrialError(format!(
@@ -262,15 +242,8 @@ fn run_subject(
                             r.stats.dropped_closed
                         )));
                     }
-                    let folder = dir
-                        .file_name()
-                        .map(|f| f.to_string_lossy().into_owned())
-                        .unwrap_or_default();
-                    Some(if folder.is_empty() {
-                        name.clone()
-                    } else {
-                        format!("{folder}/{name}")
-                    })
+                    let folder = dir.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+                    Some(if folder.is_empty() { name.clone() } else { format!("{folder}/{name}") })
                 }
                 _ => None,
             };
@@ -298,12 +271,7 @@ fn run_subject(
                 t_end_s: clock_s + report.trial_secs,
             };
             clock_s += report.trial_secs + params.inter_trial_secs;
-            let t = ExperimentTrial {
-                record,
-                plan: plan.clone(),
-                reaction_secs,
-                report,
-            };
+            let t = ExperimentTrial { record, plan: plan.clone(), reaction_secs, report };
             progress(&t);
             out.push(t);
         }
@@ -327,10 +295,7 @@ pub fn run_experiment(
         TrialMode::Lockstep => (0..subjects).into_par_iter().map(subject).collect(),
         TrialMode::RealTime(_) => (0..subjects).map(subject).collect(),
     };
-    let mut result = ExperimentResult {
-        subjects: Vec::new(),
-        trials: Vec::new(),
-    };
+    let mut result = ExperimentResult { subjects: Vec::new(), trials: Vec::new() };
     for r in per_subject {
         let (s, t) = r?;
         result.subjects.push(s);
@@ -395,26 +360,17 @@ impl SystemFacts {
     pub fn of(trials: &[ExperimentTrial]) -> Self {
         let mut groups: BTreeMap<(u32, ObjectId), Vec<&ExperimentTrial>> = BTreeMap::new();
         for t in trials {
-            groups
-                .entry((t.record.phase, t.record.object))
-                .or_default()
-                .push(t);
+            groups.entry((t.record.phase, t.record.object)).or_default().push(t);
         }
         let objects = groups
             .into_iter()
             .map(|((phase, object), ts)| {
                 let first = &ts[0].report.expected;
                 let takeovers: Vec<_> = ts.iter().filter_map(|t| t.report.at_takeover).collect();
-                let settle: Vec<f64> = ts
-                    .iter()
-                    .filter_map(|t| t.report.settled_s.map(|s| (s - t.reaction_secs).max(0.0)))
-                    .collect();
+                let settle: Vec<f64> =
+                    ts.iter().filter_map(|t| t.report.settled_s.map(|s| (s - t.reaction_secs).max(0.0))).collect();
                 let s = describe(&settle).ok();
-                let tats: Vec<f64> = ts
-                    .iter()
-                    .filter(|t| t.record.success)
-                    .map(|t| t.record.tat_s)
-                    .collect();
+                let tats: Vec<f64> = ts.iter().filter(|t| t.record.success).map(|t| t.record.tat_s).collect();
                 let n = ts.len() as f64;
                 ObjectFacts {
                     phase,
@@ -428,28 +384,14 @@ impl SystemFacts {
                         .filter(|t| t.report.held_grasp_type == Some(t.report.expected.grasp_type))
                         .count(),
                     takeovers: takeovers.len(),
-                    model_right_at_takeover: takeovers
-                        .iter()
-                        .filter(|t| t.model == Some(first.model))
-                        .count(),
-                    grasp_right_at_takeover: takeovers
-                        .iter()
-                        .filter(|t| t.grasp_type == first.grasp_type)
-                        .count(),
+                    model_right_at_takeover: takeovers.iter().filter(|t| t.model == Some(first.model)).count(),
+                    grasp_right_at_takeover: takeovers.iter().filter(|t| t.grasp_type == first.grasp_type).count(),
                     aim_to_settled_median_s: s.map(|s| s.median),
                     aim_to_settled_iqr_s: s.map(|s| s.iqr),
                     never_settled: ts.len() - settle.len(),
-                    flips_per_trial: ts
-                        .iter()
-                        .map(|t| f64::from(t.report.decision_flips))
-                        .sum::<f64>()
-                        / n,
+                    flips_per_trial: ts.iter().map(|t| f64::from(t.report.decision_flips)).sum::<f64>() / n,
                     trials_with_flips: ts.iter().filter(|t| t.report.decision_flips > 0).count(),
-                    corrections_per_trial: ts
-                        .iter()
-                        .map(|t| f64::from(t.report.aim_corrections))
-                        .sum::<f64>()
-                        / n,
+                    corrections_per_trial: ts.iter().map(|t| f64::from(t.report.aim_corrections)).sum::<f64>() / n,
                     tat_median_s: describe(&tats).ok().map(|s| s.median),
                 }
             })
@@ -468,13 +410,7 @@ impl SystemFacts {
     pub fn worst_grasp_rate(&self) -> Option<(u32, ObjectId, f64)> {
         self.objects
             .iter()
-            .map(|o| {
-                (
-                    o.phase,
-                    o.object,
-                    o.held_with_expected_grasp as f64 / o.trials.max(1) as f64,
-                )
-            })
+            .map(|o| (o.phase, o.object, o.held_with_expected_grasp as f64 / o.trials.max(1) as f64))
             .min_by(|a, b| a.2.total_cmp(&b.2))
     }
 
@@ -494,17 +430,8 @@ impl SystemFacts {
             out,
             "| phase | object | model | grasp | trials | success | held | model right | grasp right | aim to settled (s) | never settled | flips/trial | trials with flips | re-aims/trial | TAT median (s) |"
         );
-        let _ = writeln!(
-            out,
-            "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-        );
-        let pct = |a: usize, b: usize| {
-            if b == 0 {
-                "-".to_string()
-            } else {
-                format!("{:.1} %", 100.0 * a as f64 / b as f64)
-            }
-        };
+        let _ = writeln!(out, "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        let pct = |a: usize, b: usize| if b == 0 { "-".to_string() } else { format!("{:.1} %", 100.0 * a as f64 / b as f64) };
         for o in &self.objects {
             let settle = match (o.aim_to_settled_median_s, o.aim_to_settled_iqr_s) {
                 (Some(m), Some(i)) => format!("{m:.2}{{{i:.2}}}"),
@@ -551,12 +478,6 @@ mod tests {
         assert!(p.trial.validate().is_ok());
         let mut bad = p.clone();
         bad.trial.lockstep_perception_period_secs = Some(0.3);
-        assert!(
-            bad.trial
-                .validate()
-                .unwrap_err()
-                .0
-                .contains("lockstep_perception_period_secs")
-        );
+        assert!(bad.trial.validate().unwrap_err().0.contains("lockstep_perception_period_secs"));
     }
 }

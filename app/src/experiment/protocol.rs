@@ -144,8 +144,7 @@ fn table() -> Result<Vec<Table1Entry>, ProtocolError> {
 }
 
 fn phase1_target(entry: &Table1Entry) -> Result<Target, ProtocolError> {
-    let object =
-        ObjectId::new(entry.id).ok_or_else(|| ProtocolError(format!("Table 1 id {}", entry.id)))?;
+    let object = ObjectId::new(entry.id).ok_or_else(|| ProtocolError(format!("Table 1 id {}", entry.id)))?;
     Ok(Target {
         scene: SceneId::Phase1(entry.id),
         place: 1,
@@ -160,16 +159,11 @@ fn phase1_target(entry: &Table1Entry) -> Result<Target, ProtocolError> {
 fn scene_targets(rows: &[Table1Entry], letter: char) -> Result<Vec<Target>, ProtocolError> {
     let mut targets = Vec::new();
     for e in rows {
-        let Some(at) = e.phase2.scene.as_deref() else {
-            continue;
-        };
+        let Some(at) = e.phase2.scene.as_deref() else { continue };
         let mut chars = at.chars();
-        let (Some(l), Ok(place)) = (chars.next(), chars.as_str().parse::<u8>()) else {
-            continue;
-        };
+        let (Some(l), Ok(place)) = (chars.next(), chars.as_str().parse::<u8>()) else { continue };
         if l == letter {
-            let object =
-                ObjectId::new(e.id).ok_or_else(|| ProtocolError(format!("Table 1 id {}", e.id)))?;
+            let object = ObjectId::new(e.id).ok_or_else(|| ProtocolError(format!("Table 1 id {}", e.id)))?;
             targets.push(Target {
                 scene: SceneId::Phase2(letter),
                 place,
@@ -182,9 +176,7 @@ fn scene_targets(rows: &[Table1Entry], letter: char) -> Result<Vec<Target>, Prot
     }
     targets.sort_by_key(|t| t.place);
     if targets.is_empty() {
-        return Err(ProtocolError(format!(
-            "Table 1 has no Phase II scene {letter}"
-        )));
+        return Err(ProtocolError(format!("Table 1 has no Phase II scene {letter}")));
     }
     Ok(targets)
 }
@@ -236,62 +228,34 @@ fn build(
             });
         }
     }
-    Protocol {
-        name: name.to_string(),
-        trials,
-    }
+    Protocol { name: name.to_string(), trials }
 }
 
 /// Phase I (see the module docs).
 pub fn phase1() -> Result<Protocol, ProtocolError> {
     let rows = table()?;
-    let groups: Vec<Vec<Target>> = rows
-        .iter()
-        .filter(|e| e.phase1.is_some())
-        .map(|e| phase1_target(e).map(|t| vec![t]))
-        .collect::<Result<_, _>>()?;
-    Ok(build(
-        "phase1",
-        1,
-        PHASE1_BLOCKS,
-        &groups,
-        Randomise::None,
-        0,
-    ))
+    let groups: Vec<Vec<Target>> =
+        rows.iter().filter(|e| e.phase1.is_some()).map(|e| phase1_target(e).map(|t| vec![t])).collect::<Result<_, _>>()?;
+    Ok(build("phase1", 1, PHASE1_BLOCKS, &groups, Randomise::None, 0))
 }
 
 /// Phase II with the scene order drawn from `seed` (see the module docs).
 pub fn phase2(seed: u64) -> Result<Protocol, ProtocolError> {
     let rows = table()?;
-    let groups: Vec<Vec<Target>> = ['A', 'B', 'C', 'D']
-        .iter()
-        .map(|&l| scene_targets(&rows, l))
-        .collect::<Result<_, _>>()?;
-    Ok(build(
-        "phase2",
-        2,
-        PHASE2_BLOCKS,
-        &groups,
-        Randomise::Groups,
-        seed,
-    ))
+    let groups: Vec<Vec<Target>> = ['A', 'B', 'C', 'D'].iter().map(|&l| scene_targets(&rows, l)).collect::<Result<_, _>>()?;
+    Ok(build("phase2", 2, PHASE2_BLOCKS, &groups, Randomise::Groups, seed))
 }
 
 impl Protocol {
     /// Parses a custom protocol; `file` names it in errors.
     pub fn from_json(text: &str, file: &str) -> Result<Self, ProtocolError> {
-        let spec: ProtocolFile =
-            serde_json::from_str(text).map_err(|e| ProtocolError(format!("{file}: {e}")))?;
+        let spec: ProtocolFile = serde_json::from_str(text).map_err(|e| ProtocolError(format!("{file}: {e}")))?;
         if spec.blocks == 0 {
-            return Err(ProtocolError(format!(
-                "{file}: field blocks must be at least 1"
-            )));
+            return Err(ProtocolError(format!("{file}: field blocks must be at least 1")));
         }
         let phase = spec.phase.unwrap_or(1);
         if phase == 0 {
-            return Err(ProtocolError(format!(
-                "{file}: field phase must be at least 1"
-            )));
+            return Err(ProtocolError(format!("{file}: field phase must be at least 1")));
         }
         if spec.items.is_empty() {
             return Err(ProtocolError(format!("{file}: field items is empty")));
@@ -303,17 +267,10 @@ impl Protocol {
             let group = match (&item.object, &item.scene) {
                 (Some(o), None) => {
                     if item.place.is_some() {
-                        return Err(ProtocolError(format!(
-                            "{} goes with scene, not object",
-                            field("place")
-                        )));
+                        return Err(ProtocolError(format!("{} goes with scene, not object", field("place"))));
                     }
-                    let id = ObjectId::parse(o).ok_or_else(|| {
-                        ProtocolError(format!(
-                            "{} = {o:?} is not an object 01..16",
-                            field("object")
-                        ))
-                    })?;
+                    let id = ObjectId::parse(o)
+                        .ok_or_else(|| ProtocolError(format!("{} = {o:?} is not an object 01..16", field("object"))))?;
                     let entry = rows.iter().find(|e| e.id == id.number() && e.phase1.is_some()).ok_or_else(|| {
                         ProtocolError(format!(
                             "{} = {o:?} has no Phase I presentation (objects 11-16 appear only in scenes)",
@@ -325,59 +282,37 @@ impl Protocol {
                 (None, Some(s)) => {
                     let mut chars = s.trim().chars();
                     let letter = match (chars.next(), chars.next()) {
-                        (Some(c), None) if ('A'..='D').contains(&c.to_ascii_uppercase()) => {
-                            c.to_ascii_uppercase()
-                        }
-                        _ => {
-                            return Err(ProtocolError(format!(
-                                "{} = {s:?} is not a scene A..D",
-                                field("scene")
-                            )));
-                        }
+                        (Some(c), None) if ('A'..='D').contains(&c.to_ascii_uppercase()) => c.to_ascii_uppercase(),
+                        _ => return Err(ProtocolError(format!("{} = {s:?} is not a scene A..D", field("scene")))),
                     };
                     let all = scene_targets(&rows, letter)?;
                     match item.place {
                         None => all,
                         Some(p) => {
                             let t = all.into_iter().find(|t| t.place == p).ok_or_else(|| {
-                                ProtocolError(format!(
-                                    "{} = {p} is not a place 1..4 of scene {letter}",
-                                    field("place")
-                                ))
+                                ProtocolError(format!("{} = {p} is not a place 1..4 of scene {letter}", field("place")))
                             })?;
                             vec![t]
                         }
                     }
                 }
                 (Some(_), Some(_)) => {
-                    return Err(ProtocolError(format!(
-                        "{file}: items[{i}] has both object and scene"
-                    )));
+                    return Err(ProtocolError(format!("{file}: items[{i}] has both object and scene")));
                 }
                 (None, None) => {
-                    return Err(ProtocolError(format!(
-                        "{file}: items[{i}] needs object or scene"
-                    )));
+                    return Err(ProtocolError(format!("{file}: items[{i}] needs object or scene")));
                 }
             };
             groups.push(group);
         }
         let name = spec.name.unwrap_or_else(|| "custom".to_string());
-        Ok(build(
-            &name,
-            phase,
-            spec.blocks,
-            &groups,
-            spec.randomise,
-            spec.seed,
-        ))
+        Ok(build(&name, phase, spec.blocks, &groups, spec.randomise, spec.seed))
     }
 
     /// Reads a custom protocol file.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ProtocolError> {
         let file = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|e| ProtocolError(format!("{file}: {e}")))?;
+        let text = std::fs::read_to_string(path).map_err(|e| ProtocolError(format!("{file}: {e}")))?;
         Self::from_json(&text, &file)
     }
 
@@ -392,11 +327,7 @@ mod tests {
     use super::*;
 
     fn ids(p: &Protocol, block: u32) -> Vec<u8> {
-        p.trials
-            .iter()
-            .filter(|t| t.block == block)
-            .map(|t| t.object.number())
-            .collect()
+        p.trials.iter().filter(|t| t.block == block).map(|t| t.object.number()).collect()
     }
 
     #[test]
@@ -407,16 +338,9 @@ mod tests {
             assert_eq!(ids(&p, b), (1..=10).collect::<Vec<u8>>());
         }
         let t = &p.trials[11];
-        assert_eq!(
-            (t.block, t.trial, t.scene, t.place),
-            (2, 2, SceneId::Phase1(2), 1)
-        );
+        assert_eq!((t.block, t.trial, t.scene, t.place), (2, 2, SceneId::Phase1(2), 1));
         assert_eq!(t.expected_grasp, GraspType::Lateral);
-        assert!(
-            p.trials
-                .iter()
-                .all(|t| t.phase == 1 && t.scene_letter.is_none())
-        );
+        assert!(p.trials.iter().all(|t| t.phase == 1 && t.scene_letter.is_none()));
     }
 
     #[test]
@@ -429,40 +353,21 @@ mod tests {
         for b in 1..=3 {
             let block: Vec<&PlannedTrial> = p.trials.iter().filter(|t| t.block == b).collect();
             for scene in block.chunks(4) {
-                assert!(
-                    scene.iter().all(|t| t.scene == scene[0].scene),
-                    "a scene stays together"
-                );
-                assert_eq!(
-                    scene.iter().map(|t| t.place).collect::<Vec<_>>(),
-                    vec![1, 2, 3, 4]
-                );
+                assert!(scene.iter().all(|t| t.scene == scene[0].scene), "a scene stays together");
+                assert_eq!(scene.iter().map(|t| t.place).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
             }
         }
         assert_eq!(p, phase2(3).unwrap(), "deterministic");
         // Some seed gives different orders in different blocks and from another seed.
         let orders = |p: &Protocol| -> Vec<Vec<SceneId>> {
-            (1..=3)
-                .map(|b| {
-                    p.trials
-                        .iter()
-                        .filter(|t| t.block == b)
-                        .step_by(4)
-                        .map(|t| t.scene)
-                        .collect()
-                })
-                .collect()
+            (1..=3).map(|b| p.trials.iter().filter(|t| t.block == b).step_by(4).map(|t| t.scene).collect()).collect()
         };
         let o = orders(&p);
         assert!(o[0] != o[1] || o[1] != o[2]);
         assert!((0..20).any(|s| orders(&phase2(s).unwrap()) != o));
         // Scene A: 11 (A1), 02 (A2), 03 (A3), 12 (A4).
-        let a: Vec<u8> = p
-            .trials
-            .iter()
-            .filter(|t| t.block == 1 && t.scene == SceneId::Phase2('A'))
-            .map(|t| t.object.number())
-            .collect();
+        let a: Vec<u8> =
+            p.trials.iter().filter(|t| t.block == 1 && t.scene == SceneId::Phase2('A')).map(|t| t.object.number()).collect();
         assert_eq!(a, vec![11, 2, 3, 12]);
     }
 
@@ -475,42 +380,20 @@ mod tests {
         assert_eq!(ids(&p, 2), vec![2, 4, 7, 15, 6, 16]);
         assert_eq!(p.trials[1].scene_letter.as_deref(), Some("B"));
         assert!(p.trials.iter().all(|t| t.phase == 3));
-        let shuffled =
-            Protocol::from_json(&text.replace("\"none\"", "\"items\""), "p.json").unwrap();
+        let shuffled = Protocol::from_json(&text.replace("\"none\"", "\"items\""), "p.json").unwrap();
         let mut sorted = ids(&shuffled, 1);
         sorted.sort_unstable();
         assert_eq!(sorted, vec![2, 4, 6, 7, 15, 16]);
         for (bad, want) in [
-            (
-                r#"{"blocks": 0, "items": [{"object": "01"}]}"#,
-                "p.json: field blocks",
-            ),
+            (r#"{"blocks": 0, "items": [{"object": "01"}]}"#, "p.json: field blocks"),
             (r#"{"blocks": 1, "items": []}"#, "field items is empty"),
-            (
-                r#"{"blocks": 1, "items": [{"object": "12"}]}"#,
-                "items[0].object = \"12\" has no Phase I",
-            ),
-            (
-                r#"{"blocks": 1, "items": [{"object": "1x"}]}"#,
-                "items[0].object",
-            ),
-            (
-                r#"{"blocks": 1, "items": [{"object": "01"}, {"scene": "E"}]}"#,
-                "items[1].scene = \"E\"",
-            ),
-            (
-                r#"{"blocks": 1, "items": [{"scene": "A", "place": 5}]}"#,
-                "items[0].place = 5",
-            ),
-            (
-                r#"{"blocks": 1, "items": [{"object": "01", "scene": "A"}]}"#,
-                "both object and scene",
-            ),
+            (r#"{"blocks": 1, "items": [{"object": "12"}]}"#, "items[0].object = \"12\" has no Phase I"),
+            (r#"{"blocks": 1, "items": [{"object": "1x"}]}"#, "items[0].object"),
+            (r#"{"blocks": 1, "items": [{"object": "01"}, {"scene": "E"}]}"#, "items[1].scene = \"E\""),
+            (r#"{"blocks": 1, "items": [{"scene": "A", "place": 5}]}"#, "items[0].place = 5"),
+            (r#"{"blocks": 1, "items": [{"object": "01", "scene": "A"}]}"#, "both object and scene"),
             (r#"{"blocks": 1, "items": [{}]}"#, "needs object or scene"),
-            (
-                r#"{"blocks": 1, "items": [{"objekt": "01"}]}"#,
-                "unknown field `objekt`",
-            ),
+            (r#"{"blocks": 1, "items": [{"objekt": "01"}]}"#, "unknown field `objekt`"),
             (r#"{"items": []}"#, "missing field `blocks`"),
         ] {
             let e = Protocol::from_json(bad, "p.json").unwrap_err().0;

@@ -61,20 +61,8 @@ pub struct TrialSession {
 impl TrialSession {
     /// A session of `subject` over `protocol`, at its first trial.
     pub fn new(subject: &str, protocol: Protocol) -> Self {
-        let state = if protocol.trials.is_empty() {
-            SessionState::Finished
-        } else {
-            SessionState::Ready
-        };
-        Self {
-            subject: subject.to_string(),
-            protocol,
-            current: 0,
-            state,
-            takeover: None,
-            session_start: None,
-            rows: Vec::new(),
-        }
+        let state = if protocol.trials.is_empty() { SessionState::Finished } else { SessionState::Ready };
+        Self { subject: subject.to_string(), protocol, current: 0, state, takeover: None, session_start: None, rows: Vec::new() }
     }
 
     /// When the first trial was started (the origin of the rows' `t_start_s` / `t_end_s`).
@@ -104,11 +92,7 @@ impl TrialSession {
 
     /// The rows that enter the analysis: the newest row of each planned trial.
     pub fn records_for_analysis(&self) -> Vec<TrialRecord> {
-        self.rows
-            .iter()
-            .filter(|r| !r.superseded)
-            .map(|r| r.record.clone())
-            .collect()
+        self.rows.iter().filter(|r| !r.superseded).map(|r| r.record.clone()).collect()
     }
 
     /// Seconds the timer has run at `now`; `None` when it does not run.
@@ -124,10 +108,7 @@ impl TrialSession {
         if self.state == SessionState::Ready {
             self.session_start.get_or_insert(now);
             self.takeover = None;
-            self.state = SessionState::Running {
-                started: now,
-                grasped: false,
-            };
+            self.state = SessionState::Running { started: now, grasped: false };
         }
     }
 
@@ -142,14 +123,9 @@ impl TrialSession {
     /// The hand's grip force at `now`. Returns true when this stopped the timer (the loss of
     /// contact force after a grasp: the moment to beep).
     pub fn contact_force(&mut self, now: Timestamp, force_n: f32) -> bool {
-        let SessionState::Running { started, grasped } = self.state else {
-            return false;
-        };
+        let SessionState::Running { started, grasped } = self.state else { return false };
         if !grasped && force_n >= HOLD_FORCE_N {
-            self.state = SessionState::Running {
-                started,
-                grasped: true,
-            };
+            self.state = SessionState::Running { started, grasped: true };
             false
         } else if grasped && force_n < HOLD_FORCE_N {
             self.record(started, now, true);
@@ -187,9 +163,7 @@ impl TrialSession {
     }
 
     fn record(&mut self, started: Timestamp, now: Timestamp, success: bool) {
-        let Some(plan) = self.protocol.trials.get(self.current).cloned() else {
-            return;
-        };
+        let Some(plan) = self.protocol.trials.get(self.current).cloned() else { return };
         let origin = self.session_start.unwrap_or(started);
         let record = TrialRecord {
             subject: self.subject.clone(),
@@ -210,15 +184,10 @@ impl TrialSession {
         for r in self.rows.iter_mut().filter(|r| r.planned == self.current) {
             r.superseded = true;
         }
-        self.rows.push(SessionRow {
-            record,
-            planned: self.current,
-            superseded: false,
-        });
+        self.rows.push(SessionRow { record, planned: self.current, superseded: false });
         self.takeover = None;
         // The next trial is the first planned one without a row.
-        let next =
-            (0..self.protocol.trials.len()).find(|i| !self.rows.iter().any(|r| r.planned == *i));
+        let next = (0..self.protocol.trials.len()).find(|i| !self.rows.iter().any(|r| r.planned == *i));
         match next {
             Some(i) => {
                 self.current = i;
@@ -252,20 +221,11 @@ mod tests {
         assert_eq!(s.elapsed_secs(t(11.5)), Some(1.5));
         s.takeover(t(13.0), GraspType::Palmar);
         s.takeover(t(13.5), GraspType::Lateral);
-        assert!(
-            !s.contact_force(t(14.0), 2.0),
-            "below the holding force: not grasped yet"
-        );
+        assert!(!s.contact_force(t(14.0), 2.0), "below the holding force: not grasped yet");
         assert!(!s.contact_force(t(14.5), 30.0));
-        assert!(
-            s.contact_force(t(18.25), 1.0),
-            "loss of contact force stops the timer"
-        );
+        assert!(s.contact_force(t(18.25), 1.0), "loss of contact force stops the timer");
         let r = &s.rows()[0].record;
-        assert_eq!(
-            (r.tat_s, r.takeover_s, r.grasp_at_takeover),
-            (8.25, Some(3.0), Some(GraspType::Palmar))
-        );
+        assert_eq!((r.tat_s, r.takeover_s, r.grasp_at_takeover), (8.25, Some(3.0), Some(GraspType::Palmar)));
         assert!(r.success && r.trial == 1 && r.t_start_s == 0.0 && r.t_end_s == 8.25);
         assert_eq!(s.state(), SessionState::Ready);
         assert_eq!(s.current().unwrap().object.number(), 2);
@@ -281,11 +241,7 @@ mod tests {
         assert_eq!(s.current().unwrap().trial, 1, "redo runs trial 1 again");
         s.start(t(10.0));
         s.abort();
-        assert_eq!(
-            (s.rows().len(), s.state()),
-            (1, SessionState::Ready),
-            "abort records nothing"
-        );
+        assert_eq!((s.rows().len(), s.state()), (1, SessionState::Ready), "abort records nothing");
         s.start(t(20.0));
         s.contact_force(t(21.0), 10.0);
         s.contact_force(t(27.0), 0.0);
@@ -299,8 +255,7 @@ mod tests {
 
     #[test]
     fn the_session_finishes_after_the_last_trial() {
-        let p =
-            Protocol::from_json(r#"{"blocks": 1, "items": [{"object": "04"}]}"#, "p.json").unwrap();
+        let p = Protocol::from_json(r#"{"blocks": 1, "items": [{"object": "04"}]}"#, "p.json").unwrap();
         let mut s = TrialSession::new("S02", p);
         s.start(t(1.0));
         s.fail(t(2.0));

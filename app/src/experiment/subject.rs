@@ -103,22 +103,10 @@ pub struct SubjectParams {
 impl Default for SubjectParams {
     fn default() -> Self {
         Self {
-            reaction_secs: PracticeCurve {
-                novice: 0.6,
-                expert: 0.30,
-            },
-            movement_scale: PracticeCurve {
-                novice: 1.87,
-                expert: 0.92,
-            },
-            confirm_secs: PracticeCurve {
-                novice: 1.2,
-                expert: 0.3,
-            },
-            aim_sd_m: PracticeCurve {
-                novice: 0.020,
-                expert: 0.007,
-            },
+            reaction_secs: PracticeCurve { novice: 0.6, expert: 0.30 },
+            movement_scale: PracticeCurve { novice: 1.87, expert: 0.92 },
+            confirm_secs: PracticeCurve { novice: 1.2, expert: 0.3 },
+            aim_sd_m: PracticeCurve { novice: 0.020, expert: 0.007 },
             sway_m: 0.003,
             sway_hz: [0.3, 0.8],
             tau_trials: 30.0,
@@ -160,16 +148,8 @@ impl Subject {
         let aim_factor = lognormal(params.skill_sd);
         let confirm_factor = lognormal(params.skill_sd);
         let tau_trials = params.tau_trials * (params.tau_sd * rng.gaussian()).exp();
-        let sway_hz =
-            rng.uniform_range(f64::from(params.sway_hz[0]), f64::from(params.sway_hz[1])) as f32;
-        Self {
-            id: format!("S{:02}", k + 1),
-            tau_trials,
-            speed_factor,
-            aim_factor,
-            confirm_factor,
-            sway_hz,
-        }
+        let sway_hz = rng.uniform_range(f64::from(params.sway_hz[0]), f64::from(params.sway_hz[1])) as f32;
+        Self { id: format!("S{:02}", k + 1), tau_trials, speed_factor, aim_factor, confirm_factor, sway_hz }
     }
 
     /// The scripted user for this subject's `n`-th trial (from 1), drawing the trial's own
@@ -190,18 +170,12 @@ impl Subject {
         // |N(0, sd)| in a random direction (a 2-D Gaussian error would be Rayleigh-distributed;
         // the half-normal keeps the same sd per direction and is simpler to reason about).
         let magnitude = (aim_sd * rng.gaussian()).abs();
-        let phase = [
-            rng.uniform_range(0.0, std::f64::consts::TAU) as f32,
-            rng.uniform_range(0.0, std::f64::consts::TAU) as f32,
-        ];
+        let phase = [rng.uniform_range(0.0, std::f64::consts::TAU) as f32, rng.uniform_range(0.0, std::f64::consts::TAU) as f32];
         UserParams {
             reaction_secs: params.reaction_secs.at(n, a) * trial_factor,
             movement_scale: params.movement_scale.at(n, a) * self.speed_factor * trial_factor,
             settle_secs: params.confirm_secs.at(n, a) * self.confirm_factor,
-            aim_offset_m: [
-                (magnitude * direction.cos()) as f32,
-                (magnitude * direction.sin()) as f32,
-            ],
+            aim_offset_m: [(magnitude * direction.cos()) as f32, (magnitude * direction.sin()) as f32],
             aim_sway_m: params.sway_m,
             aim_sway_hz: self.sway_hz,
             aim_sway_phase_rad: phase,
@@ -219,19 +193,10 @@ mod tests {
 
     #[test]
     fn practice_curve_falls_from_novice_to_expert() {
-        let c = PracticeCurve {
-            novice: 2.0,
-            expert: 1.0,
-        };
+        let c = PracticeCurve { novice: 2.0, expert: 1.0 };
         assert!((c.at(1, 30.0) - 2.0).abs() < 1e-12);
-        assert!(
-            (c.at(0, 30.0) - 2.0).abs() < 1e-12,
-            "n = 0 counts as the first trial"
-        );
-        assert!(
-            (c.at(31, 30.0) - (1.0 + (-1f64).exp())).abs() < 1e-12,
-            "one time constant"
-        );
+        assert!((c.at(0, 30.0) - 2.0).abs() < 1e-12, "n = 0 counts as the first trial");
+        assert!((c.at(31, 30.0) - (1.0 + (-1f64).exp())).abs() < 1e-12, "one time constant");
         let later: Vec<f64> = [2, 10, 50, 1000].iter().map(|&n| c.at(n, 30.0)).collect();
         assert!(later.windows(2).all(|w| w[1] < w[0]));
         assert!(later[3] > 1.0 && later[3] < 1.001);
@@ -248,22 +213,8 @@ mod tests {
         assert_ne!(a, c);
         assert_eq!(c.id, "S02");
         let base = UserParams::default();
-        let u1 = a.user_for_trial(
-            1,
-            GraspType::Lateral,
-            34.0,
-            &p,
-            &base,
-            &mut SeededRng::new(1),
-        );
-        let u50 = a.user_for_trial(
-            50,
-            GraspType::Lateral,
-            34.0,
-            &p,
-            &base,
-            &mut SeededRng::new(1),
-        );
+        let u1 = a.user_for_trial(1, GraspType::Lateral, 34.0, &p, &base, &mut SeededRng::new(1));
+        let u50 = a.user_for_trial(50, GraspType::Lateral, 34.0, &p, &base, &mut SeededRng::new(1));
         assert!(u50.movement_scale < u1.movement_scale && u50.settle_secs < u1.settle_secs);
         assert!(u50.reaction_secs < u1.reaction_secs);
         let e = |u: &UserParams| u.aim_offset_m[0].hypot(u.aim_offset_m[1]);

@@ -49,15 +49,8 @@ pub enum PanelSide {
 
 impl PanelId {
     /// All sections in display order.
-    pub const ALL: [Self; 7] = [
-        Self::Source,
-        Self::Perception,
-        Self::Decision,
-        Self::Hand,
-        Self::Control,
-        Self::Emg,
-        Self::Experiment,
-    ];
+    pub const ALL: [Self; 7] =
+        [Self::Source, Self::Perception, Self::Decision, Self::Hand, Self::Control, Self::Emg, Self::Experiment];
 
     /// Section title.
     pub fn title(self) -> &'static str {
@@ -205,12 +198,7 @@ pub struct AppState {
 
 impl Default for AppState {
     fn default() -> Self {
-        Self {
-            show_left: true,
-            show_right: true,
-            show_depth_inset: true,
-            viewport: ViewportState::default(),
-        }
+        Self { show_left: true, show_right: true, show_depth_inset: true, viewport: ViewportState::default() }
     }
 }
 
@@ -230,12 +218,7 @@ pub struct ShellParams {
 
 impl Default for ShellParams {
     fn default() -> Self {
-        Self {
-            side_panel_px: 260.0,
-            stop_text_px: 18.0,
-            depth_inset_px: 212.0,
-            timeline_px: 150.0,
-        }
+        Self { side_panel_px: 260.0, stop_text_px: 18.0, depth_inset_px: 212.0, timeline_px: 150.0 }
     }
 }
 
@@ -253,10 +236,7 @@ pub struct DorsalApp {
 
 impl std::fmt::Debug for DorsalApp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("DorsalApp")
-            .field("state", &self.state)
-            .field("viewport", &self.viewport)
-            .finish_non_exhaustive()
+        f.debug_struct("DorsalApp").field("state", &self.state).field("viewport", &self.viewport).finish_non_exhaustive()
     }
 }
 
@@ -264,18 +244,9 @@ impl DorsalApp {
     /// Builds the app: restores the saved state and sets up the viewport on eframe's wgpu
     /// render state (if there is one).
     pub fn new(cc: &eframe::CreationContext<'_>, backend: Box<dyn Backend>) -> Self {
-        let state: AppState = cc
-            .storage
-            .and_then(|s| eframe::get_value(s, STATE_KEY))
-            .unwrap_or_default();
+        let state: AppState = cc.storage.and_then(|s| eframe::get_value(s, STATE_KEY)).unwrap_or_default();
         let viewport = Viewport::new(cc.wgpu_render_state.as_ref(), state.viewport);
-        Self {
-            state,
-            params: ShellParams::default(),
-            viewport,
-            backend,
-            show_about: false,
-        }
+        Self { state, params: ShellParams::default(), viewport, backend, show_about: false }
     }
 
     /// The backend.
@@ -296,13 +267,7 @@ impl DorsalApp {
             i.events
                 .iter()
                 .filter_map(|e| match e {
-                    egui::Event::Key {
-                        key,
-                        pressed,
-                        repeat: false,
-                        modifiers,
-                        ..
-                    } => Some((*key, *pressed, *modifiers)),
+                    egui::Event::Key { key, pressed, repeat: false, modifiers, .. } => Some((*key, *pressed, *modifiers)),
                     _ => None,
                 })
                 .collect()
@@ -335,17 +300,10 @@ impl DorsalApp {
             });
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
                 let stop = egui::Button::new(
-                    RichText::new("STOP")
-                        .strong()
-                        .size(self.params.stop_text_px)
-                        .color(Color32::WHITE),
+                    RichText::new("STOP").strong().size(self.params.stop_text_px).color(Color32::WHITE),
                 )
                 .fill(Color32::from_rgb(200, 30, 30));
-                if ui
-                    .add(stop)
-                    .on_hover_text("Stop the hand and automatic control")
-                    .clicked()
-                {
+                if ui.add(stop).on_hover_text("Stop the hand and automatic control").clicked() {
                     self.backend.stop();
                 }
             });
@@ -353,22 +311,15 @@ impl DorsalApp {
     }
 
     fn side_ui(&mut self, ui: &mut egui::Ui, side: PanelSide) {
-        let panels: Vec<PanelId> = self
-            .backend
-            .panels()
-            .into_iter()
-            .filter(|p| p.side() == side)
-            .collect();
+        let panels: Vec<PanelId> = self.backend.panels().into_iter().filter(|p| p.side() == side).collect();
         egui::ScrollArea::vertical().show(ui, |ui| {
             if panels.is_empty() {
                 ui.weak("Nothing here yet.");
             }
             for panel in panels {
-                egui::CollapsingHeader::new(panel.title())
-                    .default_open(true)
-                    .show(ui, |ui| {
-                        self.backend.panel_ui(ui, panel);
-                    });
+                egui::CollapsingHeader::new(panel.title()).default_open(true).show(ui, |ui| {
+                    self.backend.panel_ui(ui, panel);
+                });
             }
         });
     }
@@ -376,11 +327,7 @@ impl DorsalApp {
     fn status_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             let status = self.backend.status();
-            ui.label(if status.is_empty() {
-                "Ready".to_owned()
-            } else {
-                status
-            });
+            ui.label(if status.is_empty() { "Ready".to_owned() } else { status });
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
                 let scene = self.backend.scene();
                 ui.label(format!("{} points", scene.points.len()));
@@ -397,17 +344,14 @@ impl DorsalApp {
 
     fn about_ui(&mut self, ctx: &egui::Context) {
         let backend = &mut self.backend;
-        egui::Window::new("Mouse and keys")
-            .open(&mut self.show_about)
-            .resizable(false)
-            .show(ctx, |ui| {
-                ui.strong("Viewport");
-                ui.label("Left drag: orbit. Right or middle drag, or Shift + left drag: pan.");
-                ui.label("Wheel: zoom. Double click: look at the point under the cursor.");
-                ui.label("Measure: click two points; the distance is shown in millimetres.");
-                ui.label("Other keys go to the app (for example E and F for EMG emulation).");
-                backend.help_ui(ui);
-            });
+        egui::Window::new("Mouse and keys").open(&mut self.show_about).resizable(false).show(ctx, |ui| {
+            ui.strong("Viewport");
+            ui.label("Left drag: orbit. Right or middle drag, or Shift + left drag: pan.");
+            ui.label("Wheel: zoom. Double click: look at the point under the cursor.");
+            ui.label("Measure: click two points; the distance is shown in millimetres.");
+            ui.label("Other keys go to the app (for example E and F for EMG emulation).");
+            backend.help_ui(ui);
+        });
     }
 
     /// Draws one frame (the body of [`eframe::App::ui`], usable without an eframe frame).

@@ -32,12 +32,7 @@ pub struct BeepParams {
 
 impl Default for BeepParams {
     fn default() -> Self {
-        Self {
-            frequency_hz: 1000.0,
-            duration_secs: 0.2,
-            fade_secs: 0.01,
-            amplitude: 0.25,
-        }
+        Self { frequency_hz: 1000.0, duration_secs: 0.2, fade_secs: 0.01, amplitude: 0.25 }
     }
 }
 
@@ -51,16 +46,8 @@ pub fn tone(params: &BeepParams, sample_rate_hz: u32) -> Vec<f32> {
         return Vec::new();
     }
     let n = (params.duration_secs * rate).round() as usize;
-    let fade = if params.fade_secs.is_finite() {
-        params.fade_secs.clamp(0.0, params.duration_secs / 2.0)
-    } else {
-        0.0
-    };
-    let level = if params.amplitude.is_finite() {
-        params.amplitude.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let fade = if params.fade_secs.is_finite() { params.fade_secs.clamp(0.0, params.duration_secs / 2.0) } else { 0.0 };
+    let level = if params.amplitude.is_finite() { params.amplitude.clamp(0.0, 1.0) } else { 0.0 };
     let omega = std::f32::consts::TAU * params.frequency_hz / rate;
     (0..n)
         .map(|i| {
@@ -102,14 +89,8 @@ impl Beeper {
         // One beep waiting is enough: stops closer together than a beep are one event.
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         let shared = Arc::clone(&status);
-        match std::thread::Builder::new()
-            .name("dorsal-beep".into())
-            .spawn(move || serve(&rx, &params, &shared))
-        {
-            Ok(_) => Self {
-                tx: Some(tx),
-                status,
-            },
+        match std::thread::Builder::new().name("dorsal-beep".into()).spawn(move || serve(&rx, &params, &shared)) {
+            Ok(_) => Self { tx: Some(tx), status },
             Err(e) => {
                 *status.lock().unwrap_or_else(PoisonError::into_inner) =
                     BeepStatus::Unavailable(format!("cannot start the beep thread: {e}"));
@@ -123,18 +104,13 @@ impl Beeper {
         if let Some(tx) = &self.tx
             && let Err(TrySendError::Disconnected(())) = tx.try_send(())
         {
-            self.set(BeepStatus::Unavailable(
-                "the beep thread has stopped".into(),
-            ));
+            self.set(BeepStatus::Unavailable("the beep thread has stopped".into()));
         }
     }
 
     /// What the beeper has done so far.
     pub fn status(&self) -> BeepStatus {
-        self.status
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+        self.status.lock().unwrap_or_else(PoisonError::into_inner).clone()
     }
 
     fn set(&self, s: BeepStatus) {
@@ -161,12 +137,8 @@ const DRAIN: Duration = Duration::from_millis(100);
 
 fn play(params: &BeepParams) -> Result<(), String> {
     let host = cpal::default_host();
-    let device = host
-        .default_output_device()
-        .ok_or_else(|| "no audio output device".to_string())?;
-    let supported = device
-        .default_output_config()
-        .map_err(|e| format!("audio output: {e}"))?;
+    let device = host.default_output_device().ok_or_else(|| "no audio output device".to_string())?;
+    let supported = device.default_output_config().map_err(|e| format!("audio output: {e}"))?;
     let format = supported.sample_format();
     let config: StreamConfig = supported.into();
     let samples: Arc<[f32]> = tone(params, config.sample_rate).into();
@@ -228,47 +200,16 @@ mod tests {
         assert!(early < 0.05, "the first millisecond is quiet: {early}");
         // 1000 Hz: 2 zero crossings per millisecond in the steady middle.
         let middle = &s[2_400..7_200];
-        let crossings = middle
-            .windows(2)
-            .filter(|w| (w[0] < 0.0) != (w[1] < 0.0))
-            .count();
-        assert!(
-            (190..=210).contains(&crossings),
-            "{crossings} crossings in 100 ms"
-        );
+        let crossings = middle.windows(2).filter(|w| (w[0] < 0.0) != (w[1] < 0.0)).count();
+        assert!((190..=210).contains(&crossings), "{crossings} crossings in 100 ms");
     }
 
     #[test]
     fn bad_tone_parameters_give_silence_not_a_panic() {
         assert!(tone(&BeepParams::default(), 0).is_empty());
-        assert!(
-            tone(
-                &BeepParams {
-                    duration_secs: f32::NAN,
-                    ..BeepParams::default()
-                },
-                48_000
-            )
-            .is_empty()
-        );
-        assert!(
-            tone(
-                &BeepParams {
-                    frequency_hz: -5.0,
-                    ..BeepParams::default()
-                },
-                48_000
-            )
-            .is_empty()
-        );
-        let loud = tone(
-            &BeepParams {
-                amplitude: 9.0,
-                fade_secs: f32::INFINITY,
-                ..BeepParams::default()
-            },
-            8_000,
-        );
+        assert!(tone(&BeepParams { duration_secs: f32::NAN, ..BeepParams::default() }, 48_000).is_empty());
+        assert!(tone(&BeepParams { frequency_hz: -5.0, ..BeepParams::default() }, 48_000).is_empty());
+        let loud = tone(&BeepParams { amplitude: 9.0, fade_secs: f32::INFINITY, ..BeepParams::default() }, 8_000);
         assert!(loud.iter().all(|v| v.abs() <= 1.0));
     }
 
@@ -299,30 +240,18 @@ mod tests {
     #[cfg(target_os = "linux")]
     #[test]
     fn a_beep_plays_through_alsa_on_its_null_device() {
-        let conf =
-            std::env::temp_dir().join(format!("dorsal-asound-null-{}.conf", std::process::id()));
-        std::fs::write(&conf, "pcm.!default {\n  type null\n}\n")
-            .expect("write the ALSA configuration");
+        let conf = std::env::temp_dir().join(format!("dorsal-asound-null-{}.conf", std::process::id()));
+        std::fs::write(&conf, "pcm.!default {\n  type null\n}\n").expect("write the ALSA configuration");
         let exe = std::env::current_exe().expect("the test binary");
         let out = std::process::Command::new(exe)
-            .args([
-                "gui::beep::tests::a_beep_is_played_or_reported_unavailable",
-                "--exact",
-            ])
+            .args(["gui::beep::tests::a_beep_is_played_or_reported_unavailable", "--exact"])
             .args(["--nocapture", "--test-threads=1"])
             .env("ALSA_CONFIG_PATH", &conf)
             .output()
             .expect("the test binary runs");
         let _ = std::fs::remove_file(&conf);
         let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "{stdout}{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        assert!(
-            stdout.contains("beep on this machine: Played(1)"),
-            "{stdout}"
-        );
+        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("beep on this machine: Played(1)"), "{stdout}");
     }
 }

@@ -20,8 +20,7 @@ use super::app::{Backend, DepthImageRef, PanelId, Repaint};
 use super::viewport::colors::{color_by_depth, color_by_segment, color_plain};
 use super::viewport::meshes::{HandModelParams, hand_model};
 use super::viewport::{
-    SceneCamera, SceneFrame, SceneLine, SceneMarker, ScenePoint, SceneShape, ShapeKind,
-    ViewportScene,
+    SceneCamera, SceneFrame, SceneLine, SceneMarker, ScenePoint, SceneShape, ShapeKind, ViewportScene,
 };
 
 /// How the demo colours its points.
@@ -144,10 +143,7 @@ impl Objects {
         if d.z.abs() > 1e-9 {
             let t = (self.table_z - o.z) / d.z;
             let p = o + d * t;
-            let inside = p.x >= self.table_min.x
-                && p.x <= self.table_max.x
-                && p.y >= self.table_min.y
-                && p.y <= self.table_max.y;
+            let inside = p.x >= self.table_min.x && p.x <= self.table_max.x && p.y >= self.table_min.y && p.y <= self.table_max.y;
             take(inside.then_some(t));
         }
         // Ball.
@@ -172,10 +168,7 @@ impl Objects {
         if d.z.abs() > 1e-9 {
             let t = (self.can_base.z + self.can_height - o.z) / d.z;
             let p = o + d * t;
-            take(
-                ((p.truncate() - self.can_base.truncate()).length() <= self.can_radius)
-                    .then_some(t),
-            );
+            take(((p.truncate() - self.can_base.truncate()).length() <= self.can_radius).then_some(t));
         }
         // Box: slab test in its frame.
         let inv = self.box_rot.inverse();
@@ -210,13 +203,7 @@ fn sample_surface(
     for _ in 0..n {
         let (p, normal) = sample(rng);
         let p = p + normal * (rng.gaussian() as f32 * noise_m);
-        out.push((
-            ScenePoint {
-                position_m: p.to_array(),
-                color: [255; 4],
-            },
-            label,
-        ));
+        out.push((ScenePoint { position_m: p.to_array(), color: [255; 4] }, label));
     }
 }
 
@@ -270,10 +257,7 @@ fn sample_cloud(obj: &Objects, params: &DemoParams) -> Vec<(ScenePoint, u32)> {
         let a = uniform(r, 0.0, std::f32::consts::TAU);
         let dir = Vec3::new(a.cos(), a.sin(), 0.0);
         if uniform(r, 0.0, side_area + cap_area) < side_area {
-            (
-                obj.can_base + dir * obj.can_radius + Vec3::Z * uniform(r, 0.0, obj.can_height),
-                dir,
-            )
+            (obj.can_base + dir * obj.can_radius + Vec3::Z * uniform(r, 0.0, obj.can_height), dir)
         } else {
             let rad = obj.can_radius * uniform(r, 0.0, 1.0).sqrt();
             (obj.can_base + dir * rad + Vec3::Z * obj.can_height, Vec3::Z)
@@ -294,9 +278,7 @@ fn sample_cloud(obj: &Objects, params: &DemoParams) -> Vec<(ScenePoint, u32)> {
 /// z forward) and world z up.
 fn looking_at(eye: Vec3, target: Vec3) -> Isometry3 {
     let z = (target - eye).try_normalize().unwrap_or(Vec3::Y);
-    let down = (-Vec3::Z - z * (-Vec3::Z).dot(z))
-        .try_normalize()
-        .unwrap_or_else(|| z.any_orthonormal_vector());
+    let down = (-Vec3::Z - z * (-Vec3::Z).dot(z)).try_normalize().unwrap_or_else(|| z.any_orthonormal_vector());
     let x = down.cross(z);
     Isometry3::new(Quat::from_mat3(&Mat3::from_cols(x, down, z)), eye)
 }
@@ -344,19 +326,9 @@ impl DemoBackend {
         let cloud = sample_cloud(&objects, &params);
         let labels = cloud.iter().map(|&(_, l)| l).collect();
         let points = cloud.into_iter().map(|(p, _)| p).collect();
-        let label_names = BTreeMap::from([
-            (TABLE, "table".to_owned()),
-            (BOX, "box".to_owned()),
-            (CAN, "can".to_owned()),
-            (BALL, "ball".to_owned()),
-        ]);
-        let scene = ViewportScene {
-            generation: 1,
-            points,
-            label_names,
-            overlay_generation: 1,
-            ..Default::default()
-        };
+        let label_names =
+            BTreeMap::from([(TABLE, "table".to_owned()), (BOX, "box".to_owned()), (CAN, "can".to_owned()), (BALL, "ball".to_owned())]);
+        let scene = ViewportScene { generation: 1, points, label_names, overlay_generation: 1, ..Default::default() };
         let mut demo = Self {
             params,
             objects,
@@ -386,8 +358,7 @@ impl DemoBackend {
 
     /// The camera pose for the current wrist angle.
     pub fn world_from_camera(&self) -> Isometry3 {
-        self.world_from_socket
-            * socket_from_camera(self.wrist_rad, &self.hand_params.wrist_range, &self.mount)
+        self.world_from_socket * socket_from_camera(self.wrist_rad, &self.hand_params.wrist_range, &self.mount)
     }
 
     /// The last key the demo received.
@@ -427,17 +398,9 @@ impl DemoBackend {
         let o = &self.objects;
         let world_from_camera = self.world_from_camera();
         let range = WristRange::default();
-        let hand = hand_model(
-            &self.world_from_socket,
-            self.wrist_rad,
-            self.aperture_mm,
-            self.grasp,
-            &self.hand_params,
-        );
+        let hand = hand_model(&self.world_from_socket, self.wrist_rad, self.aperture_mm, self.grasp, &self.hand_params);
         let world_from_hand = self.world_from_socket
-            * Isometry3::from_rotation(Quat::from_rotation_z(
-                range.clamp(self.wrist_rad) - range.pronation_max_rad,
-            ));
+            * Isometry3::from_rotation(Quat::from_rotation_z(range.clamp(self.wrist_rad) - range.pronation_max_rad));
         let mut shapes = hand;
         // The fitted model of the can: a little off, as RANSAC fits are (facts.md: small
         // cylinders come out about 1 cm large; here 2 mm radius, 4 mm length, 1.5 mm offset).
@@ -485,11 +448,7 @@ impl DemoBackend {
         let markers = sums
             .into_iter()
             .filter(|&(l, (_, n))| l != TABLE && n > 0)
-            .map(|(_, (s, n))| SceneMarker {
-                position_m: s / n as f32,
-                radius_m: 0.004,
-                color: [255, 255, 255, 255],
-            })
+            .map(|(_, (s, n))| SceneMarker { position_m: s / n as f32, radius_m: 0.004, color: [255, 255, 255, 255] })
             .collect();
         let lines = vec![SceneLine {
             a_m: world_from_camera.translation_m,
@@ -500,22 +459,11 @@ impl DemoBackend {
         self.scene.markers = markers;
         self.scene.lines = lines;
         self.scene.frames = vec![
-            SceneFrame {
-                world_from_frame: world_from_camera,
-                size_m: 0.05,
-                label: "camera".to_owned(),
-            },
-            SceneFrame {
-                world_from_frame: self.world_from_socket,
-                size_m: 0.05,
-                label: "socket".to_owned(),
-            },
+            SceneFrame { world_from_frame: world_from_camera, size_m: 0.05, label: "camera".to_owned() },
+            SceneFrame { world_from_frame: self.world_from_socket, size_m: 0.05, label: "socket".to_owned() },
         ];
         self.scene.world_from_hand = Some(world_from_hand);
-        self.scene.depth_camera = Some(SceneCamera {
-            world_from_camera,
-            intrinsics: self.intrinsics,
-        });
+        self.scene.depth_camera = Some(SceneCamera { world_from_camera, intrinsics: self.intrinsics });
         self.scene.overlay_generation += 1;
     }
 
@@ -599,21 +547,15 @@ impl Backend for DemoBackend {
                 let r = self.hand_params.wrist_range;
                 let mut wrist_deg = self.wrist_rad.to_degrees();
                 let wrist = ui.add(
-                    egui::Slider::new(
-                        &mut wrist_deg,
-                        -r.supination_max_rad.to_degrees()..=r.pronation_max_rad.to_degrees(),
-                    )
-                    .text("wrist deg"),
+                    egui::Slider::new(&mut wrist_deg, -r.supination_max_rad.to_degrees()..=r.pronation_max_rad.to_degrees())
+                        .text("wrist deg"),
                 );
                 if wrist.changed() {
                     self.wrist_rad = wrist_deg.to_radians();
                     self.dirty_hand = true;
                 }
                 let max = self.grasp.max_aperture_mm();
-                if ui
-                    .add(egui::Slider::new(&mut self.aperture_mm, 0.0..=max).text("aperture mm"))
-                    .changed()
-                {
+                if ui.add(egui::Slider::new(&mut self.aperture_mm, 0.0..=max).text("aperture mm")).changed() {
                     self.dirty_hand = true;
                 }
                 ui.horizontal(|ui| {
@@ -670,14 +612,8 @@ mod tests {
 
     #[test]
     fn demo_is_deterministic_and_labelled() {
-        let a = DemoBackend::new(DemoParams {
-            point_count: 2000,
-            ..Default::default()
-        });
-        let b = DemoBackend::new(DemoParams {
-            point_count: 2000,
-            ..Default::default()
-        });
+        let a = DemoBackend::new(DemoParams { point_count: 2000, ..Default::default() });
+        let b = DemoBackend::new(DemoParams { point_count: 2000, ..Default::default() });
         assert_eq!(a.scene.points, b.scene.points);
         assert_eq!(a.scene.points.len(), 2000);
         assert_eq!(a.scene.point_labels.len(), 2000);
@@ -688,18 +624,14 @@ mod tests {
 
     #[test]
     fn camera_sees_the_table_and_the_can() {
-        let demo = DemoBackend::new(DemoParams {
-            point_count: 1000,
-            ..Default::default()
-        });
+        let demo = DemoBackend::new(DemoParams { point_count: 1000, ..Default::default() });
         let intr = demo.intrinsics;
         assert_eq!(demo.depth_mm.len(), intr.pixel_count());
         let valid = demo.depth_mm.iter().filter(|&&z| z > 0).count();
         assert!(valid > intr.pixel_count() / 4, "{valid} pixels with depth");
         // The optical axis is aimed at the can's middle: the centre pixel sees it at about the
         // socket-to-can distance.
-        let centre =
-            demo.depth_mm[(intr.height_px / 2 * intr.width_px + intr.width_px / 2) as usize];
+        let centre = demo.depth_mm[(intr.height_px / 2 * intr.width_px + intr.width_px / 2) as usize];
         assert!((150..400).contains(&centre), "{centre} mm");
     }
 
@@ -712,10 +644,7 @@ mod tests {
 
     #[test]
     fn keys_open_and_close() {
-        let mut demo = DemoBackend::new(DemoParams {
-            point_count: 100,
-            ..Default::default()
-        });
+        let mut demo = DemoBackend::new(DemoParams { point_count: 100, ..Default::default() });
         let a0 = demo.aperture_mm;
         demo.on_key(egui::Key::E, true, egui::Modifiers::NONE);
         assert!((demo.aperture_mm - (a0 + 5.0)).abs() < 1e-4);

@@ -43,9 +43,7 @@ pub fn native_options() -> eframe::NativeOptions {
 /// Opens the window with the backend made by `make_backend` (given the egui context, so a
 /// backend fed by other threads can keep it to request repaints). Returns when the window
 /// closes.
-pub fn run_with(
-    make_backend: impl FnOnce(&egui::Context) -> Box<dyn Backend> + 'static,
-) -> anyhow::Result<()> {
+pub fn run_with(make_backend: impl FnOnce(&egui::Context) -> Box<dyn Backend> + 'static) -> anyhow::Result<()> {
     eframe::run_native(
         WINDOW_TITLE,
         native_options(),

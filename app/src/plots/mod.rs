@@ -114,10 +114,8 @@ impl Default for PlotParams {
 
 /// Colours of the series (the first ten of matplotlib's "tab10", a common colour-blind-aware
 /// qualitative palette).
-pub const PALETTE: [&str; 10] = [
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf",
-];
+pub const PALETTE: [&str; 10] =
+    ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
 
 /// Font family named in the SVG (loaded by [`raster`]; browsers fall back to sans-serif).
 pub const FONT_FAMILY: &str = "Ubuntu, sans-serif";
@@ -166,22 +164,11 @@ pub fn box_stats(values: &[f64]) -> Option<BoxStats> {
     let inside = v.iter().copied().filter(|x| (lo..=hi).contains(x));
     let whisker_low = inside.clone().fold(f64::INFINITY, f64::min).min(s.q1);
     let whisker_high = inside.fold(f64::NEG_INFINITY, f64::max).max(s.q3);
-    let mut outliers: Vec<f64> = v
-        .iter()
-        .copied()
-        .filter(|x| !(lo..=hi).contains(x))
-        .collect();
+    let mut outliers: Vec<f64> = v.iter().copied().filter(|x| !(lo..=hi).contains(x)).collect();
     outliers.sort_by(f64::total_cmp);
     // quantile() is the describe() definition; used here so both agree on the median.
     let median = quantile(&v, 0.5).unwrap_or(s.median);
-    Some(BoxStats {
-        q1: s.q1,
-        median,
-        q3: s.q3,
-        whisker_low,
-        whisker_high,
-        outliers,
-    })
+    Some(BoxStats { q1: s.q1, median, q3: s.q3, whisker_low, whisker_high, outliers })
 }
 
 /// "Nice" tick spacing (1, 2 or 5 times a power of ten) for about `target` ticks over `range`.
@@ -206,10 +193,7 @@ pub fn nice_step(range: f64, target: usize) -> f64 {
 
 /// Escapes text for XML.
 fn xml(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
 /// Brackets assigned to levels (0 = lowest) so that brackets on one level do not overlap;
@@ -222,18 +206,14 @@ fn stack_brackets(
     // Most significant first (kept when levels run out), then narrow spans.
     order.sort_by(|&i, &j| {
         let (a, b) = (&brackets[i], &brackets[j]);
-        a.3.total_cmp(&b.3)
-            .then((a.1 - a.0).total_cmp(&(b.1 - b.0)))
-            .then(i.cmp(&j))
+        a.3.total_cmp(&b.3).then((a.1 - a.0).total_cmp(&(b.1 - b.0))).then(i.cmp(&j))
     });
     let mut levels: Vec<Vec<(f32, f32)>> = Vec::new();
     let mut placed = Vec::new();
     let mut left_out = 0;
     for i in order {
         let (x0, x1, mark, _) = brackets[i];
-        let free = levels
-            .iter()
-            .position(|spans| spans.iter().all(|&(a, b)| x1 + 4.0 < a || x0 > b + 4.0));
+        let free = levels.iter().position(|spans| spans.iter().all(|&(a, b)| x1 + 4.0 < a || x0 > b + 4.0));
         let level = match free {
             Some(l) => l,
             None if levels.len() < max_levels => {
@@ -257,16 +237,8 @@ impl BoxPlot {
     fn layout_x(&self, params: &PlotParams) -> (Vec<Vec<f32>>, Vec<f32>, f32, f32) {
         let multi = self.groups.iter().any(|g| g.boxes.len() > 1);
         let total_boxes: usize = self.groups.iter().map(|g| g.boxes.len().max(1)).sum();
-        let gaps = if multi {
-            self.groups.len().saturating_sub(1) as f32 * params.group_gap_px
-        } else {
-            0.0
-        };
-        let mut slot = if multi {
-            params.multi_slot_px
-        } else {
-            params.single_slot_px
-        };
+        let gaps = if multi { self.groups.len().saturating_sub(1) as f32 * params.group_gap_px } else { 0.0 };
+        let mut slot = if multi { params.multi_slot_px } else { params.single_slot_px };
         let natural = total_boxes as f32 * slot + gaps;
         if natural < params.min_plot_width_px && total_boxes > 0 {
             slot = (params.min_plot_width_px - gaps) / total_boxes as f32;
@@ -278,11 +250,7 @@ impl BoxPlot {
         for g in &self.groups {
             let n = g.boxes.len().max(1);
             let start = x;
-            centres.push(
-                (0..g.boxes.len())
-                    .map(|i| start + (i as f32 + 0.5) * slot)
-                    .collect(),
-            );
+            centres.push((0..g.boxes.len()).map(|i| start + (i as f32 + 0.5) * slot).collect());
             group_centres.push(start + n as f32 * slot / 2.0);
             x += n as f32 * slot + if multi { params.group_gap_px } else { 0.0 };
         }
@@ -292,44 +260,14 @@ impl BoxPlot {
     /// The figure as an SVG document.
     pub fn to_svg(&self, params: &PlotParams) -> String {
         let (centres, group_centres, slot, plot_w) = self.layout_x(params);
-        let stats: Vec<Vec<Option<BoxStats>>> = self
-            .groups
-            .iter()
-            .map(|g| g.boxes.iter().map(|b| box_stats(&b.values)).collect())
-            .collect();
+        let stats: Vec<Vec<Option<BoxStats>>> =
+            self.groups.iter().map(|g| g.boxes.iter().map(|b| box_stats(&b.values)).collect()).collect();
         let all = stats.iter().flatten().flatten();
-        let data_min = all
-            .clone()
-            .map(|s| {
-                s.outliers
-                    .first()
-                    .copied()
-                    .unwrap_or(s.whisker_low)
-                    .min(s.whisker_low)
-            })
-            .fold(f64::INFINITY, f64::min);
-        let data_max = all
-            .map(|s| {
-                s.outliers
-                    .last()
-                    .copied()
-                    .unwrap_or(s.whisker_high)
-                    .max(s.whisker_high)
-            })
-            .fold(f64::NEG_INFINITY, f64::max);
-        let (data_min, data_max) = if data_min.is_finite() {
-            (data_min, data_max)
-        } else {
-            (0.0, 1.0)
-        };
+        let data_min = all.clone().map(|s| s.outliers.first().copied().unwrap_or(s.whisker_low).min(s.whisker_low)).fold(f64::INFINITY, f64::min);
+        let data_max = all.map(|s| s.outliers.last().copied().unwrap_or(s.whisker_high).max(s.whisker_high)).fold(f64::NEG_INFINITY, f64::max);
+        let (data_min, data_max) = if data_min.is_finite() { (data_min, data_max) } else { (0.0, 1.0) };
         // y from 0 (TAT is a duration) unless the data lie far above it.
-        let y_min = if data_min > 0.0 && data_min < 0.5 * data_max {
-            0.0
-        } else {
-            (data_min - 0.05 * (data_max - data_min).max(1e-9))
-                .max(0.0)
-                .min(data_min)
-        };
+        let y_min = if data_min > 0.0 && data_min < 0.5 * data_max { 0.0 } else { (data_min - 0.05 * (data_max - data_min).max(1e-9)).max(0.0).min(data_min) };
         let span = (data_max - y_min).max(1e-9);
 
         let marks: Vec<(f32, f32, &'static str, f64)> = self
@@ -345,10 +283,7 @@ impl BoxPlot {
         let (placed, left_out) = stack_brackets(&marks, params.max_bracket_levels);
         let levels = placed.iter().map(|p| p.0 + 1).max().unwrap_or(0);
         let step = span * params.bracket_step;
-        let y_max = data_max
-            + span * 0.04
-            + levels as f64 * step
-            + if levels > 0 { step * 0.3 } else { 0.0 };
+        let y_max = data_max + span * 0.04 + levels as f64 * step + if levels > 0 { step * 0.3 } else { 0.0 };
 
         let font = params.font_px;
         let legend = self.series.len() > 1;
@@ -510,11 +445,7 @@ impl BoxPlot {
 
 /// A tick label with as many decimals as the step needs.
 fn format_tick(v: f64, step: f64) -> String {
-    let decimals = if step >= 1.0 {
-        0
-    } else {
-        (-step.log10().floor()) as usize
-    };
+    let decimals = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
     format!("{v:.decimals$}")
 }
 
@@ -556,12 +487,7 @@ mod tests {
 
     #[test]
     fn brackets_stack_without_overlap_and_count_what_does_not_fit() {
-        let b = [
-            (0.0, 100.0, "*", 0.01),
-            (10.0, 20.0, "**", 0.001),
-            (30.0, 40.0, "*", 0.02),
-            (0.0, 50.0, "*", 0.04),
-        ];
+        let b = [(0.0, 100.0, "*", 0.01), (10.0, 20.0, "**", 0.001), (30.0, 40.0, "*", 0.02), (0.0, 50.0, "*", 0.04)];
         let (placed, left_out) = stack_brackets(&b, 2);
         assert_eq!(left_out, 1);
         for (i, a) in placed.iter().enumerate() {
@@ -585,43 +511,20 @@ mod tests {
             groups: (1..=3)
                 .map(|b| BoxGroup {
                     label: format!("{b}"),
-                    boxes: vec![BoxEntry {
-                        series: 0,
-                        values: vec![10.0 - f64::from(b), 11.0, 9.5, 8.0],
-                    }],
+                    boxes: vec![BoxEntry { series: 0, values: vec![10.0 - f64::from(b), 11.0, 9.5, 8.0] }],
                 })
                 .collect(),
             brackets: vec![
-                Bracket {
-                    a: BoxRef { group: 0, entry: 0 },
-                    b: BoxRef { group: 2, entry: 0 },
-                    p: 0.004,
-                },
-                Bracket {
-                    a: BoxRef { group: 0, entry: 0 },
-                    b: BoxRef { group: 1, entry: 0 },
-                    p: 0.2,
-                },
-                Bracket {
-                    a: BoxRef { group: 0, entry: 0 },
-                    b: BoxRef { group: 9, entry: 0 },
-                    p: 0.001,
-                },
+                Bracket { a: BoxRef { group: 0, entry: 0 }, b: BoxRef { group: 2, entry: 0 }, p: 0.004 },
+                Bracket { a: BoxRef { group: 0, entry: 0 }, b: BoxRef { group: 1, entry: 0 }, p: 0.2 },
+                Bracket { a: BoxRef { group: 0, entry: 0 }, b: BoxRef { group: 9, entry: 0 }, p: 0.001 },
             ],
         };
         let svg = plot.to_svg(&PlotParams::default());
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
         assert!(svg.contains("A &amp; B") && svg.contains("TAT (s)"));
-        assert_eq!(
-            svg.matches("fill-opacity=\"0.3\"").count(),
-            3,
-            "three boxes, no legend"
-        );
-        assert_eq!(
-            svg.matches("<path").count(),
-            1,
-            "one significant bracket with a valid end"
-        );
+        assert_eq!(svg.matches("fill-opacity=\"0.3\"").count(), 3, "three boxes, no legend");
+        assert_eq!(svg.matches("<path").count(), 1, "one significant bracket with a valid end");
         assert!(svg.contains(">**</text>"));
     }
 }

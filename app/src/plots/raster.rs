@@ -26,9 +26,7 @@ pub const MAX_SIDE_PX: u32 = 16_384;
 
 /// Renders `svg` at `scale` (2.0 = twice the SVG's pixel size) to PNG bytes.
 pub fn svg_to_png(svg: &str, scale: f32) -> Result<Vec<u8>, RasterError> {
-    render_svg(svg, scale)?
-        .encode_png()
-        .map_err(|e| RasterError::Png(e.to_string()))
+    render_svg(svg, scale)?.encode_png().map_err(|e| RasterError::Png(e.to_string()))
 }
 
 /// Renders `svg` at `scale` to a premultiplied RGBA picture.
@@ -38,28 +36,15 @@ pub fn render_svg(svg: &str, scale: f32) -> Result<resvg::tiny_skia::Pixmap, Ras
     db.load_font_data(epaint_default_fonts::UBUNTU_LIGHT.to_vec());
     db.set_sans_serif_family("Ubuntu");
     options.font_family = "Ubuntu".to_string();
-    let tree =
-        resvg::usvg::Tree::from_str(svg, &options).map_err(|e| RasterError::Svg(e.to_string()))?;
+    let tree = resvg::usvg::Tree::from_str(svg, &options).map_err(|e| RasterError::Svg(e.to_string()))?;
     let size = tree.size();
-    let (width, height) = (
-        (size.width() * scale).ceil() as u32,
-        (size.height() * scale).ceil() as u32,
-    );
-    if !(scale.is_finite() && scale > 0.0)
-        || width == 0
-        || height == 0
-        || width > MAX_SIDE_PX
-        || height > MAX_SIDE_PX
+    let (width, height) = ((size.width() * scale).ceil() as u32, (size.height() * scale).ceil() as u32);
+    if !(scale.is_finite() && scale > 0.0) || width == 0 || height == 0 || width > MAX_SIDE_PX || height > MAX_SIDE_PX
     {
         return Err(RasterError::Size { width, height });
     }
-    let mut pixmap =
-        resvg::tiny_skia::Pixmap::new(width, height).ok_or(RasterError::Size { width, height })?;
-    resvg::render(
-        &tree,
-        resvg::tiny_skia::Transform::from_scale(scale, scale),
-        &mut pixmap.as_mut(),
-    );
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(width, height).ok_or(RasterError::Size { width, height })?;
+    resvg::render(&tree, resvg::tiny_skia::Transform::from_scale(scale, scale), &mut pixmap.as_mut());
     Ok(pixmap)
 }
 
@@ -78,18 +63,9 @@ mod tests {
         // The text was drawn: dark pixels where it stands, none at the right edge.
         let pixmap = render_svg(svg, 1.0).unwrap();
         let dark = |x: u32, y: u32| pixmap.pixel(x, y).is_some_and(|p| p.red() < 128);
-        assert!(
-            (2..28).any(|x| (4..16).any(|y| dark(x, y))),
-            "no glyph drawn"
-        );
+        assert!((2..28).any(|x| (4..16).any(|y| dark(x, y))), "no glyph drawn");
         assert!(!(36..40).any(|x| (0..20).any(|y| dark(x, y))));
-        assert!(matches!(
-            svg_to_png("not svg", 1.0),
-            Err(RasterError::Svg(_))
-        ));
-        assert!(matches!(
-            svg_to_png(svg, 0.0),
-            Err(RasterError::Size { .. })
-        ));
+        assert!(matches!(svg_to_png("not svg", 1.0), Err(RasterError::Svg(_))));
+        assert!(matches!(svg_to_png(svg, 0.0), Err(RasterError::Size { .. })));
     }
 }

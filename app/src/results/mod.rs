@@ -30,10 +30,7 @@ pub struct ResultsParams {
 
 impl Default for ResultsParams {
     fn default() -> Self {
-        Self {
-            plot: PlotParams::default(),
-            png_scale: 2.0,
-        }
+        Self { plot: PlotParams::default(), png_scale: 2.0 }
     }
 }
 
@@ -50,19 +47,10 @@ pub fn phase_name(phase: u32) -> String {
 /// Y-axis label of every figure.
 pub const TAT_LABEL: &str = "TAT (s)";
 
-fn block_brackets(
-    tests: &[BlockPairTest],
-    index_of: impl Fn(u32) -> Option<BoxRef>,
-) -> Vec<Bracket> {
+fn block_brackets(tests: &[BlockPairTest], index_of: impl Fn(u32) -> Option<BoxRef>) -> Vec<Bracket> {
     tests
         .iter()
-        .filter_map(|t| {
-            Some(Bracket {
-                a: index_of(t.a)?,
-                b: index_of(t.b)?,
-                p: t.p_bonferroni?,
-            })
-        })
+        .filter_map(|t| Some(Bracket { a: index_of(t.a)?, b: index_of(t.b)?, p: t.p_bonferroni? }))
         .collect()
 }
 
@@ -75,26 +63,14 @@ pub fn blocks_figure(phase: &PhaseAnalysis) -> BoxPlot {
             label: b.to_string(),
             boxes: vec![BoxEntry {
                 series: 0,
-                values: phase
-                    .subject_blocks
-                    .iter()
-                    .filter(|s| s.block == b)
-                    .map(|s| s.median_s)
-                    .collect(),
+                values: phase.subject_blocks.iter().filter(|s| s.block == b).map(|s| s.median_s).collect(),
             }],
         })
         .collect();
-    let index_of = |b: u32| {
-        blocks
-            .iter()
-            .position(|&x| x == b)
-            .map(|group| BoxRef { group, entry: 0 })
-    };
+    let index_of =
+        |b: u32| blocks.iter().position(|&x| x == b).map(|group| BoxRef { group, entry: 0 });
     BoxPlot {
-        title: format!(
-            "{}: each subject's median TAT per block",
-            phase_name(phase.phase)
-        ),
+        title: format!("{}: each subject's median TAT per block", phase_name(phase.phase)),
         x_label: "Block".into(),
         y_label: TAT_LABEL.into(),
         series: vec!["subjects".into()],
@@ -113,45 +89,27 @@ pub fn objects_by_block_figure(phase: &PhaseAnalysis) -> BoxPlot {
         let present: Vec<u32> = blocks
             .iter()
             .copied()
-            .filter(|&b| {
-                phase
-                    .object_blocks
-                    .iter()
-                    .any(|ob| ob.object == object && ob.block == b)
-            })
+            .filter(|&b| phase.object_blocks.iter().any(|ob| ob.object == object && ob.block == b))
             .collect();
         let boxes = present
             .iter()
             .filter_map(|&b| {
-                let ob = phase
-                    .object_blocks
-                    .iter()
-                    .find(|ob| ob.object == object && ob.block == b)?;
+                let ob = phase.object_blocks.iter().find(|ob| ob.object == object && ob.block == b)?;
                 Some(BoxEntry {
                     series: blocks.iter().position(|&x| x == b).unwrap_or(0),
                     values: ob.values_s.clone(),
                 })
             })
             .collect();
-        groups.push(BoxGroup {
-            label: object.to_string(),
-            boxes,
-        });
+        groups.push(BoxGroup { label: object.to_string(), boxes });
         if let Some(tests) = phase.object_block_tests.iter().find(|t| t.object == object) {
-            let index_of = |b: u32| {
-                present
-                    .iter()
-                    .position(|&x| x == b)
-                    .map(|entry| BoxRef { group: gi, entry })
-            };
+            let index_of =
+                |b: u32| present.iter().position(|&x| x == b).map(|entry| BoxRef { group: gi, entry });
             brackets.extend(block_brackets(&tests.wilcoxon, index_of));
         }
     }
     BoxPlot {
-        title: format!(
-            "{}: median TAT per object and block",
-            phase_name(phase.phase)
-        ),
+        title: format!("{}: median TAT per object and block", phase_name(phase.phase)),
         x_label: "Object".into(),
         y_label: TAT_LABEL.into(),
         series: blocks.iter().map(|b| format!("Block {b}")).collect(),
@@ -163,17 +121,10 @@ pub fn objects_by_block_figure(phase: &PhaseAnalysis) -> BoxPlot {
 /// Figure 8C/9C.
 pub fn objects_figure(phase: &PhaseAnalysis) -> BoxPlot {
     let objects: Vec<ObjectId> = phase.objects.iter().map(|o| o.object).collect();
-    let index_of = |o: ObjectId| {
-        objects
-            .iter()
-            .position(|&x| x == o)
-            .map(|group| BoxRef { group, entry: 0 })
-    };
+    let index_of =
+        |o: ObjectId| objects.iter().position(|&x| x == o).map(|group| BoxRef { group, entry: 0 });
     BoxPlot {
-        title: format!(
-            "{}: median TAT per object over all blocks",
-            phase_name(phase.phase)
-        ),
+        title: format!("{}: median TAT per object over all blocks", phase_name(phase.phase)),
         x_label: "Object".into(),
         y_label: TAT_LABEL.into(),
         series: vec!["subjects".into()],
@@ -182,22 +133,13 @@ pub fn objects_figure(phase: &PhaseAnalysis) -> BoxPlot {
             .iter()
             .map(|o| BoxGroup {
                 label: o.object.to_string(),
-                boxes: vec![BoxEntry {
-                    series: 0,
-                    values: o.values_s.clone(),
-                }],
+                boxes: vec![BoxEntry { series: 0, values: o.values_s.clone() }],
             })
             .collect(),
         brackets: phase
             .tukey_objects
             .iter()
-            .filter_map(|t| {
-                Some(Bracket {
-                    a: index_of(t.a)?,
-                    b: index_of(t.b)?,
-                    p: t.p?,
-                })
-            })
+            .filter_map(|t| Some(Bracket { a: index_of(t.a)?, b: index_of(t.b)?, p: t.p? }))
             .collect(),
     }
 }
@@ -209,11 +151,7 @@ pub fn phase_comparison_figure(analysis: &Analysis) -> Option<BoxPlot> {
     let phase = |n: u32| analysis.phases.iter().find(|p| p.phase == n);
     let (a, b) = (phase(pa)?, phase(pb)?);
     let values = |p: &PhaseAnalysis, o: ObjectId| {
-        p.objects
-            .iter()
-            .find(|x| x.object == o)
-            .map(|x| x.values_s.clone())
-            .unwrap_or_default()
+        p.objects.iter().find(|x| x.object == o).map(|x| x.values_s.clone()).unwrap_or_default()
     };
     let mut groups = Vec::new();
     let mut brackets = Vec::new();
@@ -221,36 +159,16 @@ pub fn phase_comparison_figure(analysis: &Analysis) -> Option<BoxPlot> {
         groups.push(BoxGroup {
             label: c.object.to_string(),
             boxes: vec![
-                BoxEntry {
-                    series: 0,
-                    values: values(a, c.object),
-                },
-                BoxEntry {
-                    series: 1,
-                    values: values(b, c.object),
-                },
+                BoxEntry { series: 0, values: values(a, c.object) },
+                BoxEntry { series: 1, values: values(b, c.object) },
             ],
         });
         if let Some(p) = c.p {
-            brackets.push(Bracket {
-                a: BoxRef {
-                    group: gi,
-                    entry: 0,
-                },
-                b: BoxRef {
-                    group: gi,
-                    entry: 1,
-                },
-                p,
-            });
+            brackets.push(Bracket { a: BoxRef { group: gi, entry: 0 }, b: BoxRef { group: gi, entry: 1 }, p });
         }
     }
     Some(BoxPlot {
-        title: format!(
-            "Median TAT per object: {} against {}",
-            phase_name(pa),
-            phase_name(pb)
-        ),
+        title: format!("Median TAT per object: {} against {}", phase_name(pa), phase_name(pb)),
         x_label: "Object".into(),
         y_label: TAT_LABEL.into(),
         series: vec![phase_name(pa), phase_name(pb)],
@@ -264,10 +182,7 @@ pub fn figures(analysis: &Analysis) -> Vec<(String, BoxPlot)> {
     let mut out = Vec::new();
     for p in &analysis.phases {
         out.push((format!("phase{}_blocks", p.phase), blocks_figure(p)));
-        out.push((
-            format!("phase{}_objects_by_block", p.phase),
-            objects_by_block_figure(p),
-        ));
+        out.push((format!("phase{}_objects_by_block", p.phase), objects_by_block_figure(p)));
         out.push((format!("phase{}_objects", p.phase), objects_figure(p)));
     }
     if let Some(f) = phase_comparison_figure(analysis) {
@@ -333,23 +248,12 @@ fn phase_markdown(out: &mut String, p: &PhaseAnalysis) {
     let blocks: Vec<u32> = p.blocks.iter().map(|b| b.block).collect();
     let _ = writeln!(out, "## {name}\n");
 
-    let _ = writeln!(
-        out,
-        "### Per subject per block (assessment 1, Figure {}A)\n",
-        7 + p.phase
-    );
-    let _ = writeln!(
-        out,
-        "Each subject's median TAT in each block, seconds; the last row is M{{IQR}} over subjects.\n"
-    );
+    let _ = writeln!(out, "### Per subject per block (assessment 1, Figure {}A)\n", 7 + p.phase);
+    let _ = writeln!(out, "Each subject's median TAT in each block, seconds; the last row is M{{IQR}} over subjects.\n");
     let header: Vec<String> = blocks.iter().map(|b| format!("block {b}")).collect();
     let _ = writeln!(out, "| subject | {} |", header.join(" | "));
     let _ = writeln!(out, "|---|{}", "---:|".repeat(blocks.len()));
-    let mut subjects: Vec<&str> = p
-        .subject_blocks
-        .iter()
-        .map(|s| s.subject.as_str())
-        .collect();
+    let mut subjects: Vec<&str> = p.subject_blocks.iter().map(|s| s.subject.as_str()).collect();
     subjects.dedup();
     for s in &subjects {
         let cells: Vec<String> = blocks
@@ -363,53 +267,24 @@ fn phase_markdown(out: &mut String, p: &PhaseAnalysis) {
             .collect();
         let _ = writeln!(out, "| {s} | {} |", cells.join(" | "));
     }
-    let cells: Vec<String> = p
-        .blocks
-        .iter()
-        .map(|b| format!("**{}**", m_iqr(b.median_s, b.iqr_s)))
-        .collect();
+    let cells: Vec<String> = p.blocks.iter().map(|b| format!("**{}**", m_iqr(b.median_s, b.iqr_s))).collect();
     let _ = writeln!(out, "| M{{IQR}} | {} |\n", cells.join(" | "));
 
     let _ = writeln!(out, "### Shapiro-Wilk (per-subject block medians)\n");
     let _ = writeln!(out, "| block | W | p | n |");
     let _ = writeln!(out, "|---|---:|---:|---:|");
     for s in &p.shapiro_blocks {
-        let _ = writeln!(
-            out,
-            "| {} | {} | {} | {} |",
-            s.block,
-            num(s.w, 4),
-            p_value(s.p),
-            s.n_subjects
-        );
+        let _ = writeln!(out, "| {} | {} | {} | {} |", s.block, num(s.w, 4), p_value(s.p), s.n_subjects);
     }
     let _ = writeln!(out);
-    let _ = writeln!(
-        out,
-        "### Friedman across blocks\n\n{}\n",
-        friedman_line(&p.friedman_blocks)
-    );
-    let _ = writeln!(
-        out,
-        "### Wilcoxon signed-rank between blocks, Bonferroni-corrected\n"
-    );
+    let _ = writeln!(out, "### Friedman across blocks\n\n{}\n", friedman_line(&p.friedman_blocks));
+    let _ = writeln!(out, "### Wilcoxon signed-rank between blocks, Bonferroni-corrected\n");
     wilcoxon_table(out, &p.wilcoxon_blocks);
     let _ = writeln!(out);
 
-    let _ = writeln!(
-        out,
-        "### Per object per block (assessment 2, Figure {}B)\n",
-        7 + p.phase
-    );
-    let _ = writeln!(
-        out,
-        "M{{IQR}} over subjects of each subject's median, seconds; Friedman across blocks per object; significant Wilcoxon pairs (Bonferroni).\n"
-    );
-    let _ = writeln!(
-        out,
-        "| object | {} | Friedman p | significant pairs |",
-        header.join(" | ")
-    );
+    let _ = writeln!(out, "### Per object per block (assessment 2, Figure {}B)\n", 7 + p.phase);
+    let _ = writeln!(out, "M{{IQR}} over subjects of each subject's median, seconds; Friedman across blocks per object; significant Wilcoxon pairs (Bonferroni).\n");
+    let _ = writeln!(out, "| object | {} | Friedman p | significant pairs |", header.join(" | "));
     let _ = writeln!(out, "|---|{}---:|---|", "---:|".repeat(blocks.len()));
     for o in &p.objects {
         let cells: Vec<String> = blocks
@@ -443,21 +318,11 @@ fn phase_markdown(out: &mut String, p: &PhaseAnalysis) {
     }
     let _ = writeln!(out);
 
-    let _ = writeln!(
-        out,
-        "### Per object over all blocks (assessment 3, Figure {}C)\n",
-        7 + p.phase
-    );
+    let _ = writeln!(out, "### Per object over all blocks (assessment 3, Figure {}C)\n", 7 + p.phase);
     let _ = writeln!(out, "| object | M{{IQR}} (s) | n |");
     let _ = writeln!(out, "|---|---:|---:|");
     for o in &p.objects {
-        let _ = writeln!(
-            out,
-            "| {} | {} | {} |",
-            o.object,
-            m_iqr(o.median_s, o.iqr_s),
-            o.n_subjects
-        );
+        let _ = writeln!(out, "| {} | {} | {} |", o.object, m_iqr(o.median_s, o.iqr_s), o.n_subjects);
     }
     let _ = writeln!(out);
     let _ = writeln!(out, "### Tukey HSD across objects\n");
@@ -501,22 +366,9 @@ pub fn markdown(analysis: &Analysis, extra: &[String]) -> String {
     }
     if let Some(first) = analysis.phase_comparison.first() {
         let [a, b] = first.phases;
-        let _ = writeln!(
-            out,
-            "## {} against {} (Figure 10)\n",
-            phase_name(a),
-            phase_name(b)
-        );
-        let _ = writeln!(
-            out,
-            "Wilcoxon signed-rank of each subject's median per object, paired by subject.\n"
-        );
-        let _ = writeln!(
-            out,
-            "| object | {} M{{IQR}} | {} M{{IQR}} | W | p | n | |",
-            phase_name(a),
-            phase_name(b)
-        );
+        let _ = writeln!(out, "## {} against {} (Figure 10)\n", phase_name(a), phase_name(b));
+        let _ = writeln!(out, "Wilcoxon signed-rank of each subject's median per object, paired by subject.\n");
+        let _ = writeln!(out, "| object | {} M{{IQR}} | {} M{{IQR}} | W | p | n | |", phase_name(a), phase_name(b));
         let _ = writeln!(out, "|---|---:|---:|---:|---:|---:|---|");
         let summary = |n: u32, o: ObjectId| {
             analysis
@@ -574,10 +426,7 @@ pub fn write_results(
         written.push(path);
         Ok(())
     };
-    write(
-        "results.json",
-        serde_json::to_string_pretty(analysis)?.as_bytes(),
-    )?;
+    write("results.json", serde_json::to_string_pretty(analysis)?.as_bytes())?;
     write("results.md", markdown(analysis, extra_markdown).as_bytes())?;
     for (stem, figure) in figures(analysis) {
         let svg = figure.to_svg(&params.plot);

@@ -58,9 +58,7 @@ pub struct Slot<T> {
 
 impl<T> Clone for Slot<T> {
     fn clone(&self) -> Self {
-        Self {
-            inner: Arc::clone(&self.inner),
-        }
+        Self { inner: Arc::clone(&self.inner) }
     }
 }
 
@@ -84,15 +82,8 @@ pub enum SlotWait<T> {
 impl<T> Slot<T> {
     /// An empty, open slot.
     pub fn new() -> Self {
-        let state = SlotState {
-            value: None,
-            seq: 0,
-            closed: false,
-            stats: ChannelStats::default(),
-        };
-        Self {
-            inner: Arc::new((Mutex::new(state), Condvar::new())),
-        }
+        let state = SlotState { value: None, seq: 0, closed: false, stats: ChannelStats::default() };
+        Self { inner: Arc::new((Mutex::new(state), Condvar::new())) }
     }
 
     /// Puts `value` in the slot, replacing an unread one, and wakes a waiting reader. Returns
@@ -142,10 +133,7 @@ impl<T> Slot<T> {
             if now >= deadline {
                 return SlotWait::TimedOut;
             }
-            s = cv
-                .wait_timeout(s, deadline - now)
-                .unwrap_or_else(PoisonError::into_inner)
-                .0;
+            s = cv.wait_timeout(s, deadline - now).unwrap_or_else(PoisonError::into_inner).0;
         }
     }
 
@@ -197,9 +185,7 @@ pub struct BoundedQueue<T> {
 
 impl<T> Clone for BoundedQueue<T> {
     fn clone(&self) -> Self {
-        Self {
-            inner: Arc::clone(&self.inner),
-        }
+        Self { inner: Arc::clone(&self.inner) }
     }
 }
 
@@ -296,10 +282,7 @@ mod tests {
             std::thread::sleep(Duration::from_millis(20));
             writer.publish(7);
         });
-        assert_eq!(
-            slot.wait_take(Duration::from_secs(5)),
-            SlotWait::Value(1, 7)
-        );
+        assert_eq!(slot.wait_take(Duration::from_secs(5)), SlotWait::Value(1, 7));
         t.join().expect("writer thread");
         let waiter = slot.clone();
         let t = std::thread::spawn(move || waiter.wait_take(Duration::from_secs(30)));

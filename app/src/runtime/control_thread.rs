@@ -19,9 +19,8 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use dorsal_core::control::{
-    ControlInputs, ControlOutput, Controller, ControllerParams, EmgCalibration,
-    EmgCalibrationParams, EmgNormalised, EmgProcessor, EmgSample, Mode, ModeCause, ModeEvent,
-    Reference, TrialSummary, TrialTimer,
+    ControlInputs, ControlOutput, Controller, ControllerParams, EmgCalibration, EmgCalibrationParams,
+    EmgNormalised, EmgProcessor, EmgSample, Mode, ModeCause, ModeEvent, Reference, TrialSummary, TrialTimer,
 };
 use dorsal_core::decision::FilteredDecision;
 use dorsal_core::hand::{HandState, VelocityCommand};
@@ -32,9 +31,7 @@ use dorsal_drivers::hand::LinkStats;
 
 use super::channels::Slot;
 use super::hand_backend::HandBackend;
-use super::messages::{
-    ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent,
-};
+use super::messages::{ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent};
 
 /// Shortest control period the thread runs at, seconds (10 kHz: far above any hand's rate; a
 /// smaller or invalid period is raised to it).
@@ -57,11 +54,7 @@ pub struct ControlParams {
 
 impl Default for ControlParams {
     fn default() -> Self {
-        Self {
-            controller: ControllerParams::default(),
-            emg_smoothing_window: 10,
-            period_secs: 0.01,
-        }
+        Self { controller: ControllerParams::default(), emg_smoothing_window: 10, period_secs: 0.01 }
     }
 }
 
@@ -79,10 +72,7 @@ pub fn calibrate_emg(params: &EmgSimParams, seed: u64) -> Result<EmgCalibration,
             .into_iter()
             .map(|counts| {
                 t += 1;
-                EmgSample {
-                    timestamp: Timestamp::from_ns(t * period_ns),
-                    counts,
-                }
+                EmgSample { timestamp: Timestamp::from_ns(t * period_ns), counts }
             })
             .collect()
     };
@@ -274,17 +264,13 @@ impl ControlStage {
         let fresh = link.poll_state();
         if let Some(state) = fresh {
             self.hand = Some(state);
-            let sample = EmgSample {
-                timestamp: state.timestamp,
-                counts: [state.emg_counts[0], state.emg_counts[1]],
-            };
+            let sample =
+                EmgSample { timestamp: state.timestamp, counts: [state.emg_counts[0], state.emg_counts[1]] };
             self.emg_latest = Some(self.emg.push(&sample));
         }
         if let Some(p) = perception {
             if let Some(r) = p.reference
-                && self
-                    .reference
-                    .is_none_or(|old| r.timestamp >= old.timestamp)
+                && self.reference.is_none_or(|old| r.timestamp >= old.timestamp)
             {
                 self.reference = Some(r);
             }
@@ -295,12 +281,7 @@ impl ControlStage {
         // A link the hand's states stopped coming over is down: whatever the controller's own
         // staleness check says at this instant, nothing but stop goes out while it is down.
         let link_down = self.link_up.is_some() && !link.stats().link_up;
-        let inputs = ControlInputs {
-            hand: self.hand,
-            reference: self.reference,
-            emg: self.emg_latest,
-            stop,
-        };
+        let inputs = ControlInputs { hand: self.hand, reference: self.reference, emg: self.emg_latest, stop };
         let mut output = self.controller.step(now, &inputs);
         if link_down {
             output.command = VelocityCommand::stop(now);
@@ -369,52 +350,43 @@ pub fn spawn_control_thread(
     mut observer: Option<TickObserver>,
 ) -> std::io::Result<JoinHandle<(ControlStage, HandBackend)>> {
     let p = stage.params().period_secs;
-    let period = Duration::from_secs_f64(if p.is_finite() {
-        p.max(MIN_PERIOD_SECS)
-    } else {
-        MIN_PERIOD_SECS
-    });
-    std::thread::Builder::new()
-        .name("dorsal-control".into())
-        .spawn(move || {
-            let mut next = Instant::now();
-            while !stop.load(Ordering::Acquire) {
-                if let Some((_, sim)) = channels.sim.latest() {
-                    backend.apply_sim(&sim);
-                }
-                let now = clock.now();
-                backend.advance(now);
-                let perception = channels.perception.latest().map(|(_, p)| p);
-                let estop = channels.emergency_stop.load(Ordering::Acquire);
-                let tick = stage.tick(now, &mut backend, perception.as_deref(), estop);
-                channels.snapshots.publish(tick.snapshot());
-                if let Some(o) = observer.as_mut() {
-                    o(&tick);
-                }
-                for e in tick.events() {
-                    channels.events.push(e);
-                }
-                next += period;
-                let now_i = Instant::now();
-                if next > now_i {
-                    std::thread::sleep(next - now_i);
-                } else {
-                    // Fell behind (a stalled machine): keep the rhythm from now, no burst of ticks.
-                    next = now_i;
-                }
+    let period =
+        Duration::from_secs_f64(if p.is_finite() { p.max(MIN_PERIOD_SECS) } else { MIN_PERIOD_SECS });
+    std::thread::Builder::new().name("dorsal-control".into()).spawn(move || {
+        let mut next = Instant::now();
+        while !stop.load(Ordering::Acquire) {
+            if let Some((_, sim)) = channels.sim.latest() {
+                backend.apply_sim(&sim);
             }
-            // Leave the hand still (its watchdog would stop it 100 ms later anyway), the user's
-            // muscles at rest and nothing between the fingers: a hand that serves the next session
-            // (a hand-sim over UDP) must not start it with this one's extension burst or object.
             let now = clock.now();
-            backend.apply_sim(&SimControl {
-                timestamp: now,
-                object_width_mm: None,
-                activation: EmgActivation::REST,
-            });
-            let _ = backend.link().send(&VelocityCommand::stop(now));
-            (stage, backend)
-        })
+            backend.advance(now);
+            let perception = channels.perception.latest().map(|(_, p)| p);
+            let estop = channels.emergency_stop.load(Ordering::Acquire);
+            let tick = stage.tick(now, &mut backend, perception.as_deref(), estop);
+            channels.snapshots.publish(tick.snapshot());
+            if let Some(o) = observer.as_mut() {
+                o(&tick);
+            }
+            for e in tick.events() {
+                channels.events.push(e);
+            }
+            next += period;
+            let now_i = Instant::now();
+            if next > now_i {
+                std::thread::sleep(next - now_i);
+            } else {
+                // Fell behind (a stalled machine): keep the rhythm from now, no burst of ticks.
+                next = now_i;
+            }
+        }
+        // Leave the hand still (its watchdog would stop it 100 ms later anyway), the user's
+        // muscles at rest and nothing between the fingers: a hand that serves the next session
+        // (a hand-sim over UDP) must not start it with this one's extension burst or object.
+        let now = clock.now();
+        backend.apply_sim(&SimControl { timestamp: now, object_width_mm: None, activation: EmgActivation::REST });
+        let _ = backend.link().send(&VelocityCommand::stop(now));
+        (stage, backend)
+    })
 }
 
 #[cfg(test)]
@@ -451,8 +423,8 @@ mod tests {
     fn setup() -> (ControlStage, HandBackend) {
         let cal = calibrate_emg(&EmgSimParams::default(), 1).expect("calibrates");
         let stage = ControlStage::new(ControlParams::default(), cal);
-        let backend = HandBackend::in_process(SimHandParams::default(), EmgSimParams::default(), 1)
-            .expect("hand");
+        let backend =
+            HandBackend::in_process(SimHandParams::default(), EmgSimParams::default(), 1).expect("hand");
         (stage, backend)
     }
 
@@ -464,10 +436,7 @@ mod tests {
     fn calibration_puts_rest_near_zero_and_contractions_above() {
         let cal = calibrate_emg(&EmgSimParams::default(), 5).expect("calibrates");
         for c in 0..2 {
-            assert!(
-                cal.max_counts[c] > cal.baseline_counts[c] + 300.0,
-                "{cal:?}"
-            );
+            assert!(cal.max_counts[c] > cal.baseline_counts[c] + 300.0, "{cal:?}");
         }
         let rest = cal.normalise(cal.baseline_counts);
         assert!(rest[0] < 0.01 && rest[1] < 0.01);
@@ -484,10 +453,7 @@ mod tests {
         }
         let tick = last.expect("ticks");
         assert_eq!(tick.output.status, ControlStatus::Tracking);
-        assert!(
-            tick.output.command.pronation > 0.0,
-            "turning towards +69 deg"
-        );
+        assert!(tick.output.command.pronation > 0.0, "turning towards +69 deg");
         assert_eq!(tick.link_event, None);
         // No more results: 100 ms later the reference is stale and the hand is told to stop.
         let mut statuses = Vec::new();
@@ -496,15 +462,9 @@ mod tests {
             let tick = stage.tick(t(i), &mut backend, None, false);
             statuses.push((i, tick.output.status, tick.output.command.is_stop()));
         }
-        let stale: Vec<_> = statuses
-            .iter()
-            .filter(|s| s.1 == ControlStatus::StaleReference)
-            .collect();
+        let stale: Vec<_> = statuses.iter().filter(|s| s.1 == ControlStatus::StaleReference).collect();
         assert!(stale.first().is_some_and(|s| s.0 <= 40), "{statuses:?}");
-        assert!(
-            stale.iter().all(|s| s.2),
-            "stale reference means zero velocity"
-        );
+        assert!(stale.iter().all(|s| s.2), "stale reference means zero velocity");
     }
 
     #[test]
@@ -524,26 +484,12 @@ mod tests {
             // Perception keeps producing: only the link is gone.
             let tick = stage.tick(t(i), &mut backend, Some(&output(t(i), 1.2)), false);
             events.extend(tick.link_event);
-            after.push((
-                i,
-                tick.output.status,
-                tick.output.command.is_stop(),
-                tick.link.link_up,
-            ));
+            after.push((i, tick.output.status, tick.output.command.is_stop(), tick.link.link_up));
         }
         assert_eq!(events, vec![LinkEvent::Up, LinkEvent::Lost]);
         let down = after.iter().position(|a| !a.3).expect("the link goes down");
-        assert!(
-            after[down].0 <= 31,
-            "lost within the 100 ms timeout (+1 tick): {:?}",
-            after[down]
-        );
-        assert!(
-            after[down..]
-                .iter()
-                .all(|a| a.2 && a.1 == ControlStatus::StaleHand),
-            "{after:?}"
-        );
+        assert!(after[down].0 <= 31, "lost within the 100 ms timeout (+1 tick): {:?}", after[down]);
+        assert!(after[down..].iter().all(|a| a.2 && a.1 == ControlStatus::StaleHand), "{after:?}");
         assert_eq!(stage.moving_while_link_down(), 0);
         backend.set_link_cut(false);
         backend.advance(t(61));

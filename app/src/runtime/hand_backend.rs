@@ -13,8 +13,7 @@ use dorsal_core::time::Timestamp;
 use dorsal_drivers::emg::{EmgSimParams, EmgSimulator};
 use dorsal_drivers::hand::server::SimControlDatagram;
 use dorsal_drivers::hand::{
-    ContactModel, HandLink, LinkError, SimHand, SimHandLink, SimHandLinkParams, SimHandParams,
-    UdpBridgeLink,
+    ContactModel, HandLink, LinkError, SimHand, SimHandLink, SimHandLinkParams, SimHandParams, UdpBridgeLink,
 };
 
 use super::messages::SimControl;
@@ -49,21 +48,11 @@ pub enum HandBackend {
 impl HandBackend {
     /// An in-process simulated hand with an EMG simulator drawing noise from `seed`'s
     /// [`EMG_NOISE_STREAM`] fork.
-    pub fn in_process(
-        hand: SimHandParams,
-        emg: EmgSimParams,
-        seed: u64,
-    ) -> Result<Self, LinkError> {
+    pub fn in_process(hand: SimHandParams, emg: EmgSimParams, seed: u64) -> Result<Self, LinkError> {
         let mut sim = SimHand::new(hand)?;
-        sim.attach_emg(EmgSimulator::new(
-            emg,
-            SeededRng::new(seed).fork(EMG_NOISE_STREAM),
-        )?);
+        sim.attach_emg(EmgSimulator::new(emg, SeededRng::new(seed).fork(EMG_NOISE_STREAM))?);
         let link = SimHandLink::new(sim, SimHandLinkParams::default())?;
-        Ok(Self::InProcess(Box::new(InProcessHand {
-            link,
-            last_width: None,
-        })))
+        Ok(Self::InProcess(Box::new(InProcessHand { link, last_width: None })))
     }
 
     /// A UDP link; `sim_addr` is the hand-sim's simulation-control socket (`None` for a real
@@ -72,19 +61,12 @@ impl HandBackend {
         let sim = match sim_addr {
             Some(addr) => {
                 let local = SocketAddr::new(link.config().bind_ip, 0);
-                let s = UdpSocket::bind(local).map_err(|source| LinkError::Bind {
-                    addr: local,
-                    source,
-                })?;
+                let s = UdpSocket::bind(local).map_err(|source| LinkError::Bind { addr: local, source })?;
                 Some((s, addr))
             }
             None => None,
         };
-        Ok(Self::Udp(Box::new(UdpHand {
-            link,
-            sim,
-            sim_errors: 0,
-        })))
+        Ok(Self::Udp(Box::new(UdpHand { link, sim, sim_errors: 0 })))
     }
 
     /// Steps an in-process hand to `now` (delivering the newest command); nothing over UDP.
@@ -102,14 +84,11 @@ impl HandBackend {
                 let hand = h.link.hand_mut();
                 hand.set_activation(sim.activation);
                 if h.last_width != Some(sim.object_width_mm) {
-                    let contact = ContactModel {
-                        object_width_mm: sim.object_width_mm,
-                        ..ContactModel::default()
-                    };
+                    let contact =
+                        ContactModel { object_width_mm: sim.object_width_mm, ..ContactModel::default() };
                     // A width the hand refuses (not finite, not positive) leaves no object.
-                    let applied = hand
-                        .set_contact(contact)
-                        .or_else(|_| hand.set_contact(ContactModel::default()));
+                    let applied =
+                        hand.set_contact(contact).or_else(|_| hand.set_contact(ContactModel::default()));
                     if applied.is_ok() {
                         h.last_width = Some(sim.object_width_mm);
                     }

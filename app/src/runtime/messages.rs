@@ -150,27 +150,12 @@ pub struct TrialEvent {
 impl TrialEvent {
     /// An event without detail.
     pub fn new(timestamp: Timestamp, source: EventSource, kind: &str) -> Self {
-        Self {
-            timestamp,
-            source,
-            kind: kind.to_string(),
-            detail: None,
-        }
+        Self { timestamp, source, kind: kind.to_string(), detail: None }
     }
 
     /// An event with detail.
-    pub fn with_detail(
-        timestamp: Timestamp,
-        source: EventSource,
-        kind: &str,
-        detail: String,
-    ) -> Self {
-        Self {
-            timestamp,
-            source,
-            kind: kind.to_string(),
-            detail: Some(detail),
-        }
+    pub fn with_detail(timestamp: Timestamp, source: EventSource, kind: &str, detail: String) -> Self {
+        Self { timestamp, source, kind: kind.to_string(), detail: Some(detail) }
     }
 }
 
@@ -185,16 +170,11 @@ pub struct EventLog {
 impl EventLog {
     /// An empty log keeping at most `capacity` events.
     pub fn new(capacity: usize) -> Self {
-        Self {
-            inner: Arc::new(std::sync::Mutex::new((Vec::new(), 0))),
-            capacity,
-        }
+        Self { inner: Arc::new(std::sync::Mutex::new((Vec::new(), 0))), capacity }
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, (Vec<TrialEvent>, u64)> {
-        self.inner
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.inner.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     /// Records an event (or counts it when full).
@@ -217,11 +197,7 @@ impl EventLog {
     /// The events pushed since the first `start` ones, in push order (the session recorder
     /// reads the log incrementally with it).
     pub fn since(&self, start: usize) -> Vec<TrialEvent> {
-        self.lock()
-            .0
-            .get(start..)
-            .map(<[TrialEvent]>::to_vec)
-            .unwrap_or_default()
+        self.lock().0.get(start..).map(<[TrialEvent]>::to_vec).unwrap_or_default()
     }
 
     /// Events not recorded because the log was full.

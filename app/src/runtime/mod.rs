@@ -59,12 +59,10 @@ use hand_backend::HandBackend;
 use messages::{
     CameraFrame, ControlSnapshot, EventLog, EventSource, PerceptionOutput, SimControl, TrialEvent,
 };
-use perception_thread::{
-    ParamUpdate, PerceptionChannels, PerceptionStage, spawn_perception_thread,
-};
-use recording::{RecordingOutcome, RecordingSink, SessionRecorder};
+use perception_thread::{ParamUpdate, PerceptionChannels, PerceptionStage, spawn_perception_thread};
 use scripted_user::{ScriptedUser, UserObservation, UserPhase};
 use trial::{TrialParams, TrialRecorder, TrialSpec, world_event_log};
+use recording::{RecordingOutcome, RecordingSink, SessionRecorder};
 use world::{ContactPhase, World};
 
 /// Capacity of the parameter-update queue: a GUI slider dragged faster than frames come makes a
@@ -275,20 +273,9 @@ impl Runtime {
         config: RuntimeConfig,
         calibration: Option<EmgCalibration>,
     ) -> Result<RuntimeHandle, RuntimeError> {
-        let RuntimeConfig {
-            scene,
-            place,
-            seed,
-            params,
-            backend,
-            clock,
-            user: source,
-            recording,
-        } = config;
+        let RuntimeConfig { scene, place, seed, params, backend, clock, user: source, recording } = config;
         let spec = TrialSpec {
-            scene: scene
-                .id
-                .ok_or_else(|| RuntimeError("the runtime needs a library scene".into()))?,
+            scene: scene.id.ok_or_else(|| RuntimeError("the runtime needs a library scene".into()))?,
             place,
             seed,
             params: params.clone(),
@@ -338,14 +325,10 @@ impl Runtime {
         let world_snapshots: Slot<WorldSnapshot> = Slot::new();
         let user_input: Slot<UserInput> = Slot::new();
         let updates = BoundedQueue::new(PARAM_QUEUE_CAPACITY);
-        let recorder = Arc::new(Mutex::new(Some(TrialRecorder::new(
-            started_at,
-            params.perception.source,
-        ))));
+        let recorder = Arc::new(Mutex::new(Some(TrialRecorder::new(started_at, params.perception.source))));
         let user = Arc::new(Mutex::new(UserShared::default()));
-        let spawn_err = |what: &str, e: std::io::Error| {
-            RuntimeError(format!("cannot start the {what} thread: {e}"))
-        };
+        let spawn_err =
+            |what: &str, e: std::io::Error| RuntimeError(format!("cannot start the {what} thread: {e}"));
 
         let control_thread = {
             let rec = Arc::clone(&recorder);
@@ -415,10 +398,7 @@ impl Runtime {
             let session = session.clone();
             let (camera, period) = {
                 let w = lock(&world);
-                (
-                    w.camera().clone(),
-                    Duration::from_secs_f64(1.0 / w.params().frame_rate_hz),
-                )
+                (w.camera().clone(), Duration::from_secs_f64(1.0 / w.params().frame_rate_hz))
             };
             std::thread::Builder::new()
                 .name("dorsal-camera".into())
@@ -429,19 +409,14 @@ impl Runtime {
                         let control = snapshots.latest().map(|(_, s)| s);
                         let volitional = control.is_some_and(|c| c.mode.is_volitional());
                         if perceive_when_volitional || !volitional {
-                            let wrist = control
-                                .and_then(|c| c.hand)
-                                .map_or(f32::NAN, |h| h.wrist_rad);
+                            let wrist = control.and_then(|c| c.hand).map_or(f32::NAN, |h| h.wrist_rad);
                             let job = lock(&world).frame_job(index, clock.now(), wrist);
                             let frame = job.render(&camera);
                             if let Some(s) = &session {
                                 s.frame(&frame);
                             }
                             let world_from_camera = job.world_from_camera;
-                            captured.publish(Arc::new(CapturedFrame {
-                                world_from_camera,
-                                frame: frame.clone(),
-                            }));
+                            captured.publish(Arc::new(CapturedFrame { world_from_camera, frame: frame.clone() }));
                             frames.publish(frame);
                         }
                         index += 1;
@@ -453,18 +428,7 @@ impl Runtime {
         };
 
         let world_thread = {
-            let (
-                world,
-                snapshots,
-                sim,
-                world_snapshots,
-                user_input,
-                events,
-                stop,
-                clock,
-                rec,
-                shared,
-            ) = (
+            let (world, snapshots, sim, world_snapshots, user_input, events, stop, clock, rec, shared) = (
                 Arc::clone(&world),
                 snapshots.clone(),
                 sim.clone(),
@@ -493,8 +457,7 @@ impl Runtime {
                                 now,
                                 hand,
                                 reference: control.and_then(|c| c.reference),
-                                mode: control
-                                    .map_or(dorsal_core::control::Mode::Autonomous, |c| c.mode),
+                                mode: control.map_or(dorsal_core::control::Mode::Autonomous, |c| c.mode),
                             };
                             let action = u.step(&obs);
                             pose = action.world_from_socket;
@@ -513,8 +476,7 @@ impl Runtime {
                                 s.finished = true;
                                 s.failure = u.gave_up().map(|w| format!("user gave up: {w}"));
                             } else {
-                                lock(&shared).failure =
-                                    Some(format!("trial ended in phase {:?}", u.phase()));
+                                lock(&shared).failure = Some(format!("trial ended in phase {:?}", u.phase()));
                             }
                         } else if let Some((_, input)) = user_input.latest() {
                             pose = input.world_from_socket;
@@ -539,11 +501,7 @@ impl Runtime {
                             };
                             (w.object_width_mm(), snap)
                         };
-                        sim.publish(SimControl {
-                            timestamp: now,
-                            object_width_mm: width,
-                            activation,
-                        });
+                        sim.publish(SimControl { timestamp: now, object_width_mm: width, activation });
                         world_snapshots.publish(snap);
                         next = next_deadline(next, period);
                         sleep_until(next);
@@ -696,11 +654,7 @@ impl RuntimeHandle {
                 failed.get_or_insert_with(|| name.to_string());
             }
         };
-        let control = self
-            .threads
-            .control
-            .take()
-            .map(|h| join_within(h, STOP_JOIN_SECS));
+        let control = self.threads.control.take().map(|h| join_within(h, STOP_JOIN_SECS));
         let (trial, moving, link_never_up) = match control {
             Some(Ok(Some((stage, backend)))) => {
                 let never = backend.link_ref().stats().packets_received == 0;
@@ -716,24 +670,15 @@ impl RuntimeHandle {
                 (TrialSummary::default(), 0, false)
             }
         };
-        for (name, h) in [
-            ("dorsal-world", self.threads.world.take()),
-            ("dorsal-camera", self.threads.camera.take()),
-        ] {
+        for (name, h) in
+            [("dorsal-world", self.threads.world.take()), ("dorsal-camera", self.threads.camera.take())]
+        {
             if let Some(h) = h {
-                note(
-                    name,
-                    join_within(h, STOP_JOIN_SECS).map(|r| r.is_some()),
-                    &mut failed,
-                );
+                note(name, join_within(h, STOP_JOIN_SECS).map(|r| r.is_some()), &mut failed);
             }
         }
         if let Some(h) = self.threads.perception.take() {
-            note(
-                "dorsal-perception",
-                join_within(h, STOP_JOIN_SECS).map(|r| r.is_some()),
-                &mut failed,
-            );
+            note("dorsal-perception", join_within(h, STOP_JOIN_SECS).map(|r| r.is_some()), &mut failed);
         }
         let recording = self.session.take().map(|s| s.finish(&trial));
         let user = lock(&self.user);
@@ -811,28 +756,17 @@ mod tests {
         assert!(out.produced_at >= out.frame_timestamp);
         assert!(handle.update_params(ParamUpdate::ResetFilters));
         let deadline = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < deadline
-            && handle
-                .latest()
-                .perception
-                .is_none_or(|p| p.params_generation == 0)
+        while Instant::now() < deadline && handle.latest().perception.is_none_or(|p| p.params_generation == 0)
         {
             std::thread::sleep(Duration::from_millis(10));
         }
         assert!(
-            handle
-                .latest()
-                .perception
-                .is_some_and(|p| p.params_generation == 1),
+            handle.latest().perception.is_some_and(|p| p.params_generation == 1),
             "the update took effect"
         );
         let t = Instant::now();
         let outcome = handle.stop();
-        assert!(
-            t.elapsed() < Duration::from_secs_f64(STOP_JOIN_SECS),
-            "stopped in {:?}",
-            t.elapsed()
-        );
+        assert!(t.elapsed() < Duration::from_secs_f64(STOP_JOIN_SECS), "stopped in {:?}", t.elapsed());
         assert_eq!(outcome.failed_thread, None);
         assert!(outcome.detached.is_empty());
         assert!(!outcome.link_never_up);

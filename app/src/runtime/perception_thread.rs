@@ -54,9 +54,7 @@ impl PerceptionSource {
 
     /// Parses [`PerceptionSource::name`].
     pub fn parse(s: &str) -> Option<Self> {
-        [Self::Pipeline, Self::GroundTruth]
-            .into_iter()
-            .find(|p| p.name() == s)
+        [Self::Pipeline, Self::GroundTruth].into_iter().find(|p| p.name() == s)
     }
 }
 
@@ -99,13 +97,7 @@ impl PerceptionStage {
     /// A stage with empty filters.
     pub fn new(params: PerceptionParams) -> Self {
         let filter = DecisionFilter::new(params.filter, params.decision.wrist_range);
-        Self {
-            params,
-            filter,
-            frames: 0,
-            decisions: 0,
-            generation: 0,
-        }
+        Self { params, filter, frames: 0, decisions: 0, generation: 0 }
     }
 
     /// The parameters.
@@ -137,8 +129,7 @@ impl PerceptionStage {
                     || p.decision.wrist_range != self.params.decision.wrist_range;
                 self.params = *p;
                 if windows_changed {
-                    self.filter =
-                        DecisionFilter::new(self.params.filter, self.params.decision.wrist_range);
+                    self.filter = DecisionFilter::new(self.params.filter, self.params.decision.wrist_range);
                 }
             }
             ParamUpdate::ResetFilters => self.filter.reset(),
@@ -153,29 +144,17 @@ impl PerceptionStage {
             PerceptionSource::Pipeline => {
                 let cloud = frame.depth.to_point_cloud();
                 let mut p = self.params.pipeline.clone();
-                p.seed = SeededRng::new(self.params.pipeline.seed)
-                    .fork(frame.depth.frame_index)
-                    .next_u64();
+                p.seed = SeededRng::new(self.params.pipeline.seed).fork(frame.depth.frame_index).next_u64();
                 let result = perceive(&cloud, &frame.socket_from_camera, &p);
-                (
-                    result.primitive().copied(),
-                    result.face,
-                    Some(Arc::new(result)),
-                )
+                (result.primitive().copied(), result.face, Some(Arc::new(result)))
             }
             PerceptionSource::GroundTruth => match frame.truth {
                 Some(t) => (Some(t.primitive), t.face, None),
                 None => (None, None, None),
             },
         };
-        let decided = primitive.map(|p| {
-            decide(
-                &p,
-                face.as_ref(),
-                &frame.socket_from_camera,
-                &self.params.decision,
-            )
-        });
+        let decided =
+            primitive.map(|p| decide(&p, face.as_ref(), &frame.socket_from_camera, &self.params.decision));
         let (decision, decision_error) = match decided {
             Some(Ok(d)) => (Some(d), None),
             Some(Err(e)) => (None, Some(e.to_string())),
@@ -189,10 +168,7 @@ impl PerceptionStage {
         let reference = match (&decision, filtered) {
             (Some(_), Some(f)) => {
                 self.decisions += 1;
-                Some(Reference {
-                    timestamp: produced_at,
-                    ..Reference::from_filtered(&f)
-                })
+                Some(Reference { timestamp: produced_at, ..Reference::from_filtered(&f) })
             }
             _ => None,
         };
@@ -241,27 +217,25 @@ pub fn spawn_perception_thread(
     stop: Arc<AtomicBool>,
     mut observer: Option<OutputObserver>,
 ) -> std::io::Result<JoinHandle<PerceptionStage>> {
-    std::thread::Builder::new()
-        .name("dorsal-perception".into())
-        .spawn(move || {
-            while !stop.load(Ordering::Acquire) {
-                match channels.frames.wait_take(FRAME_WAIT) {
-                    SlotWait::Value(_, frame) => {
-                        for u in channels.updates.drain() {
-                            stage.apply(u);
-                        }
-                        let out = stage.process(&frame, clock.as_ref());
-                        if let Some(o) = observer.as_mut() {
-                            o(&out);
-                        }
-                        channels.outputs.publish(Arc::new(out));
+    std::thread::Builder::new().name("dorsal-perception".into()).spawn(move || {
+        while !stop.load(Ordering::Acquire) {
+            match channels.frames.wait_take(FRAME_WAIT) {
+                SlotWait::Value(_, frame) => {
+                    for u in channels.updates.drain() {
+                        stage.apply(u);
                     }
-                    SlotWait::TimedOut => {}
-                    SlotWait::Closed => break,
+                    let out = stage.process(&frame, clock.as_ref());
+                    if let Some(o) = observer.as_mut() {
+                        o(&out);
+                    }
+                    channels.outputs.publish(Arc::new(out));
                 }
+                SlotWait::TimedOut => {}
+                SlotWait::Closed => break,
             }
-            stage
-        })
+        }
+        stage
+    })
 }
 
 #[cfg(test)]
@@ -287,10 +261,8 @@ mod tests {
     #[test]
     fn ground_truth_frames_make_references_stamped_when_produced() {
         let mut w = world();
-        let params = PerceptionParams {
-            source: PerceptionSource::GroundTruth,
-            ..PerceptionParams::default()
-        };
+        let params =
+            PerceptionParams { source: PerceptionSource::GroundTruth, ..PerceptionParams::default() };
         let mut stage = PerceptionStage::new(params);
         let clock = ManualClock::new(Timestamp::from_secs(1.05));
         // Far away: nothing in the crop box, nothing decided, no reference.
@@ -304,28 +276,15 @@ mod tests {
         assert_eq!(out.frame_timestamp, Timestamp::from_secs(1.0));
         assert_eq!(out.frame_index, 1);
         let r = out.reference.expect("a decision gives a reference");
-        assert_eq!(
-            r.timestamp,
-            Timestamp::from_secs(1.05),
-            "stamped when produced, not when captured"
-        );
+        assert_eq!(r.timestamp, Timestamp::from_secs(1.05), "stamped when produced, not when captured");
         assert_eq!(r.grasp_type, GraspType::Palmar);
-        assert!(
-            (r.size_mm - 83.0).abs() < 0.5,
-            "53 mm + 30 mm offset, got {}",
-            r.size_mm
-        );
+        assert!((r.size_mm - 83.0).abs() < 0.5, "53 mm + 30 mm offset, got {}", r.size_mm);
         assert_eq!(stage.decisions(), 1);
         // A primitive the decision refuses: an error, no reference; the filters keep their state.
         let mut bad = near.clone();
-        let nan = Sphere {
-            center_m: glam::Vec3::NAN,
-            radius_m: 0.02,
-        };
-        bad.truth = Some(crate::runtime::messages::TruePercept {
-            primitive: Primitive::Sphere(nan),
-            face: None,
-        });
+        let nan = Sphere { center_m: glam::Vec3::NAN, radius_m: 0.02 };
+        bad.truth =
+            Some(crate::runtime::messages::TruePercept { primitive: Primitive::Sphere(nan), face: None });
         let out = stage.process(&bad, &clock);
         assert!(out.decision_error.is_some_and(|e| e.contains("center_m")));
         assert_eq!(out.reference, None);
@@ -350,10 +309,7 @@ mod tests {
         let out = stage.process(&f, &clock);
         assert_eq!(out.params_generation, 1);
         let size = out.filtered.expect("filtered").size_mm;
-        assert!(
-            (size - 63.0).abs() < 0.5,
-            "the new offset and window are in force: {size}"
-        );
+        assert!((size - 63.0).abs() < 0.5, "the new offset and window are in force: {size}");
         stage.apply(ParamUpdate::ResetFilters);
         assert_eq!(stage.generation(), 2);
     }

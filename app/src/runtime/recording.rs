@@ -28,13 +28,13 @@ use dorsal_core::control::{Mode, ModeCause, TrialSummary};
 use dorsal_core::geometry::Isometry3;
 use dorsal_core::rng::SeededRng;
 use dorsal_core::time::{Clock, Timestamp};
-use dorsal_drivers::recording::{
-    CropBoxMarker, EmgRecord, Frame, LogOutcome, ParamChange, PerceptionRecord, RingParams,
-    RingRecorder, RingRecorderHandle, RingSaveJob, SceneMarkers, SegmentedCloud, SessionInfo,
-    SessionLogger, SessionWriter, SessionWriterHandle, TransformRecord,
-    TrialEvent as TrialEventRecord, TrialEventKind, WriterParams, WriterStats,
-};
 use dorsal_drivers::sim::Scene;
+use dorsal_drivers::recording::{
+    CropBoxMarker, EmgRecord, Frame, LogOutcome, ParamChange, PerceptionRecord, RingParams, RingRecorder,
+    RingRecorderHandle, RingSaveJob, SceneMarkers, SegmentedCloud, SessionInfo, SessionLogger, SessionWriter,
+    SessionWriterHandle, TransformRecord, TrialEvent as TrialEventRecord, TrialEventKind, WriterParams,
+    WriterStats,
+};
 
 use super::RuntimeError;
 use super::control_thread::ControlTick;
@@ -76,18 +76,11 @@ pub mod info_keys {
 /// The session-info entries the runtime knows: scene, place, seed, and the target's expected
 /// grasp type, model and Table 1 object (see [`info_keys`]).
 pub fn session_extra(scene: &Scene, place: u8, seed: u64) -> Vec<(&'static str, String)> {
-    let mut v = vec![
-        (info_keys::SCENE, scene.name()),
-        (info_keys::PLACE, place.to_string()),
-        (info_keys::SEED, seed.to_string()),
-    ];
+    let mut v = vec![(info_keys::SCENE, scene.name()), (info_keys::PLACE, place.to_string()), (info_keys::SEED, seed.to_string())];
     if let Ok(t) = scene.target_or_err(place) {
         let g = &t.ground_truth;
         v.push((info_keys::EXPECTED_GRASP, g.grasp.name().to_string()));
-        v.push((
-            info_keys::EXPECTED_MODEL,
-            json(&g.kind).as_str().unwrap_or_default().to_string(),
-        ));
+        v.push((info_keys::EXPECTED_MODEL, json(&g.kind).as_str().unwrap_or_default().to_string()));
         v.push((info_keys::OBJECT, format!("{:02}", g.object_id)));
     }
     v
@@ -119,20 +112,13 @@ pub enum RecordingSink {
 impl RecordingSink {
     /// A file with default writer parameters.
     pub fn file(path: impl Into<PathBuf>) -> Self {
-        Self::File {
-            path: path.into(),
-            info: SessionInfo::default(),
-            writer: WriterParams::default(),
-        }
+        Self::File { path: path.into(), info: SessionInfo::default(), writer: WriterParams::default() }
     }
 
     /// A ring of the last `seconds` (byte bound from [`RingParams::default`]).
     pub fn ring(seconds: f64) -> Self {
         Self::Ring {
-            ring: RingParams {
-                max_span_secs: seconds,
-                ..RingParams::default()
-            },
+            ring: RingParams { max_span_secs: seconds, ..RingParams::default() },
             info: SessionInfo::default(),
             writer: WriterParams::default(),
         }
@@ -203,10 +189,7 @@ pub struct SessionRecorder {
 
 impl std::fmt::Debug for SessionRecorder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SessionRecorder")
-            .field("target", &self.target)
-            .field("source", &self.source)
-            .finish_non_exhaustive()
+        f.debug_struct("SessionRecorder").field("target", &self.target).field("source", &self.source).finish_non_exhaustive()
     }
 }
 
@@ -227,12 +210,9 @@ impl SessionRecorder {
         let t = clock.now();
         let info = sink.info_mut();
         for (k, v) in extra {
-            info.extra
-                .entry((*k).to_string())
-                .or_insert_with(|| v.clone());
+            info.extra.entry((*k).to_string()).or_insert_with(|| v.clone());
         }
-        let err =
-            |e: dorsal_drivers::recording::RecordingError| RuntimeError(format!("recording: {e}"));
+        let err = |e: dorsal_drivers::recording::RecordingError| RuntimeError(format!("recording: {e}"));
         let (logger, target) = match sink {
             RecordingSink::File { path, info, writer } => {
                 let h = SessionWriter::create_with(&path, info, writer).map_err(err)?;
@@ -255,10 +235,7 @@ impl SessionRecorder {
             updates: Mutex::new(()),
             events,
             source: perception.source,
-            crop: CropBoxMarker {
-                min_m: crop.min_m,
-                max_m: crop.max_m,
-            },
+            crop: CropBoxMarker { min_m: crop.min_m, max_m: crop.max_m },
             clock,
         };
         rec.param(t, PARAM_PERCEPTION, json(perception), SOURCE_INITIAL);
@@ -267,10 +244,7 @@ impl SessionRecorder {
             timestamp: t,
             trial: 1,
             kind: TrialEventKind::Start,
-            object: extra
-                .iter()
-                .find(|(k, _)| *k == info_keys::OBJECT)
-                .map(|(_, v)| v.clone()),
+            object: extra.iter().find(|(k, _)| *k == info_keys::OBJECT).map(|(_, v)| v.clone()),
             summary: None,
             note: String::new(),
         });
@@ -304,8 +278,7 @@ impl SessionRecorder {
             if s.poses.len() >= FRAME_POSE_MEMORY {
                 s.poses.pop_front();
             }
-            s.poses
-                .push_back((frame.depth.frame_index, frame.socket_from_camera));
+            s.poses.push_back((frame.depth.frame_index, frame.socket_from_camera));
         }
         self.logger.log_depth(frame.depth.clone());
     }
@@ -314,12 +287,7 @@ impl SessionRecorder {
     pub(crate) fn perceived(&self, out: &PerceptionOutput) {
         let (pose, seed) = {
             let s = lock(&self.state);
-            let pose = s
-                .poses
-                .iter()
-                .rev()
-                .find(|(i, _)| *i == out.frame_index)
-                .map(|(_, p)| *p);
+            let pose = s.poses.iter().rev().find(|(i, _)| *i == out.frame_index).map(|(_, p)| *p);
             let base = s.seeds.get(out.params_generation as usize).copied();
             (pose, base)
         };
@@ -427,10 +395,7 @@ impl SessionRecorder {
                 kind: TrialEventKind::Takeover,
                 object: None,
                 summary: None,
-                note: tick
-                    .hand
-                    .map(|h| h.grasp_type.name().to_string())
-                    .unwrap_or_default(),
+                note: tick.hand.map(|h| h.grasp_type.name().to_string()).unwrap_or_default(),
             });
         }
         for e in new_events.iter().filter(|e| e.source != EventSource::Mode) {
@@ -443,11 +408,7 @@ impl SessionRecorder {
             .ok()
             .and_then(|v| v.as_str().map(str::to_string))
             .unwrap_or_default();
-        let kind = if e.kind == "object_let_go" {
-            TrialEventKind::Release
-        } else {
-            TrialEventKind::Event
-        };
+        let kind = if e.kind == "object_let_go" { TrialEventKind::Release } else { TrialEventKind::Event };
         let note = match &e.detail {
             Some(d) => format!("{source}/{}: {d}", e.kind),
             None => format!("{source}/{}", e.kind),
@@ -464,7 +425,11 @@ impl SessionRecorder {
 
     /// Logs a parameter update and queues it with `push`, under one lock so that the order in
     /// the file is the order the perception stage applies them. Returns what `push` returned.
-    pub(crate) fn update_params(&self, update: &ParamUpdate, push: impl FnOnce() -> bool) -> bool {
+    pub(crate) fn update_params(
+        &self,
+        update: &ParamUpdate,
+        push: impl FnOnce() -> bool,
+    ) -> bool {
         let _order = lock(&self.updates);
         let t = self.clock.now();
         let queued = push();
@@ -504,24 +469,16 @@ impl SessionRecorder {
             self.param(self.clock.now(), PARAM_PERCEPTION, current, SOURCE_INITIAL);
         }
         match &*target {
-            Target::Ring(Some(h)) => h
-                .save(path)
-                .map_err(|e| RuntimeError(format!("recording: {e}"))),
+            Target::Ring(Some(h)) => h.save(path).map_err(|e| RuntimeError(format!("recording: {e}"))),
             Target::Ring(None) => Err(RuntimeError("recording: the ring has stopped".into())),
-            Target::File(_) => Err(RuntimeError(
-                "recording: the session records to a file, not a ring".into(),
-            )),
+            Target::File(_) => Err(RuntimeError("recording: the session records to a file, not a ring".into())),
         }
     }
 
     /// Writes the trial's end with its summary and closes the sink (after the loops stopped).
     pub(crate) fn finish(&self, trial: &TrialSummary) -> RecordingOutcome {
         let t = self.clock.now();
-        for e in self
-            .events
-            .since(lock(&self.state).events_seen)
-            .iter()
-            .filter(|e| e.source != EventSource::Mode)
+        for e in self.events.since(lock(&self.state).events_seen).iter().filter(|e| e.source != EventSource::Mode)
         {
             self.event(e);
         }
@@ -539,34 +496,18 @@ impl SessionRecorder {
                 Some(h) => {
                     let path = Some(h.path().to_path_buf());
                     match h.finish() {
-                        Ok(stats) => RecordingOutcome {
-                            path,
-                            stats,
-                            error: None,
-                        },
-                        Err(e) => RecordingOutcome {
-                            path,
-                            stats: self.stats(),
-                            error: Some(e.to_string()),
-                        },
+                        Ok(stats) => RecordingOutcome { path, stats, error: None },
+                        Err(e) => RecordingOutcome { path, stats: self.stats(), error: Some(e.to_string()) },
                     }
                 }
-                None => RecordingOutcome {
-                    path: None,
-                    stats: self.stats(),
-                    error: None,
-                },
+                None => RecordingOutcome { path: None, stats: self.stats(), error: None },
             },
             Target::Ring(h) => {
                 let stats = self.stats();
                 if let Some(h) = h.take() {
                     h.stop();
                 }
-                RecordingOutcome {
-                    path: None,
-                    stats,
-                    error: None,
-                }
+                RecordingOutcome { path: None, stats, error: None }
             }
         }
     }

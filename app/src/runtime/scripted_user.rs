@@ -203,11 +203,7 @@ pub struct UserAction {
 /// Progress `elapsed / duration` of a timed phase; a phase of no (or invalid) duration is
 /// complete at once.
 pub fn progress(elapsed_secs: f64, duration_secs: f64) -> f64 {
-    if duration_secs > 0.0 {
-        (elapsed_secs / duration_secs).clamp(0.0, 1.0)
-    } else {
-        1.0
-    }
+    if duration_secs > 0.0 { (elapsed_secs / duration_secs).clamp(0.0, 1.0) } else { 1.0 }
 }
 
 /// A smooth point-to-point profile on `[0, 1]`: `3 s^2 - 2 s^3` (zero speed at both ends).
@@ -300,11 +296,7 @@ impl ScriptedUser {
     pub fn aim_basis(path: &ApproachPath) -> [Vec3; 2] {
         let d = path.approach_dir().get();
         let u = d.cross(Vec3::Z);
-        let u = if u.length() > 1e-3 {
-            u.normalize()
-        } else {
-            Vec3::X
-        };
+        let u = if u.length() > 1e-3 { u.normalize() } else { Vec3::X };
         [u, d.cross(u).normalize_or(Vec3::Y)]
     }
 
@@ -356,9 +348,7 @@ impl ScriptedUser {
     }
 
     fn settled(&self, obs: &UserObservation) -> bool {
-        let (Some(h), Some(r)) = (obs.hand, obs.reference) else {
-            return false;
-        };
+        let (Some(h), Some(r)) = (obs.hand, obs.reference) else { return false };
         obs.mode == Mode::Autonomous
             && !h.thumb_in_transition
             && h.grasp_type == r.grasp_type
@@ -380,18 +370,12 @@ impl ScriptedUser {
             self.events.push((now, "start", None));
         }
         let in_phase = now.secs_since(self.phase_since);
-        let wrist = obs
-            .hand
-            .map_or(self.path.range().pronation_max_rad, |h| h.wrist_rad);
+        let wrist = obs.hand.map_or(self.path.range().pronation_max_rad, |h| h.wrist_rad);
         let mut activation = EmgActivation::REST;
         if obs.mode == Mode::Holding {
             self.was_holding = true;
         }
-        let scale = if p.movement_scale.is_finite() && p.movement_scale > 0.0 {
-            p.movement_scale
-        } else {
-            1.0
-        };
+        let scale = if p.movement_scale.is_finite() && p.movement_scale > 0.0 { p.movement_scale } else { 1.0 };
         match self.phase {
             UserPhase::Approach => {
                 let moving = in_phase - p.reaction_secs.max(0.0);
@@ -407,14 +391,8 @@ impl ScriptedUser {
                     let since = *self.settled_since.get_or_insert(now);
                     self.first_settled.get_or_insert(since);
                     if now.secs_since(since) >= p.settle_secs {
-                        let wrong_grasp = p
-                            .instructed_grasp
-                            .zip(obs.hand)
-                            .is_some_and(|(g, h)| h.grasp_type != g);
-                        let too_narrow = p
-                            .instructed_width_mm
-                            .zip(obs.hand)
-                            .is_some_and(|(w, h)| h.aperture_mm < w);
+                        let wrong_grasp = p.instructed_grasp.zip(obs.hand).is_some_and(|(g, h)| h.grasp_type != g);
+                        let too_narrow = p.instructed_width_mm.zip(obs.hand).is_some_and(|(w, h)| h.aperture_mm < w);
                         let wrong = wrong_grasp || too_narrow;
                         if wrong && in_phase < p.settle_timeout_secs {
                             // The hand shows the other grasp: aim closer to the target, look again.
@@ -423,18 +401,10 @@ impl ScriptedUser {
                             self.corrections += 1;
                             self.settled_since = None;
                             self.first_settled = None;
-                            self.events.push((
-                                now,
-                                "re_aim",
-                                Some(match obs.hand {
-                                    Some(h) => format!(
-                                        "hand shows {} at {:.0} mm",
-                                        h.grasp_type.name(),
-                                        h.aperture_mm
-                                    ),
-                                    None => "no hand state".to_string(),
-                                }),
-                            ));
+                            self.events.push((now, "re_aim", Some(match obs.hand {
+                                Some(h) => format!("hand shows {} at {:.0} mm", h.grasp_type.name(), h.aperture_mm),
+                                None => "no hand state".to_string(),
+                            })));
                         } else {
                             self.go(now, UserPhase::TakeOver, "settled");
                         }
@@ -460,8 +430,7 @@ impl ScriptedUser {
                 }
             }
             UserPhase::Reach => {
-                self.pose =
-                    self.moved(self.reach_m * ease(progress(in_phase, p.reach_secs * scale)));
+                self.pose = self.moved(self.reach_m * ease(progress(in_phase, p.reach_secs * scale)));
                 if in_phase >= p.reach_secs * scale {
                     self.go(now, UserPhase::Close, "reached");
                 }
@@ -477,30 +446,25 @@ impl ScriptedUser {
                 }
             }
             UserPhase::Lift => {
-                self.pose = self
-                    .moved(Vec3::Z * (p.lift_m * ease(progress(in_phase, p.lift_secs * scale))));
+                self.pose = self.moved(Vec3::Z * (p.lift_m * ease(progress(in_phase, p.lift_secs * scale))));
                 if in_phase >= p.lift_secs * scale {
                     self.go(now, UserPhase::Carry, "lifted");
                 }
             }
             UserPhase::Carry => {
-                self.pose = self
-                    .moved((AREA_B_M - AREA_A_M) * ease(progress(in_phase, p.carry_secs * scale)));
+                self.pose = self.moved((AREA_B_M - AREA_A_M) * ease(progress(in_phase, p.carry_secs * scale)));
                 if in_phase >= p.carry_secs * scale {
                     self.go(now, UserPhase::Lower, "at_area_b");
                 }
             }
             UserPhase::Lower => {
-                self.pose = self.moved(
-                    Vec3::NEG_Z * (p.lift_m * ease(progress(in_phase, p.lift_secs * scale))),
-                );
+                self.pose = self.moved(Vec3::NEG_Z * (p.lift_m * ease(progress(in_phase, p.lift_secs * scale))));
                 if in_phase >= p.lift_secs * scale {
                     self.go(now, UserPhase::Open, "lowered");
                 }
             }
             UserPhase::Open => {
-                let released =
-                    self.was_holding && matches!(obs.mode, Mode::Released | Mode::Autonomous);
+                let released = self.was_holding && matches!(obs.mode, Mode::Released | Mode::Autonomous);
                 if released {
                     self.go(now, UserPhase::Relax, "released");
                 } else if in_phase >= p.open_timeout_secs {
@@ -519,10 +483,7 @@ impl ScriptedUser {
         if obs.mode == Mode::Holding {
             self.was_holding = true;
         }
-        UserAction {
-            world_from_socket: self.pose,
-            activation,
-        }
+        UserAction { world_from_socket: self.pose, activation }
     }
 }
 
@@ -560,12 +521,7 @@ mod tests {
     }
 
     fn obs(t_secs: f64, h: HandState, r: Option<Reference>, mode: Mode) -> UserObservation {
-        UserObservation {
-            now: Timestamp::from_secs(t_secs),
-            hand: Some(h),
-            reference: r,
-            mode,
-        }
+        UserObservation { now: Timestamp::from_secs(t_secs), hand: Some(h), reference: r, mode }
     }
 
     #[test]
@@ -581,17 +537,13 @@ mod tests {
         let a0 = u.step(&obs(0.0, far, None, Mode::Autonomous));
         let path = u.path;
         assert!(
-            (a0.world_from_socket.translation_m
-                - path.pose_at(0.0, 0.0).world_from_socket.translation_m)
+            (a0.world_from_socket.translation_m - path.pose_at(0.0, 0.0).world_from_socket.translation_m)
                 .length()
                 < 1e-5
         );
         let mid = u.step(&obs(0.75, far, None, Mode::Autonomous));
         let half = path.pose_at(0.5, 0.0).world_from_socket.translation_m;
-        assert!(
-            (mid.world_from_socket.translation_m - half).length() < 1e-4,
-            "eased half way at half time"
-        );
+        assert!((mid.world_from_socket.translation_m - half).length() < 1e-4, "eased half way at half time");
         u.step(&obs(1.5, far, None, Mode::Autonomous));
         assert_eq!(u.phase(), UserPhase::Aim);
         // Not settled: aperture 40 mm against 83.
@@ -609,10 +561,7 @@ mod tests {
         assert_eq!(relaxed.activation, EmgActivation::REST);
         assert_eq!(u.phase(), UserPhase::Reach);
         let kinds: Vec<&str> = u.take_events().into_iter().map(|e| e.1).collect();
-        assert_eq!(
-            kinds,
-            vec!["start", "approach_done", "settled", "took_over"]
-        );
+        assert_eq!(kinds, vec!["start", "approach_done", "settled", "took_over"]);
     }
 
     #[test]
@@ -632,12 +581,7 @@ mod tests {
             ..UserParams::default()
         };
         let mut u = ScriptedUser::new(params, path, Vec3::new(0.0, 0.0, 0.1), 0.0);
-        let r = |g| Reference {
-            wrist_rad: 0.0,
-            size_mm: 83.0,
-            grasp_type: g,
-            timestamp: Timestamp::ZERO,
-        };
+        let r = |g| Reference { wrist_rad: 0.0, size_mm: 83.0, grasp_type: g, timestamp: Timestamp::ZERO };
         let palmar = hand(0.0, 83.0, 0.0);
         // Aiming 20 mm off: the optical axis misses the aim point by the offset.
         let a = u.step(&obs(0.0, palmar, None, Mode::Autonomous));
@@ -645,40 +589,20 @@ mod tests {
         assert!(((a.world_from_socket.translation_m - on_target).length() - 0.02).abs() < 1e-4);
         let mut t = 1.5;
         while t < 2.0 {
-            u.step(&obs(
-                t,
-                palmar,
-                Some(r(GraspType::Palmar)),
-                Mode::Autonomous,
-            ));
+            u.step(&obs(t, palmar, Some(r(GraspType::Palmar)), Mode::Autonomous));
             t += 0.01;
         }
-        assert_eq!(
-            u.phase(),
-            UserPhase::Aim,
-            "a settled palmar pre-shape is not the lateral one asked for"
-        );
+        assert_eq!(u.phase(), UserPhase::Aim, "a settled palmar pre-shape is not the lateral one asked for");
         assert!(u.corrections() >= 1);
         let kinds: Vec<&str> = u.take_events().into_iter().map(|e| e.1).collect();
         assert!(kinds.contains(&"re_aim"), "{kinds:?}");
-        let b = u.step(&obs(
-            t,
-            palmar,
-            Some(r(GraspType::Palmar)),
-            Mode::Autonomous,
-        ));
+        let b = u.step(&obs(t, palmar, Some(r(GraspType::Palmar)), Mode::Autonomous));
         let aimed = path.pose_at(1.0, 0.0).world_from_socket.translation_m;
-        assert!(
-            (b.world_from_socket.translation_m - aimed).length() < 0.02 * 0.4 + 1e-4,
-            "the aim moved closer"
-        );
+        assert!((b.world_from_socket.translation_m - aimed).length() < 0.02 * 0.4 + 1e-4, "the aim moved closer");
         // A lateral pre-shape narrower than the 53 mm object does not look right either.
         let mut lateral_narrow = hand(0.0, 40.0, 0.0);
         lateral_narrow.grasp_type = GraspType::Lateral;
-        let narrow_ref = Reference {
-            size_mm: 40.0,
-            ..r(GraspType::Lateral)
-        };
+        let narrow_ref = Reference { size_mm: 40.0, ..r(GraspType::Lateral) };
         let before = u.corrections();
         for _ in 0..60 {
             t += 0.01;
@@ -688,10 +612,7 @@ mod tests {
         assert!(u.corrections() > before);
         let mut lateral_wide = lateral_narrow;
         lateral_wide.aperture_mm = 70.0;
-        let wide_ref = Reference {
-            size_mm: 70.0,
-            ..narrow_ref
-        };
+        let wide_ref = Reference { size_mm: 70.0, ..narrow_ref };
         for _ in 0..60 {
             t += 0.01;
             u.step(&obs(t, lateral_wide, Some(wide_ref), Mode::Autonomous));
@@ -708,15 +629,8 @@ mod tests {
         let turned = hand(1.2, 40.0, 0.0);
         let b = u2.step(&obs(0.5, turned, None, Mode::Autonomous));
         // Same orientation of the socket, shifted so that the offset camera still aims.
-        assert!(
-            a.world_from_socket
-                .rotation
-                .angle_between(b.world_from_socket.rotation)
-                < 1e-5
-        );
-        assert!(
-            (a.world_from_socket.translation_m - b.world_from_socket.translation_m).length() > 0.01
-        );
+        assert!(a.world_from_socket.rotation.angle_between(b.world_from_socket.rotation) < 1e-5);
+        assert!((a.world_from_socket.translation_m - b.world_from_socket.translation_m).length() > 0.01);
     }
 
     #[test]

@@ -136,10 +136,9 @@ impl TrialParams {
                 super::control_thread::MIN_PERIOD_SECS
             )));
         }
-        for (name, v) in [
-            ("max_trial_secs", self.max_trial_secs),
-            ("link_loss_abort_secs", self.link_loss_abort_secs),
-        ] {
+        for (name, v) in
+            [("max_trial_secs", self.max_trial_secs), ("link_loss_abort_secs", self.link_loss_abort_secs)]
+        {
             if !(v.is_finite() && v > 0.0) {
                 return Err(TrialError(format!(
                     "TrialParams.{name} = {v} must be a positive number of seconds"
@@ -383,10 +382,7 @@ impl TrialRecorder {
     pub(crate) fn new(start: Timestamp, source: PerceptionSource) -> Self {
         Self {
             start,
-            perception: PerceptionReport {
-                source,
-                ..PerceptionReport::default()
-            },
+            perception: PerceptionReport { source, ..PerceptionReport::default() },
             total_ms: 0.0,
             last_model: None,
             at_takeover: None,
@@ -416,11 +412,8 @@ impl TrialRecorder {
 
     pub(crate) fn ticked(&mut self, tick: &ControlTick) {
         if let Some(h) = tick.hand {
-            self.last_hand = Some(FinalHand {
-                wrist_rad: h.wrist_rad,
-                main_drive_raw: h.main_drive_raw,
-                grasp_type: h.grasp_type,
-            });
+            self.last_hand =
+                Some(FinalHand { wrist_rad: h.wrist_rad, main_drive_raw: h.main_drive_raw, grasp_type: h.grasp_type });
         }
         if tick.output.mode == Mode::Autonomous
             && let Some(r) = tick.reference
@@ -483,11 +476,7 @@ impl TrialRecorder {
         wall_secs: f64,
     ) -> TrialReport {
         let p = &mut self.perception;
-        p.mean_ms = if p.frames > 0 {
-            (self.total_ms / p.frames as f64) as f32
-        } else {
-            0.0
-        };
+        p.mean_ms = if p.frames > 0 { (self.total_ms / p.frames as f64) as f32 } else { 0.0 };
         self.link.moving_while_down = moving_while_down;
         let tolerance = spec.params.placement_tolerance_m;
         let failure = if self.link.lost {
@@ -514,17 +503,12 @@ impl TrialRecorder {
         };
         let start = self.start;
         let user_event = |kind: &str| {
-            events
-                .iter()
-                .find(|e| e.source == EventSource::User && e.kind == kind)
-                .map(|e| e.timestamp.secs_since(start))
+            events.iter().find(|e| e.source == EventSource::User && e.kind == kind).map(|e| e.timestamp.secs_since(start))
         };
         let settled_s = user_event("settled").map(|t| (t - spec.params.user.settle_secs).max(0.0));
         let aiming_s = user_event("approach_done");
-        let aim_corrections = events
-            .iter()
-            .filter(|e| e.source == EventSource::User && e.kind == "re_aim")
-            .count() as u32;
+        let aim_corrections =
+            events.iter().filter(|e| e.source == EventSource::User && e.kind == "re_aim").count() as u32;
         TrialReport {
             scene: spec.scene.to_string(),
             target: truth.tag.clone(),
@@ -577,12 +561,7 @@ pub(crate) fn seeded(spec: &TrialSpec) -> (PerceptionParams, u64) {
 
 fn user_events(user: &mut ScriptedUser, log: &EventLog) {
     for (t, kind, detail) in user.take_events() {
-        log.push(TrialEvent {
-            timestamp: t,
-            source: EventSource::User,
-            kind: kind.to_string(),
-            detail,
-        });
+        log.push(TrialEvent { timestamp: t, source: EventSource::User, kind: kind.to_string(), detail });
     }
 }
 
@@ -622,16 +601,12 @@ pub fn run_lockstep_trial_recorded(
     let mut world = World::new(scene, spec.place, params.world, camera_seed, initial_wrist)
         .map_err(|e| TrialError(e.to_string()))?;
     let truth = world.target().ground_truth.clone();
-    let mut user = ScriptedUser::new(
-        params.user,
-        *world.path(),
-        params.world.grasp_center_in_socket_m,
-        initial_wrist,
-    );
+    let mut user =
+        ScriptedUser::new(params.user, *world.path(), params.world.grasp_center_in_socket_m, initial_wrist);
     let calibration = calibrate_emg(&params.emg, spec.seed).map_err(TrialError)?;
     let mut control = ControlStage::new(params.control, calibration);
-    let mut backend = HandBackend::in_process(params.hand, params.emg, spec.seed)
-        .map_err(|e| TrialError(e.to_string()))?;
+    let mut backend =
+        HandBackend::in_process(params.hand, params.emg, spec.seed).map_err(|e| TrialError(e.to_string()))?;
     let clock = Arc::new(ManualClock::new(Timestamp::ZERO));
     let period_ns = (params.control.period_secs * 1e9).round().max(1.0) as u64;
     let log = EventLog::new(EVENT_LOG_CAPACITY);
@@ -658,9 +633,7 @@ pub fn run_lockstep_trial_recorded(
     let mut link_down_since: Option<Timestamp> = None;
     let mut cut = false;
     let mut now = start;
-    let processing_ns = params
-        .lockstep_perception_period_secs
-        .map(|p| (p * 1e9).round().max(1.0) as u64);
+    let processing_ns = params.lockstep_perception_period_secs.map(|p| (p * 1e9).round().max(1.0) as u64);
     // A result in the pipeline: (ready at, output).
     let mut pending: Option<(Timestamp, PerceptionOutput)> = None;
     loop {
@@ -674,10 +647,7 @@ pub fn run_lockstep_trial_recorded(
         };
         let action = user.step(&obs);
         user_events(&mut user, &log);
-        let wrist = backend
-            .true_wrist_rad()
-            .or(hand.map(|h| h.wrist_rad))
-            .unwrap_or(initial_wrist);
+        let wrist = backend.true_wrist_rad().or(hand.map(|h| h.wrist_rad)).unwrap_or(initial_wrist);
         world.set_hand(action.world_from_socket, wrist);
         if let Some(e) = world.update_contact(hand.as_ref()) {
             world_event_log(e, now, &log);
@@ -706,8 +676,7 @@ pub fn run_lockstep_trial_recorded(
             None => {
                 while world.frame_time(next_frame) <= now {
                     if perceive {
-                        let frame =
-                            world.render(next_frame, world.frame_time(next_frame), reported_wrist);
+                        let frame = world.render(next_frame, world.frame_time(next_frame), reported_wrist);
                         let out = perception.process(&frame, &*clock);
                         log_perceived(&mut recorder, session.as_deref(), &frame, &out);
                         newest = Some(out);
@@ -755,11 +724,7 @@ pub fn run_lockstep_trial_recorded(
             break;
         }
         if link_down_since.is_some_and(|t| now.secs_since(t) >= params.link_loss_abort_secs) {
-            log.push(TrialEvent::new(
-                now,
-                EventSource::Trial,
-                "aborted_link_lost",
-            ));
+            log.push(TrialEvent::new(now, EventSource::Trial, "aborted_link_lost"));
             break;
         }
         if elapsed >= params.max_trial_secs {
@@ -804,20 +769,12 @@ fn log_perceived(
 
 /// Moves the objects at `removed` places (not `place` itself) of `scene` to area B, where the
 /// user dropped them in earlier trials.
-fn remove_places(
-    scene: &mut dorsal_drivers::sim::Scene,
-    place: u8,
-    removed: &[u8],
-) -> Result<(), TrialError> {
+fn remove_places(scene: &mut dorsal_drivers::sim::Scene, place: u8, removed: &[u8]) -> Result<(), TrialError> {
     for &r in removed {
         if r == place {
-            return Err(TrialError(format!(
-                "TrialParams.removed_places lists the target's own place {r}"
-            )));
+            return Err(TrialError(format!("TrialParams.removed_places lists the target's own place {r}")));
         }
-        let object = scene
-            .target_or_err(r)
-            .map_err(|e| TrialError(format!("TrialParams.removed_places: {e}")))?;
+        let object = scene.target_or_err(r).map_err(|e| TrialError(format!("TrialParams.removed_places: {e}")))?;
         let object_id = object.ground_truth.object_id;
         for part in scene.parts.iter_mut().filter(|p| p.object_id == object_id) {
             part.world_from_part = Isometry3::new(
@@ -852,11 +809,7 @@ pub fn run_realtime_trial_recorded(
     let wall = Instant::now();
     spec.params.validate()?;
     let scene = build_scene(spec.scene).map_err(|e| TrialError(e.to_string()))?;
-    let truth = scene
-        .target_or_err(spec.place)
-        .map_err(|e| TrialError(e.to_string()))?
-        .ground_truth
-        .clone();
+    let truth = scene.target_or_err(spec.place).map_err(|e| TrialError(e.to_string()))?.ground_truth.clone();
     let handle = Runtime::start(RuntimeConfig {
         scene,
         place: spec.place,
@@ -878,17 +831,9 @@ pub fn run_realtime_trial_recorded(
         }
         let snap = handle.latest();
         let up = snap.control.is_some_and(|c| c.link_up);
-        link_down_since = if up {
-            None
-        } else {
-            Some(link_down_since.unwrap_or(now))
-        };
+        link_down_since = if up { None } else { Some(link_down_since.unwrap_or(now)) };
         if link_down_since.is_some_and(|t| now.secs_since(t) >= params.link_loss_abort_secs) {
-            handle.log(TrialEvent::new(
-                now,
-                EventSource::Trial,
-                "aborted_link_lost",
-            ));
+            handle.log(TrialEvent::new(now, EventSource::Trial, "aborted_link_lost"));
             break;
         }
         if now.secs_since(start) >= params.max_trial_secs {
@@ -928,12 +873,7 @@ mod tests {
     use super::*;
 
     fn spec(scene: &str, place: u8, seed: u64) -> TrialSpec {
-        TrialSpec {
-            scene: scene.parse().expect("scene"),
-            place,
-            seed,
-            params: TrialParams::default(),
-        }
+        TrialSpec { scene: scene.parse().expect("scene"), place, seed, params: TrialParams::default() }
     }
 
     #[test]
@@ -948,17 +888,9 @@ mod tests {
         assert_eq!(a.perception.grasp_votes, b.perception.grasp_votes);
         // The TAT is the trial timer's: from the start to the loss of contact force, which comes
         // before the controller sees the release.
-        let released = a
-            .events
-            .iter()
-            .find(|e| e.kind == "mode_released")
-            .expect("released")
-            .t_s;
+        let released = a.events.iter().find(|e| e.kind == "mode_released").expect("released").t_s;
         let tat = a.tat_s.expect("a TAT");
-        assert!(
-            tat > 3.0 && tat <= released,
-            "TAT {tat}, released at {released}"
-        );
+        assert!(tat > 3.0 && tat <= released, "TAT {tat}, released at {released}");
     }
 
     #[test]
@@ -990,19 +922,9 @@ mod tests {
         assert!(e.0.contains("place 2"), "{e}");
         let mut s = spec("phase1/03", 1, 0);
         s.params.control.period_secs = f64::NAN;
-        assert!(
-            run_lockstep_trial(&s)
-                .expect_err("NaN period")
-                .0
-                .contains("period_secs")
-        );
+        assert!(run_lockstep_trial(&s).expect_err("NaN period").0.contains("period_secs"));
         let mut s = spec("phase1/03", 1, 0);
         s.params.max_trial_secs = -1.0;
-        assert!(
-            run_lockstep_trial(&s)
-                .expect_err("negative limit")
-                .0
-                .contains("max_trial_secs")
-        );
+        assert!(run_lockstep_trial(&s).expect_err("negative limit").0.contains("max_trial_secs"));
     }
 }

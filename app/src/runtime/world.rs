@@ -28,9 +28,7 @@ use dorsal_core::hand::HandState;
 use dorsal_core::perception::aimed_face::AimedFace;
 use dorsal_core::shapes::{Cuboid, Cylinder, Primitive, Sphere};
 use dorsal_core::time::Timestamp;
-use dorsal_drivers::sim::{
-    ApproachParams, ApproachPath, D435Sim, D435SimParams, Scene, TargetSpec,
-};
+use dorsal_drivers::sim::{ApproachParams, ApproachPath, D435Sim, D435SimParams, Scene, TargetSpec};
 
 use super::messages::{CameraFrame, TruePercept};
 
@@ -145,19 +143,14 @@ pub struct World {
 }
 
 fn joined(a: u8, b: u8) -> bool {
-    a == b
-        || JOINED_OBJECTS
-            .iter()
-            .any(|pair| pair.contains(&a) && pair.contains(&b))
+    a == b || JOINED_OBJECTS.iter().any(|pair| pair.contains(&a) && pair.contains(&b))
 }
 
 /// A primitive moved by `t` (`t` maps the primitive's frame into the new one).
 pub fn transform_primitive(p: &Primitive, t: &Isometry3) -> Option<Primitive> {
     let axis = |a: UnitVec3| UnitVec3::new(t.transform_vector(a.get()));
     Some(match p {
-        Primitive::Sphere(s) => {
-            Primitive::Sphere(Sphere::new(t.transform_point(s.center_m), s.radius_m)?)
-        }
+        Primitive::Sphere(s) => Primitive::Sphere(Sphere::new(t.transform_point(s.center_m), s.radius_m)?),
         Primitive::Cylinder(c) => Primitive::Cylinder(Cylinder {
             center_m: t.transform_point(c.center_m),
             axis: axis(c.axis)?,
@@ -184,11 +177,7 @@ pub fn facing_face(cuboid: &Cuboid, socket_from_camera: &Isometry3) -> Option<Ai
     let normal = if n.dot(to_camera) >= 0.0 { n } else { -n };
     let center_m = cuboid.center_m + normal * (0.5 * cuboid.dims_m[normal_axis]);
     let (a, b) = ((normal_axis + 1) % 3, (normal_axis + 2) % 3);
-    let (long, short) = if cuboid.dims_m[a] >= cuboid.dims_m[b] {
-        (a, b)
-    } else {
-        (b, a)
-    };
+    let (long, short) = if cuboid.dims_m[a] >= cuboid.dims_m[b] { (a, b) } else { (b, a) };
     let camera_from_socket = socket_from_camera.inverse();
     let origin = camera_from_socket.transform_point(Vec3::ZERO);
     let dir = camera_from_socket.transform_vector(Vec3::Z);
@@ -233,22 +222,14 @@ impl World {
             )));
         }
         if !params.grasp_center_in_socket_m.is_finite() {
-            return Err(WorldError(
-                "WorldParams.grasp_center_in_socket_m must be finite".into(),
-            ));
+            return Err(WorldError("WorldParams.grasp_center_in_socket_m must be finite".into()));
         }
-        let target = scene
-            .target_or_err(place)
-            .map_err(|e| WorldError(e.to_string()))?
-            .clone();
+        let target = scene.target_or_err(place).map_err(|e| WorldError(e.to_string()))?.clone();
         let path = ApproachPath::new(&target, &params.approach, params.wrist_range, params.mount)
             .map_err(|e| WorldError(e.to_string()))?;
         let camera = D435Sim::new(params.camera, seed).map_err(|e| WorldError(e.to_string()))?;
-        let target_object = scene
-            .parts
-            .get(target.part)
-            .map(|p| p.object_id)
-            .unwrap_or(target.ground_truth.object_id);
+        let target_object =
+            scene.parts.get(target.part).map(|p| p.object_id).unwrap_or(target.ground_truth.object_id);
         let body_parts: Vec<usize> = scene
             .parts
             .iter()
@@ -326,8 +307,7 @@ impl World {
 
     /// The grasp centre, world frame, metres.
     pub fn grasp_center_m(&self) -> Vec3 {
-        self.world_from_socket
-            .transform_point(self.params.grasp_center_in_socket_m)
+        self.world_from_socket.transform_point(self.params.grasp_center_in_socket_m)
     }
 
     /// The target's aim point now (it moves when carried), world frame, metres.
@@ -338,10 +318,7 @@ impl World {
 
     /// How the part has moved since the start: `world_from_part_now * part_from_world_start`.
     fn part_motion(&self, part: usize) -> Isometry3 {
-        match (
-            self.scene.parts.get(part),
-            self.initial_part_poses.get(part),
-        ) {
+        match (self.scene.parts.get(part), self.initial_part_poses.get(part)) {
             (Some(p), Some(start)) => p.world_from_part * start.inverse(),
             _ => Isometry3::IDENTITY,
         }
@@ -374,14 +351,11 @@ impl World {
     /// Updates the contact from the hand's newest state (`None`: no news, the phase can still
     /// change with the pose) and returns the phase change, if any.
     pub fn update_contact(&mut self, hand: Option<&HandState>) -> Option<WorldEvent> {
-        let near =
-            self.grasp_center_m().distance(self.aim_point_m()) <= self.params.contact_distance_m;
+        let near = self.grasp_center_m().distance(self.aim_point_m()) <= self.params.contact_distance_m;
         let force = hand.map(|h| h.grip_force_n).filter(|f| f.is_finite());
         let next = match self.phase {
             ContactPhase::Free if near => ContactPhase::BetweenFingers,
-            ContactPhase::BetweenFingers
-                if force.is_some_and(|f| f >= self.params.hold_force_n) =>
-            {
+            ContactPhase::BetweenFingers if force.is_some_and(|f| f >= self.params.hold_force_n) => {
                 ContactPhase::Held
             }
             ContactPhase::BetweenFingers if !near => ContactPhase::Free,
@@ -408,9 +382,7 @@ impl World {
     /// Table 1 grasp dimension while it is between the fingers or held, else `None`.
     pub fn object_width_mm(&self) -> Option<f32> {
         match self.phase {
-            ContactPhase::BetweenFingers | ContactPhase::Held => {
-                Some(self.target.ground_truth.grasp_dim_mm)
-            }
+            ContactPhase::BetweenFingers | ContactPhase::Held => Some(self.target.ground_truth.grasp_dim_mm),
             ContactPhase::Free | ContactPhase::LetGo => None,
         }
     }
@@ -445,12 +417,7 @@ impl World {
     /// without holding the world while it renders. `reported_wrist_rad` is the wrist angle the
     /// hand reported (what perception is told; the camera itself sits at the world's wrist
     /// angle); non-finite means the world's. Counts the frame in [`World::frames_rendered`].
-    pub fn frame_job(
-        &mut self,
-        index: u64,
-        timestamp: Timestamp,
-        reported_wrist_rad: f32,
-    ) -> FrameJob {
+    pub fn frame_job(&mut self, index: u64, timestamp: Timestamp, reported_wrist_rad: f32) -> FrameJob {
         self.frames_rendered += 1;
         let wrist = if reported_wrist_rad.is_finite() {
             self.params.wrist_range.clamp(reported_wrist_rad)
@@ -461,11 +428,7 @@ impl World {
             scene: self.scene.clone(),
             world_from_camera: self.world_from_camera(),
             wrist_rad: wrist,
-            socket_from_camera: socket_from_camera(
-                wrist,
-                &self.params.wrist_range,
-                &self.params.mount,
-            ),
+            socket_from_camera: socket_from_camera(wrist, &self.params.wrist_range, &self.params.mount),
             truth: self.true_percept(),
             index,
             timestamp,
@@ -474,12 +437,7 @@ impl World {
 
     /// Renders frame `index` at `timestamp` from the current camera pose (see
     /// [`World::frame_job`]).
-    pub fn render(
-        &mut self,
-        index: u64,
-        timestamp: Timestamp,
-        reported_wrist_rad: f32,
-    ) -> CameraFrame {
+    pub fn render(&mut self, index: u64, timestamp: Timestamp, reported_wrist_rad: f32) -> CameraFrame {
         let job = self.frame_job(index, timestamp, reported_wrist_rad);
         job.render(&self.camera)
     }
@@ -513,12 +471,7 @@ impl FrameJob {
     /// Renders the frame with `camera`.
     pub fn render(&self, camera: &D435Sim) -> CameraFrame {
         CameraFrame {
-            depth: camera.render(
-                &self.scene,
-                &self.world_from_camera,
-                self.timestamp,
-                self.index,
-            ),
+            depth: camera.render(&self.scene, &self.world_from_camera, self.timestamp, self.index),
             wrist_rad: self.wrist_rad,
             socket_from_camera: self.socket_from_camera,
             truth: self.truth,
@@ -553,20 +506,13 @@ mod tests {
     #[test]
     fn the_target_is_seen_at_the_end_of_the_approach_and_not_at_the_start() {
         let mut w = world("phase1/03", 1);
-        assert!(
-            w.true_percept().is_none(),
-            "0.6 m away the can is beyond the crop box"
-        );
+        assert!(w.true_percept().is_none(), "0.6 m away the can is beyond the crop box");
         let end = w.path().pose_at(1.0, 0.0);
         w.set_hand(end.world_from_socket, end.wrist_rad);
         let truth = w.true_percept().expect("in the crop box");
         match truth.primitive {
             Primitive::Cylinder(c) => {
-                assert!(
-                    (c.center_m - Vec3::new(0.0, 0.0, 0.2)).length() < 1e-4,
-                    "{:?}",
-                    c.center_m
-                );
+                assert!((c.center_m - Vec3::new(0.0, 0.0, 0.2)).length() < 1e-4, "{:?}", c.center_m);
                 assert!((c.radius_m - 0.0265).abs() < 1e-6);
             }
             other => panic!("expected the can's cylinder, got {other:?}"),
@@ -587,48 +533,28 @@ mod tests {
         assert_eq!(w.object_width_mm(), None);
         // Reach: bring the grasp centre onto the aim point.
         let delta = w.aim_point_m() - w.grasp_center_m();
-        let reach = Isometry3::new(
-            end.world_from_socket.rotation,
-            end.world_from_socket.translation_m + delta,
-        );
+        let reach =
+            Isometry3::new(end.world_from_socket.rotation, end.world_from_socket.translation_m + delta);
         w.set_hand(reach, 0.0);
         assert_eq!(
             w.update_contact(Some(&hand(0.0))),
-            Some(WorldEvent::Contact {
-                phase: ContactPhase::BetweenFingers
-            })
+            Some(WorldEvent::Contact { phase: ContactPhase::BetweenFingers })
         );
-        assert_eq!(
-            w.object_width_mm(),
-            Some(34.0),
-            "the cap's Table 1 grasp dimension"
-        );
+        assert_eq!(w.object_width_mm(), Some(34.0), "the cap's Table 1 grasp dimension");
         assert_eq!(
             w.update_contact(Some(&hand(12.0))),
-            Some(WorldEvent::Contact {
-                phase: ContactPhase::Held
-            })
+            Some(WorldEvent::Contact { phase: ContactPhase::Held })
         );
         // Carry 0.5 m to the right: the cap and the can's body (one rigid body) move with it.
-        let carried = Isometry3::new(
-            reach.rotation,
-            reach.translation_m + Vec3::new(0.5, 0.0, 0.0),
-        );
+        let carried = Isometry3::new(reach.rotation, reach.translation_m + Vec3::new(0.5, 0.0, 0.0));
         w.set_hand(carried, 0.0);
         assert!((w.target_displacement_m() - Vec3::new(0.5, 0.0, 0.0)).length() < 1e-4);
-        let body = w
-            .scene()
-            .parts
-            .iter()
-            .find(|p| p.object_id == 3)
-            .expect("the can body");
+        let body = w.scene().parts.iter().find(|p| p.object_id == 3).expect("the can body");
         let start_x = dorsal_drivers::sim::scenes::AREA_A_M.x;
         assert!((body.center_m().x - (start_x + 0.5)).abs() < 1e-4);
         assert_eq!(
             w.update_contact(Some(&hand(0.0))),
-            Some(WorldEvent::Contact {
-                phase: ContactPhase::LetGo
-            })
+            Some(WorldEvent::Contact { phase: ContactPhase::LetGo })
         );
         // Let go: the hand moves away, the object stays.
         w.set_hand(reach, 0.0);
@@ -646,19 +572,13 @@ mod tests {
         let face = truth.face.expect("a cuboid has a face");
         assert!((face.width_m - 0.025).abs() < 1e-5, "{face:?}");
         assert!((face.length_m - 0.065).abs() < 1e-5, "{face:?}");
-        assert!(
-            face.normal.get().z < -0.9,
-            "the face looks back at the camera"
-        );
+        assert!(face.normal.get().z < -0.9, "the face looks back at the camera");
     }
 
     #[test]
     fn bad_parameters_are_named() {
         let scene = build_scene(SceneId::Phase1(1)).expect("scene");
-        let p = WorldParams {
-            frame_rate_hz: 0.0,
-            ..WorldParams::default()
-        };
+        let p = WorldParams { frame_rate_hz: 0.0, ..WorldParams::default() };
         let e = World::new(scene.clone(), 1, p, 0, 0.0).expect_err("rejected");
         assert!(e.0.contains("frame_rate_hz"));
         let e = World::new(scene, 3, WorldParams::default(), 0, 0.0).expect_err("no place 3");

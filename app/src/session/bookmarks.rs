@@ -10,16 +10,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use dorsal_drivers::recording::{
-    Bookmark, Channel, Record, SessionReader, WriterParams, save_records,
-};
+use dorsal_drivers::recording::{Bookmark, Channel, Record, SessionReader, WriterParams, save_records};
 
 /// The temporary file next to `path` a rewrite goes through.
 pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.bookmarks.tmp"))
 }
 
@@ -29,14 +24,9 @@ pub fn add_bookmarks(path: &Path, bookmarks: &[Bookmark]) -> Result<usize> {
     if bookmarks.is_empty() {
         return Ok(SessionReader::open(path)?.bookmarks()?.len());
     }
-    let reader =
-        SessionReader::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let reader = SessionReader::open(path).with_context(|| format!("opening {}", path.display()))?;
     if let Some(r) = reader.recovery() {
-        bail!(
-            "{}: the file is damaged ({}); not rewriting it",
-            path.display(),
-            r.reason
-        );
+        bail!("{}: the file is damaged ({}); not rewriting it", path.display(), r.reason);
     }
     let before = reader.message_counts().clone();
     let info = reader.session_info().cloned().unwrap_or_default();
@@ -44,11 +34,7 @@ pub fn add_bookmarks(path: &Path, bookmarks: &[Bookmark]) -> Result<usize> {
     let mut failed: Option<anyhow::Error> = None;
     let copied = reader.all_messages().map_while(|m| match m {
         Ok(m) => match m.channel {
-            Some(channel) => Some(Some(Record::Raw {
-                channel,
-                timestamp: m.log_time,
-                data: m.data,
-            })),
+            Some(channel) => Some(Some(Record::Raw { channel, timestamp: m.log_time, data: m.data })),
             None => Some(None),
         },
         Err(e) => {
@@ -57,16 +43,9 @@ pub fn add_bookmarks(path: &Path, bookmarks: &[Bookmark]) -> Result<usize> {
         }
     });
     let new = bookmarks.iter().filter_map(|b| {
-        serde_json::to_vec(b).ok().map(|json| Record::Json {
-            channel: Channel::Bookmark,
-            timestamp: b.timestamp,
-            json,
-        })
+        serde_json::to_vec(b).ok().map(|json| Record::Json { channel: Channel::Bookmark, timestamp: b.timestamp, json })
     });
-    let params = WriterParams {
-        chunk_max_wall: None,
-        ..WriterParams::default()
-    };
+    let params = WriterParams { chunk_max_wall: None, ..WriterParams::default() };
     let saved = save_records(&tmp, &info, &params, copied.flatten().chain(new));
     let check = || -> Result<usize> {
         saved?;
@@ -76,19 +55,13 @@ pub fn add_bookmarks(path: &Path, bookmarks: &[Bookmark]) -> Result<usize> {
         let copy = SessionReader::open(&tmp)?;
         for (topic, n) in &before {
             let got = copy.message_counts().get(topic).copied().unwrap_or(0);
-            let want = if topic == Channel::Bookmark.topic() {
-                n + bookmarks.len() as u64
-            } else {
-                *n
-            };
+            let want = if topic == Channel::Bookmark.topic() { n + bookmarks.len() as u64 } else { *n };
             if got != want {
                 bail!("the copy has {got} messages on {topic}, expected {want}");
             }
         }
         let marks = copy.bookmarks()?.len();
-        std::fs::File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .context("syncing the copy")?;
+        std::fs::File::open(&tmp).and_then(|f| f.sync_all()).context("syncing the copy")?;
         Ok(marks)
     };
     match check() {
@@ -98,10 +71,7 @@ pub fn add_bookmarks(path: &Path, bookmarks: &[Bookmark]) -> Result<usize> {
         }
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
-            Err(e.context(format!(
-                "{}: bookmarks not saved, the file is unchanged",
-                path.display()
-            )))
+            Err(e.context(format!("{}: bookmarks not saved, the file is unchanged", path.display())))
         }
     }
 }

@@ -16,10 +16,7 @@ use dorsal_drivers::recording::{Channel, DecisionRecord, SessionReader};
 /// Writes a depth frame's point cloud to `path`: PLY for `.ply`, otherwise PCD (binary).
 pub fn export_frame(frame: &DepthFrame, path: &Path) -> Result<()> {
     let cloud = frame.to_point_cloud();
-    let ply = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("ply"));
+    let ply = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("ply"));
     if ply {
         write_ply(path, &cloud, &[], PlyEncoding::BinaryLittleEndian)?;
     } else {
@@ -55,19 +52,9 @@ fn secs(t: Timestamp, origin: Timestamp) -> f64 {
 
 /// Writes `<stem>_decisions.csv`, `<stem>_hand.csv` and `<stem>_emg.csv` into `dir` with the
 /// messages in `[from, to]` (log time). `t_s` counts seconds from the recording's start.
-pub fn export_csv(
-    reader: &SessionReader,
-    from: Timestamp,
-    to: Timestamp,
-    dir: &Path,
-    stem: &str,
-) -> Result<CsvCounts> {
+pub fn export_csv(reader: &SessionReader, from: Timestamp, to: Timestamp, dir: &Path, stem: &str) -> Result<CsvCounts> {
     if to < from {
-        bail!(
-            "export range: the end ({} ns) is before the start ({} ns)",
-            to.as_ns(),
-            from.as_ns()
-        );
+        bail!("export range: the end ({} ns) is before the start ({} ns)", to.as_ns(), from.as_ns());
     }
     let origin = reader.time_range().map_or(Timestamp::ZERO, |(a, _)| a);
     let within = |t: Timestamp| t >= from && t <= to;
@@ -78,10 +65,7 @@ pub fn export_csv(
     out.push('\n');
     for r in raw.iter().filter(|r| within(r.timestamp)) {
         let d = &r.decision;
-        let f = filtered
-            .iter()
-            .find(|f| f.timestamp == r.timestamp)
-            .map(|f| &f.decision);
+        let f = filtered.iter().find(|f| f.timestamp == r.timestamp).map(|f| &f.decision);
         let _ = write!(
             out,
             "{:.6},{},{},{},{},{},{}",
@@ -131,9 +115,7 @@ pub fn export_csv(
     let mut out = String::from(EMG_HEADER);
     out.push('\n');
     for e in reader.emg()?.iter().filter(|e| within(e.timestamp)) {
-        let (a, b) = e.normalised.map_or((String::new(), String::new()), |n| {
-            (n[0].to_string(), n[1].to_string())
-        });
+        let (a, b) = e.normalised.map_or((String::new(), String::new()), |n| (n[0].to_string(), n[1].to_string()));
         let _ = writeln!(
             out,
             "{:.6},{},{},{},{a},{b}",

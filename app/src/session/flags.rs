@@ -99,11 +99,7 @@ pub struct FlagParams {
 
 impl Default for FlagParams {
     fn default() -> Self {
-        Self {
-            low_score: 0.35,
-            min_depth_m: 0.084,
-            min_depth_margin_m: 0.010,
-        }
+        Self { low_score: 0.35, min_depth_m: 0.084, min_depth_margin_m: 0.010 }
     }
 }
 
@@ -117,12 +113,7 @@ pub fn nearest_depth_m(p: &Primitive) -> f32 {
             c.center_m.z - (c.radius_m * (1.0 - az * az).sqrt() + 0.5 * c.length_m * az)
         }
         Primitive::Cuboid(b) => {
-            let half: f32 = b
-                .axes
-                .iter()
-                .zip(b.dims_m)
-                .map(|(a, d)| 0.5 * d * a.get().z.abs())
-                .sum();
+            let half: f32 = b.axes.iter().zip(b.dims_m).map(|(a, d)| 0.5 * d * a.get().z.abs()).sum();
             b.center_m.z - half
         }
     }
@@ -151,12 +142,7 @@ pub fn flags_from(
     let mut prev_had_target = false;
     let mut prev_model: Option<dorsal_core::shapes::ModelKind> = None;
     for r in perception {
-        let flag = |kind, detail: String| Flag {
-            kind,
-            timestamp: r.timestamp,
-            frame_index: Some(r.frame_index),
-            detail,
-        };
+        let flag = |kind, detail: String| Flag { kind, timestamp: r.timestamp, frame_index: Some(r.frame_index), detail };
         match r.target {
             Some(_) => {
                 seen_target = true;
@@ -173,10 +159,7 @@ pub fn flags_from(
             if let Some(p) = prev_model
                 && p != m
             {
-                flags.push(flag(
-                    FlagKind::ModelKindFlip,
-                    format!("{} -> {}", p.name(), m.name()),
-                ));
+                flags.push(flag(FlagKind::ModelKindFlip, format!("{} -> {}", p.name(), m.name())));
             }
             prev_model = Some(m);
         }
@@ -184,12 +167,7 @@ pub fn flags_from(
             if fit.score < params.low_score {
                 flags.push(flag(
                     FlagKind::LowFitScore,
-                    format!(
-                        "{} score {:.2} < {:.2}",
-                        fit.primitive.kind().name(),
-                        fit.score,
-                        params.low_score
-                    ),
+                    format!("{} score {:.2} < {:.2}", fit.primitive.kind().name(), fit.score, params.low_score),
                 ));
             }
             let near = nearest_depth_m(&fit.primitive);
@@ -197,11 +175,7 @@ pub fn flags_from(
             if near.is_finite() && near < limit {
                 flags.push(flag(
                     FlagKind::NearMinDepth,
-                    format!(
-                        "nearest surface at {:.0} mm < {:.0} mm",
-                        near * 1e3,
-                        limit * 1e3
-                    ),
+                    format!("nearest surface at {:.0} mm < {:.0} mm", near * 1e3, limit * 1e3),
                 ));
             }
         }
@@ -219,10 +193,7 @@ pub fn flags_from(
             flags.push(Flag {
                 kind: FlagKind::GraspVoteFlip,
                 timestamp: w[1].timestamp,
-                frame_index: perception
-                    .iter()
-                    .find(|r| r.timestamp == w[1].timestamp)
-                    .map(|r| r.frame_index),
+                frame_index: perception.iter().find(|r| r.timestamp == w[1].timestamp).map(|r| r.frame_index),
                 detail: format!(
                     "{} -> {} ({} of {} votes)",
                     w[0].grasp_type.name(),
@@ -242,11 +213,7 @@ pub fn flags_from(
                     kind: FlagKind::TakeoverGraspMismatch,
                     timestamp: t.timestamp,
                     frame_index: None,
-                    detail: format!(
-                        "took over in {} grasp, expected {}",
-                        got.name(),
-                        want.name()
-                    ),
+                    detail: format!("took over in {} grasp, expected {}", got.name(), want.name()),
                 });
             }
         }
@@ -260,10 +227,7 @@ pub fn takeovers(events: &[TrialEvent]) -> Vec<Takeover> {
     events
         .iter()
         .filter(|e| e.kind == TrialEventKind::Takeover)
-        .map(|e| Takeover {
-            timestamp: e.timestamp,
-            grasp: GraspType::parse(&e.note),
-        })
+        .map(|e| Takeover { timestamp: e.timestamp, grasp: GraspType::parse(&e.note) })
         .collect()
 }
 
@@ -280,13 +244,7 @@ pub fn find_flags(reader: &SessionReader, params: &FlagParams) -> anyhow::Result
         .session_info()
         .and_then(|i| i.extra.get(info_keys::EXPECTED_GRASP))
         .and_then(|g| GraspType::parse(g));
-    Ok(flags_from(
-        &perception,
-        &filtered,
-        &takeovers(&events),
-        expected,
-        params,
-    ))
+    Ok(flags_from(&perception, &filtered, &takeovers(&events), expected, params))
 }
 
 #[cfg(test)]
@@ -300,10 +258,7 @@ mod tests {
 
     fn rec(i: u64, target: bool, sphere_z: Option<(f32, f32)>) -> PerceptionRecord {
         let fit = sphere_z.map(|(z, score)| ModelFit {
-            primitive: Primitive::Sphere(Sphere {
-                center_m: Vec3::new(0.0, 0.0, z),
-                radius_m: 0.03,
-            }),
+            primitive: Primitive::Sphere(Sphere { center_m: Vec3::new(0.0, 0.0, z), radius_m: 0.03 }),
             score,
             inlier_fraction: score,
             inliers: 100,
@@ -340,36 +295,22 @@ mod tests {
     fn each_kind_is_found_where_it_happens_and_only_there() {
         let p = FlagParams::default();
         let records = vec![
-            rec(0, false, None),             // far away: not flagged
-            rec(1, true, Some((0.20, 0.8))), // fine
-            rec(2, true, Some((0.20, 0.3))), // low score
-            rec(3, false, None),             // lost
-            rec(4, true, Some((0.11, 0.9))), // nearest surface 80 mm < 94 mm
+            rec(0, false, None),              // far away: not flagged
+            rec(1, true, Some((0.20, 0.8))),  // fine
+            rec(2, true, Some((0.20, 0.3))),  // low score
+            rec(3, false, None),              // lost
+            rec(4, true, Some((0.11, 0.9))),  // nearest surface 80 mm < 94 mm
         ];
         let flags = flags_from(&records, &[], &[], None, &p);
-        let kinds: Vec<(FlagKind, Option<u64>)> =
-            flags.iter().map(|f| (f.kind, f.frame_index)).collect();
+        let kinds: Vec<(FlagKind, Option<u64>)> = flags.iter().map(|f| (f.kind, f.frame_index)).collect();
         assert_eq!(
             kinds,
-            vec![
-                (FlagKind::LowFitScore, Some(2)),
-                (FlagKind::NoTarget, Some(3)),
-                (FlagKind::NearMinDepth, Some(4))
-            ]
+            vec![(FlagKind::LowFitScore, Some(2)), (FlagKind::NoTarget, Some(3)), (FlagKind::NearMinDepth, Some(4))]
         );
-        let never = flags_from(
-            &[rec(0, false, None), rec(1, false, None)],
-            &[],
-            &[],
-            None,
-            &p,
-        );
+        let never = flags_from(&[rec(0, false, None), rec(1, false, None)], &[], &[], None, &p);
         assert_eq!(never.len(), 1);
         assert!(never[0].detail.contains("whole recording"));
-        let t = Takeover {
-            timestamp: Timestamp::from_secs(1.0),
-            grasp: Some(GraspType::Lateral),
-        };
+        let t = Takeover { timestamp: Timestamp::from_secs(1.0), grasp: Some(GraspType::Lateral) };
         let m = flags_from(&[], &[], &[t], Some(GraspType::Palmar), &p);
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].kind, FlagKind::TakeoverGraspMismatch);
@@ -380,16 +321,8 @@ mod tests {
     fn nearest_depth_follows_the_orientation() {
         use dorsal_core::geometry::UnitVec3;
         use dorsal_core::shapes::Cylinder;
-        let along_z = Cylinder {
-            center_m: Vec3::new(0.0, 0.0, 0.3),
-            axis: UnitVec3::Z,
-            radius_m: 0.03,
-            length_m: 0.1,
-        };
-        let across = Cylinder {
-            axis: UnitVec3::Y,
-            ..along_z
-        };
+        let along_z = Cylinder { center_m: Vec3::new(0.0, 0.0, 0.3), axis: UnitVec3::Z, radius_m: 0.03, length_m: 0.1 };
+        let across = Cylinder { axis: UnitVec3::Y, ..along_z };
         assert!((nearest_depth_m(&Primitive::Cylinder(along_z)) - 0.25).abs() < 1e-6);
         assert!((nearest_depth_m(&Primitive::Cylinder(across)) - 0.27).abs() < 1e-6);
     }

@@ -14,6 +14,7 @@ pub mod record;
 pub mod replay;
 pub mod source;
 
+
 pub use flags::{Flag, FlagKind, FlagParams, find_flags};
 pub use replay::{FrameComparison, FrameDecisions, ReplayParams, ReplayReport, replay};
 pub use source::DepthSource;

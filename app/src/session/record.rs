@@ -103,15 +103,10 @@ pub struct RecordSummary {
 impl RecordSummary {
     /// Reads the counters of the finished file.
     fn of_file(path: &Path, stats: WriterStats, user_state: Option<String>) -> Result<Self> {
-        let r = SessionReader::open(path)
-            .with_context(|| format!("reading back {}", path.display()))?;
+        let r = SessionReader::open(path).with_context(|| format!("reading back {}", path.display()))?;
         let seconds = r.time_range().map_or(0.0, |(a, b)| b.secs_since(a));
         let file_bytes = r.file_len();
-        let mb_per_minute = if seconds > 0.0 {
-            file_bytes as f64 / 1e6 / (seconds / 60.0)
-        } else {
-            0.0
-        };
+        let mb_per_minute = if seconds > 0.0 { file_bytes as f64 / 1e6 / (seconds / 60.0) } else { 0.0 };
         Ok(Self {
             path: path.to_path_buf(),
             seconds,
@@ -125,56 +120,30 @@ impl RecordSummary {
 
     /// Messages lost: to a full queue, after the writer stopped, or unencodable.
     pub fn lost(&self) -> u64 {
-        self.stats.dropped_full
-            + self.stats.dropped_closed
-            + self.stats.encode_errors
-            + self.stats.write_errors
+        self.stats.dropped_full + self.stats.dropped_closed + self.stats.encode_errors + self.stats.write_errors
     }
 }
 
 /// Records a simulated session in real time (see the module docs). `progress` is called about
 /// every [`PROGRESS_INTERVAL_SECS`].
-pub fn record_sim(
-    opts: &SimRecordOptions,
-    mut progress: impl FnMut(&RecordProgress),
-) -> Result<RecordSummary> {
+pub fn record_sim(opts: &SimRecordOptions, mut progress: impl FnMut(&RecordProgress)) -> Result<RecordSummary> {
     if !(opts.seconds.is_finite() && opts.seconds > 0.0) {
-        bail!(
-            "--seconds must be a positive number of seconds, got {}",
-            opts.seconds
-        );
+        bail!("--seconds must be a positive number of seconds, got {}", opts.seconds);
     }
-    opts.params
-        .validate()
-        .map_err(|e| anyhow::anyhow!("trial parameters: {e}"))?;
-    let scene =
-        build_scene(opts.scene).map_err(|e| anyhow::anyhow!("scene {}: {e}", opts.scene))?;
+    opts.params.validate().map_err(|e| anyhow::anyhow!("trial parameters: {e}"))?;
+    let scene = build_scene(opts.scene).map_err(|e| anyhow::anyhow!("scene {}: {e}", opts.scene))?;
     let backend = HandBackend::in_process(opts.params.hand, opts.params.emg, opts.seed)
         .map_err(|e| anyhow::anyhow!("simulated hand: {e}"))?;
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::new());
     let hold = match opts.user {
         SimUser::Scripted => None,
         SimUser::HoldAtTarget => {
-            let w = World::new(
-                scene.clone(),
-                opts.place,
-                opts.params.world,
-                0,
-                opts.params.hand.initial_wrist_rad,
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-            Some(
-                w.path()
-                    .pose_at(1.0, opts.params.hand.initial_wrist_rad)
-                    .world_from_socket,
-            )
+            let w = World::new(scene.clone(), opts.place, opts.params.world, 0, opts.params.hand.initial_wrist_rad)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            Some(w.path().pose_at(1.0, opts.params.hand.initial_wrist_rad).world_from_socket)
         }
     };
-    let sink = RecordingSink::File {
-        path: opts.out.clone(),
-        info: opts.info.clone(),
-        writer: opts.writer.clone(),
-    };
+    let sink = RecordingSink::File { path: opts.out.clone(), info: opts.info.clone(), writer: opts.writer.clone() };
     let handle = Runtime::start(RuntimeConfig {
         scene,
         place: opts.place,
@@ -182,11 +151,7 @@ pub fn record_sim(
         params: opts.params.clone(),
         backend,
         clock: Arc::clone(&clock),
-        user: if hold.is_some() {
-            UserSource::External
-        } else {
-            UserSource::Scripted
-        },
+        user: if hold.is_some() { UserSource::External } else { UserSource::Scripted },
         recording: Some(sink),
     })
     .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -216,10 +181,7 @@ pub fn record_sim(
     let outcome = handle.stop();
     let rec = outcome.recording.context("the runtime did not record")?;
     if let Some(e) = rec.error {
-        bail!(
-            "{}: finishing the recording failed: {e}",
-            opts.out.display()
-        );
+        bail!("{}: finishing the recording failed: {e}", opts.out.display());
     }
     RecordSummary::of_file(&opts.out, rec.stats, outcome.user_failure)
 }
@@ -240,21 +202,9 @@ pub fn record_depth_file(
 ) -> Result<RecordSummary> {
     let source = DepthSource::open(input)?;
     let total = max_frames.map_or(source.frame_count(), |m| m.min(source.frame_count()));
-    let mut info = SessionInfo {
-        description: format!("depth frames of {}", input.display()),
-        ..SessionInfo::default()
-    };
-    info.extra
-        .insert("source".into(), input.display().to_string());
-    record_frames(
-        source.frames().take(total),
-        total,
-        out,
-        info,
-        params,
-        wrist_rad,
-        progress,
-    )
+    let mut info = SessionInfo { description: format!("depth frames of {}", input.display()), ..SessionInfo::default() };
+    info.extra.insert("source".into(), input.display().to_string());
+    record_frames(source.frames().take(total), total, out, info, params, wrist_rad, progress)
 }
 
 /// Records depth frames from any source through the perception stage (see
@@ -275,34 +225,18 @@ pub fn record_frames(
     };
     let manual = Arc::new(ManualClock::new(first));
     let clock: Arc<dyn Clock> = Arc::clone(&manual) as Arc<dyn Clock>;
-    let sink = RecordingSink::File {
-        path: out.to_path_buf(),
-        info,
-        writer: WriterParams::default(),
-    };
+    let sink = RecordingSink::File { path: out.to_path_buf(), info, writer: WriterParams::default() };
     let extra = [(info_keys::SEED, params.pipeline.seed.to_string())];
     let events = EventLog::new(1);
-    let recorder = SessionRecorder::start(
-        sink,
-        &extra,
-        Arc::clone(&clock),
-        params,
-        &TrialParams::default(),
-        events,
-    )
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let recorder = SessionRecorder::start(sink, &extra, Arc::clone(&clock), params, &TrialParams::default(), events)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut stage = PerceptionStage::new(params.clone());
     let range = WristRange::default();
     let pose = socket_from_camera(wrist_rad, &range, &CameraMount::default());
     for (i, frame) in frames.enumerate() {
         let depth = frame?;
         manual.set(depth.timestamp);
-        let frame = CameraFrame {
-            depth,
-            wrist_rad,
-            socket_from_camera: pose,
-            truth: None,
-        };
+        let frame = CameraFrame { depth, wrist_rad, socket_from_camera: pose, truth: None };
         wait_for_queue(&recorder);
         recorder.frame(&frame);
         let out = stage.process(&frame, manual.as_ref());
@@ -332,8 +266,7 @@ pub fn record_live_realsense(
     if !(seconds.is_finite() && seconds > 0.0) {
         bail!("--seconds must be a positive number of seconds, got {seconds}");
     }
-    let mut camera =
-        LiveCamera::open(LiveParams::default()).context("opening the RealSense camera")?;
+    let mut camera = LiveCamera::open(LiveParams::default()).context("opening the RealSense camera")?;
     let info = SessionInfo {
         description: format!("live RealSense {}", camera.camera().name),
         ..SessionInfo::default()
@@ -349,9 +282,7 @@ pub fn record_live_realsense(
 fn wait_for_queue(r: &SessionRecorder) {
     loop {
         let s = r.stats();
-        if (s.queue_depth as f64) <= QUEUE_HIGH_WATER * s.queue_capacity as f64
-            || s.failure.is_some()
-        {
+        if (s.queue_depth as f64) <= QUEUE_HIGH_WATER * s.queue_capacity as f64 || s.failure.is_some() {
             return;
         }
         std::thread::sleep(DRAIN_POLL);

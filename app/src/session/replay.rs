@@ -144,11 +144,7 @@ fn by_time(reader: &SessionReader, channel: Channel) -> Result<HashMap<u64, Vec<
 }
 
 fn serialise<T: Serialize>(t: Timestamp, d: &T) -> Vec<u8> {
-    serde_json::to_vec(&DecisionRecord {
-        timestamp: t,
-        decision: d,
-    })
-    .unwrap_or_default()
+    serde_json::to_vec(&DecisionRecord { timestamp: t, decision: d }).unwrap_or_default()
 }
 
 /// Replays a session (see the module docs).
@@ -170,19 +166,14 @@ pub fn replay_with_progress(
         let msg = msg?;
         let c: ParamChange = decode(&msg.topic, msg.log_time, &msg.data)?;
         match c.name.as_str() {
-            PARAM_PERCEPTION if c.source == SOURCE_INITIAL && initial.is_none() => {
-                initial = Some(c.new)
-            }
+            PARAM_PERCEPTION if c.source == SOURCE_INITIAL && initial.is_none() => initial = Some(c.new),
             PARAM_PERCEPTION => updates.push(Update::Perception(c.new)),
             PARAM_RESET_FILTERS => updates.push(Update::Reset),
             _ => {}
         }
     }
     let Some(initial) = initial else {
-        bail!(
-            "{path}: no initial perception parameters on {} (not a runtime recording?)",
-            Channel::ParamChange.topic()
-        );
+        bail!("{path}: no initial perception parameters on {} (not a runtime recording?)", Channel::ParamChange.topic());
     };
     let params = params_from(&initial, mode)?;
     let records: Vec<PerceptionRecord> = reader.perception()?;
@@ -211,9 +202,7 @@ pub fn replay_with_progress(
                 Ok(_) => break,
                 Err(_) => {
                     if let Some(Err(e)) = depth.next() {
-                        return Err(
-                            anyhow::Error::from(e).context(format!("{path}: reading depth frames"))
-                        );
+                        return Err(anyhow::Error::from(e).context(format!("{path}: reading depth frames")));
                     }
                 }
             }
@@ -224,9 +213,7 @@ pub fn replay_with_progress(
         };
         while stage.generation() < rec.params_generation {
             match next_update.next() {
-                Some(Update::Perception(v)) => {
-                    stage.apply(ParamUpdate::Perception(Box::new(params_from(&v, mode)?)))
-                }
+                Some(Update::Perception(v)) => stage.apply(ParamUpdate::Perception(Box::new(params_from(&v, mode)?))),
                 Some(Update::Reset) => stage.apply(ParamUpdate::ResetFilters),
                 None => {
                     missing_updates += rec.params_generation - stage.generation();
@@ -239,10 +226,7 @@ pub fn replay_with_progress(
             depth: frame,
             wrist_rad: rec.wrist_rad,
             socket_from_camera: rec.socket_from_camera,
-            truth: rec.truth.map(|primitive| TruePercept {
-                primitive,
-                face: rec.truth_face,
-            }),
+            truth: rec.truth.map(|primitive| TruePercept { primitive, face: rec.truth_face }),
         };
         let out = stage.process(&camera, &clock);
         comparisons.push(compare(position, rec, &out, &raw, &filtered)?);
@@ -250,11 +234,8 @@ pub fn replay_with_progress(
             break;
         }
     }
-    let differing_frames: Vec<u64> = comparisons
-        .iter()
-        .filter(|c| c.differs())
-        .map(|c| c.frame_index)
-        .collect();
+    let differing_frames: Vec<u64> =
+        comparisons.iter().filter(|c| c.differs()).map(|c| c.frame_index).collect();
     Ok(ReplayReport {
         frames: comparisons.len(),
         differences: differing_frames.len(),
@@ -277,11 +258,7 @@ fn compare(
     let rec_raw = raw.get(&t.as_ns());
     let rec_filtered = filtered.get(&t.as_ns());
     let new_raw = out.decision.as_ref().map(|d| serialise(t, d));
-    let new_filtered = out
-        .decision
-        .as_ref()
-        .and(out.filtered.as_ref())
-        .map(|f| serialise(t, f));
+    let new_filtered = out.decision.as_ref().and(out.filtered.as_ref()).map(|f| serialise(t, f));
     let mut differences = Vec::new();
     let replayed_model = out.model;
     if rec.chosen != replayed_model {
@@ -311,12 +288,5 @@ fn compare(
         raw: out.decision.clone(),
         filtered: out.decision.as_ref().and(out.filtered),
     };
-    Ok(FrameComparison {
-        position,
-        frame_index: rec.frame_index,
-        timestamp: t,
-        recorded,
-        replayed,
-        differences,
-    })
+    Ok(FrameComparison { position, frame_index: rec.frame_index, timestamp: t, recorded, replayed, differences })
 }

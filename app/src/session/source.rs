@@ -26,19 +26,13 @@ pub enum DepthSource {
 /// True when `path` starts with the MCAP magic.
 pub fn is_mcap(path: &Path) -> bool {
     let mut magic = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut magic))
-        .is_ok()
-        && magic == MCAP_MAGIC
+    std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut magic)).is_ok() && magic == MCAP_MAGIC
 }
 
 /// True when `path` names a recording rather than a point-cloud file: an MCAP file, a `.bag`
 /// or `.db3` file, or a directory (a rosbag2 folder).
 pub fn is_recording(path: &Path) -> bool {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     path.is_dir() || matches!(ext.as_deref(), Some("mcap" | "bag" | "db3")) || is_mcap(path)
 }
 
@@ -46,12 +40,10 @@ impl DepthSource {
     /// Opens `path`: MCAP by its magic bytes, otherwise a RealSense recording.
     pub fn open(path: &Path) -> Result<Self> {
         if is_mcap(path) {
-            let r =
-                SessionReader::open(path).with_context(|| format!("opening {}", path.display()))?;
+            let r = SessionReader::open(path).with_context(|| format!("opening {}", path.display()))?;
             Ok(Self::Mcap(Box::new(r)))
         } else {
-            let r = DepthRecording::open(path)
-                .with_context(|| format!("opening {}", path.display()))?;
+            let r = DepthRecording::open(path).with_context(|| format!("opening {}", path.display()))?;
             Ok(Self::RealSense(Box::new(r)))
         }
     }
@@ -89,19 +81,14 @@ impl DepthSource {
                 Some(f) => f.with_context(|| format!("{}: frame {n}", path.display())),
                 None => bail!("{}: frame {n}: the file ends before it", path.display()),
             },
-            Self::RealSense(r) => r
-                .frame(n)
-                .with_context(|| format!("{}: frame {n}", path.display())),
+            Self::RealSense(r) => r.frame(n).with_context(|| format!("{}: frame {n}", path.display())),
         }
     }
 
     /// Every frame in order, one at a time.
     pub fn frames(&self) -> Box<dyn Iterator<Item = Result<DepthFrame>> + '_> {
         match self {
-            Self::Mcap(r) => Box::new(
-                r.iter_depth_frames()
-                    .map(|f| f.map_err(anyhow::Error::from)),
-            ),
+            Self::Mcap(r) => Box::new(r.iter_depth_frames().map(|f| f.map_err(anyhow::Error::from))),
             Self::RealSense(r) => Box::new(r.iter().map(|f| f.map_err(anyhow::Error::from))),
         }
     }

@@ -17,30 +17,14 @@ pub fn check_recordings(out: &std::path::Path, trials: &[dorsal_core::stats::Tri
     use dorsal_app::session::replay::{ReplayParams, replay};
     use dorsal_drivers::recording::{Channel, SessionReader};
     for t in trials {
-        let name = t
-            .recording
-            .as_deref()
-            .expect("every trial names its recording");
-        assert_eq!(
-            name,
-            format!(
-                "recordings/trial-{}-p{}-b{}-t{}.mcap",
-                t.subject, t.phase, t.block, t.trial
-            )
-        );
+        let name = t.recording.as_deref().expect("every trial names its recording");
+        assert_eq!(name, format!("recordings/trial-{}-p{}-b{}-t{}.mcap", t.subject, t.phase, t.block, t.trial));
         let r = SessionReader::open(out.join(name)).expect("the recording opens");
         assert!(r.is_intact(), "{name}");
-        assert!(
-            r.count(Channel::HandState) > 300,
-            "{name}: hand states at 100 Hz"
-        );
+        assert!(r.count(Channel::HandState) > 300, "{name}: hand states at 100 Hz");
         let report = replay(&r, &ReplayParams::Recorded).expect("replays");
         assert!(report.frames > 10, "{name}: {} frames", report.frames);
-        assert_eq!(
-            report.differences, 0,
-            "{name}: {:?}",
-            report.differing_frames
-        );
+        assert_eq!(report.differences, 0, "{name}: {:?}", report.differing_frames);
         assert!(report.missing_frames.is_empty(), "{name}: nothing lost");
     }
 }

@@ -19,16 +19,9 @@ impl eframe::App for ViewportOnly {
 }
 
 /// A wgpu harness of `size` showing `scene` in a viewport that starts from `state`.
-pub fn viewport_harness(
-    size: egui::Vec2,
-    state: ViewportState,
-    scene: ViewportScene,
-) -> Harness<'static, ViewportOnly> {
-    Harness::builder()
-        .with_size(size)
-        .wgpu()
-        .build_eframe(move |cc| ViewportOnly {
-            viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state),
-            scene,
-        })
+pub fn viewport_harness(size: egui::Vec2, state: ViewportState, scene: ViewportScene) -> Harness<'static, ViewportOnly> {
+    Harness::builder().with_size(size).wgpu().build_eframe(move |cc| ViewportOnly {
+        viewport: Viewport::new(cc.wgpu_render_state.as_ref(), state),
+        scene,
+    })
 }

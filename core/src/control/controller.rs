@@ -55,12 +55,7 @@ pub struct Reference {
 impl Reference {
     /// The reference of a filtered decision.
     pub fn from_filtered(f: &FilteredDecision) -> Self {
-        Self {
-            wrist_rad: f.wrist_rad,
-            size_mm: f.size_mm,
-            grasp_type: f.grasp_type,
-            timestamp: f.timestamp,
-        }
+        Self { wrist_rad: f.wrist_rad, size_mm: f.size_mm, grasp_type: f.grasp_type, timestamp: f.timestamp }
     }
 
     fn is_finite(&self) -> bool {
@@ -232,10 +227,7 @@ fn grip_channels(grip: GraspType, signed: f32) -> [f32; 4] {
 fn command(now: Timestamp, grip: [f32; 4], wrist_signed: f32) -> VelocityCommand {
     let pro = wrist_signed.max(0.0);
     let sup = wrist_signed.min(0.0).abs();
-    VelocityCommand::from_channels(
-        now,
-        [grip[0], grip[1], grip[2], grip[3], pro, sup, 0.0, 0.0],
-    )
+    VelocityCommand::from_channels(now, [grip[0], grip[1], grip[2], grip[3], pro, sup, 0.0, 0.0])
 }
 
 impl Controller {
@@ -265,18 +257,14 @@ impl Controller {
         let (hand, hand_status) = match inputs.hand {
             None => (None, ControlStatus::NoHand),
             Some(h) if !hand_is_finite(&h) => (None, ControlStatus::NoHand),
-            Some(h) if !age_ok(now, h.timestamp, p.max_hand_age_secs) => {
-                (None, ControlStatus::StaleHand)
-            }
+            Some(h) if !age_ok(now, h.timestamp, p.max_hand_age_secs) => (None, ControlStatus::StaleHand),
             Some(h) => (Some(h), ControlStatus::Tracking),
         };
         let activity = inputs
             .emg
             .filter(|e| age_ok(now, e.timestamp, p.max_emg_age_secs))
             .map(|e| self.detector.push(&e));
-        let step = self
-            .modes
-            .step(now, inputs.stop, hand.as_ref(), activity.as_ref());
+        let step = self.modes.step(now, inputs.stop, hand.as_ref(), activity.as_ref());
         if !step.events.is_empty() {
             self.thumb.reset();
         }
@@ -299,10 +287,9 @@ impl Controller {
                     (c, s)
                 }
             },
-            Mode::Volitional | Mode::Holding | Mode::Released => (
-                self.volitional(now, hand.as_ref(), step.intent),
-                ControlStatus::Volitional,
-            ),
+            Mode::Volitional | Mode::Holding | Mode::Released => {
+                (self.volitional(now, hand.as_ref(), step.intent), ControlStatus::Volitional)
+            }
         };
         ControlOutput {
             command,
@@ -331,8 +318,7 @@ impl Controller {
         let wrist_rate = if wrist_converged {
             0.0
         } else {
-            (p.wrist_gain_per_s * e1 * span)
-                .clamp(-p.wrist_speed_limit_rad_s, p.wrist_speed_limit_rad_s)
+            (p.wrist_gain_per_s * e1 * span).clamp(-p.wrist_speed_limit_rad_s, p.wrist_speed_limit_rad_s)
         };
         let wrist_cmd = wrist_rate / p.wrist_full_speed_rad_s;
         let open_cmd = p.grip_speed_limit_mm_s / p.grip_full_speed_mm_s;
@@ -344,8 +330,7 @@ impl Controller {
                 let rate = if size_converged {
                     0.0
                 } else {
-                    (p.size_gain_per_s * e2 * max)
-                        .clamp(-p.grip_speed_limit_mm_s, p.grip_speed_limit_mm_s)
+                    (p.size_gain_per_s * e2 * max).clamp(-p.grip_speed_limit_mm_s, p.grip_speed_limit_mm_s)
                 };
                 let status = if size_converged && wrist_converged {
                     ControlStatus::Converged
@@ -368,12 +353,7 @@ impl Controller {
     }
 
     /// Direct proportional control from the user's intent in the current DoF.
-    fn volitional(
-        &mut self,
-        now: Timestamp,
-        hand: Option<&HandState>,
-        intent: Intent,
-    ) -> VelocityCommand {
+    fn volitional(&mut self, now: Timestamp, hand: Option<&HandState>, intent: Intent) -> VelocityCommand {
         let full = self.params.volitional_full_command;
         let dof = self.modes.dof();
         match (dof.grasp(), intent) {

@@ -117,23 +117,13 @@ pub enum EmgCalibrationError {
 impl std::fmt::Display for EmgCalibrationError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Empty { recording } => {
-                write!(f, "EMG calibration: the {recording} recording is empty")
-            }
-            Self::TooShort {
-                recording,
-                span_secs,
-                required_secs,
-            } => write!(
+            Self::Empty { recording } => write!(f, "EMG calibration: the {recording} recording is empty"),
+            Self::TooShort { recording, span_secs, required_secs } => write!(
                 f,
                 "EMG calibration: the {recording} recording spans {span_secs:.2} s, \
                  at least {required_secs:.2} s needed"
             ),
-            Self::NoContraction {
-                channel,
-                range_counts,
-                min_range_counts,
-            } => write!(
+            Self::NoContraction { channel, range_counts, min_range_counts } => write!(
                 f,
                 "EMG calibration: channel {channel} rose only {range_counts:.1} counts above rest \
                  (at least {min_range_counts:.1} needed)"
@@ -172,11 +162,7 @@ fn check_recording(
     let span = span_secs(samples);
     let required = protocol_secs * params.min_coverage;
     if span < required {
-        return Err(EmgCalibrationError::TooShort {
-            recording,
-            span_secs: span,
-            required_secs: required,
-        });
+        return Err(EmgCalibrationError::TooShort { recording, span_secs: span, required_secs: required });
     }
     Ok(())
 }
@@ -218,10 +204,7 @@ impl EmgCalibration {
             }
             max[c] = peak;
         }
-        Ok(Self {
-            baseline_counts: baseline,
-            max_counts: max,
-        })
+        Ok(Self { baseline_counts: baseline, max_counts: max })
     }
 
     /// `(x - baseline) / (max - baseline)` clamped to `[0, 1]` per channel (counts may be
@@ -231,11 +214,7 @@ impl EmgCalibration {
         for (c, o) in out.iter_mut().enumerate() {
             let range = self.max_counts[c] - self.baseline_counts[c];
             let v = (counts[c] - self.baseline_counts[c]) / range;
-            *o = if v.is_finite() && range > 0.0 {
-                v.clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
+            *o = if v.is_finite() && range > 0.0 { v.clamp(0.0, 1.0) } else { 0.0 };
         }
         out
     }
@@ -253,10 +232,7 @@ impl EmgProcessor {
     pub fn new(calibration: EmgCalibration, smoothing_window: usize) -> Self {
         Self {
             calibration,
-            smooth: [
-                MovingAverage::new(smoothing_window),
-                MovingAverage::new(smoothing_window),
-            ],
+            smooth: [MovingAverage::new(smoothing_window), MovingAverage::new(smoothing_window)],
         }
     }
 
@@ -264,14 +240,9 @@ impl EmgProcessor {
     pub fn push(&mut self, sample: &EmgSample) -> EmgNormalised {
         let mut smoothed = [0.0f32; 2];
         for (c, s) in smoothed.iter_mut().enumerate() {
-            *s = self.smooth[c]
-                .push(sample.timestamp, f32::from(sample.counts[c]))
-                .unwrap_or(0.0);
+            *s = self.smooth[c].push(sample.timestamp, f32::from(sample.counts[c])).unwrap_or(0.0);
         }
-        EmgNormalised {
-            timestamp: sample.timestamp,
-            values: self.calibration.normalise(smoothed),
-        }
+        EmgNormalised { timestamp: sample.timestamp, values: self.calibration.normalise(smoothed) }
     }
 
     /// The calibration in use.
@@ -331,11 +302,7 @@ pub struct EmgActivity {
 /// Seconds to whole nanoseconds (negative and non-finite -> 0), so that durations compare
 /// exactly on the 10 ms sample grid.
 pub(crate) fn secs_to_ns(secs: f64) -> u64 {
-    if secs.is_finite() && secs > 0.0 {
-        (secs * 1e9).round() as u64
-    } else {
-        0
-    }
+    if secs.is_finite() && secs > 0.0 { (secs * 1e9).round() as u64 } else { 0 }
 }
 
 /// Onset, command and co-contraction detection on a stream of normalised samples.
@@ -354,10 +321,7 @@ pub struct EmgDetector {
 impl EmgDetector {
     /// A detector at rest.
     pub fn new(params: EmgParams) -> Self {
-        Self {
-            params,
-            ..Self::default()
-        }
+        Self { params, ..Self::default() }
     }
 
     /// Processes one sample. A sample not newer than the previous one is not processed again:
@@ -366,11 +330,7 @@ impl EmgDetector {
         if let Some(last) = self.last
             && sample.timestamp <= last.timestamp
         {
-            return EmgActivity {
-                command: [false; 2],
-                co_contraction: false,
-                ..last
-            };
+            return EmgActivity { command: [false; 2], co_contraction: false, ..last };
         }
         let p = self.params;
         let t = sample.timestamp;
@@ -418,17 +378,14 @@ impl EmgDetector {
             ..EmgActivity::default()
         };
         for (c, &vc) in v.iter().enumerate() {
-            let Some(since) = self.above_since[c] else {
-                continue;
-            };
+            let Some(since) = self.above_since[c] else { continue };
             let held_ns = t.as_ns().saturating_sub(since.as_ns());
             if self.latched {
                 continue;
             }
             if held_ns >= onset_ns {
                 out.active[c] = true;
-                out.drive[c] =
-                    ((vc - p.onset_threshold) / (1.0 - p.onset_threshold)).clamp(0.0, 1.0);
+                out.drive[c] = ((vc - p.onset_threshold) / (1.0 - p.onset_threshold)).clamp(0.0, 1.0);
             }
             if held_ns >= command_after_ns && !self.spoiled[c] && !self.fired[c] {
                 self.fired[c] = true;
@@ -461,26 +418,16 @@ mod tests {
     }
 
     fn recording(n: u64, counts: impl Fn(u64) -> [u16; 2]) -> Vec<EmgSample> {
-        (0..n)
-            .map(|i| EmgSample {
-                timestamp: t(i),
-                counts: counts(i),
-            })
-            .collect()
+        (0..n).map(|i| EmgSample { timestamp: t(i), counts: counts(i) }).collect()
     }
 
     #[test]
     fn calibration_from_rest_and_contractions() {
         let rest = recording(301, |i| [40 + (i % 3) as u16, 60]);
-        let flex = recording(301, |i| {
-            [if (100..200).contains(&i) { 540 } else { 50 }, 70]
-        });
-        let ext = recording(301, |i| {
-            [45, if (100..200).contains(&i) { 700 } else { 70 }]
-        });
+        let flex = recording(301, |i| [if (100..200).contains(&i) { 540 } else { 50 }, 70]);
+        let ext = recording(301, |i| [45, if (100..200).contains(&i) { 700 } else { 70 }]);
         let cal =
-            EmgCalibration::from_recordings(&rest, [&flex, &ext], &EmgCalibrationParams::default())
-                .unwrap();
+            EmgCalibration::from_recordings(&rest, [&flex, &ext], &EmgCalibrationParams::default()).unwrap();
         assert!((cal.baseline_counts[0] - 41.0).abs() < 0.01);
         assert!((cal.baseline_counts[1] - 60.0).abs() < 1e-4);
         assert!((cal.max_counts[0] - 540.0).abs() < 1e-3);
@@ -498,84 +445,47 @@ mod tests {
     fn calibration_refuses_short_empty_and_flat_recordings() {
         let p = EmgCalibrationParams::default();
         let rest = recording(301, |_| [40, 60]);
-        let good = recording(301, |i| {
-            [
-                if i > 100 { 500 } else { 40 },
-                if i > 100 { 500 } else { 60 },
-            ]
-        });
+        let good = recording(301, |i| [if i > 100 { 500 } else { 40 }, if i > 100 { 500 } else { 60 }]);
         let short = recording(100, |_| [500, 500]);
         assert_eq!(
             EmgCalibration::from_recordings(&[], [&good, &good], &p),
             Err(EmgCalibrationError::Empty { recording: "rest" })
         );
         let e = EmgCalibration::from_recordings(&rest, [&good, &short], &p).unwrap_err();
-        assert!(matches!(
-            e,
-            EmgCalibrationError::TooShort {
-                recording: "extensor contraction",
-                ..
-            }
-        ));
+        assert!(matches!(e, EmgCalibrationError::TooShort { recording: "extensor contraction", .. }));
         assert!(e.to_string().contains("extensor contraction"));
         let flat = recording(301, |_| [45, 65]);
         let e = EmgCalibration::from_recordings(&rest, [&flat, &good], &p).unwrap_err();
-        assert!(matches!(
-            e,
-            EmgCalibrationError::NoContraction { channel: 0, .. }
-        ));
+        assert!(matches!(e, EmgCalibrationError::NoContraction { channel: 0, .. }));
     }
 
     #[test]
     fn processor_smooths_over_ten_samples() {
-        let cal = EmgCalibration {
-            baseline_counts: [0.0, 0.0],
-            max_counts: [100.0, 100.0],
-        };
+        let cal = EmgCalibration { baseline_counts: [0.0, 0.0], max_counts: [100.0, 100.0] };
         let mut p = EmgProcessor::new(cal, 10);
         let mut last = EmgNormalised::default();
         for i in 0..10 {
-            last = p.push(&EmgSample {
-                timestamp: t(i),
-                counts: [if i == 9 { 100 } else { 0 }, 50],
-            });
+            last = p.push(&EmgSample { timestamp: t(i), counts: [if i == 9 { 100 } else { 0 }, 50] });
         }
         // One 100-count sample among ten: 0.1.
         assert!((last.values[0] - 0.1).abs() < 1e-6);
         assert!((last.values[1] - 0.5).abs() < 1e-6);
         for i in 10..20 {
-            last = p.push(&EmgSample {
-                timestamp: t(i),
-                counts: [100, 50],
-            });
+            last = p.push(&EmgSample { timestamp: t(i), counts: [100, 50] });
         }
         assert!((last.values[0] - 1.0).abs() < 1e-6);
     }
 
     fn run(det: &mut EmgDetector, values: impl Fn(u64) -> [f32; 2], n: u64) -> Vec<EmgActivity> {
-        (0..n)
-            .map(|i| {
-                det.push(&EmgNormalised {
-                    timestamp: t(i),
-                    values: values(i),
-                })
-            })
-            .collect()
+        (0..n).map(|i| det.push(&EmgNormalised { timestamp: t(i), values: values(i) })).collect()
     }
 
     #[test]
     fn onset_needs_the_minimum_duration() {
         let mut d = EmgDetector::new(EmgParams::default());
         // A 40 ms burst (4 samples) never becomes active.
-        let out = run(
-            &mut d,
-            |i| [0.0, if (10..14).contains(&i) { 0.5 } else { 0.0 }],
-            30,
-        );
-        assert!(
-            out.iter()
-                .all(|a| !a.active[EXTENSOR] && !a.command[EXTENSOR])
-        );
+        let out = run(&mut d, |i| [0.0, if (10..14).contains(&i) { 0.5 } else { 0.0 }], 30);
+        assert!(out.iter().all(|a| !a.active[EXTENSOR] && !a.command[EXTENSOR]));
         // A sustained burst: active after 50 ms, command after 150 ms, once.
         let mut d = EmgDetector::new(EmgParams::default());
         let out = run(&mut d, |i| [0.0, if i >= 10 { 0.5 } else { 0.0 }], 60);
@@ -603,25 +513,15 @@ mod tests {
         let out = run(
             &mut d,
             |i| {
-                [
-                    if (18..60).contains(&i) { 0.5 } else { 0.0 },
-                    if (10..60).contains(&i) { 0.5 } else { 0.0 },
-                ]
+                [if (18..60).contains(&i) { 0.5 } else { 0.0 }, if (10..60).contains(&i) { 0.5 } else { 0.0 }]
             },
             80,
         );
         assert_eq!(out.iter().filter(|a| a.co_contraction).count(), 1);
         assert!(out[18].co_contraction);
-        assert!(
-            out.iter()
-                .all(|a| !a.command[EXTENSOR] && !a.command[FLEXOR])
-        );
+        assert!(out.iter().all(|a| !a.command[EXTENSOR] && !a.command[FLEXOR]));
         // Latched (nothing active) until both relax.
-        assert!(
-            out[30..60]
-                .iter()
-                .all(|a| a.co_contracting && !a.active[0] && !a.active[1])
-        );
+        assert!(out[30..60].iter().all(|a| a.co_contracting && !a.active[0] && !a.active[1]));
         assert!(!out[65].co_contracting && out[65].relaxed);
     }
 
@@ -629,16 +529,7 @@ mod tests {
     fn crossings_too_far_apart_are_not_a_co_contraction() {
         let mut d = EmgDetector::new(EmgParams::default());
         // Extensor at 10, flexor at 30 (200 ms later): the extensor command fired at 25 first.
-        let out = run(
-            &mut d,
-            |i| {
-                [
-                    if i >= 30 { 0.5 } else { 0.0 },
-                    if i >= 10 { 0.5 } else { 0.0 },
-                ]
-            },
-            50,
-        );
+        let out = run(&mut d, |i| [if i >= 30 { 0.5 } else { 0.0 }, if i >= 10 { 0.5 } else { 0.0 }], 50);
         assert!(out.iter().all(|a| !a.co_contraction));
         assert!(out[25].command[EXTENSOR]);
         // The flexor burst is spoiled by the active extensor: no flexor command.
@@ -650,10 +541,7 @@ mod tests {
         let mut d = EmgDetector::new(EmgParams::default());
         let out = run(&mut d, |i| [0.0, if i >= 10 { 0.5 } else { 0.0 }], 26);
         assert!(out[25].command[EXTENSOR]);
-        let again = d.push(&EmgNormalised {
-            timestamp: t(25),
-            values: [0.0, 0.5],
-        });
+        let again = d.push(&EmgNormalised { timestamp: t(25), values: [0.0, 0.5] });
         assert!(!again.command[EXTENSOR]);
         assert!(again.active[EXTENSOR]);
     }

@@ -19,9 +19,7 @@ pub mod mode;
 pub mod thumb;
 pub mod trial;
 
-pub use controller::{
-    ControlInputs, ControlOutput, ControlStatus, Controller, ControllerParams, Reference,
-};
+pub use controller::{ControlInputs, ControlOutput, ControlStatus, Controller, ControllerParams, Reference};
 pub use emg::{
     EXTENSOR, EmgActivity, EmgCalibration, EmgCalibrationError, EmgCalibrationParams, EmgDetector,
     EmgNormalised, EmgParams, EmgProcessor, EmgSample, FLEXOR,

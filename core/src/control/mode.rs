@@ -225,11 +225,7 @@ impl ModeMachine {
     /// Starts in [`Mode::Autonomous`]. `onset_threshold` is the EMG contraction threshold (a
     /// channel below it is relaxed).
     pub fn new(params: ModeParams, onset_threshold: f32) -> Self {
-        Self {
-            params,
-            onset_threshold,
-            ..Self::default()
-        }
+        Self { params, onset_threshold, ..Self::default() }
     }
 
     /// The current mode.
@@ -255,13 +251,7 @@ impl ModeMachine {
         hand: Option<&HandState>,
         events: &mut Vec<ModeEvent>,
     ) {
-        events.push(ModeEvent {
-            timestamp: now,
-            from: self.mode,
-            to,
-            cause,
-            hand: hand.copied(),
-        });
+        events.push(ModeEvent { timestamp: now, from: self.mode, to, cause, hand: hand.copied() });
         self.mode = to;
         if to != Mode::Holding {
             self.contact_lost_at = None;
@@ -299,34 +289,18 @@ impl ModeMachine {
         let mut events = Vec::new();
         if stop {
             if self.mode != Mode::Stopped {
-                self.go(
-                    now,
-                    Mode::Stopped,
-                    ModeCause::StopPressed,
-                    hand,
-                    &mut events,
-                );
+                self.go(now, Mode::Stopped, ModeCause::StopPressed, hand, &mut events);
             }
             self.opening_since = None;
-            return ModeStep {
-                events,
-                intent: Intent::Rest,
-            };
+            return ModeStep { events, intent: Intent::Rest };
         }
         if self.mode == Mode::Stopped {
-            let to = if self.held(hand) {
-                Mode::Holding
-            } else {
-                Mode::Autonomous
-            };
+            let to = if self.held(hand) { Mode::Holding } else { Mode::Autonomous };
             if to == Mode::Holding {
                 self.dof = hand.map_or(self.dof, |h| VolitionalDof::of_grasp(h.grasp_type));
             }
             self.go(now, to, ModeCause::StopReleased, hand, &mut events);
-            return ModeStep {
-                events,
-                intent: Intent::Rest,
-            };
+            return ModeStep { events, intent: Intent::Rest };
         }
         // A channel we ignore becomes usable again once it relaxes.
         for c in [FLEXOR, EXTENSOR] {
@@ -339,16 +313,8 @@ impl ModeMachine {
         }
         let intent = match activity {
             Some(a) if self.mode.is_volitional() && !a.co_contracting => {
-                let flex = if self.ignore[FLEXOR] {
-                    0.0
-                } else {
-                    a.drive[FLEXOR]
-                };
-                let ext = if self.ignore[EXTENSOR] {
-                    0.0
-                } else {
-                    a.drive[EXTENSOR]
-                };
+                let flex = if self.ignore[FLEXOR] { 0.0 } else { a.drive[FLEXOR] };
+                let ext = if self.ignore[EXTENSOR] { 0.0 } else { a.drive[EXTENSOR] };
                 if flex > 0.0 && flex >= ext {
                     Intent::Flex(flex)
                 } else if ext > 0.0 {
@@ -360,11 +326,7 @@ impl ModeMachine {
             _ => Intent::Rest,
         };
         let opening = matches!(intent, Intent::Extend(_)) && self.dof != VolitionalDof::Rotation;
-        self.opening_since = if opening {
-            Some(self.opening_since.unwrap_or(now))
-        } else {
-            None
-        };
+        self.opening_since = if opening { Some(self.opening_since.unwrap_or(now)) } else { None };
 
         match self.mode {
             Mode::Autonomous => {
@@ -372,34 +334,16 @@ impl ModeMachine {
                     self.dof = hand.map_or(self.dof, |h| VolitionalDof::of_grasp(h.grasp_type));
                     self.ignore[EXTENSOR] = true;
                     self.opening_since = None;
-                    self.go(
-                        now,
-                        Mode::Volitional,
-                        ModeCause::ExtensionCommand,
-                        hand,
-                        &mut events,
-                    );
-                    return ModeStep {
-                        events,
-                        intent: Intent::Rest,
-                    };
+                    self.go(now, Mode::Volitional, ModeCause::ExtensionCommand, hand, &mut events);
+                    return ModeStep { events, intent: Intent::Rest };
                 }
             }
             Mode::Volitional => {
                 if self.held(hand) {
                     self.go(now, Mode::Holding, ModeCause::GripForce, hand, &mut events);
                 } else if self.opened(hand) && self.opening_for(now, None) {
-                    self.go(
-                        now,
-                        Mode::Autonomous,
-                        ModeCause::Cancelled,
-                        hand,
-                        &mut events,
-                    );
-                    return ModeStep {
-                        events,
-                        intent: Intent::Rest,
-                    };
+                    self.go(now, Mode::Autonomous, ModeCause::Cancelled, hand, &mut events);
+                    return ModeStep { events, intent: Intent::Rest };
                 }
             }
             Mode::Holding => {
@@ -416,9 +360,7 @@ impl ModeMachine {
                         self.go(
                             now,
                             Mode::Released,
-                            ModeCause::ContactReleased {
-                                contact_lost_at: lost,
-                            },
+                            ModeCause::ContactReleased { contact_lost_at: lost },
                             hand,
                             &mut events,
                         );
@@ -430,10 +372,7 @@ impl ModeMachine {
                     self.go(now, Mode::Holding, ModeCause::GripForce, hand, &mut events);
                 } else if activity.is_none_or(|a| a.relaxed) {
                     self.go(now, Mode::Autonomous, ModeCause::Relaxed, hand, &mut events);
-                    return ModeStep {
-                        events,
-                        intent: Intent::Rest,
-                    };
+                    return ModeStep { events, intent: Intent::Rest };
                 }
             }
             Mode::Stopped => {}

@@ -10,13 +10,7 @@ fn t(i: u64) -> Timestamp {
     Timestamp::from_ns(5_000_000_000 + i * STEP_NS)
 }
 
-fn hand_at(
-    now: Timestamp,
-    wrist_deg: f32,
-    aperture_mm: f32,
-    grip: GraspType,
-    force_n: f32,
-) -> HandState {
+fn hand_at(now: Timestamp, wrist_deg: f32, aperture_mm: f32, grip: GraspType, force_n: f32) -> HandState {
     HandState {
         timestamp: now,
         wrist_rad: wrist_deg.to_radians(),
@@ -30,12 +24,7 @@ fn hand_at(
 }
 
 fn reference(now: Timestamp, wrist_deg: f32, size_mm: f32, grip: GraspType) -> Reference {
-    Reference {
-        wrist_rad: wrist_deg.to_radians(),
-        size_mm,
-        grasp_type: grip,
-        timestamp: now,
-    }
+    Reference { wrist_rad: wrist_deg.to_radians(), size_mm, grasp_type: grip, timestamp: now }
 }
 
 /// A little world for the mode tests: the hand does not move by itself; the test sets its
@@ -67,10 +56,7 @@ impl Rig {
         let inputs = ControlInputs {
             hand: Some(self.hand),
             reference: Some(reference(now, 0.0, 60.0, self.hand.grasp_type)),
-            emg: Some(EmgNormalised {
-                timestamp: now,
-                values: self.emg,
-            }),
+            emg: Some(EmgNormalised { timestamp: now, values: self.emg }),
             stop: self.stop,
         };
         let out = self.c.step(now, &inputs);
@@ -102,10 +88,7 @@ fn starts_autonomous_and_tracks() {
     let mut r = Rig::new();
     let out = r.step();
     assert_eq!(out.mode, Mode::Autonomous);
-    assert!(matches!(
-        out.status,
-        ControlStatus::Converged | ControlStatus::Tracking
-    ));
+    assert!(matches!(out.status, ControlStatus::Converged | ControlStatus::Tracking));
 }
 
 #[test]
@@ -113,21 +96,11 @@ fn extension_takes_over_and_is_then_ignored_until_it_relaxes() {
     let mut r = Rig::new();
     r.emg = [0.0, 0.5];
     let outs: Vec<ControlOutput> = (0..30).map(|_| r.step()).collect();
-    let k = outs
-        .iter()
-        .position(|o| o.mode == Mode::Volitional)
-        .unwrap();
+    let k = outs.iter().position(|o| o.mode == Mode::Volitional).unwrap();
     // 150 ms after the onset (the co-contraction window).
     assert_eq!(k, 15);
     let e = outs[k].events[0];
-    assert_eq!(
-        (e.from, e.to, e.cause),
-        (
-            Mode::Autonomous,
-            Mode::Volitional,
-            ModeCause::ExtensionCommand
-        )
-    );
+    assert_eq!((e.from, e.to, e.cause), (Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand));
     assert_eq!(e.hand.map(|h| h.grasp_type), Some(GraspType::Palmar));
     assert_eq!(outs[k].dof, VolitionalDof::Palmar);
     // The takeover burst does not open the hand.
@@ -137,11 +110,7 @@ fn extension_takes_over_and_is_then_ignored_until_it_relaxes() {
     r.run(3);
     r.emg = [0.0, 0.575];
     let out = r.run(10);
-    assert!(
-        (out.command.palmar_open - 0.5).abs() < 1e-5,
-        "{:?}",
-        out.command
-    );
+    assert!((out.command.palmar_open - 0.5).abs() < 1e-5, "{:?}", out.command);
     assert!(out.command.palmar_close.abs() < 1e-9);
 }
 
@@ -173,21 +142,13 @@ fn volitional_flexion_closes_and_co_contraction_cycles_the_dof() {
     for _ in 0..3 {
         r.emg = [0.5, 0.5];
         let during = r.run(10);
-        assert!(
-            during.command.is_stop(),
-            "no motion during a co-contraction"
-        );
+        assert!(during.command.is_stop(), "no motion during a co-contraction");
         r.emg = [0.0, 0.0];
         dofs.push(r.run(5).dof);
     }
     assert_eq!(
         dofs,
-        vec![
-            VolitionalDof::Palmar,
-            VolitionalDof::Lateral,
-            VolitionalDof::Rotation,
-            VolitionalDof::Palmar
-        ]
+        vec![VolitionalDof::Palmar, VolitionalDof::Lateral, VolitionalDof::Rotation, VolitionalDof::Palmar]
     );
     assert_eq!(r.c.mode(), Mode::Volitional);
 }
@@ -234,12 +195,7 @@ fn grip_force_holds_and_release_needs_force_loss_and_opening() {
     r.hand.aperture_mm = 90.0;
     let out = r.step();
     assert_eq!(out.mode, Mode::Released);
-    assert_eq!(
-        out.events[0].cause,
-        ModeCause::ContactReleased {
-            contact_lost_at: lost
-        }
-    );
+    assert_eq!(out.events[0].cause, ModeCause::ContactReleased { contact_lost_at: lost });
 }
 
 #[test]
@@ -305,10 +261,7 @@ fn opening_fully_without_holding_cancels_the_takeover() {
     r.hand.aperture_mm = 95.0;
     r.emg = [0.0, 0.4];
     let outs: Vec<ControlOutput> = (0..80).map(|_| r.step()).collect();
-    let k = outs
-        .iter()
-        .position(|o| o.mode == Mode::Autonomous)
-        .unwrap();
+    let k = outs.iter().position(|o| o.mode == Mode::Autonomous).unwrap();
     assert!((54..=56).contains(&k), "cancelled at step {k}");
     assert_eq!(outs[k].events[0].cause, ModeCause::Cancelled);
     // The ongoing burst is not a new takeover.
@@ -351,11 +304,7 @@ fn stop_wins_in_every_mode_and_release_resumes_safely() {
         r.emg = [0.0, 0.0];
         let out = r.step();
         assert_eq!(out.events[0].cause, ModeCause::StopReleased);
-        let expected = if r.hand.grip_force_n >= 5.0 {
-            Mode::Holding
-        } else {
-            Mode::Autonomous
-        };
+        let expected = if r.hand.grip_force_n >= 5.0 { Mode::Holding } else { Mode::Autonomous };
         assert_eq!(out.mode, expected, "setup {setup}");
     }
 }
@@ -379,40 +328,16 @@ fn stale_or_missing_inputs_stop_autonomous_motion() {
     assert_eq!(out.status, ControlStatus::Tracking);
     let cases = [
         (
-            ControlInputs {
-                reference: Some(reference(t(89), 40.0, 80.0, GraspType::Palmar)),
-                ..fresh
-            },
+            ControlInputs { reference: Some(reference(t(89), 40.0, 80.0, GraspType::Palmar)), ..fresh },
             ControlStatus::StaleReference,
         ),
         (
-            ControlInputs {
-                reference: Some(reference(t(111), 40.0, 80.0, GraspType::Palmar)),
-                ..fresh
-            },
+            ControlInputs { reference: Some(reference(t(111), 40.0, 80.0, GraspType::Palmar)), ..fresh },
             ControlStatus::StaleReference,
         ),
-        (
-            ControlInputs {
-                hand: Some(far_hand(t(89))),
-                ..fresh
-            },
-            ControlStatus::StaleHand,
-        ),
-        (
-            ControlInputs {
-                hand: None,
-                ..fresh
-            },
-            ControlStatus::NoHand,
-        ),
-        (
-            ControlInputs {
-                reference: None,
-                ..fresh
-            },
-            ControlStatus::NoReference,
-        ),
+        (ControlInputs { hand: Some(far_hand(t(89))), ..fresh }, ControlStatus::StaleHand),
+        (ControlInputs { hand: None, ..fresh }, ControlStatus::NoHand),
+        (ControlInputs { reference: None, ..fresh }, ControlStatus::NoReference),
         (
             ControlInputs {
                 reference: Some(Reference {
@@ -434,13 +359,7 @@ fn stale_or_missing_inputs_stop_autonomous_motion() {
             ControlStatus::InvalidReference,
         ),
         (
-            ControlInputs {
-                hand: Some(HandState {
-                    aperture_mm: f32::NAN,
-                    ..far_hand(now)
-                }),
-                ..fresh
-            },
+            ControlInputs { hand: Some(HandState { aperture_mm: f32::NAN, ..far_hand(now) }), ..fresh },
             ControlStatus::NoHand,
         ),
     ];
@@ -451,10 +370,7 @@ fn stale_or_missing_inputs_stop_autonomous_motion() {
         assert_eq!(out.mode, Mode::Autonomous);
     }
     // Exactly at the age limit is still fresh.
-    let edge = ControlInputs {
-        reference: Some(reference(t(90), 40.0, 80.0, GraspType::Palmar)),
-        ..fresh
-    };
+    let edge = ControlInputs { reference: Some(reference(t(90), 40.0, 80.0, GraspType::Palmar)), ..fresh };
     assert!(!c.step(now, &edge).command.is_stop());
 }
 
@@ -466,14 +382,8 @@ fn stale_emg_stops_volitional_motion() {
     assert!(r.run(10).command.palmar_close > 0.0);
     let now = t(r.i);
     let old = ControlInputs {
-        hand: Some(HandState {
-            timestamp: now,
-            ..r.hand
-        }),
-        emg: Some(EmgNormalised {
-            timestamp: t(r.i - 20),
-            values: [0.5, 0.0],
-        }),
+        hand: Some(HandState { timestamp: now, ..r.hand }),
+        emg: Some(EmgNormalised { timestamp: t(r.i - 20), values: [0.5, 0.0] }),
         ..ControlInputs::default()
     };
     let out = r.c.step(now, &old);
@@ -490,13 +400,7 @@ fn proportional_law_deadband_and_speed_limit() {
         c.step(
             now,
             &ControlInputs {
-                hand: Some(hand_at(
-                    now,
-                    hand_wrist_deg,
-                    aperture,
-                    GraspType::Palmar,
-                    0.0,
-                )),
+                hand: Some(hand_at(now, hand_wrist_deg, aperture, GraspType::Palmar, 0.0)),
                 reference: Some(reference(now, ref_wrist_deg, size, GraspType::Palmar)),
                 ..ControlInputs::default()
             },
@@ -505,11 +409,7 @@ fn proportional_law_deadband_and_speed_limit() {
     // 10 deg of error: 4/s * 10 deg = 40 deg/s = 0.698 rad/s of 2.618 rad/s full speed.
     let out = run(0.0, 10.0, 60.0, 60.0);
     let expected = 40f32.to_radians() / p.wrist_full_speed_rad_s;
-    assert!(
-        (out.command.pronation - expected).abs() < 1e-4,
-        "{}",
-        out.command.pronation
-    );
+    assert!((out.command.pronation - expected).abs() < 1e-4, "{}", out.command.pronation);
     assert!(out.command.supination.abs() < 1e-9);
     let e = out.error.unwrap();
     assert!((e[0] - 10.0 / 160.0).abs() < 1e-5);
@@ -541,10 +441,7 @@ fn grasp_type_change_opens_then_switches_then_tracks() {
         c.step(
             now,
             &ControlInputs {
-                hand: Some(HandState {
-                    timestamp: now,
-                    ..hand
-                }),
+                hand: Some(HandState { timestamp: now, ..hand }),
                 reference: Some(reference(now, 0.0, 45.0, GraspType::Lateral)),
                 ..ControlInputs::default()
             },
@@ -559,10 +456,7 @@ fn grasp_type_change_opens_then_switches_then_tracks() {
     assert_eq!(out.status, ControlStatus::ThumbSwitching);
     assert!((out.command.lateral_open - 0.5).abs() < 1e-6);
     assert!(out.command.palmar_open.abs() < 1e-9);
-    let out = go(HandState {
-        thumb_in_transition: true,
-        ..palmar(108.0)
-    });
+    let out = go(HandState { thumb_in_transition: true, ..palmar(108.0) });
     assert_eq!(out.status, ControlStatus::ThumbSwitching);
     assert!(out.command.lateral_open > 0.0);
     let out = go(hand_at(t(0), 0.0, 69.0, GraspType::Lateral, 0.0));
@@ -594,19 +488,11 @@ fn output_is_never_nan() {
                         grasp_type: GraspType::Palmar,
                         timestamp: now,
                     }),
-                    emg: Some(EmgNormalised {
-                        timestamp: now,
-                        values: [a, b],
-                    }),
+                    emg: Some(EmgNormalised { timestamp: now, values: [a, b] }),
                     stop: false,
                 },
             );
-            assert!(
-                out.command
-                    .channels()
-                    .iter()
-                    .all(|v| v.is_finite() && (0.0..=1.0).contains(v))
-            );
+            assert!(out.command.channels().iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
             let _: VelocityCommand = out.command;
         }
     }

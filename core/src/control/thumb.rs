@@ -38,10 +38,7 @@ pub struct ThumbParams {
 
 impl Default for ThumbParams {
     fn default() -> Self {
-        Self {
-            fully_open_tolerance_mm: 3.0,
-            open_timeout_secs: 1.0,
-        }
+        Self { fully_open_tolerance_mm: 3.0, open_timeout_secs: 1.0 }
     }
 }
 
@@ -120,8 +117,7 @@ impl ThumbTransition {
         };
         let fully_open =
             hand.aperture_mm >= hand.grasp_type.max_aperture_mm() - params.fully_open_tolerance_mm;
-        let timed_out =
-            now.as_ns().saturating_sub(since.as_ns()) >= secs_to_ns(params.open_timeout_secs);
+        let timed_out = now.as_ns().saturating_sub(since.as_ns()) >= secs_to_ns(params.open_timeout_secs);
         if fully_open || timed_out {
             self.phase = ThumbPhase::Switching { target };
             GripAction::Open(target)
@@ -158,74 +154,33 @@ mod tests {
         let p = ThumbParams::default();
         let mut th = ThumbTransition::new();
         assert_eq!(
-            th.step(
-                t(0),
-                &hand(GraspType::Palmar, 50.0, false),
-                GraspType::Palmar,
-                &p
-            ),
+            th.step(t(0), &hand(GraspType::Palmar, 50.0, false), GraspType::Palmar, &p),
             GripAction::Track(GraspType::Palmar)
         );
         // Target lateral: open palmar first.
         assert_eq!(
-            th.step(
-                t(10),
-                &hand(GraspType::Palmar, 50.0, false),
-                GraspType::Lateral,
-                &p
-            ),
+            th.step(t(10), &hand(GraspType::Palmar, 50.0, false), GraspType::Lateral, &p),
             GripAction::Open(GraspType::Palmar)
         );
-        assert!(matches!(
-            th.phase(),
-            ThumbPhase::Opening {
-                target: GraspType::Lateral,
-                ..
-            }
-        ));
+        assert!(matches!(th.phase(), ThumbPhase::Opening { target: GraspType::Lateral, .. }));
         // Fully open: open in lateral, which moves the thumb.
         assert_eq!(
-            th.step(
-                t(20),
-                &hand(GraspType::Palmar, 108.0, false),
-                GraspType::Lateral,
-                &p
-            ),
+            th.step(t(20), &hand(GraspType::Palmar, 108.0, false), GraspType::Lateral, &p),
             GripAction::Open(GraspType::Lateral)
         );
-        assert_eq!(
-            th.phase(),
-            ThumbPhase::Switching {
-                target: GraspType::Lateral
-            }
-        );
+        assert_eq!(th.phase(), ThumbPhase::Switching { target: GraspType::Lateral });
         // The hand has not started moving yet: keep switching.
         assert_eq!(
-            th.step(
-                t(30),
-                &hand(GraspType::Palmar, 108.0, false),
-                GraspType::Lateral,
-                &p
-            ),
+            th.step(t(30), &hand(GraspType::Palmar, 108.0, false), GraspType::Lateral, &p),
             GripAction::Open(GraspType::Lateral)
         );
         assert_eq!(
-            th.step(
-                t(40),
-                &hand(GraspType::Palmar, 108.0, true),
-                GraspType::Lateral,
-                &p
-            ),
+            th.step(t(40), &hand(GraspType::Palmar, 108.0, true), GraspType::Lateral, &p),
             GripAction::Open(GraspType::Lateral)
         );
         // Arrived.
         assert_eq!(
-            th.step(
-                t(50),
-                &hand(GraspType::Lateral, 69.0, false),
-                GraspType::Lateral,
-                &p
-            ),
+            th.step(t(50), &hand(GraspType::Lateral, 69.0, false), GraspType::Lateral, &p),
             GripAction::Track(GraspType::Lateral)
         );
         assert_eq!(th.phase(), ThumbPhase::Settled);
@@ -236,24 +191,12 @@ mod tests {
         let p = ThumbParams::default();
         let mut th = ThumbTransition::new();
         let stuck = hand(GraspType::Lateral, 40.0, false);
-        assert_eq!(
-            th.step(t(0), &stuck, GraspType::Palmar, &p),
-            GripAction::Open(GraspType::Lateral)
-        );
-        assert_eq!(
-            th.step(t(999), &stuck, GraspType::Palmar, &p),
-            GripAction::Open(GraspType::Lateral)
-        );
-        assert_eq!(
-            th.step(t(1000), &stuck, GraspType::Palmar, &p),
-            GripAction::Open(GraspType::Palmar)
-        );
+        assert_eq!(th.step(t(0), &stuck, GraspType::Palmar, &p), GripAction::Open(GraspType::Lateral));
+        assert_eq!(th.step(t(999), &stuck, GraspType::Palmar, &p), GripAction::Open(GraspType::Lateral));
+        assert_eq!(th.step(t(1000), &stuck, GraspType::Palmar, &p), GripAction::Open(GraspType::Palmar));
         let mut th = ThumbTransition::new();
         th.step(t(0), &stuck, GraspType::Palmar, &p);
-        assert_eq!(
-            th.step(t(10), &stuck, GraspType::Lateral, &p),
-            GripAction::Track(GraspType::Lateral)
-        );
+        assert_eq!(th.step(t(10), &stuck, GraspType::Lateral, &p), GripAction::Track(GraspType::Lateral));
         assert_eq!(th.phase(), ThumbPhase::Settled);
     }
 }

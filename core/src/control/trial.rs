@@ -44,10 +44,7 @@ impl TrialTimer {
 
     /// Starts a trial at `t` (the start command), forgetting the previous one.
     pub fn start(&mut self, t: Timestamp) {
-        self.summary = TrialSummary {
-            started_at: Some(t),
-            ..TrialSummary::default()
-        };
+        self.summary = TrialSummary { started_at: Some(t), ..TrialSummary::default() };
     }
 
     /// True between the start and the release.
@@ -60,9 +57,7 @@ impl TrialTimer {
         if !self.running() {
             return;
         }
-        let Some(start) = self.summary.started_at else {
-            return;
-        };
+        let Some(start) = self.summary.started_at else { return };
         match (e.from, e.to, e.cause) {
             (Mode::Autonomous, Mode::Volitional, _) => {
                 self.summary.takeover_at = Some(e.timestamp);
@@ -90,25 +85,14 @@ mod tests {
     use crate::hand::GraspType;
 
     fn ev(secs: f64, from: Mode, to: Mode, cause: ModeCause) -> ModeEvent {
-        ModeEvent {
-            timestamp: Timestamp::from_secs(secs),
-            from,
-            to,
-            cause,
-            hand: None,
-        }
+        ModeEvent { timestamp: Timestamp::from_secs(secs), from, to, cause, hand: None }
     }
 
     #[test]
     fn tat_runs_from_start_to_contact_loss() {
         let mut timer = TrialTimer::new();
         // Before the start: ignored.
-        timer.observe(&ev(
-            0.5,
-            Mode::Autonomous,
-            Mode::Volitional,
-            ModeCause::ExtensionCommand,
-        ));
+        timer.observe(&ev(0.5, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand));
         assert_eq!(timer.summary().takeovers, 0);
         timer.start(Timestamp::from_secs(1.0));
         assert!(timer.running());
@@ -124,44 +108,24 @@ mod tests {
         };
         timer.observe(&ModeEvent {
             hand: Some(hand),
-            ..ev(
-                4.0,
-                Mode::Autonomous,
-                Mode::Volitional,
-                ModeCause::ExtensionCommand,
-            )
+            ..ev(4.0, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand)
         });
-        timer.observe(&ev(
-            5.0,
-            Mode::Volitional,
-            Mode::Holding,
-            ModeCause::GripForce,
-        ));
+        timer.observe(&ev(5.0, Mode::Volitional, Mode::Holding, ModeCause::GripForce));
         let lost = Timestamp::from_secs(8.25);
         timer.observe(&ev(
             8.5,
             Mode::Holding,
             Mode::Released,
-            ModeCause::ContactReleased {
-                contact_lost_at: lost,
-            },
+            ModeCause::ContactReleased { contact_lost_at: lost },
         ));
         let s = timer.summary();
         assert!(!timer.running());
         assert!((s.takeover_secs.unwrap() - 3.0).abs() < 1e-9);
-        assert_eq!(
-            s.grasp_at_takeover.map(|h| h.grasp_type),
-            Some(GraspType::Lateral)
-        );
+        assert_eq!(s.grasp_at_takeover.map(|h| h.grasp_type), Some(GraspType::Lateral));
         assert!((s.tat_secs.unwrap() - 7.25).abs() < 1e-9);
         assert_eq!(s.takeovers, 1);
         // After the release: ignored until the next start.
-        timer.observe(&ev(
-            9.0,
-            Mode::Autonomous,
-            Mode::Volitional,
-            ModeCause::ExtensionCommand,
-        ));
+        timer.observe(&ev(9.0, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand));
         assert_eq!(timer.summary().takeovers, 1);
     }
 
@@ -169,24 +133,9 @@ mod tests {
     fn the_last_takeover_counts() {
         let mut timer = TrialTimer::new();
         timer.start(Timestamp::from_secs(0.0));
-        timer.observe(&ev(
-            2.0,
-            Mode::Autonomous,
-            Mode::Volitional,
-            ModeCause::ExtensionCommand,
-        ));
-        timer.observe(&ev(
-            3.0,
-            Mode::Volitional,
-            Mode::Autonomous,
-            ModeCause::Cancelled,
-        ));
-        timer.observe(&ev(
-            4.5,
-            Mode::Autonomous,
-            Mode::Volitional,
-            ModeCause::ExtensionCommand,
-        ));
+        timer.observe(&ev(2.0, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand));
+        timer.observe(&ev(3.0, Mode::Volitional, Mode::Autonomous, ModeCause::Cancelled));
+        timer.observe(&ev(4.5, Mode::Autonomous, Mode::Volitional, ModeCause::ExtensionCommand));
         let s = timer.summary();
         assert_eq!(s.takeovers, 2);
         assert!((s.takeover_secs.unwrap() - 4.5).abs() < 1e-9);

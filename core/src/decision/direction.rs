@@ -124,11 +124,7 @@ pub fn range_centre_rad(range: &WristRange) -> f32 {
 ///
 /// When the line falls in the unreachable gap and `previous_rad` is given, the end of the range
 /// nearer to `previous_rad` is kept (hysteresis); otherwise the nearer end of the range.
-pub fn wrist_from_line(
-    line_rad: f32,
-    range: &WristRange,
-    previous_rad: Option<f32>,
-) -> (f32, f32, bool) {
+pub fn wrist_from_line(line_rad: f32, range: &WristRange, previous_rad: Option<f32>) -> (f32, f32, bool) {
     let centre = range_centre_rad(range);
     let required = centre + wrap_line(line_rad - centre);
     let lo = -range.supination_max_rad;
@@ -171,13 +167,7 @@ pub fn wrist_for_direction(
     let flipped = wrap_angle(required_rad - aligned).abs() > std::f32::consts::FRAC_PI_2;
     let d = if flipped { -p } else { p };
     let direction_socket = UnitVec3::new(Vec3::new(d.x, d.y, 0.0))?;
-    Some(WristSolution {
-        wrist_rad,
-        required_rad,
-        flipped,
-        clamped,
-        direction_socket,
-    })
+    Some(WristSolution { wrist_rad, required_rad, flipped, clamped, direction_socket })
 }
 
 /// The camera `X'` axis in the socket frame at wrist angle `wrist_rad` (the rotation part of
@@ -202,10 +192,7 @@ mod tests {
         for w in [-70.0f32, -30.0, 0.0, 45.0, 90.0] {
             let t = socket_from_camera(deg(w), &range, &CameraMount::default());
             let x = t.transform_vector(Vec3::X);
-            assert!(
-                (x - camera_x_in_socket(deg(w), &range)).length() < 1e-6,
-                "w = {w}"
-            );
+            assert!((x - camera_x_in_socket(deg(w), &range)).length() < 1e-6, "w = {w}");
         }
     }
 

@@ -40,11 +40,7 @@ pub struct FilterParams {
 
 impl Default for FilterParams {
     fn default() -> Self {
-        Self {
-            wrist_window: 20,
-            size_window: 20,
-            type_window: 10,
-        }
+        Self { wrist_window: 20, size_window: 20, type_window: 10 }
     }
 }
 
@@ -59,10 +55,7 @@ pub struct SampleWindow<T> {
 impl<T: Copy> SampleWindow<T> {
     /// An empty window holding at most `window` samples (at least 1).
     pub fn new(window: usize) -> Self {
-        Self {
-            window: window.max(1),
-            buf: VecDeque::with_capacity(window.max(1)),
-        }
+        Self { window: window.max(1), buf: VecDeque::with_capacity(window.max(1)) }
     }
 
     /// Adds a sample, evicting the oldest ones beyond the window.
@@ -113,9 +106,7 @@ pub struct MovingAverage {
 impl MovingAverage {
     /// An empty filter; a window of 0 acts as 1.
     pub fn new(window: usize) -> Self {
-        Self {
-            buf: SampleWindow::new(window),
-        }
+        Self { buf: SampleWindow::new(window) }
     }
 
     /// Adds a sample (a non-finite one is ignored) and returns the mean, `None` while empty.
@@ -164,9 +155,7 @@ const MIN_RESULTANT: f64 = 1e-4;
 impl LineAverage {
     /// An empty filter; a window of 0 acts as 1.
     pub fn new(window: usize) -> Self {
-        Self {
-            buf: SampleWindow::new(window),
-        }
+        Self { buf: SampleWindow::new(window) }
     }
 
     /// Adds an angle (a non-finite one is ignored) and returns the mean line angle in
@@ -247,10 +236,7 @@ pub struct MajorityVote<T> {
 impl<T: Copy + PartialEq> MajorityVote<T> {
     /// An empty vote; a window of 0 acts as 1.
     pub fn new(window: usize) -> Self {
-        Self {
-            buf: SampleWindow::new(window),
-            previous: None,
-        }
+        Self { buf: SampleWindow::new(window), previous: None }
     }
 
     /// Adds a value and returns the vote.
@@ -273,19 +259,9 @@ impl<T: Copy + PartialEq> MajorityVote<T> {
             Some(p) => p,
             None => tied.iter().max_by_key(|e| e.2).map_or(v, |e| e.0),
         };
-        let runner_up = tally
-            .iter()
-            .filter(|e| e.0 != winner)
-            .map(|e| e.1)
-            .max()
-            .unwrap_or(0);
+        let runner_up = tally.iter().filter(|e| e.0 != winner).map(|e| e.1).max().unwrap_or(0);
         self.previous = Some(winner);
-        Vote {
-            winner,
-            votes: best,
-            margin: best - runner_up,
-            total: self.buf.len(),
-        }
+        Vote { winner, votes: best, margin: best - runner_up, total: self.buf.len() }
     }
 
     /// The last winner, `None` before the first vote.
@@ -354,30 +330,22 @@ impl DecisionFilter {
     /// Adds a decision taken at `timestamp` and returns the smoothed reference.
     pub fn push(&mut self, timestamp: Timestamp, decision: &GraspDecision) -> FilteredDecision {
         let vote = self.grasp.push(timestamp, decision.grasp_type);
-        let size = self
-            .size
-            .push(timestamp, decision.size_mm)
-            .unwrap_or(decision.size_mm);
+        let size = self.size.push(timestamp, decision.size_mm).unwrap_or(decision.size_mm);
         let previous_wrist = self.last.map(|l| l.wrist_rad);
-        let (wrist_rad, wrist_clamped) =
-            match self.wrist.push(timestamp, decision.wrist_required_rad) {
-                Some(line) => {
-                    let (w, _, clamped) = wrist_from_line(line, &self.range, previous_wrist);
-                    (w, clamped)
-                }
-                // The samples cancel out: hold the previous reference (or take the newest sample).
-                None => (previous_wrist.unwrap_or(decision.wrist_rad), false),
-            };
+        let (wrist_rad, wrist_clamped) = match self.wrist.push(timestamp, decision.wrist_required_rad) {
+            Some(line) => {
+                let (w, _, clamped) = wrist_from_line(line, &self.range, previous_wrist);
+                (w, clamped)
+            }
+            // The samples cancel out: hold the previous reference (or take the newest sample).
+            None => (previous_wrist.unwrap_or(decision.wrist_rad), false),
+        };
         let max_mm = vote.winner.max_aperture_mm();
         let out = FilteredDecision {
             timestamp,
             grasp_type: vote.winner,
             vote,
-            size_mm: if size.is_finite() {
-                size.clamp(0.0, max_mm)
-            } else {
-                max_mm
-            },
+            size_mm: if size.is_finite() { size.clamp(0.0, max_mm) } else { max_mm },
             wrist_rad,
             wrist_clamped,
             wrist_concentration: self.wrist.concentration(),
@@ -485,11 +453,7 @@ mod tests {
         }
         let m = f.mean().unwrap();
         // -90 and +90 are the same line; the mean lies there, not at 0.
-        assert!(
-            (m.abs() - deg(90.0)).abs() < 1e-4,
-            "mean {} deg",
-            m.to_degrees()
-        );
+        assert!((m.abs() - deg(90.0)).abs() < 1e-4, "mean {} deg", m.to_degrees());
         assert!(f.concentration() > 0.99);
         // Perpendicular lines cancel out.
         let mut g = LineAverage::new(2);
@@ -579,20 +543,13 @@ mod tests {
     #[test]
     fn filter_wrist_sticks_to_its_end_of_the_range_in_the_gap() {
         let mut f = DecisionFilter::new(
-            FilterParams {
-                wrist_window: 1,
-                size_window: 1,
-                type_window: 1,
-            },
+            FilterParams { wrist_window: 1, size_window: 1, type_window: 1 },
             WristRange::default(),
         );
         // Approach the gap from the pronation side, then wander past its middle.
         for (i, req) in [85.0f32, 92.0, 98.0, 102.0, 105.0].into_iter().enumerate() {
             let o = f.push(t(i as u64), &decision(GraspType::Palmar, 80.0, req));
-            assert!(
-                (o.wrist_rad - deg(85f32.max(req.min(90.0)))).abs() < 1e-4,
-                "req {req}"
-            );
+            assert!((o.wrist_rad - deg(85f32.max(req.min(90.0)))).abs() < 1e-4, "req {req}");
         }
         // Once the line is reachable again on the supination side, it is followed.
         let o = f.push(t(9), &decision(GraspType::Palmar, 80.0, 112.0));

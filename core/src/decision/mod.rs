@@ -19,8 +19,7 @@ pub mod tree;
 
 pub use direction::{WristSolution, wrist_for_direction, wrist_from_line};
 pub use filters::{
-    DecisionFilter, FilterParams, FilteredDecision, LineAverage, MajorityVote, MovingAverage,
-    SampleWindow,
+    DecisionFilter, FilterParams, FilteredDecision, LineAverage, MajorityVote, MovingAverage, SampleWindow,
 };
 pub use rules::{Comparison, Rule, RuleFired, Unit};
 pub use tree::{Approach, DirectionSource, Fallback, TreeOutcome};
@@ -132,37 +131,16 @@ const NOT_POSITIVE: &str = "must be finite and greater than zero";
 const NOT_FINITE: &str = "must be finite";
 
 fn positive(field: &'static str, v: f32) -> Result<(), DecisionError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(DecisionError {
-            field,
-            problem: NOT_POSITIVE,
-        })
-    }
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(DecisionError { field, problem: NOT_POSITIVE }) }
 }
 
 fn finite(field: &'static str, v: Vec3) -> Result<(), DecisionError> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(DecisionError {
-            field,
-            problem: NOT_FINITE,
-        })
-    }
+    if v.is_finite() { Ok(()) } else { Err(DecisionError { field, problem: NOT_FINITE }) }
 }
 
-fn validate(
-    primitive: &Primitive,
-    face: Option<&AimedFace>,
-    t: &Isometry3,
-) -> Result<(), DecisionError> {
+fn validate(primitive: &Primitive, face: Option<&AimedFace>, t: &Isometry3) -> Result<(), DecisionError> {
     if !t.rotation.is_finite() || !t.translation_m.is_finite() {
-        return Err(DecisionError {
-            field: "socket_from_camera",
-            problem: NOT_FINITE,
-        });
+        return Err(DecisionError { field: "socket_from_camera", problem: NOT_FINITE });
     }
     match primitive {
         Primitive::Sphere(s) => {
@@ -176,25 +154,16 @@ fn validate(
             if c.length_m.is_finite() && c.length_m >= 0.0 {
                 Ok(())
             } else {
-                Err(DecisionError {
-                    field: "cylinder.length_m",
-                    problem: "must be finite and not negative",
-                })
+                Err(DecisionError { field: "cylinder.length_m", problem: "must be finite and not negative" })
             }
         }
         Primitive::Cuboid(b) => {
             finite("cuboid.center_m", b.center_m)?;
             for (i, a) in b.axes.iter().enumerate() {
-                finite(
-                    ["cuboid.axes[0]", "cuboid.axes[1]", "cuboid.axes[2]"][i],
-                    a.get(),
-                )?;
+                finite(["cuboid.axes[0]", "cuboid.axes[1]", "cuboid.axes[2]"][i], a.get())?;
             }
             for (i, &d) in b.dims_m.iter().enumerate() {
-                positive(
-                    ["cuboid.dims_m[0]", "cuboid.dims_m[1]", "cuboid.dims_m[2]"][i],
-                    d,
-                )?;
+                positive(["cuboid.dims_m[0]", "cuboid.dims_m[1]", "cuboid.dims_m[2]"][i], d)?;
             }
             if let Some(f) = face {
                 positive("face.length_m", f.length_m)?;
@@ -252,19 +221,13 @@ pub fn decide(
                 direction_source = DirectionSource::SocketX;
             }
             // The socket X axis always projects to unit length.
-            wrist_for_direction(socket_x, range, 0.0).ok_or(DecisionError {
-                field: "decision_params.wrist_range",
-                problem: "must be finite",
-            })?
+            wrist_for_direction(socket_x, range, 0.0)
+                .ok_or(DecisionError { field: "decision_params.wrist_range", problem: "must be finite" })?
         }
     };
     let max_mm = grasp_type.max_aperture_mm();
     let raw_size_mm = outcome.grasp_dim_m * 1000.0 + params.size_offset_mm;
-    let size_mm = if raw_size_mm.is_finite() {
-        raw_size_mm.clamp(0.0, max_mm)
-    } else {
-        max_mm
-    };
+    let size_mm = if raw_size_mm.is_finite() { raw_size_mm.clamp(0.0, max_mm) } else { max_mm };
     Ok(GraspDecision {
         model: primitive.kind(),
         grasp_type,

@@ -96,21 +96,8 @@ pub struct RuleFired {
 
 impl RuleFired {
     /// Evaluates `value <comparison> threshold` and records it.
-    pub fn evaluate(
-        rule: Rule,
-        value: f32,
-        comparison: Comparison,
-        threshold: f32,
-        unit: Unit,
-    ) -> Self {
-        Self {
-            rule,
-            value,
-            threshold,
-            unit,
-            comparison,
-            outcome: comparison.holds(value, threshold),
-        }
+    pub fn evaluate(rule: Rule, value: f32, comparison: Comparison, threshold: f32, unit: Unit) -> Self {
+        Self { rule, value, threshold, unit, comparison, outcome: comparison.holds(value, threshold) }
     }
 }
 
@@ -139,13 +126,7 @@ mod tests {
 
     #[test]
     fn evaluates_and_displays_in_display_units() {
-        let r = RuleFired::evaluate(
-            Rule::CylinderLength,
-            0.132,
-            Comparison::Less,
-            0.080,
-            Unit::Metre,
-        );
+        let r = RuleFired::evaluate(Rule::CylinderLength, 0.132, Comparison::Less, 0.080, Unit::Metre);
         assert!(!r.outcome);
         assert_eq!(r.to_string(), "cylinder length 132 mm < 80 mm: no");
         let a = RuleFired::evaluate(
@@ -156,10 +137,7 @@ mod tests {
             Unit::Radian,
         );
         assert!(a.outcome);
-        assert_eq!(
-            a.to_string(),
-            "cylinder approach angle 60 deg > 45 deg: yes"
-        );
+        assert_eq!(a.to_string(), "cylinder approach angle 60 deg > 45 deg: yes");
     }
 
     #[test]

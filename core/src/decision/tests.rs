@@ -12,21 +12,12 @@ fn deg(d: f32) -> f32 {
 }
 
 fn pose(wrist_deg: f32) -> Isometry3 {
-    socket_from_camera(
-        deg(wrist_deg),
-        &WristRange::default(),
-        &CameraMount::default(),
-    )
+    socket_from_camera(deg(wrist_deg), &WristRange::default(), &CameraMount::default())
 }
 
 /// A cylinder given in the socket frame, expressed in the camera frame of a frame taken at
 /// `wrist_deg`.
-fn cylinder_seen_at(
-    wrist_deg: f32,
-    axis_socket: Vec3,
-    d_mm: f32,
-    l_mm: f32,
-) -> (Primitive, Isometry3) {
+fn cylinder_seen_at(wrist_deg: f32, axis_socket: Vec3, d_mm: f32, l_mm: f32) -> (Primitive, Isometry3) {
     let s_from_c = pose(wrist_deg);
     let c_from_s = s_from_c.inverse();
     let c = Cylinder {
@@ -59,11 +50,7 @@ fn vertical_can_from_the_front_is_grasped_with_the_hand_vertical() {
         let d = decide(&p, None, &t, &params()).unwrap();
         assert_eq!(d.grasp_type, GraspType::Palmar);
         assert_eq!(d.approach, Some(Approach::Frontal));
-        assert!(
-            d.wrist_rad.abs() < 1e-4,
-            "captured at {capture}: {} deg",
-            d.wrist_rad.to_degrees()
-        );
+        assert!(d.wrist_rad.abs() < 1e-4, "captured at {capture}: {} deg", d.wrist_rad.to_degrees());
         assert!(!d.wrist_clamped);
         // At neutral the palm normal (closing axis) is horizontal, across the can.
         let (closing, along) = hand_axes_socket(d.grasp_type, d.wrist_rad);
@@ -78,11 +65,7 @@ fn small_cap_from_the_front_turns_the_hand_horizontal_in_lateral_grasp() {
     let (p, t) = cylinder_seen_at(0.0, Vec3::Y, 34.0, 27.0);
     let d = decide(&p, None, &t, &params()).unwrap();
     assert_eq!(d.grasp_type, GraspType::Lateral);
-    assert!(
-        (d.wrist_rad - deg(90.0)).abs() < 1e-4,
-        "{}",
-        d.wrist_rad.to_degrees()
-    );
+    assert!((d.wrist_rad - deg(90.0)).abs() < 1e-4, "{}", d.wrist_rad.to_degrees());
     // Lateral closes along X', which is then horizontal, across the upright cap.
     let (closing, _) = hand_axes_socket(d.grasp_type, d.wrist_rad);
     assert!(closing.dot(Vec3::Y).abs() < 1e-4);
@@ -97,16 +80,9 @@ fn horizontal_cylinder_seen_from_the_top_is_closed_across() {
         let (p, t) = cylinder_seen_at(capture, Vec3::X, 31.0, 150.0);
         let d = decide(&p, None, &t, &params()).unwrap();
         assert_eq!(d.grasp_type, GraspType::Palmar);
-        assert!(
-            (d.wrist_rad - deg(90.0)).abs() < 1e-4,
-            "{}",
-            d.wrist_rad.to_degrees()
-        );
+        assert!((d.wrist_rad - deg(90.0)).abs() < 1e-4, "{}", d.wrist_rad.to_degrees());
         let (closing, along) = hand_axes_socket(d.grasp_type, d.wrist_rad);
-        assert!(
-            closing.dot(Vec3::X).abs() < 1e-4,
-            "the hand must close across the tube"
-        );
+        assert!(closing.dot(Vec3::X).abs() < 1e-4, "the hand must close across the tube");
         assert!(along.dot(Vec3::X).abs() > 0.9999);
     }
     // Lying along socket Y instead: neutral.
@@ -168,18 +144,10 @@ fn cuboid_follows_the_face_length_axis_and_falls_back_near_the_optical_axis() {
     assert_eq!(d.grasp_type, GraspType::Palmar);
     // Length axis at 45 deg in the socket frame (camera = socket at full pronation):
     // X' must point there, i.e. wrist - 90 deg = 45 deg - 180 deg -> wrist = -45 deg.
-    assert!(
-        (d.wrist_rad - deg(-45.0)).abs() < 1e-4,
-        "{}",
-        d.wrist_rad.to_degrees()
-    );
+    assert!((d.wrist_rad - deg(-45.0)).abs() < 1e-4, "{}", d.wrist_rad.to_degrees());
     assert!((d.grasp_dim_m - 0.091).abs() < 1e-6);
     // A face seen edge-on, its length axis along the optical axis.
-    let edge_on = AimedFace {
-        length_axis: UnitVec3::Z,
-        width_axis: UnitVec3::X,
-        ..face
-    };
+    let edge_on = AimedFace { length_axis: UnitVec3::Z, width_axis: UnitVec3::X, ..face };
     let d = decide(&Primitive::Cuboid(b), Some(&edge_on), &t, &params()).unwrap();
     assert_eq!(d.fallbacks, vec![Fallback::DirectionAlongOpticalAxis]);
     assert_eq!(d.direction_source, DirectionSource::SocketX);
@@ -189,32 +157,18 @@ fn cuboid_follows_the_face_length_axis_and_falls_back_near_the_optical_axis() {
 #[test]
 fn bad_input_names_the_field() {
     let t = pose(0.0);
-    let mut c = Cylinder {
-        center_m: Vec3::new(0.0, 0.0, 0.2),
-        axis: UnitVec3::Y,
-        radius_m: f32::NAN,
-        length_m: 0.1,
-    };
+    let mut c =
+        Cylinder { center_m: Vec3::new(0.0, 0.0, 0.2), axis: UnitVec3::Y, radius_m: f32::NAN, length_m: 0.1 };
     let e = decide(&Primitive::Cylinder(c), None, &t, &params()).unwrap_err();
     assert_eq!(e.field, "cylinder.radius_m");
     assert!(e.to_string().contains("cylinder.radius_m"));
     c.radius_m = 0.02;
     c.length_m = -1.0;
-    assert_eq!(
-        decide(&Primitive::Cylinder(c), None, &t, &params())
-            .unwrap_err()
-            .field,
-        "cylinder.length_m"
-    );
-    let bad_pose = Isometry3 {
-        translation_m: Vec3::NAN,
-        ..t
-    };
+    assert_eq!(decide(&Primitive::Cylinder(c), None, &t, &params()).unwrap_err().field, "cylinder.length_m");
+    let bad_pose = Isometry3 { translation_m: Vec3::NAN, ..t };
     c.length_m = 0.1;
     assert_eq!(
-        decide(&Primitive::Cylinder(c), None, &bad_pose, &params())
-            .unwrap_err()
-            .field,
+        decide(&Primitive::Cylinder(c), None, &bad_pose, &params()).unwrap_err().field,
         "socket_from_camera"
     );
     let b = Cuboid {
@@ -222,12 +176,7 @@ fn bad_input_names_the_field() {
         axes: [UnitVec3::X, UnitVec3::Y, UnitVec3::Z],
         dims_m: [0.1, 0.0, 0.1],
     };
-    assert_eq!(
-        decide(&Primitive::Cuboid(b), None, &t, &params())
-            .unwrap_err()
-            .field,
-        "cuboid.dims_m[1]"
-    );
+    assert_eq!(decide(&Primitive::Cuboid(b), None, &t, &params()).unwrap_err().field, "cuboid.dims_m[1]");
 }
 
 #[test]

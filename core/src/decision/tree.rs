@@ -92,11 +92,7 @@ pub struct TreeOutcome {
 }
 
 fn type_if(lateral: bool) -> GraspType {
-    if lateral {
-        GraspType::Lateral
-    } else {
-        GraspType::Palmar
-    }
+    if lateral { GraspType::Lateral } else { GraspType::Palmar }
 }
 
 /// `l < length threshold` and then `size < size threshold` -> lateral; records the rules
@@ -109,24 +105,14 @@ fn length_and_size(
     params: &DecisionParams,
     path: &mut Vec<RuleFired>,
 ) -> GraspType {
-    let short = RuleFired::evaluate(
-        length_rule,
-        length_m,
-        Comparison::Less,
-        params.length_threshold_m,
-        Unit::Metre,
-    );
+    let short =
+        RuleFired::evaluate(length_rule, length_m, Comparison::Less, params.length_threshold_m, Unit::Metre);
     path.push(short);
     if !short.outcome {
         return GraspType::Palmar;
     }
-    let thin = RuleFired::evaluate(
-        size_rule,
-        size_m,
-        Comparison::Less,
-        params.grasp_size_threshold_m,
-        Unit::Metre,
-    );
+    let thin =
+        RuleFired::evaluate(size_rule, size_m, Comparison::Less, params.grasp_size_threshold_m, Unit::Metre);
     path.push(thin);
     type_if(thin.outcome)
 }
@@ -174,14 +160,8 @@ pub fn cylinder_tree(cylinder: &Cylinder, params: &DecisionParams) -> TreeOutcom
     let mut path = vec![approach_rule];
     if approach_rule.outcome {
         let l = cylinder.length_m;
-        let grasp_type = length_and_size(
-            Rule::CylinderLength,
-            l,
-            Rule::CylinderDiameter,
-            d,
-            params,
-            &mut path,
-        );
+        let grasp_type =
+            length_and_size(Rule::CylinderLength, l, Rule::CylinderDiameter, d, params, &mut path);
         TreeOutcome {
             grasp_type,
             grasp_dim_m: d,
@@ -215,39 +195,21 @@ pub fn cylinder_tree(cylinder: &Cylinder, params: &DecisionParams) -> TreeOutcom
 }
 
 /// The cuboid tree. The cuboid and the face are in the camera frame.
-pub fn cuboid_tree(
-    cuboid: &Cuboid,
-    face: Option<&AimedFace>,
-    params: &DecisionParams,
-) -> TreeOutcome {
+pub fn cuboid_tree(cuboid: &Cuboid, face: Option<&AimedFace>, params: &DecisionParams) -> TreeOutcome {
     let mut fallbacks = Vec::new();
     let (l, w, dir, source) = match face {
         Some(f) => {
             if f.length_m >= f.width_m {
-                (
-                    f.length_m,
-                    f.width_m,
-                    f.length_axis.get(),
-                    DirectionSource::FaceLengthAxis,
-                )
+                (f.length_m, f.width_m, f.length_axis.get(), DirectionSource::FaceLengthAxis)
             } else {
-                (
-                    f.width_m,
-                    f.length_m,
-                    f.width_axis.get(),
-                    DirectionSource::FaceLengthAxis,
-                )
+                (f.width_m, f.length_m, f.width_axis.get(), DirectionSource::FaceLengthAxis)
             }
         }
         None => {
             fallbacks.push(Fallback::CuboidWithoutFace);
             let mut order = [0usize, 1, 2];
             // Largest first; ties keep the axis order (deterministic).
-            order.sort_by(|&a, &b| {
-                cuboid.dims_m[b]
-                    .total_cmp(&cuboid.dims_m[a])
-                    .then(a.cmp(&b))
-            });
+            order.sort_by(|&a, &b| cuboid.dims_m[b].total_cmp(&cuboid.dims_m[a]).then(a.cmp(&b)));
             (
                 cuboid.dims_m[order[0]],
                 cuboid.dims_m[order[1]],
@@ -257,14 +219,7 @@ pub fn cuboid_tree(
         }
     };
     let mut path = Vec::new();
-    let grasp_type = length_and_size(
-        Rule::CuboidLength,
-        l,
-        Rule::CuboidWidth,
-        w,
-        params,
-        &mut path,
-    );
+    let grasp_type = length_and_size(Rule::CuboidLength, l, Rule::CuboidWidth, w, params, &mut path);
     TreeOutcome {
         grasp_type,
         grasp_dim_m: w,
@@ -332,10 +287,7 @@ mod tests {
         assert!(!large.path[0].outcome);
         assert!((large.grasp_dim_m - 0.085).abs() < 1e-6);
         // Exactly at the threshold: strict comparison -> palmar.
-        assert_eq!(
-            sphere_tree(&sphere(50.0), &params()).grasp_type,
-            GraspType::Palmar
-        );
+        assert_eq!(sphere_tree(&sphere(50.0), &params()).grasp_type, GraspType::Palmar);
     }
 
     #[test]
@@ -413,11 +365,7 @@ mod tests {
 
     #[test]
     fn cuboid_face_with_swapped_edges_is_read_the_right_way() {
-        let t = cuboid_tree(
-            &cuboid([20.0, 60.0, 30.0]),
-            Some(&face(17.0, 58.0)),
-            &params(),
-        );
+        let t = cuboid_tree(&cuboid([20.0, 60.0, 30.0]), Some(&face(17.0, 58.0)), &params());
         assert!((t.length_m.unwrap() - 0.058).abs() < 1e-6);
         assert!((t.grasp_dim_m - 0.017).abs() < 1e-6);
         assert_eq!(t.direction_camera, Some(Vec3::X));

@@ -16,17 +16,12 @@ pub struct SymmetricEigen3 {
 /// Eigen-decomposition of a symmetric matrix. Non-finite input gives the identity basis with
 /// NaN values, which callers treat as degenerate.
 pub fn symmetric_eigen3(m: DMat3) -> SymmetricEigen3 {
-    let mut a = [
-        [m.x_axis.x, m.y_axis.x, m.z_axis.x],
-        [m.x_axis.y, m.y_axis.y, m.z_axis.y],
-        [m.x_axis.z, m.y_axis.z, m.z_axis.z],
-    ];
+    let mut a = [[m.x_axis.x, m.y_axis.x, m.z_axis.x], [m.x_axis.y, m.y_axis.y, m.z_axis.y], [
+        m.x_axis.z, m.y_axis.z, m.z_axis.z,
+    ]];
     let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     if !a.iter().flatten().all(|x| x.is_finite()) {
-        return SymmetricEigen3 {
-            values: [f64::NAN; 3],
-            vectors: [DVec3::X, DVec3::Y, DVec3::Z],
-        };
+        return SymmetricEigen3 { values: [f64::NAN; 3], vectors: [DVec3::X, DVec3::Y, DVec3::Z] };
     }
     for _sweep in 0..32 {
         let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
@@ -68,11 +63,7 @@ pub fn symmetric_eigen3(m: DMat3) -> SymmetricEigen3 {
     // Keep the set right-handed.
     let e2 = e0.cross(e1).normalize_or_zero();
     SymmetricEigen3 {
-        values: [
-            a[order[0]][order[0]],
-            a[order[1]][order[1]],
-            a[order[2]][order[2]],
-        ],
+        values: [a[order[0]][order[0]], a[order[1]][order[1]], a[order[2]][order[2]]],
         vectors: [e0, e1, e2],
     }
 }
@@ -97,14 +88,10 @@ pub fn outer_product_sums(deltas: impl IntoIterator<Item = DVec3>) -> [f64; 6] {
 pub fn covariance_of(points: impl IntoIterator<Item = Vec3>) -> Option<(DVec3, DMat3)> {
     let mut n = 0usize;
     let mut sum = DVec3::ZERO;
-    let finite = points
-        .into_iter()
-        .filter(|p| p.is_finite())
-        .map(|p| p.as_dvec3())
-        .inspect(|d| {
-            n += 1;
-            sum += *d;
-        });
+    let finite = points.into_iter().filter(|p| p.is_finite()).map(|p| p.as_dvec3()).inspect(|d| {
+        n += 1;
+        sum += *d;
+    });
     let outer = outer_product_sums(finite);
     if n == 0 {
         return None;
@@ -117,11 +104,7 @@ pub fn covariance_of(points: impl IntoIterator<Item = Vec3>) -> Option<(DVec3, D
     let yy = outer[3] / nf - mean.y * mean.y;
     let yz = outer[4] / nf - mean.y * mean.z;
     let zz = outer[5] / nf - mean.z * mean.z;
-    let cov = DMat3::from_cols(
-        DVec3::new(xx, xy, xz),
-        DVec3::new(xy, yy, yz),
-        DVec3::new(xz, yz, zz),
-    );
+    let cov = DMat3::from_cols(DVec3::new(xx, xy, xz), DVec3::new(xy, yy, yz), DVec3::new(xz, yz, zz));
     Some((mean, cov))
 }
 
@@ -146,11 +129,7 @@ mod tests {
 
     #[test]
     fn covariance_ignores_non_finite_points() {
-        let pts = [
-            Vec3::new(0.0, 0.0, 0.0),
-            Vec3::new(2.0, 0.0, 0.0),
-            Vec3::NAN,
-        ];
+        let pts = [Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), Vec3::NAN];
         let (mean, cov) = covariance_of(pts).expect("two finite points");
         assert!((mean.x - 1.0).abs() < 1e-12);
         assert!((cov.x_axis.x - 1.0).abs() < 1e-12);

@@ -23,33 +23,21 @@ impl Default for Isometry3 {
 
 impl Isometry3 {
     /// The identity.
-    pub const IDENTITY: Self = Self {
-        rotation: Quat::IDENTITY,
-        translation_m: Vec3::ZERO,
-    };
+    pub const IDENTITY: Self = Self { rotation: Quat::IDENTITY, translation_m: Vec3::ZERO };
 
     /// From a rotation and a translation (the rotation is renormalised).
     pub fn new(rotation: Quat, translation_m: Vec3) -> Self {
-        Self {
-            rotation: rotation.normalize(),
-            translation_m,
-        }
+        Self { rotation: rotation.normalize(), translation_m }
     }
 
     /// A pure translation.
     pub fn from_translation(translation_m: Vec3) -> Self {
-        Self {
-            rotation: Quat::IDENTITY,
-            translation_m,
-        }
+        Self { rotation: Quat::IDENTITY, translation_m }
     }
 
     /// A pure rotation.
     pub fn from_rotation(rotation: Quat) -> Self {
-        Self {
-            rotation: rotation.normalize(),
-            translation_m: Vec3::ZERO,
-        }
+        Self { rotation: rotation.normalize(), translation_m: Vec3::ZERO }
     }
 
     /// Maps a point of frame `b` into frame `a`.
@@ -65,10 +53,7 @@ impl Isometry3 {
     /// `b_from_a` from `a_from_b`.
     pub fn inverse(&self) -> Self {
         let inv = self.rotation.inverse();
-        Self {
-            rotation: inv,
-            translation_m: -(inv * self.translation_m),
-        }
+        Self { rotation: inv, translation_m: -(inv * self.translation_m) }
     }
 
     /// The 4x4 matrix (for rendering).
@@ -100,9 +85,7 @@ mod tests {
         let direct = (a_from_b * b_from_c).transform_point(p_c);
         let stepwise = a_from_b.transform_point(b_from_c.transform_point(p_c));
         assert!((direct - stepwise).length() < 1e-5);
-        let back = a_from_b
-            .inverse()
-            .transform_point(a_from_b.transform_point(p_c));
+        let back = a_from_b.inverse().transform_point(a_from_b.transform_point(p_c));
         assert!((back - p_c).length() < 1e-5);
     }
 }

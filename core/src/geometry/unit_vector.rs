@@ -20,21 +20,13 @@ impl UnitVec3 {
     /// Normalises `v`; `None` when it is zero-length or not finite.
     pub fn new(v: Vec3) -> Option<Self> {
         let len = v.length();
-        if len.is_finite() && len > 1e-12 {
-            Some(Self(v / len))
-        } else {
-            None
-        }
+        if len.is_finite() && len > 1e-12 { Some(Self(v / len)) } else { None }
     }
 
     /// Normalises an `f64` vector; `None` when degenerate.
     pub fn from_dvec(v: glam::DVec3) -> Option<Self> {
         let len = v.length();
-        if len.is_finite() && len > 1e-15 {
-            Some(Self((v / len).as_vec3()))
-        } else {
-            None
-        }
+        if len.is_finite() && len > 1e-15 { Some(Self((v / len).as_vec3())) } else { None }
     }
 
     /// The vector.

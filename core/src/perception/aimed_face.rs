@@ -63,10 +63,7 @@ pub struct AimedFaceParams {
 
 impl Default for AimedFaceParams {
     fn default() -> Self {
-        Self {
-            min_hit_distance_m: 0.1,
-            extent_tolerance_m: 0.0,
-        }
+        Self { min_hit_distance_m: 0.1, extent_tolerance_m: 0.0 }
     }
 }
 
@@ -84,19 +81,13 @@ fn cuboid_is_valid(c: &Cuboid) -> bool {
 
 /// The face of `cuboid` (camera frame) aimed at by the socket Z axis (module docs). `None` only
 /// for an invalid cuboid (non-finite centre, non-positive sizes) or a non-finite transform.
-pub fn aimed_face(
-    cuboid: &Cuboid,
-    socket_from_camera: &Isometry3,
-    params: &AimedFaceParams,
-) -> Option<AimedFace> {
+pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &AimedFaceParams) -> Option<AimedFace> {
     if !cuboid_is_valid(cuboid) {
         return None;
     }
     let camera_from_socket = socket_from_camera.inverse();
     let origin = camera_from_socket.transform_point(Vec3::ZERO);
-    let dir = camera_from_socket
-        .transform_vector(Vec3::Z)
-        .try_normalize()?;
+    let dir = camera_from_socket.transform_vector(Vec3::Z).try_normalize()?;
     if !origin.is_finite() {
         return None;
     }
@@ -104,11 +95,7 @@ pub fn aimed_face(
     // Step 1: the closest face of each opposite pair, and its centre.
     let faces: [CandidateFace; 3] = std::array::from_fn(|k| {
         let axis = cuboid.axes[k];
-        let side = if (origin - cuboid.center_m).dot(axis.get()) >= 0.0 {
-            1.0
-        } else {
-            -1.0
-        };
+        let side = if (origin - cuboid.center_m).dot(axis.get()) >= 0.0 { 1.0 } else { -1.0 };
         CandidateFace {
             axis: k,
             center_m: cuboid.center_m + axis.get() * (side * 0.5 * cuboid.dims_m[k]),
@@ -121,9 +108,7 @@ pub fn aimed_face(
     for face in faces {
         let plane = Plane::through(face.center_m, face.normal);
         // Step 2: the intersection (rejected when parallel, behind or nearer than the minimum).
-        let Some(t) = plane.ray_parameter(origin, dir) else {
-            continue;
-        };
+        let Some(t) = plane.ray_parameter(origin, dir) else { continue };
         if t.is_nan() || t < params.min_hit_distance_m {
             continue;
         }
@@ -132,8 +117,7 @@ pub fn aimed_face(
         let offset = hit - face.center_m;
         // Step 4: outside the face towards an adjacent face?
         let outside = (0..3).filter(|&j| j != face.axis).any(|j| {
-            offset.dot(cuboid.axes[j].get()).abs()
-                > 0.5 * cuboid.dims_m[j] + params.extent_tolerance_m
+            offset.dot(cuboid.axes[j].get()).abs() > 0.5 * cuboid.dims_m[j] + params.extent_tolerance_m
         });
         if outside {
             continue;
@@ -149,17 +133,10 @@ pub fn aimed_face(
         Some((_, face, hit)) => (face, hit),
         None => {
             let face = faces.iter().copied().max_by(|a, b| {
-                a.normal
-                    .get()
-                    .dot(dir)
-                    .abs()
-                    .total_cmp(&b.normal.get().dot(dir).abs())
-                    .then(b.axis.cmp(&a.axis))
+                a.normal.get().dot(dir).abs().total_cmp(&b.normal.get().dot(dir).abs()).then(b.axis.cmp(&a.axis))
             })?;
             let plane = Plane::through(face.center_m, face.normal);
-            let hit = plane
-                .ray_parameter(origin, dir)
-                .map_or(face.center_m, |t| origin + dir * t);
+            let hit = plane.ray_parameter(origin, dir).map_or(face.center_m, |t| origin + dir * t);
             (face, hit)
         }
     };
@@ -169,11 +146,7 @@ pub fn aimed_face(
         1 => [0, 2],
         _ => [0, 1],
     };
-    let (long, short) = if cuboid.dims_m[j] >= cuboid.dims_m[l] {
-        (j, l)
-    } else {
-        (l, j)
-    };
+    let (long, short) = if cuboid.dims_m[j] >= cuboid.dims_m[l] { (j, l) } else { (l, j) };
     Some(AimedFace {
         normal_axis: face.axis,
         center_m: face.center_m,
@@ -200,23 +173,13 @@ mod tests {
 
     /// A box with edges `dims` (metres) along the rotated camera axes, centred on the aiming
     /// ray at `depth_m` along it (plus `offset` across it).
-    fn box_on_ray(
-        dims: [f32; 3],
-        rot: Quat,
-        depth_m: f32,
-        offset: Vec3,
-        socket_from_cam: &Isometry3,
-    ) -> Cuboid {
+    fn box_on_ray(dims: [f32; 3], rot: Quat, depth_m: f32, offset: Vec3, socket_from_cam: &Isometry3) -> Cuboid {
         let cam_from_socket = socket_from_cam.inverse();
         let origin = cam_from_socket.transform_point(Vec3::ZERO);
         let dir = cam_from_socket.transform_vector(Vec3::Z);
         Cuboid {
             center_m: origin + dir * depth_m + offset,
-            axes: [
-                UnitVec3::new(rot * Vec3::X).unwrap(),
-                UnitVec3::new(rot * Vec3::Y).unwrap(),
-                UnitVec3::new(rot * Vec3::Z).unwrap(),
-            ],
+            axes: [UnitVec3::new(rot * Vec3::X).unwrap(), UnitVec3::new(rot * Vec3::Y).unwrap(), UnitVec3::new(rot * Vec3::Z).unwrap()],
             dims_m: dims,
         }
     }
@@ -237,24 +200,12 @@ mod tests {
         assert!(f.normal.get().z < -0.99, "outward normal faces the camera");
         assert!((f.hit_m - f.center_m).length() < 1e-5);
         // Side: turned 90 deg about y, the 52 x 143 face is towards the camera.
-        let side = box_on_ray(
-            [0.091, 0.143, 0.052],
-            Quat::from_rotation_y(90f32.to_radians()),
-            0.3,
-            Vec3::ZERO,
-            &t,
-        );
+        let side = box_on_ray([0.091, 0.143, 0.052], Quat::from_rotation_y(90f32.to_radians()), 0.3, Vec3::ZERO, &t);
         let f = aimed_face(&side, &t, &p).unwrap();
         assert_eq!(f.normal_axis, 0);
         assert!((mm(f.width_m) - 52.0).abs() < 0.01 && (mm(f.length_m) - 143.0).abs() < 0.01);
         // Top: the 52 x 91 end towards the camera.
-        let top = box_on_ray(
-            [0.091, 0.143, 0.052],
-            Quat::from_rotation_x(90f32.to_radians()),
-            0.3,
-            Vec3::ZERO,
-            &t,
-        );
+        let top = box_on_ray([0.091, 0.143, 0.052], Quat::from_rotation_x(90f32.to_radians()), 0.3, Vec3::ZERO, &t);
         let f = aimed_face(&top, &t, &p).unwrap();
         assert_eq!(f.normal_axis, 1);
         assert!((mm(f.width_m) - 52.0).abs() < 0.01 && (mm(f.length_m) - 91.0).abs() < 0.01);
@@ -266,19 +217,8 @@ mod tests {
         let p = AimedFaceParams::default();
         // Yawed about y: the ray through the centre enters the front face while
         // tan(yaw) < 91/52 (yaw < 60.3 deg), the side face beyond.
-        for (yaw_deg, axis, width) in [
-            (30.0f32, 2, 91.0),
-            (55.0, 2, 91.0),
-            (65.0, 0, 52.0),
-            (80.0, 0, 52.0),
-        ] {
-            let b = box_on_ray(
-                [0.091, 0.143, 0.052],
-                Quat::from_rotation_y(yaw_deg.to_radians()),
-                0.3,
-                Vec3::ZERO,
-                &t,
-            );
+        for (yaw_deg, axis, width) in [(30.0f32, 2, 91.0), (55.0, 2, 91.0), (65.0, 0, 52.0), (80.0, 0, 52.0)] {
+            let b = box_on_ray([0.091, 0.143, 0.052], Quat::from_rotation_y(yaw_deg.to_radians()), 0.3, Vec3::ZERO, &t);
             let f = aimed_face(&b, &t, &p).unwrap();
             assert_eq!(f.normal_axis, axis, "yaw {yaw_deg}");
             assert!((mm(f.width_m) - width).abs() < 0.01, "yaw {yaw_deg}");
@@ -293,10 +233,7 @@ mod tests {
         for k in (0..3).filter(|&k| k != f.normal_axis) {
             assert!(off.dot(b.axes[k].get()).abs() <= 0.5 * b.dims_m[k] + 1e-5);
         }
-        assert_eq!(
-            f.normal_axis, 1,
-            "the ray from above enters the 52 x 91 end"
-        );
+        assert_eq!(f.normal_axis, 1, "the ray from above enters the 52 x 91 end");
     }
 
     #[test]
@@ -306,31 +243,14 @@ mod tests {
         // Yawed 45 deg and shifted left: the ray now passes the box's right part and enters the
         // side face (+x of the box), not the front.
         let rot = Quat::from_rotation_y(45f32.to_radians());
-        let centred = aimed_face(
-            &box_on_ray([0.091, 0.143, 0.052], rot, 0.3, Vec3::ZERO, &t),
-            &t,
-            &p,
-        )
-        .unwrap();
+        let centred = aimed_face(&box_on_ray([0.091, 0.143, 0.052], rot, 0.3, Vec3::ZERO, &t), &t, &p).unwrap();
         assert_eq!(centred.normal_axis, 2);
-        let shifted_box = box_on_ray(
-            [0.091, 0.143, 0.052],
-            rot,
-            0.3,
-            Vec3::new(-0.04, 0.0, 0.0),
-            &t,
-        );
+        let shifted_box = box_on_ray([0.091, 0.143, 0.052], rot, 0.3, Vec3::new(-0.04, 0.0, 0.0), &t);
         let shifted = aimed_face(&shifted_box, &t, &p).unwrap();
         assert_eq!(shifted.normal_axis, 0);
         assert!((mm(shifted.width_m) - 52.0).abs() < 0.01);
         // Shifted so far that the ray misses the box: the fallback takes the most frontal face.
-        let missed_box = box_on_ray(
-            [0.091, 0.143, 0.052],
-            Quat::from_rotation_y(0.2),
-            0.3,
-            Vec3::new(0.2, 0.0, 0.0),
-            &t,
-        );
+        let missed_box = box_on_ray([0.091, 0.143, 0.052], Quat::from_rotation_y(0.2), 0.3, Vec3::new(0.2, 0.0, 0.0), &t);
         let missed = aimed_face(&missed_box, &t, &p).unwrap();
         assert_eq!(missed.normal_axis, 2);
         let off = missed.hit_m - missed.center_m;
@@ -342,29 +262,14 @@ mod tests {
         let t = full_pronation();
         let p = AimedFaceParams::default();
         // Centre 80 mm along the ray from the socket origin: the front face at 54 mm is rejected.
-        let near = box_on_ray(
-            [0.091, 0.143, 0.052],
-            Quat::from_rotation_y(0.3),
-            0.08,
-            Vec3::ZERO,
-            &t,
-        );
+        let near = box_on_ray([0.091, 0.143, 0.052], Quat::from_rotation_y(0.3), 0.08, Vec3::ZERO, &t);
         let f = aimed_face(&near, &t, &p).unwrap();
         assert_eq!(f.normal_axis, 2, "fallback: most aligned normal");
-        let relaxed = AimedFaceParams {
-            min_hit_distance_m: 0.0,
-            ..p.clone()
-        };
+        let relaxed = AimedFaceParams { min_hit_distance_m: 0.0, ..p.clone() };
         assert_eq!(aimed_face(&near, &t, &relaxed).unwrap().normal_axis, 2);
-        let bad = Cuboid {
-            dims_m: [0.0, 0.1, 0.1],
-            ..near
-        };
+        let bad = Cuboid { dims_m: [0.0, 0.1, 0.1], ..near };
         assert!(aimed_face(&bad, &t, &p).is_none());
-        let nan = Cuboid {
-            center_m: Vec3::NAN,
-            ..near
-        };
+        let nan = Cuboid { center_m: Vec3::NAN, ..near };
         assert!(aimed_face(&nan, &t, &p).is_none());
     }
 
@@ -378,10 +283,7 @@ mod tests {
         let f = aimed_face(&b, &t, &AimedFaceParams::default()).unwrap();
         assert_eq!(f.normal_axis, 2);
         let on_axis = t.transform_point(f.hit_m);
-        assert!(
-            on_axis.x.abs() < 1e-4 && on_axis.y.abs() < 1e-4,
-            "hit {on_axis:?} on the socket z axis"
-        );
+        assert!(on_axis.x.abs() < 1e-4 && on_axis.y.abs() < 1e-4, "hit {on_axis:?} on the socket z axis");
     }
 
     #[test]
@@ -392,57 +294,17 @@ mod tests {
         let t = full_pronation();
         let p = AimedFaceParams::default();
         let cases: [(&str, [f32; 3], Quat, f32); 6] = [
-            (
-                "01 box_rs_front",
-                [91.0, 143.0, 52.0],
-                Quat::from_rotation_y(0.35),
-                91.0,
-            ),
-            (
-                "07 box_slim_white",
-                [34.0, 175.0, 67.0],
-                Quat::from_rotation_y(-0.3),
-                34.0,
-            ),
-            (
-                "08 box_rs_top",
-                [52.0, 143.0, 91.0],
-                Quat::from_rotation_z(0.4),
-                52.0,
-            ),
-            (
-                "11 mini_milk_carton",
-                [55.0, 95.0, 55.0],
-                Quat::from_rotation_y(0.5),
-                55.0,
-            ),
-            (
-                "13 box_brufen_pills",
-                [101.0, 25.0, 65.0],
-                Quat::from_rotation_x(-0.12),
-                25.0,
-            ),
-            (
-                "15 box_matches",
-                [17.0, 58.0, 36.0],
-                Quat::from_rotation_y(0.25),
-                17.0,
-            ),
+            ("01 box_rs_front", [91.0, 143.0, 52.0], Quat::from_rotation_y(0.35), 91.0),
+            ("07 box_slim_white", [34.0, 175.0, 67.0], Quat::from_rotation_y(-0.3), 34.0),
+            ("08 box_rs_top", [52.0, 143.0, 91.0], Quat::from_rotation_z(0.4), 52.0),
+            ("11 mini_milk_carton", [55.0, 95.0, 55.0], Quat::from_rotation_y(0.5), 55.0),
+            ("13 box_brufen_pills", [101.0, 25.0, 65.0], Quat::from_rotation_x(-0.12), 25.0),
+            ("15 box_matches", [17.0, 58.0, 36.0], Quat::from_rotation_y(0.25), 17.0),
         ];
         for (name, dims_mm, rot, width) in cases {
-            let b = box_on_ray(
-                dims_mm.map(|d| d / 1000.0),
-                rot,
-                0.28,
-                Vec3::new(0.004, -0.003, 0.0),
-                &t,
-            );
+            let b = box_on_ray(dims_mm.map(|d| d / 1000.0), rot, 0.28, Vec3::new(0.004, -0.003, 0.0), &t);
             let f = aimed_face(&b, &t, &p).unwrap();
-            assert!(
-                (mm(f.width_m) - width).abs() < 0.01,
-                "{name}: width {} mm",
-                mm(f.width_m)
-            );
+            assert!((mm(f.width_m) - width).abs() < 0.01, "{name}: width {} mm", mm(f.width_m));
             assert_eq!(f.normal_axis, 2, "{name}");
         }
     }

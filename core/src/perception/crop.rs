@@ -30,10 +30,7 @@ impl Default for CropBoxParams {
     /// [0.115, 0.365] m). robin uses a wider, shallower box (x, y in [-0.10, 0.10], z in
     /// [0.115, 0.315]); the paper describes what was evaluated, so it is the default.
     fn default() -> Self {
-        Self {
-            min_m: Vec3::new(-0.075, -0.075, 0.115),
-            max_m: Vec3::new(0.075, 0.075, 0.365),
-        }
+        Self { min_m: Vec3::new(-0.075, -0.075, 0.115), max_m: Vec3::new(0.075, 0.075, 0.365) }
     }
 }
 
@@ -96,10 +93,7 @@ impl CroppedCloud {
 /// some axis) or a cloud with more than `u32::MAX` slots keeps nothing.
 pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
     let (points_m, source_indices) = crop_inner::<true>(cloud, params);
-    CroppedCloud {
-        points_m,
-        source_indices,
-    }
+    CroppedCloud { points_m, source_indices }
 }
 
 /// Points in [`crop_inner`]'s buffer (3 KiB, on the stack).
@@ -113,10 +107,7 @@ pub(crate) fn crop_points(cloud: &PointCloud, params: &CropBoxParams) -> Vec<Vec
 }
 
 /// The kept points and, with `INDICES`, their source indices (else an empty vector).
-fn crop_inner<const INDICES: bool>(
-    cloud: &PointCloud,
-    params: &CropBoxParams,
-) -> (Vec<Vec3>, Vec<u32>) {
+fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -> (Vec<Vec3>, Vec<u32>) {
     if !params.is_valid() || u32::try_from(cloud.len()).is_err() {
         return (Vec::new(), Vec::new());
     }
@@ -167,13 +158,13 @@ mod tests {
     fn keeps_points_inside_inclusive_bounds_and_their_source_indices() {
         let params = CropBoxParams::default();
         let points = vec![
-            Vec3::new(0.0, 0.0, 0.2),        // inside
-            Vec3::new(0.0, 0.0, 0.1),        // too near
-            Vec3::new(0.076, 0.0, 0.2),      // too far right
+            Vec3::new(0.0, 0.0, 0.2),      // inside
+            Vec3::new(0.0, 0.0, 0.1),      // too near
+            Vec3::new(0.076, 0.0, 0.2),    // too far right
             Vec3::new(-0.075, 0.075, 0.115), // on the lower/upper bounds: inside
-            Vec3::new(0.0, 0.0, 0.366),      // too far
-            Vec3::new(0.0, -0.08, 0.3),      // too high
-            Vec3::new(0.01, 0.02, 0.365),    // on the far face: inside
+            Vec3::new(0.0, 0.0, 0.366),    // too far
+            Vec3::new(0.0, -0.08, 0.3),    // too high
+            Vec3::new(0.01, 0.02, 0.365),  // on the far face: inside
         ];
         let out = crop_box(&PointCloud::unorganized(points.clone()), &params);
         assert_eq!(out.source_indices, vec![0, 3, 6]);
@@ -225,15 +216,9 @@ mod tests {
             Vec3::new(0.0, 0.0, 0.2),
         ];
         let cloud = PointCloud::unorganized(points);
-        assert_eq!(
-            crop_box(&cloud, &CropBoxParams::default()).source_indices,
-            vec![3]
-        );
+        assert_eq!(crop_box(&cloud, &CropBoxParams::default()).source_indices, vec![3]);
         // A box with infinite bounds is invalid and keeps nothing rather than letting inf through.
-        let open = CropBoxParams {
-            min_m: Vec3::splat(f32::NEG_INFINITY),
-            max_m: Vec3::splat(f32::INFINITY),
-        };
+        let open = CropBoxParams { min_m: Vec3::splat(f32::NEG_INFINITY), max_m: Vec3::splat(f32::INFINITY) };
         assert!(crop_box(&cloud, &open).is_empty());
     }
 
@@ -253,10 +238,7 @@ mod tests {
     fn empty_and_inverted_boxes_keep_nothing() {
         let cloud = PointCloud::unorganized(vec![Vec3::new(0.0, 0.0, 0.2)]);
         let d = CropBoxParams::default();
-        let inverted = CropBoxParams {
-            min_m: d.max_m,
-            max_m: d.min_m,
-        };
+        let inverted = CropBoxParams { min_m: d.max_m, max_m: d.min_m };
         assert!(crop_box(&cloud, &inverted).is_empty());
         assert!(crop_box(&PointCloud::unorganized(vec![]), &d).is_empty());
     }

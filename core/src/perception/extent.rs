@@ -17,12 +17,9 @@ const EDGE_TRIM: usize = 2;
 /// ends are its third-smallest and third-largest values (two strays in an end bin do not count).
 /// With `min_density_fraction = 0` every non-empty bin is dense. `None` for no finite values.
 pub fn dense_run(values: &[f32], max_gap: f32, min_density_fraction: f32) -> Option<(f32, f32)> {
-    let (lo, hi) = values
-        .iter()
-        .filter(|v| v.is_finite())
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-            (lo.min(v), hi.max(v))
-        });
+    let (lo, hi) = values.iter().filter(|v| v.is_finite()).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+        (lo.min(v), hi.max(v))
+    });
     if !(lo.is_finite() && hi.is_finite()) {
         return None;
     }
@@ -73,11 +70,8 @@ pub fn dense_run(values: &[f32], max_gap: f32, min_density_fraction: f32) -> Opt
             best = (start.unwrap_or(b), b);
         }
     }
-    let mut run: Vec<f32> = values
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite() && (best.0..=best.1).contains(&bin_of(*v)))
-        .collect();
+    let mut run: Vec<f32> =
+        values.iter().copied().filter(|v| v.is_finite() && (best.0..=best.1).contains(&bin_of(*v))).collect();
     // The ends: the values EDGE_TRIM from each extreme, so that a stray or two in an end bin (up
     // to a bin width past the true end) do not set it. On a surface the end bin holds a whole row
     // of points, so this costs a fraction of the point spacing.
@@ -101,10 +95,7 @@ mod tests {
         assert_eq!(dense_run(&v, 0.008, 0.0), Some((2.0 * 0.001, 97.0 * 0.001)));
         // Small gaps do not split.
         let gappy: Vec<f32> = (0..50).map(|i| i as f32 * 0.003).collect();
-        assert_eq!(
-            dense_run(&gappy, 0.008, 0.0),
-            Some((2.0 * 0.003, 47.0 * 0.003))
-        );
+        assert_eq!(dense_run(&gappy, 0.008, 0.0), Some((2.0 * 0.003, 47.0 * 0.003)));
         // Two strays within the end bin do not move the end.
         let mut strays: Vec<f32> = (0..100).map(|i| (i % 10) as f32 * 0.001).collect();
         strays.extend([0.0125, 0.013]);
@@ -126,10 +117,7 @@ mod tests {
             v.push(0.05 + i as f32 * 0.001);
         }
         let (lo, hi) = dense_run(&v, 0.008, 0.25).unwrap();
-        assert!(
-            lo.abs() < 1.5e-4 && (hi - 0.05).abs() < 0.0011,
-            "({lo}, {hi})"
-        );
+        assert!(lo.abs() < 1.5e-4 && (hi - 0.05).abs() < 0.0011, "({lo}, {hi})");
         // Without the density test the tail is kept (but for its last two values).
         let (_, hi) = dense_run(&v, 0.008, 0.0).unwrap();
         assert!((hi - 0.067).abs() < 1e-6, "hi {hi}");

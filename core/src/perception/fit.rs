@@ -79,17 +79,10 @@ impl Prepared {
                 continue;
             }
             points.push(*p);
-            let n = if normals_usable {
-                normals[i].try_normalize()
-            } else {
-                None
-            };
+            let n = if normals_usable { normals[i].try_normalize() } else { None };
             out_normals.push(n.unwrap_or(Vec3::NAN));
         }
-        Self {
-            points,
-            normals: out_normals,
-        }
+        Self { points, normals: out_normals }
     }
 }
 
@@ -99,18 +92,11 @@ pub fn rng_for(seed: u64, kind: ModelKind) -> SeededRng {
     SeededRng::new(seed).fork(index as u64)
 }
 
-fn fit_kind(
-    kind: ModelKind,
-    data: &PointSet<'_>,
-    params: &FitParams,
-    seed: u64,
-) -> Option<ModelFit> {
+fn fit_kind(kind: ModelKind, data: &PointSet<'_>, params: &FitParams, seed: u64) -> Option<ModelFit> {
     let mut rng = rng_for(seed, kind);
     let threshold = params.ransac.distance_threshold_m;
     let primitive = match kind {
-        ModelKind::Sphere => {
-            Primitive::Sphere(fit_sphere(data, &params.sphere, &params.ransac, &mut rng)?.model)
-        }
+        ModelKind::Sphere => Primitive::Sphere(fit_sphere(data, &params.sphere, &params.ransac, &mut rng)?.model),
         ModelKind::Cylinder => {
             let outcome = fit_cylinder(data, &params.cylinder, &params.ransac, &mut rng)?;
             Primitive::Cylinder(finite_cylinder(
@@ -121,22 +107,14 @@ fn fit_kind(
                 &params.cylinder,
             )?)
         }
-        ModelKind::Cuboid => {
-            Primitive::Cuboid(fit_cuboid(data, &params.cuboid, &params.ransac, &mut rng)?.cuboid)
-        }
+        ModelKind::Cuboid => Primitive::Cuboid(fit_cuboid(data, &params.cuboid, &params.ransac, &mut rng)?.cuboid),
     };
     Some(evaluate(primitive, data, threshold, &params.select))
 }
 
 /// Fits the three primitives to the target and chooses the best (module docs). Degenerate
 /// input (too few points, all NaN, collinear points) gives no fits and no best model.
-pub fn fit_primitives(
-    points_m: &[Vec3],
-    normals: &[Vec3],
-    params: &FitParams,
-    seed: u64,
-    parallel: bool,
-) -> FitReport {
+pub fn fit_primitives(points_m: &[Vec3], normals: &[Vec3], params: &FitParams, seed: u64, parallel: bool) -> FitReport {
     let start = Instant::now();
     let prepared = Prepared::new(points_m, normals);
     let results: [Option<ModelFit>; 3] = match PointSet::new(&prepared.points, &prepared.normals) {
@@ -154,11 +132,7 @@ pub fn fit_primitives(
     };
     let fits: Vec<ModelFit> = results.into_iter().flatten().collect();
     let best = choose_best(&fits, &params.select);
-    FitReport {
-        fits,
-        best,
-        fit_ms: start.elapsed().as_secs_f32() * 1000.0,
-    }
+    FitReport { fits, best, fit_ms: start.elapsed().as_secs_f32() * 1000.0 }
 }
 
 #[cfg(test)]
@@ -173,21 +147,11 @@ mod tests {
         let nan = vec![Vec3::NAN; 100];
         let r = fit_primitives(&nan, &nan, &p, 1, true);
         assert!(r.fits.is_empty() && r.best.is_none());
-        let three = [
-            Vec3::new(0.0, 0.0, 0.2),
-            Vec3::new(0.01, 0.0, 0.2),
-            Vec3::new(0.0, 0.01, 0.2),
-        ];
+        let three = [Vec3::new(0.0, 0.0, 0.2), Vec3::new(0.01, 0.0, 0.2), Vec3::new(0.0, 0.01, 0.2)];
         let r = fit_primitives(&three, &[], &p, 1, false);
-        assert!(
-            r.fits
-                .iter()
-                .all(|f| f.primitive.kind() != ModelKind::Sphere)
-        );
+        assert!(r.fits.iter().all(|f| f.primitive.kind() != ModelKind::Sphere));
         assert!(r.best.is_none(), "{r:?}");
-        let line: Vec<Vec3> = (0..300)
-            .map(|i| Vec3::new(i as f32 * 0.001, 0.0, 0.25))
-            .collect();
+        let line: Vec<Vec3> = (0..300).map(|i| Vec3::new(i as f32 * 0.001, 0.0, 0.25)).collect();
         let r = fit_primitives(&line, &vec![Vec3::Y; line.len()], &p, 1, false);
         assert!(r.fits.is_empty() && r.best.is_none(), "{r:?}");
         let inf = vec![Vec3::INFINITY; 10];

@@ -158,20 +158,14 @@ fn front_fraction(plane: &Plane, data: &PointSet<'_>, points: &[usize], toleranc
     if points.is_empty() {
         return 0.0;
     }
-    let front = points
-        .iter()
-        .filter(|&&i| plane.signed_distance_m(data.point(i)) > tolerance_m)
-        .count();
+    let front = points.iter().filter(|&&i| plane.signed_distance_m(data.point(i)) > tolerance_m).count();
     front as f32 / points.len() as f32
 }
 
 /// The plane with its normal turned towards the camera (origin) as seen from `centroid`.
 fn facing_camera(plane: Plane, centroid: Vec3) -> Plane {
     if plane.normal.get().dot(centroid) > 0.0 {
-        Plane {
-            normal: plane.normal.flipped(),
-            offset_m: -plane.offset_m,
-        }
+        Plane { normal: plane.normal.flipped(), offset_m: -plane.offset_m }
     } else {
         plane
     }
@@ -198,52 +192,33 @@ pub fn fit_cuboid(
     let mut taken = vec![false; n];
     let mut faces: Vec<Face> = Vec::new();
     let mut covered = 0usize;
-    let min_later = params
-        .min_face_points
-        .max((params.min_face_fraction * n as f32).ceil() as usize);
+    let min_later = params.min_face_points.max((params.min_face_fraction * n as f32).ceil() as usize);
     let mut rejected = 0usize;
     while faces.len() < params.max_planes.max(1) {
         if remaining.len() < 3 {
             break;
         }
         with_normals.clear();
-        with_normals.extend(
-            remaining
-                .iter()
-                .copied()
-                .filter(|&i| data.normal(i).is_some()),
-        );
+        with_normals.extend(remaining.iter().copied().filter(|&i| data.normal(i).is_some()));
         // Point-normal samples when at least half the points have normals (`fit_plane` docs).
-        let (sample, pool) =
-            if !with_normals.is_empty() && 2 * with_normals.len() >= remaining.len() {
-                (PlaneSample::PointNormal, &with_normals)
-            } else {
-                (PlaneSample::ThreePoints, &remaining)
-            };
+        let (sample, pool) = if !with_normals.is_empty() && 2 * with_normals.len() >= remaining.len() {
+            (PlaneSample::PointNormal, &with_normals)
+        } else {
+            (PlaneSample::ThreePoints, &remaining)
+        };
         let estimator = PlaneEstimator {
             sample,
-            perpendicular_to: [
-                faces.first().map(|f| f.plane.normal),
-                faces.get(1).map(|f| f.plane.normal),
-            ],
+            perpendicular_to: [faces.first().map(|f| f.plane.normal), faces.get(1).map(|f| f.plane.normal)],
             perpendicular_tolerance_rad: params.perpendicular_tolerance_rad,
             sample_normal_tolerance_rad: Some(params.sample_normal_tolerance_rad),
         };
-        let Some(outcome) = run_with_params(&estimator, data, pool, &remaining, ransac, rng) else {
-            break;
-        };
+        let Some(outcome) = run_with_params(&estimator, data, pool, &remaining, ransac, rng) else { break };
         let inliers = outcome.inlier_indices;
-        let needed = if faces.is_empty() {
-            params.min_face_points.max(3)
-        } else {
-            min_later
-        };
+        let needed = if faces.is_empty() { params.min_face_points.max(3) } else { min_later };
         if inliers.len() < needed {
             break;
         }
-        let Some((mean, cov)) = covariance_of(inliers.iter().map(|&i| data.point(i))) else {
-            break;
-        };
+        let Some((mean, cov)) = covariance_of(inliers.iter().map(|&i| data.point(i))) else { break };
         let eig = symmetric_eigen3(cov);
         // A face needs points spread in two directions (collinear points give no plane).
         if !spread_in_two_directions(&eig.values) {
@@ -252,8 +227,7 @@ pub fn fit_cuboid(
         let centroid = mean.as_vec3();
         let plane = facing_camera(outcome.model, centroid);
         let adjacent = faces.iter().all(|other| {
-            front_fraction(&other.plane, data, &inliers, params.adjacency_tolerance_m)
-                <= params.max_front_fraction
+            front_fraction(&other.plane, data, &inliers, params.adjacency_tolerance_m) <= params.max_front_fraction
                 && front_fraction(&plane, data, &other.inliers, params.adjacency_tolerance_m)
                     <= params.max_front_fraction
         });
@@ -270,11 +244,7 @@ pub fn fit_cuboid(
             continue;
         }
         covered += inliers.len();
-        faces.push(Face {
-            plane,
-            inliers,
-            centroid,
-        });
+        faces.push(Face { plane, inliers, centroid });
         if covered as f32 > params.coverage_stop_fraction * n as f32 {
             break;
         }
@@ -315,9 +285,7 @@ fn one_face_axes(data: &PointSet<'_>, face: &Face, params: &CuboidParams) -> Opt
     // In-plane basis from PCA (the largest principal component), made exactly perpendicular to
     // the fitted normal.
     let major = eig.vectors[2].as_vec3();
-    let u = (major - nrm * major.dot(nrm))
-        .try_normalize()
-        .unwrap_or_else(|| nrm.any_orthonormal_vector());
+    let u = (major - nrm * major.dot(nrm)).try_normalize().unwrap_or_else(|| nrm.any_orthonormal_vector());
     let v = nrm.cross(u);
     let projected: Vec<Vec2> = own.iter().map(|p| Vec2::new(p.dot(u), p.dot(v))).collect();
     let angle = min_area_rectangle_angle(&projected);
@@ -370,16 +338,9 @@ fn min_area_rectangle_angle(points: &[Vec2]) -> f32 {
     let mut best = (f32::INFINITY, 0.0f32);
     for k in 0..hull.len() {
         let edge = hull[(k + 1) % hull.len()] - hull[k];
-        let Some(e) = edge.try_normalize() else {
-            continue;
-        };
+        let Some(e) = edge.try_normalize() else { continue };
         let perp = Vec2::new(-e.y, e.x);
-        let (mut lo_e, mut hi_e, mut lo_p, mut hi_p) = (
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-        );
+        let (mut lo_e, mut hi_e, mut lo_p, mut hi_p) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
         for q in &hull {
             let (a, b) = (q.dot(e), q.dot(perp));
             lo_e = lo_e.min(a);
@@ -430,11 +391,7 @@ fn convex_hull(points: &[Vec2]) -> Vec<Vec2> {
             a == b || cross2(a, b, p) > 0.0
         })
     };
-    let mut pts: Vec<Vec2> = points
-        .iter()
-        .copied()
-        .filter(|p| !strictly_inside(*p))
-        .collect();
+    let mut pts: Vec<Vec2> = points.iter().copied().filter(|p| !strictly_inside(*p)).collect();
     pts.extend(extreme);
     pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     pts.dedup();
@@ -469,15 +426,8 @@ const FACE_ON_AXIS_COS: f32 = 0.9;
 /// loses most of the face's inliers. The far side is the extent of the other faces (those
 /// parallel to `axis`), or `thin_depth_m` when there are none. Without such a face both sides
 /// come from the extent of all faces.
-fn axis_interval(
-    data: &PointSet<'_>,
-    faces: &[Face],
-    axis: Vec3,
-    params: &CuboidParams,
-) -> (f32, f32) {
-    let owner = faces
-        .iter()
-        .position(|f| f.plane.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
+fn axis_interval(data: &PointSet<'_>, faces: &[Face], axis: Vec3, params: &CuboidParams) -> (f32, f32) {
+    let owner = faces.iter().position(|f| f.plane.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
     let min_cos = params.extent_normal_tolerance_rad.cos();
     let mut ts: Vec<f32> = Vec::new();
     for (k, face) in faces.iter().enumerate() {
@@ -487,10 +437,7 @@ fn axis_interval(
         let face_normal = face.plane.normal.get();
         for &i in &face.inliers {
             // A known normal far from the face's is not the face (a table strip along its edge).
-            if data
-                .normal(i)
-                .is_some_and(|n| n.dot(face_normal).abs() < min_cos)
-            {
+            if data.normal(i).is_some_and(|n| n.dot(face_normal).abs() < min_cos) {
                 continue;
             }
             ts.push(data.point(i).dot(axis));
@@ -498,12 +445,8 @@ fn axis_interval(
     }
     // The densest run without gaps over `max_extent_gap_m` or thin stretches: stray points that
     // happen to lie in a face's plane far from the face are not the box.
-    let (lo, hi) = dense_run(
-        &ts,
-        params.max_extent_gap_m,
-        params.min_extent_density_fraction,
-    )
-    .unwrap_or((f32::INFINITY, f32::NEG_INFINITY));
+    let (lo, hi) = dense_run(&ts, params.max_extent_gap_m, params.min_extent_density_fraction)
+        .unwrap_or((f32::INFINITY, f32::NEG_INFINITY));
     let (lo, hi) = (lo - params.edge_padding_m, hi + params.edge_padding_m);
     let Some(k) = owner else { return (lo, hi) };
     let face = &faces[k];
@@ -521,12 +464,7 @@ fn axis_interval(
 }
 
 /// Orders the axes, measures the extents and builds the box.
-fn assemble(
-    data: &PointSet<'_>,
-    faces: &[Face],
-    axes: Axes,
-    params: &CuboidParams,
-) -> Option<Cuboid> {
+fn assemble(data: &PointSet<'_>, faces: &[Face], axes: Axes, params: &CuboidParams) -> Option<Cuboid> {
     let extent = |axis: Vec3| axis_interval(data, faces, axis, params);
     let mut e0 = extent(axes[0]);
     let mut e1 = extent(axes[1]);
@@ -589,17 +527,8 @@ mod tests {
 
     fn fit(pts: &[Vec3], nrm: &[Vec3]) -> CuboidFit {
         let data = PointSet::new(pts, nrm).unwrap();
-        let params = CuboidParams {
-            edge_padding_m: 0.0,
-            ..CuboidParams::default()
-        };
-        fit_cuboid(
-            &data,
-            &params,
-            &RansacParams::default(),
-            &mut SeededRng::new(1),
-        )
-        .unwrap()
+        let params = CuboidParams { edge_padding_m: 0.0, ..CuboidParams::default() };
+        fit_cuboid(&data, &params, &RansacParams::default(), &mut SeededRng::new(1)).unwrap()
     }
 
     fn sorted(d: [f32; 3]) -> [f32; 3] {
@@ -611,12 +540,7 @@ mod tests {
     #[test]
     fn corner_view_recovers_all_three_edges() {
         let rot = glam::Quat::from_euler(glam::EulerRot::YXZ, 0.6, -0.5, 0.1);
-        let (pts, nrm) = visible_box(
-            Vec3::new(0.0, 0.0, 0.25),
-            Vec3::new(0.052, 0.091, 0.143),
-            rot,
-            0.002,
-        );
+        let (pts, nrm) = visible_box(Vec3::new(0.0, 0.0, 0.25), Vec3::new(0.052, 0.091, 0.143), rot, 0.002);
         let f = fit(&pts, &nrm);
         let d = sorted(f.cuboid.dims_m);
         for (got, want) in d.iter().zip([0.052, 0.091, 0.143]) {
@@ -632,19 +556,11 @@ mod tests {
     fn a_square_face_seen_alone_is_not_inflated() {
         // A 55 x 55 face rotated 30 deg in its plane, seen frontally: PCA axes would be arbitrary.
         let rot = glam::Quat::from_rotation_z(30f32.to_radians());
-        let (pts, nrm) = visible_box(
-            Vec3::new(0.0, 0.0, 0.25),
-            Vec3::new(0.055, 0.055, 0.095),
-            rot,
-            0.002,
-        );
+        let (pts, nrm) = visible_box(Vec3::new(0.0, 0.0, 0.25), Vec3::new(0.055, 0.055, 0.095), rot, 0.002);
         let f = fit(&pts, &nrm);
         assert_eq!(f.faces.len(), 1);
         let d = f.cuboid.dims_m;
-        assert!(
-            (d[0] - 0.055).abs() < 0.001 && (d[1] - 0.055).abs() < 0.001,
-            "dims {d:?}"
-        );
+        assert!((d[0] - 0.055).abs() < 0.001 && (d[1] - 0.055).abs() < 0.001, "dims {d:?}");
         assert!((d[2] - 0.005).abs() < 1e-6);
         // The thin box lies behind the face.
         assert!(f.cuboid.center_m.z > 0.25 - 0.095 / 2.0);
@@ -652,37 +568,23 @@ mod tests {
 
     #[test]
     fn a_table_strip_in_front_is_not_a_face() {
-        let (mut pts, mut nrm) = visible_box(
-            Vec3::new(0.0, 0.0, 0.25),
-            Vec3::new(0.091, 0.143, 0.052),
-            glam::Quat::IDENTITY,
-            0.002,
-        );
+        let (mut pts, mut nrm) = visible_box(Vec3::new(0.0, 0.0, 0.25), Vec3::new(0.091, 0.143, 0.052), glam::Quat::IDENTITY, 0.002);
         // A floor strip (normal -y, camera above) in front of the front face, 30 mm deep.
         for a in 0..45 {
             for b in 0..15 {
-                pts.push(Vec3::new(
-                    -0.045 + a as f32 * 0.002,
-                    0.0715,
-                    0.224 - 0.002 * b as f32,
-                ));
+                pts.push(Vec3::new(-0.045 + a as f32 * 0.002, 0.0715, 0.224 - 0.002 * b as f32));
                 nrm.push(-Vec3::Y);
             }
         }
         let f = fit(&pts, &nrm);
         assert_eq!(f.faces.len(), 1, "faces {:?}", f.face_inliers);
         let d = sorted(f.cuboid.dims_m);
-        assert!(
-            (d[1] - 0.091).abs() < 0.0015 && (d[2] - 0.143).abs() < 0.0015,
-            "dims {d:?}"
-        );
+        assert!((d[1] - 0.091).abs() < 0.0015 && (d[2] - 0.143).abs() < 0.0015, "dims {d:?}");
     }
 
     #[test]
     fn hull_and_rectangle() {
-        let pts: Vec<Vec2> = (0..200)
-            .map(|i| Vec2::new((i % 20) as f32, (i / 20) as f32))
-            .collect();
+        let pts: Vec<Vec2> = (0..200).map(|i| Vec2::new((i % 20) as f32, (i / 20) as f32)).collect();
         let hull = convex_hull(&pts);
         assert_eq!(hull.len(), 4, "{hull:?}");
         let r = glam::Mat2::from_angle(0.4);

@@ -30,8 +30,7 @@ use serde::{Deserialize, Serialize};
 use super::extent::dense_run;
 use super::least_squares::{NormalEquations, levenberg_marquardt};
 use super::ransac::{
-    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, normal_consistent_points,
-    run_with_params,
+    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, normal_consistent_points, run_with_params,
 };
 use crate::geometry::UnitVec3;
 use crate::rng::SeededRng;
@@ -163,11 +162,7 @@ pub fn closed_cylinder_distance_m(c: &Cylinder, p: Vec3) -> (f32, bool) {
     let radial = (w - a * w.dot(a)).length() - c.radius_m;
     if h <= 0.0 {
         // Between the end planes: the lateral surface, or a disc when inside and nearer.
-        if radial >= 0.0 || -radial <= -h {
-            (radial.abs(), false)
-        } else {
-            (-h, true)
-        }
+        if radial >= 0.0 || -radial <= -h { (radial.abs(), false) } else { (-h, true) }
     } else if radial <= 0.0 {
         (h, true)
     } else {
@@ -206,8 +201,7 @@ pub fn finite_cylinder(
             let p = data.point(i);
             let w = p - model.axis_point_m;
             let radial = (w - a * w.dot(a)).normalize_or_zero();
-            data.normal(i)
-                .is_none_or(|n| n.dot(radial).abs() >= min_cos)
+            data.normal(i).is_none_or(|n| n.dot(radial).abs() >= min_cos)
         })
         .map(|&i| along(data.point(i)))
         .collect();
@@ -218,9 +212,7 @@ pub fn finite_cylinder(
     for p in data.points_m() {
         let h = along(*p);
         for (k, end) in ends.iter().enumerate() {
-            if (h - end).abs() <= params.end_disc_search_m
-                && model.axis_distance_m(*p) < model.radius_m - threshold_m
-            {
+            if (h - end).abs() <= params.end_disc_search_m && model.axis_distance_m(*p) < model.radius_m - threshold_m {
                 near[k].push(h);
             }
         }
@@ -250,20 +242,12 @@ pub struct CylinderEstimator {
 
 impl CylinderEstimator {
     fn radius_ok(&self, r: f64) -> bool {
-        r.is_finite()
-            && r >= f64::from(self.params.min_radius_m)
-            && r <= f64::from(self.params.max_radius_m)
+        r.is_finite() && r >= f64::from(self.params.min_radius_m) && r <= f64::from(self.params.max_radius_m)
     }
 }
 
 /// The cylinder through two points with their normals (module docs); `None` when degenerate.
-pub fn cylinder_through(
-    p1: Vec3,
-    n1: Vec3,
-    p2: Vec3,
-    n2: Vec3,
-    min_sine: f32,
-) -> Option<(CylinderModel, f32, f32)> {
+pub fn cylinder_through(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(CylinderModel, f32, f32)> {
     let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
     let cross = n1.cross(n2);
     let sine = cross.length();
@@ -278,20 +262,12 @@ pub fn cylinder_through(
     let s = (d.dot(n2) - c * d.dot(n1)) / det;
     let q = 0.5 * ((p1 + n1 * t) + (p2 + n2 * s));
     let r = 0.5 * (t.abs() + s.abs());
-    let model = CylinderModel {
-        axis_point_m: q.as_vec3(),
-        axis,
-        radius_m: r as f32,
-    };
+    let model = CylinderModel { axis_point_m: q.as_vec3(), axis, radius_m: r as f32 };
     Some((model, t.abs() as f32, s.abs() as f32))
 }
 
 /// Geometric refinement of `model` on `points` (module docs).
-fn refine_geometric(
-    points: &[Vec3],
-    model: &CylinderModel,
-    iterations: usize,
-) -> Option<CylinderModel> {
+fn refine_geometric(points: &[Vec3], model: &CylinderModel, iterations: usize) -> Option<CylinderModel> {
     if points.len() < 5 {
         return None;
     }
@@ -300,11 +276,7 @@ fn refine_geometric(
     type Params = (DVec3, DVec3, f64);
     let recentre = |q: DVec3, a: DVec3| q + a * (mean - q).dot(a);
     let start_axis = model.axis.as_dvec();
-    let start: Params = (
-        recentre(model.axis_point_m.as_dvec3(), start_axis),
-        start_axis,
-        f64::from(model.radius_m),
-    );
+    let start: Params = (recentre(model.axis_point_m.as_dvec3(), start_axis), start_axis, f64::from(model.radius_m));
     let basis = |a: DVec3| {
         let u = a.any_orthonormal_vector();
         (u, a.cross(u))
@@ -333,11 +305,7 @@ fn refine_geometric(
         Some((q2, a2, r + d[4]))
     };
     let (q, a, r) = levenberg_marquardt(start, iterations, equations, apply)?;
-    Some(CylinderModel {
-        axis_point_m: q.as_vec3(),
-        axis: UnitVec3::from_dvec(a)?,
-        radius_m: r as f32,
-    })
+    Some(CylinderModel { axis_point_m: q.as_vec3(), axis: UnitVec3::from_dvec(a)?, radius_m: r as f32 })
 }
 
 impl Estimator for CylinderEstimator {
@@ -348,23 +316,15 @@ impl Estimator for CylinderEstimator {
     }
 
     fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<CylinderModel> {
-        let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else {
-            return Candidates::none();
-        };
-        let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else {
-            return Candidates::none();
-        };
+        let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else { return Candidates::none() };
+        let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else { return Candidates::none() };
         let min_sine = self.params.min_sample_normal_angle_rad.sin();
-        let Some((model, t, s)) = cylinder_through(data.point(i), n1, data.point(j), n2, min_sine)
-        else {
+        let Some((model, t, s)) = cylinder_through(data.point(i), n1, data.point(j), n2, min_sine) else {
             return Candidates::none();
         };
         let mean = 0.5 * (t + s);
         let mismatch = (t - s).abs();
-        if mismatch.is_nan()
-            || mismatch > self.params.sample_radius_tolerance * mean
-            || !self.radius_ok(f64::from(mean))
-        {
+        if mismatch.is_nan() || mismatch > self.params.sample_radius_tolerance * mean || !self.radius_ok(f64::from(mean)) {
             return Candidates::none();
         }
         Candidates::one(model)
@@ -375,25 +335,14 @@ impl Estimator for CylinderEstimator {
         (model.axis_distance_m(p) - model.radius_m).abs()
     }
 
-    fn refine(
-        &self,
-        data: &PointSet<'_>,
-        inliers: &[usize],
-        model: &CylinderModel,
-    ) -> Option<CylinderModel> {
+    fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &CylinderModel) -> Option<CylinderModel> {
         let a = model.axis.get();
-        let pts = normal_consistent_points(
-            data,
-            inliers,
-            self.params.refine_normal_tolerance_rad,
-            |p| {
-                let w = p - model.axis_point_m;
-                (w - a * w.dot(a)).try_normalize()
-            },
-        );
+        let pts = normal_consistent_points(data, inliers, self.params.refine_normal_tolerance_rad, |p| {
+            let w = p - model.axis_point_m;
+            (w - a * w.dot(a)).try_normalize()
+        });
         let refined = refine_geometric(&pts, model, self.params.refine_iterations)?;
-        self.radius_ok(f64::from(refined.radius_m))
-            .then_some(refined)
+        self.radius_ok(f64::from(refined.radius_m)).then_some(refined)
     }
 }
 
@@ -409,9 +358,7 @@ pub fn fit_cylinder(
     let all: Vec<usize> = (0..data.len()).collect();
     let mut with_normals: Vec<usize> = Vec::with_capacity(all.len());
     with_normals.extend(all.iter().copied().filter(|&i| data.normal(i).is_some()));
-    let estimator = CylinderEstimator {
-        params: params.clone(),
-    };
+    let estimator = CylinderEstimator { params: params.clone() };
     run_with_params(&estimator, data, &with_normals, &all, ransac, rng)
 }
 
@@ -472,58 +419,30 @@ mod tests {
         let (mut pts, mut nrm) = visible_half(center, axis, 0.0265, 0.1, 0.0005, &mut rng);
         // Noisy normals (about 8 deg) and 15 % outliers.
         for n in nrm.iter_mut() {
-            *n = (*n
-                + Vec3::new(
-                    rng.gaussian() as f32,
-                    rng.gaussian() as f32,
-                    rng.gaussian() as f32,
-                ) * 0.08)
+            *n = (*n + Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, rng.gaussian() as f32) * 0.08)
                 .normalize();
         }
         let count = pts.len();
         for _ in 0..count * 15 / 100 {
-            pts.push(
-                center
-                    + Vec3::new(
-                        rng.uniform_range(-0.05, 0.05) as f32,
-                        0.0,
-                        rng.uniform_range(-0.05, 0.0) as f32,
-                    ),
-            );
+            pts.push(center + Vec3::new(rng.uniform_range(-0.05, 0.05) as f32, 0.0, rng.uniform_range(-0.05, 0.0) as f32));
             nrm.push(Vec3::Y);
         }
         let data = PointSet::new(&pts, &nrm).unwrap();
-        let out = fit_cylinder(
-            &data,
-            &CylinderParams::default(),
-            &RansacParams::default(),
-            &mut rng,
-        )
-        .unwrap();
+        let out = fit_cylinder(&data, &CylinderParams::default(), &RansacParams::default(), &mut rng).unwrap();
         let m = out.model;
         assert!((m.radius_m - 0.0265).abs() < 3e-4, "radius {}", m.radius_m);
         let tilt = m.axis.get().dot(axis).abs().min(1.0).acos().to_degrees();
         assert!(tilt < 1.0, "axis off by {tilt} deg");
         assert!(m.axis_distance_m(center) < 5e-4);
-        let inliers: Vec<Vec3> = pts[..count]
-            .iter()
-            .copied()
-            .filter(|p| (m.axis_distance_m(*p) - m.radius_m).abs() < 0.001)
-            .collect();
+        let inliers: Vec<Vec3> = pts[..count].iter().copied().filter(|p| (m.axis_distance_m(*p) - m.radius_m).abs() < 0.001).collect();
         let finite = m.covering(inliers).unwrap();
-        assert!(
-            (finite.length_m - 0.1).abs() < 0.004,
-            "length {}",
-            finite.length_m
-        );
+        assert!((finite.length_m - 0.1).abs() < 0.004, "length {}", finite.length_m);
         assert!((finite.center_m - center).length() < 0.003);
     }
 
     #[test]
     fn samples_outside_the_limits_or_parallel_give_no_model() {
-        let e = CylinderEstimator {
-            params: CylinderParams::default(),
-        };
+        let e = CylinderEstimator { params: CylinderParams::default() };
         // Radius 0.1 m: beyond the 60 mm limit.
         let pts = [Vec3::new(0.1, 0.0, 0.3), Vec3::new(0.0, 0.0, 0.2)];
         let nrm = [Vec3::X, -Vec3::Z];

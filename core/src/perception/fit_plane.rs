@@ -15,9 +15,7 @@
 
 use glam::Vec3;
 
-use super::ransac::{
-    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params,
-};
+use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
 use crate::geometry::{UnitVec3, covariance_of, symmetric_eigen3};
 use crate::rng::SeededRng;
 use crate::shapes::Plane;
@@ -65,20 +63,13 @@ impl PlaneEstimator {
 
     /// A 3-point plane perpendicular to `normals` within `tolerance_rad`.
     pub fn perpendicular(normals: [Option<UnitVec3>; 2], tolerance_rad: f32) -> Self {
-        Self {
-            perpendicular_to: normals,
-            perpendicular_tolerance_rad: tolerance_rad,
-            ..Self::free()
-        }
+        Self { perpendicular_to: normals, perpendicular_tolerance_rad: tolerance_rad, ..Self::free() }
     }
 
     /// True when `normal` meets the perpendicularity constraints.
     pub fn admits(&self, normal: Vec3) -> bool {
         let max_cos = self.perpendicular_tolerance_rad.sin().abs();
-        self.perpendicular_to
-            .iter()
-            .flatten()
-            .all(|m| normal.dot(m.get()).abs() <= max_cos)
+        self.perpendicular_to.iter().flatten().all(|m| normal.dot(m.get()).abs() <= max_cos)
     }
 }
 
@@ -94,13 +85,9 @@ impl Estimator for PlaneEstimator {
 
     fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Plane> {
         if self.sample == PlaneSample::PointNormal {
-            let Some(&i) = sample.first() else {
-                return Candidates::none();
-            };
+            let Some(&i) = sample.first() else { return Candidates::none() };
             return match data.normal(i).and_then(UnitVec3::new) {
-                Some(n) if self.admits(n.get()) => {
-                    Candidates::one(Plane::through(data.point(i), n))
-                }
+                Some(n) if self.admits(n.get()) => Candidates::one(Plane::through(data.point(i), n)),
                 _ => Candidates::none(),
             };
         }
@@ -116,15 +103,10 @@ impl Estimator for PlaneEstimator {
         if area.is_nan() || area <= MIN_SAMPLE_SINE * scale {
             return Candidates::none();
         }
-        let Some(normal) = UnitVec3::new(n).filter(|u| self.admits(u.get())) else {
-            return Candidates::none();
-        };
+        let Some(normal) = UnitVec3::new(n).filter(|u| self.admits(u.get())) else { return Candidates::none() };
         if let Some(tol) = self.sample_normal_tolerance_rad {
             let min_cos = tol.cos();
-            if [i, j, k].iter().any(|&s| {
-                data.normal(s)
-                    .is_some_and(|m| m.dot(normal.get()).abs() < min_cos)
-            }) {
+            if [i, j, k].iter().any(|&s| data.normal(s).is_some_and(|m| m.dot(normal.get()).abs() < min_cos)) {
                 return Candidates::none();
             }
         }
@@ -139,20 +121,14 @@ impl Estimator for PlaneEstimator {
     fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &Plane) -> Option<Plane> {
         let refined = pca_plane(inliers.iter().map(|&i| data.point(i)))?;
         // Keep the previous orientation so refinements do not flip signs.
-        let refined = if refined.normal.get().dot(model.normal.get()) < 0.0 {
-            flip(refined)
-        } else {
-            refined
-        };
+        let refined =
+            if refined.normal.get().dot(model.normal.get()) < 0.0 { flip(refined) } else { refined };
         self.admits(refined.normal.get()).then_some(refined)
     }
 }
 
 fn flip(p: Plane) -> Plane {
-    Plane {
-        normal: p.normal.flipped(),
-        offset_m: -p.offset_m,
-    }
+    Plane { normal: p.normal.flipped(), offset_m: -p.offset_m }
 }
 
 /// True when covariance eigenvalues (ascending) show spread along two directions: the largest
@@ -166,11 +142,7 @@ pub fn spread_in_two_directions(values: &[f64; 3]) -> bool {
 /// is not spread in two directions (collinear or a single point).
 pub fn pca_plane(points: impl IntoIterator<Item = Vec3>) -> Option<Plane> {
     let mut finite = 0usize;
-    let (mean, cov) = covariance_of(
-        points
-            .into_iter()
-            .inspect(|p| finite += usize::from(p.is_finite())),
-    )?;
+    let (mean, cov) = covariance_of(points.into_iter().inspect(|p| finite += usize::from(p.is_finite())))?;
     if finite < 3 {
         return None;
     }
@@ -207,24 +179,14 @@ pub fn fit_plane(
 /// normals (module docs).
 pub fn plane_sample_for(data: &PointSet<'_>, pool: &[usize]) -> PlaneSample {
     let with_normals = pool.iter().filter(|&&i| data.normal(i).is_some()).count();
-    if with_normals >= 1 && 2 * with_normals >= pool.len() {
-        PlaneSample::PointNormal
-    } else {
-        PlaneSample::ThreePoints
-    }
+    if with_normals >= 1 && 2 * with_normals >= pool.len() { PlaneSample::PointNormal } else { PlaneSample::ThreePoints }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn grid_on_plane(
-        normal: Vec3,
-        origin: Vec3,
-        n: usize,
-        noise_m: f32,
-        rng: &mut SeededRng,
-    ) -> Vec<Vec3> {
+    fn grid_on_plane(normal: Vec3, origin: Vec3, n: usize, noise_m: f32, rng: &mut SeededRng) -> Vec<Vec3> {
         let nrm = normal.normalize();
         let u = nrm.any_orthonormal_vector();
         let v = nrm.cross(u);
@@ -254,20 +216,9 @@ mod tests {
         let normals = vec![Vec3::NAN; pts.len()];
         let data = PointSet::new(&pts, &normals).unwrap();
         let pool: Vec<usize> = (0..pts.len()).collect();
-        let out = fit_plane(
-            &data,
-            &pool,
-            &PlaneEstimator::free(),
-            &RansacParams::default(),
-            &mut rng,
-        )
-        .unwrap();
+        let out = fit_plane(&data, &pool, &PlaneEstimator::free(), &RansacParams::default(), &mut rng).unwrap();
         let angle = out.model.normal.get().dot(normal).abs().min(1.0).acos();
-        assert!(
-            angle < 0.2f32.to_radians(),
-            "normal off by {} deg",
-            angle.to_degrees()
-        );
+        assert!(angle < 0.2f32.to_radians(), "normal off by {} deg", angle.to_degrees());
         assert!(out.model.signed_distance_m(origin).abs() < 2e-4);
         assert!(out.inliers >= 900 * 9 / 10, "inliers {}", out.inliers);
     }
@@ -280,28 +231,14 @@ mod tests {
         // Normals off by about 3 deg.
         let nrm: Vec<Vec3> = pts
             .iter()
-            .map(|_| {
-                (normal + Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, 0.0) * 0.04)
-                    .normalize()
-            })
+            .map(|_| (normal + Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, 0.0) * 0.04).normalize())
             .collect();
         let data = PointSet::new(&pts, &nrm).unwrap();
         let pool: Vec<usize> = (0..pts.len()).collect();
         assert_eq!(plane_sample_for(&data, &pool), PlaneSample::PointNormal);
-        let e = PlaneEstimator {
-            sample: PlaneSample::PointNormal,
-            ..PlaneEstimator::free()
-        };
+        let e = PlaneEstimator { sample: PlaneSample::PointNormal, ..PlaneEstimator::free() };
         let out = fit_plane(&data, &pool, &e, &RansacParams::default(), &mut rng).unwrap();
-        let angle = out
-            .model
-            .normal
-            .get()
-            .dot(normal)
-            .abs()
-            .min(1.0)
-            .acos()
-            .to_degrees();
+        let angle = out.model.normal.get().dot(normal).abs().min(1.0).acos().to_degrees();
         assert!(angle < 0.2, "normal off by {angle} deg");
         assert!(out.inliers > pts.len() * 9 / 10);
     }
@@ -323,23 +260,12 @@ mod tests {
 
     #[test]
     fn collinear_points_give_no_plane() {
-        let pts: Vec<Vec3> = (0..50)
-            .map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.3))
-            .collect();
+        let pts: Vec<Vec3> = (0..50).map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.3)).collect();
         let normals = vec![Vec3::NAN; pts.len()];
         let data = PointSet::new(&pts, &normals).unwrap();
         let pool: Vec<usize> = (0..pts.len()).collect();
         let mut rng = SeededRng::new(1);
-        assert!(
-            fit_plane(
-                &data,
-                &pool,
-                &PlaneEstimator::free(),
-                &RansacParams::default(),
-                &mut rng
-            )
-            .is_none()
-        );
+        assert!(fit_plane(&data, &pool, &PlaneEstimator::free(), &RansacParams::default(), &mut rng).is_none());
         assert!(pca_plane(pts.iter().copied()).is_none());
         assert!(pca_plane([Vec3::ZERO, Vec3::X]).is_none());
     }

@@ -34,9 +34,7 @@ use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::least_squares::{NormalEquations, levenberg_marquardt};
-use super::ransac::{
-    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params,
-};
+use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
 use crate::rng::SeededRng;
 use crate::shapes::Sphere;
 
@@ -104,9 +102,7 @@ pub struct SphereEstimator {
 
 impl SphereEstimator {
     fn radius_ok(&self, r: f64) -> bool {
-        r.is_finite()
-            && r >= f64::from(self.params.min_radius_m)
-            && r <= f64::from(self.params.max_radius_m)
+        r.is_finite() && r >= f64::from(self.params.min_radius_m) && r <= f64::from(self.params.max_radius_m)
     }
 
     fn make(&self, center: DVec3, radius: f64) -> Option<Sphere> {
@@ -135,9 +131,7 @@ pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
     if volume.is_nan() || volume.abs() <= MIN_SAMPLE_VOLUME_RATIO * scale {
         return None;
     }
-    let offset = (c23 * d1.length_squared()
-        + d3.cross(d1) * d2.length_squared()
-        + d1.cross(d2) * d3.length_squared())
+    let offset = (c23 * d1.length_squared() + d3.cross(d1) * d2.length_squared() + d1.cross(d2) * d3.length_squared())
         / (2.0 * volume);
     let center = p0 + offset;
     Some((center.as_vec3(), offset.length() as f32))
@@ -146,13 +140,7 @@ pub fn sphere_through(p: [Vec3; 4]) -> Option<(Vec3, f32)> {
 /// The sphere from two points with normals (module docs): centre, radius, `|t|`, `|s|` and the
 /// gap between the normal lines; `None` when the normals are nearly parallel (`|n1 x n2|` below
 /// `min_sine`).
-pub fn sphere_through_normals(
-    p1: Vec3,
-    n1: Vec3,
-    p2: Vec3,
-    n2: Vec3,
-    min_sine: f32,
-) -> Option<(Vec3, f32, f32, f32, f32)> {
+pub fn sphere_through_normals(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -> Option<(Vec3, f32, f32, f32, f32)> {
     let (p1, n1, p2, n2) = (p1.as_dvec3(), n1.as_dvec3(), p2.as_dvec3(), n2.as_dvec3());
     let sine = n1.cross(n2).length();
     if sine.is_nan() || sine <= f64::from(min_sine) {
@@ -166,13 +154,7 @@ pub fn sphere_through_normals(
     let (q1, q2) = (p1 + n1 * t, p2 + n2 * s);
     let center = 0.5 * (q1 + q2);
     let r = 0.5 * (t.abs() + s.abs());
-    Some((
-        center.as_vec3(),
-        r as f32,
-        t.abs() as f32,
-        s.abs() as f32,
-        (q1 - q2).length() as f32,
-    ))
+    Some((center.as_vec3(), r as f32, t.abs() as f32, s.abs() as f32, (q1 - q2).length() as f32))
 }
 
 /// Kasa's algebraic sphere fit of `points` (centred at their mean for conditioning).
@@ -222,22 +204,16 @@ fn refine_geometric(
         }
         Some(ne)
     };
-    let apply =
-        |(c, r): &(DVec3, f64), d: [f64; 4]| Some((*c + DVec3::new(d[0], d[1], d[2]), r + d[3]));
+    let apply = |(c, r): &(DVec3, f64), d: [f64; 4]| Some((*c + DVec3::new(d[0], d[1], d[2]), r + d[3]));
     levenberg_marquardt((center, radius), iterations, equations, apply)
 }
 
 impl SphereEstimator {
     fn estimate_two(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Sphere> {
-        let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else {
-            return Candidates::none();
-        };
-        let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else {
-            return Candidates::none();
-        };
+        let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else { return Candidates::none() };
+        let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else { return Candidates::none() };
         let min_sine = self.params.min_sample_normal_angle_rad.sin();
-        let Some((center, r, t, s, gap)) =
-            sphere_through_normals(data.point(i), n1, data.point(j), n2, min_sine)
+        let Some((center, r, t, s, gap)) = sphere_through_normals(data.point(i), n1, data.point(j), n2, min_sine)
         else {
             return Candidates::none();
         };
@@ -269,15 +245,8 @@ impl Estimator for SphereEstimator {
         if sample.len() < 4 {
             return Candidates::none();
         }
-        let pts = [
-            data.point(sample[0]),
-            data.point(sample[1]),
-            data.point(sample[2]),
-            data.point(sample[3]),
-        ];
-        let Some((center, radius)) = sphere_through(pts) else {
-            return Candidates::none();
-        };
+        let pts = [data.point(sample[0]), data.point(sample[1]), data.point(sample[2]), data.point(sample[3])];
+        let Some((center, radius)) = sphere_through(pts) else { return Candidates::none() };
         let Some(sphere) = self.make(center.as_dvec3(), f64::from(radius)) else {
             return Candidates::none();
         };
@@ -306,12 +275,7 @@ impl Estimator for SphereEstimator {
         let (c0, r0) = algebraic_sphere(pts.iter().copied())
             .filter(|(_, r)| self.radius_ok(f64::from(*r)))
             .unwrap_or((model.center_m, model.radius_m));
-        let (c, r) = refine_geometric(
-            &pts,
-            c0.as_dvec3(),
-            f64::from(r0),
-            self.params.refine_iterations,
-        )?;
+        let (c, r) = refine_geometric(&pts, c0.as_dvec3(), f64::from(r0), self.params.refine_iterations)?;
         self.make(c, r)
     }
 }
@@ -333,10 +297,7 @@ pub fn fit_sphere(
     } else {
         (SphereSample::FourPoints, &all)
     };
-    let estimator = SphereEstimator {
-        params: params.clone(),
-        sample,
-    };
+    let estimator = SphereEstimator { params: params.clone(), sample };
     run_with_params(&estimator, data, pool, &all, ransac, rng)
 }
 
@@ -345,22 +306,11 @@ mod tests {
     use super::*;
 
     /// Points on the camera-facing half of a sphere (camera at the origin), with normal noise.
-    fn visible_cap(
-        center: Vec3,
-        radius: f32,
-        n: usize,
-        noise_m: f32,
-        rng: &mut SeededRng,
-    ) -> Vec<Vec3> {
+    fn visible_cap(center: Vec3, radius: f32, n: usize, noise_m: f32, rng: &mut SeededRng) -> Vec<Vec3> {
         let to_camera = (-center).normalize();
         let mut out = Vec::new();
         while out.len() < n {
-            let v = Vec3::new(
-                rng.gaussian() as f32,
-                rng.gaussian() as f32,
-                rng.gaussian() as f32,
-            )
-            .normalize();
+            let v = Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, rng.gaussian() as f32).normalize();
             if v.dot(to_camera) > 0.1 {
                 out.push(center + v * (radius + rng.gaussian() as f32 * noise_m));
             }
@@ -402,39 +352,18 @@ mod tests {
         let c = Vec3::new(0.0, 0.0, 0.2);
         let mut pts = visible_cap(c, 0.0325, 800, 0.0005, &mut rng);
         for _ in 0..200 {
-            pts.push(
-                c + Vec3::new(
-                    rng.uniform_range(-0.04, 0.04) as f32,
-                    rng.uniform_range(-0.04, 0.04) as f32,
-                    0.0,
-                ),
-            );
+            pts.push(c + Vec3::new(rng.uniform_range(-0.04, 0.04) as f32, rng.uniform_range(-0.04, 0.04) as f32, 0.0));
         }
         let normals = vec![Vec3::NAN; pts.len()];
         let data = PointSet::new(&pts, &normals).unwrap();
-        let out = fit_sphere(
-            &data,
-            &SphereParams::default(),
-            &RansacParams::default(),
-            &mut rng,
-        )
-        .unwrap();
-        assert!(
-            (out.model.radius_m - 0.0325).abs() < 3e-4,
-            "radius {}",
-            out.model.radius_m
-        );
+        let out = fit_sphere(&data, &SphereParams::default(), &RansacParams::default(), &mut rng).unwrap();
+        assert!((out.model.radius_m - 0.0325).abs() < 3e-4, "radius {}", out.model.radius_m);
         assert!((out.model.center_m - c).length() < 5e-4);
         // A ball larger than the limit is not reported.
         let big = visible_cap(c, 0.08, 500, 0.0003, &mut rng);
         let normals = vec![Vec3::NAN; big.len()];
         let data = PointSet::new(&big, &normals).unwrap();
-        let out = fit_sphere(
-            &data,
-            &SphereParams::default(),
-            &RansacParams::default(),
-            &mut rng,
-        );
+        let out = fit_sphere(&data, &SphereParams::default(), &RansacParams::default(), &mut rng);
         assert!(out.is_none_or(|o| o.inliers < big.len() / 4));
     }
 
@@ -442,17 +371,9 @@ mod tests {
     fn normals_pre_test_rejects_inconsistent_samples() {
         let c = Vec3::new(0.0, 0.0, 0.2);
         let r = 0.02;
-        let pts = vec![
-            c + Vec3::X * r,
-            c + Vec3::Y * r,
-            c - Vec3::Z * r,
-            c + Vec3::new(-1.0, 1.0, -1.0).normalize() * r,
-        ];
+        let pts = vec![c + Vec3::X * r, c + Vec3::Y * r, c - Vec3::Z * r, c + Vec3::new(-1.0, 1.0, -1.0).normalize() * r];
         let radial: Vec<Vec3> = pts.iter().map(|p| (*p - c).normalize()).collect();
-        let e = SphereEstimator {
-            params: SphereParams::default(),
-            sample: SphereSample::FourPoints,
-        };
+        let e = SphereEstimator { params: SphereParams::default(), sample: SphereSample::FourPoints };
         let good = PointSet::new(&pts, &radial).unwrap();
         assert_eq!(e.estimate(&good, &[0, 1, 2, 3]).iter().count(), 1);
         let mut wrong = radial.clone();
@@ -470,10 +391,7 @@ mod tests {
         let pts = [c + u1 * r, c + u2 * r];
         // Normals towards the camera (outwards) and one flipped: the lines are the same.
         let nrm = [u1, -u2];
-        let e = SphereEstimator {
-            params: SphereParams::default(),
-            sample: SphereSample::TwoWithNormals,
-        };
+        let e = SphereEstimator { params: SphereParams::default(), sample: SphereSample::TwoWithNormals };
         let data = PointSet::new(&pts, &nrm).unwrap();
         let got: Vec<Sphere> = e.estimate(&data, &[0, 1]).iter().copied().collect();
         assert_eq!(got.len(), 1);

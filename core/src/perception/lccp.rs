@@ -165,19 +165,13 @@ const SANITY_MIN_CROSS: f32 = 1e-6;
 pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
     let m = sv.len();
     if m == 0 || sv.adjacent_offsets.len() != m + 1 {
-        return LccpSegments {
-            supervoxel_labels: vec![u32::MAX; m],
-            ..LccpSegments::default()
-        };
+        return LccpSegments { supervoxel_labels: vec![u32::MAX; m], ..LccpSegments::default() };
     }
     // Basic convexity (with sanity and smoothness) per edge, evaluated once for i < j and
     // copied to the entry (j, i): the criteria are symmetric.
     let mut convex0 = vec![false; sv.adjacent.len()];
     for i in 0..m {
-        let (a, b) = (
-            sv.adjacent_offsets[i] as usize,
-            sv.adjacent_offsets[i + 1] as usize,
-        );
+        let (a, b) = (sv.adjacent_offsets[i] as usize, sv.adjacent_offsets[i + 1] as usize);
         for e in a..b {
             let j = sv.adjacent[e] as usize;
             if j < i {
@@ -198,11 +192,7 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
             }
         }
     }
-    let convex = if params.k_factor == 0 {
-        convex0
-    } else {
-        k_convexity(sv, &convex0, params.k_factor)
-    };
+    let convex = if params.k_factor == 0 { convex0 } else { k_convexity(sv, &convex0, params.k_factor) };
     // Region growing over convex edges.
     let mut region = vec![u32::MAX; m];
     let mut sizes: Vec<u32> = Vec::new();
@@ -228,22 +218,10 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
         }
         sizes.push(size);
     }
-    let kept: Vec<bool> = sizes
-        .iter()
-        .map(|&s| s >= params.min_segment_voxels)
-        .collect();
-    let supervoxel_labels = region
-        .iter()
-        .map(|&r| if kept[r as usize] { r } else { u32::MAX })
-        .collect();
-    let labels = (0..sizes.len() as u32)
-        .filter(|&r| kept[r as usize])
-        .collect();
-    LccpSegments {
-        supervoxel_labels,
-        labels,
-        convex,
-    }
+    let kept: Vec<bool> = sizes.iter().map(|&s| s >= params.min_segment_voxels).collect();
+    let supervoxel_labels = region.iter().map(|&r| if kept[r as usize] { r } else { u32::MAX }).collect();
+    let labels = (0..sizes.len() as u32).filter(|&r| kept[r as usize]).collect();
+    LccpSegments { supervoxel_labels, labels, convex }
 }
 
 /// Keeps a convex entry `(i, j)` only when at least `k` common neighbours `c` have convex entries
@@ -302,33 +280,15 @@ mod tests {
         let xi = Vec3::new(-0.004, 0.0, 0.2);
         let xj = Vec3::new(0.004, 0.0, 0.2);
         // Ridge (roof top towards the camera): normals lean away from each other.
-        assert!(convex(
-            xi,
-            Vec3::new(-0.5, 0.0, -1.0),
-            xj,
-            Vec3::new(0.5, 0.0, -1.0),
-            &LccpParams {
-                smoothness_check: false,
-                ..p
-            }
-        ));
+        assert!(convex(xi, Vec3::new(-0.5, 0.0, -1.0), xj, Vec3::new(0.5, 0.0, -1.0), &LccpParams {
+            smoothness_check: false,
+            ..p
+        }));
         // Valley: normals lean towards each other.
-        assert!(!convex(
-            xi,
-            Vec3::new(0.5, 0.0, -1.0),
-            xj,
-            Vec3::new(-0.5, 0.0, -1.0),
-            &p
-        ));
+        assert!(!convex(xi, Vec3::new(0.5, 0.0, -1.0), xj, Vec3::new(-0.5, 0.0, -1.0), &p));
         // A slightly concave plane (noise) within the tolerance stays connected.
         let tilt = 4f32.to_radians().tan();
-        assert!(convex(
-            xi,
-            Vec3::new(tilt, 0.0, -1.0),
-            xj,
-            Vec3::new(-tilt, 0.0, -1.0),
-            &p
-        ));
+        assert!(convex(xi, Vec3::new(tilt, 0.0, -1.0), xj, Vec3::new(-tilt, 0.0, -1.0), &p));
         // Missing normals are not convex.
         assert!(!convex(xi, Vec3::NAN, xj, Vec3::Z, &p));
     }
@@ -341,40 +301,19 @@ mod tests {
         assert!(convex(xi, n, Vec3::new(0.004, 0.0, 0.2001), n, &p));
         // A 3 mm step between parallel patches: a lid over a table.
         assert!(!convex(xi, n, Vec3::new(0.004, 0.0, 0.203), n, &p));
-        assert!(convex(
-            xi,
-            n,
-            Vec3::new(0.004, 0.0, 0.203),
-            n,
-            &LccpParams {
-                smoothness_check: false,
-                ..p
-            }
-        ));
+        assert!(convex(xi, n, Vec3::new(0.004, 0.0, 0.203), n, &LccpParams { smoothness_check: false, ..p }));
     }
 
     #[test]
     fn sanity_criterion_rejects_patches_side_by_side_along_a_crease() {
-        let p = LccpParams {
-            smoothness_check: false,
-            ..LccpParams::default()
-        };
+        let p = LccpParams { smoothness_check: false, ..LccpParams::default() };
         // A ridge along y; the patches lie side by side along the ridge line (d parallel to
         // n_i x n_j), with a slight offset that makes the basic test call it convex.
         let ni = Vec3::new(-0.5, 0.0, -1.0);
         let nj = Vec3::new(0.5, 0.0, -1.0);
         let xi = Vec3::new(-0.0002, -0.004, 0.2);
         let xj = Vec3::new(0.0002, 0.004, 0.2);
-        assert!(convex(
-            xi,
-            ni,
-            xj,
-            nj,
-            &LccpParams {
-                use_sanity_criterion: false,
-                ..p
-            }
-        ));
+        assert!(convex(xi, ni, xj, nj, &LccpParams { use_sanity_criterion: false, ..p }));
         assert!(!convex(xi, ni, xj, nj, &p));
     }
 
@@ -386,11 +325,7 @@ mod tests {
             lists[a as usize].push(b);
             lists[b as usize].push(a);
         }
-        let mut sv = Supervoxels {
-            voxel_resolution_m: VOXEL,
-            seed_resolution_m: SEED,
-            ..Supervoxels::default()
-        };
+        let mut sv = Supervoxels { voxel_resolution_m: VOXEL, seed_resolution_m: SEED, ..Supervoxels::default() };
         sv.adjacent_offsets.push(0);
         sv.member_offsets.push(0);
         let mut voxel = 0;
@@ -423,21 +358,12 @@ mod tests {
             ],
             &[(0, 1), (1, 2)],
         );
-        let plain = LccpParams {
-            k_factor: 0,
-            ..LccpParams::default()
-        };
+        let plain = LccpParams { k_factor: 0, ..LccpParams::default() };
         let seg = lccp(&sv, &plain);
         assert_eq!(seg.supervoxel_labels, vec![0, 0, 1, u32::MAX]);
         assert_eq!(seg.labels, vec![0, 1]);
         // With k = 1 the lone convex edge 0-1 has no convex triangle, so it is cut.
-        let seg = lccp(
-            &sv,
-            &LccpParams {
-                k_factor: 1,
-                ..LccpParams::default()
-            },
-        );
+        let seg = lccp(&sv, &LccpParams { k_factor: 1, ..LccpParams::default() });
         assert_eq!(seg.supervoxel_labels, vec![u32::MAX, u32::MAX, 2, u32::MAX]);
     }
 
@@ -452,29 +378,12 @@ mod tests {
             ],
             &[(0, 1), (1, 2), (0, 2)],
         );
-        let seg = lccp(
-            &sv,
-            &LccpParams {
-                k_factor: 1,
-                ..LccpParams::default()
-            },
-        );
+        let seg = lccp(&sv, &LccpParams { k_factor: 1, ..LccpParams::default() });
         assert_eq!(seg.supervoxel_labels, vec![0, 0, 0]);
         assert!(seg.convex.iter().all(|&c| c));
         // Needing two triangles cuts every edge of a lone triangle.
-        let seg = lccp(
-            &sv,
-            &LccpParams {
-                k_factor: 2,
-                min_segment_voxels: 1,
-                ..LccpParams::default()
-            },
-        );
+        let seg = lccp(&sv, &LccpParams { k_factor: 2, min_segment_voxels: 1, ..LccpParams::default() });
         assert_eq!(seg.supervoxel_labels, vec![0, 1, 2]);
-        assert!(
-            lccp(&Supervoxels::default(), &LccpParams::default())
-                .labels
-                .is_empty()
-        );
+        assert!(lccp(&Supervoxels::default(), &LccpParams::default()).labels.is_empty());
     }
 }

@@ -57,12 +57,7 @@ pub(crate) struct NormalEquations<const N: usize> {
 impl<const N: usize> NormalEquations<N> {
     /// Empty sums.
     pub(crate) fn new() -> Self {
-        Self {
-            jtj: [[0.0; N]; N],
-            jtr: [0.0; N],
-            rss: 0.0,
-            count: 0,
-        }
+        Self { jtj: [[0.0; N]; N], jtr: [0.0; N], rss: 0.0, count: 0 }
     }
 
     /// Adds one residual `r` with Jacobian row `j` (`dr / dparams`).

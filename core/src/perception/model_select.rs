@@ -124,11 +124,7 @@ pub struct FitEvidence {
 impl FitEvidence {
     /// `inliers / total` (0 for no points).
     pub fn inlier_fraction(&self) -> f32 {
-        if self.total == 0 {
-            0.0
-        } else {
-            self.inliers as f32 / self.total as f32
-        }
+        if self.total == 0 { 0.0 } else { self.inliers as f32 / self.total as f32 }
     }
 }
 
@@ -144,10 +140,7 @@ struct SurfaceNormal {
 /// The normal of a sphere at the point nearest `p`.
 #[inline]
 fn sphere_normal(s: &Sphere, p: Vec3) -> SurfaceNormal {
-    SurfaceNormal {
-        normal: (p - s.center_m).try_normalize(),
-        radial: true,
-    }
+    SurfaceNormal { normal: (p - s.center_m).try_normalize(), radial: true }
 }
 
 /// Distance from `p` to the closed cylinder (side and end discs,
@@ -162,16 +155,10 @@ fn cylinder_distance(c: &Cylinder, p: Vec3) -> f32 {
 fn cylinder_normal(c: &Cylinder, p: Vec3) -> SurfaceNormal {
     let a = c.axis.get();
     if closed_cylinder_distance_m(c, p).1 {
-        SurfaceNormal {
-            normal: Some(a),
-            radial: false,
-        }
+        SurfaceNormal { normal: Some(a), radial: false }
     } else {
         let w = p - c.center_m;
-        SurfaceNormal {
-            normal: (w - a * w.dot(a)).try_normalize(),
-            radial: true,
-        }
+        SurfaceNormal { normal: (w - a * w.dot(a)).try_normalize(), radial: true }
     }
 }
 
@@ -185,10 +172,7 @@ fn cuboid_normal(b: &Cuboid, p: Vec3) -> SurfaceNormal {
             nearest = k;
         }
     }
-    SurfaceNormal {
-        normal: Some(b.axes[nearest].get()),
-        radial: false,
-    }
+    SurfaceNormal { normal: Some(b.axes[nearest].get()), radial: false }
 }
 
 /// Inverse of `sin(x)/x` on `[0, pi]` for `r` in `[0, 1]`.
@@ -216,27 +200,15 @@ pub fn gather_evidence(
 ) -> FitEvidence {
     // One monomorphic loop per kind (the match stays out of the per-point loop).
     match primitive {
-        Primitive::Sphere(s) => evidence_with(
-            |p| s.surface_distance_m(p),
-            |p| sphere_normal(s, p),
-            data,
-            threshold_m,
-            params,
-        ),
-        Primitive::Cylinder(c) => evidence_with(
-            |p| cylinder_distance(c, p),
-            |p| cylinder_normal(c, p),
-            data,
-            threshold_m,
-            params,
-        ),
-        Primitive::Cuboid(b) => evidence_with(
-            |p| b.surface_distance_m(p),
-            |p| cuboid_normal(b, p),
-            data,
-            threshold_m,
-            params,
-        ),
+        Primitive::Sphere(s) => {
+            evidence_with(|p| s.surface_distance_m(p), |p| sphere_normal(s, p), data, threshold_m, params)
+        }
+        Primitive::Cylinder(c) => {
+            evidence_with(|p| cylinder_distance(c, p), |p| cylinder_normal(c, p), data, threshold_m, params)
+        }
+        Primitive::Cuboid(b) => {
+            evidence_with(|p| b.surface_distance_m(p), |p| cuboid_normal(b, p), data, threshold_m, params)
+        }
     }
     .with_coverage(primitive)
 }
@@ -251,10 +223,7 @@ fn evidence_with(
     params: &SelectParams,
 ) -> EvidenceSums {
     let min_cos = params.normal_tolerance_rad.cos();
-    let mut sums = EvidenceSums {
-        total: data.len(),
-        ..EvidenceSums::default()
-    };
+    let mut sums = EvidenceSums { total: data.len(), ..EvidenceSums::default() };
     for (i, &p) in data.points_m().iter().enumerate() {
         let r = distance(p);
         if r.is_nan() || r >= threshold_m {
@@ -291,30 +260,17 @@ struct EvidenceSums {
 
 impl EvidenceSums {
     fn with_coverage(self, primitive: &Primitive) -> FitEvidence {
-        let rms_m = if self.inliers == 0 {
-            0.0
-        } else {
-            (self.sum_sq / self.inliers as f64).sqrt() as f32
-        };
-        let normal_agreement = (self.with_normal >= self.min_normals)
-            .then(|| self.agreeing as f32 / self.with_normal as f32);
-        let mean_resultant = if self.radial_count == 0 {
-            1.0
-        } else {
-            (self.resultant.length() / self.radial_count as f64) as f32
-        };
+        let rms_m = if self.inliers == 0 { 0.0 } else { (self.sum_sq / self.inliers as f64).sqrt() as f32 };
+        let normal_agreement =
+            (self.with_normal >= self.min_normals).then(|| self.agreeing as f32 / self.with_normal as f32);
+        let mean_resultant =
+            if self.radial_count == 0 { 1.0 } else { (self.resultant.length() / self.radial_count as f64) as f32 };
         let coverage_rad = match primitive {
             Primitive::Sphere(_) => Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()),
             Primitive::Cylinder(_) => Some(2.0 * inverse_sinc(mean_resultant)),
             Primitive::Cuboid(_) => None,
         };
-        FitEvidence {
-            inliers: self.inliers,
-            total: self.total,
-            rms_m,
-            normal_agreement,
-            coverage_rad,
-        }
+        FitEvidence { inliers: self.inliers, total: self.total, rms_m, normal_agreement, coverage_rad }
     }
 }
 
@@ -324,31 +280,19 @@ pub fn score(kind: ModelKind, evidence: &FitEvidence, params: &SelectParams) -> 
     if fraction.is_nan() || fraction < params.min_inlier_fraction {
         return 0.0;
     }
-    if evidence
-        .normal_agreement
-        .is_some_and(|a| a < params.min_normal_agreement)
-    {
+    if evidence.normal_agreement.is_some_and(|a| a < params.min_normal_agreement) {
         return 0.0;
     }
     let coverage_ok = match kind {
-        ModelKind::Sphere => evidence
-            .coverage_rad
-            .is_some_and(|c| c >= params.sphere_min_cap_half_angle_rad),
-        ModelKind::Cylinder => evidence
-            .coverage_rad
-            .is_some_and(|c| c >= params.cylinder_min_span_rad),
+        ModelKind::Sphere => evidence.coverage_rad.is_some_and(|c| c >= params.sphere_min_cap_half_angle_rad),
+        ModelKind::Cylinder => evidence.coverage_rad.is_some_and(|c| c >= params.cylinder_min_span_rad),
         ModelKind::Cuboid => true,
     };
     if coverage_ok { fraction } else { 0.0 }
 }
 
 /// Scores `primitive` on `data` and packs the result.
-pub fn evaluate(
-    primitive: Primitive,
-    data: &PointSet<'_>,
-    threshold_m: f32,
-    params: &SelectParams,
-) -> ModelFit {
+pub fn evaluate(primitive: Primitive, data: &PointSet<'_>, threshold_m: f32, params: &SelectParams) -> ModelFit {
     let evidence = gather_evidence(&primitive, data, threshold_m, params);
     ModelFit {
         primitive,
@@ -361,21 +305,11 @@ pub fn evaluate(
 
 /// Index of the best fit (module docs); `None` when every score is 0.
 pub fn choose_best(fits: &[ModelFit], params: &SelectParams) -> Option<usize> {
-    let top = fits
-        .iter()
-        .map(|f| f.score)
-        .filter(|s| s.is_finite())
-        .fold(0.0f32, f32::max);
+    let top = fits.iter().map(|f| f.score).filter(|s| s.is_finite()).fold(0.0f32, f32::max);
     if top <= 0.0 {
         return None;
     }
-    let rank = |kind: ModelKind| {
-        params
-            .preference
-            .iter()
-            .position(|k| *k == kind)
-            .unwrap_or(usize::MAX)
-    };
+    let rank = |kind: ModelKind| params.preference.iter().position(|k| *k == kind).unwrap_or(usize::MAX);
     fits.iter()
         .enumerate()
         .filter(|(_, f)| f.score > 0.0 && f.score >= top - params.tie_margin)
@@ -390,10 +324,7 @@ mod tests {
 
     fn fit(kind: ModelKind, score: f32) -> ModelFit {
         let primitive = match kind {
-            ModelKind::Sphere => Primitive::Sphere(Sphere {
-                center_m: Vec3::ZERO,
-                radius_m: 0.01,
-            }),
+            ModelKind::Sphere => Primitive::Sphere(Sphere { center_m: Vec3::ZERO, radius_m: 0.01 }),
             ModelKind::Cylinder => Primitive::Cylinder(Cylinder {
                 center_m: Vec3::ZERO,
                 axis: UnitVec3::Y,
@@ -406,29 +337,15 @@ mod tests {
                 dims_m: [0.01, 0.02, 0.03],
             }),
         };
-        ModelFit {
-            primitive,
-            score,
-            inlier_fraction: score,
-            inliers: 0,
-            rms_m: 0.0,
-        }
+        ModelFit { primitive, score, inlier_fraction: score, inliers: 0, rms_m: 0.0 }
     }
 
     #[test]
     fn best_score_wins_and_ties_follow_the_preference() {
         let p = SelectParams::default();
-        let fits = [
-            fit(ModelKind::Sphere, 0.9),
-            fit(ModelKind::Cylinder, 0.6),
-            fit(ModelKind::Cuboid, 0.5),
-        ];
+        let fits = [fit(ModelKind::Sphere, 0.9), fit(ModelKind::Cylinder, 0.6), fit(ModelKind::Cuboid, 0.5)];
         assert_eq!(choose_best(&fits, &p), Some(0));
-        let tied = [
-            fit(ModelKind::Sphere, 0.9),
-            fit(ModelKind::Cylinder, 0.895),
-            fit(ModelKind::Cuboid, 0.5),
-        ];
+        let tied = [fit(ModelKind::Sphere, 0.9), fit(ModelKind::Cylinder, 0.895), fit(ModelKind::Cuboid, 0.5)];
         assert_eq!(choose_best(&tied, &p), Some(1));
         let zero = [fit(ModelKind::Sphere, 0.0), fit(ModelKind::Cuboid, 0.0)];
         assert_eq!(choose_best(&zero, &p), None);
@@ -457,69 +374,36 @@ mod tests {
         }
         let nrm = pts.clone();
         let data = PointSet::new(&pts, &nrm).unwrap();
-        let sphere = Primitive::Sphere(Sphere {
-            center_m: Vec3::ZERO,
-            radius_m: 1.0,
-        });
+        let sphere = Primitive::Sphere(Sphere { center_m: Vec3::ZERO, radius_m: 1.0 });
         let e = gather_evidence(&sphere, &data, 1e-3, &SelectParams::default());
         assert_eq!(e.inliers, pts.len());
-        assert!(
-            (e.coverage_rad.unwrap().to_degrees() - 90.0).abs() < 1.0,
-            "{:?}",
-            e.coverage_rad
-        );
+        assert!((e.coverage_rad.unwrap().to_degrees() - 90.0).abs() < 1.0, "{:?}", e.coverage_rad);
         assert!((e.normal_agreement.unwrap() - 1.0).abs() < 1e-6);
 
-        let arc: Vec<Vec3> = (0..180)
-            .map(|k| {
-                let a = (k as f32 + 0.5).to_radians();
-                Vec3::new(a.cos(), (k % 7) as f32 * 0.1, a.sin())
-            })
-            .collect();
+        let arc: Vec<Vec3> = (0..180).map(|k| {
+            let a = (k as f32 + 0.5).to_radians();
+            Vec3::new(a.cos(), (k % 7) as f32 * 0.1, a.sin())
+        }).collect();
         let nan = vec![Vec3::NAN; arc.len()];
         let data = PointSet::new(&arc, &nan).unwrap();
-        let cyl = Primitive::Cylinder(Cylinder {
-            center_m: Vec3::ZERO,
-            axis: UnitVec3::Y,
-            radius_m: 1.0,
-            length_m: 2.0,
-        });
+        let cyl = Primitive::Cylinder(Cylinder { center_m: Vec3::ZERO, axis: UnitVec3::Y, radius_m: 1.0, length_m: 2.0 });
         let e = gather_evidence(&cyl, &data, 1e-3, &SelectParams::default());
-        assert!(
-            (e.coverage_rad.unwrap().to_degrees() - 180.0).abs() < 1.0,
-            "{:?}",
-            e.coverage_rad
-        );
+        assert!((e.coverage_rad.unwrap().to_degrees() - 180.0).abs() < 1.0, "{:?}", e.coverage_rad);
         assert!(e.normal_agreement.is_none());
         assert!(score(ModelKind::Cylinder, &e, &SelectParams::default()) > 0.99);
         // The same points scored as a narrow arc fail the span gate.
-        let narrow = FitEvidence {
-            coverage_rad: Some(0.3),
-            ..e
-        };
+        let narrow = FitEvidence { coverage_rad: Some(0.3), ..e };
         assert!(score(ModelKind::Cylinder, &narrow, &SelectParams::default()) < 1e-6);
     }
 
     #[test]
     fn disagreeing_normals_and_low_fractions_score_zero() {
         let p = SelectParams::default();
-        let base = FitEvidence {
-            inliers: 80,
-            total: 100,
-            rms_m: 3e-4,
-            normal_agreement: Some(0.9),
-            coverage_rad: None,
-        };
+        let base = FitEvidence { inliers: 80, total: 100, rms_m: 3e-4, normal_agreement: Some(0.9), coverage_rad: None };
         assert!((score(ModelKind::Cuboid, &base, &p) - 0.8).abs() < 1e-6);
-        let bad_normals = FitEvidence {
-            normal_agreement: Some(0.3),
-            ..base
-        };
+        let bad_normals = FitEvidence { normal_agreement: Some(0.3), ..base };
         assert!(score(ModelKind::Cuboid, &bad_normals, &p) < 1e-6);
-        let few = FitEvidence {
-            inliers: 10,
-            ..base
-        };
+        let few = FitEvidence { inliers: 10, ..base };
         assert!(score(ModelKind::Cuboid, &few, &p) < 1e-6);
     }
 }

@@ -65,11 +65,7 @@ impl Default for NormalParams {
     ///   whose smallest principal axis is noise.
     /// - `viewpoint_m = 0`: the camera origin (the clouds are in the camera frame).
     fn default() -> Self {
-        Self {
-            neighbourhood: NormalNeighbourhood::TwoRing,
-            min_voxels: 6,
-            viewpoint_m: Vec3::ZERO,
-        }
+        Self { neighbourhood: NormalNeighbourhood::TwoRing, min_voxels: 6, viewpoint_m: Vec3::ZERO }
     }
 }
 
@@ -114,26 +110,13 @@ pub fn plane_fit(c: [f64; 6]) -> Option<PlaneFit> {
     let r1 = DVec3::new(b, d - lambda_min, e);
     let r2 = DVec3::new(cc, e, f - lambda_min);
     let candidates = [r0.cross(r1), r0.cross(r2), r1.cross(r2)];
-    let best = candidates
-        .iter()
-        .copied()
-        .max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()));
+    let best = candidates.iter().copied().max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()));
     match best {
-        Some(v) if v.length_squared() > FAST_EIGEN_MIN_CROSS => Some(PlaneFit {
-            normal: v.normalize(),
-            values,
-        }),
+        Some(v) if v.length_squared() > FAST_EIGEN_MIN_CROSS => Some(PlaneFit { normal: v.normalize(), values }),
         _ => {
-            let m = DMat3::from_cols(
-                DVec3::new(a, b, cc),
-                DVec3::new(b, d, e),
-                DVec3::new(cc, e, f),
-            );
+            let m = DMat3::from_cols(DVec3::new(a, b, cc), DVec3::new(b, d, e), DVec3::new(cc, e, f));
             let eig = symmetric_eigen3(m);
-            eig.values[0].is_finite().then(|| PlaneFit {
-                normal: eig.vectors[0],
-                values: eig.values.map(|v| v * scale),
-            })
+            eig.values[0].is_finite().then(|| PlaneFit { normal: eig.vectors[0], values: eig.values.map(|v| v * scale) })
         }
     }
 }
@@ -219,11 +202,7 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
 /// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where the
 /// neighbourhood holds fewer than `min_voxels` voxels or has no unique normal. `adjacency` is
 /// the grid's 26-adjacency ([`super::voxel::voxel_adjacency`]); the 2-ring needs it.
-pub fn estimate_normals(
-    grid: &VoxelGrid,
-    adjacency: &VoxelAdjacency,
-    params: &NormalParams,
-) -> Vec<Vec3> {
+pub fn estimate_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
     match params.neighbourhood {
         NormalNeighbourhood::TwoRing => two_ring_normals(grid, adjacency, params),
         NormalNeighbourhood::Cube { radius_voxels } => cube_normals(grid, radius_voxels, params),
@@ -233,18 +212,7 @@ pub fn estimate_normals(
 /// The moments of a point relative to `origin`.
 fn moments_of(p: Vec3, origin: DVec3) -> [f64; MOMENTS] {
     let p = p.as_dvec3() - origin;
-    [
-        1.0,
-        p.x,
-        p.y,
-        p.z,
-        p.x * p.x,
-        p.x * p.y,
-        p.x * p.z,
-        p.y * p.y,
-        p.y * p.z,
-        p.z * p.z,
-    ]
+    [1.0, p.x, p.y, p.z, p.x * p.x, p.x * p.y, p.x * p.z, p.y * p.y, p.y * p.z, p.z * p.z]
 }
 
 /// Normals over cubes of Chebyshev radius `r` (prefix sums over grid rows).
@@ -305,11 +273,7 @@ fn normal_from_moments(s: &[f64; MOMENTS], at_m: Vec3, params: &NormalParams) ->
     match smallest_eigenvector(cov) {
         Some(nrm) => {
             let nrm = nrm.as_vec3();
-            if nrm.dot(params.viewpoint_m - at_m) < 0.0 {
-                -nrm
-            } else {
-                nrm
-            }
+            if nrm.dot(params.viewpoint_m - at_m) < 0.0 { -nrm } else { nrm }
         }
         None => Vec3::NAN,
     }
@@ -354,29 +318,19 @@ impl Moments4 {
 /// the two smallest eigenvalues of a 10 mm surface patch: the normal moves by about
 /// `2e-9 / 1e-5 = 2e-4 rad` (0.01 deg), far below the 4-6 deg noise of the normals themselves.
 /// The covariance and its eigenvector are then computed in double precision.
-fn two_ring_normals(
-    grid: &VoxelGrid,
-    adjacency: &VoxelAdjacency,
-    params: &NormalParams,
-) -> Vec<Vec3> {
+fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &NormalParams) -> Vec<Vec3> {
     let n = grid.len();
     if n == 0 || adjacency.offsets.len() != n + 1 {
         return vec![Vec3::NAN; n];
     }
     let origin = grid.centroids_m.iter().map(|c| c.as_dvec3()).sum::<DVec3>() / n as f64;
     let origin = origin.as_vec3();
-    let moments: Vec<Moments4> = grid
-        .centroids_m
-        .iter()
-        .map(|c| Moments4::of(*c, origin))
-        .collect();
+    let moments: Vec<Moments4> = grid.centroids_m.iter().map(|c| Moments4::of(*c, origin)).collect();
     // The neighbour lists in order, one after the other (`offsets` has n + 1 entries).
-    let lists = adjacency.offsets.windows(2).map(|w| {
-        adjacency
-            .neighbours
-            .get(w[0] as usize..w[1] as usize)
-            .unwrap_or(&[])
-    });
+    let lists = adjacency
+        .offsets
+        .windows(2)
+        .map(|w| adjacency.neighbours.get(w[0] as usize..w[1] as usize).unwrap_or(&[]));
     let ring_sum = |src: &[Moments4], list: &[u32], own: &Moments4| {
         let mut s = *own;
         for &w in list {
@@ -386,25 +340,15 @@ fn two_ring_normals(
         }
         s
     };
-    let s1: Vec<Moments4> = moments
-        .iter()
-        .zip(lists.clone())
-        .map(|(m, list)| ring_sum(&moments, list, m))
-        .collect();
+    let s1: Vec<Moments4> =
+        moments.iter().zip(lists.clone()).map(|(m, list)| ring_sum(&moments, list, m)).collect();
     // The 2-ring sums of all voxels first, then the eigenvectors in a loop of their own: its
     // iterations are short, independent chains of divisions that the processor overlaps (the same
     // arithmetic; criterion `4_normals` on 4 mm cells, best of three alternated runs on the 2-core
     // machine: ball_on_table 230 -> 209 us, cap_on_can 95 -> 88 us, clutter_4_objects 282 ->
     // 265 us, table_oblique 306 -> 280 us).
-    let s2: Vec<Moments4> = moments
-        .iter()
-        .zip(lists)
-        .map(|(m, list)| ring_sum(&s1, list, m))
-        .collect();
-    s2.iter()
-        .zip(&grid.centroids_m)
-        .map(|(s, &c)| normal_from_moments(&s.to_f64(), c, params))
-        .collect()
+    let s2: Vec<Moments4> = moments.iter().zip(lists).map(|(m, list)| ring_sum(&s1, list, m)).collect();
+    s2.iter().zip(&grid.centroids_m).map(|(s, &c)| normal_from_moments(&s.to_f64(), c, params)).collect()
 }
 
 /// Moments per voxel in the prefix sums: count, x, y, z, xx, xy, xz, yy, yz, zz.
@@ -420,14 +364,8 @@ mod tests {
         let d = NormalParams::default();
         [
             d,
-            NormalParams {
-                neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 2 },
-                ..d
-            },
-            NormalParams {
-                neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 3 },
-                ..d
-            },
+            NormalParams { neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 2 }, ..d },
+            NormalParams { neighbourhood: NormalNeighbourhood::Cube { radius_voxels: 3 }, ..d },
         ]
     }
 
@@ -443,27 +381,15 @@ mod tests {
             ));
             // Plane-like spectra as in normal estimation: one small eigenvalue.
             let small = rng.uniform_range(1e-9, 1e-3);
-            let d = DMat3::from_diagonal(DVec3::new(
-                small,
-                rng.uniform_range(0.01, 1.0),
-                rng.uniform_range(0.01, 1.0),
-            ));
+            let d = DMat3::from_diagonal(DVec3::new(small, rng.uniform_range(0.01, 1.0), rng.uniform_range(0.01, 1.0)));
             let m = r * d * r.transpose();
-            let c = [
-                m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z,
-            ];
+            let c = [m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z];
             let fast = smallest_eigenvector(c).expect("well conditioned");
             let reference = symmetric_eigen3(m);
-            assert!(
-                fast.dot(reference.vectors[0]).abs() > 1.0 - 1e-9,
-                "fast {fast} reference {reference:?}"
-            );
+            assert!(fast.dot(reference.vectors[0]).abs() > 1.0 - 1e-9, "fast {fast} reference {reference:?}");
             let values = plane_fit(c).expect("well conditioned").values;
             for (v, r) in values.iter().zip(reference.values) {
-                assert!(
-                    (v - r).abs() < 1e-9,
-                    "eigenvalues {values:?} reference {reference:?}"
-                );
+                assert!((v - r).abs() < 1e-9, "eigenvalues {values:?} reference {reference:?}");
             }
         }
         assert!(smallest_eigenvector([1.0, 0.0, 0.0, 1.0, 0.0, 1.0]).is_none());
@@ -477,15 +403,7 @@ mod tests {
     }
 
     /// Points on the plane through `p0` spanned by `u`, `w` with Gaussian noise along the normal.
-    fn plane_points(
-        p0: Vec3,
-        u: Vec3,
-        w: Vec3,
-        half_m: f32,
-        step_m: f32,
-        noise_m: f64,
-        rng: &mut SeededRng,
-    ) -> Vec<Vec3> {
+    fn plane_points(p0: Vec3, u: Vec3, w: Vec3, half_m: f32, step_m: f32, noise_m: f64, rng: &mut SeededRng) -> Vec<Vec3> {
         let nrm = u.cross(w).normalize();
         let steps = (2.0 * half_m / step_m) as i32;
         let mut out = Vec::new();
@@ -534,12 +452,7 @@ mod tests {
         // The camera-facing hemisphere, densely sampled.
         let mut points = Vec::new();
         for _ in 0..40_000 {
-            let d = Vec3::new(
-                rng.gaussian() as f32,
-                rng.gaussian() as f32,
-                rng.gaussian() as f32,
-            )
-            .normalize();
+            let d = Vec3::new(rng.gaussian() as f32, rng.gaussian() as f32, rng.gaussian() as f32).normalize();
             let p = centre + d * radius;
             if d.dot(-centre.normalize()) > 0.2 {
                 points.push(p);
@@ -552,10 +465,7 @@ mod tests {
             for (c, nrm) in grid.centroids_m.iter().zip(&normals) {
                 let radial = (*c - centre).normalize();
                 if radial.dot(-centre.normalize()) > 0.5 {
-                    assert!(
-                        nrm.dot(radial) > 0.95,
-                        "{params:?}: normal {nrm} radial {radial}"
-                    );
+                    assert!(nrm.dot(radial) > 0.95, "{params:?}: normal {nrm} radial {radial}");
                     assert!(nrm.dot(-*c) > 0.0);
                     checked += 1;
                 }
@@ -566,11 +476,7 @@ mod tests {
 
     #[test]
     fn isolated_voxels_get_nan_normals() {
-        let points = vec![
-            Vec3::new(0.0, 0.0, 0.2),
-            Vec3::new(0.002, 0.0, 0.2),
-            Vec3::new(0.05, 0.0, 0.2),
-        ];
+        let points = vec![Vec3::new(0.0, 0.0, 0.2), Vec3::new(0.002, 0.0, 0.2), Vec3::new(0.05, 0.0, 0.2)];
         let grid = voxel_grid(&points, &VoxelGridParams::default());
         for params in neighbourhoods() {
             let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params);
@@ -580,23 +486,13 @@ mod tests {
             assert!(estimate_normals(&empty, &voxel_adjacency(&empty), &params).is_empty());
         }
         // A straight strand of voxels (flying pixels) has no normal either.
-        let strand: Vec<Vec3> = (0..30)
-            .map(|i| Vec3::new(i as f32 * 0.002 + 0.001, 0.001, 0.201))
-            .collect();
+        let strand: Vec<Vec3> = (0..30).map(|i| Vec3::new(i as f32 * 0.002 + 0.001, 0.001, 0.201)).collect();
         let grid = voxel_grid(&strand, &VoxelGridParams::default());
         for params in neighbourhoods() {
-            assert!(
-                estimate_normals(&grid, &voxel_adjacency(&grid), &params)
-                    .iter()
-                    .all(|n| n.is_nan())
-            );
+            assert!(estimate_normals(&grid, &voxel_adjacency(&grid), &params).iter().all(|n| n.is_nan()));
         }
         // A mismatched adjacency gives NaN, not a panic.
         let grid = voxel_grid(&points, &VoxelGridParams::default());
-        assert!(
-            estimate_normals(&grid, &VoxelAdjacency::default(), &NormalParams::default())
-                .iter()
-                .all(|n| n.is_nan())
-        );
+        assert!(estimate_normals(&grid, &VoxelAdjacency::default(), &NormalParams::default()).iter().all(|n| n.is_nan()));
     }
 }

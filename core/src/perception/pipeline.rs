@@ -15,12 +15,10 @@ use crate::geometry::Isometry3;
 use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
+use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, segment};
 use crate::perception::normals::estimate_normals;
-use crate::perception::segmentation::{
-    Segmentation, SegmentationParams, is_merged_support, segment,
-};
-use crate::perception::target::{TargetParams, select_target};
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
+use crate::perception::target::{TargetParams, select_target};
 use crate::point_cloud::PointCloud;
 use crate::shapes::Primitive;
 use crate::time::Timestamp;
@@ -131,12 +129,7 @@ impl PerceptionResult {
     pub fn target_points_m(&self) -> Vec<Vec3> {
         self.target
             .and_then(|t| self.segmentation.segments.get(t.segment))
-            .map(|s| {
-                s.indices
-                    .iter()
-                    .filter_map(|&i| self.segmentation.voxels_m.get(i as usize).copied())
-                    .collect()
-            })
+            .map(|s| s.indices.iter().filter_map(|&i| self.segmentation.voxels_m.get(i as usize).copied()).collect())
             .unwrap_or_default()
     }
 }
@@ -150,19 +143,13 @@ fn ms_since(t: Instant) -> f32 {
 fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
     let (grid, map) = voxel_grid_indexed(points_m, &params.voxel);
     let normals = estimate_normals(&grid, &voxel_adjacency(&grid), &params.normals);
-    map.iter()
-        .map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN))
-        .collect()
+    map.iter().map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN)).collect()
 }
 
 /// Runs the pipeline on one cloud (camera frame, metres). `socket_from_camera` places the
 /// camera in the socket frame (from the wrist angle, see [`crate::frames::socket_from_camera`]);
 /// it is used for the aimed face's ray along the socket z axis.
-pub fn perceive(
-    cloud: &PointCloud,
-    socket_from_camera: &Isometry3,
-    params: &PipelineParams,
-) -> PerceptionResult {
+pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &PipelineParams) -> PerceptionResult {
     let start = Instant::now();
     let mut segmentation = segment(cloud, &params.segmentation);
     let t_target = Instant::now();
@@ -174,25 +161,12 @@ pub fn perceive(
     // Checked only where it can act: the check costs about 0.4 M instructions per frame.
     let merged = seg_params.segments_on_cells()
         && seg_params.fallback.enabled
-        && target
-            .and_then(|t| segmentation.segments.get(t.segment))
-            .is_some_and(|s| {
-                is_merged_support(
-                    &segmentation.voxels_m,
-                    &s.indices,
-                    &seg_params.crop,
-                    &seg_params.fallback,
-                )
-            });
+        && target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
+            is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
+        });
     if merged {
         let coarse_timings = segmentation.timings;
-        segmentation = segment(
-            cloud,
-            &SegmentationParams {
-                vccs_voxel_m: seg_params.voxel.leaf_m,
-                ..*seg_params
-            },
-        );
+        segmentation = segment(cloud, &SegmentationParams { vccs_voxel_m: seg_params.voxel.leaf_m, ..*seg_params });
         segmentation.fell_back_to_leaf = true;
         segmentation.timings.crop_ms += coarse_timings.crop_ms;
         segmentation.timings.voxel_ms += coarse_timings.voxel_ms;
@@ -204,11 +178,7 @@ pub fn perceive(
     let segments: Vec<SegmentSummary> = segmentation
         .segments
         .iter()
-        .map(|s| SegmentSummary {
-            label: s.label,
-            points: s.indices.len(),
-            centroid_m: s.centroid_m,
-        })
+        .map(|s| SegmentSummary { label: s.label, points: s.indices.len(), centroid_m: s.centroid_m })
         .collect();
     let target_summary = target.and_then(|t| {
         segments.get(t.segment).map(|s| TargetSummary {
@@ -221,44 +191,21 @@ pub fn perceive(
     });
 
     let t_fit = Instant::now();
-    let (fits, best, face) = match target_summary.and_then(|t| segmentation.segments.get(t.segment))
-    {
+    let (fits, best, face) = match target_summary.and_then(|t| segmentation.segments.get(t.segment)) {
         Some(seg) => {
-            let points: Vec<Vec3> = seg
-                .indices
-                .iter()
-                .filter_map(|&i| segmentation.voxels_m.get(i as usize).copied())
-                .collect();
-            let normals: Vec<Vec3> = if seg_params.segments_on_cells() && params.fine_target_normals
-            {
+            let points: Vec<Vec3> =
+                seg.indices.iter().filter_map(|&i| segmentation.voxels_m.get(i as usize).copied()).collect();
+            let normals: Vec<Vec3> = if seg_params.segments_on_cells() && params.fine_target_normals {
                 fine_normals(&points, &params.segmentation)
             } else {
                 seg.indices
                     .iter()
-                    .map(|&i| {
-                        segmentation
-                            .normals
-                            .get(i as usize)
-                            .copied()
-                            .unwrap_or(Vec3::NAN)
-                    })
+                    .map(|&i| segmentation.normals.get(i as usize).copied().unwrap_or(Vec3::NAN))
                     .collect()
             };
-            let report = fit_primitives(
-                &points,
-                &normals,
-                &params.fit,
-                params.seed,
-                params.parallel_fit,
-            );
-            let face = match report
-                .best
-                .and_then(|i| report.fits.get(i))
-                .map(|f| f.primitive)
-            {
-                Some(Primitive::Cuboid(cuboid)) => {
-                    aimed_face(&cuboid, socket_from_camera, &params.face)
-                }
+            let report = fit_primitives(&points, &normals, &params.fit, params.seed, params.parallel_fit);
+            let face = match report.best.and_then(|i| report.fits.get(i)).map(|f| f.primitive) {
+                Some(Primitive::Cuboid(cuboid)) => aimed_face(&cuboid, socket_from_camera, &params.face),
                 _ => None,
             };
             (report.fits, report.best, face)

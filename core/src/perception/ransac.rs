@@ -103,9 +103,7 @@ pub struct Candidates<M: Copy> {
 impl<M: Copy> Candidates<M> {
     /// No model (a degenerate sample).
     pub fn none() -> Self {
-        Self {
-            models: [None; MAX_CANDIDATES],
-        }
+        Self { models: [None; MAX_CANDIDATES] }
     }
 
     /// One model.
@@ -138,12 +136,7 @@ pub trait Estimator {
 
     /// A better model from the inliers of `model` (least squares); `None` when the fit fails or
     /// leaves the estimator's limits.
-    fn refine(
-        &self,
-        data: &PointSet<'_>,
-        inliers: &[usize],
-        model: &Self::Model,
-    ) -> Option<Self::Model>;
+    fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &Self::Model) -> Option<Self::Model>;
 }
 
 /// Draws minimal samples.
@@ -228,11 +221,7 @@ impl Scoring for InlierCount {
 
     #[inline]
     fn cost(&self, residual_m: f32) -> f32 {
-        if residual_m < self.threshold_m {
-            0.0
-        } else {
-            1.0
-        }
+        if residual_m < self.threshold_m { 0.0 } else { 1.0 }
     }
 }
 
@@ -361,12 +350,7 @@ pub struct RansacOutcome<M> {
 /// Iterations needed to draw one all-inlier sample of size `sample_size` with probability
 /// `confidence` when a fraction `inlier_ratio` of the points are inliers (Hartley & Zisserman
 /// 2004, eq. 4.18), capped at `cap`.
-pub fn adaptive_iterations(
-    inlier_ratio: f64,
-    sample_size: usize,
-    confidence: f64,
-    cap: usize,
-) -> usize {
+pub fn adaptive_iterations(inlier_ratio: f64, sample_size: usize, confidence: f64, cap: usize) -> usize {
     let w = inlier_ratio.clamp(0.0, 1.0);
     let p = confidence.clamp(0.0, 1.0 - 1e-12);
     let good_sample = w.powi(sample_size.min(32) as i32);
@@ -377,11 +361,7 @@ pub fn adaptive_iterations(
         return cap;
     }
     let n = (1.0 - p).ln() / (1.0 - good_sample).ln();
-    if n.is_finite() && n >= 0.0 {
-        (n.ceil() as usize).clamp(1, cap.max(1))
-    } else {
-        cap
-    }
+    if n.is_finite() && n >= 0.0 { (n.ceil() as usize).clamp(1, cap.max(1)) } else { cap }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -400,18 +380,11 @@ struct Finalists<M: Copy> {
 
 impl<M: Copy> Finalists<M> {
     fn new(capacity: usize) -> Self {
-        Self {
-            items: [None; MAX_FINALISTS],
-            capacity: capacity.clamp(1, MAX_FINALISTS),
-        }
+        Self { items: [None; MAX_FINALISTS], capacity: capacity.clamp(1, MAX_FINALISTS) }
     }
 
     fn len(&self) -> usize {
-        self.items
-            .iter()
-            .take(self.capacity)
-            .filter(|f| f.is_some())
-            .count()
+        self.items.iter().take(self.capacity).filter(|f| f.is_some()).count()
     }
 
     /// The cost a new hypothesis must beat to enter.
@@ -424,12 +397,7 @@ impl<M: Copy> Finalists<M> {
     }
 
     fn best_inliers(&self) -> usize {
-        self.items
-            .iter()
-            .flatten()
-            .map(|f| f.inliers)
-            .max()
-            .unwrap_or(0)
+        self.items.iter().flatten().map(|f| f.inliers).max().unwrap_or(0)
     }
 
     fn insert(&mut self, candidate: Finalist<M>) {
@@ -470,11 +438,7 @@ fn score_all<E: Estimator, C: Scoring>(
         inliers_out[count.min(slot)] = i;
         count += usize::from(scoring.is_inlier(r));
     }
-    let mean = if eval.is_empty() {
-        1.0
-    } else {
-        (cost / eval.len() as f64) as f32
-    };
+    let mean = if eval.is_empty() { 1.0 } else { (cost / eval.len() as f64) as f32 };
     (mean, count)
 }
 
@@ -502,10 +466,7 @@ pub fn inliers_of<E: Estimator>(
     eval: &[usize],
     threshold_m: f32,
 ) -> Vec<usize> {
-    eval.iter()
-        .copied()
-        .filter(|&i| estimator.residual_m(model, data.point(i)) < threshold_m)
-        .collect()
+    eval.iter().copied().filter(|&i| estimator.residual_m(model, data.point(i)) < threshold_m).collect()
 }
 
 /// Runs RANSAC over the points `eval` (indices into `data`), drawing samples with `sampler`.
@@ -529,10 +490,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
 
     // One partial Fisher-Yates shuffle of a copy of `eval`: its first `preview_len` points are
     // the preview, its first `verify_len` the verification subset.
-    let verify_len = params
-        .verify_points
-        .max(params.preview_points)
-        .clamp(1, eval.len());
+    let verify_len = params.verify_points.max(params.preview_points).clamp(1, eval.len());
     let preview_len = params.preview_points.clamp(1, verify_len);
     let mut shuffled = eval.to_vec();
     for k in 0..verify_len {
@@ -548,9 +506,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
     let mut iterations = 0usize;
     while iterations < needed.min(max_iterations) {
         iterations += 1;
-        let Some(drawn) = sampler.draw_n(rng, sample_size) else {
-            continue;
-        };
+        let Some(drawn) = sampler.draw_n(rng, sample_size) else { continue };
         let candidates = estimator.estimate(data, &drawn[..sample_size]);
         let best_rate = finalists.best_inliers() as f64 / preview_len as f64;
         for model in candidates.iter() {
@@ -579,11 +535,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             if bailed {
                 continue;
             }
-            finalists.insert(Finalist {
-                cost: cost / preview_len as f32,
-                inliers,
-                model: *model,
-            });
+            finalists.insert(Finalist { cost: cost / preview_len as f32, inliers, model: *model });
             let w = finalists.best_inliers() as f64 / preview_len as f64;
             needed = adaptive_iterations(w, sample_size, params.confidence, max_iterations)
                 .max(params.min_iterations);
@@ -613,12 +565,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         let factor = widest - (widest - 1.0) * shrink;
         let wide = factor * scoring.threshold_m();
         refine_set.clear();
-        refine_set.extend(
-            verify
-                .iter()
-                .copied()
-                .filter(|&i| estimator.residual_m(&model, data.point(i)) < wide),
-        );
+        refine_set.extend(verify.iter().copied().filter(|&i| estimator.residual_m(&model, data.point(i)) < wide));
         let len = refine_set.len();
         if len > cap {
             for k in 0..cap {
@@ -626,11 +573,8 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             }
             refine_set.truncate(cap);
         }
-        let Some(refined) = estimator.refine(data, &refine_set, &model) else {
-            continue;
-        };
-        let (refined_cost, refined_count) =
-            score_all(estimator, scoring, data, verify, &refined, &mut scratch);
+        let Some(refined) = estimator.refine(data, &refine_set, &model) else { continue };
+        let (refined_cost, refined_count) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
         let gain = (cost - refined_cost) / cost.max(f32::MIN_POSITIVE);
         if refined_cost < cost {
             cost = refined_cost;
@@ -638,10 +582,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             model = refined;
         }
         let fraction = count as f32 / verify.len() as f32;
-        if shrink >= 1.0
-            && (gain < LO_MIN_RELATIVE_GAIN
-                || fraction < params.local_optimisation_min_inlier_fraction)
-        {
+        if shrink >= 1.0 && (gain < LO_MIN_RELATIVE_GAIN || fraction < params.local_optimisation_min_inlier_fraction) {
             break;
         }
     }
@@ -649,13 +590,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
     // The final model on all evaluated points.
     let (mean_cost, inliers) = score_all(estimator, scoring, data, eval, &model, &mut scratch);
     scratch.truncate(inliers);
-    Some(RansacOutcome {
-        model,
-        inliers,
-        inlier_indices: scratch,
-        mean_cost,
-        iterations,
-    })
+    Some(RansacOutcome { model, inliers, inlier_indices: scratch, mean_cost, iterations })
 }
 
 /// The points of `inliers` for a least-squares refinement: those whose known normal is within
@@ -682,11 +617,7 @@ pub fn normal_consistent_points(
         })
         .map(|&i| data.point(i))
         .collect();
-    if 2 * kept.len() >= inliers.len() {
-        kept
-    } else {
-        inliers.iter().map(|&i| data.point(i)).collect()
-    }
+    if 2 * kept.len() >= inliers.len() { kept } else { inliers.iter().map(|&i| data.point(i)).collect() }
 }
 
 /// Runs [`run_ransac`] with the scoring chosen in `params`, a [`UniformSampler`] over
@@ -702,15 +633,11 @@ pub fn run_with_params<E: Estimator>(
     let mut sampler = UniformSampler::new(sample_pool);
     match params.scoring {
         ScoringKind::Msac => {
-            let scoring = Msac {
-                threshold_m: params.distance_threshold_m,
-            };
+            let scoring = Msac { threshold_m: params.distance_threshold_m };
             run_ransac(estimator, &mut sampler, &scoring, data, eval, params, rng)
         }
         ScoringKind::InlierCount => {
-            let scoring = InlierCount {
-                threshold_m: params.distance_threshold_m,
-            };
+            let scoring = InlierCount { threshold_m: params.distance_threshold_m };
             run_ransac(estimator, &mut sampler, &scoring, data, eval, params, rng)
         }
     }
@@ -784,11 +711,7 @@ mod tests {
         let mut rng = SeededRng::new(11);
         let mut pts = Vec::new();
         for _ in 0..70 {
-            pts.push(Vec3::new(
-                1.0 + rng.uniform_range(-0.0004, 0.0004) as f32,
-                0.0,
-                0.0,
-            ));
+            pts.push(Vec3::new(1.0 + rng.uniform_range(-0.0004, 0.0004) as f32, 0.0, 0.0));
         }
         for _ in 0..30 {
             pts.push(Vec3::new(rng.uniform_range(-1.0, 3.0) as f32, 0.0, 0.0));
@@ -797,25 +720,15 @@ mod tests {
         let data = PointSet::new(&pts, &normals).unwrap();
         let all: Vec<usize> = (0..pts.len()).collect();
         let params = RansacParams::default();
-        let out =
-            run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
+        let out = run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
         assert!((out.model - 1.0).abs() < 2e-4, "model {}", out.model);
-        assert!(
-            out.inliers >= 70 && out.inliers <= 72,
-            "inliers {}",
-            out.inliers
-        );
+        assert!(out.inliers >= 70 && out.inliers <= 72, "inliers {}", out.inliers);
         // The adaptive count stops long before the cap (w ~ 0.7, s = 1 -> 4, raised to the minimum).
         assert_eq!(out.iterations, params.min_iterations);
-        let again =
-            run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
+        let again = run_with_params(&XLine, &data, &all, &all, &params, &mut SeededRng::new(1)).unwrap();
         assert_eq!(out, again);
         assert_eq!(out.inlier_indices.len(), out.inliers);
-        assert!(
-            out.inlier_indices
-                .iter()
-                .all(|&i| (pts[i].x - out.model).abs() < params.distance_threshold_m)
-        );
+        assert!(out.inlier_indices.iter().all(|&i| (pts[i].x - out.model).abs() < params.distance_threshold_m));
     }
 
     #[test]
@@ -825,13 +738,8 @@ mod tests {
         let data = PointSet::new(&pts, &normals).unwrap();
         let none: [usize; 0] = [];
         let params = RansacParams::default();
-        assert!(
-            run_with_params(&XLine, &data, &none, &none, &params, &mut SeededRng::new(1)).is_none()
-        );
-        let bad = RansacParams {
-            distance_threshold_m: f32::NAN,
-            ..RansacParams::default()
-        };
+        assert!(run_with_params(&XLine, &data, &none, &none, &params, &mut SeededRng::new(1)).is_none());
+        let bad = RansacParams { distance_threshold_m: f32::NAN, ..RansacParams::default() };
         assert!(run_with_params(&XLine, &data, &[0], &[0], &bad, &mut SeededRng::new(1)).is_none());
         assert!(PointSet::new(&pts, &[]).is_none());
     }
@@ -840,11 +748,7 @@ mod tests {
     fn finalists_stay_sorted_and_bounded() {
         let mut f = Finalists::<u8>::new(3);
         for (cost, tag) in [(0.5f32, 1u8), (0.2, 2), (0.9, 3), (0.1, 4), (0.3, 5)] {
-            f.insert(Finalist {
-                cost,
-                inliers: tag as usize,
-                model: tag,
-            });
+            f.insert(Finalist { cost, inliers: tag as usize, model: tag });
         }
         let tags: Vec<u8> = f.items.iter().flatten().map(|x| x.model).collect();
         assert_eq!(tags, vec![4, 2, 5]);

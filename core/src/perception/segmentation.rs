@@ -29,11 +29,11 @@ use serde::{Deserialize, Serialize};
 
 use super::crop::{CropBoxParams, crop_points};
 use super::lccp::{LccpParams, lccp};
-use super::normals::plane_fit;
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
-use super::voxel::{VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid};
+use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
+use super::voxel::{VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid};
 use crate::point_cloud::PointCloud;
 
 #[cfg(test)]
@@ -242,11 +242,7 @@ pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation 
     let voxel_ms = ms_since(t1);
     let mut out = Segmentation {
         points_in_crop: cropped.len(),
-        timings: SegmentationTimings {
-            crop_ms,
-            voxel_ms,
-            segment_ms: 0.0,
-        },
+        timings: SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 },
         ..Segmentation::default()
     };
     let min_voxels = params.lccp.min_segment_voxels;
@@ -281,17 +277,8 @@ struct Labelled {
 /// plane starts as the PCA plane of all voxels and is refitted `trim_iterations` times to the
 /// voxels nearer it than the median distance (a trimmed least-squares fit, which converges to
 /// the support's plane when the support holds most voxels).
-pub fn is_merged_support(
-    points_m: &[Vec3],
-    indices: &[u32],
-    crop: &CropBoxParams,
-    params: &FallbackParams,
-) -> bool {
-    let points = || {
-        indices
-            .iter()
-            .filter_map(|&v| points_m.get(v as usize).copied())
-    };
+pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
+    let points = || indices.iter().filter_map(|&v| points_m.get(v as usize).copied());
     let n = points().count();
     if n < 3 || crop.faces_reached(points(), params.crop_face_tolerance_m) < params.min_crop_faces {
         return false;
@@ -301,9 +288,7 @@ pub fn is_merged_support(
     // times from the PCA plane of all: it converges to the support's plane when the support
     // holds most of the points. (The median by selection, not a sort; the last plane needs no
     // trim after it.)
-    let Some(mut plane) = pca_plane(&pts) else {
-        return false;
-    };
+    let Some(mut plane) = pca_plane(&pts) else { return false };
     let mut keep: Vec<glam::DVec3> = Vec::with_capacity(n);
     let mut d: Vec<f64> = Vec::with_capacity(n);
     let mut selected: Vec<f64> = Vec::with_capacity(n);
@@ -312,35 +297,20 @@ pub fn is_merged_support(
         d.clear();
         d.extend(pts.iter().map(|p| (*p - mean).dot(normal).abs()));
         selected.clone_from(&d);
-        let median = *selected
-            .select_nth_unstable_by(pts.len() / 2, f64::total_cmp)
-            .1;
+        let median = *selected.select_nth_unstable_by(pts.len() / 2, f64::total_cmp).1;
         keep.clear();
-        keep.extend(
-            pts.iter()
-                .zip(&d)
-                .filter(|(_, d)| **d <= median)
-                .map(|(p, _)| *p),
-        );
-        let Some(refit) = pca_plane(&keep) else {
-            return false;
-        };
+        keep.extend(pts.iter().zip(&d).filter(|(_, d)| **d <= median).map(|(p, _)| *p));
+        let Some(refit) = pca_plane(&keep) else { return false };
         plane = refit;
     }
     let (mean, normal) = plane;
-    let on = pts
-        .iter()
-        .filter(|p| (**p - mean).dot(normal).abs() <= f64::from(params.max_planar_thickness_m))
-        .count();
-    let is_off =
-        |p: &glam::DVec3| (*p - mean).dot(normal).abs() > f64::from(params.min_clearance_m);
+    let on = pts.iter().filter(|p| (**p - mean).dot(normal).abs() <= f64::from(params.max_planar_thickness_m)).count();
+    let is_off = |p: &glam::DVec3| (*p - mean).dot(normal).abs() > f64::from(params.min_clearance_m);
     let off = pts.iter().filter(|p| is_off(p)).count();
     on as f32 >= params.min_support_fraction * n as f32
         && off as u32 >= params.min_object_voxels
-        && crop.faces_reached(
-            pts.iter().filter(|p| is_off(p)).map(|p| p.as_vec3()),
-            params.crop_face_tolerance_m,
-        ) <= params.max_object_crop_faces
+        && crop.faces_reached(pts.iter().filter(|p| is_off(p)).map(|p| p.as_vec3()), params.crop_face_tolerance_m)
+            <= params.max_object_crop_faces
 }
 
 /// Centroid and unit normal (smallest principal axis) of `pts`; `None` for fewer than 3 points
@@ -362,12 +332,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     // from each voxel to its cell.
     let coarse = params.segments_on_cells();
     let (cells, cell_of) = if coarse {
-        let (cells, map) = coarse_grid(
-            grid,
-            &VoxelGridParams {
-                leaf_m: params.vccs_voxel_m,
-            },
-        );
+        let (cells, map) = coarse_grid(grid, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
         (Some(cells), map)
     } else {
         (None, Vec::new())
@@ -378,29 +343,17 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     let mut sv = supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
     if coarse {
         // A supervoxel spans only a few cells, too few for its plane: fit it to its voxels.
-        let voxel_sv: Vec<u32> = cell_of
-            .iter()
-            .map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX))
-            .collect();
+        let voxel_sv: Vec<u32> =
+            cell_of.iter().map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX)).collect();
         sv.normals = plane_normals_of_points(&sv, &grid.centroids_m, &voxel_sv, grid.leaf_m);
     }
     // The minimum size counts voxels of the voxel grid, so it is applied below, after the
     // labels are carried back to them.
-    let seg = lccp(
-        &sv,
-        &LccpParams {
-            min_segment_voxels: 0,
-            ..params.lccp
-        },
-    );
+    let seg = lccp(&sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });
     // LCCP region of each voxel.
     let region_of_cell = |c: u32| -> u32 {
         match sv.voxel_labels.get(c as usize) {
-            Some(&s) if s != u32::MAX => seg
-                .supervoxel_labels
-                .get(s as usize)
-                .copied()
-                .unwrap_or(u32::MAX),
+            Some(&s) if s != u32::MAX => seg.supervoxel_labels.get(s as usize).copied().unwrap_or(u32::MAX),
             _ => u32::MAX,
         }
     };
@@ -410,10 +363,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
         (0..grid.len() as u32).map(region_of_cell).collect()
     };
     let normals: Vec<Vec3> = if coarse {
-        cell_of
-            .iter()
-            .map(|&c| cell_normals.get(c as usize).copied().unwrap_or(Vec3::NAN))
-            .collect()
+        cell_of.iter().map(|&c| cell_normals.get(c as usize).copied().unwrap_or(Vec3::NAN)).collect()
     } else {
         cell_normals
     };
@@ -429,11 +379,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     for (r, &n) in sizes.iter().enumerate() {
         if n > 0 && n >= min_voxels {
             position[r] = segments.len() as u32;
-            segments.push(Segment {
-                label: r as u32,
-                indices: Vec::with_capacity(n as usize),
-                centroid_m: Vec3::ZERO,
-            });
+            segments.push(Segment { label: r as u32, indices: Vec::with_capacity(n as usize), centroid_m: Vec3::ZERO });
         }
     }
     for (v, l) in voxel_labels.iter_mut().enumerate() {
@@ -443,26 +389,15 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
         }
     }
     for s in &mut segments {
-        let sum: Vec3 = s
-            .indices
-            .iter()
-            .map(|&v| grid.centroids_m[v as usize])
-            .sum();
+        let sum: Vec3 = s.indices.iter().map(|&v| grid.centroids_m[v as usize]).sum();
         s.centroid_m = sum / s.indices.len().max(1) as f32;
     }
-    Labelled {
-        voxel_labels,
-        segments,
-        normals,
-        supervoxel_count: sv.len(),
-    }
+    Labelled { voxel_labels, segments, normals, supervoxel_count: sv.len() }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
-    use super::synthetic_scene::{
-        CameraPose, GAUSSIAN_HALF_MM, Noise, Scene, Solid, nearest_surface, orbit, render,
-    };
+    use super::synthetic_scene::{CameraPose, GAUSSIAN_HALF_MM, Noise, Scene, Solid, nearest_surface, orbit, render};
     use super::*;
 
     /// For each labelled surface, the segment holding most of its voxels, with coverage (share of
@@ -476,26 +411,14 @@ pub(crate) mod tests {
 
     pub(crate) fn matches(scene: &Scene, pose: &CameraPose, seg: &Segmentation) -> Vec<Match> {
         let surfaces = scene.solids.len() + 1;
-        let truth: Vec<i32> = seg
-            .voxels_m
-            .iter()
-            .map(|&p| nearest_surface(scene, pose, p))
-            .collect();
+        let truth: Vec<i32> = seg.voxels_m.iter().map(|&p| nearest_surface(scene, pose, p)).collect();
         (0..surfaces as i32)
             .map(|id| {
                 let total = truth.iter().filter(|&&t| t == id).count();
-                let mut best = Match {
-                    segment: None,
-                    coverage: 0.0,
-                    purity: 0.0,
-                };
+                let mut best = Match { segment: None, coverage: 0.0, purity: 0.0 };
                 let mut best_count = 0;
                 for (k, s) in seg.segments.iter().enumerate() {
-                    let count = s
-                        .indices
-                        .iter()
-                        .filter(|&&v| truth[v as usize] == id)
-                        .count();
+                    let count = s.indices.iter().filter(|&&v| truth[v as usize] == id).count();
                     if count > best_count {
                         best_count = count;
                         best = Match {
@@ -510,24 +433,13 @@ pub(crate) mod tests {
             .collect()
     }
 
-    pub(crate) fn seeded_render(
-        scene: &Scene,
-        pose: &CameraPose,
-        noise: Noise,
-        seed: u64,
-    ) -> PointCloud {
+    pub(crate) fn seeded_render(scene: &Scene, pose: &CameraPose, noise: Noise, seed: u64) -> PointCloud {
         let mut rng = SeededRng::new(seed);
         render(scene, pose, &Intrinsics::D435_424X240, noise, &mut rng).0
     }
 
     /// Asserts each listed surface (0 = table, k + 1 = solid k) is one segment of its own.
-    fn assert_separate(
-        scene: &Scene,
-        pose: &CameraPose,
-        seg: &Segmentation,
-        ids: &[usize],
-        what: &str,
-    ) {
+    fn assert_separate(scene: &Scene, pose: &CameraPose, seg: &Segmentation, ids: &[usize], what: &str) {
         let m = matches(scene, pose, seg);
         let mut used = Vec::new();
         for &id in ids {
@@ -540,32 +452,20 @@ pub(crate) mod tests {
                 seg.segments.len(),
                 seg.supervoxel_count
             );
-            assert!(
-                !used.contains(&mm.segment),
-                "{what}: surface {id} shares a segment"
-            );
+            assert!(!used.contains(&mm.segment), "{what}: surface {id} shares a segment");
             used.push(mm.segment);
         }
     }
 
     pub(crate) fn ball_scene() -> (Scene, CameraPose) {
-        let scene = Scene {
-            table_z_m: Some(0.0),
-            solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)],
-        };
-        (
-            scene,
-            orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 60f32.to_radians(), 0.3),
-        )
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)] };
+        (scene, orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 60f32.to_radians(), 0.3))
     }
 
     #[test]
     fn ball_on_table_is_separate_from_the_table() {
         let (scene, pose) = ball_scene();
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 1),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 1), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[0, 1], "ball");
     }
 
@@ -573,19 +473,10 @@ pub(crate) mod tests {
     fn box_with_three_visible_faces_is_one_segment_apart_from_the_table() {
         let scene = Scene {
             table_z_m: Some(0.0),
-            solids: vec![Solid::box_on_table(
-                0.0,
-                0.0,
-                0.0,
-                Vec3::new(0.055, 0.055, 0.095),
-                0.5,
-            )],
+            solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.055, 0.055, 0.095), 0.5)],
         };
         let pose = orbit(Vec3::new(0.0, 0.0, 0.05), 0.25, 40f32.to_radians(), 0.2);
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 2),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 2), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[0, 1], "box");
     }
 
@@ -602,10 +493,7 @@ pub(crate) mod tests {
             ],
         };
         let pose = orbit(Vec3::new(0.0, 0.0, 0.04), 0.24, 40f32.to_radians(), 0.25);
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 3),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 3), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[0, 1, 2], "two boxes");
     }
 
@@ -618,56 +506,31 @@ pub(crate) mod tests {
                 Solid::upright_cylinder(0.0, 0.0, 0.132, 0.034, 0.027),
             ],
         };
-        (
-            scene,
-            orbit(Vec3::new(0.0, 0.0, 0.135), 0.2, 35f32.to_radians(), 0.0),
-        )
+        (scene, orbit(Vec3::new(0.0, 0.0, 0.135), 0.2, 35f32.to_radians(), 0.0))
     }
 
     #[test]
     fn cap_on_can_is_separate_from_the_can() {
         let (scene, pose) = cap_on_can_scene();
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 4),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 4), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[1, 2], "cap on can");
     }
 
     #[test]
     fn standing_cylinder_is_one_segment() {
-        let scene = Scene {
-            table_z_m: Some(0.0),
-            solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.08)],
-        };
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.08)] };
         let pose = orbit(Vec3::new(0.0, 0.0, 0.04), 0.22, 35f32.to_radians(), 0.0);
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 5),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 5), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[0, 1], "cylinder");
     }
 
     #[test]
-    fn vccs_resolution_at_or_below_the_leaf_is_the_single_resolution_path_and_coarser_still_separates()
-     {
+    fn vccs_resolution_at_or_below_the_leaf_is_the_single_resolution_path_and_coarser_still_separates() {
         let (scene, pose) = ball_scene();
         let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 10);
         let d = SegmentationParams::default();
-        let mut at_leaf = segment(
-            &cloud,
-            &SegmentationParams {
-                vccs_voxel_m: d.voxel.leaf_m,
-                ..d
-            },
-        );
-        let mut zero = segment(
-            &cloud,
-            &SegmentationParams {
-                vccs_voxel_m: 0.0,
-                ..d
-            },
-        );
+        let mut at_leaf = segment(&cloud, &SegmentationParams { vccs_voxel_m: d.voxel.leaf_m, ..d });
+        let mut zero = segment(&cloud, &SegmentationParams { vccs_voxel_m: 0.0, ..d });
         at_leaf.timings = SegmentationTimings::default();
         zero.timings = SegmentationTimings::default();
         at_leaf.normals.clear();
@@ -675,13 +538,7 @@ pub(crate) mod tests {
         assert!(at_leaf == zero);
         for vccs_voxel_m in [0.002, 0.003, 0.004] {
             let seg = segment(&cloud, &SegmentationParams { vccs_voxel_m, ..d });
-            assert_separate(
-                &scene,
-                &pose,
-                &seg,
-                &[0, 1],
-                &format!("ball, VCCS at {vccs_voxel_m} m"),
-            );
+            assert_separate(&scene, &pose, &seg, &[0, 1], &format!("ball, VCCS at {vccs_voxel_m} m"));
             // Fewer supervoxel cells than voxels on the coarse grids, but every voxel is labelled
             // through its cell.
             assert_eq!(seg.voxel_labels.len(), seg.voxels_m.len());
@@ -689,19 +546,11 @@ pub(crate) mod tests {
             let mut first = seg;
             first.timings = SegmentationTimings::default();
             again.timings = SegmentationTimings::default();
-            let bits = |s: &Segmentation| {
-                s.normals
-                    .iter()
-                    .map(|n| n.to_array().map(f32::to_bits))
-                    .collect::<Vec<_>>()
-            };
+            let bits = |s: &Segmentation| s.normals.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
             assert_eq!(bits(&first), bits(&again));
             first.normals.clear();
             again.normals.clear();
-            assert!(
-                first == again,
-                "VCCS at {vccs_voxel_m} m is not deterministic"
-            );
+            assert!(first == again, "VCCS at {vccs_voxel_m} m is not deterministic");
         }
     }
 
@@ -710,23 +559,9 @@ pub(crate) mod tests {
     fn pill_box_scene(elevation_deg: f32, azimuth_rad: f32) -> (Scene, CameraPose) {
         let scene = Scene {
             table_z_m: Some(0.0),
-            solids: vec![Solid::box_on_table(
-                0.0,
-                0.0,
-                0.0,
-                Vec3::new(0.065, 0.101, 0.025),
-                0.0,
-            )],
+            solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.065, 0.101, 0.025), 0.0)],
         };
-        (
-            scene,
-            orbit(
-                Vec3::new(0.0, -0.03, 0.0125),
-                0.2,
-                elevation_deg.to_radians(),
-                azimuth_rad,
-            ),
-        )
+        (scene, orbit(Vec3::new(0.0, -0.03, 0.0125), 0.2, elevation_deg.to_radians(), azimuth_rad))
     }
 
     #[test]
@@ -736,18 +571,8 @@ pub(crate) mod tests {
         let d = SegmentationParams::default();
         let mut fell_back = 0;
         for vccs_voxel_m in [0.002, 0.004] {
-            let params = PipelineParams {
-                segmentation: SegmentationParams { vccs_voxel_m, ..d },
-                ..PipelineParams::default()
-            };
-            let views = [
-                (10.0, 0.0),
-                (15.0, 0.1),
-                (20.0, 0.0),
-                (25.0, -0.1),
-                (30.0, 0.15),
-                (40.0, -0.15),
-            ];
+            let params = PipelineParams { segmentation: SegmentationParams { vccs_voxel_m, ..d }, ..PipelineParams::default() };
+            let views = [(10.0, 0.0), (15.0, 0.1), (20.0, 0.0), (25.0, -0.1), (30.0, 0.15), (40.0, -0.15)];
             for (k, (elevation_deg, azimuth_rad)) in views.into_iter().enumerate() {
                 let (scene, pose) = pill_box_scene(elevation_deg, azimuth_rad);
                 let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 20 + k as u64);
@@ -755,16 +580,9 @@ pub(crate) mod tests {
                 let what = format!("pill box at {elevation_deg} deg, VCCS at {vccs_voxel_m} m");
                 let points = result.target_points_m();
                 assert!(!points.is_empty(), "{what}: no target");
-                let on_box = points
-                    .iter()
-                    .filter(|&&p| nearest_surface(&scene, &pose, p) == 1)
-                    .count();
-                let box_total = result
-                    .segmentation
-                    .voxels_m
-                    .iter()
-                    .filter(|&&p| nearest_surface(&scene, &pose, p) == 1)
-                    .count();
+                let on_box = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+                let box_total =
+                    result.segmentation.voxels_m.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
                 // Pure: not the box with the table. The 4 mm grid keeps the box whole; the 2 mm
                 // grid may keep only the face seen most frontally (at 10 deg the top face is a
                 // grazing strip that even 4 mm cells keep only in part).
@@ -775,10 +593,7 @@ pub(crate) mod tests {
                     assert!(coverage >= 0.65, "{what}: coverage {coverage}");
                     fell_back += result.segmentation.fell_back_to_leaf as u32;
                 } else {
-                    assert!(
-                        !result.segmentation.fell_back_to_leaf,
-                        "{what}: fallback on the voxel grid"
-                    );
+                    assert!(!result.segmentation.fell_back_to_leaf, "{what}: fallback on the voxel grid");
                 }
             }
         }
@@ -787,46 +602,19 @@ pub(crate) mod tests {
         // Without the check that view's target is box + table.
         let (scene, pose) = pill_box_scene(20.0, 0.0);
         let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 22);
-        let seg = SegmentationParams {
-            vccs_voxel_m: 0.004,
-            fallback: FallbackParams {
-                enabled: false,
-                ..d.fallback
-            },
-            ..d
-        };
-        let result = perceive(
-            &cloud,
-            &Isometry3::IDENTITY,
-            &PipelineParams {
-                segmentation: seg,
-                ..PipelineParams::default()
-            },
-        );
+        let seg = SegmentationParams { vccs_voxel_m: 0.004, fallback: FallbackParams { enabled: false, ..d.fallback }, ..d };
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams { segmentation: seg, ..PipelineParams::default() });
         let points = result.target_points_m();
-        let on_box = points
-            .iter()
-            .filter(|&&p| nearest_surface(&scene, &pose, p) == 1)
-            .count();
-        assert!(
-            (on_box as f32) < 0.5 * points.len() as f32,
-            "the 20 deg view no longer merges: update the test"
-        );
+        let on_box = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+        assert!((on_box as f32) < 0.5 * points.len() as f32, "the 20 deg view no longer merges: update the test");
     }
 
     #[test]
     fn degenerate_inputs_on_the_coarse_grid_give_no_target() {
         use super::super::target::{TargetParams, select_target};
-        let params = SegmentationParams {
-            vccs_voxel_m: 0.004,
-            ..SegmentationParams::default()
-        };
-        let few: Vec<Vec3> = (0..40)
-            .map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2))
-            .collect();
-        let flat_line: Vec<Vec3> = (0..400)
-            .map(|i| Vec3::new((i % 200) as f32 * 0.0005, 0.0, 0.2))
-            .collect();
+        let params = SegmentationParams { vccs_voxel_m: 0.004, ..SegmentationParams::default() };
+        let few: Vec<Vec3> = (0..40).map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2)).collect();
+        let flat_line: Vec<Vec3> = (0..400).map(|i| Vec3::new((i % 200) as f32 * 0.0005, 0.0, 0.2)).collect();
         for (what, points) in [
             ("empty", vec![]),
             ("all NaN", vec![Vec3::NAN; 500]),
@@ -836,41 +624,22 @@ pub(crate) mod tests {
             ("a line", flat_line),
         ] {
             let seg = segment(&PointCloud::unorganized(points), &params);
-            assert!(
-                seg.segments.is_empty(),
-                "{what}: {} segments",
-                seg.segments.len()
-            );
-            assert!(
-                select_target(&seg, &params.crop, &TargetParams::default()).is_none(),
-                "{what}"
-            );
+            assert!(seg.segments.is_empty(), "{what}: {} segments", seg.segments.len());
+            assert!(select_target(&seg, &params.crop, &TargetParams::default()).is_none(), "{what}");
         }
         // A coarse cell larger than the crop box: one cell, no segment.
         let (scene, pose) = ball_scene();
         let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 9);
-        let huge = SegmentationParams {
-            vccs_voxel_m: 1.0,
-            ..params
-        };
+        let huge = SegmentationParams { vccs_voxel_m: 1.0, ..params };
         let seg = segment(&cloud, &huge);
-        assert!(
-            select_target(&seg, &huge.crop, &TargetParams::default()).is_none()
-                || seg.segments.len() == 1
-        );
+        assert!(select_target(&seg, &huge.crop, &TargetParams::default()).is_none() || seg.segments.len() == 1);
     }
 
     #[test]
     fn quantised_depth_still_separates_the_ball() {
         let (scene, pose) = ball_scene();
-        let noise = Noise {
-            sigma_m: 0.0005,
-            quantum_m: Some(0.001),
-        };
-        let seg = segment(
-            &seeded_render(&scene, &pose, noise, 6),
-            &SegmentationParams::default(),
-        );
+        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        let seg = segment(&seeded_render(&scene, &pose, noise, 6), &SegmentationParams::default());
         assert_separate(&scene, &pose, &seg, &[0, 1], "ball, 1 mm depth steps");
     }
 
@@ -885,12 +654,7 @@ pub(crate) mod tests {
         b.timings = SegmentationTimings::default();
         assert!(!a.segments.is_empty());
         // NaN normals compare unequal, so compare their bits.
-        let bits = |s: &Segmentation| {
-            s.normals
-                .iter()
-                .map(|n| n.to_array().map(f32::to_bits))
-                .collect::<Vec<_>>()
-        };
+        let bits = |s: &Segmentation| s.normals.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
         assert_eq!(bits(&a), bits(&b));
         a.normals.clear();
         b.normals.clear();
@@ -900,43 +664,22 @@ pub(crate) mod tests {
     #[test]
     fn output_is_consistent() {
         let (scene, pose) = ball_scene();
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 8),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 8), &SegmentationParams::default());
         assert_eq!(seg.voxels_m.len(), seg.normals.len());
         assert_eq!(seg.voxels_m.len(), seg.voxel_labels.len());
         assert!(seg.points_in_crop > seg.voxels_m.len());
         assert!(seg.supervoxel_count > seg.segments.len());
         let mut labelled = 0;
         for s in &seg.segments {
-            assert!(
-                s.indices.len() >= SegmentationParams::default().lccp.min_segment_voxels as usize
-            );
-            assert!(
-                s.indices
-                    .iter()
-                    .all(|&v| seg.voxel_labels[v as usize] == s.label)
-            );
-            let mean: Vec3 = s
-                .indices
-                .iter()
-                .map(|&v| seg.voxels_m[v as usize])
-                .sum::<Vec3>()
-                / s.indices.len() as f32;
+            assert!(s.indices.len() >= SegmentationParams::default().lccp.min_segment_voxels as usize);
+            assert!(s.indices.iter().all(|&v| seg.voxel_labels[v as usize] == s.label));
+            let mean: Vec3 = s.indices.iter().map(|&v| seg.voxels_m[v as usize]).sum::<Vec3>() / s.indices.len() as f32;
             assert!((mean - s.centroid_m).length() < 1e-5);
             labelled += s.indices.len();
         }
-        assert_eq!(
-            labelled,
-            seg.voxel_labels.iter().filter(|&&l| l != u32::MAX).count()
-        );
+        assert_eq!(labelled, seg.voxel_labels.iter().filter(|&&l| l != u32::MAX).count());
         assert!(seg.segments.windows(2).all(|w| w[0].label < w[1].label));
-        assert!(
-            seg.normals
-                .iter()
-                .all(|n| n.is_nan() || (n.length() - 1.0).abs() < 1e-4)
-        );
+        assert!(seg.normals.iter().all(|n| n.is_nan() || (n.length() - 1.0).abs() < 1e-4));
         let crop = CropBoxParams::default();
         assert!(seg.voxels_m.iter().all(|&p| crop.contains(p)));
     }
@@ -948,15 +691,10 @@ pub(crate) mod tests {
         assert!(empty.segments.is_empty() && empty.voxels_m.is_empty());
         let nan = segment(&PointCloud::unorganized(vec![Vec3::NAN; 1000]), &params);
         assert!(nan.segments.is_empty() && nan.points_in_crop == 0);
-        let outside = segment(
-            &PointCloud::unorganized(vec![Vec3::new(0.0, 0.0, 1.0); 1000]),
-            &params,
-        );
+        let outside = segment(&PointCloud::unorganized(vec![Vec3::new(0.0, 0.0, 1.0); 1000]), &params);
         assert!(outside.segments.is_empty());
         // A handful of voxels: fewer than the smallest segment.
-        let few: Vec<Vec3> = (0..10)
-            .map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2))
-            .collect();
+        let few: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32 * 0.002, 0.0, 0.2)).collect();
         let few = segment(&PointCloud::unorganized(few), &params);
         assert!(few.segments.is_empty() && few.points_in_crop == 10);
         // Broken parameters give nothing rather than panicking.
@@ -968,26 +706,14 @@ pub(crate) mod tests {
         let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 9);
         assert!(segment(&cloud, &broken).segments.is_empty());
         let broken = SegmentationParams {
-            supervoxel: SupervoxelParams {
-                seed_resolution_m: f32::NAN,
-                ..params.supervoxel
-            },
+            supervoxel: SupervoxelParams { seed_resolution_m: f32::NAN, ..params.supervoxel },
             ..params
         };
         assert!(segment(&cloud, &broken).segments.is_empty());
-        let tiny = NormalParams {
-            neighbourhood: super::super::normals::NormalNeighbourhood::Cube { radius_voxels: 0 },
-            ..params.normals
-        };
+        let tiny = NormalParams { neighbourhood: super::super::normals::NormalNeighbourhood::Cube { radius_voxels: 0 }, ..params.normals };
         // No voxel normals at all: supervoxels still form (their normals come from their own
         // voxels' plane), and nothing panics.
-        let no_normals = segment(
-            &cloud,
-            &SegmentationParams {
-                normals: tiny,
-                ..params
-            },
-        );
+        let no_normals = segment(&cloud, &SegmentationParams { normals: tiny, ..params });
         assert!(no_normals.normals.iter().all(|n| n.is_nan()));
     }
 }
@@ -1001,14 +727,7 @@ mod sweep {
     use super::tests::{matches, seeded_render};
     use super::*;
 
-    fn score(
-        scene: &Scene,
-        pose: &CameraPose,
-        params: &SegmentationParams,
-        ids: &[usize],
-        noise: Noise,
-        seed: u64,
-    ) -> bool {
+    fn score(scene: &Scene, pose: &CameraPose, params: &SegmentationParams, ids: &[usize], noise: Noise, seed: u64) -> bool {
         let seg = segment(&seeded_render(scene, pose, noise, seed), params);
         let m = matches(scene, pose, &seg);
         let mut used = Vec::new();
@@ -1020,15 +739,7 @@ mod sweep {
             used.push(m[id].segment);
         }
         if !ok && std::env::var_os("SWEEP_VERBOSE").is_some() {
-            let summary: Vec<String> = ids
-                .iter()
-                .map(|&id| {
-                    format!(
-                        "{id}: seg {:?} cov {:.2} pur {:.2}",
-                        m[id].segment, m[id].coverage, m[id].purity
-                    )
-                })
-                .collect();
+            let summary: Vec<String> = ids.iter().map(|&id| format!("{id}: seg {:?} cov {:.2} pur {:.2}", m[id].segment, m[id].coverage, m[id].purity)).collect();
             println!("    fail seed {seed}: {}", summary.join("; "));
         }
         ok
@@ -1036,94 +747,17 @@ mod sweep {
 
     pub(crate) fn scenes() -> Vec<(&'static str, Scene, Vec3, f32, Vec<usize>)> {
         vec![
-            (
-                "ball",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)],
-                },
-                Vec3::new(0.0, 0.0, 0.0165),
-                0.22,
-                vec![0, 1],
-            ),
-            (
-                "box",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![Solid::box_on_table(
-                        0.0,
-                        0.0,
-                        0.0,
-                        Vec3::new(0.055, 0.055, 0.095),
-                        0.5,
-                    )],
-                },
-                Vec3::new(0.0, 0.0, 0.05),
-                0.25,
-                vec![0, 1],
-            ),
-            (
-                "slimbox",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![Solid::box_on_table(
-                        0.0,
-                        0.0,
-                        0.0,
-                        Vec3::new(0.034, 0.067, 0.1),
-                        0.2,
-                    )],
-                },
-                Vec3::new(0.0, 0.0, 0.05),
-                0.25,
-                vec![0, 1],
-            ),
-            (
-                "twoboxes",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![
-                        Solid::box_on_table(-0.021, 0.0, 0.0, Vec3::new(0.042, 0.04, 0.08), 0.0),
-                        Solid::box_on_table(0.021, 0.012, 0.0, Vec3::new(0.042, 0.04, 0.05), 0.0),
-                    ],
-                },
-                Vec3::new(0.0, 0.0, 0.04),
-                0.24,
-                vec![0, 1, 2],
-            ),
-            (
-                "capcan",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![
-                        Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.132),
-                        Solid::upright_cylinder(0.0, 0.0, 0.132, 0.034, 0.027),
-                    ],
-                },
-                Vec3::new(0.0, 0.0, 0.135),
-                0.2,
-                vec![1, 2],
-            ),
-            (
-                "cylinder",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.08)],
-                },
-                Vec3::new(0.0, 0.0, 0.04),
-                0.22,
-                vec![0, 1],
-            ),
-            (
-                "tube",
-                Scene {
-                    table_z_m: Some(0.0),
-                    solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.031, 0.3)],
-                },
-                Vec3::new(0.0, 0.0, 0.12),
-                0.2,
-                vec![1],
-            ),
+            ("ball", Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(0.0, 0.0, 0.0, 0.033)] }, Vec3::new(0.0, 0.0, 0.0165), 0.22, vec![0, 1]),
+            ("box", Scene { table_z_m: Some(0.0), solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.055, 0.055, 0.095), 0.5)] }, Vec3::new(0.0, 0.0, 0.05), 0.25, vec![0, 1]),
+            ("slimbox", Scene { table_z_m: Some(0.0), solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.034, 0.067, 0.1), 0.2)] }, Vec3::new(0.0, 0.0, 0.05), 0.25, vec![0, 1]),
+            ("twoboxes", Scene { table_z_m: Some(0.0), solids: vec![
+                Solid::box_on_table(-0.021, 0.0, 0.0, Vec3::new(0.042, 0.04, 0.08), 0.0),
+                Solid::box_on_table(0.021, 0.012, 0.0, Vec3::new(0.042, 0.04, 0.05), 0.0)] }, Vec3::new(0.0, 0.0, 0.04), 0.24, vec![0, 1, 2]),
+            ("capcan", Scene { table_z_m: Some(0.0), solids: vec![
+                Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.132),
+                Solid::upright_cylinder(0.0, 0.0, 0.132, 0.034, 0.027)] }, Vec3::new(0.0, 0.0, 0.135), 0.2, vec![1, 2]),
+            ("cylinder", Scene { table_z_m: Some(0.0), solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.053, 0.08)] }, Vec3::new(0.0, 0.0, 0.04), 0.22, vec![0, 1]),
+            ("tube", Scene { table_z_m: Some(0.0), solids: vec![Solid::upright_cylinder(0.0, 0.0, 0.0, 0.031, 0.3)] }, Vec3::new(0.0, 0.0, 0.12), 0.2, vec![1]),
         ]
     }
 
@@ -1140,10 +774,7 @@ mod sweep {
         if let Ok(r) = std::env::var("SWEEP_SANITY") {
             params.lccp.use_sanity_criterion = r == "1";
         }
-        let quant = Noise {
-            sigma_m: 0.0005,
-            quantum_m: Some(0.001),
-        };
+        let quant = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
         for (name, scene, target, dist, ids) in scenes() {
             let mut ok = 0;
             let mut okq = 0;

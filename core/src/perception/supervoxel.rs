@@ -208,16 +208,7 @@ pub fn supervoxels(
         .centroids_m
         .iter()
         .zip(normals)
-        .map(|(&p, &nrm)| {
-            (
-                p,
-                if glam::Vec3A::from(nrm).is_finite() {
-                    nrm
-                } else {
-                    Vec3::ZERO
-                },
-            )
-        })
+        .map(|(&p, &nrm)| (p, if glam::Vec3A::from(nrm).is_finite() { nrm } else { Vec3::ZERO }))
         .collect();
     let mut centres: Vec<Centre> = seeds
         .iter()
@@ -227,9 +218,7 @@ pub fn supervoxels(
         })
         .collect();
     let seed_voxels = seed_m / leaf;
-    let layers = ((EXPANSION_REACH_SEED_RADII * seed_voxels).floor() as u32)
-        .saturating_sub(1)
-        .max(1);
+    let layers = ((EXPANSION_REACH_SEED_RADII * seed_voxels).floor() as u32).saturating_sub(1).max(1);
     let spatial_scale = params.spatial_importance / (3.0 * seed_m * seed_m);
     let wn = params.normal_importance;
 
@@ -245,9 +234,7 @@ pub fn supervoxels(
         if pass > 0 {
             let owners: Vec<u32> = owner.iter().map(|o| o.0).collect();
             current_seeds = nearest_voxels_to_centres(grid, &owners, &centres);
-            owner
-                .iter_mut()
-                .for_each(|o| *o = (u32::MAX, f32::INFINITY));
+            owner.iter_mut().for_each(|o| *o = (u32::MAX, f32::INFINITY));
             sums.iter_mut().for_each(|x| *x = Sums::default());
         }
         frontier.clear();
@@ -307,11 +294,7 @@ const DENSE_CELLS_PER_VOXEL: u64 = 8;
 /// One seed voxel per occupied seed cell (nearest the cell centre; ties to the lower index), in
 /// cell order `(k, j, i)`, without the seeds with too few neighbours.
 #[inline(never)]
-fn select_seeds(
-    grid: &VoxelGrid,
-    adjacency: &VoxelAdjacency,
-    params: &SupervoxelParams,
-) -> Vec<u32> {
+fn select_seeds(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &SupervoxelParams) -> Vec<u32> {
     let cell_voxels = ((params.seed_resolution_m / grid.leaf_m).round() as i32).max(1);
     let cell_of = |k: &VoxelKey| -> VoxelKey {
         if cell_voxels.count_ones() == 1 {
@@ -323,13 +306,7 @@ fn select_seeds(
     };
     let cells: Vec<VoxelKey> = grid.keys.iter().map(cell_of).collect();
     let cell_m = cell_voxels as f32 * grid.leaf_m;
-    let centre_of = |cell: VoxelKey| {
-        Vec3::new(
-            cell[0] as f32 + 0.5,
-            cell[1] as f32 + 0.5,
-            cell[2] as f32 + 0.5,
-        ) * cell_m
-    };
+    let centre_of = |cell: VoxelKey| Vec3::new(cell[0] as f32 + 0.5, cell[1] as f32 + 0.5, cell[2] as f32 + 0.5) * cell_m;
     // Candidate = (squared distance bits, voxel): non-negative f32 bits order like the values.
     let candidate = |v: usize| -> u64 {
         let d = (grid.centroids_m[v] - centre_of(cells[v])).length_squared();
@@ -343,11 +320,8 @@ fn select_seeds(
             hi[a] = hi[a].max(c[a]);
         }
     }
-    let dims: [u64; 3] =
-        std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1).max(0) as u64);
-    let total = dims[0]
-        .checked_mul(dims[1])
-        .and_then(|d| d.checked_mul(dims[2]));
+    let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1).max(0) as u64);
+    let total = dims[0].checked_mul(dims[1]).and_then(|d| d.checked_mul(dims[2]));
     let mut best: Vec<u64> = Vec::new();
     match total {
         Some(t) if t <= DENSE_CELLS_PER_VOXEL * grid.len() as u64 + 4096 => {
@@ -408,11 +382,7 @@ impl Sums {
         if self.count > 0 {
             c.xyz_m = (self.xyz_m / f64::from(self.count)).as_vec3();
             let len = self.normal.length();
-            c.normal = if len > MEAN_NORMAL_MIN_LENGTH {
-                (self.normal / len).as_vec3()
-            } else {
-                Vec3::ZERO
-            };
+            c.normal = if len > MEAN_NORMAL_MIN_LENGTH { (self.normal / len).as_vec3() } else { Vec3::ZERO };
         }
     }
 }
@@ -450,34 +420,17 @@ fn finish(
         }
     }
     let mut remap = vec![u32::MAX; centres.len()];
-    let mut out = Supervoxels {
-        voxel_resolution_m: leaf,
-        seed_resolution_m: seed_m,
-        ..Supervoxels::default()
-    };
+    let mut out = Supervoxels { voxel_resolution_m: leaf, seed_resolution_m: seed_m, ..Supervoxels::default() };
     for (s, &size) in sizes.iter().enumerate() {
         if size > 0 {
             remap[s] = out.centroids_m.len() as u32;
             out.centroids_m.push(centres[s].xyz_m);
             let nrm = centres[s].normal;
-            out.normals.push(if nrm.length_squared() > 0.0 {
-                nrm
-            } else {
-                Vec3::NAN
-            });
+            out.normals.push(if nrm.length_squared() > 0.0 { nrm } else { Vec3::NAN });
         }
     }
     let m = out.centroids_m.len();
-    out.voxel_labels = owner
-        .iter()
-        .map(|&o| {
-            if o == u32::MAX {
-                u32::MAX
-            } else {
-                remap[o as usize]
-            }
-        })
-        .collect();
+    out.voxel_labels = owner.iter().map(|&o| if o == u32::MAX { u32::MAX } else { remap[o as usize] }).collect();
     // Members by counting sort (voxel order kept within each supervoxel).
     out.member_offsets = vec![0u32; m + 1];
     for &l in &out.voxel_labels {
@@ -529,16 +482,8 @@ fn finish(
     }
     // Plane normals from the members (see the module docs).
     for s in 0..m {
-        if let Some(nrm) = member_plane_normal(
-            grid,
-            csr_row(&out.member_offsets, &out.members, s),
-            out.centroids_m[s],
-        ) {
-            let reference = if out.normals[s].is_finite() {
-                out.normals[s]
-            } else {
-                -out.centroids_m[s]
-            };
+        if let Some(nrm) = member_plane_normal(grid, csr_row(&out.member_offsets, &out.members, s), out.centroids_m[s]) {
+            let reference = if out.normals[s].is_finite() { out.normals[s] } else { -out.centroids_m[s] };
             out.normals[s] = if nrm.dot(reference) < 0.0 { -nrm } else { nrm };
         }
     }
@@ -596,12 +541,7 @@ impl PlaneSums {
 /// `leaf_m` the points' voxel edge, oriented like its current normal (or towards the camera
 /// origin when it has none); a supervoxel whose points make no plane keeps its current normal.
 /// Mismatched lengths return the current normals.
-pub fn plane_normals_of_points(
-    sv: &Supervoxels,
-    points_m: &[Vec3],
-    labels: &[u32],
-    leaf_m: f32,
-) -> Vec<Vec3> {
+pub fn plane_normals_of_points(sv: &Supervoxels, points_m: &[Vec3], labels: &[u32], leaf_m: f32) -> Vec<Vec3> {
     if points_m.len() != labels.len() {
         return sv.normals.clone();
     }
@@ -613,10 +553,7 @@ pub fn plane_normals_of_points(
             m.1 += 1;
         }
     }
-    let means: Vec<Vec3> = means
-        .iter()
-        .map(|&(s, n)| (s / f64::from(n.max(1))).as_vec3())
-        .collect();
+    let means: Vec<Vec3> = means.iter().map(|&(s, n)| (s / f64::from(n.max(1))).as_vec3()).collect();
     let mut sums = vec![PlaneSums::default(); sv.len()];
     for (p, &l) in points_m.iter().zip(labels) {
         if let (Some(acc), Some(&c)) = (sums.get_mut(l as usize), means.get(l as usize)) {
@@ -650,11 +587,7 @@ mod tests {
             for j in 0..=steps {
                 let x = -half_m + i as f32 * step;
                 let y = -half_m + j as f32 * step;
-                points.push(Vec3::new(
-                    x,
-                    y,
-                    0.25 + 0.2 * y + (rng.gaussian() * 0.0003) as f32,
-                ));
+                points.push(Vec3::new(x, y, 0.25 + 0.2 * y + (rng.gaussian() * 0.0003) as f32));
             }
         }
         voxel_grid(&points, &VoxelGridParams::default())
@@ -677,28 +610,18 @@ mod tests {
         assert_eq!(labelled, grid.len(), "every voxel of a plane is reached");
         // At most one supervoxel per occupied seed cell, and at least the plane's area over the
         // seed cell's cross-section (a tilted plane crosses more cells than its area suggests).
-        let cells: std::collections::BTreeSet<[i32; 3]> = grid
-            .keys
-            .iter()
-            .map(|k| k.map(|c| c.div_euclid(4)))
-            .collect();
+        let cells: std::collections::BTreeSet<[i32; 3]> =
+            grid.keys.iter().map(|k| k.map(|c| c.div_euclid(4))).collect();
         let area_m2 = 0.1 * 0.1 * (1.0f32 + 0.04).sqrt();
         let minimum = area_m2 / (params.seed_resolution_m * params.seed_resolution_m);
         let count = sv.len() as f32;
-        assert!(
-            count >= 0.9 * minimum && count <= cells.len() as f32,
-            "{count} supervoxels, {minimum} .. {}",
-            cells.len()
-        );
+        assert!(count >= 0.9 * minimum && count <= cells.len() as f32, "{count} supervoxels, {minimum} .. {}", cells.len());
         // Sizes near the seed resolution: median extent of a supervoxel's voxels.
         let mut extents: Vec<f32> = (0..sv.len())
             .map(|s| {
                 let m = sv.members_of(s);
                 let c = sv.centroids_m[s];
-                let rms = (m
-                    .iter()
-                    .map(|&v| (grid.centroids_m[v as usize] - c).length_squared())
-                    .sum::<f32>()
+                let rms = (m.iter().map(|&v| (grid.centroids_m[v as usize] - c).length_squared()).sum::<f32>()
                     / m.len() as f32)
                     .sqrt();
                 // RMS radius of a uniform square of side a is a / sqrt(6).
@@ -707,10 +630,7 @@ mod tests {
             .collect();
         extents.sort_by(f32::total_cmp);
         let median = extents[extents.len() / 2];
-        assert!(
-            median > 0.6 * params.seed_resolution_m && median < 1.6 * params.seed_resolution_m,
-            "median side {median}"
-        );
+        assert!(median > 0.6 * params.seed_resolution_m && median < 1.6 * params.seed_resolution_m, "median side {median}");
         // Each supervoxel is connected in the voxel adjacency (flow constraint).
         let adj = voxel_adjacency(&grid);
         for s in 0..sv.len() {
@@ -737,20 +657,14 @@ mod tests {
             }
         }
         let mean_degree = sv.adjacent.len() as f32 / sv.len() as f32;
-        assert!(
-            mean_degree > 4.0 && mean_degree < 10.0,
-            "mean degree {mean_degree}"
-        );
+        assert!(mean_degree > 4.0 && mean_degree < 10.0, "mean degree {mean_degree}");
     }
 
     #[test]
     fn refinement_keeps_a_valid_partition_and_is_deterministic() {
         let mut rng = SeededRng::new(8);
         let grid = plane_grid(0.03, &mut rng);
-        let params = SupervoxelParams {
-            refine_iterations: 2,
-            ..SupervoxelParams::default()
-        };
+        let params = SupervoxelParams { refine_iterations: 2, ..SupervoxelParams::default() };
         let a = run(&grid, &params);
         let b = run(&grid, &params);
         assert_eq!(a, b);
@@ -758,11 +672,7 @@ mod tests {
         assert_eq!(*a.member_offsets.last().unwrap() as usize, grid.len());
         for s in 0..a.len() {
             assert!(!a.members_of(s).is_empty());
-            assert!(
-                a.members_of(s)
-                    .iter()
-                    .all(|&v| a.voxel_labels[v as usize] == s as u32)
-            );
+            assert!(a.members_of(s).iter().all(|&v| a.voxel_labels[v as usize] == s as u32));
         }
     }
 
@@ -796,10 +706,7 @@ mod tests {
         assert!(sv.is_empty());
         assert_eq!(sv.voxel_labels, vec![u32::MAX]);
         assert!(supervoxels(&grid, &adj, &[], &params).is_empty());
-        let bad = SupervoxelParams {
-            seed_resolution_m: 0.0,
-            ..params
-        };
+        let bad = SupervoxelParams { seed_resolution_m: 0.0, ..params };
         assert!(supervoxels(&grid, &adj, &[Vec3::Z], &bad).is_empty());
         let empty = VoxelGrid::default();
         assert!(supervoxels(&empty, &voxel_adjacency(&empty), &[], &params).is_empty());

@@ -48,35 +48,17 @@ pub enum Solid {
 impl Solid {
     /// A ball of `diameter_m` resting on the table top at `(x, y)`.
     pub fn ball_on_table(x_m: f32, y_m: f32, table_z_m: f32, diameter_m: f32) -> Self {
-        Solid::Sphere {
-            centre_m: Vec3::new(x_m, y_m, table_z_m + diameter_m / 2.0),
-            radius_m: diameter_m / 2.0,
-        }
+        Solid::Sphere { centre_m: Vec3::new(x_m, y_m, table_z_m + diameter_m / 2.0), radius_m: diameter_m / 2.0 }
     }
 
     /// A box with edges `size_m` standing on the table top at `(x, y)`.
     pub fn box_on_table(x_m: f32, y_m: f32, table_z_m: f32, size_m: Vec3, yaw_rad: f32) -> Self {
-        Solid::Cuboid {
-            centre_m: Vec3::new(x_m, y_m, table_z_m + size_m.z / 2.0),
-            half_m: size_m / 2.0,
-            yaw_rad,
-        }
+        Solid::Cuboid { centre_m: Vec3::new(x_m, y_m, table_z_m + size_m.z / 2.0), half_m: size_m / 2.0, yaw_rad }
     }
 
     /// An upright cylinder standing on `base_z_m` at `(x, y)`.
-    pub fn upright_cylinder(
-        x_m: f32,
-        y_m: f32,
-        base_z_m: f32,
-        diameter_m: f32,
-        height_m: f32,
-    ) -> Self {
-        Solid::Cylinder {
-            base_m: Vec3::new(x_m, y_m, base_z_m),
-            axis: Vec3::Z,
-            radius_m: diameter_m / 2.0,
-            height_m,
-        }
+    pub fn upright_cylinder(x_m: f32, y_m: f32, base_z_m: f32, diameter_m: f32, height_m: f32) -> Self {
+        Solid::Cylinder { base_m: Vec3::new(x_m, y_m, base_z_m), axis: Vec3::Z, radius_m: diameter_m / 2.0, height_m }
     }
 
     /// Nearest positive ray parameter where `o + t d` enters the solid's surface.
@@ -94,11 +76,7 @@ impl Solid {
                 let s = disc.sqrt();
                 [(-b - s) / a, (-b + s) / a].into_iter().find(|t| *t > 0.0)
             }
-            Solid::Cuboid {
-                centre_m,
-                half_m,
-                yaw_rad,
-            } => {
+            Solid::Cuboid { centre_m, half_m, yaw_rad } => {
                 let r = Mat3::from_rotation_z(yaw_rad);
                 let lo = r.transpose() * (o - centre_m);
                 let ld = r.transpose() * d;
@@ -118,12 +96,7 @@ impl Solid {
                 }
                 (t_near <= t_far && t_near > 0.0).then_some(t_near)
             }
-            Solid::Cylinder {
-                base_m,
-                axis,
-                radius_m,
-                height_m,
-            } => {
+            Solid::Cylinder { base_m, axis, radius_m, height_m } => {
                 let oc = o - base_m;
                 let (oa, da) = (oc.dot(axis), d.dot(axis));
                 let op = oc - axis * oa;
@@ -165,21 +138,12 @@ impl Solid {
     pub fn surface_distance_m(&self, p: Vec3) -> f32 {
         match *self {
             Solid::Sphere { centre_m, radius_m } => ((p - centre_m).length() - radius_m).abs(),
-            Solid::Cuboid {
-                centre_m,
-                half_m,
-                yaw_rad,
-            } => {
+            Solid::Cuboid { centre_m, half_m, yaw_rad } => {
                 let q = Mat3::from_rotation_z(yaw_rad).transpose() * (p - centre_m);
                 let d = q.abs() - half_m;
                 (d.max(Vec3::ZERO).length() + d.max_element().min(0.0)).abs()
             }
-            Solid::Cylinder {
-                base_m,
-                axis,
-                radius_m,
-                height_m,
-            } => {
+            Solid::Cylinder { base_m, axis, radius_m, height_m } => {
                 let q = p - base_m;
                 let h = q.dot(axis);
                 let radial = (q - axis * h).length() - radius_m;
@@ -216,17 +180,10 @@ impl CameraPose {
         let f = (target_m - eye_m).normalize();
         let right = {
             let r = f.cross(Vec3::Z);
-            if r.length_squared() < 1e-8 {
-                Vec3::X
-            } else {
-                r.normalize()
-            }
+            if r.length_squared() < 1e-8 { Vec3::X } else { r.normalize() }
         };
         let down = f.cross(right);
-        Self {
-            world_from_camera_rot: Mat3::from_cols(right, down, f),
-            eye_m,
-        }
+        Self { world_from_camera_rot: Mat3::from_cols(right, down, f), eye_m }
     }
 
     /// A camera-frame point in the world.
@@ -246,23 +203,13 @@ pub struct Noise {
 
 /// The organized cloud seen from `pose`, and per pixel which surface it hit
 /// (`-1` nothing, `0` the table, `k + 1` solid `k`).
-pub fn render(
-    scene: &Scene,
-    pose: &CameraPose,
-    k: &Intrinsics,
-    noise: Noise,
-    rng: &mut SeededRng,
-) -> (PointCloud, Vec<i32>) {
+pub fn render(scene: &Scene, pose: &CameraPose, k: &Intrinsics, noise: Noise, rng: &mut SeededRng) -> (PointCloud, Vec<i32>) {
     let n = k.pixel_count();
     let mut points = vec![Vec3::NAN; n];
     let mut hits = vec![-1i32; n];
     for v in 0..k.height_px {
         for u in 0..k.width_px {
-            let dir_c = Vec3::new(
-                (u as f32 - k.ppx_px) / k.fx_px,
-                (v as f32 - k.ppy_px) / k.fy_px,
-                1.0,
-            );
+            let dir_c = Vec3::new((u as f32 - k.ppx_px) / k.fx_px, (v as f32 - k.ppy_px) / k.fy_px, 1.0);
             let dir_w = pose.world_from_camera_rot * dir_c;
             let mut best: Option<(f32, i32)> = None;
             if let Some(h) = scene.table_z_m
@@ -292,8 +239,7 @@ pub fn render(
             }
         }
     }
-    let cloud = PointCloud::organized(points, k.width_px, k.height_px)
-        .unwrap_or_else(|| PointCloud::unorganized(vec![]));
+    let cloud = PointCloud::organized(points, k.width_px, k.height_px).unwrap_or_else(|| PointCloud::unorganized(vec![]));
     (cloud, hits)
 }
 
@@ -315,10 +261,7 @@ pub fn nearest_surface(scene: &Scene, pose: &CameraPose, p_camera_m: Vec3) -> i3
 }
 
 /// The D435-like default noise: 0.5 mm Gaussian, no quantisation.
-pub const GAUSSIAN_HALF_MM: Noise = Noise {
-    sigma_m: 0.0005,
-    quantum_m: None,
-};
+pub const GAUSSIAN_HALF_MM: Noise = Noise { sigma_m: 0.0005, quantum_m: None };
 
 /// A camera `distance_m` from `target_m`, looking down at `elevation_rad` below the horizon
 /// from the direction `azimuth_rad` (0 = from -y).

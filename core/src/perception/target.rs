@@ -44,8 +44,8 @@ use serde::{Deserialize, Serialize};
 
 use super::crop::CropBoxParams;
 use super::normals::plane_fit;
-use super::segmentation::Segmentation;
 use crate::geometry::outer_product_sums;
+use super::segmentation::Segmentation;
 
 /// Parameters of target selection.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -121,11 +121,7 @@ fn background_plane(
     if indices.iter().any(|&v| v as usize >= seg.voxels_m.len()) {
         return None;
     }
-    let points = || {
-        indices
-            .iter()
-            .filter_map(|&v| seg.voxels_m.get(v as usize).copied())
-    };
+    let points = || indices.iter().filter_map(|&v| seg.voxels_m.get(v as usize).copied());
     if crop.faces_reached(points(), params.crop_face_tolerance_m) < params.background_min_crop_faces
         || indices.len() < 3
     {
@@ -143,10 +139,7 @@ fn background_plane(
     if normal.dot(-centroid_m) < 0.0 {
         normal = -normal;
     }
-    Some(Background {
-        point_m: centroid_m,
-        normal,
-    })
+    Some(Background { point_m: centroid_m, normal })
 }
 
 /// Distance on the X'Y' plane from `aim` to the nearest voxel of `indices`, metres.
@@ -160,11 +153,7 @@ fn footprint_distance_m(seg: &Segmentation, indices: &[u32], aim: Vec2) -> f32 {
 
 /// Selects the aimed segment of `seg` (segmented with the crop box `crop`); `None` when there
 /// are no segments.
-pub fn select_target(
-    seg: &Segmentation,
-    crop: &CropBoxParams,
-    params: &TargetParams,
-) -> Option<Target> {
+pub fn select_target(seg: &Segmentation, crop: &CropBoxParams, params: &TargetParams) -> Option<Target> {
     let aim = params.aim_m;
     let projected = |s: usize| {
         let c = seg.segments[s].centroid_m;
@@ -189,45 +178,26 @@ pub fn select_target(
             nearest(&mut in_front).unwrap_or(paper)
         }
     };
-    Some(Target {
-        segment: chosen,
-        label: seg.segments[chosen].label,
-        aim_distance_m: projected(chosen),
-    })
+    Some(Target { segment: chosen, label: seg.segments[chosen].label, aim_distance_m: projected(chosen) })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::perception::segmentation::synthetic_scene::{
-        CameraPose, GAUSSIAN_HALF_MM, Scene, Solid, orbit,
-    };
+    use crate::perception::segmentation::synthetic_scene::{CameraPose, GAUSSIAN_HALF_MM, Scene, Solid, orbit};
     use crate::perception::segmentation::tests::{matches, seeded_render};
     use crate::perception::segmentation::{SegmentationParams, segment};
 
     /// A ball of 33 mm (object 04) on a table, seen from above; the camera is moved so that the
     /// ball sits `offset_m` to the side of the optical axis (in the world x direction).
     fn ball_scene(offset_m: f32) -> (Scene, CameraPose) {
-        let scene = Scene {
-            table_z_m: Some(0.0),
-            solids: vec![Solid::ball_on_table(offset_m, 0.0, 0.0, 0.033)],
-        };
-        (
-            scene,
-            orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 65f32.to_radians(), 0.0),
-        )
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![Solid::ball_on_table(offset_m, 0.0, 0.0, 0.033)] };
+        (scene, orbit(Vec3::new(0.0, 0.0, 0.0165), 0.22, 65f32.to_radians(), 0.0))
     }
 
-    fn table_and_ball_segments(
-        scene: &Scene,
-        pose: &CameraPose,
-        seg: &Segmentation,
-    ) -> (usize, usize) {
+    fn table_and_ball_segments(scene: &Scene, pose: &CameraPose, seg: &Segmentation) -> (usize, usize) {
         let m = matches(scene, pose, seg);
-        (
-            m[0].segment.expect("table segment"),
-            m[1].segment.expect("ball segment"),
-        )
+        (m[0].segment.expect("table segment"), m[1].segment.expect("ball segment"))
     }
 
     #[test]
@@ -236,24 +206,16 @@ mod tests {
         let params = TargetParams::default();
         for (k, offset) in [0.0f32, 0.012, 0.02, -0.02].into_iter().enumerate() {
             let (scene, pose) = ball_scene(offset);
-            let seg = segment(
-                &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 40 + k as u64),
-                &SegmentationParams::default(),
-            );
+            let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 40 + k as u64), &SegmentationParams::default());
             let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
             assert_ne!(table, ball);
             let t = select_target(&seg, &crop, &params).expect("segments exist");
             assert_eq!(t.segment, ball, "offset {offset}: chose {t:?}");
             assert_eq!(t.label, seg.segments[ball].label);
             // Whether the paper's rule alone would have failed here: the table's centroid nearer.
-            let d = |s: usize| {
-                Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length()
-            };
+            let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
             if offset.abs() >= 0.02 {
-                assert!(
-                    d(table) < d(ball),
-                    "offset {offset}: the paper's rule would pick the table"
-                );
+                assert!(d(table) < d(ball), "offset {offset}: the paper's rule would pick the table");
             }
             assert!((t.aim_distance_m - d(ball)).abs() < 1e-6);
         }
@@ -262,37 +224,21 @@ mod tests {
     #[test]
     fn aiming_at_empty_table_picks_the_table() {
         let (scene, pose) = ball_scene(0.0);
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 50),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 50), &SegmentationParams::default());
         let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
         // Aim 60 mm to the side of the ball, over the table (camera frame), on the side of the
         // table's centroid (which the crop box puts near the ball: aiming the other way could
         // leave the ball's centroid the nearer one, which the paper's rule rightly picks).
         let ball_c = seg.segments[ball].centroid_m;
         let table_c = seg.segments[table].centroid_m;
-        let towards_table = Vec2::new(table_c.x - ball_c.x, table_c.y - ball_c.y)
-            .try_normalize()
-            .unwrap_or(Vec2::X);
+        let towards_table = Vec2::new(table_c.x - ball_c.x, table_c.y - ball_c.y).try_normalize().unwrap_or(Vec2::X);
         let aim = Vec2::new(ball_c.x, ball_c.y) + 0.06 * towards_table;
-        let params = TargetParams {
-            aim_m: aim,
-            ..TargetParams::default()
-        };
+        let params = TargetParams { aim_m: aim, ..TargetParams::default() };
         let t = select_target(&seg, &CropBoxParams::default(), &params).expect("segments");
         assert_eq!(t.segment, table, "{t:?}");
         // Aim at the ball itself again: the ball.
-        let params = TargetParams {
-            aim_m: Vec2::new(ball_c.x, ball_c.y),
-            ..TargetParams::default()
-        };
-        assert_eq!(
-            select_target(&seg, &CropBoxParams::default(), &params)
-                .expect("segments")
-                .segment,
-            ball
-        );
+        let params = TargetParams { aim_m: Vec2::new(ball_c.x, ball_c.y), ..TargetParams::default() };
+        assert_eq!(select_target(&seg, &CropBoxParams::default(), &params).expect("segments").segment, ball);
     }
 
     #[test]
@@ -301,41 +247,21 @@ mod tests {
         let scene = Scene {
             table_z_m: None,
             solids: vec![
-                Solid::Sphere {
-                    centre_m: Vec3::new(-0.025, 0.0, 0.0),
-                    radius_m: 0.02,
-                },
-                Solid::Sphere {
-                    centre_m: Vec3::new(0.03, 0.0, 0.0),
-                    radius_m: 0.02,
-                },
+                Solid::Sphere { centre_m: Vec3::new(-0.025, 0.0, 0.0), radius_m: 0.02 },
+                Solid::Sphere { centre_m: Vec3::new(0.03, 0.0, 0.0), radius_m: 0.02 },
             ],
         };
         let pose = orbit(Vec3::ZERO, 0.22, 80f32.to_radians(), 0.0);
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 51),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 51), &SegmentationParams::default());
         assert_eq!(seg.segments.len(), 2);
-        let t = select_target(&seg, &CropBoxParams::default(), &TargetParams::default())
-            .expect("segments");
-        let d = |s: usize| {
-            Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length()
-        };
+        let t = select_target(&seg, &CropBoxParams::default(), &TargetParams::default()).expect("segments");
+        let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
         let expected = if d(0) < d(1) { 0 } else { 1 };
         assert_eq!(t.segment, expected);
         for s in 0..2 {
             let c = seg.segments[s].centroid_m;
-            let params = TargetParams {
-                aim_m: Vec2::new(c.x, c.y),
-                ..TargetParams::default()
-            };
-            assert_eq!(
-                select_target(&seg, &CropBoxParams::default(), &params)
-                    .expect("segments")
-                    .segment,
-                s
-            );
+            let params = TargetParams { aim_m: Vec2::new(c.x, c.y), ..TargetParams::default() };
+            assert_eq!(select_target(&seg, &CropBoxParams::default(), &params).expect("segments").segment, s);
         }
     }
 
@@ -346,16 +272,10 @@ mod tests {
         // A ball and a standing can on a table.
         let scene = Scene {
             table_z_m: Some(0.0),
-            solids: vec![
-                Solid::ball_on_table(-0.03, 0.0, 0.0, 0.033),
-                Solid::upright_cylinder(0.03, 0.02, 0.0, 0.053, 0.1),
-            ],
+            solids: vec![Solid::ball_on_table(-0.03, 0.0, 0.0, 0.033), Solid::upright_cylinder(0.03, 0.02, 0.0, 0.053, 0.1)],
         };
         let pose = orbit(Vec3::new(0.0, 0.0, 0.03), 0.24, 50f32.to_radians(), 0.0);
-        let seg = segment(
-            &seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 53),
-            &SegmentationParams::default(),
-        );
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 53), &SegmentationParams::default());
         let m = matches(&scene, &pose, &seg);
         let is_bg = |s: usize| {
             let p = &seg.segments[s];
@@ -376,13 +296,6 @@ mod tests {
 
     #[test]
     fn no_segments_no_target() {
-        assert!(
-            select_target(
-                &Segmentation::default(),
-                &CropBoxParams::default(),
-                &TargetParams::default()
-            )
-            .is_none()
-        );
+        assert!(select_target(&Segmentation::default(), &CropBoxParams::default(), &TargetParams::default()).is_none());
     }
 }

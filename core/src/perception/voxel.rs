@@ -110,9 +110,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     let n = fine.len();
     let ratio = leaf / fine.leaf_m;
     let factor = ratio.round();
-    if !(ratio.is_finite()
-        && factor >= 1.0
-        && (ratio - factor).abs() <= NESTED_RATIO_TOLERANCE * ratio)
+    if !(ratio.is_finite() && factor >= 1.0 && (ratio - factor).abs() <= NESTED_RATIO_TOLERANCE * ratio)
         || n == 0
         || u32::try_from(n).ok()? == u32::MAX
         || fine.centroids_m.len() != n
@@ -150,18 +148,12 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         return Some(runs_by_sort(&keys, &runs, leaf, true));
     }
     let cell_of = |k: &VoxelKey| {
-        let (i, j) = (
-            (i64::from(k[0]) - i64::from(lo[0])) as u64,
-            (i64::from(k[1]) - i64::from(lo[1])) as u64,
-        );
+        let (i, j) = ((i64::from(k[0]) - i64::from(lo[0])) as u64, (i64::from(k[1]) - i64::from(lo[1])) as u64);
         (j * dx + i) as usize
     };
     // Per (J, I) cell of the current slab: 0, or the open cell's slot + 1.
     let mut table = vec![0u32; (dx * dy) as usize];
-    let mut grid = VoxelGrid {
-        leaf_m: leaf,
-        ..VoxelGrid::default()
-    };
+    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
     let mut map = vec![0u32; n];
     // The current slab's open cells: table cell, sum, count, key; and the slot of each fine
     // voxel. (The key is kept rather than made from the table cell again, which takes an
@@ -205,11 +197,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
             end = next;
         }
         order.clear();
-        order.extend(
-            open.iter()
-                .enumerate()
-                .map(|(slot, o)| (u64::from(o.0) << 32) | slot as u64),
-        );
+        order.extend(open.iter().enumerate().map(|(slot, o)| (u64::from(o.0) << 32) | slot as u64));
         order.sort_unstable();
         rank_of_slot.clear();
         rank_of_slot.resize(open.len(), 0);
@@ -235,23 +223,10 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
 const RUN_BUFFER: usize = 256;
 
 /// The grid, and the point-to-voxel map when `want_map` (else an empty map).
-fn build_grid(
-    points_m: &[Vec3],
-    params: &VoxelGridParams,
-    want_map: bool,
-) -> (VoxelGrid, Vec<u32>) {
+fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (VoxelGrid, Vec<u32>) {
     let leaf = params.leaf_m;
-    let empty = VoxelGrid {
-        leaf_m: leaf,
-        ..VoxelGrid::default()
-    };
-    let empty_map = || {
-        if want_map {
-            vec![u32::MAX; points_m.len()]
-        } else {
-            Vec::new()
-        }
-    };
+    let empty = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    let empty_map = || if want_map { vec![u32::MAX; points_m.len()] } else { Vec::new() };
     if !(leaf.is_finite() && leaf > 0.0) || u32::try_from(points_m.len()).is_err() {
         return (empty, empty_map());
     }
@@ -263,13 +238,7 @@ fn build_grid(
     let map = runs
         .run_of_point
         .iter()
-        .map(|&r| {
-            if r == u32::MAX {
-                u32::MAX
-            } else {
-                voxel_of_run[r as usize]
-            }
-        })
+        .map(|&r| if r == u32::MAX { u32::MAX } else { voxel_of_run[r as usize] })
         .collect();
     (grid, map)
 }
@@ -376,12 +345,7 @@ fn point_runs(points_m: &[Vec3], inv_leaf: f32, want_map: bool) -> PointRuns {
 
 /// The grid of the runs (keys and sums) by sorting them ([`sort_by_key3`]), and with `want_map`
 /// the voxel of each run.
-fn runs_by_sort(
-    keys: &[VoxelKey],
-    sums: &[(Vec3, u32)],
-    leaf: f32,
-    want_map: bool,
-) -> (VoxelGrid, Vec<u32>) {
+fn runs_by_sort(keys: &[VoxelKey], sums: &[(Vec3, u32)], leaf: f32, want_map: bool) -> (VoxelGrid, Vec<u32>) {
     let order = match key_order(keys) {
         KeyOrder::Linear(packed) => return merge_sorted_runs(&packed, keys, sums, leaf, want_map),
         KeyOrder::Indices(order) => order,
@@ -536,9 +500,7 @@ fn key_order(keys: &[VoxelKey]) -> KeyOrder {
         return KeyOrder::Indices(Vec::new());
     }
     let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1) as u64);
-    let cells = dims[0]
-        .checked_mul(dims[1])
-        .and_then(|xy| xy.checked_mul(dims[2]));
+    let cells = dims[0].checked_mul(dims[1]).and_then(|xy| xy.checked_mul(dims[2]));
     match cells {
         Some(c) if c <= 1u64 << 32 => {
             let bits = 64 - (c - 1).leading_zeros();
@@ -628,10 +590,7 @@ fn pack_row(k: i64, j: i64) -> Option<u64> {
 impl GridRows {
     /// The rows of `grid`.
     pub(crate) fn of(grid: &VoxelGrid) -> Self {
-        let mut rows = GridRows {
-            xs: Vec::with_capacity(grid.len()),
-            ..GridRows::default()
-        };
+        let mut rows = GridRows { xs: Vec::with_capacity(grid.len()), ..GridRows::default() };
         let mut last = None;
         for (v, key) in grid.keys.iter().enumerate() {
             let packed = pack_row(i64::from(key[2]), i64::from(key[1])).unwrap_or(0);
@@ -668,12 +627,9 @@ impl Stencil {
     /// The cube of Chebyshev radius `r` (all `(2r+1)^2` rows, half-width `r`).
     pub(crate) fn cube(r: u32) -> Self {
         let r = i64::from(r.min(MAX_STENCIL_RADIUS));
-        Self {
-            rows: (-r..=r)
-                .flat_map(|dk| (-r..=r).map(move |dj| (dk, dj, r as i32)))
-                .collect(),
-        }
+        Self { rows: (-r..=r).flat_map(|dk| (-r..=r).map(move |dj| (dk, dj, r as i32))).collect() }
     }
+
 }
 
 /// Largest stencil radius, voxels (a 33 x 33 row neighbourhood is far beyond any use here).
@@ -683,11 +639,7 @@ const MAX_STENCIL_RADIUS: u32 = 16;
 /// shape `stencil` (including `v`) are exactly the union of the windows `lo .. hi`, one per
 /// stencil row that is occupied (some windows may be empty), in stencil row order, which is
 /// increasing index order.
-pub(crate) fn for_each_window(
-    rows: &GridRows,
-    stencil: &Stencil,
-    mut f: impl FnMut(usize, &[Window]),
-) {
+pub(crate) fn for_each_window(rows: &GridRows, stencil: &Stencil, mut f: impl FnMut(usize, &[Window])) {
     let offsets = &stencil.rows;
     let mut row_ptr = vec![0usize; offsets.len()];
     // Per occupied neighbouring row: its keys, its first voxel, the window (relative), half-width.
@@ -698,10 +650,7 @@ pub(crate) fn for_each_window(
     for ri in 0..n_rows {
         let (start, stop) = (rows.starts[ri], rows.starts[ri + 1]);
         let key = rows.keys[ri];
-        let (k0, j0) = (
-            (key >> 32) as i64 + i64::from(i32::MIN),
-            (key & 0xFFFF_FFFF) as i64 + i64::from(i32::MIN),
-        );
+        let (k0, j0) = ((key >> 32) as i64 + i64::from(i32::MIN), (key & 0xFFFF_FFFF) as i64 + i64::from(i32::MIN));
         active.clear();
         slices.clear();
         for (o, &(dk, dj, h)) in offsets.iter().enumerate() {
@@ -801,25 +750,17 @@ fn dense_adjacency(grid: &VoxelGrid) -> Option<VoxelAdjacency> {
         }
     }
     if n == 0 {
-        return Some(VoxelAdjacency {
-            offsets: vec![0],
-            neighbours: Vec::new(),
-        });
+        return Some(VoxelAdjacency { offsets: vec![0], neighbours: Vec::new() });
     }
     // One padding cell on each side: every neighbour cell of a voxel is inside the table.
     let dx = usize::try_from(hi[0] - lo[0] + 3).ok()?;
     let dy = usize::try_from(hi[1] - lo[1] + 3).ok()?;
     let cells = dx.checked_mul(dy)?;
-    if cells
-        > DENSE_SLICE_CELLS_PER_VOXEL
-            .saturating_mul(n)
-            .saturating_add(DENSE_SLICE_MIN_CELLS)
-    {
+    if cells > DENSE_SLICE_CELLS_PER_VOXEL.saturating_mul(n).saturating_add(DENSE_SLICE_MIN_CELLS) {
         return None;
     }
     // The table cell of each voxel's (i, j), relative to the lower corner of its 3 x 3 block.
-    let corner_of =
-        |k: &VoxelKey| (i64::from(k[1]) - lo[1]) as usize * dx + (i64::from(k[0]) - lo[0]) as usize;
+    let corner_of = |k: &VoxelKey| (i64::from(k[1]) - lo[1]) as usize * dx + (i64::from(k[0]) - lo[0]) as usize;
     let block = [0, 1, 2, dx, dx + 1, dx + 2, 2 * dx, 2 * dx + 1, 2 * dx + 2];
     let centre = &block[4];
     let mut tables = vec![EMPTY_CELL; 3 * cells];
@@ -839,11 +780,7 @@ fn dense_adjacency(grid: &VoxelGrid) -> Option<VoxelAdjacency> {
     let mut neighbours: Vec<u32> = Vec::with_capacity(n * 26);
     for (s, &(k, start, stop)) in slices.iter().enumerate() {
         // Hold slices k - 1, k, k + 1 (those that are occupied), each in table k mod 3.
-        let around = [
-            s.checked_sub(1).and_then(|p| slices.get(p)),
-            Some(&slices[s]),
-            slices.get(s + 1),
-        ];
+        let around = [s.checked_sub(1).and_then(|p| slices.get(p)), Some(&slices[s]), slices.get(s + 1)];
         for (dk, slice) in (-1i64..=1).zip(around) {
             let Some(&(kk, a, b)) = slice else { continue };
             if i64::from(kk) != i64::from(k) + dk {
@@ -878,9 +815,7 @@ fn dense_adjacency(grid: &VoxelGrid) -> Option<VoxelAdjacency> {
             let mut count = 0usize;
             for (d, view) in views.iter().enumerate() {
                 let Some(table) = view else { continue };
-                let Some(cube) = table.get(corner..corner + block[8] + 1) else {
-                    continue;
-                };
+                let Some(cube) = table.get(corner..corner + block[8] + 1) else { continue };
                 for (b, &o) in block.iter().enumerate() {
                     let u = cube[o];
                     // Branch-free: write every cell, advance past occupied ones (not v itself).
@@ -893,10 +828,7 @@ fn dense_adjacency(grid: &VoxelGrid) -> Option<VoxelAdjacency> {
             debug_assert!(offsets.len() == v + 2);
         }
     }
-    Some(VoxelAdjacency {
-        offsets,
-        neighbours,
-    })
+    Some(VoxelAdjacency { offsets, neighbours })
 }
 
 /// [`voxel_adjacency`] by merging sorted grid rows: one monotone pointer per neighbouring row.
@@ -916,10 +848,7 @@ fn row_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
     for ri in 0..n_rows {
         let (start, stop) = (rows.starts[ri], rows.starts[ri + 1]);
         let key = rows.keys[ri];
-        let (k0, j0) = (
-            (key >> 32) as i64 + i64::from(i32::MIN),
-            (key & 0xFFFF_FFFF) as i64 + i64::from(i32::MIN),
-        );
+        let (k0, j0) = ((key >> 32) as i64 + i64::from(i32::MIN), (key & 0xFFFF_FFFF) as i64 + i64::from(i32::MIN));
         nbs.clear();
         for (o, &(dk, dj, _)) in offsets_rows.iter().enumerate() {
             let Some(target) = pack_row(k0 + dk, j0 + dj) else {
@@ -956,10 +885,7 @@ fn row_adjacency(grid: &VoxelGrid) -> VoxelAdjacency {
             offsets.push(neighbours.len() as u32);
         }
     }
-    VoxelAdjacency {
-        offsets,
-        neighbours,
-    }
+    VoxelAdjacency { offsets, neighbours }
 }
 
 #[cfg(test)]
@@ -981,11 +907,7 @@ mod tests {
 
     fn key(p: Vec3, leaf: f32) -> VoxelKey {
         let inv = 1.0 / leaf;
-        [
-            (p.x * inv).floor() as i32,
-            (p.y * inv).floor() as i32,
-            (p.z * inv).floor() as i32,
-        ]
+        [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]
     }
 
     #[test]
@@ -995,22 +917,15 @@ mod tests {
         let params = VoxelGridParams::default();
         let grid = voxel_grid(&points, &params);
         // Reference: a BTreeMap keyed on (k, j, i).
-        let mut reference =
-            std::collections::BTreeMap::<(i32, i32, i32), (glam::DVec3, u32)>::new();
+        let mut reference = std::collections::BTreeMap::<(i32, i32, i32), (glam::DVec3, u32)>::new();
         for p in &points {
             let k = key(*p, params.leaf_m);
-            let e = reference
-                .entry((k[2], k[1], k[0]))
-                .or_insert((glam::DVec3::ZERO, 0));
+            let e = reference.entry((k[2], k[1], k[0])).or_insert((glam::DVec3::ZERO, 0));
             e.0 += p.as_dvec3();
             e.1 += 1;
         }
         assert_eq!(grid.len(), reference.len());
-        assert!(
-            grid.keys
-                .windows(2)
-                .all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0]))
-        );
+        assert!(grid.keys.windows(2).all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0])));
         for (v, ((kk, kj, ki), (sum, n))) in reference.iter().enumerate() {
             assert_eq!(grid.keys[v], [*ki, *kj, *kk]);
             assert_eq!(grid.point_counts[v], *n);
@@ -1030,10 +945,7 @@ mod tests {
         // A dense blob, a sparse spread (wider than the slab table at 2 mm x 2), and a noisy
         // slanted surface whose depths are quantised to 1 mm like a D435's (whole slabs of
         // centroids on 4 mm faces).
-        let mut clouds = vec![
-            random_points(&mut rng, 20_000, 0.02),
-            random_points(&mut rng, 3_000, 0.6),
-        ];
+        let mut clouds = vec![random_points(&mut rng, 20_000, 0.02), random_points(&mut rng, 3_000, 0.6)];
         clouds.push(
             (0..8_000)
                 .map(|i| {
@@ -1046,17 +958,12 @@ mod tests {
         for (c, points) in clouds.iter().enumerate() {
             let fine = voxel_grid(points, &VoxelGridParams::default());
             for factor in [2, 3, 4] {
-                let params = VoxelGridParams {
-                    leaf_m: fine.leaf_m * factor as f32,
-                };
+                let params = VoxelGridParams { leaf_m: fine.leaf_m * factor as f32 };
                 let (coarse, map) = coarse_grid(&fine, &params);
-                let mut reference =
-                    std::collections::BTreeMap::<(i32, i32, i32), (glam::DVec3, u32)>::new();
+                let mut reference = std::collections::BTreeMap::<(i32, i32, i32), (glam::DVec3, u32)>::new();
                 for (k, p) in fine.keys.iter().zip(&fine.centroids_m) {
                     let q = k.map(|x| x.div_euclid(factor));
-                    let e = reference
-                        .entry((q[2], q[1], q[0]))
-                        .or_insert((glam::DVec3::ZERO, 0));
+                    let e = reference.entry((q[2], q[1], q[0])).or_insert((glam::DVec3::ZERO, 0));
                     e.0 += p.as_dvec3();
                     e.1 += 1;
                 }
@@ -1064,24 +971,15 @@ mod tests {
                 for (v, ((kk, kj, ki), (sum, count))) in reference.iter().enumerate() {
                     assert_eq!(coarse.keys[v], [*ki, *kj, *kk]);
                     assert_eq!(coarse.point_counts[v], *count);
-                    assert!(
-                        (coarse.centroids_m[v] - (*sum / f64::from(*count)).as_vec3()).length()
-                            < 1e-6
-                    );
+                    assert!((coarse.centroids_m[v] - (*sum / f64::from(*count)).as_vec3()).length() < 1e-6);
                 }
                 for (f, &cell) in map.iter().enumerate() {
-                    assert_eq!(
-                        coarse.keys[cell as usize],
-                        fine.keys[f].map(|x| x.div_euclid(factor))
-                    );
+                    assert_eq!(coarse.keys[cell as usize], fine.keys[f].map(|x| x.div_euclid(factor)));
                 }
             }
             // A leaf that is not a whole multiple bins the centroids instead.
             let odd = VoxelGridParams { leaf_m: 0.005 };
-            assert_eq!(
-                coarse_grid(&fine, &odd),
-                voxel_grid_indexed(&fine.centroids_m, &odd)
-            );
+            assert_eq!(coarse_grid(&fine, &odd), voxel_grid_indexed(&fine.centroids_m, &odd));
         }
         let empty = coarse_grid(&VoxelGrid::default(), &VoxelGridParams { leaf_m: 0.004 });
         assert!(empty.0.is_empty() && empty.1.is_empty());
@@ -1173,13 +1071,7 @@ mod tests {
         // Duplicated keys (ties keep index order), negative keys, long rows (> 32 keys) and
         // short ones, in random order.
         let mut keys: Vec<VoxelKey> = (0..3_000)
-            .map(|_| {
-                [
-                    rng.below(200) as i32 - 100,
-                    rng.below(5) as i32 - 2,
-                    rng.below(4) as i32 - 1,
-                ]
-            })
+            .map(|_| [rng.below(200) as i32 - 100, rng.below(5) as i32 - 2, rng.below(4) as i32 - 1])
             .collect();
         keys.extend((0..500).map(|i| [i % 7, 40, 3]));
         let got = sort_by_key3(&keys);
@@ -1191,13 +1083,7 @@ mod tests {
         assert_eq!(got, expected);
         // Sparse over a wide range (10^6 rows for 400 keys): same order.
         let sparse: Vec<VoxelKey> = (0..400)
-            .map(|_| {
-                [
-                    rng.below(3) as i32,
-                    rng.below(1000) as i32,
-                    rng.below(1000) as i32 - 500,
-                ]
-            })
+            .map(|_| [rng.below(3) as i32, rng.below(1000) as i32, rng.below(1000) as i32 - 500])
             .collect();
         let mut expected: Vec<u32> = (0..sparse.len() as u32).collect();
         expected.sort_by_key(|&t| {
@@ -1219,41 +1105,17 @@ mod tests {
         let grid = voxel_grid(&points, &VoxelGridParams::default());
         assert_eq!(grid.len(), 3);
         assert_eq!(grid.point_counts.iter().sum::<u32>(), 4);
-        assert!(
-            grid.keys
-                .windows(2)
-                .all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0]))
-        );
+        assert!(grid.keys.windows(2).all(|w| (w[0][2], w[0][1], w[0][0]) < (w[1][2], w[1][1], w[1][0])));
     }
 
     #[test]
     fn keys_are_the_saturated_floor_of_every_finite_value() {
         let values = [
-            0.0f32,
-            -0.0,
-            0.5,
-            -0.5,
-            1.0,
-            -1.0,
-            0.999_999_9,
-            -0.999_999_9,
-            1e-30,
-            -1e-30,
-            123.456,
-            -123.456,
-            8_388_607.5,
-            -8_388_607.5,
-            8_388_608.0,
-            -8_388_609.0,
-            3e9,
-            -3e9,
-            f32::MAX,
-            f32::MIN,
-            2_147_483_520.0,
+            0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 0.999_999_9, -0.999_999_9, 1e-30, -1e-30, 123.456, -123.456,
+            8_388_607.5, -8_388_607.5, 8_388_608.0, -8_388_609.0, 3e9, -3e9, f32::MAX, f32::MIN, 2_147_483_520.0,
             -2_147_483_648.0,
         ];
-        let floor_sat =
-            |t: f32| (t.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        let floor_sat = |t: f32| (t.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
         for &x in &values {
             let k = key_of_floor(Vec3A::new(x, -x, x * 0.5).floor());
             assert_eq!(k, [floor_sat(x), floor_sat(-x), floor_sat(x * 0.5)], "{x}");
@@ -1296,11 +1158,7 @@ mod tests {
         let mut points: Vec<Vec3> = (0..4_000)
             .map(|_| {
                 let z = [-0.011, -0.009, -0.001, 0.0, 0.001, 0.003, 0.0052][rng.below(7)] as f32;
-                Vec3::new(
-                    rng.uniform_range(-0.01, 0.01) as f32,
-                    rng.uniform_range(-0.01, 0.01) as f32,
-                    z,
-                )
+                Vec3::new(rng.uniform_range(-0.01, 0.01) as f32, rng.uniform_range(-0.01, 0.01) as f32, z)
             })
             .collect();
         points.extend(random_points(&mut rng, 2_000, 0.012));
@@ -1319,9 +1177,7 @@ mod tests {
         for c in [Vec3::new(-20.0, -20.0, 1.0), Vec3::new(20.0, 20.0, 1.0)] {
             for i in 0..4 {
                 for j in 0..4 {
-                    points.push(
-                        c + Vec3::new(i as f32 * 0.002, j as f32 * 0.002, (i % 2) as f32 * 0.002),
-                    );
+                    points.push(c + Vec3::new(i as f32 * 0.002, j as f32 * 0.002, (i % 2) as f32 * 0.002));
                 }
             }
         }
@@ -1331,8 +1187,7 @@ mod tests {
         for v in 0..grid.len() {
             let expected: Vec<u32> = (0..grid.len() as u32)
                 .filter(|&w| {
-                    w as usize != v
-                        && (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 1)
+                    w as usize != v && (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 1)
                 })
                 .collect();
             assert_eq!(adj.of(v), expected.as_slice(), "voxel {v}");
@@ -1349,9 +1204,7 @@ mod tests {
         for_each_window(&rows, &Stencil::cube(2), |v, windows| {
             let got: Vec<u32> = windows.iter().flat_map(|w| w.lo..w.hi).collect();
             let expected: Vec<u32> = (0..grid.len() as u32)
-                .filter(|&w| {
-                    (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 2)
-                })
+                .filter(|&w| (0..3).all(|a| (grid.keys[v][a] - grid.keys[w as usize][a]).abs() <= 2))
                 .collect();
             assert_eq!(got, expected, "voxel {v}");
             seen += 1;

@@ -22,11 +22,7 @@ impl Cuboid {
     /// `p` in box coordinates (along `axes`, from the centre), metres.
     pub fn local(&self, p: Vec3) -> Vec3 {
         let d = p - self.center_m;
-        Vec3::new(
-            d.dot(self.axes[0].get()),
-            d.dot(self.axes[1].get()),
-            d.dot(self.axes[2].get()),
-        )
+        Vec3::new(d.dot(self.axes[0].get()), d.dot(self.axes[1].get()), d.dot(self.axes[2].get()))
     }
 
     /// Unsigned distance from `p` to the box surface, metres.

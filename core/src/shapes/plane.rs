@@ -17,10 +17,7 @@ pub struct Plane {
 impl Plane {
     /// The plane through `point_m` with `normal`.
     pub fn through(point_m: Vec3, normal: UnitVec3) -> Self {
-        Self {
-            normal,
-            offset_m: -normal.get().dot(point_m),
-        }
+        Self { normal, offset_m: -normal.get().dot(point_m) }
     }
 
     /// Signed distance, metres (positive on the normal's side).

@@ -15,8 +15,7 @@ pub struct Sphere {
 impl Sphere {
     /// A sphere; `None` unless the centre is finite and the radius positive and finite.
     pub fn new(center_m: Vec3, radius_m: f32) -> Option<Self> {
-        (center_m.is_finite() && radius_m.is_finite() && radius_m > 0.0)
-            .then_some(Self { center_m, radius_m })
+        (center_m.is_finite() && radius_m.is_finite() && radius_m > 0.0).then_some(Self { center_m, radius_m })
     }
 
     /// Diameter, metres.

@@ -238,26 +238,16 @@ pub struct Analysis {
 type SubjectMedians<K> = BTreeMap<K, BTreeMap<String, f64>>;
 
 /// Median TAT per (key, subject) over the given trials.
-fn subject_medians<K: Ord + Clone>(
-    trials: &[&TrialRecord],
-    key: impl Fn(&TrialRecord) -> K,
-) -> SubjectMedians<K> {
+fn subject_medians<K: Ord + Clone>(trials: &[&TrialRecord], key: impl Fn(&TrialRecord) -> K) -> SubjectMedians<K> {
     let mut grouped: BTreeMap<K, BTreeMap<String, Vec<f64>>> = BTreeMap::new();
     for t in trials {
-        grouped
-            .entry(key(t))
-            .or_default()
-            .entry(t.subject.clone())
-            .or_default()
-            .push(t.tat_s);
+        grouped.entry(key(t)).or_default().entry(t.subject.clone()).or_default().push(t.tat_s);
     }
     grouped
         .into_iter()
         .map(|(k, subjects)| {
-            let medians = subjects
-                .into_iter()
-                .filter_map(|(s, v)| median(&v).ok().map(|m| (s, m)))
-                .collect();
+            let medians =
+                subjects.into_iter().filter_map(|(s, v)| median(&v).ok().map(|m| (s, m))).collect();
             (k, medians)
         })
         .collect()
@@ -266,9 +256,7 @@ fn subject_medians<K: Ord + Clone>(
 /// Median, quartiles and IQR of each group's per-subject medians, in key order, with the
 /// medians themselves (in subject order). Groups without a value are skipped (`describe` needs
 /// one; `subject_medians` never makes an empty group).
-fn summaries<K: Ord + Copy>(
-    groups: &SubjectMedians<K>,
-) -> impl Iterator<Item = (K, Summary, Vec<f64>)> + '_ {
+fn summaries<K: Ord + Copy>(groups: &SubjectMedians<K>) -> impl Iterator<Item = (K, Summary, Vec<f64>)> + '_ {
     groups.iter().filter_map(|(&key, subjects)| {
         let values: Vec<f64> = subjects.values().copied().collect();
         describe(&values).ok().map(|s| (key, s, values))
@@ -286,42 +274,26 @@ fn friedman_over_blocks(
     let mut rows = Vec::new();
     let mut left_out = Vec::new();
     for s in &subjects {
-        let row: Option<Vec<f64>> = blocks
-            .iter()
-            .map(|b| by_block[b].get(*s).copied())
-            .collect();
+        let row: Option<Vec<f64>> = blocks.iter().map(|b| by_block[b].get(*s).copied()).collect();
         match row {
             Some(r) => rows.push(r),
             None => {
-                let missing: Vec<String> = blocks
-                    .iter()
-                    .filter(|b| !by_block[b].contains_key(*s))
-                    .map(u32::to_string)
-                    .collect();
+                let missing: Vec<String> =
+                    blocks.iter().filter(|b| !by_block[b].contains_key(*s)).map(u32::to_string).collect();
                 left_out.push(format!("{s} (missing block {})", missing.join(", ")));
             }
         }
     }
     if !left_out.is_empty() {
-        notes.push(format!(
-            "{label}: Friedman over blocks left out {}",
-            left_out.join("; ")
-        ));
+        notes.push(format!("{label}: Friedman over blocks left out {}", left_out.join("; ")));
     }
-    let mut result = FriedmanResult {
-        statistic: None,
-        p: None,
-        n_subjects: rows.len(),
-        k: blocks.len(),
-    };
+    let mut result = FriedmanResult { statistic: None, p: None, n_subjects: rows.len(), k: blocks.len() };
     match friedman(&rows) {
         Ok(f) => {
             result.statistic = f.statistic;
             result.p = f.p;
             if f.statistic.is_none() {
-                notes.push(format!(
-                    "{label}: Friedman undefined (every subject's medians tie)"
-                ));
+                notes.push(format!("{label}: Friedman undefined (every subject's medians tie)"));
             }
         }
         Err(e) => notes.push(format!("{label}: Friedman not computed ({e})")),
@@ -388,11 +360,7 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
             n_subjects: values.len(),
         });
         for (subject, &m) in subjects {
-            subject_blocks.push(SubjectBlockMedian {
-                subject: subject.clone(),
-                block,
-                median_s: m,
-            });
+            subject_blocks.push(SubjectBlockMedian { subject: subject.clone(), block, median_s: m });
         }
     }
     subject_blocks.sort_by(|a, b| a.subject.cmp(&b.subject).then(a.block.cmp(&b.block)));
@@ -412,28 +380,18 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
         })
         .collect();
 
-    let (tested, too_small): (Vec<_>, Vec<_>) = by_object
-        .iter()
-        .partition(|(_, subjects)| subjects.len() >= 2);
+    let (tested, too_small): (Vec<_>, Vec<_>) = by_object.iter().partition(|(_, subjects)| subjects.len() >= 2);
     if !too_small.is_empty() {
         let names: Vec<String> = too_small.iter().map(|(o, _)| o.to_string()).collect();
-        notes.push(format!(
-            "{label}: Tukey HSD left out objects with fewer than 2 subjects: {}",
-            names.join(", ")
-        ));
+        notes.push(format!("{label}: Tukey HSD left out objects with fewer than 2 subjects: {}", names.join(", ")));
     }
     let ids: Vec<ObjectId> = tested.iter().map(|(o, _)| **o).collect();
-    let groups: Vec<Vec<f64>> = tested
-        .iter()
-        .map(|(_, s)| s.values().copied().collect())
-        .collect();
+    let groups: Vec<Vec<f64>> = tested.iter().map(|(_, s)| s.values().copied().collect()).collect();
     let mut tukey_objects = Vec::new();
     match tukey_hsd(&groups, &params.studentized_range) {
         Ok(t) => {
             if t.pairs.iter().any(|p| p.p.is_none()) {
-                notes.push(format!(
-                    "{label}: Tukey HSD undefined (zero pooled variance)"
-                ));
+                notes.push(format!("{label}: Tukey HSD undefined (zero pooled variance)"));
             }
             tukey_objects = t
                 .pairs
@@ -468,14 +426,9 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
             .range((object, u32::MIN)..=(object, u32::MAX))
             .map(|(&(_, block), subjects)| (block, subjects.clone()))
             .collect();
-        let friedman =
-            friedman_over_blocks(&per_block, &format!("{label} object {object}"), &mut notes);
+        let friedman = friedman_over_blocks(&per_block, &format!("{label} object {object}"), &mut notes);
         let wilcoxon = wilcoxon_over_block_pairs(&per_block, &params.wilcoxon);
-        object_block_tests.push(ObjectBlockTests {
-            object,
-            friedman,
-            wilcoxon,
-        });
+        object_block_tests.push(ObjectBlockTests { object, friedman, wilcoxon });
     }
 
     PhaseAnalysis {
@@ -497,30 +450,19 @@ fn analyse_phase(phase: u32, trials: &[&TrialRecord], params: &AnalysisParams) -
 pub fn analyse(trials: &[TrialRecord], params: &AnalysisParams) -> Analysis {
     let mut notes = Vec::new();
     let failed = trials.iter().filter(|t| !t.success).count();
-    let non_finite = trials
-        .iter()
-        .filter(|t| t.success && !t.tat_s.is_finite())
-        .count();
+    let non_finite = trials.iter().filter(|t| t.success && !t.tat_s.is_finite()).count();
     if failed > 0 {
         notes.push(format!("{failed} unsuccessful trial(s) left out"));
     }
     if non_finite > 0 {
-        notes.push(format!(
-            "{non_finite} successful trial(s) with a non-finite TAT left out"
-        ));
+        notes.push(format!("{non_finite} successful trial(s) with a non-finite TAT left out"));
     }
-    let used: Vec<&TrialRecord> = trials
-        .iter()
-        .filter(|t| t.success && t.tat_s.is_finite())
-        .collect();
+    let used: Vec<&TrialRecord> = trials.iter().filter(|t| t.success && t.tat_s.is_finite()).collect();
     let mut by_phase: BTreeMap<u32, Vec<&TrialRecord>> = BTreeMap::new();
     for t in &used {
         by_phase.entry(t.phase).or_default().push(t);
     }
-    let phases: Vec<PhaseAnalysis> = by_phase
-        .iter()
-        .map(|(&p, ts)| analyse_phase(p, ts, params))
-        .collect();
+    let phases: Vec<PhaseAnalysis> = by_phase.iter().map(|(&p, ts)| analyse_phase(p, ts, params)).collect();
 
     let mut phase_comparison = Vec::new();
     let phase_numbers: Vec<u32> = by_phase.keys().copied().collect();
@@ -528,13 +470,9 @@ pub fn analyse(trials: &[TrialRecord], params: &AnalysisParams) -> Analysis {
         let a = subject_medians(&by_phase[&first], |t| t.object);
         let b = subject_medians(&by_phase[&second], |t| t.object);
         for (object, subjects_a) in &a {
-            let Some(subjects_b) = b.get(object) else {
-                continue;
-            };
-            let (x, y): (Vec<f64>, Vec<f64>) = subjects_a
-                .iter()
-                .filter_map(|(s, va)| subjects_b.get(s).map(|vb| (*va, *vb)))
-                .unzip();
+            let Some(subjects_b) = b.get(object) else { continue };
+            let (x, y): (Vec<f64>, Vec<f64>) =
+                subjects_a.iter().filter_map(|(s, va)| subjects_b.get(s).map(|vb| (*va, *vb))).unzip();
             let test = wilcoxon_paired(&x, &y, &params.wilcoxon).ok();
             phase_comparison.push(PhaseComparison {
                 object: *object,
@@ -545,20 +483,12 @@ pub fn analyse(trials: &[TrialRecord], params: &AnalysisParams) -> Analysis {
             });
         }
         if phase_numbers.len() > 2 {
-            notes.push(format!(
-                "phase comparison uses phases {first} and {second} only"
-            ));
+            notes.push(format!("phase comparison uses phases {first} and {second} only"));
         }
     } else {
         notes.push("phase comparison needs two phases".to_string());
     }
-    Analysis {
-        phases,
-        phase_comparison,
-        trials_total: trials.len(),
-        trials_used: used.len(),
-        notes,
-    }
+    Analysis { phases, phase_comparison, trials_total: trials.len(), trials_used: used.len(), notes }
 }
 
 #[cfg(test)]
@@ -567,14 +497,7 @@ mod tests {
     use super::*;
     use crate::hand::GraspType;
 
-    fn trial(
-        subject: &str,
-        phase: u32,
-        block: u32,
-        object: u8,
-        tat_s: f64,
-        success: bool,
-    ) -> TrialRecord {
+    fn trial(subject: &str, phase: u32, block: u32, object: u8, tat_s: f64, success: bool) -> TrialRecord {
         TrialRecord {
             subject: subject.to_string(),
             phase,
@@ -610,27 +533,15 @@ mod tests {
         assert_eq!((a.trials_total, a.trials_used), (28, 18));
         let phase = &a.phases[0];
         assert_eq!(phase.blocks.len(), 3);
-        assert_eq!(
-            (phase.blocks[0].median_s, phase.blocks[0].iqr_s),
-            (10.0, 1.0)
-        );
+        assert_eq!((phase.blocks[0].median_s, phase.blocks[0].iqr_s), (10.0, 1.0));
         // Every subject improves every block: Friedman statistic n (k - 1) = 6.
         assert!((phase.friedman_blocks.statistic.unwrap() - 6.0).abs() < 1e-12);
         assert_eq!(phase.wilcoxon_blocks.len(), 3);
         let w = &phase.wilcoxon_blocks[0];
         assert_eq!((w.statistic, w.n_subjects), (Some(0.0), 3));
         // n = 3, all differences positive: exact p = 2/8, times 3 pairs.
-        assert!(
-            (w.p.unwrap() - 0.25).abs() < 1e-15 && (w.p_bonferroni.unwrap() - 0.75).abs() < 1e-15
-        );
-        assert_eq!(
-            phase
-                .objects
-                .iter()
-                .map(|o| o.object.number())
-                .collect::<Vec<_>>(),
-            vec![1, 2]
-        );
+        assert!((w.p.unwrap() - 0.25).abs() < 1e-15 && (w.p_bonferroni.unwrap() - 0.75).abs() < 1e-15);
+        assert_eq!(phase.objects.iter().map(|o| o.object.number()).collect::<Vec<_>>(), vec![1, 2]);
         assert_eq!(phase.tukey_objects.len(), 1);
         assert!(a.notes.iter().any(|n| n.contains("9 unsuccessful")));
         assert!(a.notes.iter().any(|n| n.contains("non-finite")));
@@ -642,22 +553,13 @@ mod tests {
         let empty = analyse(&[], &AnalysisParams::default());
         assert!(empty.phases.is_empty());
         // One subject, one block, identical TATs in two phases.
-        let trials = vec![
-            trial("S1", 1, 1, 1, 5.0, true),
-            trial("S1", 2, 1, 1, 5.0, true),
-        ];
+        let trials = vec![trial("S1", 1, 1, 1, 5.0, true), trial("S1", 2, 1, 1, 5.0, true)];
         let a = analyse(&trials, &AnalysisParams::default());
         assert_eq!(a.phases.len(), 2);
         let phase = &a.phases[0];
-        assert_eq!(
-            (phase.friedman_blocks.statistic, phase.friedman_blocks.p),
-            (None, None)
-        );
+        assert_eq!((phase.friedman_blocks.statistic, phase.friedman_blocks.p), (None, None));
         assert!(phase.wilcoxon_blocks.is_empty() && phase.tukey_objects.is_empty());
-        assert_eq!(
-            (phase.shapiro_blocks[0].w, phase.blocks[0].iqr_s),
-            (None, 0.0)
-        );
+        assert_eq!((phase.shapiro_blocks[0].w, phase.blocks[0].iqr_s), (None, 0.0));
         assert_eq!(a.phase_comparison[0].statistic, Some(0.0));
         assert_eq!(a.phase_comparison[0].p, None);
         // A subject missing a block is left out of the Friedman test, with a note.
@@ -671,13 +573,6 @@ mod tests {
         }
         let a = analyse(&trials, &AnalysisParams::default());
         assert_eq!(a.phases[0].friedman_blocks.n_subjects, 2);
-        assert!(
-            a.phases[0]
-                .notes
-                .iter()
-                .any(|n| n.contains("S2 (missing block 2)")),
-            "{:?}",
-            a.phases[0].notes
-        );
+        assert!(a.phases[0].notes.iter().any(|n| n.contains("S2 (missing block 2)")), "{:?}", a.phases[0].notes);
     }
 }

@@ -32,11 +32,7 @@ pub struct Summary {
 /// The values sorted ascending, after checking they are finite and not empty.
 fn sorted(what: &'static str, values: &[f64]) -> Result<Vec<f64>, StatsError> {
     if values.is_empty() {
-        return Err(StatsError::TooFew {
-            what,
-            needed: 1,
-            got: 0,
-        });
+        return Err(StatsError::TooFew { what, needed: 1, got: 0 });
     }
     check_finite(what, values)?;
     let mut v = values.to_vec();
@@ -47,11 +43,7 @@ fn sorted(what: &'static str, values: &[f64]) -> Result<Vec<f64>, StatsError> {
 /// Linear interpolation `a + t (b - a)`, from `b` when `t >= 0.5` (NumPy's `_lerp`).
 fn lerp(a: f64, b: f64, t: f64) -> f64 {
     let diff = b - a;
-    if t >= 0.5 {
-        b - diff * (1.0 - t)
-    } else {
-        a + diff * t
-    }
+    if t >= 0.5 { b - diff * (1.0 - t) } else { a + diff * t }
 }
 
 /// Quantile `q` in `[0, 1]` of values already sorted ascending (non-empty).
@@ -66,19 +58,13 @@ fn quantile_sorted(v: &[f64], q: f64) -> f64 {
 /// Median of values already sorted ascending (non-empty).
 fn median_sorted(v: &[f64]) -> f64 {
     let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
+    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
 }
 
 /// `numpy.percentile(values, 100 q)` with the default linear method; `q` in `[0, 1]`.
 pub fn quantile(values: &[f64], q: f64) -> Result<f64, StatsError> {
     if !(0.0..=1.0).contains(&q) {
-        return Err(StatsError::BadParameter {
-            what: "quantile q must lie in [0, 1]",
-        });
+        return Err(StatsError::BadParameter { what: "quantile q must lie in [0, 1]" });
     }
     Ok(quantile_sorted(&sorted("quantile sample", values)?, q))
 }
@@ -123,13 +109,7 @@ mod tests {
     #[test]
     fn bad_input_is_an_error() {
         assert!(matches!(median(&[]), Err(StatsError::TooFew { .. })));
-        assert!(matches!(
-            median(&[1.0, f64::NAN]),
-            Err(StatsError::NonFinite { index: 1, .. })
-        ));
-        assert!(matches!(
-            quantile(&[1.0], 1.5),
-            Err(StatsError::BadParameter { .. })
-        ));
+        assert!(matches!(median(&[1.0, f64::NAN]), Err(StatsError::NonFinite { index: 1, .. })));
+        assert!(matches!(quantile(&[1.0], 1.5), Err(StatsError::BadParameter { .. })));
     }
 }

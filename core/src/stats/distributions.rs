@@ -85,11 +85,7 @@ pub fn erfc(x: f64) -> f64 {
 /// Error function `erf(x) = 1 - erfc(x)`.
 pub fn erf(x: f64) -> f64 {
     if x.abs() < ERFC_SERIES_LIMIT {
-        if x < 0.0 {
-            -erf_series(-x)
-        } else {
-            erf_series(x)
-        }
+        if x < 0.0 { -erf_series(-x) } else { erf_series(x) }
     } else {
         1.0 - erfc(x)
     }
@@ -167,11 +163,7 @@ pub fn gamma_p(a: f64, x: f64) -> f64 {
     if x == 0.0 {
         return 0.0;
     }
-    if x < a + 1.0 {
-        gamma_p_series(a, x)
-    } else {
-        1.0 - gamma_q_fraction(a, x)
-    }
+    if x < a + 1.0 { gamma_p_series(a, x) } else { 1.0 - gamma_q_fraction(a, x) }
 }
 
 /// Regularised upper incomplete gamma `Q(a, x) = 1 - P(a, x)`, `a > 0`, `x >= 0`; NaN outside.
@@ -185,11 +177,7 @@ pub fn gamma_q(a: f64, x: f64) -> f64 {
     if x.is_infinite() {
         return 0.0;
     }
-    if x < a + 1.0 {
-        1.0 - gamma_p_series(a, x)
-    } else {
-        gamma_q_fraction(a, x)
-    }
+    if x < a + 1.0 { 1.0 - gamma_p_series(a, x) } else { gamma_q_fraction(a, x) }
 }
 
 /// `e^{-x} x^a / Γ(a)`, the common prefactor of both expansions.
@@ -278,10 +266,7 @@ mod tests {
     fn ln_gamma_matches_factorials() {
         let mut factorial = 1.0_f64;
         for n in 1..30 {
-            assert!(
-                (ln_gamma(n as f64) - factorial.ln()).abs() < 1e-12 * factorial.ln().max(1.0),
-                "n={n}"
-            );
+            assert!((ln_gamma(n as f64) - factorial.ln()).abs() < 1e-12 * factorial.ln().max(1.0), "n={n}");
             factorial *= n as f64;
         }
         assert!((ln_gamma(0.5) - PI.sqrt().ln()).abs() < 1e-14);
@@ -292,14 +277,8 @@ mod tests {
     fn chi2_sf_closed_forms() {
         // df = 2: sf = e^{-x/2}; df = 1: sf = erfc(sqrt(x/2)).
         for x in [0.1, 1.0, 5.0, 20.0, 80.0] {
-            assert!(
-                (chi2_sf(x, 2.0) / (-x / 2.0).exp() - 1.0).abs() < 1e-13,
-                "x={x}"
-            );
-            assert!(
-                (chi2_sf(x, 1.0) / erfc((x / 2.0).sqrt()) - 1.0).abs() < 1e-12,
-                "x={x}"
-            );
+            assert!((chi2_sf(x, 2.0) / (-x / 2.0).exp() - 1.0).abs() < 1e-13, "x={x}");
+            assert!((chi2_sf(x, 1.0) / erfc((x / 2.0).sqrt()) - 1.0).abs() < 1e-12, "x={x}");
         }
         assert_eq!(chi2_sf(-1.0, 3.0), 1.0);
         assert!(chi2_sf(1.0, 0.0).is_nan());

@@ -71,15 +71,9 @@ pub enum StatsError {
 impl std::fmt::Display for StatsError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::TooFew { what, needed, got } => {
-                write!(f, "{what}: needs at least {needed}, got {got}")
-            }
+            Self::TooFew { what, needed, got } => write!(f, "{what}: needs at least {needed}, got {got}"),
             Self::NonFinite { what, index } => write!(f, "{what}: value {index} is not finite"),
-            Self::LengthMismatch {
-                what,
-                expected,
-                got,
-            } => {
+            Self::LengthMismatch { what, expected, got } => {
                 write!(f, "{what}: expected length {expected}, got {got}")
             }
             Self::BadParameter { what } => write!(f, "bad parameter: {what}"),
@@ -102,12 +96,7 @@ pub(crate) fn check_finite(what: &'static str, values: &[f64]) -> Result<(), Sta
 /// including groups of one). Values must be finite.
 pub(crate) fn average_ranks(values: &[f64]) -> (Vec<f64>, Vec<usize>) {
     let mut order: Vec<usize> = (0..values.len()).collect();
-    order.sort_by(|&i, &j| {
-        values[i]
-            .partial_cmp(&values[j])
-            .unwrap_or(std::cmp::Ordering::Equal)
-            .then(i.cmp(&j))
-    });
+    order.sort_by(|&i, &j| values[i].partial_cmp(&values[j]).unwrap_or(std::cmp::Ordering::Equal).then(i.cmp(&j)));
     let mut ranks = vec![0.0; values.len()];
     let mut groups = Vec::new();
     let mut start = 0;
@@ -144,10 +133,7 @@ mod tests {
     fn check_finite_names_the_index() {
         assert_eq!(
             check_finite("x", &[1.0, f64::NAN]),
-            Err(StatsError::NonFinite {
-                what: "x",
-                index: 1
-            })
+            Err(StatsError::NonFinite { what: "x", index: 1 })
         );
         assert!(check_finite("x", &[1.0, 2.0]).is_ok());
     }

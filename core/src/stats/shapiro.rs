@@ -33,9 +33,7 @@ use super::{StatsError, check_finite};
 /// Royston's polynomial for `a_n` in `u = 1/√n` (AS R94, C1).
 const C1: [f64; 6] = [0.0, 0.221_157, -0.147_981, -2.071_19, 4.434_685, -2.706_056];
 /// Royston's polynomial for `a_{n-1}` (AS R94, C2).
-const C2: [f64; 6] = [
-    0.0, 0.042_981, -0.293_762, -1.752_461, 5.682_633, -3.582_633,
-];
+const C2: [f64; 6] = [0.0, 0.042_981, -0.293_762, -1.752_461, 5.682_633, -3.582_633];
 /// Mean of the transformed W for `n <= 11`, polynomial in `n` (AS R94, C3).
 const C3: [f64; 4] = [0.544, -0.399_78, 0.025_054, -6.714e-4];
 /// Log standard deviation for `n <= 11` (AS R94, C4).
@@ -60,25 +58,10 @@ const MIN_W_N3: f64 = 0.75;
 
 /// AS 111 (Beasley & Springer 1977) coefficients for `Φ⁻¹`: central region `|p - 1/2| <= 0.42`.
 const PPND_SPLIT: f64 = 0.42;
-const PPND_A: [f64; 4] = [
-    2.506_628_238_84,
-    -18.615_000_625_29,
-    41.391_197_735_34,
-    -25.441_060_496_37,
-];
-const PPND_B: [f64; 4] = [
-    -8.473_510_930_90,
-    23.083_367_437_43,
-    -21.062_241_018_26,
-    3.130_829_098_33,
-];
+const PPND_A: [f64; 4] = [2.506_628_238_84, -18.615_000_625_29, 41.391_197_735_34, -25.441_060_496_37];
+const PPND_B: [f64; 4] = [-8.473_510_930_90, 23.083_367_437_43, -21.062_241_018_26, 3.130_829_098_33];
 /// AS 111 tail region, in `r = √(-ln min(p, 1-p))`.
-const PPND_C: [f64; 4] = [
-    -2.787_189_311_38,
-    -2.297_964_791_34,
-    4.850_141_271_35,
-    2.321_212_768_58,
-];
+const PPND_C: [f64; 4] = [-2.787_189_311_38, -2.297_964_791_34, 4.850_141_271_35, 2.321_212_768_58];
 const PPND_D: [f64; 2] = [3.543_889_247_62, 1.637_067_818_97];
 
 /// Result of the Shapiro-Wilk test.
@@ -112,8 +95,7 @@ fn ppnd_as111(p: f64) -> f64 {
         return 0.0;
     }
     let r = (-tail.ln()).sqrt();
-    let value = (((PPND_C[3] * r + PPND_C[2]) * r + PPND_C[1]) * r + PPND_C[0])
-        / ((PPND_D[1] * r + PPND_D[0]) * r + 1.0);
+    let value = (((PPND_C[3] * r + PPND_C[2]) * r + PPND_C[1]) * r + PPND_C[0]) / ((PPND_D[1] * r + PPND_D[0]) * r + 1.0);
     if q < 0.0 { -value } else { value }
 }
 
@@ -124,9 +106,7 @@ fn coefficients(n: usize) -> Vec<f64> {
         return vec![std::f64::consts::FRAC_1_SQRT_2];
     }
     let nf = n as f64;
-    let m: Vec<f64> = (0..half)
-        .map(|i| ppnd_as111((i as f64 + 1.0 - BLOM_OFFSET) / (nf + BLOM_N_OFFSET)))
-        .collect();
+    let m: Vec<f64> = (0..half).map(|i| ppnd_as111((i as f64 + 1.0 - BLOM_OFFSET) / (nf + BLOM_N_OFFSET))).collect();
     let summ2 = 2.0 * m.iter().map(|v| v * v).sum::<f64>();
     let ssumm2 = summ2.sqrt();
     let rsn = 1.0 / nf.sqrt();
@@ -135,17 +115,9 @@ fn coefficients(n: usize) -> Vec<f64> {
     let (fac, first_scaled) = if n > 5 {
         let a2 = -m[1] / ssumm2 + poly(&C2, rsn);
         a[1] = a2;
-        (
-            ((summ2 - 2.0 * m[0] * m[0] - 2.0 * m[1] * m[1])
-                / (1.0 - 2.0 * a1 * a1 - 2.0 * a2 * a2))
-                .sqrt(),
-            2,
-        )
+        (((summ2 - 2.0 * m[0] * m[0] - 2.0 * m[1] * m[1]) / (1.0 - 2.0 * a1 * a1 - 2.0 * a2 * a2)).sqrt(), 2)
     } else {
-        (
-            ((summ2 - 2.0 * m[0] * m[0]) / (1.0 - 2.0 * a1 * a1)).sqrt(),
-            1,
-        )
+        (((summ2 - 2.0 * m[0] * m[0]) / (1.0 - 2.0 * a1 * a1)).sqrt(), 1)
     };
     a[0] = a1;
     for i in first_scaled..half {
@@ -159,11 +131,7 @@ pub fn shapiro_wilk(values: &[f64]) -> Result<ShapiroWilk, StatsError> {
     const WHAT: &str = "Shapiro-Wilk sample";
     let n = values.len();
     if n < 3 {
-        return Err(StatsError::TooFew {
-            what: WHAT,
-            needed: 3,
-            got: n,
-        });
+        return Err(StatsError::TooFew { what: WHAT, needed: 3, got: n });
     }
     check_finite(WHAT, values)?;
     let shift = values[n / 2];
@@ -171,11 +139,7 @@ pub fn shapiro_wilk(values: &[f64]) -> Result<ShapiroWilk, StatsError> {
     x.sort_by(f64::total_cmp);
     let range = x[n - 1] - x[0];
     if range < ZERO_RANGE {
-        return Ok(ShapiroWilk {
-            n,
-            w: None,
-            p: None,
-        });
+        return Ok(ShapiroWilk { n, w: None, p: None });
     }
     let a = coefficients(n);
     // The antisymmetric coefficient of sorted position i: -a_i in the lower half, +a in the upper.
@@ -204,28 +168,16 @@ pub fn shapiro_wilk(values: &[f64]) -> Result<ShapiroWilk, StatsError> {
     let w = 1.0 - one_minus_w;
     if n == 3 {
         if w < MIN_W_N3 {
-            return Ok(ShapiroWilk {
-                n,
-                w: Some(MIN_W_N3),
-                p: Some(0.0),
-            });
+            return Ok(ShapiroWilk { n, w: Some(MIN_W_N3), p: Some(0.0) });
         }
         let p = 1.0 - (6.0 / PI) * w.sqrt().acos();
-        return Ok(ShapiroWilk {
-            n,
-            w: Some(w),
-            p: Some(p),
-        });
+        return Ok(ShapiroWilk { n, w: Some(w), p: Some(p) });
     }
     let mut y = one_minus_w.ln();
     let (mean, sd) = if n <= SMALL_SAMPLE_MAX_N {
         let gamma = poly(&G, nf);
         if y >= gamma {
-            return Ok(ShapiroWilk {
-                n,
-                w: Some(w),
-                p: Some(P_BEYOND_GAMMA),
-            });
+            return Ok(ShapiroWilk { n, w: Some(w), p: Some(P_BEYOND_GAMMA) });
         }
         y = -(gamma - y).ln();
         (poly(&C3, nf), poly(&C4, nf).exp())
@@ -233,11 +185,7 @@ pub fn shapiro_wilk(values: &[f64]) -> Result<ShapiroWilk, StatsError> {
         let ln_n = nf.ln();
         (poly(&C5, ln_n), poly(&C6, ln_n).exp())
     };
-    Ok(ShapiroWilk {
-        n,
-        w: Some(w),
-        p: Some(normal_sf((y - mean) / sd)),
-    })
+    Ok(ShapiroWilk { n, w: Some(w), p: Some(normal_sf((y - mean) / sd)) })
 }
 
 #[cfg(test)]
@@ -249,10 +197,7 @@ mod tests {
     fn ppnd_is_close_to_the_normal_quantile() {
         use crate::stats::distributions::normal_cdf;
         for p in [0.001, 0.02, 0.1, 0.3, 0.5, 0.77, 0.95, 0.999] {
-            assert!(
-                (normal_cdf(ppnd_as111(p)) - p).abs() < 1e-7 * p.max(1e-2),
-                "p={p}"
-            );
+            assert!((normal_cdf(ppnd_as111(p)) - p).abs() < 1e-7 * p.max(1e-2), "p={p}");
         }
     }
 
@@ -268,29 +213,14 @@ mod tests {
 
     #[test]
     fn degenerate_and_bad_samples() {
-        assert_eq!(
-            shapiro_wilk(&[2.0, 2.0, 2.0, 2.0]).unwrap(),
-            ShapiroWilk {
-                n: 4,
-                w: None,
-                p: None
-            }
-        );
-        assert!(matches!(
-            shapiro_wilk(&[1.0, 2.0]),
-            Err(StatsError::TooFew { .. })
-        ));
-        assert!(matches!(
-            shapiro_wilk(&[1.0, 2.0, f64::INFINITY]),
-            Err(StatsError::NonFinite { .. })
-        ));
+        assert_eq!(shapiro_wilk(&[2.0, 2.0, 2.0, 2.0]).unwrap(), ShapiroWilk { n: 4, w: None, p: None });
+        assert!(matches!(shapiro_wilk(&[1.0, 2.0]), Err(StatsError::TooFew { .. })));
+        assert!(matches!(shapiro_wilk(&[1.0, 2.0, f64::INFINITY]), Err(StatsError::NonFinite { .. })));
     }
 
     #[test]
     fn normal_looking_sample_is_not_rejected_and_skewed_one_is() {
-        let normalish = [
-            -1.28, -0.84, -0.52, -0.25, 0.0, 0.25, 0.52, 0.84, 1.28, 0.1, -0.1, 0.6,
-        ];
+        let normalish = [-1.28, -0.84, -0.52, -0.25, 0.0, 0.25, 0.52, 0.84, 1.28, 0.1, -0.1, 0.6];
         let r = shapiro_wilk(&normalish).unwrap();
         assert!(r.w.unwrap() > 0.95 && r.p.unwrap() > 0.5, "{r:?}");
         let skewed = [1.0, 1.1, 1.2, 1.1, 1.0, 1.3, 1.2, 9.0, 1.1, 1.0, 1.2, 15.0];

@@ -48,8 +48,7 @@ impl Serialize for ObjectId {
 impl<'de> Deserialize<'de> for ObjectId {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let s = String::deserialize(deserializer)?;
-        Self::parse(&s)
-            .ok_or_else(|| serde::de::Error::custom(format!("object id {s:?} is not 01..16")))
+        Self::parse(&s).ok_or_else(|| serde::de::Error::custom(format!("object id {s:?} is not 01..16")))
     }
 }
 

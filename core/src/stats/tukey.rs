@@ -87,12 +87,7 @@ impl RangeOfNormals {
             })
             .collect();
         let cdf = nodes.iter().map(|&z| normal_cdf(z)).collect();
-        Self {
-            k: k as i32,
-            nodes,
-            weighted_pdf,
-            cdf,
-        }
+        Self { k: k as i32, nodes, weighted_pdf, cdf }
     }
 
     /// `P_∞(w)`: probability that the range of `k` standard normals is at most `w`.
@@ -145,11 +140,7 @@ pub fn studentized_range_cdf(q: f64, k: usize, df: f64, params: &StudentizedRang
         numerator += g * inner.cdf_of_range(q * t.exp());
         denominator += g;
     }
-    if denominator > 0.0 {
-        (numerator / denominator).clamp(0.0, 1.0)
-    } else {
-        f64::NAN
-    }
+    if denominator > 0.0 { (numerator / denominator).clamp(0.0, 1.0) } else { f64::NAN }
 }
 
 /// `P(Q >= q) = 1 - P(Q <= q)` (SciPy's `studentized_range.sf` is this difference too).
@@ -201,34 +192,19 @@ pub struct TukeyHsd {
 }
 
 /// Tukey's HSD over at least two groups of at least two finite values each.
-pub fn tukey_hsd(
-    groups: &[Vec<f64>],
-    params: &StudentizedRangeParams,
-) -> Result<TukeyHsd, StatsError> {
+pub fn tukey_hsd(groups: &[Vec<f64>], params: &StudentizedRangeParams) -> Result<TukeyHsd, StatsError> {
     let k = groups.len();
     if k < 2 {
-        return Err(StatsError::TooFew {
-            what: "Tukey HSD groups",
-            needed: 2,
-            got: k,
-        });
+        return Err(StatsError::TooFew { what: "Tukey HSD groups", needed: 2, got: k });
     }
     for g in groups {
         if g.len() < 2 {
-            return Err(StatsError::TooFew {
-                what: "Tukey HSD group size",
-                needed: 2,
-                got: g.len(),
-            });
+            return Err(StatsError::TooFew { what: "Tukey HSD group size", needed: 2, got: g.len() });
         }
         check_finite("Tukey HSD group", g)?;
     }
     let sizes: Vec<f64> = groups.iter().map(|g| g.len() as f64).collect();
-    let means: Vec<f64> = groups
-        .iter()
-        .zip(&sizes)
-        .map(|(g, n)| g.iter().sum::<f64>() / n)
-        .collect();
+    let means: Vec<f64> = groups.iter().zip(&sizes).map(|(g, n)| g.iter().sum::<f64>() / n).collect();
     let within: f64 = groups
         .iter()
         .zip(&means)
@@ -243,16 +219,8 @@ pub fn tukey_hsd(
             let mean_difference = means[a] - means[b];
             let standard_error = (mse / 2.0 * (1.0 / sizes[a] + 1.0 / sizes[b])).sqrt();
             let statistic = (standard_error > 0.0).then(|| mean_difference.abs() / standard_error);
-            let p = statistic
-                .map(|q| studentized_range_sf(q, k, df, params))
-                .filter(|p| p.is_finite());
-            pairs.push(TukeyPair {
-                a,
-                b,
-                mean_difference,
-                statistic,
-                p,
-            });
+            let p = statistic.map(|q| studentized_range_sf(q, k, df, params)).filter(|p| p.is_finite());
+            pairs.push(TukeyPair { a, b, mean_difference, statistic, p });
         }
     }
     Ok(TukeyHsd { k, df, mse, pairs })
@@ -297,13 +265,7 @@ mod tests {
             inner_half_width: 9.5,
             ..coarse
         };
-        for (q, k, df) in [
-            (3.5, 10, 90.0),
-            (1.0, 16, 30.0),
-            (6.0, 50, 5.0),
-            (0.3, 3, 1.0),
-            (4.0, 5, 2e5),
-        ] {
+        for (q, k, df) in [(3.5, 10, 90.0), (1.0, 16, 30.0), (6.0, 50, 5.0), (0.3, 3, 1.0), (4.0, 5, 2e5)] {
             let a = studentized_range_cdf(q, k, df, &coarse);
             let b = studentized_range_cdf(q, k, df, &fine);
             assert!((a - b).abs() < 1e-11, "q={q} k={k} df={df}: {a} vs {b}");
@@ -315,14 +277,8 @@ mod tests {
         let params = StudentizedRangeParams::default();
         let flat = tukey_hsd(&[vec![1.0, 1.0], vec![2.0, 2.0]], &params).unwrap();
         assert_eq!((flat.pairs[0].statistic, flat.pairs[0].p), (None, None));
-        assert!(matches!(
-            tukey_hsd(&[vec![1.0, 2.0]], &params),
-            Err(StatsError::TooFew { .. })
-        ));
-        assert!(matches!(
-            tukey_hsd(&[vec![1.0, 2.0], vec![3.0]], &params),
-            Err(StatsError::TooFew { .. })
-        ));
+        assert!(matches!(tukey_hsd(&[vec![1.0, 2.0]], &params), Err(StatsError::TooFew { .. })));
+        assert!(matches!(tukey_hsd(&[vec![1.0, 2.0], vec![3.0]], &params), Err(StatsError::TooFew { .. })));
         assert!(studentized_range_cdf(f64::NAN, 3, 10.0, &params).is_nan());
         assert_eq!(studentized_range_cdf(-1.0, 3, 10.0, &params), 0.0);
     }

@@ -45,11 +45,7 @@ pub struct WilcoxonParams {
 
 impl Default for WilcoxonParams {
     fn default() -> Self {
-        Self {
-            exact_max_n: 50,
-            tied_exact_max_n: 13,
-            continuity_correction: false,
-        }
+        Self { exact_max_n: 50, tied_exact_max_n: 13, continuity_correction: false }
     }
 }
 
@@ -88,17 +84,9 @@ pub struct Wilcoxon {
 }
 
 /// Wilcoxon signed-rank test of paired samples `x` and `y` (differences `x - y`).
-pub fn wilcoxon_paired(
-    x: &[f64],
-    y: &[f64],
-    params: &WilcoxonParams,
-) -> Result<Wilcoxon, StatsError> {
+pub fn wilcoxon_paired(x: &[f64], y: &[f64], params: &WilcoxonParams) -> Result<Wilcoxon, StatsError> {
     if x.len() != y.len() {
-        return Err(StatsError::LengthMismatch {
-            what: "Wilcoxon pairs",
-            expected: x.len(),
-            got: y.len(),
-        });
+        return Err(StatsError::LengthMismatch { what: "Wilcoxon pairs", expected: x.len(), got: y.len() });
     }
     check_finite("Wilcoxon x", x)?;
     check_finite("Wilcoxon y", y)?;
@@ -115,29 +103,15 @@ pub fn wilcoxon_signed_rank(d: &[f64], params: &WilcoxonParams) -> Result<Wilcox
     }
     let n = d.len();
     if n == 0 {
-        return Err(StatsError::TooFew {
-            what: "Wilcoxon differences",
-            needed: 1,
-            got: 0,
-        });
+        return Err(StatsError::TooFew { what: "Wilcoxon differences", needed: 1, got: 0 });
     }
     check_finite("Wilcoxon differences", d)?;
     let nonzero: Vec<f64> = d.iter().copied().filter(|v| *v != 0.0).collect();
     let m = nonzero.len();
     let magnitudes: Vec<f64> = nonzero.iter().map(|v| v.abs()).collect();
     let (ranks, groups) = average_ranks(&magnitudes);
-    let w_plus: f64 = nonzero
-        .iter()
-        .zip(&ranks)
-        .filter(|(v, _)| **v > 0.0)
-        .map(|(_, r)| r)
-        .sum();
-    let w_minus: f64 = nonzero
-        .iter()
-        .zip(&ranks)
-        .filter(|(v, _)| **v < 0.0)
-        .map(|(_, r)| r)
-        .sum();
+    let w_plus: f64 = nonzero.iter().zip(&ranks).filter(|(v, _)| **v > 0.0).map(|(_, r)| r).sum();
+    let w_minus: f64 = nonzero.iter().zip(&ranks).filter(|(v, _)| **v < 0.0).map(|(_, r)| r).sum();
     // `+ 0.0` turns a rank sum of -0.0 into 0.0, so that reports never print "-0".
     let statistic = w_plus.min(w_minus) + 0.0;
     let has_ties = groups.iter().any(|&t| t > 1);
@@ -151,16 +125,7 @@ pub fn wilcoxon_signed_rank(d: &[f64], params: &WilcoxonParams) -> Result<Wilcox
     } else {
         WilcoxonMethod::Normal
     };
-    let mut result = Wilcoxon {
-        n,
-        n_nonzero: m,
-        w_plus,
-        w_minus,
-        statistic,
-        z: None,
-        p: None,
-        method,
-    };
+    let mut result = Wilcoxon { n, n_nonzero: m, w_plus, w_minus, statistic, z: None, p: None, method };
     if m == 0 {
         return Ok(result);
     }
@@ -228,20 +193,11 @@ mod tests {
     fn method_follows_scipy_auto_rules() {
         let p = WilcoxonParams::default();
         let tied: Vec<f64> = (0..13).map(|i| (i / 2) as f64 + 1.0).collect();
-        assert_eq!(
-            wilcoxon_signed_rank(&tied, &p).unwrap().method,
-            WilcoxonMethod::Permutation
-        );
+        assert_eq!(wilcoxon_signed_rank(&tied, &p).unwrap().method, WilcoxonMethod::Permutation);
         let tied14: Vec<f64> = (0..14).map(|i| (i / 2) as f64 + 1.0).collect();
-        assert_eq!(
-            wilcoxon_signed_rank(&tied14, &p).unwrap().method,
-            WilcoxonMethod::Normal
-        );
+        assert_eq!(wilcoxon_signed_rank(&tied14, &p).unwrap().method, WilcoxonMethod::Normal);
         let distinct: Vec<f64> = (0..50).map(|i| i as f64 + 1.0).collect();
-        assert_eq!(
-            wilcoxon_signed_rank(&distinct, &p).unwrap().method,
-            WilcoxonMethod::Exact
-        );
+        assert_eq!(wilcoxon_signed_rank(&distinct, &p).unwrap().method, WilcoxonMethod::Exact);
         let distinct51: Vec<f64> = (0..51).map(|i| i as f64 + 1.0).collect();
         let r = wilcoxon_signed_rank(&distinct51, &p).unwrap();
         assert_eq!(r.method, WilcoxonMethod::Normal);
@@ -250,37 +206,17 @@ mod tests {
 
     #[test]
     fn all_zero_differences_have_no_p() {
-        let r = wilcoxon_paired(
-            &[1.0, 2.0, 3.0],
-            &[1.0, 2.0, 3.0],
-            &WilcoxonParams::default(),
-        )
-        .unwrap();
+        let r = wilcoxon_paired(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0], &WilcoxonParams::default()).unwrap();
         assert_eq!((r.n, r.n_nonzero, r.statistic, r.p), (3, 0, 0.0, None));
     }
 
     #[test]
     fn bad_input() {
         let p = WilcoxonParams::default();
-        assert!(matches!(
-            wilcoxon_paired(&[1.0], &[1.0, 2.0], &p),
-            Err(StatsError::LengthMismatch { .. })
-        ));
-        assert!(matches!(
-            wilcoxon_signed_rank(&[], &p),
-            Err(StatsError::TooFew { .. })
-        ));
-        assert!(matches!(
-            wilcoxon_signed_rank(&[f64::NAN], &p),
-            Err(StatsError::NonFinite { .. })
-        ));
-        let bad = WilcoxonParams {
-            exact_max_n: 500,
-            ..p
-        };
-        assert!(matches!(
-            wilcoxon_signed_rank(&[1.0], &bad),
-            Err(StatsError::BadParameter { .. })
-        ));
+        assert!(matches!(wilcoxon_paired(&[1.0], &[1.0, 2.0], &p), Err(StatsError::LengthMismatch { .. })));
+        assert!(matches!(wilcoxon_signed_rank(&[], &p), Err(StatsError::TooFew { .. })));
+        assert!(matches!(wilcoxon_signed_rank(&[f64::NAN], &p), Err(StatsError::NonFinite { .. })));
+        let bad = WilcoxonParams { exact_max_n: 500, ..p };
+        assert!(matches!(wilcoxon_signed_rank(&[1.0], &bad), Err(StatsError::BadParameter { .. })));
     }
 }

@@ -19,12 +19,7 @@ pub enum Solid {
     /// A ball.
     Ball { center: Vec3, radius: f32 },
     /// A closed cylinder (lateral surface and both discs).
-    Can {
-        center: Vec3,
-        axis: Vec3,
-        radius: f32,
-        length: f32,
-    },
+    Can { center: Vec3, axis: Vec3, radius: f32, length: f32 },
     /// A box.
     Block(Cuboid),
 }
@@ -44,12 +39,7 @@ impl Solid {
                 let s = disc.sqrt();
                 [-b - s, -b + s].into_iter().find(|t| *t > 1e-6)
             }
-            Solid::Can {
-                center,
-                axis,
-                radius,
-                length,
-            } => {
+            Solid::Can { center, axis, radius, length } => {
                 let a = axis.normalize();
                 let oc = origin - center;
                 let mut best: Option<f32> = None;
@@ -91,11 +81,7 @@ impl Solid {
             }
             Solid::Block(b) => {
                 let o = b.local(origin);
-                let d = Vec3::new(
-                    dir.dot(b.axes[0].get()),
-                    dir.dot(b.axes[1].get()),
-                    dir.dot(b.axes[2].get()),
-                );
+                let d = Vec3::new(dir.dot(b.axes[0].get()), dir.dot(b.axes[1].get()), dir.dot(b.axes[2].get()));
                 let h = Vec3::from_array(b.dims_m) * 0.5;
                 let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
                 for k in 0..3 {
@@ -121,12 +107,7 @@ impl Solid {
     pub fn bounds(&self) -> (Vec3, f32) {
         match *self {
             Solid::Ball { center, radius } => (center, radius),
-            Solid::Can {
-                center,
-                radius,
-                length,
-                ..
-            } => (center, (radius * radius + 0.25 * length * length).sqrt()),
+            Solid::Can { center, radius, length, .. } => (center, (radius * radius + 0.25 * length * length).sqrt()),
             Solid::Block(b) => (b.center_m, 0.5 * Vec3::from_array(b.dims_m).length()),
         }
     }
@@ -158,10 +139,7 @@ impl Default for Sensor {
             quantum_m: 0.001,
             voxel_m: 0.002,
             normal_radius_m: 0.005,
-            crop: (
-                Vec3::new(-0.075, -0.075, 0.115),
-                Vec3::new(0.075, 0.075, 0.365),
-            ),
+            crop: (Vec3::new(-0.075, -0.075, 0.115), Vec3::new(0.075, 0.075, 0.365)),
         }
     }
 }
@@ -221,11 +199,7 @@ pub fn render(solids: &[Solid], target: usize, sensor: &Sensor, rng: &mut Seeded
 pub fn voxelize(points: &[Vec3], voxel_m: f32) -> Vec<Vec3> {
     let mut cells: BTreeMap<(i32, i32, i32), (Vec3, u32)> = BTreeMap::new();
     for p in points {
-        let key = (
-            (p.x / voxel_m).floor() as i32,
-            (p.y / voxel_m).floor() as i32,
-            (p.z / voxel_m).floor() as i32,
-        );
+        let key = ((p.x / voxel_m).floor() as i32, (p.y / voxel_m).floor() as i32, (p.z / voxel_m).floor() as i32);
         let e = cells.entry(key).or_insert((Vec3::ZERO, 0));
         e.0 += *p;
         e.1 += 1;
@@ -237,13 +211,7 @@ pub fn voxelize(points: &[Vec3], voxel_m: f32) -> Vec<Vec3> {
 /// than 4 neighbours.
 pub fn normals(points: &[Vec3], radius_m: f32) -> Vec<Vec3> {
     let cell = radius_m;
-    let key = |p: Vec3| {
-        (
-            (p.x / cell).floor() as i32,
-            (p.y / cell).floor() as i32,
-            (p.z / cell).floor() as i32,
-        )
-    };
+    let key = |p: Vec3| ((p.x / cell).floor() as i32, (p.y / cell).floor() as i32, (p.z / cell).floor() as i32);
     let mut grid: BTreeMap<(i32, i32, i32), Vec<usize>> = BTreeMap::new();
     for (i, p) in points.iter().enumerate() {
         grid.entry(key(*p)).or_default().push(i);
@@ -258,11 +226,7 @@ pub fn normals(points: &[Vec3], radius_m: f32) -> Vec<Vec3> {
                 for dy in -1..=1 {
                     for dz in -1..=1 {
                         if let Some(list) = grid.get(&(kx + dx, ky + dy, kz + dz)) {
-                            nb.extend(
-                                list.iter()
-                                    .map(|&j| points[j])
-                                    .filter(|q| (*q - *p).length_squared() <= r2),
-                            );
+                            nb.extend(list.iter().map(|&j| points[j]).filter(|q| (*q - *p).length_squared() <= r2));
                         }
                     }
                 }
@@ -270,9 +234,7 @@ pub fn normals(points: &[Vec3], radius_m: f32) -> Vec<Vec3> {
             if nb.len() < 4 {
                 return Vec3::NAN;
             }
-            let Some((_, cov)) = covariance_of(nb) else {
-                return Vec3::NAN;
-            };
+            let Some((_, cov)) = covariance_of(nb) else { return Vec3::NAN };
             let n = symmetric_eigen3(cov).vectors[0].as_vec3();
             if n.dot(*p) > 0.0 { -n } else { n }
         })
@@ -298,20 +260,11 @@ pub fn capture(solids: &[Solid], target: usize, sensor: &Sensor, rng: &mut Seede
 
 /// A uniformly random rotation (Shoemake 1992).
 pub fn random_rotation(rng: &mut SeededRng) -> Quat {
-    let (u1, u2, u3) = (
-        rng.uniform() as f32,
-        rng.uniform() as f32,
-        rng.uniform() as f32,
-    );
+    let (u1, u2, u3) = (rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32);
     let tau = std::f32::consts::TAU;
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-    Quat::from_xyzw(
-        a * (tau * u2).sin(),
-        a * (tau * u2).cos(),
-        b * (tau * u3).sin(),
-        b * (tau * u3).cos(),
-    )
-    .normalize()
+    Quat::from_xyzw(a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin(), b * (tau * u3).cos())
+        .normalize()
 }
 
 /// A cuboid from a centre, a rotation and edges (metres).
@@ -340,11 +293,7 @@ pub fn median_p90(values: &[f32]) -> (f32, f32) {
 
 /// A sensor without the crop box (so that random scenes are seen whole) and with `noise_m`.
 pub fn uncropped(noise_m: f32) -> Sensor {
-    Sensor {
-        noise_m,
-        crop: (Vec3::splat(-10.0), Vec3::splat(10.0)),
-        ..Sensor::default()
-    }
+    Sensor { noise_m, crop: (Vec3::splat(-10.0), Vec3::splat(10.0)), ..Sensor::default() }
 }
 
 /// A point `distance_m` from the camera in a random direction within `half_angle_rad` of the
@@ -371,19 +320,13 @@ pub fn random_axis_away_from(rng: &mut SeededRng, dir: Vec3, min_angle_rad: f32)
 
 /// Proptest cases: `PROPTEST_CASES` when set (for long runs), else `default`.
 pub fn proptest_cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
+    std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
 
 /// The points (metres, NaN = no point) of the PCD or PLY file `data/<rel>` of the repository,
 /// read with the project's reader (`dorsal_drivers::formats::read_cloud`).
 pub fn repo_cloud(rel: &str) -> Vec<Vec3> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("data")
-        .join(rel);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("data").join(rel);
     match dorsal_drivers::formats::read_cloud(&path) {
         Ok(file) => file.cloud.points_m,
         Err(e) => panic!("{}: {e}", path.display()),

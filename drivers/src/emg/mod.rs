@@ -61,17 +61,11 @@ pub struct EmgActivation {
 
 impl EmgActivation {
     /// Both muscles relaxed.
-    pub const REST: Self = Self {
-        flexor: 0.0,
-        extensor: 0.0,
-    };
+    pub const REST: Self = Self { flexor: 0.0, extensor: 0.0 };
 
     /// From two levels, each clamped to `[0, 1]` (NaN = 0).
     pub fn new(flexor: f32, extensor: f32) -> Self {
-        Self {
-            flexor: unit(flexor),
-            extensor: unit(extensor),
-        }
+        Self { flexor: unit(flexor), extensor: unit(extensor) }
     }
 
     /// Only `channel` active at `level`.
@@ -102,19 +96,12 @@ impl EmgActivation {
 
     /// Per-channel maximum of two activations.
     pub fn max(self, other: Self) -> Self {
-        Self {
-            flexor: self.flexor.max(other.flexor),
-            extensor: self.extensor.max(other.extensor),
-        }
+        Self { flexor: self.flexor.max(other.flexor), extensor: self.extensor.max(other.extensor) }
     }
 }
 
 pub(crate) fn unit(v: f32) -> f32 {
-    if v.is_finite() {
-        v.clamp(0.0, 1.0)
-    } else {
-        0.0
-    }
+    if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 }
 }
 
 /// A rejected EMG parameter or script.
@@ -146,13 +133,5 @@ pub(crate) fn check_param(
     ok: bool,
     reason: &'static str,
 ) -> Result<(), EmgError> {
-    if ok && value.is_finite() {
-        Ok(())
-    } else {
-        Err(EmgError::BadParameter {
-            field,
-            value,
-            reason,
-        })
-    }
+    if ok && value.is_finite() { Ok(()) } else { Err(EmgError::BadParameter { field, value, reason }) }
 }

@@ -27,9 +27,7 @@ use std::collections::VecDeque;
 use dorsal_core::rng::SeededRng;
 use serde::{Deserialize, Serialize};
 
-use super::{
-    CALIBRATION_SECS, EMG_USED_CHANNELS, EmgActivation, EmgChannel, EmgError, check_param,
-};
+use super::{CALIBRATION_SECS, EMG_USED_CHANNELS, EmgActivation, EmgChannel, EmgError, check_param};
 use crate::hand::wire::EMG_MAX_COUNT;
 
 /// Mean of the absolute value of a standard normal deviate, `sqrt(2 / pi)`.
@@ -102,41 +100,16 @@ impl EmgSimParams {
             "must divide the internal rate",
         )?;
         let w = self.envelope_window_secs;
-        check_param(
-            "envelope_window_secs",
-            w,
-            w * fs >= 1.0,
-            "must span at least one internal sample",
-        )?;
+        check_param("envelope_window_secs", w, w * fs >= 1.0, "must span at least one internal sample")?;
         let fc = self.shaping_centre_hz;
-        check_param(
-            "shaping_centre_hz",
-            fc,
-            fc > 0.0 && fc < fs / 2.0,
-            "must lie between 0 and Nyquist",
-        )?;
-        check_param(
-            "shaping_q",
-            self.shaping_q,
-            self.shaping_q > 0.0,
-            "must be positive",
-        )?;
+        check_param("shaping_centre_hz", fc, fc > 0.0 && fc < fs / 2.0, "must lie between 0 and Nyquist")?;
+        check_param("shaping_q", self.shaping_q, self.shaping_q > 0.0, "must be positive")?;
         let c = f64::from(self.crosstalk);
-        check_param(
-            "crosstalk",
-            c,
-            (0.0..=1.0).contains(&c),
-            "must lie in [0, 1]",
-        )?;
+        check_param("crosstalk", c, (0.0..=1.0).contains(&c), "must lie in [0, 1]")?;
         let b = f64::from(self.rest_noise);
         check_param("rest_noise", b, b >= 0.0, "must not be negative")?;
         let full = f64::from(self.full_activation_counts);
-        check_param(
-            "full_activation_counts",
-            full,
-            full > 0.0,
-            "must be positive",
-        )?;
+        check_param("full_activation_counts", full, full > 0.0, "must be positive")?;
         for g in self.gain {
             check_param("gain", f64::from(g), g >= 0.0, "must not be negative")?;
         }
@@ -178,11 +151,7 @@ impl Biquad {
 
     /// Noise gain: `sqrt(sum h[n]^2)` of the impulse response, summed until it has decayed.
     fn noise_gain(&self) -> f64 {
-        let mut probe = Self {
-            x: [0.0; 2],
-            y: [0.0; 2],
-            ..*self
-        };
+        let mut probe = Self { x: [0.0; 2], y: [0.0; 2], ..*self };
         let mut energy = 0.0;
         let mut input = 1.0;
         // The band-pass poles have radius sqrt(a2) < 1; the tail below 1e-12 of the peak adds
@@ -225,28 +194,12 @@ impl EmgSimulator {
     /// at rest for one window, so the first sample already reads the resting baseline.
     pub fn new(params: EmgSimParams, rng: SeededRng) -> Result<Self, EmgError> {
         params.validate()?;
-        let shaping = Biquad::band_pass(
-            params.shaping_centre_hz,
-            params.shaping_q,
-            params.internal_rate_hz,
-        );
+        let shaping = Biquad::band_pass(params.shaping_centre_hz, params.shaping_q, params.internal_rate_hz);
         let shaping_gain = shaping.noise_gain();
-        check_param(
-            "shaping filter noise gain",
-            shaping_gain,
-            shaping_gain > 0.0,
-            "must be positive",
-        )?;
-        let window_len = (params.envelope_window_secs * params.internal_rate_hz)
-            .round()
-            .max(1.0) as usize;
-        let internal_per_output = (params.internal_rate_hz / params.output_rate_hz)
-            .round()
-            .max(1.0) as usize;
-        let chain = Chain {
-            shaping,
-            window: VecDeque::with_capacity(window_len + 1),
-        };
+        check_param("shaping filter noise gain", shaping_gain, shaping_gain > 0.0, "must be positive")?;
+        let window_len = (params.envelope_window_secs * params.internal_rate_hz).round().max(1.0) as usize;
+        let internal_per_output = (params.internal_rate_hz / params.output_rate_hz).round().max(1.0) as usize;
+        let chain = Chain { shaping, window: VecDeque::with_capacity(window_len + 1) };
         let mut sim = Self {
             params,
             rng,

@@ -31,31 +31,19 @@ pub struct Segment {
 impl Segment {
     /// A segment holding `activation` over `[t_start_secs, t_end_secs]`.
     pub fn new(t_start_secs: f64, t_end_secs: f64, activation: EmgActivation) -> Self {
-        Self {
-            t_start_secs,
-            t_end_secs,
-            activation,
-        }
+        Self { t_start_secs, t_end_secs, activation }
     }
 
     /// A wrist extension at `level` starting at `t_secs` for `duration_secs` (the takeover
     /// gesture, and "open" in direct control).
     pub fn extension_burst(t_secs: f64, duration_secs: f64, level: f32) -> Self {
-        Self::new(
-            t_secs,
-            t_secs + duration_secs,
-            EmgActivation::new(0.0, level),
-        )
+        Self::new(t_secs, t_secs + duration_secs, EmgActivation::new(0.0, level))
     }
 
     /// A wrist flexion at `level` starting at `t_secs` for `duration_secs` ("close" in direct
     /// control).
     pub fn flexion(t_secs: f64, duration_secs: f64, level: f32) -> Self {
-        Self::new(
-            t_secs,
-            t_secs + duration_secs,
-            EmgActivation::new(level, 0.0),
-        )
+        Self::new(t_secs, t_secs + duration_secs, EmgActivation::new(level, 0.0))
     }
 
     /// Both muscles at [`CO_CONTRACTION_LEVEL`] starting at `t_secs` for `duration_secs` (robin's
@@ -82,10 +70,7 @@ impl Segment {
         } else {
             1.0
         } as f32;
-        EmgActivation::new(
-            self.activation.flexor * shape,
-            self.activation.extensor * shape,
-        )
+        EmgActivation::new(self.activation.flexor * shape, self.activation.extensor * shape)
     }
 }
 
@@ -116,31 +101,17 @@ impl ScriptedUser {
     /// A script; every segment must have finite times with start before end and activations in
     /// `[0, 1]`.
     pub fn new(params: ScriptedUserParams, segments: Vec<Segment>) -> Result<Self, EmgError> {
-        check_param(
-            "ramp_secs",
-            params.ramp_secs,
-            params.ramp_secs >= 0.0,
-            "must not be negative",
-        )?;
+        check_param("ramp_secs", params.ramp_secs, params.ramp_secs >= 0.0, "must not be negative")?;
         for (index, s) in segments.iter().enumerate() {
             if !(s.t_start_secs.is_finite() && s.t_end_secs.is_finite()) {
-                return Err(EmgError::BadSegment {
-                    index,
-                    reason: "times must be finite",
-                });
+                return Err(EmgError::BadSegment { index, reason: "times must be finite" });
             }
             if s.t_end_secs <= s.t_start_secs {
-                return Err(EmgError::BadSegment {
-                    index,
-                    reason: "end must come after start",
-                });
+                return Err(EmgError::BadSegment { index, reason: "end must come after start" });
             }
             let levels = s.activation.as_array();
             if !levels.iter().all(|v| (0.0..=1.0).contains(v)) {
-                return Err(EmgError::BadSegment {
-                    index,
-                    reason: "activations must lie in [0, 1]",
-                });
+                return Err(EmgError::BadSegment { index, reason: "activations must lie in [0, 1]" });
             }
         }
         Ok(Self { params, segments })
@@ -153,10 +124,7 @@ impl ScriptedUser {
 
     /// The end of the last segment, seconds (0 for an empty script).
     pub fn end_secs(&self) -> f64 {
-        self.segments
-            .iter()
-            .map(|s| s.t_end_secs)
-            .fold(0.0, f64::max)
+        self.segments.iter().map(|s| s.t_end_secs).fold(0.0, f64::max)
     }
 
     /// The activation at time `t`.
@@ -194,11 +162,7 @@ pub struct KeyDriveParams {
 
 impl Default for KeyDriveParams {
     fn default() -> Self {
-        Self {
-            level: 0.6,
-            co_contraction_level: CO_CONTRACTION_LEVEL,
-            ramp_secs: 0.15,
-        }
+        Self { level: 0.6, co_contraction_level: CO_CONTRACTION_LEVEL, ramp_secs: 0.15 }
     }
 }
 
@@ -216,19 +180,10 @@ impl KeyDrive {
         let l = f64::from(params.level);
         check_param("level", l, (0.0..=1.0).contains(&l), "must lie in [0, 1]")?;
         let c = f64::from(params.co_contraction_level);
-        check_param(
-            "co_contraction_level",
-            c,
-            (0.0..=1.0).contains(&c),
-            "must lie in [0, 1]",
-        )?;
+        check_param("co_contraction_level", c, (0.0..=1.0).contains(&c), "must lie in [0, 1]")?;
         let r = f64::from(params.ramp_secs);
         check_param("ramp_secs", r, r >= 0.0, "must not be negative")?;
-        Ok(Self {
-            params,
-            current: EmgActivation::REST,
-            last: None,
-        })
+        Ok(Self { params, current: EmgActivation::REST, last: None })
     }
 
     /// The target activation for a set of held keys.
@@ -248,11 +203,7 @@ impl KeyDrive {
         let target = self.target(keys);
         let dt = self.last.map_or(0.0, |t| now.secs_since(t).max(0.0)) as f32;
         self.last = Some(now);
-        let step = if self.params.ramp_secs > 0.0 {
-            dt / self.params.ramp_secs
-        } else {
-            f32::INFINITY
-        };
+        let step = if self.params.ramp_secs > 0.0 { dt / self.params.ramp_secs } else { f32::INFINITY };
         let towards = |c: f32, t: f32| unit(c + (t - c).clamp(-step, step));
         self.current = EmgActivation {
             flexor: towards(self.current.flexor, target.flexor),

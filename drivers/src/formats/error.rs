@@ -125,9 +125,7 @@ pub enum FormatError {
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum EncodeError {
     /// An extra field has the wrong number of values.
-    #[error(
-        "extra field {name:?} has {got} values but {points} points x COUNT {count} = {expected}"
-    )]
+    #[error("extra field {name:?} has {got} values but {points} points x COUNT {count} = {expected}")]
     ExtraLength {
         /// Field name.
         name: String,
@@ -156,9 +154,7 @@ pub enum EncodeError {
         name: String,
     },
     /// A stored bit pattern does not fit the field's scalar size.
-    #[error(
-        "extra field {name:?}: value {index} has bits {bits:#x}, wider than its {size_bytes} byte(s)"
-    )]
+    #[error("extra field {name:?}: value {index} has bits {bits:#x}, wider than its {size_bytes} byte(s)")]
     ValueTooWide {
         /// Field name.
         name: String,

@@ -75,9 +75,7 @@ const NO_POSITION: usize = usize::MAX;
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum LzfError {
     /// A literal run announces more bytes than the stream still has.
-    #[error(
-        "literal run at stream offset {offset} needs {needed} bytes but only {available} remain"
-    )]
+    #[error("literal run at stream offset {offset} needs {needed} bytes but only {available} remain")]
     TruncatedLiteral {
         /// Offset of the control byte.
         offset: usize,
@@ -223,13 +221,8 @@ pub fn compress(input: &[u8]) -> Vec<u8> {
                 break;
             }
             if read3(input, candidate) == v {
-                let len = MIN_MATCH
-                    + common_prefix(
-                        input,
-                        candidate + MIN_MATCH,
-                        i + MIN_MATCH,
-                        max_len - MIN_MATCH,
-                    );
+                let len =
+                    MIN_MATCH + common_prefix(input, candidate + MIN_MATCH, i + MIN_MATCH, max_len - MIN_MATCH);
                 if best.is_none_or(|(l, _)| len > l) {
                     best = Some((len, candidate));
                 }
@@ -247,9 +240,7 @@ pub fn compress(input: &[u8]) -> Vec<u8> {
         push_literals(&mut out, &input[literal_start..i]);
         push_reference(&mut out, len, i - from);
         let end = i + len;
-        for j in (i + 1).max(end.saturating_sub(HASHED_AT_MATCH_END))
-            ..end.min(n.saturating_sub(MIN_MATCH - 1))
-        {
+        for j in (i + 1).max(end.saturating_sub(HASHED_AT_MATCH_END))..end.min(n.saturating_sub(MIN_MATCH - 1)) {
             enter(&mut head, &mut older, j);
         }
         i = end;
@@ -275,10 +266,9 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
             let needed = usize::from(ctrl) + 1;
             // Fast path away from both ends: copy a whole 32-byte block; the bytes past `needed`
             // are overwritten by the tokens that follow (checked at the end: `op == expected_len`).
-            if let (Some(run), Some(target)) = (
-                input.get(ip..ip + MAX_LITERAL),
-                out.get_mut(op..op + MAX_LITERAL),
-            ) {
+            if let (Some(run), Some(target)) =
+                (input.get(ip..ip + MAX_LITERAL), out.get_mut(op..op + MAX_LITERAL))
+            {
                 target.copy_from_slice(run);
                 ip += needed;
                 op += needed;
@@ -287,17 +277,10 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
             let available = input.len() - ip;
             let run = input
                 .get(ip..ip + needed)
-                .ok_or(LzfError::TruncatedLiteral {
-                    offset,
-                    needed,
-                    available,
-                })?;
+                .ok_or(LzfError::TruncatedLiteral { offset, needed, available })?;
             let target = out
                 .get_mut(op..op + needed)
-                .ok_or(LzfError::OutputOverflow {
-                    offset,
-                    expected: expected_len,
-                })?;
+                .ok_or(LzfError::OutputOverflow { offset, expected: expected_len })?;
             target.copy_from_slice(run);
             ip += needed;
             op += needed;
@@ -305,30 +288,19 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
         }
         let mut len = usize::from(ctrl >> 5);
         if len == 7 {
-            let extra = input
-                .get(ip)
-                .ok_or(LzfError::TruncatedReference { offset })?;
+            let extra = input.get(ip).ok_or(LzfError::TruncatedReference { offset })?;
             len += usize::from(*extra);
             ip += 1;
         }
-        let low = input
-            .get(ip)
-            .ok_or(LzfError::TruncatedReference { offset })?;
+        let low = input.get(ip).ok_or(LzfError::TruncatedReference { offset })?;
         ip += 1;
         let distance = (usize::from(ctrl & 0x1f) << 8 | usize::from(*low)) + 1;
         len += 2;
         if distance > op {
-            return Err(LzfError::ReferenceBeforeStart {
-                offset,
-                distance,
-                produced: op,
-            });
+            return Err(LzfError::ReferenceBeforeStart { offset, distance, produced: op });
         }
         if op + len > expected_len {
-            return Err(LzfError::OutputOverflow {
-                offset,
-                expected: expected_len,
-            });
+            return Err(LzfError::OutputOverflow { offset, expected: expected_len });
         }
         // In range: `start + distance == op` and `op + len <= out.len()`.
         let start = op - distance;
@@ -351,11 +323,7 @@ pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, LzfError
         op += len;
     }
     if op != expected_len {
-        return Err(LzfError::OutputShort {
-            offset: input.len(),
-            produced: op,
-            expected: expected_len,
-        });
+        return Err(LzfError::OutputShort { offset: input.len(), produced: op, expected: expected_len });
     }
     Ok(out)
 }
@@ -368,19 +336,9 @@ mod tests {
     fn periodic_data_whose_prefix_recurs_within_the_period_still_packs() {
         // The case proptest found: the pattern's first three bytes recur three bytes in, so the
         // newest position with that prefix is in the wrong phase.
-        let data: Vec<u8> = [2u8, 0, 3, 2, 0, 3, 3, 3, 3]
-            .iter()
-            .copied()
-            .cycle()
-            .take(9 * 112)
-            .collect();
+        let data: Vec<u8> = [2u8, 0, 3, 2, 0, 3, 3, 3, 3].iter().copied().cycle().take(9 * 112).collect();
         let packed = compress(&data);
-        assert!(
-            packed.len() * 2 < data.len(),
-            "{} -> {}",
-            data.len(),
-            packed.len()
-        );
+        assert!(packed.len() * 2 < data.len(), "{} -> {}", data.len(), packed.len());
         assert_eq!(decompress(&packed, data.len()).unwrap(), data);
     }
 
@@ -412,40 +370,16 @@ mod tests {
     fn errors_name_the_offset() {
         assert_eq!(
             decompress(&[5, 1, 2], 6),
-            Err(LzfError::TruncatedLiteral {
-                offset: 0,
-                needed: 6,
-                available: 2
-            })
+            Err(LzfError::TruncatedLiteral { offset: 0, needed: 6, available: 2 })
         );
-        assert_eq!(
-            decompress(&[0, 1, 0xe0], 50),
-            Err(LzfError::TruncatedReference { offset: 2 })
-        );
-        assert_eq!(
-            decompress(&[1, 1, 2], 1),
-            Err(LzfError::OutputOverflow {
-                offset: 0,
-                expected: 1
-            })
-        );
+        assert_eq!(decompress(&[0, 1, 0xe0], 50), Err(LzfError::TruncatedReference { offset: 2 }));
+        assert_eq!(decompress(&[1, 1, 2], 1), Err(LzfError::OutputOverflow { offset: 0, expected: 1 }));
         assert_eq!(
             decompress(&[1, 1, 2], 3),
-            Err(LzfError::OutputShort {
-                offset: 3,
-                produced: 2,
-                expected: 3
-            })
+            Err(LzfError::OutputShort { offset: 3, produced: 2, expected: 3 })
         );
         let e = decompress(&[0, 1, 0x20, 5], 10).unwrap_err();
-        assert_eq!(
-            e,
-            LzfError::ReferenceBeforeStart {
-                offset: 2,
-                distance: 6,
-                produced: 1
-            }
-        );
+        assert_eq!(e, LzfError::ReferenceBeforeStart { offset: 2, distance: 6, produced: 1 });
         assert!(e.to_string().contains("offset 2"), "{e}");
     }
 }

@@ -64,9 +64,7 @@ const MAX_EXCERPT: usize = 40;
 
 /// Output buffer size for `points` ASCII lines of `values_per_point` values.
 fn ascii_capacity(points: usize, values_per_point: usize) -> usize {
-    points
-        .saturating_mul(values_per_point)
-        .saturating_mul(TYPICAL_ASCII_BYTES_PER_VALUE)
+    points.saturating_mul(values_per_point).saturating_mul(TYPICAL_ASCII_BYTES_PER_VALUE)
 }
 
 /// Appends one ASCII line for point `index`: x y z, then every extra field's values, each
@@ -123,63 +121,30 @@ pub struct ScalarType {
 
 impl ScalarType {
     /// 8-bit unsigned (PCD `U 1`, PLY `uchar`).
-    pub const U8: Self = Self {
-        kind: ScalarKind::Unsigned,
-        size_bytes: 1,
-    };
+    pub const U8: Self = Self { kind: ScalarKind::Unsigned, size_bytes: 1 };
     /// 16-bit unsigned (PCD `U 2`, PLY `ushort`).
-    pub const U16: Self = Self {
-        kind: ScalarKind::Unsigned,
-        size_bytes: 2,
-    };
+    pub const U16: Self = Self { kind: ScalarKind::Unsigned, size_bytes: 2 };
     /// 32-bit unsigned (PCD `U 4`, PLY `uint`).
-    pub const U32: Self = Self {
-        kind: ScalarKind::Unsigned,
-        size_bytes: 4,
-    };
+    pub const U32: Self = Self { kind: ScalarKind::Unsigned, size_bytes: 4 };
     /// 64-bit unsigned (PCD `U 8`; PLY has none).
-    pub const U64: Self = Self {
-        kind: ScalarKind::Unsigned,
-        size_bytes: 8,
-    };
+    pub const U64: Self = Self { kind: ScalarKind::Unsigned, size_bytes: 8 };
     /// 8-bit signed (PCD `I 1`, PLY `char`).
-    pub const I8: Self = Self {
-        kind: ScalarKind::Signed,
-        size_bytes: 1,
-    };
+    pub const I8: Self = Self { kind: ScalarKind::Signed, size_bytes: 1 };
     /// 16-bit signed (PCD `I 2`, PLY `short`).
-    pub const I16: Self = Self {
-        kind: ScalarKind::Signed,
-        size_bytes: 2,
-    };
+    pub const I16: Self = Self { kind: ScalarKind::Signed, size_bytes: 2 };
     /// 32-bit signed (PCD `I 4`, PLY `int`).
-    pub const I32: Self = Self {
-        kind: ScalarKind::Signed,
-        size_bytes: 4,
-    };
+    pub const I32: Self = Self { kind: ScalarKind::Signed, size_bytes: 4 };
     /// 64-bit signed (PCD `I 8`; PLY has none).
-    pub const I64: Self = Self {
-        kind: ScalarKind::Signed,
-        size_bytes: 8,
-    };
+    pub const I64: Self = Self { kind: ScalarKind::Signed, size_bytes: 8 };
     /// 32-bit float (PCD `F 4`, PLY `float`).
-    pub const F32: Self = Self {
-        kind: ScalarKind::Float,
-        size_bytes: 4,
-    };
+    pub const F32: Self = Self { kind: ScalarKind::Float, size_bytes: 4 };
     /// 64-bit float (PCD `F 8`, PLY `double`).
-    pub const F64: Self = Self {
-        kind: ScalarKind::Float,
-        size_bytes: 8,
-    };
+    pub const F64: Self = Self { kind: ScalarKind::Float, size_bytes: 8 };
 
     /// A scalar type; `None` unless `size_bytes` is 1, 2, 4 or 8. (`Float` of 1 or 2 bytes is
     /// accepted and kept as raw bits; it has no numeric value here.)
     pub fn new(kind: ScalarKind, size_bytes: usize) -> Option<Self> {
-        matches!(size_bytes, 1 | 2 | 4 | 8).then_some(Self {
-            kind,
-            size_bytes: size_bytes as u8,
-        })
+        matches!(size_bytes, 1 | 2 | 4 | 8).then_some(Self { kind, size_bytes: size_bytes as u8 })
     }
 
     /// Unsigned, signed or float.
@@ -203,11 +168,7 @@ impl ScalarType {
 
     /// Mask of the bits a value of this size may use.
     fn mask(self) -> u64 {
-        if self.size_bytes >= 8 {
-            u64::MAX
-        } else {
-            (1u64 << (8 * u32::from(self.size_bytes))) - 1
-        }
+        if self.size_bytes >= 8 { u64::MAX } else { (1u64 << (8 * u32::from(self.size_bytes))) - 1 }
     }
 
     /// True when `bits` fits in this size (no bits above `8 * size_bytes`).
@@ -232,27 +193,15 @@ impl ScalarType {
     fn decode(self, bytes: &[u8], big_endian: bool) -> u64 {
         let value = match self.size_bytes {
             1 => bytes.first().map(|&b| u64::from(b)),
-            2 => <[u8; 2]>::try_from(bytes).ok().map(|a| {
-                u64::from(if big_endian {
-                    u16::from_be_bytes(a)
-                } else {
-                    u16::from_le_bytes(a)
-                })
-            }),
-            4 => <[u8; 4]>::try_from(bytes).ok().map(|a| {
-                u64::from(if big_endian {
-                    u32::from_be_bytes(a)
-                } else {
-                    u32::from_le_bytes(a)
-                })
-            }),
-            _ => <[u8; 8]>::try_from(bytes).ok().map(|a| {
-                if big_endian {
-                    u64::from_be_bytes(a)
-                } else {
-                    u64::from_le_bytes(a)
-                }
-            }),
+            2 => <[u8; 2]>::try_from(bytes)
+                .ok()
+                .map(|a| u64::from(if big_endian { u16::from_be_bytes(a) } else { u16::from_le_bytes(a) })),
+            4 => <[u8; 4]>::try_from(bytes)
+                .ok()
+                .map(|a| u64::from(if big_endian { u32::from_be_bytes(a) } else { u32::from_le_bytes(a) })),
+            _ => <[u8; 8]>::try_from(bytes)
+                .ok()
+                .map(|a| if big_endian { u64::from_be_bytes(a) } else { u64::from_le_bytes(a) }),
         };
         value.unwrap_or(0)
     }
@@ -306,13 +255,7 @@ impl ScalarType {
 
 impl std::fmt::Display for ScalarType {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}{} ({}-bit ",
-            self.pcd_letter(),
-            self.size_bytes,
-            8 * u32::from(self.size_bytes)
-        )?;
+        write!(f, "{}{} ({}-bit ", self.pcd_letter(), self.size_bytes, 8 * u32::from(self.size_bytes))?;
         f.write_str(match self.kind {
             ScalarKind::Unsigned => "unsigned)",
             ScalarKind::Signed => "signed)",
@@ -377,34 +320,19 @@ impl ExtraField {
     /// A single-element `F 4` field from f32 values.
     pub fn from_f32(name: &str, values: &[f32]) -> Self {
         let bits = values.iter().map(|v| u64::from(v.to_bits())).collect();
-        Self {
-            name: name.to_owned(),
-            scalar: ScalarType::F32,
-            count: 1,
-            bits,
-        }
+        Self { name: name.to_owned(), scalar: ScalarType::F32, count: 1, bits }
     }
 
     /// A single-element `F 8` field from f64 values.
     pub fn from_f64(name: &str, values: &[f64]) -> Self {
         let bits = values.iter().map(|v| v.to_bits()).collect();
-        Self {
-            name: name.to_owned(),
-            scalar: ScalarType::F64,
-            count: 1,
-            bits,
-        }
+        Self { name: name.to_owned(), scalar: ScalarType::F64, count: 1, bits }
     }
 
     /// A single-element `U 4` field from u32 values (e.g. PCL's packed `rgba`).
     pub fn from_u32(name: &str, values: &[u32]) -> Self {
         let bits = values.iter().map(|&v| u64::from(v)).collect();
-        Self {
-            name: name.to_owned(),
-            scalar: ScalarType::U32,
-            count: 1,
-            bits,
-        }
+        Self { name: name.to_owned(), scalar: ScalarType::U32, count: 1, bits }
     }
 
     /// Number of points the values cover (`bits.len() / count`; 0 when `count` is 0).
@@ -441,14 +369,9 @@ impl ExtraField {
         if self.count == 0 {
             return Err(EncodeError::ZeroCount { name: name.clone() });
         }
-        let expected = points
-            .checked_mul(self.count)
-            .ok_or_else(|| EncodeError::TooLarge {
-                problem: format!(
-                    "extra field {name:?}: {points} points x COUNT {} overflows",
-                    self.count
-                ),
-            })?;
+        let expected = points.checked_mul(self.count).ok_or_else(|| EncodeError::TooLarge {
+            problem: format!("extra field {name:?}: {points} points x COUNT {} overflows", self.count),
+        })?;
         if self.bits.len() != expected {
             return Err(EncodeError::ExtraLength {
                 name: name.clone(),
@@ -458,12 +381,7 @@ impl ExtraField {
                 expected,
             });
         }
-        if let Some((index, &bits)) = self
-            .bits
-            .iter()
-            .enumerate()
-            .find(|&(_, &b)| !self.scalar.holds(b))
-        {
+        if let Some((index, &bits)) = self.bits.iter().enumerate().find(|&(_, &b)| !self.scalar.holds(b)) {
             return Err(EncodeError::ValueTooWide {
                 name: name.clone(),
                 index,
@@ -480,10 +398,7 @@ fn validate_extras(extras: &[ExtraField], points: usize) -> Result<(), EncodeErr
     for (i, field) in extras.iter().enumerate() {
         field.validate(points)?;
         if extras[..i].iter().any(|f| f.name == field.name) {
-            return Err(EncodeError::BadName {
-                name: field.name.clone(),
-                problem: "appears twice".to_owned(),
-            });
+            return Err(EncodeError::BadName { name: field.name.clone(), problem: "appears twice".to_owned() });
         }
     }
     Ok(())
@@ -491,17 +406,11 @@ fn validate_extras(extras: &[ExtraField], points: usize) -> Result<(), EncodeErr
 
 /// Reads a `.pcd` or `.ply` file, chosen by the extension (case-insensitive).
 pub fn read_cloud(path: &Path) -> Result<CloudFile, FormatError> {
-    let extension = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
+    let extension = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     match extension.as_str() {
         "pcd" => read_pcd(path),
         "ply" => read_ply(path),
-        _ => Err(FormatError::UnknownExtension {
-            file: path.display().to_string(),
-            extension,
-        }),
+        _ => Err(FormatError::UnknownExtension { file: path.display().to_string(), extension }),
     }
 }
 
@@ -537,11 +446,7 @@ fn next_line(bytes: &[u8], start: usize) -> Option<(&[u8], usize)> {
 /// A short quoted excerpt of possibly binary text, for error messages.
 fn excerpt(bytes: &[u8]) -> String {
     let text = String::from_utf8_lossy(&bytes[..bytes.len().min(MAX_EXCERPT)]).into_owned();
-    if bytes.len() > MAX_EXCERPT {
-        format!("{text:?}...")
-    } else {
-        format!("{text:?}")
-    }
+    if bytes.len() > MAX_EXCERPT { format!("{text:?}...") } else { format!("{text:?}") }
 }
 
 #[cfg(test)]
@@ -558,11 +463,7 @@ mod tests {
             (ScalarType::U64, "18446744073709551615", u64::MAX),
             (ScalarType::F32, "0.1", u64::from(0.1f32.to_bits())),
             (ScalarType::F64, "-2.5", (-2.5f64).to_bits()),
-            (
-                ScalarType::new(ScalarKind::Float, 2).unwrap(),
-                "15360",
-                15360,
-            ),
+            (ScalarType::new(ScalarKind::Float, 2).unwrap(), "15360", 15360),
         ];
         for (scalar, text, bits) in cases {
             assert_eq!(scalar.parse_ascii(text), Some(bits), "{scalar} {text}");
@@ -580,16 +481,7 @@ mod tests {
 
     #[test]
     fn float_text_round_trips_extremes() {
-        for v in [
-            f32::MIN_POSITIVE,
-            1e-30,
-            f32::MAX,
-            -0.0,
-            1e-5,
-            123_456.79,
-            1.0 / 3.0,
-            f32::from_bits(1),
-        ] {
+        for v in [f32::MIN_POSITIVE, 1e-30, f32::MAX, -0.0, 1e-5, 123_456.79, 1.0 / 3.0, f32::from_bits(1)] {
             let mut s = String::new();
             push_f32(&mut s, v);
             assert_eq!(s.parse::<f32>().unwrap().to_bits(), v.to_bits(), "{s}");

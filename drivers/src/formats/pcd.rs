@@ -56,9 +56,8 @@ use glam::Vec3;
 
 use super::error::{EncodeError, FormatError};
 use super::{
-    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType,
-    WRITER_COMMENT, ascii_capacity, excerpt, lzf, next_line, push_ascii_row, read_file,
-    validate_extras, write_file,
+    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
+    ascii_capacity, excerpt, push_ascii_row, lzf, next_line, read_file, validate_extras, write_file,
 };
 
 /// How the point data of a PCD file is stored (the `DATA` line).
@@ -144,11 +143,7 @@ struct RawHeader<'a> {
 
 /// A header-field error.
 fn header_err(file: &str, field: &str, problem: impl Into<String>) -> FormatError {
-    FormatError::Header {
-        file: file.to_owned(),
-        field: field.to_owned(),
-        problem: problem.into(),
-    }
+    FormatError::Header { file: file.to_owned(), field: field.to_owned(), problem: problem.into() }
 }
 
 /// Parses a non-negative integer header value.
@@ -160,11 +155,7 @@ fn parse_integer<T: std::str::FromStr + std::fmt::Display>(
 ) -> Result<T, FormatError> {
     token.parse::<T>().map_err(|_| {
         if token.parse::<f64>().is_ok() {
-            header_err(
-                file,
-                field,
-                format!("{token:?} is not a whole number from 0 to {max}"),
-            )
+            header_err(file, field, format!("{token:?} is not a whole number from 0 to {max}"))
         } else {
             header_err(file, field, format!("{token:?} is not a number"))
         }
@@ -175,11 +166,7 @@ fn parse_integer<T: std::str::FromStr + std::fmt::Display>(
 fn single<'a>(file: &str, field: &str, values: &[&'a str]) -> Result<&'a str, FormatError> {
     match values {
         [v] => Ok(v),
-        _ => Err(header_err(
-            file,
-            field,
-            format!("expected 1 value, found {}", values.len()),
-        )),
+        _ => Err(header_err(file, field, format!("expected 1 value, found {}", values.len()))),
     }
 }
 
@@ -201,35 +188,19 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
     let encoding = loop {
         let Some((line, next)) = next_line(bytes, pos) else {
             return Err(if seen_keyword {
-                header_err(
-                    file,
-                    "DATA",
-                    "missing (the header ends without a DATA line)",
-                )
+                header_err(file, "DATA", "missing (the header ends without a DATA line)")
             } else {
-                FormatError::NotThisFormat {
-                    file: file.to_owned(),
-                    format: "PCD",
-                    problem: "no header".into(),
-                }
+                FormatError::NotThisFormat { file: file.to_owned(), format: "PCD", problem: "no header".into() }
             });
         };
         pos = next;
         line_no += 1;
         let Ok(text) = std::str::from_utf8(line) else {
             return Err(if seen_keyword {
-                header_err(
-                    file,
-                    &format!("line {line_no}"),
-                    format!("not text: {}", excerpt(line)),
-                )
+                header_err(file, &format!("line {line_no}"), format!("not text: {}", excerpt(line)))
             } else {
                 let problem = format!("header line {line_no} is not text: {}", excerpt(line));
-                FormatError::NotThisFormat {
-                    file: file.to_owned(),
-                    format: "PCD",
-                    problem,
-                }
+                FormatError::NotThisFormat { file: file.to_owned(), format: "PCD", problem }
             });
         };
         let text = text.trim();
@@ -243,11 +214,7 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
             "VERSION" => {
                 let v = single(file, keyword, &values)?;
                 if !ACCEPTED_VERSIONS.contains(&v) {
-                    return Err(header_err(
-                        file,
-                        keyword,
-                        format!("{v:?} is not a supported version (0.5 to 0.7)"),
-                    ));
+                    return Err(header_err(file, keyword, format!("{v:?} is not a supported version (0.5 to 0.7)")));
                 }
                 set_once(file, keyword, &mut raw.version, ())?;
             }
@@ -269,18 +236,10 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
             }
             "VIEWPOINT" => {
                 if values.len() != 7 {
-                    return Err(header_err(
-                        file,
-                        keyword,
-                        format!("expected 7 numbers, found {}", values.len()),
-                    ));
+                    return Err(header_err(file, keyword, format!("expected 7 numbers, found {}", values.len())));
                 }
                 if let Some(bad) = values.iter().find(|v| v.parse::<f64>().is_err()) {
-                    return Err(header_err(
-                        file,
-                        keyword,
-                        format!("{bad:?} is not a number"),
-                    ));
+                    return Err(header_err(file, keyword, format!("{bad:?} is not a number")));
                 }
                 set_once(file, keyword, &mut raw.viewpoint, ())?;
             }
@@ -320,15 +279,9 @@ fn finish_header(
     header_lines: usize,
     file: &str,
 ) -> Result<Header, FormatError> {
-    let names = raw
-        .fields
-        .ok_or_else(|| header_err(file, "FIELDS", "missing"))?;
-    let sizes = raw
-        .sizes
-        .ok_or_else(|| header_err(file, "SIZE", "missing"))?;
-    let types = raw
-        .types
-        .ok_or_else(|| header_err(file, "TYPE", "missing"))?;
+    let names = raw.fields.ok_or_else(|| header_err(file, "FIELDS", "missing"))?;
+    let sizes = raw.sizes.ok_or_else(|| header_err(file, "SIZE", "missing"))?;
+    let types = raw.types.ok_or_else(|| header_err(file, "TYPE", "missing"))?;
     let counts = raw.counts.unwrap_or_else(|| vec!["1"; names.len()]);
     for (field, values) in [("SIZE", &sizes), ("TYPE", &types), ("COUNT", &counts)] {
         if values.len() != names.len() {
@@ -349,13 +302,7 @@ fn finish_header(
             "U" | "u" => ScalarKind::Unsigned,
             "I" | "i" => ScalarKind::Signed,
             "F" | "f" => ScalarKind::Float,
-            other => {
-                return Err(header_err(
-                    file,
-                    "TYPE",
-                    format!("{other:?} is not U, I or F"),
-                ));
-            }
+            other => return Err(header_err(file, "TYPE", format!("{other:?} is not U, I or F"))),
         };
         let scalar = ScalarType::new(kind, size_bytes)
             .ok_or_else(|| header_err(file, "SIZE", format!("{size:?} is not 1, 2, 4 or 8")))?;
@@ -375,68 +322,37 @@ fn finish_header(
                     ));
                 }
                 if std::mem::replace(&mut coordinates[axis], true) {
-                    return Err(header_err(
-                        file,
-                        "FIELDS",
-                        format!("{name:?} appears twice"),
-                    ));
+                    return Err(header_err(file, "FIELDS", format!("{name:?} appears twice")));
                 }
                 Role::Coordinate(axis)
             }
             "_" => Role::Skip,
             _ if count == 0 => Role::Skip,
             _ => {
-                if fields
-                    .iter()
-                    .any(|f: &Field| f.name == name && f.role != Role::Skip)
-                {
-                    return Err(header_err(
-                        file,
-                        "FIELDS",
-                        format!("{name:?} appears twice"),
-                    ));
+                if fields.iter().any(|f: &Field| f.name == name && f.role != Role::Skip) {
+                    return Err(header_err(file, "FIELDS", format!("{name:?} appears twice")));
                 }
                 extras += 1;
                 Role::Extra(extras - 1)
             }
         };
         let field_bytes = size_bytes.checked_mul(count);
-        let next = field_bytes
-            .and_then(|b| offset.checked_add(b))
-            .ok_or_else(|| {
-                header_err(
-                    file,
-                    "COUNT",
-                    format!("{count:?} x SIZE {size_bytes} makes an impossible record size"),
-                )
-            })?;
-        fields.push(Field {
-            name: name.to_owned(),
-            scalar,
-            count,
-            offset,
-            role,
-        });
+        let next = field_bytes.and_then(|b| offset.checked_add(b)).ok_or_else(|| {
+            header_err(file, "COUNT", format!("{count:?} x SIZE {size_bytes} makes an impossible record size"))
+        })?;
+        fields.push(Field { name: name.to_owned(), scalar, count, offset, role });
         offset = next;
     }
     if let Some(axis) = coordinates.iter().position(|&seen| !seen) {
         let name = ["x", "y", "z"][axis];
-        return Err(header_err(
-            file,
-            "FIELDS",
-            format!("no {name:?} field (x, y and z are required)"),
-        ));
+        return Err(header_err(file, "FIELDS", format!("no {name:?} field (x, y and z are required)")));
     }
     let (width, height, points) = match (raw.width, raw.height, raw.points) {
         (Some(w), Some(h), points) => {
             let product = u64::from(w) * u64::from(h);
             let points = points.unwrap_or(product);
             if points != product {
-                return Err(FormatError::PointCountMismatch {
-                    file: file.to_owned(),
-                    points,
-                    product,
-                });
+                return Err(FormatError::PointCountMismatch { file: file.to_owned(), points, product });
             }
             (w, h, points)
         }
@@ -444,13 +360,7 @@ fn finish_header(
             let w = u32::try_from(points).map_err(|_| too_many_points(file, points))?;
             (w, 1, points)
         }
-        (None, None, None) => {
-            return Err(header_err(
-                file,
-                "POINTS",
-                "missing (and no WIDTH and HEIGHT)",
-            ));
-        }
+        (None, None, None) => return Err(header_err(file, "POINTS", "missing (and no WIDTH and HEIGHT)")),
         (Some(_), None, _) => return Err(header_err(file, "HEIGHT", "missing (WIDTH is given)")),
         (None, Some(_), _) => return Err(header_err(file, "WIDTH", "missing (HEIGHT is given)")),
     };
@@ -461,21 +371,10 @@ fn finish_header(
     if points.checked_mul(offset).is_none() {
         return Err(FormatError::TooLarge {
             file: file.to_owned(),
-            problem: format!(
-                "{points} points of {offset} bytes each is more data than a PCD file can hold"
-            ),
+            problem: format!("{points} points of {offset} bytes each is more data than a PCD file can hold"),
         });
     }
-    Ok(Header {
-        fields,
-        width,
-        height,
-        points,
-        record_bytes: offset,
-        encoding,
-        data_start,
-        header_lines,
-    })
+    Ok(Header { fields, width, height, points, record_bytes: offset, encoding, data_start, header_lines })
 }
 
 /// The error for a point count above [`MAX_POINTS`].
@@ -499,21 +398,14 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<CloudFile, FormatError> {
         .fields
         .iter()
         .filter(|f| matches!(f.role, Role::Extra(_)))
-        .map(|f| ExtraField {
-            name: f.name.clone(),
-            scalar: f.scalar,
-            count: f.count,
-            bits: Vec::new(),
-        })
+        .map(|f| ExtraField { name: f.name.clone(), scalar: f.scalar, count: f.count, bits: Vec::new() })
         .collect();
     let data = bytes.get(header.data_start..).unwrap_or_default();
     let points_m = match header.encoding {
         PcdEncoding::Ascii => decode_ascii(data, &header, &mut extras, name)?,
         PcdEncoding::Binary => {
             let needed = header.points * header.record_bytes;
-            let records = data
-                .get(..needed)
-                .ok_or_else(|| truncated_bytes(name, data.len(), needed, ""))?;
+            let records = data.get(..needed).ok_or_else(|| truncated_bytes(name, data.len(), needed, ""))?;
             decode_binary(records, &header, Layout::Records, &mut extras, name)?
         }
         PcdEncoding::BinaryCompressed => {
@@ -523,18 +415,12 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<CloudFile, FormatError> {
     };
     let cloud = if header.height > 1 {
         PointCloud::organized(points_m, header.width, header.height).ok_or_else(|| {
-            FormatError::Inconsistent {
-                file: name.to_owned(),
-                problem: "decoded point count is off".into(),
-            }
+            FormatError::Inconsistent { file: name.to_owned(), problem: "decoded point count is off".into() }
         })?
     } else {
         PointCloud::unorganized(points_m)
     };
-    Ok(CloudFile {
-        cloud,
-        fields: extras,
-    })
+    Ok(CloudFile { cloud, fields: extras })
 }
 
 /// A [`FormatError::Truncated`] in bytes.
@@ -550,14 +436,9 @@ fn truncated_bytes(file: &str, got: usize, needed: usize, context: &str) -> Form
 
 /// Unpacks `binary_compressed` data: checks the size words against the header, then inflates.
 fn decompress(data: &[u8], header: &Header, file: &str) -> Result<Vec<u8>, FormatError> {
-    let words = data.get(..COMPRESSED_PREFIX_BYTES).ok_or_else(|| {
-        truncated_bytes(
-            file,
-            data.len(),
-            COMPRESSED_PREFIX_BYTES,
-            " (the two size words)",
-        )
-    })?;
+    let words = data
+        .get(..COMPRESSED_PREFIX_BYTES)
+        .ok_or_else(|| truncated_bytes(file, data.len(), COMPRESSED_PREFIX_BYTES, " (the two size words)"))?;
     let compressed = u32::from_le_bytes([words[0], words[1], words[2], words[3]]) as usize;
     let uncompressed = u32::from_le_bytes([words[4], words[5], words[6], words[7]]) as usize;
     let needed = header.points * header.record_bytes;
@@ -573,9 +454,7 @@ fn decompress(data: &[u8], header: &Header, file: &str) -> Result<Vec<u8>, Forma
     }
     let stream = data
         .get(COMPRESSED_PREFIX_BYTES..COMPRESSED_PREFIX_BYTES + compressed)
-        .ok_or_else(|| {
-            truncated_bytes(file, data.len(), COMPRESSED_PREFIX_BYTES + compressed, "")
-        })?;
+        .ok_or_else(|| truncated_bytes(file, data.len(), COMPRESSED_PREFIX_BYTES + compressed, ""))?;
     if needed > compressed.saturating_mul(lzf::MAX_EXPANSION) {
         return Err(FormatError::Inconsistent {
             file: file.to_owned(),
@@ -604,11 +483,7 @@ enum Layout {
 
 /// Converts the bits of an `F 4` or `F 8` coordinate to f32.
 fn coordinate(scalar: ScalarType, bits: u64) -> f32 {
-    if scalar.size_bytes() == 8 {
-        f64::from_bits(bits) as f32
-    } else {
-        f32::from_bits(bits as u32)
-    }
+    if scalar.size_bytes() == 8 { f64::from_bits(bits) as f32 } else { f32::from_bits(bits as u32) }
 }
 
 /// Decodes `binary` records or inflated `binary_compressed` columns (`data` holds exactly
@@ -640,11 +515,7 @@ fn decode_binary(
             .take(n)
     };
     let axis_field = |axis: usize| {
-        header
-            .fields
-            .iter()
-            .find(|f| f.role == Role::Coordinate(axis))
-            .ok_or_else(|| lost(["x", "y", "z"][axis]))
+        header.fields.iter().find(|f| f.role == Role::Coordinate(axis)).ok_or_else(|| lost(["x", "y", "z"][axis]))
     };
     let coordinates = |field: &Field| {
         let scalar = field.scalar;
@@ -660,9 +531,7 @@ fn decode_binary(
         return Err(lost("x"));
     }
     for field in &header.fields {
-        let Role::Extra(index) = field.role else {
-            continue;
-        };
+        let Role::Extra(index) = field.role else { continue };
         let extra = extras.get_mut(index).ok_or_else(|| lost(&field.name))?;
         let size = field.scalar.size_bytes();
         let values = n * field.count;
@@ -671,9 +540,7 @@ fn decode_binary(
             Layout::Columns => {
                 // The column holds the values in the order they are kept: point-major.
                 let start = n * field.offset;
-                let column = data
-                    .get(start..start + values * size)
-                    .ok_or_else(|| lost(&field.name))?;
+                let column = data.get(start..start + values * size).ok_or_else(|| lost(&field.name))?;
                 extra.bits = column.chunks_exact(size).map(decode).collect();
             }
             Layout::Records => {
@@ -698,30 +565,14 @@ fn decode_ascii(
     file: &str,
 ) -> Result<Vec<Vec3>, FormatError> {
     let values_per_point: usize = header.fields.iter().map(|f| f.count).sum();
-    let capacity = header.points.min(
-        data.len()
-            / values_per_point
-                .max(1)
-                .saturating_mul(MIN_ASCII_BYTES_PER_VALUE)
-            + 1,
-    );
+    let capacity = header.points.min(data.len() / values_per_point.max(1).saturating_mul(MIN_ASCII_BYTES_PER_VALUE) + 1);
     let mut points_m = Vec::with_capacity(capacity);
-    for (extra, field) in extras.iter_mut().zip(
-        header
-            .fields
-            .iter()
-            .filter(|f| matches!(f.role, Role::Extra(_))),
-    ) {
-        extra.bits.reserve(
-            capacity
-                .saturating_mul(field.count)
-                .min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1),
-        );
+    for (extra, field) in extras.iter_mut().zip(header.fields.iter().filter(|f| matches!(f.role, Role::Extra(_)))) {
+        extra.bits.reserve(capacity.saturating_mul(field.count).min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
     }
     let mut pos = 0;
     let mut line_no = header.header_lines;
-    let mut tokens: Vec<&str> =
-        Vec::with_capacity(values_per_point.min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
+    let mut tokens: Vec<&str> = Vec::with_capacity(values_per_point.min(data.len() / MIN_ASCII_BYTES_PER_VALUE + 1));
     while points_m.len() < header.points {
         let Some((line, next)) = next_line(data, pos) else {
             return Err(FormatError::Truncated {
@@ -756,14 +607,11 @@ fn decode_ascii(
         for field in &header.fields {
             for _ in 0..field.count {
                 let token = values.next().copied().unwrap_or_default();
-                let bits = field
-                    .scalar
-                    .parse_ascii(token)
-                    .ok_or_else(|| FormatError::BadValue {
-                        file: file.to_owned(),
-                        location: format!("line {line_no}, field {}", field.name),
-                        problem: format!("{token:?} is not a {} value", field.scalar),
-                    });
+                let bits = field.scalar.parse_ascii(token).ok_or_else(|| FormatError::BadValue {
+                    file: file.to_owned(),
+                    location: format!("line {line_no}, field {}", field.name),
+                    problem: format!("{token:?} is not a {} value", field.scalar),
+                });
                 match field.role {
                     Role::Coordinate(axis) => point[axis] = coordinate(field.scalar, bits?),
                     Role::Extra(index) => {
@@ -784,9 +632,7 @@ fn decode_ascii(
 fn grid(cloud: &PointCloud) -> Result<(u32, u32), EncodeError> {
     let len = cloud.len();
     if len as u64 > MAX_POINTS {
-        return Err(EncodeError::TooLarge {
-            problem: format!("{len} points; at most 2^31 are written"),
-        });
+        return Err(EncodeError::TooLarge { problem: format!("{len} points; at most 2^31 are written") });
     }
     match cloud.layout {
         dorsal_core::CloudLayout::Organized { width, height } => {
@@ -812,9 +658,7 @@ pub fn encode_pcd(
     let (width, height) = grid(cloud)?;
     let n = cloud.len();
     validate_extras(extras, n)?;
-    let mut header = format!(
-        "# .PCD v0.7 - Point Cloud Data file format, {WRITER_COMMENT}\nVERSION 0.7\nFIELDS x y z"
-    );
+    let mut header = format!("# .PCD v0.7 - Point Cloud Data file format, {WRITER_COMMENT}\nVERSION 0.7\nFIELDS x y z");
     for f in extras {
         header.push(' ');
         header.push_str(&f.name);
@@ -835,16 +679,10 @@ pub fn encode_pcd(
         "\nWIDTH {width}\nHEIGHT {height}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {}\n",
         encoding.keyword()
     ));
-    let record_bytes = XYZ_BYTES
-        + extras
-            .iter()
-            .map(|f| f.scalar.size_bytes() * f.count)
-            .sum::<usize>();
-    let data_bytes = n
-        .checked_mul(record_bytes)
-        .ok_or_else(|| EncodeError::TooLarge {
-            problem: format!("{n} points of {record_bytes} bytes overflow"),
-        })?;
+    let record_bytes = XYZ_BYTES + extras.iter().map(|f| f.scalar.size_bytes() * f.count).sum::<usize>();
+    let data_bytes = n.checked_mul(record_bytes).ok_or_else(|| EncodeError::TooLarge {
+        problem: format!("{n} points of {record_bytes} bytes overflow"),
+    })?;
     let mut out = header.into_bytes();
     match encoding {
         PcdEncoding::Ascii => {
@@ -870,9 +708,7 @@ pub fn encode_pcd(
         }
         PcdEncoding::BinaryCompressed => {
             let uncompressed = u32::try_from(data_bytes).map_err(|_| EncodeError::TooLarge {
-                problem: format!(
-                    "{data_bytes} bytes of point data; binary_compressed holds at most 4 GiB"
-                ),
+                problem: format!("{data_bytes} bytes of point data; binary_compressed holds at most 4 GiB"),
             })?;
             let mut columns = Vec::with_capacity(data_bytes);
             for axis in 0..3 {
@@ -887,10 +723,7 @@ pub fn encode_pcd(
             }
             let packed = lzf::compress(&columns);
             let compressed = u32::try_from(packed.len()).map_err(|_| EncodeError::TooLarge {
-                problem: format!(
-                    "{} compressed bytes; binary_compressed holds at most 4 GiB",
-                    packed.len()
-                ),
+                problem: format!("{} compressed bytes; binary_compressed holds at most 4 GiB", packed.len()),
             })?;
             out.extend_from_slice(&compressed.to_le_bytes());
             out.extend_from_slice(&uncompressed.to_le_bytes());
@@ -907,10 +740,8 @@ pub fn write_pcd(
     extras: &[ExtraField],
     encoding: PcdEncoding,
 ) -> Result<(), FormatError> {
-    let bytes = encode_pcd(cloud, extras, encoding).map_err(|source| FormatError::Encode {
-        file: path.display().to_string(),
-        source,
-    })?;
+    let bytes = encode_pcd(cloud, extras, encoding)
+        .map_err(|source| FormatError::Encode { file: path.display().to_string(), source })?;
     write_file(path, &bytes)
 }
 
@@ -928,9 +759,7 @@ mod tests {
     fn header_errors_name_the_field() {
         let e = parse_err(&format!("{HEAD}WIDTH abc\nHEIGHT 1\nDATA ascii\n"));
         assert_eq!(e, "t.pcd: header field WIDTH: \"abc\" is not a number");
-        let e = parse_err(&format!(
-            "{HEAD}WIDTH 10\nHEIGHT 9\nPOINTS 100\nDATA ascii\n"
-        ));
+        let e = parse_err(&format!("{HEAD}WIDTH 10\nHEIGHT 9\nPOINTS 100\nDATA ascii\n"));
         assert_eq!(e, "t.pcd: POINTS 100 but WIDTH*HEIGHT = 90");
         let e = parse_err(&format!("{HEAD}WIDTH -3\nHEIGHT 1\nDATA ascii\n"));
         assert!(e.contains("WIDTH: \"-3\" is not a whole number"), "{e}");
@@ -957,13 +786,8 @@ mod tests {
         let e = parse_err(&format!("{HEAD}POINTS 1\nBOGUS 1\nDATA ascii\n"));
         assert!(e.contains("header field BOGUS: unknown header line"), "{e}");
         let e = parse_err("hello world\n");
-        assert!(
-            e.contains("t.pcd: not a PCD file: line 1 starts with \"hello\""),
-            "{e}"
-        );
-        let e = parse_err(
-            "FIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 0 1\nPOINTS 1\nDATA ascii\n",
-        );
+        assert!(e.contains("t.pcd: not a PCD file: line 1 starts with \"hello\""), "{e}");
+        let e = parse_err("FIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 0 1\nPOINTS 1\nDATA ascii\n");
         assert!(e.contains("COUNT: 5 values for 4 FIELDS"), "{e}");
     }
 
@@ -987,10 +811,7 @@ mod tests {
     fn ascii_errors_name_line_and_field() {
         let head = "FIELDS x y z rgb\nSIZE 4 4 4 1\nTYPE F F F U\nPOINTS 2\nDATA ascii\n";
         let e = parse_err(&format!("{head}1 2 3 4\n1 2 3 300\n"));
-        assert_eq!(
-            e,
-            "t.pcd: line 7, field rgb: \"300\" is not a U1 (8-bit unsigned) value"
-        );
+        assert_eq!(e, "t.pcd: line 7, field rgb: \"300\" is not a U1 (8-bit unsigned) value");
         let e = parse_err(&format!("{head}1 2 3 4\n1 2 3\n"));
         assert_eq!(e, "t.pcd: line 7: expected 4 values, found 3");
         let e = parse_err(&format!("{head}1 2 3 4\n"));
@@ -1009,13 +830,7 @@ mod tests {
             }
         }
         let f = parse_pcd(&bytes, "d.pcd").unwrap();
-        assert_eq!(
-            f.cloud.layout,
-            dorsal_core::CloudLayout::Organized {
-                width: 2,
-                height: 2
-            }
-        );
+        assert_eq!(f.cloud.layout, dorsal_core::CloudLayout::Organized { width: 2, height: 2 });
         assert_eq!(f.cloud.points_m[3].x.to_bits(), 1.5f32.to_bits());
         assert_eq!(f.cloud.points_m[3].y.to_bits(), (-1.25f32).to_bits());
         assert!(f.cloud.points_m.iter().all(|p| p.z.is_nan()));
@@ -1024,8 +839,7 @@ mod tests {
         assert_eq!(h.bits, vec![0, 200, 1, 201, 2, 202, 3, 203]);
         assert_eq!(h.value_f64(2, 1), Some(202.0));
         assert_eq!(h.value_f64(2, 2), None);
-        let e =
-            parse_err("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 2 1\nPOINTS 1\nDATA ascii\n");
+        let e = parse_err("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 2 1\nPOINTS 1\nDATA ascii\n");
         assert!(e.contains("header field y: TYPE F SIZE 4 COUNT 2"), "{e}");
     }
 
@@ -1045,20 +859,11 @@ mod tests {
         let cloud = PointCloud::unorganized(vec![Vec3::ONE; 3]);
         let short = ExtraField::from_u32("rgba", &[1, 2]);
         let e = encode_pcd(&cloud, &[short], PcdEncoding::Binary).unwrap_err();
-        assert!(
-            e.to_string().contains("\"rgba\" has 2 values but 3 points"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("\"rgba\" has 2 values but 3 points"), "{e}");
         let spaced = ExtraField::from_u32("a b", &[1, 2, 3]);
-        assert!(matches!(
-            encode_pcd(&cloud, &[spaced], PcdEncoding::Ascii),
-            Err(EncodeError::BadName { .. })
-        ));
+        assert!(matches!(encode_pcd(&cloud, &[spaced], PcdEncoding::Ascii), Err(EncodeError::BadName { .. })));
         let x = ExtraField::from_u32("x", &[1, 2, 3]);
-        assert!(matches!(
-            encode_pcd(&cloud, &[x], PcdEncoding::Ascii),
-            Err(EncodeError::BadName { .. })
-        ));
+        assert!(matches!(encode_pcd(&cloud, &[x], PcdEncoding::Ascii), Err(EncodeError::BadName { .. })));
         let mut wide = ExtraField::from_u32("w", &[1, 2, 3]);
         wide.scalar = ScalarType::U8;
         wide.bits[1] = 256;
@@ -1068,9 +873,6 @@ mod tests {
         ));
         let mut grid = PointCloud::organized(vec![Vec3::ONE; 4], 2, 2).unwrap();
         grid.points_m.pop();
-        assert!(matches!(
-            encode_pcd(&grid, &[], PcdEncoding::Ascii),
-            Err(EncodeError::BadGrid { .. })
-        ));
+        assert!(matches!(encode_pcd(&grid, &[], PcdEncoding::Ascii), Err(EncodeError::BadGrid { .. })));
     }
 }

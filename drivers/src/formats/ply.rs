@@ -54,9 +54,8 @@ use glam::Vec3;
 
 use super::error::{EncodeError, FormatError};
 use super::{
-    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType,
-    WRITER_COMMENT, ascii_capacity, excerpt, next_line, push_ascii_row, read_file, validate_extras,
-    write_file,
+    CloudFile, ExtraField, MAX_POINTS, MIN_ASCII_BYTES_PER_VALUE, ScalarKind, ScalarType, WRITER_COMMENT,
+    ascii_capacity, excerpt, push_ascii_row, next_line, read_file, validate_extras, write_file,
 };
 
 /// How PLY data is written.
@@ -145,54 +144,32 @@ fn scalar_name(scalar: ScalarType) -> Option<&'static str> {
 
 /// A header-field error.
 fn header_err(file: &str, field: &str, problem: impl Into<String>) -> FormatError {
-    FormatError::Header {
-        file: file.to_owned(),
-        field: field.to_owned(),
-        problem: problem.into(),
-    }
+    FormatError::Header { file: file.to_owned(), field: field.to_owned(), problem: problem.into() }
 }
 
 /// Parses a property type name for `property NAME`.
 fn property_type(file: &str, field: &str, token: &str) -> Result<ScalarType, FormatError> {
-    scalar_from_name(token)
-        .ok_or_else(|| header_err(file, field, format!("{token:?} is not a PLY type")))
+    scalar_from_name(token).ok_or_else(|| header_err(file, field, format!("{token:?} is not a PLY type")))
 }
 
 /// Reads the header lines up to and including `end_header`.
 fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
-    let not_ply = |problem: String| FormatError::NotThisFormat {
-        file: file.to_owned(),
-        format: "PLY",
-        problem,
-    };
-    let (first, mut pos) =
-        next_line(bytes, 0).ok_or_else(|| not_ply("the file is empty".into()))?;
+    let not_ply = |problem: String| FormatError::NotThisFormat { file: file.to_owned(), format: "PLY", problem };
+    let (first, mut pos) = next_line(bytes, 0).ok_or_else(|| not_ply("the file is empty".into()))?;
     if first != b"ply" {
-        return Err(not_ply(format!(
-            "first line is {} instead of \"ply\"",
-            excerpt(first)
-        )));
+        return Err(not_ply(format!("first line is {} instead of \"ply\"", excerpt(first))));
     }
     let mut storage = None;
     let mut elements: Vec<Element> = Vec::new();
     let mut line_no = 1;
     loop {
         let Some((line, next)) = next_line(bytes, pos) else {
-            return Err(header_err(
-                file,
-                "end_header",
-                "missing (the header never ends)",
-            ));
+            return Err(header_err(file, "end_header", "missing (the header never ends)"));
         };
         pos = next;
         line_no += 1;
-        let text = std::str::from_utf8(line).map_err(|_| {
-            header_err(
-                file,
-                &format!("line {line_no}"),
-                format!("not text: {}", excerpt(line)),
-            )
-        })?;
+        let text = std::str::from_utf8(line)
+            .map_err(|_| header_err(file, &format!("line {line_no}"), format!("not text: {}", excerpt(line))))?;
         let tokens: Vec<&str> = text.split_ascii_whitespace().collect();
         match tokens.as_slice() {
             [] | ["comment", ..] | ["obj_info", ..] => {}
@@ -206,9 +183,7 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
                         return Err(header_err(
                             file,
                             "format",
-                            format!(
-                                "{other:?} is not ascii, binary_little_endian or binary_big_endian"
-                            ),
+                            format!("{other:?} is not ascii, binary_little_endian or binary_big_endian"),
                         ));
                     }
                 };
@@ -216,38 +191,18 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
                     return Err(header_err(file, "format", "given twice"));
                 }
             }
-            ["format", ..] => {
-                return Err(header_err(
-                    file,
-                    "format",
-                    "expected `format <kind> <version>`",
-                ));
-            }
+            ["format", ..] => return Err(header_err(file, "format", "expected `format <kind> <version>`")),
             ["element", name, count] => {
                 let field = format!("element {name}");
                 let count = count.parse::<u64>().map_err(|_| {
-                    header_err(
-                        file,
-                        &field,
-                        format!("{count:?} is not a number of instances"),
-                    )
+                    header_err(file, &field, format!("{count:?} is not a number of instances"))
                 })?;
                 if elements.iter().any(|e| e.name == *name) {
                     return Err(header_err(file, &field, "given twice"));
                 }
-                elements.push(Element {
-                    name: (*name).to_owned(),
-                    count,
-                    properties: Vec::new(),
-                });
+                elements.push(Element { name: (*name).to_owned(), count, properties: Vec::new() });
             }
-            ["element", ..] => {
-                return Err(header_err(
-                    file,
-                    "element",
-                    "expected `element <name> <count>`",
-                ));
-            }
+            ["element", ..] => return Err(header_err(file, "element", "expected `element <name> <count>`")),
             ["property", rest @ ..] => {
                 let (name, kind) = match rest {
                     ["list", count, item, name] => {
@@ -255,18 +210,11 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
                         let count = property_type(file, &field, count)?;
                         let item = property_type(file, &field, item)?;
                         if count.kind() == ScalarKind::Float {
-                            return Err(header_err(
-                                file,
-                                &field,
-                                "a list count must be an integer type",
-                            ));
+                            return Err(header_err(file, &field, "a list count must be an integer type"));
                         }
                         (*name, Kind::List { count, item })
                     }
-                    [ty, name] => (
-                        *name,
-                        Kind::Scalar(property_type(file, &format!("property {name}"), ty)?),
-                    ),
+                    [ty, name] => (*name, Kind::Scalar(property_type(file, &format!("property {name}"), ty)?)),
                     _ => {
                         return Err(header_err(
                             file,
@@ -276,30 +224,18 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header, FormatError> {
                     }
                 };
                 let field = format!("property {name}");
-                let element = elements
-                    .last_mut()
-                    .ok_or_else(|| header_err(file, &field, "comes before any element"))?;
+                let element =
+                    elements.last_mut().ok_or_else(|| header_err(file, &field, "comes before any element"))?;
                 if element.properties.iter().any(|p| p.name == name) {
-                    return Err(header_err(
-                        file,
-                        &field,
-                        format!("given twice in element {}", element.name),
-                    ));
+                    return Err(header_err(file, &field, format!("given twice in element {}", element.name)));
                 }
-                element.properties.push(Property {
-                    name: name.to_owned(),
-                    kind,
-                });
+                element.properties.push(Property { name: name.to_owned(), kind });
             }
             [other, ..] => return Err(header_err(file, other, "unknown header line")),
         }
     }
     let storage = storage.ok_or_else(|| header_err(file, "format", "missing"))?;
-    Ok(Header {
-        storage,
-        elements,
-        data_start: pos,
-    })
+    Ok(Header { storage, elements, data_start: pos })
 }
 
 /// The vertex element's roles and the empty extra fields; checks x, y, z.
@@ -307,10 +243,7 @@ fn vertex_roles(vertex: &Element, file: &str) -> Result<(Vec<Role>, Vec<ExtraFie
     if vertex.count > MAX_POINTS {
         return Err(FormatError::TooLarge {
             file: file.to_owned(),
-            problem: format!(
-                "header announces {} vertices; more than 2^31 are refused",
-                vertex.count
-            ),
+            problem: format!("header announces {} vertices; more than 2^31 are refused", vertex.count),
         });
     }
     let mut roles = Vec::with_capacity(vertex.properties.len());
@@ -319,9 +252,7 @@ fn vertex_roles(vertex: &Element, file: &str) -> Result<(Vec<Role>, Vec<ExtraFie
     for property in &vertex.properties {
         let axis = ["x", "y", "z"].iter().position(|&a| a == property.name);
         let role = match (axis, property.kind) {
-            (Some(axis), Kind::Scalar(scalar))
-                if scalar == ScalarType::F32 || scalar == ScalarType::F64 =>
-            {
+            (Some(axis), Kind::Scalar(scalar)) if scalar == ScalarType::F32 || scalar == ScalarType::F64 => {
                 seen[axis] = true;
                 Role::Coordinate(axis)
             }
@@ -337,12 +268,7 @@ fn vertex_roles(vertex: &Element, file: &str) -> Result<(Vec<Role>, Vec<ExtraFie
                 ));
             }
             (None, Kind::Scalar(scalar)) => {
-                extras.push(ExtraField {
-                    name: property.name.clone(),
-                    scalar,
-                    count: 1,
-                    bits: Vec::new(),
-                });
+                extras.push(ExtraField { name: property.name.clone(), scalar, count: 1, bits: Vec::new() });
                 Role::Extra(extras.len() - 1)
             }
             (None, Kind::List { .. }) => Role::Skip,
@@ -351,11 +277,7 @@ fn vertex_roles(vertex: &Element, file: &str) -> Result<(Vec<Role>, Vec<ExtraFie
     }
     if let Some(axis) = seen.iter().position(|&s| !s) {
         let name = ["x", "y", "z"][axis];
-        return Err(header_err(
-            file,
-            "element vertex",
-            format!("no property {name:?} (x, y and z are required)"),
-        ));
+        return Err(header_err(file, "element vertex", format!("no property {name:?} (x, y and z are required)")));
     }
     Ok((roles, extras))
 }
@@ -376,22 +298,12 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<CloudFile, FormatError> {
         .ok_or_else(|| header_err(name, "element vertex", "missing"))?;
     let (roles, extras) = vertex_roles(vertex, name)?;
     let data = bytes.get(header.data_start..).unwrap_or_default();
-    let mut sink = VertexSink {
-        roles,
-        extras,
-        points_m: Vec::new(),
-        point: Vec3::ZERO,
-    };
+    let mut sink = VertexSink { roles, extras, points_m: Vec::new(), point: Vec3::ZERO };
     match header.storage {
         Storage::Ascii => read_ascii(data, &header.elements, &mut sink, name)?,
-        Storage::Binary { big_endian } => {
-            read_binary(data, big_endian, &header.elements, &mut sink, name)?
-        }
+        Storage::Binary { big_endian } => read_binary(data, big_endian, &header.elements, &mut sink, name)?,
     }
-    Ok(CloudFile {
-        cloud: PointCloud::unorganized(sink.points_m),
-        fields: sink.extras,
-    })
+    Ok(CloudFile { cloud: PointCloud::unorganized(sink.points_m), fields: sink.extras })
 }
 
 /// Collects the vertex element's values.
@@ -416,11 +328,8 @@ impl VertexSink {
     fn put(&mut self, index: usize, scalar: ScalarType, bits: u64) {
         match self.roles.get(index) {
             Some(Role::Coordinate(axis)) => {
-                self.point[*axis] = if scalar == ScalarType::F64 {
-                    f64::from_bits(bits) as f32
-                } else {
-                    f32::from_bits(bits as u32)
-                };
+                self.point[*axis] =
+                    if scalar == ScalarType::F64 { f64::from_bits(bits) as f32 } else { f32::from_bits(bits as u32) };
             }
             Some(Role::Extra(i)) => {
                 if let Some(extra) = self.extras.get_mut(*i) {
@@ -440,10 +349,7 @@ impl VertexSink {
 
 /// Where in the data a value belongs, for error messages.
 fn location(element: &Element, instance: u64, property: &Property) -> String {
-    format!(
-        "element {} {instance}, property {}",
-        element.name, property.name
-    )
+    format!("element {} {instance}, property {}", element.name, property.name)
 }
 
 /// The numeric value of a list count; `None` when negative.
@@ -468,13 +374,10 @@ fn read_binary(
             continue;
         }
         let is_vertex = element.name == "vertex";
-        let fixed: Option<u64> = element
-            .properties
-            .iter()
-            .try_fold(0u64, |sum, p| match p.kind {
-                Kind::Scalar(s) => Some(sum + s.size_bytes() as u64),
-                Kind::List { .. } => None,
-            });
+        let fixed: Option<u64> = element.properties.iter().try_fold(0u64, |sum, p| match p.kind {
+            Kind::Scalar(s) => Some(sum + s.size_bytes() as u64),
+            Kind::List { .. } => None,
+        });
         let remaining = (data.len() - pos) as u64;
         if let Some(record) = fixed {
             let needed = element.count.saturating_mul(record);
@@ -484,10 +387,7 @@ fn read_binary(
                     got: data.len() as u64,
                     needed: pos as u64 + needed,
                     unit: "bytes".to_owned(),
-                    context: format!(
-                        " (element {} holds {} x {record} bytes)",
-                        element.name, element.count
-                    ),
+                    context: format!(" (element {} holds {} x {record} bytes)", element.name, element.count),
                 });
             }
             if !is_vertex {
@@ -497,26 +397,21 @@ fn read_binary(
         }
         if is_vertex {
             // Every vertex takes at least one byte per property: bounds the allocation.
-            sink.reserve(
-                element
-                    .count
-                    .min(remaining / element.properties.len() as u64) as usize,
-            );
+            sink.reserve(element.count.min(remaining / element.properties.len() as u64) as usize);
         }
         for instance in 0..element.count {
             for (index, property) in element.properties.iter().enumerate() {
                 let take = |pos: usize, n: u64| -> Result<&[u8], FormatError> {
                     let end = (pos as u64).saturating_add(n);
-                    usize::try_from(end)
-                        .ok()
-                        .and_then(|end| data.get(pos..end))
-                        .ok_or_else(|| FormatError::Truncated {
+                    usize::try_from(end).ok().and_then(|end| data.get(pos..end)).ok_or_else(|| {
+                        FormatError::Truncated {
                             file: file.to_owned(),
                             got: data.len() as u64,
                             needed: end,
                             unit: "bytes".to_owned(),
                             context: format!(" ({})", location(element, instance, property)),
-                        })
+                        }
+                    })
                 };
                 match property.kind {
                     Kind::Scalar(scalar) => {
@@ -529,14 +424,13 @@ fn read_binary(
                     Kind::List { count, item } => {
                         let bytes = take(pos, count.size_bytes() as u64)?;
                         pos += bytes.len();
-                        let len =
-                            list_len(count, count.decode(bytes, big_endian)).ok_or_else(|| {
-                                FormatError::BadValue {
-                                    file: file.to_owned(),
-                                    location: location(element, instance, property),
-                                    problem: "negative list length".to_owned(),
-                                }
-                            })?;
+                        let len = list_len(count, count.decode(bytes, big_endian)).ok_or_else(|| {
+                            FormatError::BadValue {
+                                file: file.to_owned(),
+                                location: location(element, instance, property),
+                                problem: "negative list length".to_owned(),
+                            }
+                        })?;
                         let items = take(pos, len.saturating_mul(item.size_bytes() as u64))?;
                         pos += items.len();
                     }
@@ -551,23 +445,15 @@ fn read_binary(
 }
 
 /// Reads the ASCII data of all elements.
-fn read_ascii(
-    data: &[u8],
-    elements: &[Element],
-    sink: &mut VertexSink,
-    file: &str,
-) -> Result<(), FormatError> {
-    let mut tokens = data
-        .split(|b| b.is_ascii_whitespace())
-        .filter(|t| !t.is_empty());
+fn read_ascii(data: &[u8], elements: &[Element], sink: &mut VertexSink, file: &str) -> Result<(), FormatError> {
+    let mut tokens = data.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty());
     for element in elements {
         if element.properties.is_empty() {
             continue;
         }
         let is_vertex = element.name == "vertex";
         if is_vertex {
-            let bound =
-                data.len() as u64 / (MIN_ASCII_BYTES_PER_VALUE * element.properties.len()) as u64;
+            let bound = data.len() as u64 / (MIN_ASCII_BYTES_PER_VALUE * element.properties.len()) as u64;
             sink.reserve(element.count.min(bound) as usize);
         }
         for instance in 0..element.count {
@@ -580,10 +466,8 @@ fn read_ascii(
                         unit: format!("{} elements", element.name),
                         context: format!(" (at {})", location(element, instance, property)),
                     })?;
-                    std::str::from_utf8(token)
-                        .ok()
-                        .and_then(|t| scalar.parse_ascii(t))
-                        .ok_or_else(|| FormatError::BadValue {
+                    std::str::from_utf8(token).ok().and_then(|t| scalar.parse_ascii(t)).ok_or_else(|| {
+                        FormatError::BadValue {
                             file: file.to_owned(),
                             location: location(element, instance, property),
                             problem: format!(
@@ -591,7 +475,8 @@ fn read_ascii(
                                 excerpt(token),
                                 scalar_name(scalar).unwrap_or("?")
                             ),
-                        })
+                        }
+                    })
                 };
                 match property.kind {
                     Kind::Scalar(scalar) => {
@@ -601,12 +486,11 @@ fn read_ascii(
                         }
                     }
                     Kind::List { count, item } => {
-                        let len =
-                            list_len(count, next(count)?).ok_or_else(|| FormatError::BadValue {
-                                file: file.to_owned(),
-                                location: location(element, instance, property),
-                                problem: "negative list length".to_owned(),
-                            })?;
+                        let len = list_len(count, next(count)?).ok_or_else(|| FormatError::BadValue {
+                            file: file.to_owned(),
+                            location: location(element, instance, property),
+                            problem: "negative list length".to_owned(),
+                        })?;
                         for _ in 0..len {
                             next(item)?;
                         }
@@ -633,9 +517,7 @@ pub fn encode_ply(
 ) -> Result<Vec<u8>, EncodeError> {
     let n = cloud.len();
     if n as u64 > MAX_POINTS {
-        return Err(EncodeError::TooLarge {
-            problem: format!("{n} points; at most 2^31 are written"),
-        });
+        return Err(EncodeError::TooLarge { problem: format!("{n} points; at most 2^31 are written") });
     }
     validate_extras(extras, n)?;
     let mut names: Vec<String> = vec!["x".into(), "y".into(), "z".into()];
@@ -647,11 +529,7 @@ pub fn encode_ply(
             scalar: f.scalar.to_string(),
         })?;
         for k in 0..f.count {
-            let name = if f.count == 1 {
-                f.name.clone()
-            } else {
-                format!("{}_{k}", f.name)
-            };
+            let name = if f.count == 1 { f.name.clone() } else { format!("{}_{k}", f.name) };
             if names.contains(&name) {
                 return Err(EncodeError::BadName {
                     name: f.name.clone(),
@@ -706,10 +584,8 @@ pub fn write_ply(
     extras: &[ExtraField],
     encoding: PlyEncoding,
 ) -> Result<(), FormatError> {
-    let bytes = encode_ply(cloud, extras, encoding).map_err(|source| FormatError::Encode {
-        file: path.display().to_string(),
-        source,
-    })?;
+    let bytes = encode_ply(cloud, extras, encoding)
+        .map_err(|source| FormatError::Encode { file: path.display().to_string(), source })?;
     write_file(path, &bytes)
 }
 
@@ -728,14 +604,7 @@ mod tests {
                     element face 1\r\nproperty list uchar int vertex_indices\r\nend_header\r\n\
                     0 1 2 2 7 8 255\r\n3 4 5 0 0\r\n6 7 8e-1 1 -3 9\r\n3 0 1 2\r\n";
         let f = parse_ply(text.as_bytes(), "a.ply").unwrap();
-        assert_eq!(
-            f.cloud.points_m,
-            vec![
-                Vec3::new(0.0, 1.0, 2.0),
-                Vec3::new(3.0, 4.0, 5.0),
-                Vec3::new(6.0, 7.0, 0.8)
-            ]
-        );
+        assert_eq!(f.cloud.points_m, vec![Vec3::new(0.0, 1.0, 2.0), Vec3::new(3.0, 4.0, 5.0), Vec3::new(6.0, 7.0, 0.8)]);
         assert_eq!(f.fields.len(), 1);
         assert_eq!(f.fields[0].name, "red");
         assert_eq!(f.fields[0].bits, vec![255, 0, 9]);
@@ -774,15 +643,9 @@ mod tests {
     #[test]
     fn header_errors_name_the_field() {
         let e = err(b"plx\n");
-        assert_eq!(
-            e,
-            "m.ply: not a PLY file: first line is \"plx\" instead of \"ply\""
-        );
+        assert_eq!(e, "m.ply: not a PLY file: first line is \"plx\" instead of \"ply\"");
         let e = err(b"ply\nformat ascii 1.0\nelement vertex many\nend_header\n");
-        assert!(
-            e.contains("header field element vertex: \"many\" is not a number"),
-            "{e}"
-        );
+        assert!(e.contains("header field element vertex: \"many\" is not a number"), "{e}");
         let e = err(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n");
         assert!(e.contains("element vertex: no property \"z\""), "{e}");
         let e = err(b"ply\nformat ascii 1.0\nelement vertex 1\nproperty int x\nend_header\n");
@@ -799,26 +662,14 @@ mod tests {
         assert!(e.contains("format: missing"), "{e}");
         let e = err(b"ply\nformat ascii 1.0\nelement face 1\nend_header\n");
         assert!(e.contains("element vertex: missing"), "{e}");
-        let e = err(
-            b"ply\nformat ascii 1.0\nelement vertex 3000000000\nproperty float x\nend_header\n",
-        );
+        let e = err(b"ply\nformat ascii 1.0\nelement vertex 3000000000\nproperty float x\nend_header\n");
         assert!(e.contains("3000000000 vertices"), "{e}");
-        let e = err(
-            b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
-                      property float z\nproperty uchar r\nend_header\n1 2 3 4\n1 2 3 400\n",
-        );
-        assert_eq!(
-            e,
-            "m.ply: element vertex 1, property r: \"400\" is not a uchar value"
-        );
-        let e = err(
-            b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
-                      property float z\nend_header\n1 2 3 4 5\n",
-        );
-        assert!(
-            e.contains("data ends after 1 of 2 vertex elements (at element vertex 1, property z)"),
-            "{e}"
-        );
+        let e = err(b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+                      property float z\nproperty uchar r\nend_header\n1 2 3 4\n1 2 3 400\n");
+        assert_eq!(e, "m.ply: element vertex 1, property r: \"400\" is not a uchar value");
+        let e = err(b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+                      property float z\nend_header\n1 2 3 4 5\n");
+        assert!(e.contains("data ends after 1 of 2 vertex elements (at element vertex 1, property z)"), "{e}");
     }
 
     #[test]
@@ -827,17 +678,8 @@ mod tests {
         let mut wide = ExtraField::from_u32("t", &[1, 2]);
         wide.scalar = ScalarType::U64;
         let e = encode_ply(&cloud, &[wide], PlyEncoding::Ascii).unwrap_err();
-        assert!(
-            e.to_string()
-                .contains("PLY has no U8 (64-bit unsigned) type"),
-            "{e}"
-        );
-        let normal = ExtraField {
-            name: "n".into(),
-            scalar: ScalarType::F32,
-            count: 2,
-            bits: vec![0; 4],
-        };
+        assert!(e.to_string().contains("PLY has no U8 (64-bit unsigned) type"), "{e}");
+        let normal = ExtraField { name: "n".into(), scalar: ScalarType::F32, count: 2, bits: vec![0; 4] };
         let clash = ExtraField::from_f32("n_1", &[0.0, 0.0]);
         let e = encode_ply(&cloud, &[normal, clash], PlyEncoding::Ascii).unwrap_err();
         assert!(matches!(e, EncodeError::BadName { .. }), "{e}");

@@ -124,10 +124,7 @@ pub(crate) fn check_timeout(field: &'static str, secs: f64) -> Result<(), LinkEr
     if secs.is_finite() && secs > 0.0 {
         Ok(())
     } else {
-        Err(LinkError::Config {
-            field,
-            reason: format!("{secs} must be finite and positive seconds"),
-        })
+        Err(LinkError::Config { field, reason: format!("{secs} must be finite and positive seconds") })
     }
 }
 
@@ -141,9 +138,7 @@ pub struct SimHandLinkParams {
 
 impl Default for SimHandLinkParams {
     fn default() -> Self {
-        Self {
-            link_timeout_secs: DEFAULT_LINK_TIMEOUT_SECS,
-        }
+        Self { link_timeout_secs: DEFAULT_LINK_TIMEOUT_SECS }
     }
 }
 

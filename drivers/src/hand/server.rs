@@ -95,9 +95,7 @@ impl SimControlDatagram {
         if let Some(w) = self.object_width_mm {
             let units = (w * Self::WIDTH_PER_MM).round();
             if !(w.is_finite() && units >= 1.0 && units <= f32::from(u16::MAX)) {
-                return Err(SimControlError(format!(
-                    "object width {w} mm is outside 0.1..6553.5 mm"
-                )));
+                return Err(SimControlError(format!("object width {w} mm is outside 0.1..6553.5 mm")));
             }
             b[5] = 1;
             b[6..8].copy_from_slice(&(units as u16).to_le_bytes());
@@ -112,48 +110,30 @@ impl SimControlDatagram {
     /// Decodes, refusing anything but a well-formed datagram.
     pub fn decode(bytes: &[u8]) -> Result<Self, SimControlError> {
         if bytes.len() != Self::LEN {
-            return Err(SimControlError(format!(
-                "{} bytes, {} expected",
-                bytes.len(),
-                Self::LEN
-            )));
+            return Err(SimControlError(format!("{} bytes, {} expected", bytes.len(), Self::LEN)));
         }
         if bytes[..4] != Self::MAGIC {
             return Err(SimControlError("bad magic".into()));
         }
         if bytes[4] != Self::VERSION {
-            return Err(SimControlError(format!(
-                "version {}, {} expected",
-                bytes[4],
-                Self::VERSION
-            )));
+            return Err(SimControlError(format!("version {}, {} expected", bytes[4], Self::VERSION)));
         }
         let u16_at = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]);
         let width = u16_at(6);
         let object_width_mm = match bytes[5] {
             0 if width == 0 => None,
             1 if width > 0 => Some(f32::from(width) / Self::WIDTH_PER_MM),
-            f => {
-                return Err(SimControlError(format!(
-                    "flags {f:#04x} with width {width}"
-                )));
-            }
+            f => return Err(SimControlError(format!("flags {f:#04x} with width {width}"))),
         };
         let level = |i: usize| {
             let v = u16_at(i);
             if f32::from(v) <= Self::ACTIVATION_SCALE {
                 Ok(f32::from(v) / Self::ACTIVATION_SCALE)
             } else {
-                Err(SimControlError(format!(
-                    "activation {v} above {}",
-                    Self::ACTIVATION_SCALE
-                )))
+                Err(SimControlError(format!("activation {v} above {}", Self::ACTIVATION_SCALE)))
             }
         };
-        Ok(Self {
-            object_width_mm,
-            activation: EmgActivation::new(level(8)?, level(10)?),
-        })
+        Ok(Self { object_width_mm, activation: EmgActivation::new(level(8)?, level(10)?) })
     }
 }
 
@@ -269,10 +249,7 @@ impl HandSimServer {
     }
 
     /// As [`HandSimServer::start`], also stopping when `stop` becomes true.
-    pub fn start_with_stop(
-        config: HandSimServerConfig,
-        stop: Arc<AtomicBool>,
-    ) -> Result<Self, LinkError> {
+    pub fn start_with_stop(config: HandSimServerConfig, stop: Arc<AtomicBool>) -> Result<Self, LinkError> {
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0 && config.rate_hz <= MAX_RATE_HZ) {
             return Err(LinkError::Config {
                 field: "rate_hz",
@@ -280,42 +257,26 @@ impl HandSimServer {
             });
         }
         if config.state_port == 0 {
-            return Err(LinkError::Config {
-                field: "state_port",
-                reason: "must not be 0".into(),
-            });
+            return Err(LinkError::Config { field: "state_port", reason: "must not be 0".into() });
         }
         let hand = build_hand(&config)?;
         let addr = SocketAddr::new(config.bind_ip, config.command_port);
         let socket = UdpSocket::bind(addr).map_err(|source| LinkError::Bind { addr, source })?;
-        let command_port = socket
-            .local_addr()
-            .map_err(|source| LinkError::Socket {
-                what: "local address",
-                source,
-            })?
-            .port();
+        let command_port =
+            socket.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?.port();
         let sim_socket = match config.sim_port {
             Some(port) => {
                 let addr = SocketAddr::new(config.bind_ip, port);
                 let s = UdpSocket::bind(addr).map_err(|source| LinkError::Bind { addr, source })?;
                 s.set_nonblocking(true)
-                    .map_err(|source| LinkError::Socket {
-                        what: "set non-blocking",
-                        source,
-                    })?;
+                    .map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
                 Some(s)
             }
             None => None,
         };
         let sim_port = match &sim_socket {
             Some(s) => Some(
-                s.local_addr()
-                    .map_err(|source| LinkError::Socket {
-                        what: "local address",
-                        source,
-                    })?
-                    .port(),
+                s.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?.port(),
             ),
             None => None,
         };
@@ -328,23 +289,12 @@ impl HandSimServer {
             std::thread::Builder::new()
                 .name("dorsal-hand-sim".into())
                 .spawn(move || {
-                    let sim = sim_socket.map(|socket| SimChannel {
-                        socket,
-                        stiffness,
-                        last_width: None,
-                    });
+                    let sim = sim_socket.map(|socket| SimChannel { socket, stiffness, last_width: None });
                     serve(socket, sim, hand, state_addr, period, &stop, &shared)
                 })
                 .map_err(|e| LinkError::Thread(e.to_string()))?
         };
-        Ok(Self {
-            command_port,
-            sim_port,
-            state_addr,
-            stop,
-            shared,
-            thread: Some(thread),
-        })
+        Ok(Self { command_port, sim_port, state_addr, stop, shared, thread: Some(thread) })
     }
 
     /// The port commands are taken on.
@@ -399,9 +349,7 @@ impl HandSimServer {
 
     fn join_thread(&mut self) -> Result<(), LinkError> {
         match self.thread.take() {
-            Some(t) => t
-                .join()
-                .map_err(|_| LinkError::Thread("the server thread panicked".into()))?,
+            Some(t) => t.join().map_err(|_| LinkError::Thread("the server thread panicked".into()))?,
             None => Ok(()),
         }
     }
@@ -416,10 +364,7 @@ impl Drop for HandSimServer {
 }
 
 /// Runs the simulated hand server until `stop` becomes true (the `dorsal hand-sim` command).
-pub fn run_hand_sim_server(
-    config: HandSimServerConfig,
-    stop: Arc<AtomicBool>,
-) -> Result<(), LinkError> {
+pub fn run_hand_sim_server(config: HandSimServerConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
     HandSimServer::start_with_stop(config, stop)?.join()
 }
 
@@ -482,16 +427,8 @@ fn serve(
         let now_i = Instant::now();
         if now_i >= next {
             hand.step(clock.now(), pending.take().as_ref());
-            let sent = hand
-                .datagram()
-                .encode(&layout)
-                .ok()
-                .and_then(|b| socket.send_to(&b, state_addr).ok());
-            let counter = if sent.is_some() {
-                &shared.states_sent
-            } else {
-                &shared.send_errors
-            };
+            let sent = hand.datagram().encode(&layout).ok().and_then(|b| socket.send_to(&b, state_addr).ok());
+            let counter = if sent.is_some() { &shared.states_sent } else { &shared.send_errors };
             counter.fetch_add(1, Ordering::Relaxed);
             if let Ok(mut g) = shared.truth.lock() {
                 *g = Some(hand.truth());
@@ -505,10 +442,7 @@ fn serve(
         }
         socket
             .set_read_timeout(Some((next - now_i).max(MIN_WAIT)))
-            .map_err(|source| LinkError::Socket {
-                what: "set read timeout",
-                source,
-            })?;
+            .map_err(|source| LinkError::Socket { what: "set read timeout", source })?;
         match socket.recv_from(&mut buf) {
             Ok((n, _from)) => match decode_command(&buf[..n], clock.now()) {
                 Ok(cmd) => {
@@ -528,12 +462,7 @@ fn serve(
                         | ErrorKind::ConnectionRefused
                         | ErrorKind::ConnectionReset
                 ) => {}
-            Err(source) => {
-                return Err(LinkError::Socket {
-                    what: "receive commands",
-                    source,
-                });
-            }
+            Err(source) => return Err(LinkError::Socket { what: "receive commands", source }),
         }
     }
     Ok(())
@@ -548,103 +477,46 @@ mod tests {
 
     #[test]
     fn sim_control_round_trips_and_refuses_malformed_datagrams() {
-        let d = SimControlDatagram {
-            object_width_mm: Some(53.0),
-            activation: EmgActivation::new(0.25, 0.6),
-        };
+        let d = SimControlDatagram { object_width_mm: Some(53.0), activation: EmgActivation::new(0.25, 0.6) };
         let b = d.encode().expect("valid");
         assert_eq!(&b[..5], b"DSIM\x01");
         let back = SimControlDatagram::decode(&b).expect("decodes");
         assert_eq!(back.object_width_mm, Some(53.0));
         assert!(
-            (back.activation.flexor - 0.25).abs() < 1e-4
-                && (back.activation.extensor - 0.6).abs() < 1e-4
+            (back.activation.flexor - 0.25).abs() < 1e-4 && (back.activation.extensor - 0.6).abs() < 1e-4
         );
-        let none = SimControlDatagram {
-            object_width_mm: None,
-            activation: EmgActivation::REST,
-        };
-        assert_eq!(
-            SimControlDatagram::decode(&none.encode().expect("valid")).expect("decodes"),
-            none
-        );
-        assert!(
-            SimControlDatagram {
-                object_width_mm: Some(f32::NAN),
-                ..none
-            }
-            .encode()
-            .is_err()
-        );
-        assert!(
-            SimControlDatagram {
-                object_width_mm: Some(0.0),
-                ..none
-            }
-            .encode()
-            .is_err()
-        );
+        let none = SimControlDatagram { object_width_mm: None, activation: EmgActivation::REST };
+        assert_eq!(SimControlDatagram::decode(&none.encode().expect("valid")).expect("decodes"), none);
+        assert!(SimControlDatagram { object_width_mm: Some(f32::NAN), ..none }.encode().is_err());
+        assert!(SimControlDatagram { object_width_mm: Some(0.0), ..none }.encode().is_err());
         let mut bad = b;
         bad[0] = b'X';
-        assert!(
-            SimControlDatagram::decode(&bad)
-                .unwrap_err()
-                .0
-                .contains("magic")
-        );
+        assert!(SimControlDatagram::decode(&bad).unwrap_err().0.contains("magic"));
         let mut bad = b;
         bad[4] = 2;
-        assert!(
-            SimControlDatagram::decode(&bad)
-                .unwrap_err()
-                .0
-                .contains("version")
-        );
+        assert!(SimControlDatagram::decode(&bad).unwrap_err().0.contains("version"));
         let mut bad = b;
         bad[5] = 0; // width given but the flag says no object
         assert!(SimControlDatagram::decode(&bad).is_err());
         let mut bad = b;
         bad[10..12].copy_from_slice(&10_001u16.to_le_bytes());
-        assert!(
-            SimControlDatagram::decode(&bad)
-                .unwrap_err()
-                .0
-                .contains("activation")
-        );
-        assert!(
-            SimControlDatagram::decode(&b[..11])
-                .unwrap_err()
-                .0
-                .contains("11 bytes")
-        );
+        assert!(SimControlDatagram::decode(&bad).unwrap_err().0.contains("activation"));
+        assert!(SimControlDatagram::decode(&b[..11]).unwrap_err().0.contains("11 bytes"));
     }
 
     #[test]
     fn the_sim_port_sets_the_emg_and_counts_garbage() {
         let states = UdpSocket::bind("127.0.0.1:0").expect("a free port");
-        states
-            .set_read_timeout(Some(Duration::from_millis(50)))
-            .expect("timeout");
+        states.set_read_timeout(Some(Duration::from_millis(50))).expect("timeout");
         let state_port = states.local_addr().expect("bound").port();
-        let config = HandSimServerConfig {
-            state_port,
-            command_port: 0,
-            sim_port: Some(0),
-            ..Default::default()
-        };
+        let config =
+            HandSimServerConfig { state_port, command_port: 0, sim_port: Some(0), ..Default::default() };
         let server = HandSimServer::start(config).expect("starts");
-        let sim_addr = SocketAddr::new(
-            IpAddr::V4(Ipv4Addr::LOCALHOST),
-            server.sim_port().expect("sim socket"),
-        );
+        let sim_addr =
+            SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), server.sim_port().expect("sim socket"));
         let sender = UdpSocket::bind("127.0.0.1:0").expect("a free port");
-        sender
-            .send_to(b"not a sim datagram", sim_addr)
-            .expect("sent");
-        let strong = SimControlDatagram {
-            object_width_mm: None,
-            activation: EmgActivation::new(0.0, 1.0),
-        };
+        sender.send_to(b"not a sim datagram", sim_addr).expect("sent");
+        let strong = SimControlDatagram { object_width_mm: None, activation: EmgActivation::new(0.0, 1.0) };
         let bytes = strong.encode().expect("valid");
         let wire = WireParams::default();
         let mut buf = [0u8; 64];
@@ -658,10 +530,7 @@ mod tests {
                 extensor = s.emg_counts[1];
             }
         }
-        assert!(
-            extensor >= 300,
-            "a full extension reads about 640 counts, got {extensor}"
-        );
+        assert!(extensor >= 300, "a full extension reads about 640 counts, got {extensor}");
         let stats = server.stats();
         assert_eq!(stats.sim_malformed, 1);
         assert!(stats.sim_received >= 1);

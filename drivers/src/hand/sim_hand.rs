@@ -48,9 +48,9 @@ use dorsal_core::time::Timestamp;
 use serde::{Deserialize, Serialize};
 
 use super::wire::{
-    self, DriveRegion, EMG_CHANNELS, HandCommand, LATERAL_CLOSED_RAW, LATERAL_OPEN_RAW,
-    PALMAR_CLOSED_RAW, PALMAR_OPEN_RAW, PERCENT_FULL_SCALE, PositionCommand, StateDatagram,
-    WireParams, aperture_from_main_drive,
+    self, DriveRegion, EMG_CHANNELS, HandCommand, LATERAL_CLOSED_RAW, LATERAL_OPEN_RAW, PALMAR_CLOSED_RAW,
+    PALMAR_OPEN_RAW, PERCENT_FULL_SCALE, PositionCommand, StateDatagram, WireParams,
+    aperture_from_main_drive,
 };
 use crate::emg::{EmgActivation, EmgSimulator};
 
@@ -137,101 +137,35 @@ pub enum SimHandError {
     Wire(#[from] wire::WireError),
 }
 
-fn check(
-    field: &'static str,
-    value: f64,
-    ok: bool,
-    reason: &'static str,
-) -> Result<(), SimHandError> {
-    if ok && value.is_finite() {
-        Ok(())
-    } else {
-        Err(SimHandError::BadParameter {
-            field,
-            value,
-            reason,
-        })
-    }
+fn check(field: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<(), SimHandError> {
+    if ok && value.is_finite() { Ok(()) } else { Err(SimHandError::BadParameter { field, value, reason }) }
 }
 
 impl SimHandParams {
     /// Checks every parameter.
     pub fn validate(&self) -> Result<(), SimHandError> {
-        check(
-            "tick_secs",
-            self.tick_secs,
-            self.tick_secs >= 1e-6,
-            "must be at least 1 us",
-        )?;
+        check("tick_secs", self.tick_secs, self.tick_secs >= 1e-6, "must be at least 1 us")?;
         let w = f64::from(self.wrist_full_speed_rad_per_s);
         check("wrist_full_speed_rad_per_s", w, w > 0.0, "must be positive")?;
         let p = f64::from(self.main_drive_full_speed_raw_per_s);
-        check(
-            "main_drive_full_speed_raw_per_s",
-            p,
-            p > 0.0,
-            "must be positive",
-        )?;
+        check("main_drive_full_speed_raw_per_s", p, p > 0.0, "must be positive")?;
         let tau = f64::from(self.acceleration_time_constant_secs);
-        check(
-            "acceleration_time_constant_secs",
-            tau,
-            tau >= 0.0,
-            "must not be negative",
-        )?;
-        check(
-            "watchdog_secs",
-            self.watchdog_secs,
-            self.watchdog_secs > 0.0,
-            "must be positive",
-        )?;
+        check("acceleration_time_constant_secs", tau, tau >= 0.0, "must not be negative")?;
+        check("watchdog_secs", self.watchdog_secs, self.watchdog_secs > 0.0, "must be positive")?;
         let r = self.wrist_range;
-        let (s, pr) = (
-            f64::from(r.supination_max_rad),
-            f64::from(r.pronation_max_rad),
-        );
-        check(
-            "wrist_range.supination_max_rad",
-            s,
-            s >= 0.0,
-            "must not be negative",
-        )?;
-        check(
-            "wrist_range.pronation_max_rad",
-            pr,
-            pr >= 0.0,
-            "must not be negative",
-        )?;
+        let (s, pr) = (f64::from(r.supination_max_rad), f64::from(r.pronation_max_rad));
+        check("wrist_range.supination_max_rad", s, s >= 0.0, "must not be negative")?;
+        check("wrist_range.pronation_max_rad", pr, pr >= 0.0, "must not be negative")?;
         let w0 = f64::from(self.initial_wrist_rad);
-        check(
-            "initial_wrist_rad",
-            w0,
-            w0 >= -s && w0 <= pr,
-            "must lie in the wrist range",
-        )?;
+        check("initial_wrist_rad", w0, w0 >= -s && w0 <= pr, "must lie in the wrist range")?;
         let d0 = f64::from(self.initial_main_drive_raw);
-        check(
-            "initial_main_drive_raw",
-            d0,
-            (0.0..=255.0).contains(&d0),
-            "must lie in 0..=255",
-        )?;
+        check("initial_main_drive_raw", d0, (0.0..=255.0).contains(&d0), "must lie in 0..=255")?;
         let h = f64::from(self.hold_force_n);
         check("hold_force_n", h, h > 0.0, "must be positive")?;
         let ps = f64::from(self.position_speed);
-        check(
-            "position_speed",
-            ps,
-            ps > 0.0 && ps <= 1.0,
-            "must lie in (0, 1]",
-        )?;
+        check("position_speed", ps, ps > 0.0 && ps <= 1.0, "must lie in (0, 1]")?;
         let m = f64::from(self.max_catch_up_ticks);
-        check(
-            "max_catch_up_ticks",
-            m,
-            self.max_catch_up_ticks > 0,
-            "must be positive",
-        )?;
+        check("max_catch_up_ticks", m, self.max_catch_up_ticks > 0, "must be positive")?;
         self.wire.validate()?;
         Ok(())
     }
@@ -249,20 +183,14 @@ pub struct ContactModel {
 
 impl Default for ContactModel {
     fn default() -> Self {
-        Self {
-            object_width_mm: None,
-            stiffness_n_per_mm: 10.0,
-        }
+        Self { object_width_mm: None, stiffness_n_per_mm: 10.0 }
     }
 }
 
 impl ContactModel {
     /// An object of `width_mm` with the default stiffness.
     pub fn object(width_mm: f32) -> Self {
-        Self {
-            object_width_mm: Some(width_mm),
-            ..Self::default()
-        }
+        Self { object_width_mm: Some(width_mm), ..Self::default() }
     }
 
     /// Checks the width is finite and positive and the stiffness positive.
@@ -354,9 +282,8 @@ impl SimHand {
     /// A hand at its initial position with nothing to grasp.
     pub fn new(params: SimHandParams) -> Result<Self, SimHandError> {
         params.validate()?;
-        let grip_type = DriveRegion::of(params.initial_main_drive_raw)
-            .grasp_type()
-            .unwrap_or(GraspType::Palmar);
+        let grip_type =
+            DriveRegion::of(params.initial_main_drive_raw).grasp_type().unwrap_or(GraspType::Palmar);
         let mut hand = Self {
             params,
             contact: ContactModel::default(),
@@ -556,10 +483,7 @@ impl SimHand {
         // Wrist.
         let (w_cmd, w_target) = self.wrist_demand();
         self.wrist_vel = lag(self.wrist_vel, w_cmd, alpha);
-        let (lo, hi) = (
-            -p.wrist_range.supination_max_rad,
-            p.wrist_range.pronation_max_rad,
-        );
+        let (lo, hi) = (-p.wrist_range.supination_max_rad, p.wrist_range.pronation_max_rad);
         let mut w = self.wrist_rad + self.wrist_vel * dt;
         let mut stop = false;
         if let Some(target) = w_target
@@ -584,9 +508,7 @@ impl SimHand {
         let v_cmd: f32 = targets
             .iter()
             .filter(|(target, _)| (target - raw).abs() > AT_TARGET)
-            .map(|(target, speed)| {
-                speed * p.main_drive_full_speed_raw_per_s * (target - raw).signum()
-            })
+            .map(|(target, speed)| speed * p.main_drive_full_speed_raw_per_s * (target - raw).signum())
             .sum();
         self.drive_vel = lag(self.drive_vel, v_cmd, alpha);
         let bound = drive_bound(raw, self.drive_vel, &targets);
@@ -630,18 +552,12 @@ impl SimHand {
             Demand::Stop => (0.0, None),
             Demand::Velocity(v) => ((v.pronation - v.supination) * full, None),
             Demand::Position(pc) => {
-                let target = self
-                    .params
-                    .wrist_range
-                    .clamp(self.params.wire.wrist_rad(pc.pronation_percent));
+                let target = self.params.wrist_range.clamp(self.params.wire.wrist_rad(pc.pronation_percent));
                 let err = target - self.wrist_rad;
                 if err.abs() <= AT_TARGET {
                     (0.0, Some(target))
                 } else {
-                    (
-                        err.signum() * full * self.params.position_speed,
-                        Some(target),
-                    )
+                    (err.signum() * full * self.params.position_speed, Some(target))
                 }
             }
         }
@@ -663,9 +579,7 @@ impl SimHand {
             Demand::Position(pc) => {
                 let closure = f32::from(pc.closure_percent) / f32::from(PERCENT_FULL_SCALE);
                 let target = match pc.grasp_type {
-                    GraspType::Palmar => {
-                        PALMAR_OPEN_RAW - closure * (PALMAR_OPEN_RAW - PALMAR_CLOSED_RAW)
-                    }
+                    GraspType::Palmar => PALMAR_OPEN_RAW - closure * (PALMAR_OPEN_RAW - PALMAR_CLOSED_RAW),
                     GraspType::Lateral => {
                         LATERAL_OPEN_RAW + closure * (LATERAL_CLOSED_RAW - LATERAL_OPEN_RAW)
                     }
@@ -728,10 +642,7 @@ impl SimHand {
     }
 
     fn update_contact_force(&mut self, raw: f32) {
-        self.force_n = match (
-            self.contact.object_width_mm,
-            DriveRegion::of(raw).grasp_type(),
-        ) {
+        self.force_n = match (self.contact.object_width_mm, DriveRegion::of(raw).grasp_type()) {
             (Some(width), Some(grip)) if self.object_between_fingers => {
                 let squeeze = (width - aperture_from_main_drive(raw)).max(0.0);
                 (self.contact.stiffness_n_per_mm * squeeze).min(grip.max_force_n())
@@ -751,8 +662,7 @@ impl SimHand {
             DriveRegion::Palmar => RAW_FULL_SCALE,
             DriveRegion::Lateral => 0.0,
             DriveRegion::Transition => {
-                (raw - LATERAL_CLOSED_RAW) / (PALMAR_CLOSED_RAW - LATERAL_CLOSED_RAW)
-                    * RAW_FULL_SCALE
+                (raw - LATERAL_CLOSED_RAW) / (PALMAR_CLOSED_RAW - LATERAL_CLOSED_RAW) * RAW_FULL_SCALE
             }
         };
         let full_force = self.grip_type.max_force_n();
@@ -764,9 +674,7 @@ impl SimHand {
             flexion: 0,
             force_raw: to_byte(self.force_n / full_force * RAW_FULL_SCALE),
             grasp_type: self.grip_type,
-            aperture_mm: aperture_from_main_drive(raw)
-                .round()
-                .clamp(0.0, f32::from(i8::MAX)) as i8,
+            aperture_mm: aperture_from_main_drive(raw).round().clamp(0.0, f32::from(i8::MAX)) as i8,
             pronation_percent: wire.wrist_percent(self.wrist_rad),
             flexion_percent: 0,
             force_percent: wire::force_percent(self.force_n, self.grip_type),
@@ -783,24 +691,14 @@ impl SimHand {
 /// the direction of motion, or, with none there, the next grip end (a coasting drive never
 /// crosses into the transition by itself).
 fn drive_bound(raw: f32, vel: f32, targets: &[(f32, f32)]) -> f32 {
-    const ENDS: [f32; 4] = [
-        LATERAL_OPEN_RAW,
-        LATERAL_CLOSED_RAW,
-        PALMAR_CLOSED_RAW,
-        PALMAR_OPEN_RAW,
-    ];
+    const ENDS: [f32; 4] = [LATERAL_OPEN_RAW, LATERAL_CLOSED_RAW, PALMAR_CLOSED_RAW, PALMAR_OPEN_RAW];
     if vel > 0.0 {
-        let t = targets
-            .iter()
-            .map(|&(t, _)| t)
-            .filter(|&t| t > raw + AT_TARGET)
-            .fold(f32::INFINITY, f32::min);
+        let t =
+            targets.iter().map(|&(t, _)| t).filter(|&t| t > raw + AT_TARGET).fold(f32::INFINITY, f32::min);
         if t.is_finite() {
             t
         } else {
-            ENDS.into_iter()
-                .filter(|&e| e > raw + AT_TARGET)
-                .fold(PALMAR_OPEN_RAW, f32::min)
+            ENDS.into_iter().filter(|&e| e > raw + AT_TARGET).fold(PALMAR_OPEN_RAW, f32::min)
         }
     } else {
         let t = targets
@@ -811,9 +709,7 @@ fn drive_bound(raw: f32, vel: f32, targets: &[(f32, f32)]) -> f32 {
         if t.is_finite() {
             t
         } else {
-            ENDS.into_iter()
-                .filter(|&e| e < raw - AT_TARGET)
-                .fold(LATERAL_OPEN_RAW, f32::max)
+            ENDS.into_iter().filter(|&e| e < raw - AT_TARGET).fold(LATERAL_OPEN_RAW, f32::max)
         }
     }
 }
@@ -821,19 +717,11 @@ fn drive_bound(raw: f32, vel: f32, targets: &[(f32, f32)]) -> f32 {
 /// One step of the first-order velocity lag; snaps to zero when stopping and slow enough.
 fn lag(v: f32, v_cmd: f32, alpha: f32) -> f32 {
     let next = v + (v_cmd - v) * alpha;
-    if v_cmd == 0.0 && next.abs() < STOPPED_SPEED {
-        0.0
-    } else {
-        next
-    }
+    if v_cmd == 0.0 && next.abs() < STOPPED_SPEED { 0.0 } else { next }
 }
 
 fn to_byte(v: f32) -> u8 {
-    if v.is_finite() {
-        v.round().clamp(0.0, RAW_FULL_SCALE) as u8
-    } else {
-        0
-    }
+    if v.is_finite() { v.round().clamp(0.0, RAW_FULL_SCALE) as u8 } else { 0 }
 }
 
 fn empty_datagram(grasp_type: GraspType) -> StateDatagram {

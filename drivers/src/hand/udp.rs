@@ -78,10 +78,7 @@ impl UdpBridgeConfig {
             check_timeout("auto_reconnect_secs", s)?;
         }
         if self.command_port == 0 {
-            return Err(LinkError::Config {
-                field: "command_port",
-                reason: "must not be 0".into(),
-            });
+            return Err(LinkError::Config { field: "command_port", reason: "must not be 0".into() });
         }
         self.wire.validate()?;
         Ok(())
@@ -120,12 +117,7 @@ impl std::fmt::Debug for UdpBridgeLink {
 fn bind(ip: IpAddr, port: u16) -> Result<UdpSocket, LinkError> {
     let addr = SocketAddr::new(ip, port);
     let socket = UdpSocket::bind(addr).map_err(|source| LinkError::Bind { addr, source })?;
-    socket
-        .set_nonblocking(true)
-        .map_err(|source| LinkError::Socket {
-            what: "set non-blocking",
-            source,
-        })?;
+    socket.set_nonblocking(true).map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
     Ok(socket)
 }
 
@@ -147,21 +139,12 @@ impl UdpBridgeLink {
         config.validate()?;
         socket
             .set_nonblocking(true)
-            .map_err(|source| LinkError::Socket {
-                what: "set non-blocking",
-                source,
-            })?;
-        let local = socket.local_addr().map_err(|source| LinkError::Socket {
-            what: "local address",
-            source,
-        })?;
+            .map_err(|source| LinkError::Socket { what: "set non-blocking", source })?;
+        let local =
+            socket.local_addr().map_err(|source| LinkError::Socket { what: "local address", source })?;
         let now = clock.now();
         Ok(Self {
-            config: UdpBridgeConfig {
-                bind_ip: local.ip(),
-                state_port: local.port(),
-                ..config
-            },
+            config: UdpBridgeConfig { bind_ip: local.ip(), state_port: local.port(), ..config },
             clock,
             socket: Some(socket),
             bound_port: local.port(),
@@ -208,12 +191,7 @@ impl UdpBridgeLink {
             }
             // An earlier command bounced (no bridge listening yet): the error is the ICMP
             // report, not this send; try once more.
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset
-                ) =>
-            {
+            Err(e) if matches!(e.kind(), ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset) => {
                 match socket.send_to(bytes, addr) {
                     Ok(_) => {
                         self.stats.sent += 1;
@@ -261,9 +239,7 @@ impl UdpBridgeLink {
             }
             return;
         };
-        let down = self
-            .link_age_secs(now)
-            .is_none_or(|a| a > self.config.link_timeout_secs);
+        let down = self.link_age_secs(now).is_none_or(|a| a > self.config.link_timeout_secs);
         let due = now.secs_since(self.last_bind_at) >= every;
         if (self.socket.is_none() || down) && due {
             // A failed re-bind leaves the socket closed; the next due time retries.
@@ -320,9 +296,7 @@ impl UdpBridgeLink {
                 Err(e)
                     if matches!(
                         e.kind(),
-                        ErrorKind::ConnectionRefused
-                            | ErrorKind::ConnectionReset
-                            | ErrorKind::Interrupted
+                        ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset | ErrorKind::Interrupted
                     ) => {}
                 Err(_) => {
                     close = true;

@@ -199,10 +199,7 @@ pub struct StateLayout {
 
 impl StateLayout {
     /// Dorsal's choice: offset 15, little-endian; byte 31 is spare.
-    pub const DORSAL: Self = Self {
-        emg_offset: EMG_OFFSET_DEFAULT,
-        emg_byte_order: ByteOrder::Little,
-    };
+    pub const DORSAL: Self = Self { emg_offset: EMG_OFFSET_DEFAULT, emg_byte_order: ByteOrder::Little };
     /// Smallest valid EMG offset: just after the controller state.
     pub const MIN_EMG_OFFSET: usize = offset::CONTROLLER_STATE + offset::CONTROLLER_STATE_LEN;
     /// Largest valid EMG offset: the block ends where the overhead starts.
@@ -225,11 +222,7 @@ impl StateLayout {
     /// The index of the one byte between the controller state and the overhead that the EMG block
     /// does not use.
     pub fn spare_byte(&self) -> usize {
-        if self.emg_offset == Self::MIN_EMG_OFFSET {
-            offset::OVERHEAD - 1
-        } else {
-            Self::MIN_EMG_OFFSET
-        }
+        if self.emg_offset == Self::MIN_EMG_OFFSET { offset::OVERHEAD - 1 } else { Self::MIN_EMG_OFFSET }
     }
 }
 
@@ -251,10 +244,7 @@ pub struct WireParams {
 
 impl Default for WireParams {
     fn default() -> Self {
-        Self {
-            wrist_full_scale_rad: 160f32.to_radians(),
-            layout: StateLayout::DORSAL,
-        }
+        Self { wrist_full_scale_rad: 160f32.to_radians(), layout: StateLayout::DORSAL }
     }
 }
 
@@ -262,9 +252,7 @@ impl WireParams {
     /// Checks the full scale is finite and positive and the layout valid.
     pub fn validate(&self) -> Result<(), WireError> {
         if !(self.wrist_full_scale_rad.is_finite() && self.wrist_full_scale_rad > 0.0) {
-            return Err(WireError::BadParameter {
-                field: "wrist_full_scale_rad",
-            });
+            return Err(WireError::BadParameter { field: "wrist_full_scale_rad" });
         }
         self.layout.validate()
     }
@@ -326,21 +314,11 @@ pub enum WireError {
     },
 }
 
-const EMG_FIELD_NAMES: [&str; EMG_CHANNELS] = [
-    "EMG 0", "EMG 1", "EMG 2", "EMG 3", "EMG 4", "EMG 5", "EMG 6", "EMG 7",
-];
+const EMG_FIELD_NAMES: [&str; EMG_CHANNELS] =
+    ["EMG 0", "EMG 1", "EMG 2", "EMG 3", "EMG 4", "EMG 5", "EMG 6", "EMG 7"];
 
 fn check_range(field: &'static str, value: i64, min: i64, max: i64) -> Result<(), WireError> {
-    if (min..=max).contains(&value) {
-        Ok(())
-    } else {
-        Err(WireError::OutOfRange {
-            field,
-            value,
-            min,
-            max,
-        })
-    }
+    if (min..=max).contains(&value) { Ok(()) } else { Err(WireError::OutOfRange { field, value, min, max }) }
 }
 
 fn grasp_byte(g: GraspType) -> u8 {
@@ -354,12 +332,7 @@ fn grasp_from_byte(field: &'static str, b: u8) -> Result<GraspType, WireError> {
     match b {
         0 => Ok(GraspType::Palmar),
         1 => Ok(GraspType::Lateral),
-        other => Err(WireError::OutOfRange {
-            field,
-            value: i64::from(other),
-            min: 0,
-            max: 1,
-        }),
+        other => Err(WireError::OutOfRange { field, value: i64::from(other), min: 0, max: 1 }),
     }
 }
 
@@ -401,24 +374,9 @@ impl StateDatagram {
     /// Checks every field against the range the hand reports.
     pub fn validate(&self) -> Result<(), WireError> {
         let full = i64::from(PERCENT_FULL_SCALE);
-        check_range(
-            "pronation percent (byte 7)",
-            i64::from(self.pronation_percent),
-            -full,
-            full,
-        )?;
-        check_range(
-            "flexion percent (byte 8)",
-            i64::from(self.flexion_percent),
-            -full,
-            full,
-        )?;
-        check_range(
-            "force percent (byte 9)",
-            i64::from(self.force_percent),
-            0,
-            full,
-        )?;
+        check_range("pronation percent (byte 7)", i64::from(self.pronation_percent), -full, full)?;
+        check_range("flexion percent (byte 8)", i64::from(self.flexion_percent), -full, full)?;
+        check_range("force percent (byte 9)", i64::from(self.force_percent), 0, full)?;
         for (name, &c) in EMG_FIELD_NAMES.iter().zip(&self.emg_counts) {
             check_range(name, i64::from(c), 0, i64::from(EMG_MAX_COUNT))?;
         }
@@ -451,8 +409,7 @@ impl StateDatagram {
             b[at..at + 2].copy_from_slice(&bytes);
         }
         b[layout.spare_byte()] = self.spare;
-        b[offset::OVERHEAD..offset::OVERHEAD + offset::OVERHEAD_LEN]
-            .copy_from_slice(&self.overhead);
+        b[offset::OVERHEAD..offset::OVERHEAD + offset::OVERHEAD_LEN].copy_from_slice(&self.overhead);
         Ok(b)
     }
 
@@ -460,11 +417,7 @@ impl StateDatagram {
     pub fn decode(bytes: &[u8], layout: &StateLayout) -> Result<Self, WireError> {
         layout.validate()?;
         if bytes.len() != STATE_LEN {
-            return Err(WireError::Length {
-                what: "state datagram",
-                expected: STATE_LEN,
-                got: bytes.len(),
-            });
+            return Err(WireError::Length { what: "state datagram", expected: STATE_LEN, got: bytes.len() });
         }
         let i8_at = |i: usize| i8::from_ne_bytes([bytes[i]]);
         let mut controller_state = [0u8; offset::CONTROLLER_STATE_LEN];
@@ -521,11 +474,7 @@ impl StateDatagram {
 }
 
 /// Parses a state datagram straight into a [`HandState`] stamped `timestamp`.
-pub fn decode_state(
-    bytes: &[u8],
-    params: &WireParams,
-    timestamp: Timestamp,
-) -> Result<HandState, WireError> {
+pub fn decode_state(bytes: &[u8], params: &WireParams, timestamp: Timestamp) -> Result<HandState, WireError> {
     Ok(StateDatagram::decode(bytes, &params.layout)?.to_hand_state(params, timestamp))
 }
 
@@ -535,11 +484,7 @@ pub fn force_percent(grip_force_n: f32, grasp_type: GraspType) -> i8 {
 }
 
 fn speed_byte(v: f32) -> u8 {
-    if v.is_finite() {
-        (v.clamp(0.0, 1.0) * f32::from(VELOCITY_FULL_SCALE)).round() as u8
-    } else {
-        0
-    }
+    if v.is_finite() { (v.clamp(0.0, 1.0) * f32::from(VELOCITY_FULL_SCALE)).round() as u8 } else { 0 }
 }
 
 /// The 9 bytes of a velocity command: each channel `round(v * 255)`, clamped to `[0, 1]`
@@ -590,18 +535,8 @@ impl PositionCommand {
     pub fn validate(&self) -> Result<(), WireError> {
         let full = i64::from(PERCENT_FULL_SCALE);
         check_range("closure percent", i64::from(self.closure_percent), 0, full)?;
-        check_range(
-            "pronation percent",
-            i64::from(self.pronation_percent),
-            -full,
-            full,
-        )?;
-        check_range(
-            "flexion percent",
-            i64::from(self.flexion_percent),
-            -full,
-            full,
-        )
+        check_range("pronation percent", i64::from(self.pronation_percent), -full, full)?;
+        check_range("flexion percent", i64::from(self.flexion_percent), -full, full)
     }
 
     /// The 5 bytes of this command.

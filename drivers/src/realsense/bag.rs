@@ -69,10 +69,7 @@ pub struct BagRecording {
 
 impl std::fmt::Debug for BagRecording {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("BagRecording")
-            .field("path", &self.path)
-            .field("summary", &self.summary)
-            .finish()
+        f.debug_struct("BagRecording").field("path", &self.path).field("summary", &self.summary).finish()
     }
 }
 
@@ -83,15 +80,13 @@ fn bag_err(path: &Path, detail: impl Into<String>) -> RecordingError {
 /// Maps a `rosbag` error met while reading the chunk at `chunk_pos`.
 fn chunk_err(path: &Path, chunk_pos: u64, e: &rosbag::Error) -> RecordingError {
     let kind = match e {
-        rosbag::Error::OutOfBounds => Kind::Truncated(format!(
-            "chunk at byte {chunk_pos} runs past the chunk section"
-        )),
+        rosbag::Error::OutOfBounds => Kind::Truncated(format!("chunk at byte {chunk_pos} runs past the chunk section")),
         rosbag::Error::Lz4DecompressionError(_) | rosbag::Error::Bzip2DecompressionError(_) => {
             Kind::Chunk(format!("chunk at byte {chunk_pos}: {e}"))
         }
-        rosbag::Error::InvalidRecord => Kind::Chunk(format!(
-            "chunk at byte {chunk_pos}: bad record (decompressed size differs from its header?)"
-        )),
+        rosbag::Error::InvalidRecord => {
+            Kind::Chunk(format!("chunk at byte {chunk_pos}: bad record (decompressed size differs from its header?)"))
+        }
         other => Kind::Bag(format!("chunk at byte {chunk_pos}: {other}")),
     };
     RecordingError::new(path, kind)
@@ -105,22 +100,12 @@ fn check_header(path: &Path) -> Result<(), RecordingError> {
     let file = std::fs::File::open(path).map_err(io)?;
     let file_len = file.metadata().map_err(io)?.len();
     let mut head = Vec::new();
-    file.take(HEADER_READ_BYTES)
-        .read_to_end(&mut head)
-        .map_err(io)?;
+    file.take(HEADER_READ_BYTES).read_to_end(&mut head).map_err(io)?;
     if !head.starts_with(BAG_MAGIC) {
-        return Err(RecordingError::new(
-            path,
-            Kind::UnknownFormat("no '#ROSBAG V2.0' magic line".into()),
-        ));
+        return Err(RecordingError::new(path, Kind::UnknownFormat("no '#ROSBAG V2.0' magic line".into())));
     }
     let rest = &head[BAG_MAGIC.len()..];
-    let truncated = || {
-        RecordingError::new(
-            path,
-            Kind::Truncated("the bag header record is cut short".into()),
-        )
-    };
+    let truncated = || RecordingError::new(path, Kind::Truncated("the bag header record is cut short".into()));
     let u32_at = |b: &[u8], at: usize| -> Option<usize> {
         let s = b.get(at..at + 4)?;
         Some(u32::from_le_bytes([s[0], s[1], s[2], s[3]]) as usize)
@@ -133,39 +118,22 @@ fn check_header(path: &Path) -> Result<(), RecordingError> {
     let mut h = header;
     while !h.is_empty() {
         let n = u32_at(h, 0).ok_or_else(|| bag_err(path, "bag header: field length cut short"))?;
-        let field = h
-            .get(4..4 + n)
-            .ok_or_else(|| bag_err(path, "bag header: field runs past the header"))?;
-        let eq = field
-            .iter()
-            .position(|&b| b == b'=')
-            .ok_or_else(|| bag_err(path, "bag header: field without '='"))?;
+        let field = h.get(4..4 + n).ok_or_else(|| bag_err(path, "bag header: field runs past the header"))?;
+        let eq = field.iter().position(|&b| b == b'=').ok_or_else(|| bag_err(path, "bag header: field without '='"))?;
         fields.insert(&field[..eq], &field[eq + 1..]);
         h = &h[4 + n..];
     }
     if fields.get(&b"op"[..]) != Some(&&[OP_BAG_HEADER][..]) {
-        return Err(bag_err(
-            path,
-            "the first record is not a bag header (op 0x03)",
-        ));
+        return Err(bag_err(path, "the first record is not a bag header (op 0x03)"));
     }
     let index_pos = match fields.get(&b"index_pos"[..]) {
-        Some(v) if v.len() == 8 => {
-            u64::from_le_bytes([v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]])
-        }
-        _ => {
-            return Err(bag_err(
-                path,
-                "bag header: index_pos missing or not 8 bytes",
-            ));
-        }
+        Some(v) if v.len() == 8 => u64::from_le_bytes([v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]]),
+        _ => return Err(bag_err(path, "bag header: index_pos missing or not 8 bytes")),
     };
     if index_pos == 0 {
         return Err(RecordingError::new(
             path,
-            Kind::Truncated(
-                "the bag has no index (index_pos = 0): the recording was not closed".into(),
-            ),
+            Kind::Truncated("the bag has no index (index_pos = 0): the recording was not closed".into()),
         ));
     }
     if index_pos < header_end || index_pos > file_len {
@@ -192,10 +160,9 @@ impl BagRecording {
         let mut chunk_positions = Vec::new();
         for record in bag.index_records() {
             let record = record.map_err(|e| match e {
-                rosbag::Error::OutOfBounds => RecordingError::new(
-                    path,
-                    Kind::Truncated("the index section is cut short".into()),
-                ),
+                rosbag::Error::OutOfBounds => {
+                    RecordingError::new(path, Kind::Truncated("the index section is cut short".into()))
+                }
                 other => bag_err(path, format!("index section: {other}")),
             })?;
             match record {
@@ -218,16 +185,11 @@ impl BagRecording {
         let mut depth_units: HashMap<(u32, u32), f32> = HashMap::new();
         for &chunk_pos in &chunk_positions {
             let mut records = bag.chunk_records();
-            records
-                .seek(chunk_pos)
-                .map_err(|e| chunk_err(path, chunk_pos, &e))?;
+            records.seek(chunk_pos).map_err(|e| chunk_err(path, chunk_pos, &e))?;
             let chunk = match records.next() {
                 Some(Ok(ChunkRecord::Chunk(c))) => c,
                 Some(Ok(ChunkRecord::IndexData(_))) => {
-                    return Err(bag_err(
-                        path,
-                        format!("the index points at byte {chunk_pos}, which is not a chunk"),
-                    ));
+                    return Err(bag_err(path, format!("the index points at byte {chunk_pos}, which is not a chunk")));
                 }
                 Some(Err(e)) => return Err(chunk_err(path, chunk_pos, &e)),
                 None => return Err(chunk_err(path, chunk_pos, &rosbag::Error::OutOfBounds)),
@@ -241,19 +203,10 @@ impl BagRecording {
                     MessageRecord::MessageData(m) => m,
                 };
                 let Some(topic_name) = topics.get(&msg.conn_id) else {
-                    return Err(bag_err(
-                        path,
-                        format!("message of unknown connection {}", msg.conn_id),
-                    ));
+                    return Err(bag_err(path, format!("message of unknown connection {}", msg.conn_id)));
                 };
                 let bad = |detail: String| {
-                    RecordingError::new(
-                        path,
-                        Kind::Message {
-                            topic: topic_name.clone(),
-                            detail,
-                        },
-                    )
+                    RecordingError::new(path, Kind::Message { topic: topic_name.clone(), detail })
                 };
                 if let Some((stream, suffix)) = topic::depth_topic(topic_name) {
                     match suffix {
@@ -265,9 +218,7 @@ impl BagRecording {
                                 frame_number: u64::from(img.header.seq.unwrap_or(0)),
                             });
                             entry.locators.push(Locator { chunk_pos, record });
-                            entry
-                                .shapes
-                                .push((img.width_px, img.height_px, img.encoding));
+                            entry.shapes.push((img.width_px, img.height_px, img.encoding));
                         }
                         "info/camera_info" => {
                             let info = wire::camera_info(msg.data, Dialect::Ros1).map_err(bad)?;
@@ -290,10 +241,7 @@ impl BagRecording {
             Some(w) => {
                 return Err(RecordingError::new(
                     path,
-                    Kind::StreamNotFound {
-                        wanted: w,
-                        available: super::list_streams(&available),
-                    },
+                    Kind::StreamNotFound { wanted: w, available: super::list_streams(&available) },
                 ));
             }
             None => match available.first() {
@@ -301,39 +249,25 @@ impl BagRecording {
                 None => {
                     let mut names: Vec<&str> = topics.values().map(String::as_str).collect();
                     names.sort_unstable();
-                    return Err(RecordingError::new(
-                        path,
-                        Kind::NoDepthStream(names.join(", ")),
-                    ));
+                    return Err(RecordingError::new(path, Kind::NoDepthStream(names.join(", "))));
                 }
             },
         };
-        let info = camera_infos.get(&stream).ok_or_else(|| {
+        let info = camera_infos
+            .get(&stream)
+            .ok_or_else(|| RecordingError::new(path, Kind::TopicMissing(format!("{stream}/info/camera_info"))))?;
+        let intrinsics = convert::intrinsics_from_k(info.width_px, info.height_px, &info.k).map_err(|e| {
             RecordingError::new(
                 path,
-                Kind::TopicMissing(format!("{stream}/info/camera_info")),
+                Kind::Message { topic: format!("{stream}/info/camera_info"), detail: e.to_string() },
             )
         })?;
-        let intrinsics = convert::intrinsics_from_k(info.width_px, info.height_px, &info.k)
-            .map_err(|e| {
-                RecordingError::new(
-                    path,
-                    Kind::Message {
-                        topic: format!("{stream}/info/camera_info"),
-                        detail: e.to_string(),
-                    },
-                )
-            })?;
-        let (depth_unit_m, depth_unit_source) =
-            match depth_units.get(&(stream.device, stream.sensor)) {
-                Some(&u) => (u, DepthUnitSource::Recorded),
-                None => (DepthFrame::D435_DEPTH_UNIT_M, DepthUnitSource::Default),
-            };
+        let (depth_unit_m, depth_unit_source) = match depth_units.get(&(stream.device, stream.sensor)) {
+            Some(&u) => (u, DepthUnitSource::Recorded),
+            None => (DepthFrame::D435_DEPTH_UNIT_M, DepthUnitSource::Default),
+        };
         let Some(found) = streams.remove(&stream) else {
-            return Err(RecordingError::new(
-                path,
-                Kind::NoDepthStream(String::new()),
-            ));
+            return Err(RecordingError::new(path, Kind::NoDepthStream(String::new())));
         };
         check_shapes(path, &intrinsics, &found.shapes)?;
         let summary = StreamSummary {
@@ -344,12 +278,7 @@ impl BagRecording {
             depth_unit_source,
             frames: found.frames,
         };
-        Ok(Self {
-            path: path.to_path_buf(),
-            bag,
-            summary,
-            locators: found.locators,
-        })
+        Ok(Self { path: path.to_path_buf(), bag, summary, locators: found.locators })
     }
 
     /// The stream, its intrinsics, depth unit and frame list.
@@ -362,79 +291,37 @@ impl BagRecording {
         let path = self.path.as_path();
         let count = self.locators.len();
         let (Some(loc), Some(info)) = (self.locators.get(n), self.summary.frames.get(n)) else {
-            return Err(RecordingError::new(
-                path,
-                Kind::FrameOutOfRange { index: n, count },
-            ));
+            return Err(RecordingError::new(path, Kind::FrameOutOfRange { index: n, count }));
         };
         let mut records = self.bag.chunk_records();
-        records
-            .seek(loc.chunk_pos)
-            .map_err(|e| chunk_err(path, loc.chunk_pos, &e))?;
+        records.seek(loc.chunk_pos).map_err(|e| chunk_err(path, loc.chunk_pos, &e))?;
         let chunk = match records.next() {
             Some(Ok(ChunkRecord::Chunk(c))) => c,
             Some(Err(e)) => return Err(chunk_err(path, loc.chunk_pos, &e)),
-            _ => {
-                return Err(bag_err(
-                    path,
-                    format!("no chunk at byte {} any more", loc.chunk_pos),
-                ));
-            }
+            _ => return Err(bag_err(path, format!("no chunk at byte {} any more", loc.chunk_pos))),
         };
         let topic = format!("{}/image/data", self.summary.stream);
         let msg = match chunk.messages().nth(loc.record) {
             Some(Ok(MessageRecord::MessageData(m))) => m,
             Some(Err(e)) => return Err(chunk_err(path, loc.chunk_pos, &e)),
-            _ => {
-                return Err(bag_err(
-                    path,
-                    format!(
-                        "frame {n} is no longer in the chunk at byte {}",
-                        loc.chunk_pos
-                    ),
-                ));
-            }
+            _ => return Err(bag_err(path, format!("frame {n} is no longer in the chunk at byte {}", loc.chunk_pos))),
         };
-        let img = wire::image(msg.data, Dialect::Ros1).map_err(|detail| {
-            RecordingError::new(
-                path,
-                Kind::Message {
-                    topic: topic.clone(),
-                    detail,
-                },
-            )
-        })?;
-        let frame_err =
-            |source: ConvertError| RecordingError::new(path, Kind::Frame { frame: n, source });
+        let img = wire::image(msg.data, Dialect::Ros1)
+            .map_err(|detail| RecordingError::new(path, Kind::Message { topic: topic.clone(), detail }))?;
+        let frame_err = |source: ConvertError| RecordingError::new(path, Kind::Frame { frame: n, source });
         if !convert::is_z16_encoding(&img.encoding) {
             return Err(frame_err(ConvertError::Encoding(img.encoding)));
         }
-        let image = convert::z16_from_bytes(
-            img.width_px,
-            img.height_px,
-            img.step_bytes as usize,
-            img.big_endian,
-            img.data,
-        )
-        .map_err(frame_err)?;
-        convert::depth_frame(
-            self.summary.intrinsics,
-            image,
-            self.summary.depth_unit_m,
-            info.timestamp,
-            info.frame_number,
-        )
-        .map_err(frame_err)
+        let image = convert::z16_from_bytes(img.width_px, img.height_px, img.step_bytes as usize, img.big_endian, img.data)
+            .map_err(frame_err)?;
+        convert::depth_frame(self.summary.intrinsics, image, self.summary.depth_unit_m, info.timestamp, info.frame_number)
+            .map_err(frame_err)
     }
 }
 
 /// Checks every frame header against the stream's intrinsics and the Z16 encodings, so that a
 /// wrong file fails at open rather than at some frame.
-fn check_shapes(
-    path: &Path,
-    k: &Intrinsics,
-    shapes: &[(u32, u32, String)],
-) -> Result<(), RecordingError> {
+fn check_shapes(path: &Path, k: &Intrinsics, shapes: &[(u32, u32, String)]) -> Result<(), RecordingError> {
     for (frame, (w, h, encoding)) in shapes.iter().enumerate() {
         let source = if !convert::is_z16_encoding(encoding) {
             ConvertError::Encoding(encoding.clone())

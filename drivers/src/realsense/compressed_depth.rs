@@ -38,38 +38,27 @@ pub fn decode(format: &str, data: &[u8]) -> Result<DepthImage, ConvertError> {
                 .ok_or_else(|| err(format!("format {format:?} is not a compressedDepth format")))?;
             (enc.trim(), codec.trim())
         }
-        None => {
-            return Err(err(format!(
-                "format {format:?} is not \"<encoding>; compressedDepth <codec>\""
-            )));
-        }
+        None => return Err(err(format!("format {format:?} is not \"<encoding>; compressedDepth <codec>\""))),
     };
     if !convert::is_z16_encoding(encoding) {
         return Err(ConvertError::Encoding(encoding.to_string()));
     }
     let Some(head) = data.get(..CONFIG_HEADER_BYTES) else {
-        return Err(err(format!(
-            "{} bytes, shorter than the 12-byte ConfigHeader",
-            data.len()
-        )));
+        return Err(err(format!("{} bytes, shorter than the 12-byte ConfigHeader", data.len())));
     };
     let mode = i32::from_le_bytes([head[0], head[1], head[2], head[3]]);
     let body = &data[CONFIG_HEADER_BYTES..];
     match (codec, mode) {
         ("png" | "", FORMAT_PNG) => decode_png(body),
         ("rvl", _) | (_, FORMAT_RVL) => Err(err("RVL compressedDepth is not supported (only PNG)")),
-        _ => Err(err(format!(
-            "codec {codec:?} with ConfigHeader format {mode} is not PNG depth"
-        ))),
+        _ => Err(err(format!("codec {codec:?} with ConfigHeader format {mode} is not PNG depth"))),
     }
 }
 
 /// Decodes a 16-bit greyscale PNG into Z16 counts.
 fn decode_png(png_bytes: &[u8]) -> Result<DepthImage, ConvertError> {
     if !png_bytes.starts_with(&PNG_SIGNATURE) {
-        return Err(err(
-            "payload after the ConfigHeader is not a PNG (no PNG signature)",
-        ));
+        return Err(err("payload after the ConfigHeader is not a PNG (no PNG signature)"));
     }
     let mut decoder = png::Decoder::new(std::io::Cursor::new(png_bytes));
     decoder.set_transformations(png::Transformations::IDENTITY);
@@ -79,24 +68,12 @@ fn decode_png(png_bytes: &[u8]) -> Result<DepthImage, ConvertError> {
         (info.width, info.height, info.color_type, info.bit_depth)
     };
     if color != png::ColorType::Grayscale || depth != png::BitDepth::Sixteen {
-        return Err(err(format!(
-            "PNG is {color:?} {depth:?}, 16-bit greyscale expected"
-        )));
+        return Err(err(format!("PNG is {color:?} {depth:?}, 16-bit greyscale expected")));
     }
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| err("PNG image size overflows"))?;
+    let size = reader.output_buffer_size().ok_or_else(|| err("PNG image size overflows"))?;
     let mut buf = vec![0u8; size];
-    let out = reader
-        .next_frame(&mut buf)
-        .map_err(|e| err(format!("PNG: {e}")))?;
-    convert::z16_from_bytes(
-        width_px,
-        height_px,
-        out.line_size,
-        true,
-        &buf[..out.buffer_size()],
-    )
+    let out = reader.next_frame(&mut buf).map_err(|e| err(format!("PNG: {e}")))?;
+    convert::z16_from_bytes(width_px, height_px, out.line_size, true, &buf[..out.buffer_size()])
 }
 
 #[cfg(test)]
@@ -124,33 +101,16 @@ mod tests {
         let img = decode("16UC1; compressedDepth png", &payload).unwrap();
         assert_eq!((img.width_px, img.height_px), (3, 2));
         assert_eq!(img.counts, counts);
-        assert!(matches!(
-            decode("32FC1; compressedDepth png", &payload),
-            Err(ConvertError::Encoding(_))
-        ));
-        assert!(
-            decode("16UC1; compressedDepth rvl", &payload)
-                .unwrap_err()
-                .to_string()
-                .contains("RVL")
-        );
+        assert!(matches!(decode("32FC1; compressedDepth png", &payload), Err(ConvertError::Encoding(_))));
+        assert!(decode("16UC1; compressedDepth rvl", &payload).unwrap_err().to_string().contains("RVL"));
         assert!(decode("16UC1; png", &payload).is_err());
         assert!(decode("16UC1; compressedDepth png", &payload[..10]).is_err());
         // Cut in the signature, in IHDR, in the IDAT header and in the compressed pixels
         // (ConfigHeader 12 + signature 8 + IHDR 25 bytes, then IDAT).
         let iend = 12;
         for cut in [13, 30, 50, payload.len() - iend - 6] {
-            assert!(
-                decode("16UC1; compressedDepth png", &payload[..cut]).is_err(),
-                "cut at {cut}"
-            );
+            assert!(decode("16UC1; compressedDepth png", &payload[..cut]).is_err(), "cut at {cut}");
         }
-        assert!(
-            decode(
-                "16UC1; compressedDepth png",
-                &payload[..payload.len() - iend]
-            )
-            .is_err()
-        );
+        assert!(decode("16UC1; compressedDepth png", &payload[..payload.len() - iend]).is_err());
     }
 }

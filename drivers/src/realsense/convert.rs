@@ -38,9 +38,7 @@ pub enum ConvertError {
         width_px: u32,
     },
     /// The pixel buffer is shorter than `height x step` (a cut message), or its size overflows.
-    #[error(
-        "pixel data is {found} bytes, {height_px} rows x {step_bytes} bytes = {expected} expected"
-    )]
+    #[error("pixel data is {found} bytes, {height_px} rows x {step_bytes} bytes = {expected} expected")]
     DataSize {
         /// Bytes needed.
         expected: usize,
@@ -62,9 +60,7 @@ pub enum ConvertError {
         found: usize,
     },
     /// The image size does not match the stream's intrinsics.
-    #[error(
-        "image is {width_px}x{height_px} px, the stream's intrinsics say {expected_width_px}x{expected_height_px}"
-    )]
+    #[error("image is {width_px}x{height_px} px, the stream's intrinsics say {expected_width_px}x{expected_height_px}")]
     ImageSize {
         /// Image width.
         width_px: u32,
@@ -102,17 +98,9 @@ impl DepthImage {
     pub fn new(width_px: u32, height_px: u32, counts: Vec<u16>) -> Result<Self, ConvertError> {
         let expected = (width_px as usize).checked_mul(height_px as usize);
         if expected != Some(counts.len()) {
-            return Err(ConvertError::PixelCount {
-                width_px,
-                height_px,
-                found: counts.len(),
-            });
+            return Err(ConvertError::PixelCount { width_px, height_px, found: counts.len() });
         }
-        Ok(Self {
-            width_px,
-            height_px,
-            counts,
-        })
+        Ok(Self { width_px, height_px, counts })
     }
 }
 
@@ -136,10 +124,7 @@ pub fn z16_from_bytes(
 ) -> Result<DepthImage, ConvertError> {
     let row_bytes = (width_px as usize).saturating_mul(Z16_BYTES);
     if step_bytes < row_bytes {
-        return Err(ConvertError::Step {
-            step_bytes,
-            width_px,
-        });
+        return Err(ConvertError::Step { step_bytes, width_px });
     }
     let needed = step_bytes.checked_mul(height_px as usize);
     let Some(expected) = needed.filter(|&n| n <= data.len()) else {
@@ -155,11 +140,7 @@ pub fn z16_from_bytes(
         for row in data[..expected].chunks_exact(step_bytes) {
             counts.extend(row[..row_bytes].chunks_exact(Z16_BYTES).map(|b| {
                 let pair = [b[0], b[1]];
-                if big_endian {
-                    u16::from_be_bytes(pair)
-                } else {
-                    u16::from_le_bytes(pair)
-                }
+                if big_endian { u16::from_be_bytes(pair) } else { u16::from_le_bytes(pair) }
             }));
         }
     }
@@ -171,9 +152,7 @@ pub fn timestamp_from_ros(secs: u32, nsecs: u32) -> Result<Timestamp, ConvertErr
     if u64::from(nsecs) >= NS_PER_SEC {
         return Err(ConvertError::Timestamp(format!("{secs} s + {nsecs} ns")));
     }
-    Ok(Timestamp::from_ns(
-        u64::from(secs) * NS_PER_SEC + u64::from(nsecs),
-    ))
+    Ok(Timestamp::from_ns(u64::from(secs) * NS_PER_SEC + u64::from(nsecs)))
 }
 
 /// A time from a librealsense frame timestamp in milliseconds, rounded to the nanosecond.
@@ -208,11 +187,7 @@ pub fn intrinsics(
 
 /// Intrinsics from a ROS `CameraInfo` camera matrix `K` (row-major 3x3):
 /// `K[0] = fx`, `K[2] = ppx`, `K[4] = fy`, `K[5] = ppy`.
-pub fn intrinsics_from_k(
-    width_px: u32,
-    height_px: u32,
-    k: &[f64; 9],
-) -> Result<Intrinsics, ConvertError> {
+pub fn intrinsics_from_k(width_px: u32, height_px: u32, k: &[f64; 9]) -> Result<Intrinsics, ConvertError> {
     intrinsics(width_px, height_px, k[0], k[4], k[2], k[5])
 }
 
@@ -233,13 +208,7 @@ pub fn depth_frame(
             expected_height_px: intrinsics.height_px,
         });
     }
-    Ok(DepthFrame::new(
-        intrinsics,
-        image.counts,
-        depth_unit_m,
-        timestamp,
-        frame_number,
-    )?)
+    Ok(DepthFrame::new(intrinsics, image.counts, depth_unit_m, timestamp, frame_number)?)
 }
 
 #[cfg(test)]
@@ -254,17 +223,10 @@ mod tests {
         assert_eq!(img.counts, vec![1, 2, 3, 0x0104]);
         let be = z16_from_bytes(2, 1, 4, true, &[1, 0, 0, 2]).unwrap();
         assert_eq!(be.counts, vec![0x0100, 2]);
-        assert!(matches!(
-            z16_from_bytes(2, 2, 3, false, &data),
-            Err(ConvertError::Step { .. })
-        ));
+        assert!(matches!(z16_from_bytes(2, 2, 3, false, &data), Err(ConvertError::Step { .. })));
         assert!(matches!(
             z16_from_bytes(2, 3, 6, false, &data),
-            Err(ConvertError::DataSize {
-                expected: 18,
-                found: 16,
-                ..
-            })
+            Err(ConvertError::DataSize { expected: 18, found: 16, .. })
         ));
         assert!(matches!(
             z16_from_bytes(u32::MAX, u32::MAX, usize::MAX, false, &data),
@@ -274,15 +236,9 @@ mod tests {
 
     #[test]
     fn timestamps_and_intrinsics() {
-        assert_eq!(
-            timestamp_from_ros(1, 234_500_000).unwrap().as_ns(),
-            1_234_500_000
-        );
+        assert_eq!(timestamp_from_ros(1, 234_500_000).unwrap().as_ns(), 1_234_500_000);
         assert!(timestamp_from_ros(1, 1_000_000_000).is_err());
-        assert_eq!(
-            timestamp_from_ms(1_245.611_111).unwrap().as_ns(),
-            1_245_611_111
-        );
+        assert_eq!(timestamp_from_ms(1_245.611_111).unwrap().as_ns(), 1_245_611_111);
         assert!(timestamp_from_ms(f64::NAN).is_err());
         assert!(timestamp_from_ms(-1.0).is_err());
         let k = [211.403, 0.0, 212.56, 0.0, 211.403, 117.725, 0.0, 0.0, 1.0];
@@ -293,34 +249,13 @@ mod tests {
 
     #[test]
     fn frame_checks_size_against_intrinsics() {
-        let k = Intrinsics {
-            width_px: 2,
-            height_px: 1,
-            fx_px: 1.0,
-            fy_px: 1.0,
-            ppx_px: 1.0,
-            ppy_px: 0.5,
-        };
-        let img = DepthImage {
-            width_px: 2,
-            height_px: 1,
-            counts: vec![0, 500],
-        };
+        let k = Intrinsics { width_px: 2, height_px: 1, fx_px: 1.0, fy_px: 1.0, ppx_px: 1.0, ppy_px: 0.5 };
+        let img = DepthImage { width_px: 2, height_px: 1, counts: vec![0, 500] };
         let f = depth_frame(k, img.clone(), 0.001, Timestamp::from_ns(5), 7).unwrap();
         assert_eq!(f.depth_m(1, 0), Some(0.5));
         assert_eq!(f.frame_index, 7);
-        let wrong = Intrinsics {
-            width_px: 1,
-            height_px: 2,
-            ..k
-        };
-        assert!(matches!(
-            depth_frame(wrong, img.clone(), 0.001, Timestamp::ZERO, 0),
-            Err(ConvertError::ImageSize { .. })
-        ));
-        assert!(matches!(
-            depth_frame(k, img, f32::NAN, Timestamp::ZERO, 0),
-            Err(ConvertError::Frame(_))
-        ));
+        let wrong = Intrinsics { width_px: 1, height_px: 2, ..k };
+        assert!(matches!(depth_frame(wrong, img.clone(), 0.001, Timestamp::ZERO, 0), Err(ConvertError::ImageSize { .. })));
+        assert!(matches!(depth_frame(k, img, f32::NAN, Timestamp::ZERO, 0), Err(ConvertError::Frame(_))));
     }
 }

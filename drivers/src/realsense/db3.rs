@@ -112,13 +112,7 @@ fn sql(path: &Path, what: &str) -> impl Fn(rusqlite::Error) -> RecordingError {
 }
 
 fn message_err(path: &Path, topic: &str, detail: impl Into<String>) -> RecordingError {
-    RecordingError::new(
-        path,
-        Kind::Message {
-            topic: topic.to_string(),
-            detail: detail.into(),
-        },
-    )
+    RecordingError::new(path, Kind::Message { topic: topic.to_string(), detail: detail.into() })
 }
 
 /// Column `i` as bytes; rosbag2 stores `BLOB`s, but a `TEXT` value is read as its bytes.
@@ -127,11 +121,7 @@ fn blob(row: &rusqlite::Row<'_>, i: usize) -> rusqlite::Result<Vec<u8>> {
 }
 
 /// The blob of the first message of `topic_id`, if any.
-fn first_message(
-    db: &Connection,
-    path: &Path,
-    topic_id: i64,
-) -> Result<Option<Vec<u8>>, RecordingError> {
+fn first_message(db: &Connection, path: &Path, topic_id: i64) -> Result<Option<Vec<u8>>, RecordingError> {
     db.query_row(
         "SELECT data FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id LIMIT 1",
         [topic_id],
@@ -145,31 +135,16 @@ impl Db3Recording {
     /// Opens `path` and indexes the depth stream `wanted`, or the first depth stream (lowest
     /// device, sensor, stream index) when `None`.
     pub fn open(path: &Path, wanted: Option<StreamId>) -> Result<Self, RecordingError> {
-        let db = Connection::open_with_flags(
-            path,
-            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-        )
-        .map_err(sql(path, "opening"))?;
+        let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+            .map_err(sql(path, "opening"))?;
         let rows: Vec<TopicRow> = {
             let mut stmt = db
                 .prepare("SELECT id, name, type, serialization_format FROM topics")
-                .map_err(sql(
-                    path,
-                    "reading table 'topics' (is this a rosbag2 file?)",
-                ))?;
+                .map_err(sql(path, "reading table 'topics' (is this a rosbag2 file?)"))?;
             let mapped = stmt
-                .query_map([], |r| {
-                    Ok(TopicRow {
-                        id: r.get(0)?,
-                        name: r.get(1)?,
-                        tp: r.get(2)?,
-                        format: r.get(3)?,
-                    })
-                })
+                .query_map([], |r| Ok(TopicRow { id: r.get(0)?, name: r.get(1)?, tp: r.get(2)?, format: r.get(3)? }))
                 .map_err(sql(path, "reading table 'topics'"))?;
-            mapped
-                .collect::<Result<_, _>>()
-                .map_err(sql(path, "reading table 'topics'"))?
+            mapped.collect::<Result<_, _>>().map_err(sql(path, "reading table 'topics'"))?
         };
 
         let mut streams: BTreeMap<StreamId, StreamTopics> = BTreeMap::new();
@@ -179,18 +154,10 @@ impl Db3Recording {
             names.insert(row.id, row.name.clone());
             let expect = |tp: &str| -> Result<i64, RecordingError> {
                 if row.tp != tp {
-                    return Err(message_err(
-                        path,
-                        &row.name,
-                        format!("type {} where {tp} was expected", row.tp),
-                    ));
+                    return Err(message_err(path, &row.name, format!("type {} where {tp} was expected", row.tp)));
                 }
                 if row.format != CDR {
-                    return Err(message_err(
-                        path,
-                        &row.name,
-                        format!("serialisation {:?}, only cdr is read", row.format),
-                    ));
+                    return Err(message_err(path, &row.name, format!("serialisation {:?}, only cdr is read", row.format)));
                 }
                 Ok(row.id)
             };
@@ -198,9 +165,7 @@ impl Db3Recording {
                 let slot = streams.entry(stream).or_default();
                 match suffix {
                     "image/data" => slot.raw = Some(expect(IMAGE_TYPE)?),
-                    "image/data/compressedDepth" => {
-                        slot.compressed = Some(expect(COMPRESSED_TYPE)?)
-                    }
+                    "image/data/compressedDepth" => slot.compressed = Some(expect(COMPRESSED_TYPE)?),
                     "image/metadata" => slot.metadata = Some(expect(STRING_TYPE)?),
                     "image/camera_info" => slot.camera_info = Some(expect(CAMERA_INFO_TYPE)?),
                     "camera_info" => slot.camera_info_text = Some(expect(STRING_TYPE)?),
@@ -219,10 +184,7 @@ impl Db3Recording {
             Some(w) => {
                 return Err(RecordingError::new(
                     path,
-                    Kind::StreamNotFound {
-                        wanted: w,
-                        available: super::list_streams(&available),
-                    },
+                    Kind::StreamNotFound { wanted: w, available: super::list_streams(&available) },
                 ));
             }
             None => match available.first() {
@@ -230,28 +192,17 @@ impl Db3Recording {
                 None => {
                     let mut all: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
                     all.sort_unstable();
-                    return Err(RecordingError::new(
-                        path,
-                        Kind::NoDepthStream(all.join(", ")),
-                    ));
+                    return Err(RecordingError::new(path, Kind::NoDepthStream(all.join(", "))));
                 }
             },
         };
         let Some(topics) = streams.remove(&stream) else {
-            return Err(RecordingError::new(
-                path,
-                Kind::NoDepthStream(String::new()),
-            ));
+            return Err(RecordingError::new(path, Kind::NoDepthStream(String::new())));
         };
         let (storage, image_topic) = match (topics.raw, topics.compressed) {
             (Some(id), _) => (ImageStorage::Raw, id),
             (None, Some(id)) => (ImageStorage::CompressedDepth, id),
-            (None, None) => {
-                return Err(RecordingError::new(
-                    path,
-                    Kind::NoDepthStream(String::new()),
-                ));
-            }
+            (None, None) => return Err(RecordingError::new(path, Kind::NoDepthStream(String::new()))),
         };
         let topic_name = names.get(&image_topic).cloned().unwrap_or_default();
 
@@ -264,26 +215,17 @@ impl Db3Recording {
         let mut first_recorded_ns = None;
         {
             let mut stmt = db
-                .prepare(
-                    "SELECT id, timestamp FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id",
-                )
+                .prepare("SELECT id, timestamp FROM messages WHERE topic_id = ?1 ORDER BY timestamp, id")
                 .map_err(sql(path, "listing depth messages"))?;
             let rows = stmt
-                .query_map([image_topic], |r| {
-                    Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?))
-                })
+                .query_map([image_topic], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?)))
                 .map_err(sql(path, "listing depth messages"))?;
             for (n, row) in rows.enumerate() {
                 let (id, recorded_ns) = row.map_err(sql(path, "listing depth messages"))?;
                 first_recorded_ns.get_or_insert(recorded_ns);
                 let meta = metadata.get(&recorded_ns).copied().unwrap_or_default();
-                let recorded = u64::try_from(recorded_ns).map_err(|_| {
-                    message_err(
-                        path,
-                        &topic_name,
-                        format!("message timestamp {recorded_ns} ns is negative"),
-                    )
-                })?;
+                let recorded = u64::try_from(recorded_ns)
+                    .map_err(|_| message_err(path, &topic_name, format!("message timestamp {recorded_ns} ns is negative")))?;
                 frames.push(FrameInfo {
                     timestamp: meta.timestamp.unwrap_or(Timestamp::from_ns(recorded)),
                     frame_number: meta.frame_number.unwrap_or(n as u64),
@@ -297,44 +239,24 @@ impl Db3Recording {
             Some(&id) => match first_message(&db, path, id)? {
                 Some(blob) => {
                     let topic = stream.option_topic(DEPTH_UNITS_OPTION);
-                    let text = wire::string(&blob, Dialect::Cdr)
-                        .map_err(|d| message_err(path, &topic, d))?;
-                    let v: f32 = text.trim().parse().map_err(|_| {
-                        message_err(
-                            path,
-                            &topic,
-                            format!("depth units {text:?} is not a number"),
-                        )
-                    })?;
+                    let text = wire::string(&blob, Dialect::Cdr).map_err(|d| message_err(path, &topic, d))?;
+                    let v: f32 = text
+                        .trim()
+                        .parse()
+                        .map_err(|_| message_err(path, &topic, format!("depth units {text:?} is not a number")))?;
                     Some(v)
                 }
                 None => None,
             },
             None => None,
         };
-        let first_meta_unit = first_recorded_ns
-            .and_then(|t| metadata.get(&t))
-            .and_then(|m| m.depth_unit_m);
+        let first_meta_unit = first_recorded_ns.and_then(|t| metadata.get(&t)).and_then(|m| m.depth_unit_m);
         let (depth_unit_m, depth_unit_source) = match recorded_unit.or(first_meta_unit) {
             Some(u) => (u, DepthUnitSource::Recorded),
             None => (DepthFrame::D435_DEPTH_UNIT_M, DepthUnitSource::Default),
         };
-        let summary = StreamSummary {
-            stream,
-            depth_streams: available,
-            intrinsics,
-            depth_unit_m,
-            depth_unit_source,
-            frames,
-        };
-        Ok(Self {
-            path: path.to_path_buf(),
-            db,
-            summary,
-            storage,
-            topic_name,
-            message_ids,
-        })
+        let summary = StreamSummary { stream, depth_streams: available, intrinsics, depth_unit_m, depth_unit_source, frames };
+        Ok(Self { path: path.to_path_buf(), db, summary, storage, topic_name, message_ids })
     }
 
     /// The stream, its intrinsics, depth unit and frame list.
@@ -352,48 +274,30 @@ impl Db3Recording {
         let path = self.path.as_path();
         let count = self.message_ids.len();
         let (Some(&id), Some(info)) = (self.message_ids.get(n), self.summary.frames.get(n)) else {
-            return Err(RecordingError::new(
-                path,
-                Kind::FrameOutOfRange { index: n, count },
-            ));
+            return Err(RecordingError::new(path, Kind::FrameOutOfRange { index: n, count }));
         };
         let blob: Vec<u8> = self
             .db
-            .query_row("SELECT data FROM messages WHERE id = ?1", [id], |r| {
-                blob(r, 0)
-            })
+            .query_row("SELECT data FROM messages WHERE id = ?1", [id], |r| blob(r, 0))
             .map_err(sql(path, "reading a depth message"))?;
         let bad = |detail: String| message_err(path, &self.topic_name, detail);
-        let frame_err =
-            |source: ConvertError| RecordingError::new(path, Kind::Frame { frame: n, source });
+        let frame_err = |source: ConvertError| RecordingError::new(path, Kind::Frame { frame: n, source });
         let image = match self.storage {
             ImageStorage::Raw => {
                 let img = wire::image(&blob, Dialect::Cdr).map_err(bad)?;
                 if !convert::is_z16_encoding(&img.encoding) {
                     return Err(frame_err(ConvertError::Encoding(img.encoding)));
                 }
-                convert::z16_from_bytes(
-                    img.width_px,
-                    img.height_px,
-                    img.step_bytes as usize,
-                    img.big_endian,
-                    img.data,
-                )
-                .map_err(frame_err)?
+                convert::z16_from_bytes(img.width_px, img.height_px, img.step_bytes as usize, img.big_endian, img.data)
+                    .map_err(frame_err)?
             }
             ImageStorage::CompressedDepth => {
                 let msg = wire::compressed_image(&blob, Dialect::Cdr).map_err(bad)?;
                 compressed_depth::decode(&msg.format, msg.data).map_err(frame_err)?
             }
         };
-        convert::depth_frame(
-            self.summary.intrinsics,
-            image,
-            self.summary.depth_unit_m,
-            info.timestamp,
-            info.frame_number,
-        )
-        .map_err(frame_err)
+        convert::depth_frame(self.summary.intrinsics, image, self.summary.depth_unit_m, info.timestamp, info.frame_number)
+            .map_err(frame_err)
     }
 }
 
@@ -413,17 +317,10 @@ fn read_metadata(
         .map_err(sql(path, "reading frame metadata"))?;
     for row in rows {
         let (t, blob) = row.map_err(sql(path, "reading frame metadata"))?;
-        let text =
-            wire::string(&blob, Dialect::Cdr).map_err(|d| message_err(path, topic_name, d))?;
+        let text = wire::string(&blob, Dialect::Cdr).map_err(|d| message_err(path, topic_name, d))?;
         let mut m = Metadata::default();
         for (key, value) in wire::key_values(&text) {
-            let bad = || {
-                message_err(
-                    path,
-                    topic_name,
-                    format!("{key}={value:?} is not a valid value"),
-                )
-            };
+            let bad = || message_err(path, topic_name, format!("{key}={value:?} is not a valid value"));
             match key {
                 "Frame number" => m.frame_number = Some(value.parse().map_err(|_| bad())?),
                 "timestamp" => {
@@ -450,8 +347,7 @@ fn read_intrinsics(
         && let Some(blob) = first_message(db, path, id)?
     {
         let topic = format!("{stream}/image/camera_info");
-        let info =
-            wire::camera_info(&blob, Dialect::Cdr).map_err(|d| message_err(path, &topic, d))?;
+        let info = wire::camera_info(&blob, Dialect::Cdr).map_err(|d| message_err(path, &topic, d))?;
         return convert::intrinsics_from_k(info.width_px, info.height_px, &info.k)
             .map_err(|e| message_err(path, &topic, e.to_string()));
     }
@@ -462,11 +358,8 @@ fn read_intrinsics(
         let text = wire::string(&blob, Dialect::Cdr).map_err(|d| message_err(path, &topic, d))?;
         let mut values: HashMap<&str, &str> = wire::key_values(&text).collect();
         let mut num = |key: &str| -> Result<f64, RecordingError> {
-            let v = values
-                .remove(key)
-                .ok_or_else(|| message_err(path, &topic, format!("no {key}= in {text:?}")))?;
-            v.parse()
-                .map_err(|_| message_err(path, &topic, format!("{key}={v:?} is not a number")))
+            let v = values.remove(key).ok_or_else(|| message_err(path, &topic, format!("no {key}= in {text:?}")))?;
+            v.parse().map_err(|_| message_err(path, &topic, format!("{key}={v:?} is not a number")))
         };
         let (w, h) = (num("width")?, num("height")?);
         let (fx, fy, ppx, ppy) = (num("fx")?, num("fy")?, num("ppx")?, num("ppy")?);
@@ -474,20 +367,11 @@ fn read_intrinsics(
             if v.fract() == 0.0 && v > 0.0 && v <= f64::from(u32::MAX) {
                 Ok(v as u32)
             } else {
-                Err(message_err(
-                    path,
-                    &topic,
-                    format!("{key} = {v} is not an image size"),
-                ))
+                Err(message_err(path, &topic, format!("{key} = {v} is not an image size")))
             }
         };
         return convert::intrinsics(size(w, "width")?, size(h, "height")?, fx, fy, ppx, ppy)
             .map_err(|e| message_err(path, &topic, e.to_string()));
     }
-    Err(RecordingError::new(
-        path,
-        Kind::TopicMissing(format!(
-            "{stream}/image/camera_info (or {stream}/camera_info)"
-        )),
-    ))
+    Err(RecordingError::new(path, Kind::TopicMissing(format!("{stream}/image/camera_info (or {stream}/camera_info)"))))
 }

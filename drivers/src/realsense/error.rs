@@ -31,9 +31,7 @@ pub enum RecordingErrorKind {
     #[error("topic missing: {0}")]
     TopicMissing(String),
     /// The file has no depth stream at all; lists the topics it does have.
-    #[error(
-        "no depth stream (no topic /device_<d>/sensor_<s>/Depth_<i>/image/data...); topics: {0}"
-    )]
+    #[error("no depth stream (no topic /device_<d>/sensor_<s>/Depth_<i>/image/data...); topics: {0}")]
     NoDepthStream(String),
     /// The requested stream is not in the file.
     #[error("no depth stream {wanted}; the file has {available}")]
@@ -80,10 +78,7 @@ pub struct RecordingError {
 impl RecordingError {
     /// An error about `path`.
     pub fn new(path: &Path, kind: RecordingErrorKind) -> Self {
-        Self {
-            path: path.to_path_buf(),
-            kind,
-        }
+        Self { path: path.to_path_buf(), kind }
     }
 
     /// The file the error is about.

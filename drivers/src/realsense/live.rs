@@ -89,9 +89,7 @@ pub enum LiveError {
         secs: f64,
     },
     /// The camera cannot stream what was asked for.
-    #[error(
-        "RealSense camera {serial}: cannot stream depth {width_px}x{height_px} Z16 at {fps_hz} fps: {detail}"
-    )]
+    #[error("RealSense camera {serial}: cannot stream depth {width_px}x{height_px} Z16 at {fps_hz} fps: {detail}")]
     Stream {
         /// Serial number.
         serial: String,
@@ -118,17 +116,12 @@ pub enum LiveError {
 /// Cameras librealsense currently sees.
 fn list(context: &Context) -> Vec<CameraSummary> {
     let info = |d: &realsense_rust::device::Device, what| {
-        d.info(what)
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default()
+        d.info(what).map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
     };
     context
         .query_devices(HashSet::from([Rs2ProductLine::Depth]))
         .iter()
-        .map(|d| CameraSummary {
-            name: info(d, Rs2CameraInfo::Name),
-            serial: info(d, Rs2CameraInfo::SerialNumber),
-        })
+        .map(|d| CameraSummary { name: info(d, Rs2CameraInfo::Name), serial: info(d, Rs2CameraInfo::SerialNumber) })
         .collect()
 }
 
@@ -167,11 +160,7 @@ struct Started {
     depth_unit_m: f32,
 }
 
-fn start(
-    context: &Context,
-    params: &LiveParams,
-    camera: &CameraSummary,
-) -> Result<Started, LiveError> {
+fn start(context: &Context, params: &LiveParams, camera: &CameraSummary) -> Result<Started, LiveError> {
     let stream_err = |detail: String| LiveError::Stream {
         serial: camera.serial.clone(),
         width_px: params.width_px,
@@ -179,13 +168,10 @@ fn start(
         fps_hz: params.fps_hz,
         detail,
     };
-    let serial = CString::new(camera.serial.clone()).map_err(|_| {
-        LiveError::Params(format!("serial {:?} contains a NUL byte", camera.serial))
-    })?;
+    let serial = CString::new(camera.serial.clone())
+        .map_err(|_| LiveError::Params(format!("serial {:?} contains a NUL byte", camera.serial)))?;
     let mut config = Config::new();
-    config
-        .enable_device_from_serial(&serial)
-        .map_err(|e| LiveError::Sdk(e.to_string()))?;
+    config.enable_device_from_serial(&serial).map_err(|e| LiveError::Sdk(e.to_string()))?;
     config
         .enable_stream(
             Rs2StreamKind::Depth,
@@ -196,11 +182,8 @@ fn start(
             params.fps_hz as usize,
         )
         .map_err(|e| stream_err(e.to_string()))?;
-    let inactive =
-        InactivePipeline::try_from(context).map_err(|e| LiveError::Sdk(e.to_string()))?;
-    let pipeline = inactive
-        .start(Some(config))
-        .map_err(|e| stream_err(e.to_string()))?;
+    let inactive = InactivePipeline::try_from(context).map_err(|e| LiveError::Sdk(e.to_string()))?;
+    let pipeline = inactive.start(Some(config)).map_err(|e| stream_err(e.to_string()))?;
 
     let profile = pipeline
         .profile()
@@ -225,11 +208,7 @@ fn start(
         .iter()
         .find_map(|s| s.get_option(Rs2Option::DepthUnits))
         .ok_or_else(|| stream_err("no sensor reports the Depth Units option".into()))?;
-    Ok(Started {
-        pipeline,
-        intrinsics,
-        depth_unit_m,
-    })
+    Ok(Started { pipeline, intrinsics, depth_unit_m })
 }
 
 /// The camera `params` asks for among those connected.
@@ -241,27 +220,14 @@ fn choose(context: &Context, params: &LiveParams) -> Result<CameraSummary, LiveE
                 .into(),
         ));
     }
-    let seen = || {
-        cameras
-            .iter()
-            .map(|c| format!("{} ({})", c.name, c.serial))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
+    let seen = || cameras.iter().map(|c| format!("{} ({})", c.name, c.serial)).collect::<Vec<_>>().join(", ");
     let found = match &params.serial {
         Some(serial) => cameras.iter().find(|c| &c.serial == serial),
         None => cameras.iter().find(|c| c.name.contains(&params.model)),
     };
     found.cloned().ok_or_else(|| match &params.serial {
-        Some(serial) => LiveError::NoCamera(format!(
-            "no camera with serial {serial}; connected: {}",
-            seen()
-        )),
-        None => LiveError::NoCamera(format!(
-            "no {} among the connected cameras: {}",
-            params.model,
-            seen()
-        )),
+        Some(serial) => LiveError::NoCamera(format!("no camera with serial {serial}; connected: {}", seen())),
+        None => LiveError::NoCamera(format!("no {} among the connected cameras: {}", params.model, seen())),
     })
 }
 
@@ -320,10 +286,7 @@ impl LiveCamera {
     /// Reopens the same camera (by serial number) after it was lost.
     pub fn reconnect(&mut self) -> Result<(), LiveError> {
         self.pipeline = None;
-        let wanted = LiveParams {
-            serial: Some(self.camera.serial.clone()),
-            ..self.params.clone()
-        };
+        let wanted = LiveParams { serial: Some(self.camera.serial.clone()), ..self.params.clone() };
         let camera = choose(&self.context, &wanted)?;
         let started = start(&self.context, &wanted, &camera)?;
         self.intrinsics = started.intrinsics;
@@ -340,11 +303,7 @@ impl LiveCamera {
         let timeout = self.frame_timeout;
         let waited = match self.pipeline.as_mut() {
             Some(p) => p.wait(Some(timeout)),
-            None => {
-                return Err(LiveError::DeviceLost {
-                    serial: self.camera.serial.clone(),
-                });
-            }
+            None => return Err(LiveError::DeviceLost { serial: self.camera.serial.clone() }),
         };
         match waited {
             Ok(frames) => {
@@ -354,14 +313,10 @@ impl LiveCamera {
                 self.convert(&depth)
             }
             Err(e) => {
-                let still_there = list(&self.context)
-                    .iter()
-                    .any(|c| c.serial == self.camera.serial);
+                let still_there = list(&self.context).iter().any(|c| c.serial == self.camera.serial);
                 if !still_there {
                     self.pipeline = None;
-                    return Err(LiveError::DeviceLost {
-                        serial: self.camera.serial.clone(),
-                    });
+                    return Err(LiveError::DeviceLost { serial: self.camera.serial.clone() });
                 }
                 match e {
                     FrameWaitError::DidTimeoutBeforeFrameArrival => Err(LiveError::Timeout {
@@ -380,21 +335,11 @@ impl LiveCamera {
         for pixel in frame.iter() {
             match pixel {
                 PixelKind::Z16 { depth } => counts.push(*depth),
-                _ => {
-                    return Err(LiveError::Frame(ConvertError::Encoding(
-                        "a depth frame that is not Z16".into(),
-                    )));
-                }
+                _ => return Err(LiveError::Frame(ConvertError::Encoding("a depth frame that is not Z16".into()))),
             }
         }
         let image = DepthImage::new(frame.width() as u32, frame.height() as u32, counts)?;
         let timestamp = convert::timestamp_from_ms(frame.timestamp())?;
-        Ok(convert::depth_frame(
-            self.intrinsics,
-            image,
-            self.depth_unit_m,
-            timestamp,
-            frame.frame_number(),
-        )?)
+        Ok(convert::depth_frame(self.intrinsics, image, self.depth_unit_m, timestamp, frame.frame_number())?)
     }
 }

@@ -87,11 +87,7 @@ fn list_streams(streams: &[StreamId]) -> String {
     if streams.is_empty() {
         return "no depth stream".to_string();
     }
-    streams
-        .iter()
-        .map(StreamId::to_string)
-        .collect::<Vec<_>>()
-        .join(", ")
+    streams.iter().map(StreamId::to_string).collect::<Vec<_>>().join(", ")
 }
 
 /// The reader behind a [`DepthRecording`].
@@ -205,10 +201,7 @@ impl DepthRecording {
 
     /// The frames in file order.
     pub fn iter(&self) -> Frames<'_> {
-        Frames {
-            recording: self,
-            next: 0,
-        }
+        Frames { recording: self, next: 0 }
     }
 }
 
@@ -253,8 +246,7 @@ fn resolve_path(path: &Path) -> Result<PathBuf, RecordingError> {
     if !path.is_dir() {
         return Ok(path.to_path_buf());
     }
-    let entries = std::fs::read_dir(path)
-        .map_err(|e| RecordingError::new(path, RecordingErrorKind::Io(e)))?;
+    let entries = std::fs::read_dir(path).map_err(|e| RecordingError::new(path, RecordingErrorKind::Io(e)))?;
     let mut db3: Vec<PathBuf> = entries
         .filter_map(Result::ok)
         .map(|e| e.path())
@@ -269,10 +261,7 @@ fn resolve_path(path: &Path) -> Result<PathBuf, RecordingError> {
         )),
         _ => Err(RecordingError::new(
             path,
-            RecordingErrorKind::UnknownFormat(format!(
-                "a folder with {} .db3 files; name one",
-                db3.len()
-            )),
+            RecordingErrorKind::UnknownFormat(format!("a folder with {} .db3 files; name one", db3.len())),
         )),
     }
 }
@@ -281,11 +270,7 @@ fn resolve_path(path: &Path) -> Result<PathBuf, RecordingError> {
 pub fn detect_format(path: &Path) -> Result<RecordingFormat, RecordingError> {
     let io = |e| RecordingError::new(path, RecordingErrorKind::Io(e));
     let mut head = Vec::new();
-    std::fs::File::open(path)
-        .map_err(io)?
-        .take(MAGIC_BYTES)
-        .read_to_end(&mut head)
-        .map_err(io)?;
+    std::fs::File::open(path).map_err(io)?.take(MAGIC_BYTES).read_to_end(&mut head).map_err(io)?;
     if head.starts_with(bag::BAG_MAGIC) {
         return Ok(RecordingFormat::Ros1Bag);
     }
@@ -298,15 +283,9 @@ pub fn detect_format(path: &Path) -> Result<RecordingFormat, RecordingError> {
         "db3" => "a .db3 file should start with 'SQLite format 3'",
         _ => "expected a ROS1 .bag or a ROS2 .db3 file",
     };
-    let shown: String = head
-        .iter()
-        .map(|&b| if b.is_ascii_graphic() { b as char } else { '.' })
-        .collect();
+    let shown: String = head.iter().map(|&b| if b.is_ascii_graphic() { b as char } else { '.' }).collect();
     Err(RecordingError::new(
         path,
-        RecordingErrorKind::UnknownFormat(format!(
-            "{expected}; it starts with {shown:?} ({} bytes read)",
-            head.len()
-        )),
+        RecordingErrorKind::UnknownFormat(format!("{expected}; it starts with {shown:?} ({} bytes read)", head.len())),
     ))
 }

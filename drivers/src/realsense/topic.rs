@@ -17,28 +17,16 @@ pub struct StreamId {
 
 impl StreamId {
     /// `/device_0/sensor_0/Depth_0`, where the D435 puts its depth stream.
-    pub const D435_DEPTH: Self = Self {
-        device: 0,
-        sensor: 0,
-        stream: 0,
-    };
+    pub const D435_DEPTH: Self = Self { device: 0, sensor: 0, stream: 0 };
 
     /// The topic prefix of this stream, `/device_<d>/sensor_<s>/Depth_<i>`.
     pub fn prefix(&self) -> String {
-        format!(
-            "/device_{}/sensor_{}/Depth_{}",
-            self.device, self.sensor, self.stream
-        )
+        format!("/device_{}/sensor_{}/Depth_{}", self.device, self.sensor, self.stream)
     }
 
     /// The topic of the sensor's option `name` (spaces written as `_`, as librealsense does).
     pub fn option_topic(&self, name: &str) -> String {
-        format!(
-            "/device_{}/sensor_{}/option/{}/value",
-            self.device,
-            self.sensor,
-            name.replace(' ', "_")
-        )
+        format!("/device_{}/sensor_{}/option/{}/value", self.device, self.sensor, name.replace(' ', "_"))
     }
 }
 
@@ -71,14 +59,7 @@ fn sensor_topic(topic: &str) -> Option<(u32, u32, &str)> {
 pub fn depth_topic(topic: &str) -> Option<(StreamId, &str)> {
     let (device, sensor, rest) = sensor_topic(topic)?;
     let (stream, rest) = number_after(rest, "Depth_")?;
-    Some((
-        StreamId {
-            device,
-            sensor,
-            stream,
-        },
-        rest.strip_prefix('/')?,
-    ))
+    Some((StreamId { device, sensor, stream }, rest.strip_prefix('/')?))
 }
 
 /// An option value topic `/device_<d>/sensor_<s>/option/<Name>/value`: device, sensor and the
@@ -96,14 +77,7 @@ mod tests {
     #[test]
     fn parses_stream_and_option_topics() {
         let (id, rest) = depth_topic("/device_0/sensor_12/Depth_3/image/data").unwrap();
-        assert_eq!(
-            id,
-            StreamId {
-                device: 0,
-                sensor: 12,
-                stream: 3
-            }
-        );
+        assert_eq!(id, StreamId { device: 0, sensor: 12, stream: 3 });
         assert_eq!(rest, "image/data");
         assert_eq!(id.prefix(), "/device_0/sensor_12/Depth_3");
         assert!(depth_topic("/device_0/sensor_0/Color_0/image/data").is_none());
@@ -118,9 +92,6 @@ mod tests {
             Some((0, 1, "Depth Units".to_string()))
         );
         assert!(option_topic("/device_0/sensor_1/option/Depth_Units/description").is_none());
-        assert_eq!(
-            id.option_topic("Depth Units"),
-            "/device_0/sensor_12/option/Depth_Units/value"
-        );
+        assert_eq!(id.option_topic("Depth Units"), "/device_0/sensor_12/option/Depth_Units/value");
     }
 }

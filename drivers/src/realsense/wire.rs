@@ -42,37 +42,18 @@ impl<'a> WireReader<'a> {
     /// A reader over `buf`; for CDR, reads and checks the encapsulation header.
     pub(crate) fn new(buf: &'a [u8], dialect: Dialect) -> Result<Self, String> {
         match dialect {
-            Dialect::Ros1 => Ok(Self {
-                buf,
-                pos: 0,
-                origin: 0,
-                dialect,
-                big_endian: false,
-            }),
+            Dialect::Ros1 => Ok(Self { buf, pos: 0, origin: 0, dialect, big_endian: false }),
             Dialect::Cdr => {
                 let Some(head) = buf.get(..CDR_ENCAPSULATION_BYTES) else {
-                    return Err(format!(
-                        "{} bytes, too short for the CDR encapsulation header",
-                        buf.len()
-                    ));
+                    return Err(format!("{} bytes, too short for the CDR encapsulation header", buf.len()));
                 };
                 let big_endian = match (head[0], head[1]) {
                     (0, 0) => true,
                     (0, 1) => false,
-                    (a, b) => {
-                        return Err(format!(
-                            "CDR encapsulation {a:02x} {b:02x} is not plain CDR (00 00 or 00 01)"
-                        ));
-                    }
+                    (a, b) => return Err(format!("CDR encapsulation {a:02x} {b:02x} is not plain CDR (00 00 or 00 01)")),
                 };
                 let origin = CDR_ENCAPSULATION_BYTES;
-                Ok(Self {
-                    buf,
-                    pos: origin,
-                    origin,
-                    dialect,
-                    big_endian,
-                })
+                Ok(Self { buf, pos: origin, origin, dialect, big_endian })
             }
         }
     }
@@ -95,11 +76,7 @@ impl<'a> WireReader<'a> {
     }
 
     fn short(&self, field: &str, wanted: usize) -> String {
-        format!(
-            "cut short at byte {} reading {field} ({wanted} bytes wanted, {} left)",
-            self.pos,
-            self.remaining()
-        )
+        format!("cut short at byte {} reading {field} ({wanted} bytes wanted, {} left)", self.pos, self.remaining())
     }
 
     /// `n` raw bytes.
@@ -210,14 +187,9 @@ impl<'a> WireReader<'a> {
             }
         };
         let nsecs = self.u32("header.stamp.nsec")?;
-        let stamp =
-            convert::timestamp_from_ros(secs, nsecs).map_err(|e| format!("header.stamp: {e}"))?;
+        let stamp = convert::timestamp_from_ros(secs, nsecs).map_err(|e| format!("header.stamp: {e}"))?;
         let frame_id = self.string("header.frame_id")?;
-        Ok(RosHeader {
-            seq,
-            stamp,
-            frame_id,
-        })
+        Ok(RosHeader { seq, stamp, frame_id })
     }
 }
 
@@ -259,15 +231,7 @@ pub(crate) fn image(buf: &[u8], dialect: Dialect) -> Result<ImageMsg<'_>, String
     };
     let step_bytes = r.u32("step")?;
     let data = r.byte_seq("data")?;
-    Ok(ImageMsg {
-        header,
-        height_px,
-        width_px,
-        encoding,
-        big_endian,
-        step_bytes,
-        data,
-    })
+    Ok(ImageMsg { header, height_px, width_px, encoding, big_endian, step_bytes, data })
 }
 
 /// A `sensor_msgs/CompressedImage` with its payload borrowed.
@@ -278,10 +242,7 @@ pub(crate) struct CompressedImageMsg<'a> {
 }
 
 /// Decodes a `sensor_msgs/CompressedImage`.
-pub(crate) fn compressed_image(
-    buf: &[u8],
-    dialect: Dialect,
-) -> Result<CompressedImageMsg<'_>, String> {
+pub(crate) fn compressed_image(buf: &[u8], dialect: Dialect) -> Result<CompressedImageMsg<'_>, String> {
     let mut r = WireReader::new(buf, dialect)?;
     // The stamp is the recording time in librealsense's ROS2 files; frame times come from the
     // metadata topic.
@@ -310,13 +271,7 @@ pub(crate) fn camera_info(buf: &[u8], dialect: Dialect) -> Result<CameraInfoMsg,
     let distortion_model = r.string("distortion_model")?;
     let d = r.f64_seq("D")?;
     let k = r.f64_array::<9>("K")?;
-    Ok(CameraInfoMsg {
-        height_px,
-        width_px,
-        distortion_model,
-        d,
-        k,
-    })
+    Ok(CameraInfoMsg { height_px, width_px, distortion_model, d, k })
 }
 
 /// Decodes a `std_msgs/Float32`.
@@ -332,9 +287,7 @@ pub(crate) fn string(buf: &[u8], dialect: Dialect) -> Result<String, String> {
 /// Splits librealsense's `key=value;key=value;` text (ROS2 recordings store stream info,
 /// metadata and options this way) into pairs; entries without `=` are skipped.
 pub(crate) fn key_values(text: &str) -> impl Iterator<Item = (&str, &str)> {
-    text.split(';')
-        .filter_map(|kv| kv.split_once('='))
-        .map(|(k, v)| (k.trim(), v.trim()))
+    text.split(';').filter_map(|kv| kv.split_once('=')).map(|(k, v)| (k.trim(), v.trim()))
 }
 
 #[cfg(test)]
@@ -389,14 +342,7 @@ mod tests {
         assert!(WireReader::new(&[2, 0, 0, 0], Dialect::Cdr).is_err());
         let mut huge = vec![0, 1, 0, 0];
         huge.extend(u32::MAX.to_le_bytes());
-        assert!(
-            string(&huge, Dialect::Cdr)
-                .unwrap_err()
-                .contains("announces")
-        );
-        assert_eq!(
-            key_values("a=1;b = 2;;c").collect::<Vec<_>>(),
-            vec![("a", "1"), ("b", "2")]
-        );
+        assert!(string(&huge, Dialect::Cdr).unwrap_err().contains("announces"));
+        assert_eq!(key_values("a=1;b = 2;;c").collect::<Vec<_>>(), vec![("a", "1"), ("b", "2")]);
     }
 }

@@ -22,9 +22,7 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::geometry::Isometry3;
 use dorsal_core::perception::aimed_face::AimedFace;
 use dorsal_core::perception::model_select::ModelFit;
-use dorsal_core::perception::pipeline::{
-    PerceptionResult, SegmentSummary, StageTimings, TargetSummary,
-};
+use dorsal_core::perception::pipeline::{PerceptionResult, SegmentSummary, StageTimings, TargetSummary};
 use dorsal_core::shapes::{ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
 
@@ -149,24 +147,11 @@ impl Channel {
                 "first frame and on change",
                 "intrinsics and depth unit",
             ),
-            Self::HandState => dorsal(
-                "/dorsal/hand/state",
-                "dorsal.HandState",
-                "100 Hz",
-                "hand state",
-            ),
-            Self::Emg => dorsal(
-                "/dorsal/emg",
-                "dorsal.Emg",
-                "100 Hz",
-                "EMG counts and normalised values",
-            ),
-            Self::Command => dorsal(
-                "/dorsal/hand/command",
-                "dorsal.VelocityCommand",
-                "100 Hz",
-                "velocity commands sent",
-            ),
+            Self::HandState => dorsal("/dorsal/hand/state", "dorsal.HandState", "100 Hz", "hand state"),
+            Self::Emg => dorsal("/dorsal/emg", "dorsal.Emg", "100 Hz", "EMG counts and normalised values"),
+            Self::Command => {
+                dorsal("/dorsal/hand/command", "dorsal.VelocityCommand", "100 Hz", "velocity commands sent")
+            }
             Self::Perception => dorsal(
                 "/dorsal/perception/result",
                 "dorsal.PerceptionResult",
@@ -185,30 +170,16 @@ impl Channel {
                 "per processed frame",
                 "grasp decision after the moving averages and the vote",
             ),
-            Self::ControllerMode => dorsal(
-                "/dorsal/control/mode",
-                "dorsal.ModeEvent",
-                "on event",
-                "controller mode transitions",
-            ),
-            Self::ParamChange => dorsal(
-                "/dorsal/params",
-                "dorsal.ParamChange",
-                "on event",
-                "parameter changes",
-            ),
-            Self::Trial => dorsal(
-                "/dorsal/trial",
-                "dorsal.TrialEvent",
-                "on event",
-                "trial events",
-            ),
-            Self::Bookmark => dorsal(
-                "/dorsal/bookmark",
-                "dorsal.Bookmark",
-                "on event",
-                "bookmarks with a note",
-            ),
+            Self::ControllerMode => {
+                dorsal("/dorsal/control/mode", "dorsal.ModeEvent", "on event", "controller mode transitions")
+            }
+            Self::ParamChange => {
+                dorsal("/dorsal/params", "dorsal.ParamChange", "on event", "parameter changes")
+            }
+            Self::Trial => dorsal("/dorsal/trial", "dorsal.TrialEvent", "on event", "trial events"),
+            Self::Bookmark => {
+                dorsal("/dorsal/bookmark", "dorsal.Bookmark", "on event", "bookmarks with a note")
+            }
             Self::FoxgloveDepthImage => dorsal(
                 "/camera/depth/image",
                 "foxglove.RawImage",
@@ -264,18 +235,12 @@ impl Channel {
 
     /// The channel with this fixed id.
     pub fn from_id(id: u16) -> Option<Self> {
-        (id as usize)
-            .checked_sub(1)
-            .and_then(|i| Self::ALL.get(i).copied())
+        (id as usize).checked_sub(1).and_then(|i| Self::ALL.get(i).copied())
     }
 
     /// Fixed MCAP schema id (same as the channel id), or 0 for a schemaless channel.
     pub fn schema_id(self) -> u16 {
-        if self.spec().schema_name.is_empty() {
-            0
-        } else {
-            self.id()
-        }
+        if self.spec().schema_name.is_empty() { 0 } else { self.id() }
     }
 
     /// True for channels whose messages are JSON.
@@ -292,13 +257,10 @@ impl Channel {
             Self::Emg => emg_schema(),
             Self::Command => command_schema(),
             Self::Perception => perception_schema(),
-            Self::DecisionRaw => {
-                decision_schema(raw_decision_schema(), "GraspDecision, before the filters")
+            Self::DecisionRaw => decision_schema(raw_decision_schema(), "GraspDecision, before the filters"),
+            Self::DecisionFiltered => {
+                decision_schema(filtered_decision_schema(), "FilteredDecision, after the filters")
             }
-            Self::DecisionFiltered => decision_schema(
-                filtered_decision_schema(),
-                "FilteredDecision, after the filters",
-            ),
             Self::ControllerMode => mode_event_schema(),
             Self::ParamChange => param_change_schema(),
             Self::Trial => trial_schema(),
@@ -627,24 +589,16 @@ fn read_u64(b: &[u8], at: usize) -> u64 {
 
 /// Decodes a `dorsal.z16` message back into the frame, bit-exact. Errors name the field.
 pub fn decode_depth_z16(bytes: &[u8]) -> Result<DepthFrame, RecordingError> {
-    let bad = |problem: String| RecordingError::Decode {
-        topic: Channel::DepthZ16.topic().into(),
-        problem,
-    };
+    let bad = |problem: String| RecordingError::Decode { topic: Channel::DepthZ16.topic().into(), problem };
     if bytes.len() < Z16_HEADER_LEN {
-        return Err(bad(format!(
-            "{} bytes, shorter than the {Z16_HEADER_LEN}-byte header",
-            bytes.len()
-        )));
+        return Err(bad(format!("{} bytes, shorter than the {Z16_HEADER_LEN}-byte header", bytes.len())));
     }
     if bytes[0..4] != Z16_MAGIC {
         return Err(bad("magic is not DZ16".into()));
     }
     let version = read_u16(bytes, 4);
     if version != Z16_VERSION {
-        return Err(bad(format!(
-            "layout version {version}, only {Z16_VERSION} is known"
-        )));
+        return Err(bad(format!("layout version {version}, only {Z16_VERSION} is known")));
     }
     let header_len = read_u16(bytes, 6) as usize;
     if header_len < Z16_HEADER_LEN || header_len > bytes.len() {
@@ -661,8 +615,7 @@ pub fn decode_depth_z16(bytes: &[u8]) -> Result<DepthFrame, RecordingError> {
     };
     let depth_unit_m = f(32);
     let code = read_u32(bytes, 36);
-    let filter =
-        DepthFilter::from_code(code).ok_or_else(|| bad(format!("filter = {code} is unknown")))?;
+    let filter = DepthFilter::from_code(code).ok_or_else(|| bad(format!("filter = {code} is unknown")))?;
     let frame_index = read_u64(bytes, 40);
     let timestamp = Timestamp::from_ns(read_u64(bytes, 48));
     let pixels = &bytes[header_len..];
@@ -677,10 +630,7 @@ pub fn decode_depth_z16(bytes: &[u8]) -> Result<DepthFrame, RecordingError> {
         )));
     }
     let z16: Vec<u16> = match filter {
-        DepthFilter::Raw => pixels
-            .chunks_exact(2)
-            .map(|p| u16::from_le_bytes([p[0], p[1]]))
-            .collect(),
+        DepthFilter::Raw => pixels.chunks_exact(2).map(|p| u16::from_le_bytes([p[0], p[1]])).collect(),
         DepthFilter::DeltaPlanes => {
             let w = (intrinsics.width_px as usize).max(1);
             let (lo, hi) = pixels.split_at(n);
@@ -962,11 +912,7 @@ fn filtered_decision_schema() -> Value {
 }
 
 fn decision_schema(inner: Value, description: &str) -> Value {
-    object(
-        "dorsal.Decision",
-        description,
-        json!({ "timestamp": timestamp_schema(), "decision": inner }),
-    )
+    object("dorsal.Decision", description, json!({ "timestamp": timestamp_schema(), "decision": inner }))
 }
 
 fn mode_event_schema() -> Value {
@@ -1069,41 +1015,20 @@ mod tests {
 
     #[test]
     fn z16_rejects_bad_messages() {
-        let k = Intrinsics {
-            width_px: 2,
-            height_px: 2,
-            fx_px: 1.0,
-            fy_px: 1.0,
-            ppx_px: 1.0,
-            ppy_px: 1.0,
-        };
-        let f = DepthFrame::new(k, vec![1, 2, 3, 65535], 0.001, Timestamp::from_ns(5), 7)
-            .expect("valid");
+        let k = Intrinsics { width_px: 2, height_px: 2, fx_px: 1.0, fy_px: 1.0, ppx_px: 1.0, ppy_px: 1.0 };
+        let f = DepthFrame::new(k, vec![1, 2, 3, 65535], 0.001, Timestamp::from_ns(5), 7).expect("valid");
         for filter in [DepthFilter::Raw, DepthFilter::DeltaPlanes] {
-            assert_eq!(
-                decode_depth_z16(&encode_depth_z16(&f, filter)).expect("round trip"),
-                f
-            );
+            assert_eq!(decode_depth_z16(&encode_depth_z16(&f, filter)).expect("round trip"), f);
         }
         let b = encode_depth_z16(&f, DepthFilter::DeltaPlanes);
         let mut unknown = b.clone();
         unknown[36] = 9;
-        assert!(
-            decode_depth_z16(&unknown)
-                .unwrap_err()
-                .to_string()
-                .contains("filter")
-        );
+        assert!(decode_depth_z16(&unknown).unwrap_err().to_string().contains("filter"));
         assert!(decode_depth_z16(&b[..b.len() - 1]).is_err());
         assert!(decode_depth_z16(&b[..10]).is_err());
         let mut bad = b.clone();
         bad[0] = b'X';
-        assert!(
-            decode_depth_z16(&bad)
-                .unwrap_err()
-                .to_string()
-                .contains("magic")
-        );
+        assert!(decode_depth_z16(&bad).unwrap_err().to_string().contains("magic"));
         let mut huge = b.clone();
         huge[8..12].copy_from_slice(&u32::MAX.to_le_bytes());
         huge[12..16].copy_from_slice(&u32::MAX.to_le_bytes());

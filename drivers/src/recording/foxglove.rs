@@ -51,9 +51,7 @@ impl Frame {
 
     /// Parses a frame id.
     pub fn from_id(id: &str) -> Option<Self> {
-        [Self::World, Self::Socket, Self::Camera]
-            .into_iter()
-            .find(|f| f.id() == id)
+        [Self::World, Self::Socket, Self::Camera].into_iter().find(|f| f.id() == id)
     }
 }
 
@@ -170,12 +168,7 @@ pub fn base64_encode(bytes: &[u8]) -> String {
     match *chunks.remainder() {
         [a] => {
             let n = u32::from(a) << 16;
-            out.extend_from_slice(&[
-                B64[(n >> 18) as usize & 63],
-                B64[(n >> 12) as usize & 63],
-                b'=',
-                b'=',
-            ]);
+            out.extend_from_slice(&[B64[(n >> 18) as usize & 63], B64[(n >> 12) as usize & 63], b'=', b'=']);
         }
         [a, b] => {
             let n = (u32::from(a) << 16) | (u32::from(b) << 8);
@@ -213,11 +206,7 @@ pub fn base64_decode(text: &str) -> Option<Vec<u8>> {
     let quads = b.len() / 4;
     for (qi, q) in b.chunks_exact(4).enumerate() {
         let last = qi + 1 == quads;
-        let pad = if last {
-            q.iter().rev().take_while(|&&c| c == b'=').count()
-        } else {
-            0
-        };
+        let pad = if last { q.iter().rev().take_while(|&&c| c == b'=').count() } else { 0 };
         if pad > 2 {
             return None;
         }
@@ -370,17 +359,9 @@ pub fn point_cloud_json(cloud: &SegmentedCloud) -> Vec<u8> {
         if !p.is_finite() {
             continue;
         }
-        let label = cloud
-            .labels
-            .get(i)
-            .copied()
-            .unwrap_or(SegmentedCloud::UNLABELLED);
+        let label = cloud.labels.get(i).copied().unwrap_or(SegmentedCloud::UNLABELLED);
         let [r, g, b] = segment_color(label);
-        let a = if cloud.target_label == Some(label) {
-            255
-        } else {
-            SEGMENT_ALPHA
-        };
+        let a = if cloud.target_label == Some(label) { 255 } else { SEGMENT_ALPHA };
         for c in [p.x, p.y, p.z] {
             data.extend_from_slice(&c.to_le_bytes());
         }
@@ -511,9 +492,7 @@ pub fn scene_update_json(s: &SceneMarkers) -> Vec<u8> {
     let mut entities = Vec::new();
     let mut deletions = Vec::new();
     let mut delete = |id: &str| {
-        deletions.push(
-            json!({ "timestamp": time_json(s.timestamp), "type": DELETE_MATCHING_ID, "id": id }),
-        )
+        deletions.push(json!({ "timestamp": time_json(s.timestamp), "type": DELETE_MATCHING_ID, "id": id }))
     };
     match &s.primitive {
         Some(p) => entities.push(primitive_entity(s.timestamp, s.frame, p)),
@@ -706,24 +685,12 @@ mod tests {
             timestamp: Timestamp::from_ns(3_000_000_123),
             parent: Frame::World,
             child: Frame::Socket,
-            parent_from_child: Isometry3::new(
-                Quat::from_rotation_z(0.3),
-                Vec3::new(0.1, -0.2, 0.3),
-            ),
+            parent_from_child: Isometry3::new(Quat::from_rotation_z(0.3), Vec3::new(0.1, -0.2, 0.3)),
         };
         let back = parse_frame_transform(&frame_transform_json(&t)).expect("parses");
         assert_eq!(back.timestamp, t.timestamp);
         assert_eq!((back.parent, back.child), (Frame::World, Frame::Socket));
-        assert!(
-            (back.parent_from_child.translation_m - t.parent_from_child.translation_m).length()
-                < 1e-6
-        );
-        assert!(
-            back.parent_from_child
-                .rotation
-                .dot(t.parent_from_child.rotation)
-                .abs()
-                > 1.0 - 1e-6
-        );
+        assert!((back.parent_from_child.translation_m - t.parent_from_child.translation_m).length() < 1e-6);
+        assert!(back.parent_from_child.rotation.dot(t.parent_from_child.rotation).abs() > 1.0 - 1e-6);
     }
 }

@@ -30,18 +30,16 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::time::Timestamp;
 
 pub use channels::{
-    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord,
-    ParamChange, PerceptionRecord, TrialEvent, TrialEventKind,
+    Bookmark, CameraInfoRecord, Channel, ChannelSpec, DecisionRecord, DepthFilter, EmgRecord, ParamChange,
+    PerceptionRecord, TrialEvent, TrialEventKind,
 };
 pub use foxglove::{CropBoxMarker, Frame, SceneMarkers, SegmentedCloud, TransformRecord};
 pub use reader::{ChunkInfo, MessageIter, RecordedMessage, RecoveryReport, SessionReader};
 pub use ring::{
-    RingBuffer, RingOccupancy, RingParams, RingRecorder, RingRecorderHandle, RingSaveJob,
-    RingSaveReport, save_records,
+    RingBuffer, RingOccupancy, RingParams, RingRecorder, RingRecorderHandle, RingSaveJob, RingSaveReport,
+    save_records,
 };
-pub use writer::{
-    LogOutcome, SessionLogger, SessionWriter, SessionWriterHandle, WriterParams, WriterStats,
-};
+pub use writer::{LogOutcome, SessionLogger, SessionWriter, SessionWriterHandle, WriterParams, WriterStats};
 
 /// What went wrong reading or writing a recording. Each variant names the file or the field.
 #[derive(Debug, thiserror::Error)]
@@ -94,17 +92,11 @@ pub enum RecordingError {
 
 impl RecordingError {
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
-        Self::Io {
-            path: path.to_path_buf(),
-            source,
-        }
+        Self::Io { path: path.to_path_buf(), source }
     }
 
     pub(crate) fn mcap(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
-        Self::Mcap {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        }
+        Self::Mcap { path: path.to_path_buf(), message: e.to_string() }
     }
 }
 

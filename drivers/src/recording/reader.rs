@@ -138,20 +138,12 @@ fn decode_chunk(record: &[u8], wanted: Option<&BTreeSet<u16>>) -> Result<Decoded
     if record.len() < RECORD_PREFIX_LEN as usize || record[0] != op::CHUNK {
         return Err("not a chunk record".into());
     }
-    let (start_ns, end_ns) =
-        match mcap::parse_record(op::CHUNK, &record[RECORD_PREFIX_LEN as usize..]) {
-            Ok(McapRecord::Chunk { header, .. }) => {
-                (header.message_start_time, header.message_end_time)
-            }
-            Ok(_) => return Err("not a chunk record".into()),
-            Err(e) => return Err(e.to_string()),
-        };
-    let mut out = DecodedChunk {
-        channels: Vec::new(),
-        messages: Vec::new(),
-        start_ns,
-        end_ns,
+    let (start_ns, end_ns) = match mcap::parse_record(op::CHUNK, &record[RECORD_PREFIX_LEN as usize..]) {
+        Ok(McapRecord::Chunk { header, .. }) => (header.message_start_time, header.message_end_time),
+        Ok(_) => return Err("not a chunk record".into()),
+        Err(e) => return Err(e.to_string()),
     };
+    let mut out = DecodedChunk { channels: Vec::new(), messages: Vec::new(), start_ns, end_ns };
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -174,8 +166,7 @@ fn decode_chunk(record: &[u8], wanted: Option<&BTreeSet<u16>>) -> Result<Decoded
                     McapRecord::Message { header, data }
                         if wanted.is_none_or(|w| w.contains(&header.channel_id)) =>
                     {
-                        out.messages
-                            .push((header.channel_id, header, data.into_owned()));
+                        out.messages.push((header.channel_id, header, data.into_owned()));
                     }
                     _ => {}
                 }
@@ -186,11 +177,9 @@ fn decode_chunk(record: &[u8], wanted: Option<&BTreeSet<u16>>) -> Result<Decoded
 }
 
 fn read_at(file: &mut File, path: &Path, offset: u64, len: u64) -> Result<Vec<u8>, RecordingError> {
-    file.seek(SeekFrom::Start(offset))
-        .map_err(|e| RecordingError::io(path, e))?;
+    file.seek(SeekFrom::Start(offset)).map_err(|e| RecordingError::io(path, e))?;
     let mut buf = vec![0u8; len as usize];
-    file.read_exact(&mut buf)
-        .map_err(|e| RecordingError::io(path, e))?;
+    file.read_exact(&mut buf).map_err(|e| RecordingError::io(path, e))?;
     Ok(buf)
 }
 
@@ -209,24 +198,14 @@ impl SessionReader {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, RecordingError> {
         let path = path.as_ref().to_path_buf();
         let mut file = File::open(&path).map_err(|e| RecordingError::io(&path, e))?;
-        let file_len = file
-            .metadata()
-            .map_err(|e| RecordingError::io(&path, e))?
-            .len();
+        let file_len = file.metadata().map_err(|e| RecordingError::io(&path, e))?.len();
         let mut magic = [0u8; 8];
         if file_len < magic.len() as u64 {
-            return Err(RecordingError::NotMcap {
-                path,
-                problem: format!("only {file_len} bytes"),
-            });
+            return Err(RecordingError::NotMcap { path, problem: format!("only {file_len} bytes") });
         }
-        file.read_exact(&mut magic)
-            .map_err(|e| RecordingError::io(&path, e))?;
+        file.read_exact(&mut magic).map_err(|e| RecordingError::io(&path, e))?;
         if magic != mcap::MAGIC {
-            return Err(RecordingError::NotMcap {
-                path,
-                problem: "no MCAP magic at the start".into(),
-            });
+            return Err(RecordingError::NotMcap { path, problem: "no MCAP magic at the start".into() });
         }
         if let Some(reader) = Self::open_indexed(&path, &mut file, file_len) {
             return Ok(reader);
@@ -259,11 +238,8 @@ impl SessionReader {
         }
         let summary = summary_reader.finish()?;
         let stats = summary.stats.as_ref()?;
-        let topics: BTreeMap<u16, String> = summary
-            .channels
-            .iter()
-            .map(|(&id, c)| (id, c.topic.clone()))
-            .collect();
+        let topics: BTreeMap<u16, String> =
+            summary.channels.iter().map(|(&id, c)| (id, c.topic.clone())).collect();
         let mut chunks = Vec::with_capacity(summary.chunk_indexes.len());
         for ci in &summary.chunk_indexes {
             if ci.chunk_start_offset.checked_add(ci.chunk_length)? > file_len {
@@ -283,19 +259,12 @@ impl SessionReader {
             *counts.entry(topic_of(&topics, id)).or_insert(0) += n;
         }
         let time_range = (stats.message_count > 0).then(|| {
-            (
-                Timestamp::from_ns(stats.message_start_time),
-                Timestamp::from_ns(stats.message_end_time),
-            )
+            (Timestamp::from_ns(stats.message_start_time), Timestamp::from_ns(stats.message_end_time))
         });
-        let info = summary
-            .metadata_indexes
-            .iter()
-            .find(|m| m.name == SESSION_METADATA_NAME)
-            .and_then(|m| {
-                let rec = read_at(file, path, m.offset, m.length).ok()?;
-                parse_session_metadata(rec.get(RECORD_PREFIX_LEN as usize..)?)
-            });
+        let info = summary.metadata_indexes.iter().find(|m| m.name == SESSION_METADATA_NAME).and_then(|m| {
+            let rec = read_at(file, path, m.offset, m.length).ok()?;
+            parse_session_metadata(rec.get(RECORD_PREFIX_LEN as usize..)?)
+        });
         Some(Self {
             path: path.to_path_buf(),
             file_len,
@@ -310,8 +279,7 @@ impl SessionReader {
 
     fn open_by_scan(path: PathBuf, file: File, file_len: u64) -> Result<Self, RecordingError> {
         let mut r = BufReader::new(file);
-        r.seek(SeekFrom::Start(mcap::MAGIC.len() as u64))
-            .map_err(|e| RecordingError::io(&path, e))?;
+        r.seek(SeekFrom::Start(mcap::MAGIC.len() as u64)).map_err(|e| RecordingError::io(&path, e))?;
         let mut offset = mcap::MAGIC.len() as u64;
         let mut good_end = offset;
         let mut topics = BTreeMap::new();
@@ -324,15 +292,13 @@ impl SessionReader {
         let reason = loop {
             let left = file_len - offset;
             if left == 0 {
-                break "the file ends after a complete record, without a summary or footer"
-                    .to_string();
+                break "the file ends after a complete record, without a summary or footer".to_string();
             }
             if left < RECORD_PREFIX_LEN {
                 break format!("{left} bytes of a record prefix at offset {offset}");
             }
             let mut prefix = [0u8; RECORD_PREFIX_LEN as usize];
-            r.read_exact(&mut prefix)
-                .map_err(|e| RecordingError::io(&path, e))?;
+            r.read_exact(&mut prefix).map_err(|e| RecordingError::io(&path, e))?;
             let opcode = prefix[0];
             let mut len_bytes = [0u8; 8];
             len_bytes.copy_from_slice(&prefix[1..]);
@@ -340,10 +306,7 @@ impl SessionReader {
             if opcode == 0 {
                 break format!("zero bytes (unwritten space) at offset {offset}");
             }
-            let end = match offset
-                .checked_add(RECORD_PREFIX_LEN)
-                .and_then(|o| o.checked_add(len))
-            {
+            let end = match offset.checked_add(RECORD_PREFIX_LEN).and_then(|o| o.checked_add(len)) {
                 Some(e) if e <= file_len => e,
                 _ => {
                     break format!(
@@ -364,8 +327,7 @@ impl SessionReader {
                     r.read_exact(&mut rec[RECORD_PREFIX_LEN as usize..])
                         .map_err(|e| RecordingError::io(&path, e))?;
                     if opcode == op::METADATA {
-                        if let Some(i) = parse_session_metadata(&rec[RECORD_PREFIX_LEN as usize..])
-                        {
+                        if let Some(i) = parse_session_metadata(&rec[RECORD_PREFIX_LEN as usize..]) {
                             info = Some(i);
                         }
                     } else {
@@ -377,10 +339,9 @@ impl SessionReader {
                                 for (id, h, _) in &d.messages {
                                     ids.insert(*id);
                                     *counts_by_id.entry(*id).or_insert(0) += 1;
-                                    range =
-                                        Some(range.map_or((h.log_time, h.log_time), |(a, b)| {
-                                            (a.min(h.log_time), b.max(h.log_time))
-                                        }));
+                                    range = Some(range.map_or((h.log_time, h.log_time), |(a, b)| {
+                                        (a.min(h.log_time), b.max(h.log_time))
+                                    }));
                                 }
                                 chunks.push(ChunkRef {
                                     offset,
@@ -395,28 +356,26 @@ impl SessionReader {
                     }
                 }
                 _ => {
-                    r.seek_relative(len as i64)
-                        .map_err(|e| RecordingError::io(&path, e))?;
+                    r.seek_relative(len as i64).map_err(|e| RecordingError::io(&path, e))?;
                 }
             }
             good_end = end;
             offset = end;
             if opcode == op::DATA_END {
                 data_section_complete = true;
-                break "the data section is complete; the summary is missing or damaged"
-                    .to_string();
+                break "the data section is complete; the summary is missing or damaged".to_string();
             }
             if opcode == op::FOOTER {
                 break "reached the footer; the summary is missing or damaged".to_string();
             }
         };
-        let counts = counts_by_id
-            .iter()
-            .map(|(&id, &n)| (topic_of(&topics, id), n))
-            .fold(BTreeMap::new(), |mut m: BTreeMap<String, u64>, (t, n)| {
+        let counts = counts_by_id.iter().map(|(&id, &n)| (topic_of(&topics, id), n)).fold(
+            BTreeMap::new(),
+            |mut m: BTreeMap<String, u64>, (t, n)| {
                 *m.entry(t).or_insert(0) += n;
                 m
-            });
+            },
+        );
         let recovery = RecoveryReport {
             complete_chunks: complete,
             damaged_chunks: damaged,
@@ -498,12 +457,8 @@ impl SessionReader {
     }
 
     fn ids_for_topic(&self, topic: &str) -> BTreeSet<u16> {
-        let mut ids: BTreeSet<u16> = self
-            .topics
-            .iter()
-            .filter(|(_, t)| t.as_str() == topic)
-            .map(|(&id, _)| id)
-            .collect();
+        let mut ids: BTreeSet<u16> =
+            self.topics.iter().filter(|(_, t)| t.as_str() == topic).map(|(&id, _)| id).collect();
         if ids.is_empty()
             && let Some(c) = Channel::from_topic(topic)
         {
@@ -541,8 +496,7 @@ impl SessionReader {
 
     /// Depth frames from `/dorsal/depth/z16`, one at a time (bit-exact).
     pub fn iter_depth_frames(&self) -> impl Iterator<Item = Result<DepthFrame, RecordingError>> {
-        self.messages(Channel::DepthZ16)
-            .map(|m| m.and_then(|m| channels::decode_depth_z16(&m.data)))
+        self.messages(Channel::DepthZ16).map(|m| m.and_then(|m| channels::decode_depth_z16(&m.data)))
     }
 
     /// All depth frames (bit-exact). For long sessions prefer [`SessionReader::iter_depth_frames`].
@@ -614,10 +568,7 @@ impl SessionReader {
                 let m = m?;
                 foxglove::parse_frame_transform(&m.data).ok_or_else(|| RecordingError::Decode {
                     topic: m.topic.clone(),
-                    problem: format!(
-                        "message at log time {} ns is not a FrameTransform",
-                        m.log_time.as_ns()
-                    ),
+                    problem: format!("message at log time {} ns is not a FrameTransform", m.log_time.as_ns()),
                 })
             })
             .collect()
@@ -640,17 +591,12 @@ impl MessageIter {
     fn load(&mut self, c: &ChunkRef) -> Result<(), RecordingError> {
         let file = match self.file.as_mut() {
             Some(f) => f,
-            None => self
-                .file
-                .insert(File::open(&self.path).map_err(|e| RecordingError::io(&self.path, e))?),
+            None => self.file.insert(File::open(&self.path).map_err(|e| RecordingError::io(&self.path, e))?),
         };
         let rec = read_at(file, &self.path, c.offset, c.length)?;
         let d = decode_chunk(&rec, self.wanted.as_ref()).map_err(|e| RecordingError::Mcap {
             path: self.path.clone(),
-            message: format!(
-                "chunk at offset {} ({}..{} ns): {e}",
-                c.offset, c.start_ns, c.end_ns
-            ),
+            message: format!("chunk at offset {} ({}..{} ns): {e}", c.offset, c.start_ns, c.end_ns),
         })?;
         for (id, h, data) in d.messages {
             let topic = topic_of(&self.topics, id);

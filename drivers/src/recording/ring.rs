@@ -35,10 +35,7 @@ pub struct RingParams {
 
 impl Default for RingParams {
     fn default() -> Self {
-        Self {
-            max_span_secs: 15.0,
-            max_bytes: 320 * 1024 * 1024,
-        }
+        Self { max_span_secs: 15.0, max_bytes: 320 * 1024 * 1024 }
     }
 }
 
@@ -48,17 +45,11 @@ impl RingParams {
         if !(self.max_span_secs.is_finite() && self.max_span_secs > 0.0) {
             return Err(RecordingError::Params {
                 field: "max_span_secs",
-                problem: format!(
-                    "{} must be a positive number of seconds",
-                    self.max_span_secs
-                ),
+                problem: format!("{} must be a positive number of seconds", self.max_span_secs),
             });
         }
         if self.max_bytes == 0 {
-            return Err(RecordingError::Params {
-                field: "max_bytes",
-                problem: "must be at least 1".into(),
-            });
+            return Err(RecordingError::Params { field: "max_bytes", problem: "must be at least 1".into() });
         }
         Ok(())
     }
@@ -89,14 +80,7 @@ impl RingBuffer {
     /// An empty ring.
     pub fn new(params: RingParams) -> Result<Self, RecordingError> {
         params.validate()?;
-        Ok(Self {
-            params,
-            entries: VecDeque::new(),
-            bytes: 0,
-            newest_ns: None,
-            evicted: 0,
-            stale: 0,
-        })
+        Ok(Self { params, entries: VecDeque::new(), bytes: 0, newest_ns: None, evicted: 0, stale: 0 })
     }
 
     /// Adds a message and evicts what falls outside the bounds.
@@ -167,14 +151,8 @@ impl RingBuffer {
     /// A snapshot that shares the messages (no copy): exactly those within the span of the
     /// newest log time.
     pub fn snapshot(&self) -> Vec<Arc<Record>> {
-        let cutoff = self
-            .newest_ns
-            .map_or(0, |n| n.saturating_sub(self.params.span_ns()));
-        self.entries
-            .iter()
-            .filter(|e| e.timestamp().as_ns() >= cutoff)
-            .cloned()
-            .collect()
+        let cutoff = self.newest_ns.map_or(0, |n| n.saturating_sub(self.params.span_ns()));
+        self.entries.iter().filter(|e| e.timestamp().as_ns() >= cutoff).cloned().collect()
     }
 
     /// Forgets everything (for a new time epoch).
@@ -213,27 +191,19 @@ pub struct RingSaveJob {
 impl RingSaveJob {
     /// Waits for the save to finish.
     pub fn wait(self) -> Result<RingSaveReport, RecordingError> {
-        let stored = self
-            .done
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-            .take();
+        let stored = self.done.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take();
         let reply = match stored {
             Some(r) => r,
-            None => self
-                .rx
-                .recv()
-                .map_err(|_| RecordingError::Writer("the ring save thread stopped".into()))?,
+            None => {
+                self.rx.recv().map_err(|_| RecordingError::Writer("the ring save thread stopped".into()))?
+            }
         };
         reply.map_err(RecordingError::Writer)
     }
 
     /// True once the save has finished (successfully or not); never blocks.
     pub fn is_done(&self) -> bool {
-        let mut done = self
-            .done
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut done = self.done.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         if done.is_some() {
             return true;
         }
@@ -343,17 +313,13 @@ fn run_ring(
             Ok(Cmd::Save(path, info, reply)) => {
                 let snapshot = ring.snapshot();
                 let params = params.clone();
-                let spawned = std::thread::Builder::new()
-                    .name("dorsal-ring-save".into())
-                    .spawn({
-                        let reply = reply.clone();
-                        move || {
-                            let _ = reply.send(
-                                save_snapshot(&path, &info, &params, &snapshot)
-                                    .map_err(|e| e.to_string()),
-                            );
-                        }
-                    });
+                let spawned = std::thread::Builder::new().name("dorsal-ring-save".into()).spawn({
+                    let reply = reply.clone();
+                    move || {
+                        let _ = reply
+                            .send(save_snapshot(&path, &info, &params, &snapshot).map_err(|e| e.to_string()));
+                    }
+                });
                 if let Err(e) = spawned {
                     let _ = reply.send(Err(format!("cannot start the ring save thread: {e}")));
                 }
@@ -454,15 +420,8 @@ impl RingRecorderHandle {
     /// Returns at once; the file is written on its own thread while the ring keeps recording.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<RingSaveJob, RecordingError> {
         let (tx, rx): (SyncSender<SaveReply>, _) = std::sync::mpsc::sync_channel(1);
-        self.logger.send_control(Cmd::Save(
-            path.as_ref().to_path_buf(),
-            self.info.clone(),
-            tx,
-        ))?;
-        Ok(RingSaveJob {
-            rx,
-            done: Mutex::new(None),
-        })
+        self.logger.send_control(Cmd::Save(path.as_ref().to_path_buf(), self.info.clone(), tx))?;
+        Ok(RingSaveJob { rx, done: Mutex::new(None) })
     }
 
     /// Stops the ring thread (the ring's content is discarded; save first to keep it).

@@ -36,9 +36,7 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::hand::{HandState, VelocityCommand};
 use dorsal_core::time::Timestamp;
 
-use super::channels::{
-    self, Bookmark, CameraInfoRecord, Channel, DecisionRecord, EmgRecord, ParamChange,
-};
+use super::channels::{self, Bookmark, CameraInfoRecord, Channel, DecisionRecord, EmgRecord, ParamChange};
 use super::channels::{DepthFilter, PerceptionRecord, TrialEvent};
 use super::foxglove::{self, SceneMarkers, SegmentedCloud, TransformRecord};
 use super::{Record, RecordingError, SESSION_METADATA_NAME, SessionInfo};
@@ -119,12 +117,7 @@ impl Default for WriterParams {
 impl WriterParams {
     /// Checks the values; the error names the field.
     pub fn validate(&self) -> Result<(), RecordingError> {
-        let bad = |field, problem: &str| {
-            Err(RecordingError::Params {
-                field,
-                problem: problem.into(),
-            })
-        };
+        let bad = |field, problem: &str| Err(RecordingError::Params { field, problem: problem.into() });
         if self.queue_capacity == 0 {
             return bad("queue_capacity", "must be at least 1");
         }
@@ -217,11 +210,7 @@ pub(crate) struct Shared {
 
 impl Shared {
     pub(crate) fn new(params: &WriterParams) -> Self {
-        Self {
-            capacity: params.queue_capacity,
-            wait_when_full: params.wait_when_full,
-            ..Self::default()
-        }
+        Self { capacity: params.queue_capacity, wait_when_full: params.wait_when_full, ..Self::default() }
     }
 
     pub(crate) fn dequeued(&self) {
@@ -229,10 +218,7 @@ impl Shared {
     }
 
     pub(crate) fn fail(&self, e: &RecordingError) {
-        let mut g = self
-            .failure
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut g = self.failure.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         if g.is_none() {
             *g = Some(e.to_string());
         }
@@ -256,11 +242,7 @@ impl Shared {
             queue_depth: self.depth.load(Ordering::Relaxed).min(self.capacity),
             max_queue_depth: self.max_depth.load(Ordering::Relaxed).min(self.capacity),
             queue_capacity: self.capacity,
-            failure: self
-                .failure
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                .clone(),
+            failure: self.failure.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone(),
         }
     }
 }
@@ -293,9 +275,7 @@ impl SessionLogger {
     }
 
     pub(crate) fn send_control(&self, cmd: Cmd) -> Result<(), RecordingError> {
-        self.tx
-            .send(cmd)
-            .map_err(|_| RecordingError::Writer("the recorder thread has stopped".into()))
+        self.tx.send(cmd).map_err(|_| RecordingError::Writer("the recorder thread has stopped".into()))
     }
 
     /// Queues a message without blocking (unless [`WriterParams::wait_when_full`]: then it
@@ -309,9 +289,7 @@ impl SessionLogger {
         }
         let depth = self.shared.depth.fetch_add(1, Ordering::Relaxed) + 1;
         let sent = if self.shared.wait_when_full {
-            self.tx
-                .send(Cmd::Log(record))
-                .map_err(|e| TrySendError::Disconnected(e.0))
+            self.tx.send(Cmd::Log(record)).map_err(|e| TrySendError::Disconnected(e.0))
         } else {
             self.tx.try_send(Cmd::Log(record))
         };
@@ -343,11 +321,7 @@ impl SessionLogger {
         value: &T,
     ) -> LogOutcome {
         match serde_json::to_vec(value) {
-            Ok(json) => self.try_log(Record::Json {
-                channel,
-                timestamp,
-                json,
-            }),
+            Ok(json) => self.try_log(Record::Json { channel, timestamp, json }),
             Err(_) => {
                 self.shared.encode_errors.fetch_add(1, Ordering::Relaxed);
                 LogOutcome::EncodeFailed
@@ -382,30 +356,12 @@ impl SessionLogger {
 
     /// A decision before the filters (normally `GraspDecision`, with its tree path).
     pub fn log_decision_raw<T: Serialize>(&self, timestamp: Timestamp, decision: &T) -> LogOutcome {
-        self.write_json(
-            Channel::DecisionRaw,
-            timestamp,
-            &DecisionRecord {
-                timestamp,
-                decision,
-            },
-        )
+        self.write_json(Channel::DecisionRaw, timestamp, &DecisionRecord { timestamp, decision })
     }
 
     /// A decision after the filters (normally `FilteredDecision`).
-    pub fn log_decision_filtered<T: Serialize>(
-        &self,
-        timestamp: Timestamp,
-        decision: &T,
-    ) -> LogOutcome {
-        self.write_json(
-            Channel::DecisionFiltered,
-            timestamp,
-            &DecisionRecord {
-                timestamp,
-                decision,
-            },
-        )
+    pub fn log_decision_filtered<T: Serialize>(&self, timestamp: Timestamp, decision: &T) -> LogOutcome {
+        self.write_json(Channel::DecisionFiltered, timestamp, &DecisionRecord { timestamp, decision })
     }
 
     /// A controller mode transition.
@@ -425,14 +381,7 @@ impl SessionLogger {
 
     /// A bookmark with a note.
     pub fn log_bookmark(&self, timestamp: Timestamp, note: &str) -> LogOutcome {
-        self.write_json(
-            Channel::Bookmark,
-            timestamp,
-            &Bookmark {
-                timestamp,
-                note: note.to_string(),
-            },
-        )
+        self.write_json(Channel::Bookmark, timestamp, &Bookmark { timestamp, note: note.to_string() })
     }
 
     /// A segmented cloud for Foxglove (`/perception/cloud`).
@@ -517,10 +466,7 @@ pub(crate) struct Sink {
 
 impl std::fmt::Debug for Sink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Sink")
-            .field("path", &self.path)
-            .field("chunks_closed", &self.chunks_closed)
-            .finish()
+        f.debug_struct("Sink").field("path", &self.path).field("chunks_closed", &self.chunks_closed).finish()
     }
 }
 
@@ -551,15 +497,12 @@ impl Sink {
             .chunk_size(None)
             .compression_level(params.zstd_level)
             .compression_threads(params.zstd_threads);
-        let mut mcap = options
-            .create(out)
-            .map_err(|e| RecordingError::mcap(path, e))?;
+        let mut mcap = options.create(out).map_err(|e| RecordingError::mcap(path, e))?;
         for c in Channel::ALL {
             let spec = c.spec();
             let schema_id = c.schema_id();
             if let Some(schema) = c.schema() {
-                let data =
-                    serde_json::to_vec(&schema).map_err(|e| RecordingError::mcap(path, e))?;
+                let data = serde_json::to_vec(&schema).map_err(|e| RecordingError::mcap(path, e))?;
                 mcap.add_schema_with_id(schema_id, spec.schema_name, spec.schema_encoding, &data)
                     .map_err(|e| RecordingError::mcap(path, e))?;
             }
@@ -601,18 +544,11 @@ impl Sink {
             publish_time: log_ns,
         };
         let Some(mcap) = self.mcap.as_mut() else {
-            return Err(RecordingError::Writer(format!(
-                "{}: already finished",
-                self.path.display()
-            )));
+            return Err(RecordingError::Writer(format!("{}: already finished", self.path.display())));
         };
-        mcap.write_to_known_channel(&header, data)
-            .map_err(|e| RecordingError::mcap(&self.path, e))?;
-        let chunk = self.chunk.get_or_insert(OpenChunk {
-            since: Instant::now(),
-            first_log_ns: log_ns,
-            bytes: 0,
-        });
+        mcap.write_to_known_channel(&header, data).map_err(|e| RecordingError::mcap(&self.path, e))?;
+        let chunk =
+            self.chunk.get_or_insert(OpenChunk { since: Instant::now(), first_log_ns: log_ns, bytes: 0 });
         chunk.bytes += data.len() as u64 + MESSAGE_RECORD_OVERHEAD;
         Ok(())
     }
@@ -631,8 +567,7 @@ impl Sink {
                         intrinsics: frame.intrinsics,
                         depth_unit_m: frame.depth_unit_m,
                     };
-                    let json = serde_json::to_vec(&info)
-                        .map_err(|e| RecordingError::mcap(&self.path, e))?;
+                    let json = serde_json::to_vec(&info).map_err(|e| RecordingError::mcap(&self.path, e))?;
                     self.put(Channel::CameraInfo, log_ns, &json)?;
                     n += 1;
                 }
@@ -656,13 +591,8 @@ impl Sink {
                             _ => log_ns,
                         };
                         self.next_foxglove_image_ns = Some(base.saturating_add(interval));
-                        self.put(
-                            Channel::FoxgloveDepthImage,
-                            log_ns,
-                            &foxglove::raw_image_json(frame),
-                        )?;
-                        let cal =
-                            foxglove::camera_calibration_json(frame.timestamp, &frame.intrinsics);
+                        self.put(Channel::FoxgloveDepthImage, log_ns, &foxglove::raw_image_json(frame))?;
+                        let cal = foxglove::camera_calibration_json(frame.timestamp, &frame.intrinsics);
                         self.put(Channel::FoxgloveCalibration, log_ns, &cal)?;
                         n += 2;
                     }
@@ -681,28 +611,16 @@ impl Sink {
             }
             Record::Cloud(c) => {
                 if self.params.foxglove_clouds {
-                    self.put(
-                        Channel::FoxgloveCloud,
-                        log_ns,
-                        &foxglove::point_cloud_json(c),
-                    )?;
+                    self.put(Channel::FoxgloveCloud, log_ns, &foxglove::point_cloud_json(c))?;
                     n += 1;
                 }
             }
             Record::Scene(s) => {
-                self.put(
-                    Channel::FoxgloveScene,
-                    log_ns,
-                    &foxglove::scene_update_json(s),
-                )?;
+                self.put(Channel::FoxgloveScene, log_ns, &foxglove::scene_update_json(s))?;
                 n += 1;
             }
             Record::Transform(t) => {
-                self.put(
-                    Channel::FoxgloveTransform,
-                    log_ns,
-                    &foxglove::frame_transform_json(t),
-                )?;
+                self.put(Channel::FoxgloveTransform, log_ns, &foxglove::frame_transform_json(t))?;
                 n += 1;
             }
         }
@@ -721,8 +639,7 @@ impl Sink {
             return Ok(());
         }
         if let Some(mcap) = self.mcap.as_mut() {
-            mcap.flush()
-                .map_err(|e| RecordingError::mcap(&self.path, e))?;
+            mcap.flush().map_err(|e| RecordingError::mcap(&self.path, e))?;
         }
         self.chunks_closed += 1;
         Ok(())
@@ -748,22 +665,15 @@ impl Sink {
 
     /// Writes the last chunk, the summary and the footer, and syncs the file to disk.
     pub(crate) fn finish(mut self) -> Result<u64, RecordingError> {
-        let Some(mut mcap) = self.mcap.take() else {
-            return Ok(0);
-        };
+        let Some(mut mcap) = self.mcap.take() else { return Ok(0) };
         if self.chunk.take().is_some() {
             self.chunks_closed += 1;
         }
-        mcap.finish()
-            .map_err(|e| RecordingError::mcap(&self.path, e))?;
+        mcap.finish().map_err(|e| RecordingError::mcap(&self.path, e))?;
         let out = mcap.into_inner();
         let end = self.end.load(Ordering::Relaxed);
-        let file = out
-            .inner
-            .into_inner()
-            .map_err(|e| RecordingError::io(&self.path, e.into_error()))?;
-        file.sync_all()
-            .map_err(|e| RecordingError::io(&self.path, e))?;
+        let file = out.inner.into_inner().map_err(|e| RecordingError::io(&self.path, e.into_error()))?;
+        file.sync_all().map_err(|e| RecordingError::io(&self.path, e))?;
         Ok(end)
     }
 }
@@ -789,10 +699,7 @@ pub struct SessionWriter;
 
 impl SessionWriter {
     /// Creates `path` and starts the writer thread with the default [`WriterParams`].
-    pub fn create(
-        path: impl AsRef<Path>,
-        info: SessionInfo,
-    ) -> Result<SessionWriterHandle, RecordingError> {
+    pub fn create(path: impl AsRef<Path>, info: SessionInfo) -> Result<SessionWriterHandle, RecordingError> {
         Self::create_with(path, info, WriterParams::default())
     }
 
@@ -814,11 +721,7 @@ impl SessionWriter {
             .name("dorsal-recorder".into())
             .spawn(move || run_writer(sink, &rx, &thread_shared, poll))
             .map_err(|e| RecordingError::io(&path, e))?;
-        Ok(SessionWriterHandle {
-            logger: SessionLogger::new(tx, shared),
-            thread: Some(thread),
-            path,
-        })
+        Ok(SessionWriterHandle { logger: SessionLogger::new(tx, shared), thread: Some(thread), path })
     }
 }
 
@@ -887,9 +790,7 @@ fn run_writer(
     }
     if failed {
         // The summary cannot be trusted after a failed write; leave the file for recovery.
-        return Err(RecordingError::Writer(
-            shared.snapshot().failure.unwrap_or_default(),
-        ));
+        return Err(RecordingError::Writer(shared.snapshot().failure.unwrap_or_default()));
     }
     let bytes = sink.finish()?;
     shared.bytes.store(bytes, Ordering::Relaxed);
@@ -930,9 +831,7 @@ impl SessionWriterHandle {
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         self.logger.send_control(Cmd::Flush(tx))?;
         rx.recv()
-            .map_err(|_| {
-                RecordingError::Writer("the recorder thread stopped during a flush".into())
-            })?
+            .map_err(|_| RecordingError::Writer("the recorder thread stopped during a flush".into()))?
             .map_err(RecordingError::Writer)
     }
 
@@ -944,14 +843,10 @@ impl SessionWriterHandle {
     }
 
     fn stop(&mut self) -> Result<(), RecordingError> {
-        let Some(thread) = self.thread.take() else {
-            return Ok(());
-        };
+        let Some(thread) = self.thread.take() else { return Ok(()) };
         // A send error means the thread already ended; join reports why.
         let _ = self.logger.send_control(Cmd::Close);
-        thread
-            .join()
-            .map_err(|_| RecordingError::Writer("the recorder thread panicked".into()))?
+        thread.join().map_err(|_| RecordingError::Writer("the recorder thread panicked".into()))?
     }
 }
 

@@ -38,11 +38,7 @@ pub struct ApproachParams {
 
 impl Default for ApproachParams {
     fn default() -> Self {
-        Self {
-            start_distance_m: 0.6,
-            grasp_distance_m: 0.20,
-            socket_roll_rad: 0.0,
-        }
+        Self { start_distance_m: 0.6, grasp_distance_m: 0.20, socket_roll_rad: 0.0 }
     }
 }
 
@@ -72,9 +68,7 @@ pub fn socket_rotation(approach: Approach, dir: UnitVec3, roll_rad: f32) -> Quat
         Approach::Top => (Vec3::NEG_Y, Vec3::NEG_Z),
     };
     let reject = |r: Vec3| (r - z * r.dot(z)).try_normalize();
-    let y = reject(first)
-        .or_else(|| reject(second))
-        .unwrap_or(Vec3::NEG_X);
+    let y = reject(first).or_else(|| reject(second)).unwrap_or(Vec3::NEG_X);
     let x = y.cross(z);
     Quat::from_mat3(&Mat3::from_cols(x, y, z)) * Quat::from_rotation_z(roll_rad)
 }
@@ -89,9 +83,7 @@ impl ApproachPath {
     ) -> Result<Self, ApproachError> {
         let (start, end) = (params.start_distance_m, params.grasp_distance_m);
         if !(end.is_finite() && end > 0.0) {
-            return Err(ApproachError(format!(
-                "ApproachParams.grasp_distance_m = {end} must be positive"
-            )));
+            return Err(ApproachError(format!("ApproachParams.grasp_distance_m = {end} must be positive")));
         }
         if !(start.is_finite() && start >= end) {
             return Err(ApproachError(format!(
@@ -99,24 +91,15 @@ impl ApproachPath {
             )));
         }
         if !params.socket_roll_rad.is_finite() {
-            return Err(ApproachError(
-                "ApproachParams.socket_roll_rad must be finite".to_string(),
-            ));
+            return Err(ApproachError("ApproachParams.socket_roll_rad must be finite".to_string()));
         }
         if !target.aim_point_m.is_finite() {
-            return Err(ApproachError(format!(
-                "target place {}: aim point is not finite",
-                target.place
-            )));
+            return Err(ApproachError(format!("target place {}: aim point is not finite", target.place)));
         }
         Ok(Self {
             aim_point_m: target.aim_point_m,
             dir: target.approach_dir,
-            world_from_socket_rot: socket_rotation(
-                target.approach,
-                target.approach_dir,
-                params.socket_roll_rad,
-            ),
+            world_from_socket_rot: socket_rotation(target.approach, target.approach_dir, params.socket_roll_rad),
             start_distance_m: start,
             end_distance_m: end,
             range,
@@ -128,33 +111,18 @@ impl ApproachPath {
     /// optical axis through the aim point, for wrist angle `wrist_rad` (clamped to the range;
     /// non-finite means full pronation).
     pub fn pose_at_distance(&self, distance_m: f32, wrist_rad: f32) -> HandPose {
-        let wrist = if wrist_rad.is_finite() {
-            self.range.clamp(wrist_rad)
-        } else {
-            self.range.pronation_max_rad
-        };
-        let distance = if distance_m.is_finite() {
-            distance_m
-        } else {
-            self.end_distance_m
-        };
+        let wrist = if wrist_rad.is_finite() { self.range.clamp(wrist_rad) } else { self.range.pronation_max_rad };
+        let distance = if distance_m.is_finite() { distance_m } else { self.end_distance_m };
         let camera_m = self.aim_point_m - self.dir.get() * distance;
         let socket_from_cam = socket_from_camera(wrist, &self.range, &self.mount);
         let translation = camera_m - self.world_from_socket_rot * socket_from_cam.translation_m;
-        HandPose {
-            world_from_socket: Isometry3::new(self.world_from_socket_rot, translation),
-            wrist_rad: wrist,
-        }
+        HandPose { world_from_socket: Isometry3::new(self.world_from_socket_rot, translation), wrist_rad: wrist }
     }
 
     /// The hand at `progress` along the path: 0 = start, 1 = grasping distance (clamped;
     /// non-finite means 0), distance interpolated linearly.
     pub fn pose_at(&self, progress: f32, wrist_rad: f32) -> HandPose {
-        let p = if progress.is_finite() {
-            progress.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+        let p = if progress.is_finite() { progress.clamp(0.0, 1.0) } else { 0.0 };
         let d = self.start_distance_m + (self.end_distance_m - self.start_distance_m) * p;
         self.pose_at_distance(d, wrist_rad)
     }

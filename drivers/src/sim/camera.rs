@@ -139,36 +139,24 @@ impl D435SimParams {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(SimParamsError(format!(
-                    "D435SimParams.{name} = {v} must be a positive number"
-                )));
+                return Err(SimParamsError(format!("D435SimParams.{name} = {v} must be a positive number")));
             }
         }
-        let non_negative = [
-            ("subpixel_rms_px", self.subpixel_rms_px),
-            ("edge_jump_m", self.edge_jump_m),
-        ];
+        let non_negative = [("subpixel_rms_px", self.subpixel_rms_px), ("edge_jump_m", self.edge_jump_m)];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SimParamsError(format!(
-                    "D435SimParams.{name} = {v} must be a number >= 0"
-                )));
+                return Err(SimParamsError(format!("D435SimParams.{name} = {v} must be a number >= 0")));
             }
         }
         let probabilities = [
             ("flying_pixel_probability", self.flying_pixel_probability),
             ("zero_halo_probability", self.zero_halo_probability),
             ("dropout_probability", self.dropout_probability),
-            (
-                "transparent_no_depth_probability",
-                self.transparent_no_depth_probability,
-            ),
+            ("transparent_no_depth_probability", self.transparent_no_depth_probability),
         ];
         for (name, v) in probabilities {
             if !(0.0..=1.0).contains(&v) {
-                return Err(SimParamsError(format!(
-                    "D435SimParams.{name} = {v} must be in [0, 1]"
-                )));
+                return Err(SimParamsError(format!("D435SimParams.{name} = {v} must be in [0, 1]")));
             }
         }
         Ok(())
@@ -232,52 +220,28 @@ impl D435Sim {
     }
 
     /// The camera's depth frame for an ideal image (artefacts added), single-threaded.
-    pub fn apply_artefacts(
-        &self,
-        ideal: &RayCastImage,
-        timestamp: Timestamp,
-        frame_index: u64,
-    ) -> DepthFrame {
+    pub fn apply_artefacts(&self, ideal: &RayCastImage, timestamp: Timestamp, frame_index: u64) -> DepthFrame {
         let w = ideal.width_px as usize;
         let mut z16 = vec![0u16; ideal.z_m.len()];
         let derived = Derived::new(&self.params);
         let rng = self.frame_rng(frame_index);
         if w > 0 {
             for (v, out) in z16.chunks_mut(w).enumerate() {
-                artefact_row(
-                    &self.params,
-                    derived,
-                    ideal,
-                    v,
-                    &mut rng.fork(v as u64),
-                    out,
-                );
+                artefact_row(&self.params, derived, ideal, v, &mut rng.fork(v as u64), out);
             }
         }
         self.frame(z16, timestamp, frame_index)
     }
 
     /// [`Self::apply_artefacts`] with rows spread over rayon; the same frame.
-    pub fn apply_artefacts_parallel(
-        &self,
-        ideal: &RayCastImage,
-        timestamp: Timestamp,
-        frame_index: u64,
-    ) -> DepthFrame {
+    pub fn apply_artefacts_parallel(&self, ideal: &RayCastImage, timestamp: Timestamp, frame_index: u64) -> DepthFrame {
         let w = ideal.width_px as usize;
         let mut z16 = vec![0u16; ideal.z_m.len()];
         let derived = Derived::new(&self.params);
         let rng = self.frame_rng(frame_index);
         if w > 0 {
             z16.par_chunks_mut(w).enumerate().for_each(|(v, out)| {
-                artefact_row(
-                    &self.params,
-                    derived,
-                    ideal,
-                    v,
-                    &mut rng.fork(v as u64),
-                    out,
-                );
+                artefact_row(&self.params, derived, ideal, v, &mut rng.fork(v as u64), out);
             });
         }
         self.frame(z16, timestamp, frame_index)
@@ -291,11 +255,7 @@ impl D435Sim {
         timestamp: Timestamp,
         frame_index: u64,
     ) -> DepthFrame {
-        self.apply_artefacts(
-            &self.ray_cast(scene, world_from_camera),
-            timestamp,
-            frame_index,
-        )
+        self.apply_artefacts(&self.ray_cast(scene, world_from_camera), timestamp, frame_index)
     }
 
     /// [`Self::render`] plus the ideal image with per-pixel part labels (for evaluation:
@@ -319,10 +279,6 @@ impl D435Sim {
         timestamp: Timestamp,
         frame_index: u64,
     ) -> DepthFrame {
-        self.apply_artefacts_parallel(
-            &self.ray_cast_parallel(scene, world_from_camera),
-            timestamp,
-            frame_index,
-        )
+        self.apply_artefacts_parallel(&self.ray_cast_parallel(scene, world_from_camera), timestamp, frame_index)
     }
 }

@@ -38,10 +38,7 @@ mod tests {
         let range = WristRange::default();
         let mount = CameraMount::default();
         let socket = Isometry3::new(Quat::from_rotation_x(0.4), Vec3::new(0.1, -0.2, 0.3));
-        let pose = HandPose {
-            world_from_socket: socket,
-            wrist_rad: range.pronation_max_rad,
-        };
+        let pose = HandPose { world_from_socket: socket, wrist_rad: range.pronation_max_rad };
         // At full pronation the camera frame is the socket frame shifted by the mount offset.
         let cam = pose.world_from_camera(&range, &mount);
         assert!((cam.translation_m - socket.transform_point(mount.offset_m)).length() < 1e-6);

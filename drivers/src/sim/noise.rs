@@ -73,9 +73,7 @@ pub(crate) struct Derived {
 
 impl Derived {
     pub(crate) fn new(p: &D435SimParams) -> Self {
-        Self {
-            fb: p.intrinsics.fx_px * p.baseline_m,
-        }
+        Self { fb: p.intrinsics.fx_px * p.baseline_m }
     }
 }
 
@@ -100,11 +98,7 @@ pub(crate) fn artefact_row(
         let mut min_right = f32::INFINITY;
         for u in (0..w).rev() {
             let z = z_row[u];
-            let d = if z.is_finite() && z > 0.0 {
-                derived.fb / z
-            } else {
-                0.0
-            };
+            let d = if z.is_finite() && z > 0.0 { derived.fb / z } else { 0.0 };
             let x_right = u as f32 - d;
             occluded[u] = min_right < x_right;
             min_right = min_right.min(x_right);
@@ -207,17 +201,11 @@ mod tests {
         let xs: Vec<f64> = (0..n).map(|_| f64::from(normals.next(&mut rng))).collect();
         let mean = xs.iter().sum::<f64>() / n as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
-        assert!(
-            mean.abs() < 0.01 && (var - 1.0).abs() < 0.02,
-            "mean {mean}, variance {var}"
-        );
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.02, "mean {mean}, variance {var}");
         // About 4.55 % beyond 2 sigma, split evenly.
         let hi = xs.iter().filter(|&&x| x > 2.0).count() as f64 / n as f64;
         let lo = xs.iter().filter(|&&x| x < -2.0).count() as f64 / n as f64;
-        assert!(
-            (hi - 0.02275).abs() < 0.002 && (lo - 0.02275).abs() < 0.002,
-            "tails {lo} {hi}"
-        );
+        assert!((hi - 0.02275).abs() < 0.002 && (lo - 0.02275).abs() < 0.002, "tails {lo} {hi}");
         assert!(xs.iter().all(|x| x.abs() < 5.8));
     }
 }

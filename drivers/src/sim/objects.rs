@@ -126,12 +126,10 @@ fn lying_along_x() -> Quat {
 
 fn presentation(entry: &Table1Entry, phase: Phase) -> Result<&PhasePresentation, SceneError> {
     match phase {
-        Phase::One => entry.phase1.as_ref().ok_or_else(|| {
-            SceneError::Table1(format!(
-                "object {:02} is not in Phase I (Table 1)",
-                entry.id
-            ))
-        }),
+        Phase::One => entry
+            .phase1
+            .as_ref()
+            .ok_or_else(|| SceneError::Table1(format!("object {:02} is not in Phase I (Table 1)", entry.id))),
         Phase::Two => Ok(&entry.phase2),
     }
 }
@@ -168,13 +166,7 @@ struct PartBuilder<'a> {
 }
 
 impl PartBuilder<'_> {
-    fn part(
-        &self,
-        what: &str,
-        shape: PartShape,
-        pose: Isometry3,
-        target: Option<GroundTruth>,
-    ) -> ObjectPart {
+    fn part(&self, what: &str, shape: PartShape, pose: Isometry3, target: Option<GroundTruth>) -> ObjectPart {
         ObjectPart {
             part: ScenePart {
                 name: format!("{:02} {}: {what}", self.entry.id, self.entry.tag),
@@ -199,18 +191,11 @@ impl PartBuilder<'_> {
 
 /// A box with edges `size_m` along the object axes, standing on the table.
 fn box_on_table(size_m: Vec3) -> (PartShape, Isometry3) {
-    (
-        PartShape::cuboid(size_m),
-        Isometry3::from_translation(Vec3::new(0.0, 0.0, 0.5 * size_m.z)),
-    )
+    (PartShape::cuboid(size_m), Isometry3::from_translation(Vec3::new(0.0, 0.0, 0.5 * size_m.z)))
 }
 
 /// The spray can: body (object 03) with the cap (object 02) on top. Both parts are targets.
-pub fn spray_can(
-    body: &Table1Entry,
-    cap: &Table1Entry,
-    phase: Phase,
-) -> Result<ObjectModel, SceneError> {
+pub fn spray_can(body: &Table1Entry, cap: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> {
     let b = dims_m(body, 2)?;
     let c = dims_m(cap, 2)?;
     let body_part = PartBuilder { entry: body }.part(
@@ -225,9 +210,7 @@ pub fn spray_can(
         Isometry3::new(standing(), Vec3::new(0.0, 0.0, b[1] + 0.5 * c[1])),
         Some(ground_truth(cap, phase)?),
     );
-    Ok(ObjectModel {
-        parts: vec![body_part, cap_part],
-    })
+    Ok(ObjectModel { parts: vec![body_part, cap_part] })
 }
 
 /// Builds object `entry` (any Table 1 object but the spray can's two parts, see
@@ -235,15 +218,8 @@ pub fn spray_can(
 pub fn object_model(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> {
     let gt = Some(ground_truth(entry, phase)?);
     let pb = PartBuilder { entry };
-    let whole = |shape: PartShape, pose: Isometry3| ObjectModel {
-        parts: vec![pb.part("whole", shape, pose, gt.clone())],
-    };
-    let ball = |d: &[f32]| {
-        whole(
-            PartShape::ball(0.5 * d[0]),
-            Isometry3::from_translation(Vec3::new(0.0, 0.0, 0.5 * d[0])),
-        )
-    };
+    let whole = |shape: PartShape, pose: Isometry3| ObjectModel { parts: vec![pb.part("whole", shape, pose, gt.clone())] };
+    let ball = |d: &[f32]| whole(PartShape::ball(0.5 * d[0]), Isometry3::from_translation(Vec3::new(0.0, 0.0, 0.5 * d[0])));
     let cuboid = |size: Vec3| {
         let (shape, pose) = box_on_table(size);
         whole(shape, pose)
@@ -266,15 +242,9 @@ pub fn object_model(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, Sc
             let d = dims_m(entry, 2)?;
             let vertical = matches!((entry.id, phase), (5, Phase::One) | (6, Phase::Two));
             if vertical {
-                whole(
-                    PartShape::cylinder(0.5 * d[0], d[1]),
-                    Isometry3::new(standing(), Vec3::new(0.0, 0.0, 0.5 * d[1])),
-                )
+                whole(PartShape::cylinder(0.5 * d[0], d[1]), Isometry3::new(standing(), Vec3::new(0.0, 0.0, 0.5 * d[1])))
             } else {
-                whole(
-                    PartShape::cylinder(0.5 * d[0], d[1]),
-                    Isometry3::new(lying_along_x(), Vec3::new(0.0, 0.0, 0.5 * d[0])),
-                )
+                whole(PartShape::cylinder(0.5 * d[0], d[1]), Isometry3::new(lying_along_x(), Vec3::new(0.0, 0.0, 0.5 * d[0])))
             }
         }
         // Slim box 07: Phase I side face 34 (y) x 175; Phase II front face 34 (x) x 175, leaning.
@@ -287,12 +257,8 @@ pub fn object_model(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, Sc
             let size = Vec3::new(d[0], d[1], d[2]);
             // Lean the top towards -x about the y axis; the box then rests on a bottom edge.
             let lean = Quat::from_rotation_y(-SLIM_BOX_LEAN_RAD);
-            let z_c =
-                0.5 * size.x * SLIM_BOX_LEAN_RAD.sin() + 0.5 * size.z * SLIM_BOX_LEAN_RAD.cos();
-            whole(
-                PartShape::cuboid(size),
-                Isometry3::new(lean, Vec3::new(0.0, 0.0, z_c)),
-            )
+            let z_c = 0.5 * size.x * SLIM_BOX_LEAN_RAD.sin() + 0.5 * size.z * SLIM_BOX_LEAN_RAD.cos();
+            whole(PartShape::cuboid(size), Isometry3::new(lean, Vec3::new(0.0, 0.0, z_c)))
         }
         // Box 08 lying: top face 52 (y) x 143 (x), 91 high.
         (8, _) => {
@@ -332,44 +298,19 @@ fn bottle(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> 
     let shoulder_h = BOTTLE_SHOULDER_MM * M_PER_MM;
     let neck_h = BOTTLE_NECK_MM * M_PER_MM;
     let neck_r = 0.5 * BOTTLE_NECK_DIAMETER_MM * M_PER_MM;
-    let (cap_r, cap_h) = (
-        0.5 * BOTTLE_CAP_MM[0] * M_PER_MM,
-        BOTTLE_CAP_MM[1] * M_PER_MM,
-    );
+    let (cap_r, cap_h) = (0.5 * BOTTLE_CAP_MM[0] * M_PER_MM, BOTTLE_CAP_MM[1] * M_PER_MM);
     let at = |z: f32| Isometry3::new(standing(), Vec3::new(0.0, 0.0, z));
     let mut z = 0.0;
     let mut parts = Vec::new();
-    parts.push(pb.clear(
-        "clear base",
-        PartShape::cylinder(radius, base_h),
-        at(z + 0.5 * base_h),
-    ));
+    parts.push(pb.clear("clear base", PartShape::cylinder(radius, base_h), at(z + 0.5 * base_h)));
     z += base_h;
-    parts.push(pb.part(
-        "label",
-        PartShape::cylinder(radius, label_h),
-        at(z + 0.5 * label_h),
-        Some(ground_truth(entry, phase)?),
-    ));
+    parts.push(pb.part("label", PartShape::cylinder(radius, label_h), at(z + 0.5 * label_h), Some(ground_truth(entry, phase)?)));
     z += label_h;
-    parts.push(pb.clear(
-        "clear shoulder",
-        PartShape::cylinder(radius, shoulder_h),
-        at(z + 0.5 * shoulder_h),
-    ));
+    parts.push(pb.clear("clear shoulder", PartShape::cylinder(radius, shoulder_h), at(z + 0.5 * shoulder_h)));
     z += shoulder_h;
-    parts.push(pb.clear(
-        "clear neck",
-        PartShape::cylinder(neck_r, neck_h),
-        at(z + 0.5 * neck_h),
-    ));
+    parts.push(pb.clear("clear neck", PartShape::cylinder(neck_r, neck_h), at(z + 0.5 * neck_h)));
     z += neck_h;
-    parts.push(pb.part(
-        "screw cap",
-        PartShape::cylinder(cap_r, cap_h),
-        at(z + 0.5 * cap_h),
-        None,
-    ));
+    parts.push(pb.part("screw cap", PartShape::cylinder(cap_r, cap_h), at(z + 0.5 * cap_h), None));
     Ok(ObjectModel { parts })
 }
 
@@ -380,11 +321,7 @@ fn wallet(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> 
     let d = dims_m(entry, 3)?;
     let (thickness, width, length) = (d[0], d[1], d[2]);
     let r = 0.5 * thickness;
-    let slab = RoundedSlab {
-        half_y_m: 0.5 * width - r,
-        half_z_m: 0.5 * length - r,
-        radius_m: r,
-    };
+    let slab = RoundedSlab { half_y_m: 0.5 * width - r, half_z_m: 0.5 * length - r, radius_m: r };
     let (s, c) = WALLET_LEAN_RAD.sin_cos();
     // Columns: local x (face normal, up and away), local y (towards the spine: up and towards
     // the user), local z (world x).
@@ -395,12 +332,7 @@ fn wallet(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, SceneError> 
     // The lower edge's rounding centre is r above the table.
     let centre_z = r + slab.half_y_m * s;
     let pose = Isometry3::new(rot, Vec3::new(0.0, 0.0, centre_z));
-    let mut part = PartBuilder { entry }.part(
-        "slab",
-        PartShape::RoundedSlab(slab),
-        pose,
-        Some(ground_truth(entry, phase)?),
-    );
+    let mut part = PartBuilder { entry }.part("slab", PartShape::RoundedSlab(slab), pose, Some(ground_truth(entry, phase)?));
     part.aim_point_m = pose.transform_point(Vec3::new(0.0, slab.half_y_m, 0.0));
     part.approach_pitch_override_rad = Some(WALLET_APPROACH_PITCH_RAD);
     Ok(ObjectModel { parts: vec![part] })
@@ -420,24 +352,11 @@ fn deodorant_cap(entry: &Table1Entry, phase: Phase) -> Result<ObjectModel, Scene
     let pb = PartBuilder { entry };
     let cut_m = DEO_CAP_CLEAR_RIM_FRACTION * r;
     // Kept side: normal . p <= offset. The opaque part keeps z >= -cut, the clear rim z <= -cut.
-    let mut opaque = pb.part(
-        "opaque dome",
-        PartShape::ball(r),
-        pose,
-        Some(ground_truth(entry, phase)?),
-    );
-    opaque.part.clip = Some(ClipPlane {
-        normal: UnitVec3::Z.flipped(),
-        offset_m: cut_m,
-    });
+    let mut opaque = pb.part("opaque dome", PartShape::ball(r), pose, Some(ground_truth(entry, phase)?));
+    opaque.part.clip = Some(ClipPlane { normal: UnitVec3::Z.flipped(), offset_m: cut_m });
     let mut rim = pb.clear("clear rim", PartShape::ball(r), pose);
-    rim.part.clip = Some(ClipPlane {
-        normal: UnitVec3::Z,
-        offset_m: -cut_m,
-    });
-    Ok(ObjectModel {
-        parts: vec![opaque, rim],
-    })
+    rim.part.clip = Some(ClipPlane { normal: UnitVec3::Z, offset_m: -cut_m });
+    Ok(ObjectModel { parts: vec![opaque, rim] })
 }
 
 /// How far below the deodorant cap's equator its clear rim starts, as a fraction of the radius

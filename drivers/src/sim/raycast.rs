@@ -84,10 +84,7 @@ impl RayCastImage {
 
     /// Number of pixels that see part `part`.
     pub fn count_part(&self, part: usize) -> usize {
-        self.labels
-            .iter()
-            .filter(|&&l| PixelLabel::from_raw(l) == PixelLabel::Part(part))
-            .count()
+        self.labels.iter().filter(|&&l| PixelLabel::from_raw(l) == PixelLabel::Part(part)).count()
     }
 }
 
@@ -146,10 +143,7 @@ fn pixel_rect(k: &Intrinsics, camera_from_part: &Isometry3, part: &ScenePart) ->
             continue;
         }
         any_in_front = true;
-        let (u, v) = (
-            p.x / p.z * k.fx_px + k.ppx_px,
-            p.y / p.z * k.fy_px + k.ppy_px,
-        );
+        let (u, v) = (p.x / p.z * k.fx_px + k.ppx_px, p.y / p.z * k.fy_px + k.ppy_px);
         lo = (lo.0.min(u), lo.1.min(v));
         hi = (hi.0.max(u), hi.1.max(v));
     }
@@ -163,12 +157,7 @@ fn pixel_rect(k: &Intrinsics, camera_from_part: &Isometry3, part: &ScenePart) ->
         return None;
     }
     let clamp = |x: f32, max: u32| (x.max(0.0) as u32).min(max);
-    Some([
-        clamp(lo.0.floor(), w),
-        clamp(hi.0.ceil(), w),
-        clamp(lo.1.floor(), ht),
-        clamp(hi.1.ceil(), ht),
-    ])
+    Some([clamp(lo.0.floor(), w), clamp(hi.0.ceil(), w), clamp(lo.1.floor(), ht), clamp(hi.1.ceil(), ht)])
 }
 
 impl FramePlan {
@@ -176,22 +165,11 @@ impl FramePlan {
     /// nothing.
     pub(crate) fn new(k: &Intrinsics, scene: &Scene, world_from_camera: &Isometry3) -> Self {
         let width = k.width_px as usize;
-        let xn = (0..k.width_px)
-            .map(|u| (u as f32 - k.ppx_px) / k.fx_px)
-            .collect();
-        let yn = (0..k.height_px)
-            .map(|v| (v as f32 - k.ppy_px) / k.fy_px)
-            .collect();
-        let pose_ok =
-            world_from_camera.translation_m.is_finite() && world_from_camera.rotation.is_finite();
+        let xn = (0..k.width_px).map(|u| (u as f32 - k.ppx_px) / k.fx_px).collect();
+        let yn = (0..k.height_px).map(|v| (v as f32 - k.ppy_px) / k.fy_px).collect();
+        let pose_ok = world_from_camera.translation_m.is_finite() && world_from_camera.rotation.is_finite();
         if !pose_ok {
-            return Self {
-                width,
-                xn,
-                yn,
-                parts: Vec::new(),
-                table: None,
-            };
+            return Self { width, xn, yn, parts: Vec::new(), table: None };
         }
         let camera_from_world = world_from_camera.inverse();
         let parts = scene
@@ -219,13 +197,7 @@ impl FramePlan {
             world_from_camera_rot: Mat3::from_quat(world_from_camera.rotation),
             camera_origin_world: world_from_camera.translation_m,
         });
-        Self {
-            width,
-            xn,
-            yn,
-            parts,
-            table,
-        }
+        Self { width, xn, yn, parts, table }
     }
 }
 
@@ -235,9 +207,7 @@ fn hit(part: &PartPlan, ray: &Ray, limit: f32) -> Option<f32> {
     if t_in <= 0.0 {
         return None;
     }
-    let Some(clip) = part.clip else {
-        return Some(t_in);
-    };
+    let Some(clip) = part.clip else { return Some(t_in) };
     if clip.keeps(ray.point_at(t_in)) {
         return Some(t_in);
     }
@@ -246,13 +216,7 @@ fn hit(part: &PartPlan, ray: &Ray, limit: f32) -> Option<f32> {
 }
 
 /// Casts row `v` into the three row buffers.
-fn cast_row(
-    plan: &FramePlan,
-    v: usize,
-    z_row: &mut [f32],
-    label_row: &mut [u16],
-    clear_row: &mut [f32],
-) {
+fn cast_row(plan: &FramePlan, v: usize, z_row: &mut [f32], label_row: &mut [u16], clear_row: &mut [f32]) {
     z_row.fill(f32::INFINITY);
     label_row.fill(LABEL_NONE);
     clear_row.fill(f32::INFINITY);
@@ -326,12 +290,8 @@ fn empty_image(k: &Intrinsics) -> RayCastImage {
 pub(crate) fn cast_rows(k: &Intrinsics, plan: &FramePlan) -> RayCastImage {
     let mut img = empty_image(k);
     let w = plan.width;
-    for (v, ((z, l), c)) in img
-        .z_m
-        .chunks_mut(w)
-        .zip(img.labels.chunks_mut(w))
-        .zip(img.clear_z_m.chunks_mut(w))
-        .enumerate()
+    for (v, ((z, l), c)) in
+        img.z_m.chunks_mut(w).zip(img.labels.chunks_mut(w)).zip(img.clear_z_m.chunks_mut(w)).enumerate()
     {
         cast_row(plan, v, z, l, c);
     }

@@ -73,11 +73,7 @@ impl FromStr for SceneId {
         match phase {
             "phase1" => {
                 let n: u8 = rest.parse().map_err(|_| bad())?;
-                if (1..=10).contains(&n) {
-                    Ok(Self::Phase1(n))
-                } else {
-                    Err(bad())
-                }
+                if (1..=10).contains(&n) { Ok(Self::Phase1(n)) } else { Err(bad()) }
             }
             "phase2" => {
                 let mut chars = rest.chars();
@@ -246,17 +242,11 @@ impl Table {
     /// The experiment table: 1.6 m x 0.8 m, its near edge at `y = 0`, centred on x between
     /// areas A and B, top at z = 0, floor 0.75 m below (a standard 75 cm office table; the paper
     /// gives no table size, only that A and B are 50 cm apart on it).
-    pub const EXPERIMENT: Self = Self {
-        x_range_m: [-0.8, 0.8],
-        y_range_m: [0.0, 0.8],
-        z_m: 0.0,
-        floor_z_m: -0.75,
-    };
+    pub const EXPERIMENT: Self = Self { x_range_m: [-0.8, 0.8], y_range_m: [0.0, 0.8], z_m: 0.0, floor_z_m: -0.75 };
 
     /// True when the world point (x, y) lies over the table top.
     pub fn covers(&self, x_m: f32, y_m: f32) -> bool {
-        (self.x_range_m[0]..=self.x_range_m[1]).contains(&x_m)
-            && (self.y_range_m[0]..=self.y_range_m[1]).contains(&y_m)
+        (self.x_range_m[0]..=self.x_range_m[1]).contains(&x_m) && (self.y_range_m[0]..=self.y_range_m[1]).contains(&y_m)
     }
 }
 
@@ -276,12 +266,7 @@ pub struct Scene {
 impl Scene {
     /// A scene built by hand: the given parts, no targets, optional table.
     pub fn custom(parts: Vec<ScenePart>, table: Option<Table>) -> Self {
-        Self {
-            id: None,
-            parts,
-            targets: Vec::new(),
-            table,
-        }
+        Self { id: None, parts, targets: Vec::new(), table }
     }
 
     /// The target at `place`.
@@ -294,12 +279,7 @@ impl Scene {
         self.target(place).ok_or_else(|| SceneError::UnknownTarget {
             scene: self.name(),
             place,
-            available: self
-                .targets
-                .iter()
-                .map(|t| t.place.to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
+            available: self.targets.iter().map(|t| t.place.to_string()).collect::<Vec<_>>().join(", "),
         })
     }
 
@@ -310,8 +290,7 @@ impl Scene {
 
     /// The scene's name for messages (`"custom"` for hand-built scenes).
     pub fn name(&self) -> String {
-        self.id
-            .map_or_else(|| "custom".to_string(), |id| id.to_string())
+        self.id.map_or_else(|| "custom".to_string(), |id| id.to_string())
     }
 }
 
@@ -326,23 +305,12 @@ mod tests {
         assert_eq!("phase2/b".parse::<SceneId>().unwrap(), SceneId::Phase2('B'));
         assert_eq!(SceneId::Phase1(3).to_string(), "phase1/03");
         assert_eq!(SceneId::Phase2('D').to_string(), "phase2/D");
-        for bad in [
-            "phase1/11",
-            "phase1/00",
-            "phase2/E",
-            "phase3/A",
-            "phase2/AB",
-            "",
-            "phase1/x",
-        ] {
+        for bad in ["phase1/11", "phase1/00", "phase2/E", "phase3/A", "phase2/AB", "", "phase1/x"] {
             let err = bad.parse::<SceneId>().unwrap_err().to_string();
             assert!(err.contains(&format!("{bad:?}")), "{err}");
         }
         let json = serde_json::to_string(&SceneId::Phase2('C')).unwrap();
         assert_eq!(json, "\"phase2/C\"");
-        assert_eq!(
-            serde_json::from_str::<SceneId>(&json).unwrap(),
-            SceneId::Phase2('C')
-        );
+        assert_eq!(serde_json::from_str::<SceneId>(&json).unwrap(), SceneId::Phase2('C'));
     }
 }

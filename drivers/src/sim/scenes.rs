@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use dorsal_core::geometry::{Isometry3, UnitVec3};
 
 use super::objects::{Phase, approach_of, object_model, spray_can};
-use super::scene::{Approach, GroundTruth, Scene, SceneError, SceneId, Table, TargetSpec};
+use super::scene::{Approach, GroundTruth, Scene, SceneError, SceneId, TargetSpec, Table};
 use super::table1::{Table1Entry, table1};
 
 /// Pick-up area A, world frame (centre of the area on the table top), metres: 0.40 m across
@@ -38,59 +38,22 @@ struct Placement {
 }
 
 const fn at(object: u8, x_m: f32, y_m: f32) -> Placement {
-    Placement {
-        object,
-        offset_m: Vec2::new(x_m, y_m),
-    }
+    Placement { object, offset_m: Vec2::new(x_m, y_m) }
 }
 
 /// Phase II layouts: scene letter and its objects. Object 03 stands for the whole spray can
 /// (cap 02 on body 03, places A2 and A3). Gaps between neighbours are 2-7 cm (a test checks
 /// them with parry3d distance queries).
 const PHASE2_LAYOUTS: [(char, &[Placement]); 4] = [
-    (
-        'A',
-        &[
-            at(11, 0.035, 0.0),
-            at(3, -0.06, -0.02),
-            at(12, -0.01, 0.085),
-        ],
-    ),
-    (
-        'B',
-        &[
-            at(13, -0.07, -0.05),
-            at(4, -0.07, 0.04),
-            at(14, 0.08, -0.02),
-            at(8, 0.0, 0.125),
-        ],
-    ),
-    (
-        'C',
-        &[
-            at(7, -0.085, 0.0),
-            at(15, 0.0, -0.04),
-            at(6, 0.085, 0.0),
-            at(16, 0.0, 0.045),
-        ],
-    ),
-    (
-        'D',
-        &[
-            at(9, -0.10, -0.02),
-            at(10, -0.005, 0.0),
-            at(1, 0.085, 0.0),
-            at(5, 0.0, 0.095),
-        ],
-    ),
+    ('A', &[at(11, 0.035, 0.0), at(3, -0.06, -0.02), at(12, -0.01, 0.085)]),
+    ('B', &[at(13, -0.07, -0.05), at(4, -0.07, 0.04), at(14, 0.08, -0.02), at(8, 0.0, 0.125)]),
+    ('C', &[at(7, -0.085, 0.0), at(15, 0.0, -0.04), at(6, 0.085, 0.0), at(16, 0.0, 0.045)]),
+    ('D', &[at(9, -0.10, -0.02), at(10, -0.005, 0.0), at(1, 0.085, 0.0), at(5, 0.0, 0.095)]),
 ];
 
 /// Every library scene: `phase1/01`..`phase1/10`, then `phase2/A`..`phase2/D`.
 pub fn scene_ids() -> Vec<SceneId> {
-    (1..=10)
-        .map(SceneId::Phase1)
-        .chain(['A', 'B', 'C', 'D'].map(SceneId::Phase2))
-        .collect()
+    (1..=10).map(SceneId::Phase1).chain(['A', 'B', 'C', 'D'].map(SceneId::Phase2)).collect()
 }
 
 /// The travel direction of the hand for an approach side, world frame.
@@ -107,10 +70,7 @@ pub fn approach_direction(approach: Approach, pitch_down_rad: f32) -> UnitVec3 {
 }
 
 fn entry(table: &[Table1Entry], id: u8) -> Result<&Table1Entry, SceneError> {
-    table
-        .iter()
-        .find(|e| e.id == id)
-        .ok_or(SceneError::UnknownObject(id))
+    table.iter().find(|e| e.id == id).ok_or(SceneError::UnknownObject(id))
 }
 
 /// Parts and targets of one placed object; `place_of` gives the target place of an object id.
@@ -133,9 +93,7 @@ fn add_object(
             && let Some(place) = place_of(gt.object_id)
         {
             let approach = approach_of(entry(table, gt.object_id)?, phase)?;
-            let pitch = p
-                .approach_pitch_override_rad
-                .unwrap_or(FRONT_SIDE_PITCH_DOWN_RAD);
+            let pitch = p.approach_pitch_override_rad.unwrap_or(FRONT_SIDE_PITCH_DOWN_RAD);
             scene.targets.push(TargetSpec {
                 place,
                 part: index,
@@ -162,24 +120,12 @@ fn phase2_place(table: &[Table1Entry], letter: char, id: u8) -> Option<u8> {
 /// Builds a library scene.
 pub fn build_scene(id: SceneId) -> Result<Scene, SceneError> {
     let table = table1()?;
-    let mut scene = Scene {
-        id: Some(id),
-        parts: Vec::new(),
-        targets: Vec::new(),
-        table: Some(Table::EXPERIMENT),
-    };
+    let mut scene = Scene { id: Some(id), parts: Vec::new(), targets: Vec::new(), table: Some(Table::EXPERIMENT) };
     let at_area = |offset: Vec2| Isometry3::from_translation(AREA_A_M + offset.extend(0.0));
     match id {
         SceneId::Phase1(n) if (1..=10).contains(&n) => {
             // Phase I: the object alone at area A; 02 and 03 are the same spray can.
-            add_object(
-                &mut scene,
-                &table,
-                n,
-                Phase::One,
-                at_area(Vec2::ZERO),
-                &|obj| (obj == n).then_some(1),
-            )?;
+            add_object(&mut scene, &table, n, Phase::One, at_area(Vec2::ZERO), &|obj| (obj == n).then_some(1))?;
         }
         SceneId::Phase2(letter) => {
             let placements = PHASE2_LAYOUTS
@@ -188,14 +134,9 @@ pub fn build_scene(id: SceneId) -> Result<Scene, SceneError> {
                 .map(|(_, p)| *p)
                 .ok_or_else(|| SceneError::UnknownScene(id.to_string()))?;
             for p in placements {
-                add_object(
-                    &mut scene,
-                    &table,
-                    p.object,
-                    Phase::Two,
-                    at_area(p.offset_m),
-                    &|obj| phase2_place(&table, letter, obj),
-                )?;
+                add_object(&mut scene, &table, p.object, Phase::Two, at_area(p.offset_m), &|obj| {
+                    phase2_place(&table, letter, obj)
+                })?;
             }
         }
         SceneId::Phase1(_) => return Err(SceneError::UnknownScene(id.to_string())),

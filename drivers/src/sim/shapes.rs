@@ -79,12 +79,7 @@ impl AnalyticCylinder {
 }
 
 impl RayCast for AnalyticCylinder {
-    fn cast_local_ray_and_get_normal(
-        &self,
-        ray: &Ray,
-        max_time_of_impact: f32,
-        solid: bool,
-    ) -> Option<RayIntersection> {
+    fn cast_local_ray_and_get_normal(&self, ray: &Ray, max_time_of_impact: f32, solid: bool) -> Option<RayIntersection> {
         let (lo, hi, lateral_entry) = self.interval(ray)?;
         if hi < 0.0 {
             return None;
@@ -92,15 +87,11 @@ impl RayCast for AnalyticCylinder {
         let (t, lateral) = if lo >= 0.0 {
             (lo, lateral_entry)
         } else if solid {
-            return (0.0 <= max_time_of_impact)
-                .then(|| RayIntersection::new(0.0, Vec3::ZERO, FeatureId::Unknown));
+            return (0.0 <= max_time_of_impact).then(|| RayIntersection::new(0.0, Vec3::ZERO, FeatureId::Unknown));
         } else {
             // Inside: the exit. The exit is lateral when the lateral interval ends first.
             let p = ray.point_at(hi);
-            (
-                hi,
-                (p.y.abs() - self.half_height_m).abs() > (p.x.hypot(p.z) - self.radius_m).abs(),
-            )
+            (hi, (p.y.abs() - self.half_height_m).abs() > (p.x.hypot(p.z) - self.radius_m).abs())
         };
         if t > max_time_of_impact {
             return None;
@@ -146,41 +137,26 @@ impl RoundedSlab {
 
     /// True when `p` is inside (or on) the slab.
     fn contains(&self, p: Vec3) -> bool {
-        let q = Vec3::new(
-            p.x.abs(),
-            (p.y.abs() - self.half_y_m).max(0.0),
-            (p.z.abs() - self.half_z_m).max(0.0),
-        );
+        let q = Vec3::new(p.x.abs(), (p.y.abs() - self.half_y_m).max(0.0), (p.z.abs() - self.half_z_m).max(0.0));
         q.length_squared() <= self.radius_m * self.radius_m
     }
 }
 
 impl RayCast for RoundedSlab {
-    fn cast_local_ray_and_get_normal(
-        &self,
-        ray: &Ray,
-        max_time_of_impact: f32,
-        solid: bool,
-    ) -> Option<RayIntersection> {
+    fn cast_local_ray_and_get_normal(&self, ray: &Ray, max_time_of_impact: f32, solid: bool) -> Option<RayIntersection> {
         if self.contains(ray.origin) {
             if solid {
                 return Some(RayIntersection::new(0.0, Vec3::ZERO, FeatureId::Unknown));
             }
             // The exit of a convex body: cast back from a point beyond it.
-            let t_far =
-                exit_search_distance(self.half_y_m.max(self.half_z_m) + self.radius_m, ray.dir);
+            let t_far = exit_search_distance(self.half_y_m.max(self.half_z_m) + self.radius_m, ray.dir);
             let back = Ray::new(ray.point_at(t_far), -ray.dir);
             let hit = self.cast_local_ray_and_get_normal(&back, t_far, true)?;
             let t = t_far - hit.time_of_impact;
-            return (t <= max_time_of_impact)
-                .then(|| RayIntersection::new(t, -hit.normal, FeatureId::Unknown));
+            return (t <= max_time_of_impact).then(|| RayIntersection::new(t, -hit.normal, FeatureId::Unknown));
         }
         // The bounding box first: most rays of the slab's pixel rectangle miss it.
-        let bounds = Cuboid::new(Vec3::new(
-            self.radius_m,
-            self.half_y_m + self.radius_m,
-            self.half_z_m + self.radius_m,
-        ));
+        let bounds = Cuboid::new(Vec3::new(self.radius_m, self.half_y_m + self.radius_m, self.half_z_m + self.radius_m));
         bounds.cast_local_ray(ray, max_time_of_impact, true)?;
         let (core, caps) = self.pieces();
         // A hit on one of the core's two flat faces (x = +-r) is the entry: the slab lies
@@ -235,10 +211,7 @@ impl PartShape {
 
     /// A cylinder of `radius_m` and full `length_m` along local y.
     pub fn cylinder(radius_m: f32, length_m: f32) -> Self {
-        Self::Cylinder(AnalyticCylinder {
-            half_height_m: 0.5 * length_m,
-            radius_m,
-        })
+        Self::Cylinder(AnalyticCylinder { half_height_m: 0.5 * length_m, radius_m })
     }
 
     /// The first time of impact of `ray` (local frame) with the surface, entering from outside
@@ -266,9 +239,7 @@ impl PartShape {
             Self::Ball(s) => Vec3::splat(s.radius),
             Self::Cuboid(s) => s.half_extents,
             Self::Cylinder(s) => Vec3::new(s.radius_m, s.half_height_m, s.radius_m),
-            Self::RoundedSlab(s) => {
-                Vec3::new(s.radius_m, s.half_y_m + s.radius_m, s.half_z_m + s.radius_m)
-            }
+            Self::RoundedSlab(s) => Vec3::new(s.radius_m, s.half_y_m + s.radius_m, s.half_z_m + s.radius_m),
         }
     }
 
@@ -285,9 +256,7 @@ impl PartShape {
     pub fn to_shared_shape(&self) -> SharedShape {
         match self {
             Self::Ball(s) => SharedShape::ball(s.radius),
-            Self::Cuboid(s) => {
-                SharedShape::cuboid(s.half_extents.x, s.half_extents.y, s.half_extents.z)
-            }
+            Self::Cuboid(s) => SharedShape::cuboid(s.half_extents.x, s.half_extents.y, s.half_extents.z),
             Self::Cylinder(s) => SharedShape::cylinder(s.half_height_m, s.radius_m),
             // parry3d's GJK misbehaves on a zero-thickness inner box; a 0.1 mm one is within
             // 0.1 mm of the slab everywhere.
@@ -338,9 +307,7 @@ mod tests {
 
     /// The smallest signed distance to a surface along a ray (sampled every 0.01 mm of t).
     fn closest_approach(ray: &Ray, sd: impl Fn(Vec3) -> f32) -> f32 {
-        (0..100_000)
-            .map(|i| sd(ray.point_at(i as f32 * 1e-5)))
-            .fold(f32::MAX, f32::min)
+        (0..100_000).map(|i| sd(ray.point_at(i as f32 * 1e-5))).fold(f32::MAX, f32::min)
     }
 
     fn cylinder_sd(p: Vec3) -> f32 {
@@ -348,36 +315,19 @@ mod tests {
     }
 
     fn slab_sd(p: Vec3) -> f32 {
-        Vec3::new(
-            p.x,
-            (p.y.abs() - 0.037).max(0.0),
-            (p.z.abs() - 0.087).max(0.0),
-        )
-        .length()
-            - 0.013
+        Vec3::new(p.x, (p.y.abs() - 0.037).max(0.0), (p.z.abs() - 0.087).max(0.0)).length() - 0.013
     }
 
     /// parry3d's GJK ray cast is approximate: on this data about 10 % of its hits lie more
     /// than 0.5 mm (some over 5 mm) off the true surface and a few rays that miss by 12 mm are
     /// reported as hits, so it is only a sanity check here; exactness is checked against the
     /// closed-form signed distance.
-    fn assert_parry_mostly_agrees(
-        hits: usize,
-        min_hits: usize,
-        grazing: usize,
-        offsets: &mut [f32],
-    ) {
-        assert!(
-            hits > min_hits && grazing * 20 < hits,
-            "{hits} hits, {grazing} hit/miss disagreements"
-        );
+    fn assert_parry_mostly_agrees(hits: usize, min_hits: usize, grazing: usize, offsets: &mut [f32]) {
+        assert!(hits > min_hits && grazing * 20 < hits, "{hits} hits, {grazing} hit/miss disagreements");
         offsets.sort_by(f32::total_cmp);
         let median = offsets[offsets.len() / 2];
         let p80 = offsets[offsets.len() * 8 / 10];
-        assert!(
-            median < 1e-4 && p80 < 5e-4,
-            "parry3d's hits off our surface: median {median}, 80 % {p80}"
-        );
+        assert!(median < 1e-4 && p80 < 5e-4, "parry3d's hits off our surface: median {median}, 80 % {p80}");
     }
 
     fn random_ray(rng: &mut SeededRng, spread: f32) -> Ray {
@@ -389,10 +339,7 @@ mod tests {
 
     #[test]
     fn analytic_cylinder_agrees_with_parry_gjk() {
-        let ours = AnalyticCylinder {
-            half_height_m: 0.066,
-            radius_m: 0.0265,
-        };
+        let ours = AnalyticCylinder { half_height_m: 0.066, radius_m: 0.0265 };
         let theirs = Cylinder::new(0.066, 0.0265);
         let mut rng = SeededRng::new(3);
         let (mut hits, mut grazing, mut offsets) = (0, 0, Vec::new());
@@ -405,10 +352,7 @@ mod tests {
                     hits += 1;
                     // Ours lies on the surface; parry3d's GJK cast stops within its tolerance
                     // (measured up to ~2 mm off the surface on grazing rays).
-                    assert!(
-                        cylinder_sd(ray.point_at(a)).abs() < 2e-6,
-                        "ours off the surface"
-                    );
+                    assert!(cylinder_sd(ray.point_at(a)).abs() < 2e-6, "ours off the surface");
                     offsets.push(cylinder_sd(ray.point_at(b)).abs());
                 }
                 (None, None) => {}
@@ -433,11 +377,7 @@ mod tests {
 
     #[test]
     fn rounded_slab_agrees_with_parry_round_cuboid() {
-        let ours = RoundedSlab {
-            half_y_m: 0.037,
-            half_z_m: 0.087,
-            radius_m: 0.013,
-        };
+        let ours = RoundedSlab { half_y_m: 0.037, half_z_m: 0.087, radius_m: 0.013 };
         let theirs = RoundShape {
             inner_shape: Cuboid::new(Vec3::new(SLAB_CORE_HALF_THICKNESS_M, 0.037, 0.087)),
             border_radius: 0.013 - SLAB_CORE_HALF_THICKNESS_M,
@@ -451,10 +391,7 @@ mod tests {
             match (a, b) {
                 (Some(a), Some(b)) => {
                     hits += 1;
-                    assert!(
-                        slab_sd(ray.point_at(a)).abs() < 2e-6,
-                        "ours off the surface"
-                    );
+                    assert!(slab_sd(ray.point_at(a)).abs() < 2e-6, "ours off the surface");
                     offsets.push(slab_sd(ray.point_at(b)).abs());
                 }
                 (None, None) => {}
@@ -477,15 +414,9 @@ mod tests {
         let t_in = ball.cast_local(&ray, f32::MAX).unwrap();
         assert!((t_in - 0.98).abs() < 1e-5);
         assert!((ball.exit_after(&ray, t_in).unwrap() - 1.02).abs() < 1e-5);
-        let clip = ClipPlane {
-            normal: UnitVec3::Z.flipped(),
-            offset_m: 0.0,
-        };
+        let clip = ClipPlane { normal: UnitVec3::Z.flipped(), offset_m: 0.0 };
         assert!(clip.keeps(Vec3::new(0.0, 0.0, 0.01)) && !clip.keeps(Vec3::new(0.0, 0.0, -0.01)));
-        for shape in [
-            PartShape::cuboid(Vec3::new(0.1, 0.2, 0.3)),
-            PartShape::cylinder(0.02, 0.1),
-        ] {
+        for shape in [PartShape::cuboid(Vec3::new(0.1, 0.2, 0.3)), PartShape::cylinder(0.02, 0.1)] {
             let h = shape.half_extents_m();
             assert!(shape.bounding_radius_m() >= h.max_element());
             let _ = shape.to_shared_shape();

@@ -83,10 +83,7 @@ pub fn table1() -> Result<Vec<Table1Entry>, SceneError> {
 
 /// The row for object `id` (1-16).
 pub fn table1_entry(id: u8) -> Result<Table1Entry, SceneError> {
-    table1()?
-        .into_iter()
-        .find(|e| e.id == id)
-        .ok_or(SceneError::UnknownObject(id))
+    table1()?.into_iter().find(|e| e.id == id).ok_or(SceneError::UnknownObject(id))
 }
 
 #[cfg(test)]
@@ -105,15 +102,7 @@ mod tests {
         let err = parse_table1("{\"objects\": [1]}").unwrap_err().to_string();
         assert!(err.contains("table1.json"), "{err}");
         let bad = TABLE1_JSON.replacen("[52, 91, 143]", "[52, -1, 143]", 1);
-        assert!(
-            parse_table1(&bad)
-                .unwrap_err()
-                .to_string()
-                .contains("object 1")
-        );
-        assert!(matches!(
-            table1_entry(17),
-            Err(SceneError::UnknownObject(17))
-        ));
+        assert!(parse_table1(&bad).unwrap_err().to_string().contains("object 1"));
+        assert!(matches!(table1_entry(17), Err(SceneError::UnknownObject(17))));
     }
 }

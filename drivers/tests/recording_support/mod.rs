@@ -66,11 +66,7 @@ pub fn hand_state(i: u64) -> HandState {
         timestamp: Timestamp::from_ns(i * HAND_PERIOD_NS),
         wrist_rad: 0.8 * s.sin(),
         aperture_mm: 60.0 + 30.0 * (0.5 * s).cos(),
-        grasp_type: if (i / 300).is_multiple_of(2) {
-            GraspType::Palmar
-        } else {
-            GraspType::Lateral
-        },
+        grasp_type: if (i / 300).is_multiple_of(2) { GraspType::Palmar } else { GraspType::Lateral },
         thumb_in_transition: i % 300 < 10,
         grip_force_n: if i % 500 > 400 { 12.5 } else { 0.0 },
         main_drive_raw: (160 + i % 96) as u8,

@@ -46,9 +46,7 @@ use crate::runtime::world::World;
 use crate::runtime::{Runtime, RuntimeConfig, RuntimeHandle, Snapshot, UserInput, UserSource};
 
 pub use scene::{SceneBuilder, SceneParams};
-pub use settings::{
-    HandKeyParams, LinkKind, LiveSettings, PointColoring, SETTINGS_KEY, UdpSettings,
-};
+pub use settings::{HandKeyParams, LinkKind, LiveSettings, PointColoring, SETTINGS_KEY, UdpSettings};
 
 /// Timing constants of the live backend.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -150,10 +148,7 @@ impl RateMeter {
             self.samples.push_back((now, count));
         }
         while self.samples.len() > 2
-            && self
-                .samples
-                .front()
-                .is_some_and(|&(t, _)| now.duration_since(t).as_secs_f64() > window_secs)
+            && self.samples.front().is_some_and(|&(t, _)| now.duration_since(t).as_secs_f64() > window_secs)
         {
             self.samples.pop_front();
         }
@@ -345,9 +340,7 @@ impl LiveBackend {
 
     /// A backend with the settings saved in `storage` (or the defaults).
     pub fn from_storage(ctx: Option<egui::Context>, storage: Option<&dyn eframe::Storage>) -> Self {
-        let settings = storage
-            .and_then(|s| eframe::get_value::<LiveSettings>(s, SETTINGS_KEY))
-            .unwrap_or_default();
+        let settings = storage.and_then(|s| eframe::get_value::<LiveSettings>(s, SETTINGS_KEY)).unwrap_or_default();
         Self::new(ctx, settings)
     }
 
@@ -402,9 +395,7 @@ impl LiveBackend {
         if let Some(h) = self.handle.take() {
             let outcome = h.stop();
             if let Some(t) = outcome.failed_thread {
-                self.notice = Some(format!(
-                    "the previous loop's {t} thread did not stop cleanly"
-                ));
+                self.notice = Some(format!("the previous loop's {t} thread did not stop cleanly"));
             }
         }
         self.running = None;
@@ -427,11 +418,7 @@ impl LiveBackend {
     }
 
     fn start(&mut self, reset_pose: bool, user: UserSource) -> Result<(), String> {
-        let id: SceneId = self
-            .settings
-            .scene
-            .parse()
-            .map_err(|e| format!("scene: {e}"))?;
+        let id: SceneId = self.settings.scene.parse().map_err(|e| format!("scene: {e}"))?;
         let scene = build_scene(id).map_err(|e| e.to_string())?;
         if scene.target(self.settings.place).is_none() {
             self.settings.place = scene.default_target().map_or(1, |t| t.place);
@@ -440,8 +427,7 @@ impl LiveBackend {
         let params = self.settings.params.clone();
         let seed = self.settings.seed;
         let wrist = params.hand.initial_wrist_rad;
-        let world =
-            World::new(scene.clone(), place, params.world, 0, wrist).map_err(|e| e.to_string())?;
+        let world = World::new(scene.clone(), place, params.world, 0, wrist).map_err(|e| e.to_string())?;
         self.home_pose = world.path().pose_at(1.0, wrist).world_from_socket;
         if reset_pose || self.scene_data.as_ref().is_none_or(|s| s.id != Some(id)) {
             self.pose = self.home_pose;
@@ -450,37 +436,24 @@ impl LiveBackend {
             self.view_request = Some(camera);
         }
         let backend = match self.settings.link {
-            LinkKind::Simulated => HandBackend::in_process(params.hand, params.emg, seed)
-                .map_err(|e| format!("simulated hand: {e}"))?,
+            LinkKind::Simulated => {
+                HandBackend::in_process(params.hand, params.emg, seed).map_err(|e| format!("simulated hand: {e}"))?
+            }
             LinkKind::UdpBridge => {
                 let config = self.settings.udp.config()?;
                 let host = config.host;
                 let link = UdpBridgeLink::connect(config, Arc::clone(&self.clock))
                     .map_err(|e| format!("UDP bridge: {e}"))?;
-                let sim = (self.settings.udp.sim_port != 0)
-                    .then(|| SocketAddr::new(host, self.settings.udp.sim_port));
+                let sim = (self.settings.udp.sim_port != 0).then(|| SocketAddr::new(host, self.settings.udp.sim_port));
                 HandBackend::udp(link, sim).map_err(|e| format!("UDP bridge: {e}"))?
             }
         };
-        let spec = TrialSpec {
-            scene: id,
-            place,
-            seed,
-            params: params.clone(),
-        };
+        let spec = TrialSpec { scene: id, place, seed, params: params.clone() };
         let (perception_sent, _) = seeded(&spec);
-        let config = RuntimeConfig {
-            scene: scene.clone(),
-            place,
-            seed,
-            params: params.clone(),
-            backend,
-            clock: Arc::clone(&self.clock),
-            user,
-            recording: self.recording_sink(),
-        };
-        let handle = Runtime::start_with_calibration(config, self.calibration.applied)
-            .map_err(|e| e.to_string())?;
+        let config =
+            RuntimeConfig { scene: scene.clone(), place, seed, params: params.clone(), backend, clock: Arc::clone(&self.clock), user, recording: self.recording_sink() };
+        let handle =
+            Runtime::start_with_calibration(config, self.calibration.applied).map_err(|e| e.to_string())?;
         handle.set_emergency_stop(self.stopped);
         if user == UserSource::External {
             handle.set_user_input(UserInput {
@@ -507,10 +480,7 @@ impl LiveBackend {
     /// Restarts the loop with the current settings, keeping the hand where it is and whoever
     /// moves it (the keyboard, or the scripted user).
     pub fn restart_in_place(&mut self) {
-        let user = self
-            .running
-            .as_ref()
-            .map_or(UserSource::External, |r| r.user);
+        let user = self.running.as_ref().map_or(UserSource::External, |r| r.user);
         self.restart(false, user);
     }
 
@@ -533,9 +503,7 @@ impl LiveBackend {
     /// Sends the edited perception parameters if they differ from the ones last sent (keeping
     /// the run's RANSAC seed). Returns true when an update was queued.
     pub fn push_perception_params(&mut self) -> bool {
-        let (Some(h), Some(r)) = (&self.handle, &mut self.running) else {
-            return false;
-        };
+        let (Some(h), Some(r)) = (&self.handle, &mut self.running) else { return false };
         let mut p = self.settings.params.perception.clone();
         p.pipeline.seed = r.perception_sent.pipeline.seed;
         if p == r.perception_sent {
@@ -620,30 +588,19 @@ impl LiveBackend {
         let r = self.pose.rotation;
         let t = self.pose.translation_m + r * (translate * keys.translate_m_per_s * dt_secs);
         let angle = keys.turn_deg_per_s.to_radians() * dt_secs;
-        let turn = rotate.try_normalize().map_or(Quat::IDENTITY, |a| {
-            Quat::from_axis_angle(a, angle * rotate.length())
-        });
+        let turn = rotate.try_normalize().map_or(Quat::IDENTITY, |a| Quat::from_axis_angle(a, angle * rotate.length()));
         self.pose = Isometry3::new((r * turn).normalize(), t);
     }
 
     fn record_calibration(&mut self) {
-        let Some((step, started, samples)) = self.calibration.recording.as_mut() else {
-            return;
-        };
+        let Some((step, started, samples)) = self.calibration.recording.as_mut() else { return };
         if let Some(h) = self.snapshot.control.and_then(|c| c.hand)
             && samples.last().is_none_or(|s| s.timestamp < h.timestamp)
         {
-            samples.push(EmgSample {
-                timestamp: h.timestamp,
-                counts: [h.emg_counts[0], h.emg_counts[1]],
-            });
+            samples.push(EmgSample { timestamp: h.timestamp, counts: [h.emg_counts[0], h.emg_counts[1]] });
         }
         let p = EmgCalibrationParams::default();
-        let length = if *step == CalibrationStep::Rest {
-            p.rest_secs
-        } else {
-            p.contraction_secs
-        };
+        let length = if *step == CalibrationStep::Rest { p.rest_secs } else { p.contraction_secs };
         if started.elapsed().as_secs_f64() >= length + self.params.calibration_margin_secs {
             let step = *step;
             let samples = std::mem::take(samples);
@@ -659,11 +616,7 @@ impl LiveBackend {
     fn read_loop(&mut self) {
         let Some(h) = &self.handle else { return };
         let now = Instant::now();
-        if self
-            .running
-            .as_ref()
-            .is_some_and(|r| r.user == UserSource::External)
-        {
+        if self.running.as_ref().is_some_and(|r| r.user == UserSource::External) {
             h.set_user_input(UserInput {
                 timestamp: self.clock.now(),
                 world_from_socket: self.pose,
@@ -684,13 +637,8 @@ impl LiveBackend {
                 self.last_emg_ns = Some(e.timestamp.as_ns());
                 let started = h.started_at();
                 let t = e.timestamp.secs_since(started);
-                self.emg_trace
-                    .push_back([t, f64::from(e.values[0]), f64::from(e.values[1])]);
-                while self
-                    .emg_trace
-                    .front()
-                    .is_some_and(|s| t - s[0] > self.params.emg_history_secs)
-                {
+                self.emg_trace.push_back([t, f64::from(e.values[0]), f64::from(e.values[1])]);
+                while self.emg_trace.front().is_some_and(|s| t - s[0] > self.params.emg_history_secs) {
                     self.emg_trace.pop_front();
                 }
             }
@@ -701,13 +649,8 @@ impl LiveBackend {
             self.last_perception = Some(p.produced_at);
             self.perception_count += 1;
         }
-        self.perception_rate_hz = self
-            .perception_rate
-            .push(now, self.perception_count, window);
-        let world_from_socket = self
-            .snapshot
-            .world
-            .map_or(self.pose, |w| w.world_from_socket);
+        self.perception_rate_hz = self.perception_rate.push(now, self.perception_count, window);
+        let world_from_socket = self.snapshot.world.map_or(self.pose, |w| w.world_from_socket);
         let overlay = scene::OverlayInputs {
             world_from_socket,
             // Only what the hand model shows: a state that differs in its time or EMG alone
@@ -722,12 +665,7 @@ impl LiveBackend {
             table: self.scene_data.as_ref().and_then(|s| s.table),
         };
         let drawn = self.builder.frame().cloned();
-        self.builder.update(
-            frame,
-            self.snapshot.perception.clone(),
-            self.settings.coloring,
-            overlay,
-        );
+        self.builder.update(frame, self.snapshot.perception.clone(), self.settings.coloring, overlay);
         let new_frame = match (self.builder.frame(), &drawn) {
             (Some(a), Some(b)) => !Arc::ptr_eq(a, b),
             (a, b) => a.is_some() != b.is_some(),
@@ -765,22 +703,11 @@ impl LiveBackend {
                 }
             }
         }
-        let target_depth_m = self
-            .scene_data
-            .as_ref()
-            .and_then(|s| s.target(self.settings.place))
-            .map(|t| {
-                f.world_from_camera
-                    .inverse()
-                    .transform_point(t.aim_point_m)
-                    .z
-            });
+        let target_depth_m = self.scene_data.as_ref().and_then(|s| s.target(self.settings.place)).map(|t| {
+            f.world_from_camera.inverse().transform_point(t.aim_point_m).z
+        });
         Some(DepthQuality {
-            crop_valid_fraction: if total > 0 {
-                valid as f32 / total as f32
-            } else {
-                0.0
-            },
+            crop_valid_fraction: if total > 0 { valid as f32 / total as f32 } else { 0.0 },
             frame_valid_fraction: depth.valid_fraction(),
             target_depth_m,
         })
@@ -806,21 +733,14 @@ impl Backend for LiveBackend {
             self.held.clear();
         }
         let now = Instant::now();
-        let dt = self
-            .last_update
-            .map_or(0.0, |t| now.duration_since(t).as_secs_f32())
-            .min(0.1);
+        let dt = self.last_update.map_or(0.0, |t| now.duration_since(t).as_secs_f32()).min(0.1);
         self.last_update = Some(now);
         self.move_hand(dt);
         self.record_calibration();
         self.read_loop();
         self.poll_ring_save();
         self.poll_trials();
-        if self.handle.is_some() {
-            Repaint::After(self.params.repaint_interval)
-        } else {
-            Repaint::OnInput
-        }
+        if self.handle.is_some() { Repaint::After(self.params.repaint_interval) } else { Repaint::OnInput }
     }
 
     fn scene(&self) -> &ViewportScene {
@@ -871,10 +791,7 @@ impl Backend for LiveBackend {
 
     /// Moves the virtual hand as dragged in the viewport (not while the scripted user has it).
     fn move_hand(&mut self, hand_move: crate::gui::viewport::HandMove) {
-        let scripted = self
-            .running
-            .as_ref()
-            .is_some_and(|r| r.user == UserSource::Scripted);
+        let scripted = self.running.as_ref().is_some_and(|r| r.user == UserSource::Scripted);
         if !scripted {
             self.pose = hand_move.apply(&self.pose);
         }
@@ -926,14 +843,10 @@ impl Backend for LiveBackend {
     fn file_menu_ui(&mut self, ui: &mut egui::Ui) {
         if ui.button("Save parameters…").clicked() {
             ui.close();
-            let path = rfd::FileDialog::new()
-                .add_filter("JSON", &["json"])
-                .set_file_name("dorsal.json")
-                .save_file();
+            let path = rfd::FileDialog::new().add_filter("JSON", &["json"]).set_file_name("dorsal.json").save_file();
             if let Some(path) = path {
                 let written = self.settings.to_json().and_then(|j| {
-                    std::fs::write(&path, j)
-                        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+                    std::fs::write(&path, j).map_err(|e| format!("cannot write {}: {e}", path.display()))
                 });
                 match written {
                     Ok(()) => self.notice = Some(format!("parameters saved to {}", path.display())),
@@ -943,20 +856,12 @@ impl Backend for LiveBackend {
         }
         if ui.button("Load parameters…").clicked() {
             ui.close();
-            if let Some(path) = rfd::FileDialog::new()
-                .add_filter("JSON", &["json"])
-                .pick_file()
-            {
+            if let Some(path) = rfd::FileDialog::new().add_filter("JSON", &["json"]).pick_file() {
                 let loaded = std::fs::read_to_string(&path)
                     .map_err(|e| format!("cannot read {}: {e}", path.display()))
-                    .and_then(|t| {
-                        self.load_settings_json(&t)
-                            .map_err(|e| format!("{}: {e}", path.display()))
-                    });
+                    .and_then(|t| self.load_settings_json(&t).map_err(|e| format!("{}: {e}", path.display())));
                 match loaded {
-                    Ok(()) => {
-                        self.notice = Some(format!("parameters loaded from {}", path.display()))
-                    }
+                    Ok(()) => self.notice = Some(format!("parameters loaded from {}", path.display())),
                     Err(e) => self.error = Some(e),
                 }
             }

@@ -26,9 +26,7 @@ pub struct RingSave {
 
 impl std::fmt::Debug for RingSave {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RingSave")
-            .field("path", &self.path)
-            .finish_non_exhaustive()
+        f.debug_struct("RingSave").field("path", &self.path).finish_non_exhaustive()
     }
 }
 
@@ -49,20 +47,13 @@ pub fn utc_stamp(unix_secs: u64) -> String {
     let day = doy - (153 * mp + 2) / 5 + 1;
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
     let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
-        secs / 3600,
-        secs % 3600 / 60,
-        secs % 60
-    )
+    format!("{year:04}{month:02}{day:02}-{:02}{:02}{:02}", secs / 3600, secs % 3600 / 60, secs % 60)
 }
 
 /// A new file `dir/prefix-STAMP.mcap` that does not exist yet (a suffix `-2`, `-3`, ... is added
 /// when two are made within a second).
 pub fn new_session_path(dir: &Path, prefix: &str) -> PathBuf {
-    let secs = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
+    let secs = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let stamp = utc_stamp(secs);
     let mut path = dir.join(format!("{prefix}-{stamp}.mcap"));
     let mut n = 2;
@@ -79,10 +70,7 @@ pub fn list_recordings(dir: &Path) -> Vec<PathBuf> {
         .map(|rd| {
             rd.filter_map(Result::ok)
                 .map(|e| e.path())
-                .filter(|p| {
-                    p.extension()
-                        .is_some_and(|x| x.eq_ignore_ascii_case("mcap"))
-                })
+                .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("mcap")))
                 .collect()
         })
         .unwrap_or_default();
@@ -118,10 +106,7 @@ impl LiveBackend {
     pub fn start_file_recording(&mut self) {
         let dir = self.settings.recording.dir.clone();
         if let Err(e) = std::fs::create_dir_all(&dir) {
-            self.error = Some(format!(
-                "cannot create the recordings folder {}: {e}",
-                dir.display()
-            ));
+            self.error = Some(format!("cannot create the recordings folder {}: {e}", dir.display()));
             return;
         }
         let path = new_session_path(&dir, "session");
@@ -132,9 +117,7 @@ impl LiveBackend {
 
     /// Ends the session file (the loop restarts with the ring); the file is complete on disk.
     pub fn stop_file_recording(&mut self) {
-        let Some(path) = self.recording_file.take() else {
-            return;
-        };
+        let Some(path) = self.recording_file.take() else { return };
         self.restart_in_place();
         self.notice = Some(format!("recorded {}", path.display()));
     }
@@ -159,24 +142,14 @@ impl LiveBackend {
         };
         let dir = self.settings.recording.dir.clone();
         if let Err(e) = std::fs::create_dir_all(&dir) {
-            self.error = Some(format!(
-                "cannot create the recordings folder {}: {e}",
-                dir.display()
-            ));
+            self.error = Some(format!("cannot create the recordings folder {}: {e}", dir.display()));
             return None;
         }
         let path = new_session_path(&dir, prefix);
         match rec.save_ring(&path) {
             Ok(job) => {
-                self.notice = Some(format!(
-                    "saving the last {:.0} s to {}",
-                    self.settings.recording.ring_secs,
-                    path.display()
-                ));
-                self.ring_save = Some(RingSave {
-                    path: path.clone(),
-                    job,
-                });
+                self.notice = Some(format!("saving the last {:.0} s to {}", self.settings.recording.ring_secs, path.display()));
+                self.ring_save = Some(RingSave { path: path.clone(), job });
                 Some(path)
             }
             Err(e) => {
@@ -217,8 +190,7 @@ impl LiveBackend {
                 let settings = self.settings.clone();
                 let calibration = self.calibration.applied;
                 playback.set_return_to(Box::new(move |ctx: &egui::Context| {
-                    let mut live =
-                        LiveBackend::new_with_calibration(Some(ctx.clone()), settings, calibration);
+                    let mut live = LiveBackend::new_with_calibration(Some(ctx.clone()), settings, calibration);
                     live.notice = Some("back to the simulator".into());
                     Box::new(live)
                 }));

@@ -22,13 +22,10 @@ use dorsal_drivers::sim::Table;
 use super::settings::PointColoring;
 use crate::gui::viewport::colors::{color_by_depth, color_plain, segment_color};
 use crate::gui::viewport::meshes::{HandModelParams, hand_model};
-use crate::gui::viewport::{
-    SceneCamera, SceneFrame, SceneLine, SceneMarker, ScenePoint, SceneShape, ShapeKind,
-    ViewportScene,
-};
-use crate::runtime::CapturedFrame;
+use crate::gui::viewport::{SceneCamera, SceneFrame, SceneLine, SceneMarker, ScenePoint, SceneShape, ShapeKind, ViewportScene};
 use crate::runtime::messages::PerceptionOutput;
 use crate::runtime::world::transform_primitive;
+use crate::runtime::CapturedFrame;
 
 /// Label of frame points that are not segmented voxels.
 pub const FRAME_LABEL: u32 = u32::MAX - 1;
@@ -106,17 +103,11 @@ const FRAMING_MARGIN_M: f32 = 0.35;
 
 /// An orbit camera looking from the side and a little behind at the hand and its target:
 /// the middle of the socket and the aim point, from the approach's side, 30 deg above.
-pub fn framing_camera(
-    world_from_socket: &Isometry3,
-    aim_point_m: Vec3,
-) -> crate::gui::viewport::OrbitCamera {
+pub fn framing_camera(world_from_socket: &Isometry3, aim_point_m: Vec3) -> crate::gui::viewport::OrbitCamera {
     let socket = world_from_socket.translation_m;
     let d = (aim_point_m - socket).try_normalize().unwrap_or(Vec3::Y);
     let side = Vec3::Z.cross(d).try_normalize().unwrap_or(Vec3::X);
-    let horizontal = (side - d * FRAMING_BEHIND)
-        .with_z(0.0)
-        .try_normalize()
-        .unwrap_or(Vec3::X);
+    let horizontal = (side - d * FRAMING_BEHIND).with_z(0.0).try_normalize().unwrap_or(Vec3::X);
     crate::gui::viewport::OrbitCamera {
         target_m: socket.lerp(aim_point_m, 0.5),
         yaw_rad: horizontal.y.atan2(horizontal.x),
@@ -162,20 +153,9 @@ impl Default for SceneBuilder {
 
 fn primitive_shapes(p: &Primitive, alpha: u8) -> Vec<SceneShape> {
     let (kind, rgb) = match p {
-        Primitive::Sphere(s) => (
-            ShapeKind::Sphere {
-                center_m: s.center_m,
-                radius_m: s.radius_m,
-            },
-            [60, 220, 200],
-        ),
+        Primitive::Sphere(s) => (ShapeKind::Sphere { center_m: s.center_m, radius_m: s.radius_m }, [60, 220, 200]),
         Primitive::Cylinder(c) => (
-            ShapeKind::Cylinder {
-                center_m: c.center_m,
-                axis: c.axis.get(),
-                radius_m: c.radius_m,
-                length_m: c.length_m,
-            },
+            ShapeKind::Cylinder { center_m: c.center_m, axis: c.axis.get(), radius_m: c.radius_m, length_m: c.length_m },
             [200, 110, 255],
         ),
         Primitive::Cuboid(b) => (
@@ -188,24 +168,13 @@ fn primitive_shapes(p: &Primitive, alpha: u8) -> Vec<SceneShape> {
         ),
     };
     vec![
-        SceneShape {
-            kind,
-            color: [rgb[0], rgb[1], rgb[2], alpha],
-            wireframe: false,
-        },
-        SceneShape {
-            kind,
-            color: [rgb[0], rgb[1], rgb[2], 255],
-            wireframe: true,
-        },
+        SceneShape { kind, color: [rgb[0], rgb[1], rgb[2], alpha], wireframe: false },
+        SceneShape { kind, color: [rgb[0], rgb[1], rgb[2], 255], wireframe: true },
     ]
 }
 
 fn face_corners(face: &AimedFace, t: &Isometry3) -> [Vec3; 4] {
-    let (l, w) = (
-        face.length_axis.get() * face.length_m * 0.5,
-        face.width_axis.get() * face.width_m * 0.5,
-    );
+    let (l, w) = (face.length_axis.get() * face.length_m * 0.5, face.width_axis.get() * face.width_m * 0.5);
     let c = face.center_m;
     [c - l - w, c + l - w, c + l + w, c - l + w].map(|p| t.transform_point(p))
 }
@@ -250,12 +219,7 @@ impl SceneBuilder {
     pub fn clear(&mut self) {
         let (g, o) = (self.scene.generation, self.scene.overlay_generation);
         let home_camera = self.scene.home_camera;
-        self.scene = ViewportScene {
-            generation: g + 1,
-            overlay_generation: o + 1,
-            home_camera,
-            ..Default::default()
-        };
+        self.scene = ViewportScene { generation: g + 1, overlay_generation: o + 1, home_camera, ..Default::default() };
         self.frame = None;
         self.perception = None;
         self.overlay_key = None;
@@ -265,10 +229,7 @@ impl SceneBuilder {
 
     /// The camera pose of frame `index`: the remembered pose of that frame or the nearest one.
     pub fn pose_of_frame(&self, index: u64) -> Option<Isometry3> {
-        self.poses
-            .iter()
-            .min_by_key(|(i, _)| i.abs_diff(index))
-            .map(|&(_, p)| p)
+        self.poses.iter().min_by_key(|(i, _)| i.abs_diff(index)).map(|&(_, p)| p)
     }
 
     /// Takes the newest outputs; returns true when anything was rebuilt.
@@ -285,8 +246,7 @@ impl SceneBuilder {
             _ => false,
         };
         if new_frame && let Some(f) = &frame {
-            self.poses
-                .push_back((f.frame.depth.frame_index, f.world_from_camera));
+            self.poses.push_back((f.frame.depth.frame_index, f.world_from_camera));
             while self.poses.len() > self.params.pose_history.max(1) {
                 self.poses.pop_front();
             }
@@ -297,9 +257,7 @@ impl SceneBuilder {
             _ => false,
         };
         let now = std::time::Instant::now();
-        let due = self
-            .last_cloud
-            .is_none_or(|t| now.duration_since(t) >= self.params.cloud_interval);
+        let due = self.last_cloud.is_none_or(|t| now.duration_since(t) >= self.params.cloud_interval);
         // A newer frame replaces the drawn one when a result arrives or the interval is up.
         let new_frame = new_frame && (due || new_perception || self.frame.is_none());
         if new_frame && let Some(f) = &frame {
@@ -343,15 +301,9 @@ impl SceneBuilder {
                 if z == 0 {
                     continue;
                 }
-                let (u, v) = (
-                    (i % intr.width_px as usize) as f32,
-                    (i / intr.width_px as usize) as f32,
-                );
+                let (u, v) = ((i % intr.width_px as usize) as f32, (i / intr.width_px as usize) as f32);
                 let p = t.transform_point(intr.deproject(u, v, f32::from(z) * depth.depth_unit_m));
-                points.push(ScenePoint {
-                    position_m: p.to_array(),
-                    color: params.frame_color,
-                });
+                points.push(ScenePoint { position_m: p.to_array(), color: params.frame_color });
                 labels.push(FRAME_LABEL);
             }
             names.insert(FRAME_LABEL, "depth frame".to_owned());
@@ -369,10 +321,7 @@ impl SceneBuilder {
                 } else {
                     dim(segment_color(l), params.other_segment_dim)
                 };
-                points.push(ScenePoint {
-                    position_m: t.transform_point(*v).to_array(),
-                    color,
-                });
+                points.push(ScenePoint { position_m: t.transform_point(*v).to_array(), color });
                 labels.push(l);
             }
             names.insert(NO_SEGMENT_LABEL, "voxel in no segment".to_owned());
@@ -390,13 +339,7 @@ impl SceneBuilder {
             PointColoring::Depth => {
                 if let Some(f) = &self.frame {
                     let c = f.world_from_camera;
-                    color_by_depth(
-                        &mut points,
-                        c.translation_m,
-                        c.transform_vector(Vec3::Z),
-                        0.0,
-                        params.max_depth_m,
-                    );
+                    color_by_depth(&mut points, c.translation_m, c.transform_vector(Vec3::Z), 0.0, params.max_depth_m);
                 }
             }
             PointColoring::Plain => color_plain(&mut points, params.plain_color),
@@ -431,17 +374,9 @@ impl SceneBuilder {
                 b_m: c.transform_point(Vec3::new(0.0, 0.0, hi.z)),
                 color: [160, 130, 50, 255],
             });
-            frames.push(SceneFrame {
-                world_from_frame: c,
-                size_m: params.frame_axis_m,
-                label: "camera".into(),
-            });
+            frames.push(SceneFrame { world_from_frame: c, size_m: params.frame_axis_m, label: "camera".into() });
         }
-        frames.push(SceneFrame {
-            world_from_frame: socket,
-            size_m: params.frame_axis_m,
-            label: "socket".into(),
-        });
+        frames.push(SceneFrame { world_from_frame: socket, size_m: params.frame_axis_m, label: "socket".into() });
         if let Some((p, t)) = self.perception_pose() {
             if let Some(detail) = &p.detail {
                 let target = detail.target.map(|t| t.label);
@@ -449,54 +384,28 @@ impl SceneBuilder {
                     let is_target = Some(s.label) == target;
                     markers.push(SceneMarker {
                         position_m: t.transform_point(s.centroid_m),
-                        radius_m: if is_target {
-                            params.target_radius_m
-                        } else {
-                            params.centroid_radius_m
-                        },
-                        color: if is_target {
-                            [255, 230, 0, 255]
-                        } else {
-                            [235, 235, 235, 255]
-                        },
+                        radius_m: if is_target { params.target_radius_m } else { params.centroid_radius_m },
+                        color: if is_target { [255, 230, 0, 255] } else { [235, 235, 235, 255] },
                     });
                 }
             }
-            if let Some(prim) = p
-                .primitive
-                .as_ref()
-                .and_then(|prim| transform_primitive(prim, &t))
-            {
+            if let Some(prim) = p.primitive.as_ref().and_then(|prim| transform_primitive(prim, &t)) {
                 shapes.extend(primitive_shapes(&prim, params.primitive_alpha));
                 if let Some(d) = &p.decision {
                     let dir = socket.transform_vector(d.direction_socket.get());
                     let c = prim.center_m();
                     let h = dir * params.grasp_direction_half_m;
-                    lines.push(SceneLine {
-                        a_m: c - h,
-                        b_m: c + h,
-                        color: [255, 60, 200, 255],
-                    });
-                    markers.push(SceneMarker {
-                        position_m: c + h,
-                        radius_m: params.centroid_radius_m,
-                        color: [255, 60, 200, 255],
-                    });
+                    lines.push(SceneLine { a_m: c - h, b_m: c + h, color: [255, 60, 200, 255] });
+                    markers.push(SceneMarker { position_m: c + h, radius_m: params.centroid_radius_m, color: [255, 60, 200, 255] });
                 }
             }
             if let Some(face) = &p.face {
                 shapes.push(SceneShape {
-                    kind: ShapeKind::Quad {
-                        corners_m: face_corners(face, &t),
-                    },
+                    kind: ShapeKind::Quad { corners_m: face_corners(face, &t) },
                     color: [255, 140, 30, 150],
                     wireframe: false,
                 });
-                lines.push(SceneLine {
-                    a_m: t.translation_m,
-                    b_m: t.transform_point(face.hit_m),
-                    color: [255, 140, 30, 255],
-                });
+                lines.push(SceneLine { a_m: t.translation_m, b_m: t.transform_point(face.hit_m), color: [255, 140, 30, 255] });
                 markers.push(SceneMarker {
                     position_m: t.transform_point(face.hit_m),
                     radius_m: params.centroid_radius_m,
@@ -508,37 +417,26 @@ impl SceneBuilder {
             let (x, y, z) = (table.x_range_m, table.y_range_m, table.z_m - 0.001);
             shapes.push(SceneShape {
                 kind: ShapeKind::Quad {
-                    corners_m: [
-                        Vec3::new(x[0], y[0], z),
-                        Vec3::new(x[1], y[0], z),
-                        Vec3::new(x[1], y[1], z),
-                        Vec3::new(x[0], y[1], z),
-                    ],
+                    corners_m: [Vec3::new(x[0], y[0], z), Vec3::new(x[1], y[0], z), Vec3::new(x[1], y[1], z), Vec3::new(x[0], y[1], z)],
                 },
                 color: [120, 100, 80, 70],
                 wireframe: false,
             });
         }
         let (wrist, aperture, grasp) = inputs.hand.map_or(
-            (
-                self.hand.wrist_range.pronation_max_rad,
-                0.0,
-                dorsal_core::hand::GraspType::Palmar,
-            ),
+            (self.hand.wrist_range.pronation_max_rad, 0.0, dorsal_core::hand::GraspType::Palmar),
             |h| (h.wrist_rad, h.aperture_mm, h.grasp_type),
         );
         shapes.extend(hand_model(&socket, wrist, aperture, grasp, &self.hand));
         let range = self.hand.wrist_range;
         self.scene.world_from_hand = Some(
             socket
-                * Isometry3::from_rotation(glam::Quat::from_rotation_z(
-                    range.clamp(wrist) - range.pronation_max_rad,
-                )),
+                * Isometry3::from_rotation(glam::Quat::from_rotation_z(range.clamp(wrist) - range.pronation_max_rad)),
         );
-        self.scene.depth_camera = self.frame.as_ref().map(|f| SceneCamera {
-            world_from_camera: f.world_from_camera,
-            intrinsics: f.frame.depth.intrinsics,
-        });
+        self.scene.depth_camera = self
+            .frame
+            .as_ref()
+            .map(|f| SceneCamera { world_from_camera: f.world_from_camera, intrinsics: f.frame.depth.intrinsics });
         self.scene.shapes = shapes;
         self.scene.lines = lines;
         self.scene.markers = markers;

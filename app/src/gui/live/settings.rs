@@ -65,28 +65,16 @@ pub struct UdpSettings {
 impl Default for UdpSettings {
     fn default() -> Self {
         let d = UdpBridgeConfig::default();
-        Self {
-            host: d.host.to_string(),
-            state_port: d.state_port,
-            command_port: d.command_port,
-            sim_port: 0,
-        }
+        Self { host: d.host.to_string(), state_port: d.state_port, command_port: d.command_port, sim_port: 0 }
     }
 }
 
 impl UdpSettings {
     /// The link configuration, or an error naming the bad field.
     pub fn config(&self) -> Result<UdpBridgeConfig, String> {
-        let host: IpAddr = self
-            .host
-            .trim()
-            .parse()
-            .map_err(|_| format!("host: '{}' is not an IP address", self.host))?;
-        let bind_ip = if host.is_loopback() {
-            IpAddr::V4(Ipv4Addr::LOCALHOST)
-        } else {
-            IpAddr::V4(Ipv4Addr::UNSPECIFIED)
-        };
+        let host: IpAddr =
+            self.host.trim().parse().map_err(|_| format!("host: '{}' is not an IP address", self.host))?;
+        let bind_ip = if host.is_loopback() { IpAddr::V4(Ipv4Addr::LOCALHOST) } else { IpAddr::V4(Ipv4Addr::UNSPECIFIED) };
         Ok(UdpBridgeConfig {
             host,
             bind_ip,
@@ -114,11 +102,7 @@ pub struct HandKeyParams {
 
 impl Default for HandKeyParams {
     fn default() -> Self {
-        Self {
-            translate_m_per_s: 0.10,
-            turn_deg_per_s: 30.0,
-            key_activation: 0.8,
-        }
+        Self { translate_m_per_s: 0.10, turn_deg_per_s: 30.0, key_activation: 0.8 }
     }
 }
 
@@ -163,10 +147,7 @@ pub struct RecordingSettings {
 
 impl Default for RecordingSettings {
     fn default() -> Self {
-        Self {
-            dir: "recordings".into(),
-            ring_secs: 30.0,
-        }
+        Self { dir: "recordings".into(), ring_secs: 30.0 }
     }
 }
 
@@ -190,8 +171,7 @@ impl Default for LiveSettings {
 impl LiveSettings {
     /// The settings as pretty JSON.
     pub fn to_json(&self) -> Result<String, String> {
-        serde_json::to_string_pretty(self)
-            .map_err(|e| format!("cannot write the settings as JSON: {e}"))
+        serde_json::to_string_pretty(self).map_err(|e| format!("cannot write the settings as JSON: {e}"))
     }
 
     /// Settings from JSON; fields left out take their defaults.
@@ -206,11 +186,7 @@ mod tests {
 
     #[test]
     fn settings_round_trip_through_json_and_tolerate_missing_fields() {
-        let mut s = LiveSettings {
-            scene: "phase2/B".into(),
-            place: 3,
-            ..Default::default()
-        };
+        let mut s = LiveSettings { scene: "phase2/B".into(), place: 3, ..Default::default() };
         s.params.perception.pipeline.segmentation.voxel.leaf_m = 0.003;
         let back = LiveSettings::from_json(&s.to_json().unwrap()).unwrap();
         assert_eq!(back, s);
@@ -222,10 +198,7 @@ mod tests {
 
     #[test]
     fn udp_settings_name_a_bad_host() {
-        let bad = UdpSettings {
-            host: "not-an-ip".into(),
-            ..Default::default()
-        };
+        let bad = UdpSettings { host: "not-an-ip".into(), ..Default::default() };
         assert!(bad.config().unwrap_err().contains("host"));
         let good = UdpSettings::default().config().unwrap();
         assert_eq!((good.state_port, good.command_port), (8052, 8051));

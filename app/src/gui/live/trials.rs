@@ -52,12 +52,7 @@ pub struct TrialSettings {
 
 impl Default for TrialSettings {
     fn default() -> Self {
-        Self {
-            subject: "S01".into(),
-            protocol: ProtocolChoice::Phase1,
-            order_seed: 1,
-            table: "recordings/trials.csv".into(),
-        }
+        Self { subject: "S01".into(), protocol: ProtocolChoice::Phase1, order_seed: 1, table: "recordings/trials.csv".into() }
     }
 }
 
@@ -95,10 +90,7 @@ pub fn load_protocol(choice: &ProtocolChoice, order_seed: u64) -> Result<Protoco
 impl LiveBackend {
     /// Starts a session with the runner's settings (an error if the protocol does not load).
     pub fn begin_trials(&mut self) {
-        match load_protocol(
-            &self.settings.trials.protocol,
-            self.settings.trials.order_seed,
-        ) {
+        match load_protocol(&self.settings.trials.protocol, self.settings.trials.order_seed) {
             Ok(p) => {
                 let session = TrialSession::new(&self.settings.trials.subject, p);
                 self.trials = Some(TrialRunner {
@@ -127,19 +119,9 @@ impl LiveBackend {
     /// Puts the simulator on the planned trial's scene and target when it is not there yet and
     /// no trial is running.
     fn follow_planned_trial(&mut self) {
-        let Some(plan) = self
-            .trials
-            .as_ref()
-            .and_then(|t| t.session.current())
-            .cloned()
-        else {
-            return;
-        };
+        let Some(plan) = self.trials.as_ref().and_then(|t| t.session.current()).cloned() else { return };
         let scene: SceneId = plan.scene;
-        let here = self
-            .running
-            .as_ref()
-            .is_some_and(|r| r.scene == scene && r.place == plan.place);
+        let here = self.running.as_ref().is_some_and(|r| r.scene == scene && r.place == plan.place);
         if !here {
             self.select_scene(scene, plan.place);
         }
@@ -150,13 +132,10 @@ impl LiveBackend {
     pub(crate) fn poll_trials(&mut self) {
         let now = self.clock.now();
         let control = self.snapshot.control;
-        let Some(t) = self.trials.as_mut() else {
-            return;
-        };
+        let Some(t) = self.trials.as_mut() else { return };
         t.now = now;
         if let Some(c) = control {
-            let took_over = t.last_mode == Some(Mode::Autonomous)
-                && matches!(c.mode, Mode::Volitional | Mode::Holding);
+            let took_over = t.last_mode == Some(Mode::Autonomous) && matches!(c.mode, Mode::Volitional | Mode::Holding);
             if took_over && let Some(h) = c.hand {
                 t.takeover = Some((c.timestamp, h.grasp_type));
             }
@@ -169,10 +148,7 @@ impl LiveBackend {
     fn write_rows(&mut self) {
         let new_rows: Vec<TrialRecord> = match self.trials.as_mut() {
             Some(t) if t.session.rows().len() > t.handled => {
-                let rows = t.session.rows()[t.handled..]
-                    .iter()
-                    .map(|r| r.record.clone())
-                    .collect();
+                let rows = t.session.rows()[t.handled..].iter().map(|r| r.record.clone()).collect();
                 t.handled = t.session.rows().len();
                 rows
             }
@@ -186,19 +162,14 @@ impl LiveBackend {
                 record.t_start_s += origin.as_secs();
                 record.t_end_s += origin.as_secs();
             }
-            let prefix = format!(
-                "trial-{}-p{}-b{}-t{}",
-                record.subject, record.phase, record.block, record.trial
-            );
+            let prefix = format!("trial-{}-p{}-b{}-t{}", record.subject, record.phase, record.block, record.trial);
             record.recording = self.save_ring_as(&prefix).map(|p| p.display().to_string());
             if let Some(t) = self.trials.as_mut() {
                 t.unwritten.push(record);
             }
         }
         let table = self.settings.trials.table.clone();
-        let Some(t) = self.trials.as_mut() else {
-            return;
-        };
+        let Some(t) = self.trials.as_mut() else { return };
         if !t.unwritten.is_empty()
             && let Some(dir) = table.parent().filter(|d| !d.as_os_str().is_empty())
             && let Err(e) = std::fs::create_dir_all(dir)
@@ -218,9 +189,7 @@ impl LiveBackend {
                 }
             }
         }
-        if t.unwritten.is_empty()
-            && t.session.state() == crate::experiment::session::SessionState::Ready
-        {
+        if t.unwritten.is_empty() && t.session.state() == crate::experiment::session::SessionState::Ready {
             self.follow_planned_trial();
         }
     }
@@ -240,12 +209,8 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         ui.horizontal(|ui| {
             ui.radio_value(p, ProtocolChoice::Phase1, "Phase I");
             ui.radio_value(p, ProtocolChoice::Phase2, "Phase II");
-            if ui
-                .radio(matches!(p, ProtocolChoice::Custom(_)), "custom JSON…")
-                .clicked()
-                && let Some(path) = rfd::FileDialog::new()
-                    .add_filter("JSON", &["json"])
-                    .pick_file()
+            if ui.radio(matches!(p, ProtocolChoice::Custom(_)), "custom JSON…").clicked()
+                && let Some(path) = rfd::FileDialog::new().add_filter("JSON", &["json"]).pick_file()
             {
                 *p = ProtocolChoice::Custom(path);
             }
@@ -262,30 +227,17 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     let mut end = false;
     if let Some(t) = b.trials.as_mut() {
         let TrialRunner { session, state, .. } = t;
-        let mut events = EventsView {
-            now: t.now,
-            takeover: t.takeover.take(),
-            force: t.force,
-        };
+        let mut events = EventsView { now: t.now, takeover: t.takeover.take(), force: t.force };
         if runner_panel(ui, session, &mut events, state) {
-            t.beeper
-                .get_or_insert_with(|| Beeper::start(BeepParams::default()))
-                .beep();
+            t.beeper.get_or_insert_with(|| Beeper::start(BeepParams::default())).beep();
         }
         t.takeover = events.takeover;
         if let Some(BeepStatus::Unavailable(why)) = t.beeper.as_ref().map(Beeper::status) {
             ui.weak(format!("no beep ({why}): the stop is shown by the flash"));
         }
-        ui.label(format!(
-            "{} rows in {}",
-            t.written,
-            b.settings.trials.table.display()
-        ));
+        ui.label(format!("{} rows in {}", t.written, b.settings.trials.table.display()));
         if !t.unwritten.is_empty() {
-            ui.colored_label(
-                egui::Color32::from_rgb(230, 140, 40),
-                format!("{} rows not yet in the table", t.unwritten.len()),
-            );
+            ui.colored_label(egui::Color32::from_rgb(230, 140, 40), format!("{} rows not yet in the table", t.unwritten.len()));
         }
         results_panel(ui, &t.session);
         end = ui.button("End session").clicked() && t.unwritten.is_empty();

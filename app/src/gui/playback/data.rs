@@ -12,8 +12,8 @@ use dorsal_core::depth::DepthFrame;
 use dorsal_core::hand::HandState;
 use dorsal_core::time::Timestamp;
 use dorsal_drivers::recording::{
-    Bookmark, Channel, DecisionRecord, EmgRecord, ParamChange, PerceptionRecord, SessionInfo,
-    SessionReader, TrialEvent,
+    Bookmark, Channel, DecisionRecord, EmgRecord, ParamChange, PerceptionRecord, SessionInfo, SessionReader,
+    TrialEvent,
 };
 
 use crate::runtime::perception_thread::PerceptionParams;
@@ -35,11 +35,7 @@ pub struct PlaybackParams {
 
 impl Default for PlaybackParams {
     fn default() -> Self {
-        Self {
-            max_loaded_frames: 1200,
-            max_depth_m: 0.6,
-            speeds: [0.25, 0.5, 1.0, 2.0, 4.0],
-        }
+        Self { max_loaded_frames: 1200, max_depth_m: 0.6, speeds: [0.25, 0.5, 1.0, 2.0, 4.0] }
     }
 }
 
@@ -94,15 +90,10 @@ pub struct SessionData {
 impl SessionData {
     /// Loads `path` (see the module docs).
     pub fn load(path: &Path, params: &PlaybackParams) -> Result<Self> {
-        let reader =
-            SessionReader::open(path).with_context(|| format!("opening {}", path.display()))?;
-        let Some((start, end)) = reader.time_range() else {
-            bail!("{}: the recording is empty", path.display())
-        };
+        let reader = SessionReader::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let Some((start, end)) = reader.time_range() else { bail!("{}: the recording is empty", path.display()) };
         let total_frames = reader.count(Channel::DepthZ16) as usize;
-        let stride = total_frames
-            .div_ceil(params.max_loaded_frames.max(1))
-            .max(1);
+        let stride = total_frames.div_ceil(params.max_loaded_frames.max(1)).max(1);
         let mut frames = Vec::with_capacity(total_frames / stride + 1);
         for (i, f) in reader.iter_depth_frames().enumerate() {
             if i % stride == 0 {
@@ -112,8 +103,7 @@ impl SessionData {
         let mut initial = None;
         for c in reader.json::<ParamChange>(Channel::ParamChange)? {
             if c.name == PARAM_PERCEPTION && c.source == SOURCE_INITIAL {
-                initial =
-                    Some(serde_json::from_value(c.new).context("recorded perception parameters")?);
+                initial = Some(serde_json::from_value(c.new).context("recorded perception parameters")?);
                 break;
             }
         }
@@ -121,26 +111,18 @@ impl SessionData {
             .json::<TrialEvent>(Channel::Trial)?
             .into_iter()
             .map(|e| {
-                let kind = serde_json::to_value(e.kind)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_string));
+                let kind = serde_json::to_value(e.kind).ok().and_then(|v| v.as_str().map(str::to_string));
                 let text = match (kind.as_deref(), e.note.is_empty()) {
                     (Some("event"), _) => e.note,
                     (Some(k), true) => k.to_string(),
                     (Some(k), false) => format!("{k}: {}", e.note),
                     (None, _) => e.note,
                 };
-                TimelineEvent {
-                    timestamp: e.timestamp,
-                    text,
-                }
+                TimelineEvent { timestamp: e.timestamp, text }
             })
             .collect();
         for m in reader.json::<ModeEvent>(Channel::ControllerMode)? {
-            events.push(TimelineEvent {
-                timestamp: m.timestamp,
-                text: format!("mode {} -> {}", m.from.name(), m.to.name()),
-            });
+            events.push(TimelineEvent { timestamp: m.timestamp, text: format!("mode {} -> {}", m.from.name(), m.to.name()) });
         }
         events.sort_by_key(|e| e.timestamp);
         let mut perception = reader.perception()?;
@@ -182,34 +164,21 @@ impl SessionData {
         if self.frames.is_empty() {
             return None;
         }
-        let n = self
-            .frames
-            .partition_point(|f| self.secs(f.timestamp) <= s + 1e-9);
+        let n = self.frames.partition_point(|f| self.secs(f.timestamp) <= s + 1e-9);
         Some(n.saturating_sub(1))
     }
 
     /// The perception record in force at `s`: the last processed frame captured at or before it.
     pub fn perception_at(&self, s: f64) -> Option<&PerceptionRecord> {
-        let n = self
-            .perception
-            .partition_point(|p| self.secs(p.timestamp) <= s + 1e-9);
+        let n = self.perception.partition_point(|p| self.secs(p.timestamp) <= s + 1e-9);
         n.checked_sub(1).and_then(|i| self.perception.get(i))
     }
 
     /// The recorded decisions of the frame captured at `t`.
-    pub fn decisions_at(
-        &self,
-        t: Timestamp,
-    ) -> (Option<&GraspDecision>, Option<&FilteredDecision>) {
+    pub fn decisions_at(&self, t: Timestamp) -> (Option<&GraspDecision>, Option<&FilteredDecision>) {
         (
-            self.raw
-                .iter()
-                .find(|d| d.timestamp == t)
-                .map(|d| &d.decision),
-            self.filtered
-                .iter()
-                .find(|d| d.timestamp == t)
-                .map(|d| &d.decision),
+            self.raw.iter().find(|d| d.timestamp == t).map(|d| &d.decision),
+            self.filtered.iter().find(|d| d.timestamp == t).map(|d| &d.decision),
         )
     }
 }

@@ -32,11 +32,7 @@ use whatif::WhatIfJob;
 
 /// Opens `path` as a playback backend (the shell's [`Backend`]).
 pub fn open_recording(path: &Path, ctx: &egui::Context) -> Result<Box<dyn Backend>> {
-    Ok(Box::new(PlaybackBackend::open(
-        path,
-        ctx,
-        PlaybackParams::default(),
-    )?))
+    Ok(Box::new(PlaybackBackend::open(path, ctx, PlaybackParams::default())?))
 }
 
 /// Makes the backend that takes over when a recording is closed (the live simulator, with the
@@ -170,20 +166,14 @@ impl PlaybackBackend {
 
     /// Moves the cursor to `s` seconds (clamped to the recording).
     pub fn seek(&mut self, s: f64) {
-        self.cursor_s = if s.is_finite() {
-            s.clamp(0.0, self.data.duration_secs())
-        } else {
-            0.0
-        };
+        self.cursor_s = if s.is_finite() { s.clamp(0.0, self.data.duration_secs()) } else { 0.0 };
         self.refresh_scene();
     }
 
     /// Steps `n` held frames forward (negative: back) and stops playing.
     pub fn step(&mut self, n: i64) {
         self.playing = false;
-        let Some(i) = self.frame_position() else {
-            return;
-        };
+        let Some(i) = self.frame_position() else { return };
         let j = (i as i64 + n).clamp(0, self.data.frames.len() as i64 - 1) as usize;
         if let Some(f) = self.data.frames.get(j) {
             self.seek(self.data.secs(f.timestamp));
@@ -219,12 +209,7 @@ impl PlaybackBackend {
     /// The next (or previous, `forward = false`) flag after the cursor, if any; jumps there.
     pub fn jump_flag(&mut self, forward: bool) -> Option<usize> {
         let eps = 1e-6;
-        let times: Vec<f64> = self
-            .data
-            .flags
-            .iter()
-            .map(|f| self.data.secs(f.timestamp))
-            .collect();
+        let times: Vec<f64> = self.data.flags.iter().map(|f| self.data.secs(f.timestamp)).collect();
         let i = if forward {
             times.iter().position(|&t| t > self.cursor_s + eps)
         } else {
@@ -242,10 +227,7 @@ impl PlaybackBackend {
     /// Adds a bookmark at the cursor (saved with [`PlaybackBackend::save_bookmarks`]).
     pub fn add_bookmark(&mut self, note: &str) {
         let t = Timestamp::from_ns(self.data.start.as_ns() + (self.cursor_s * 1e9).round() as u64);
-        self.pending.push(Bookmark {
-            timestamp: t,
-            note: note.to_string(),
-        });
+        self.pending.push(Bookmark { timestamp: t, note: note.to_string() });
     }
 
     /// Writes the pending bookmarks into the file ([`crate::session::bookmarks`]) and reloads.
@@ -303,13 +285,7 @@ impl PlaybackBackend {
         self.generation += 1;
         if let Some(f) = pos.and_then(|p| self.data.frames.get(p)) {
             let perception = self.data.perception_at(self.cursor_s);
-            self.scene = scene::frame_scene(
-                f,
-                perception,
-                &self.crop(),
-                self.params.max_depth_m,
-                self.generation,
-            );
+            self.scene = scene::frame_scene(f, perception, &self.crop(), self.params.max_depth_m, self.generation);
         }
     }
 
@@ -317,11 +293,7 @@ impl PlaybackBackend {
         let dt = self.last_time.map_or(0.0, |t| (now - t).max(0.0));
         self.last_time = Some(now);
         let mut s = self.cursor_s + dt * self.speed;
-        let end = if self.loop_on {
-            self.loop_b_s
-        } else {
-            self.data.duration_secs()
-        };
+        let end = if self.loop_on { self.loop_b_s } else { self.data.duration_secs() };
         if s >= end {
             if self.loop_on {
                 s = self.loop_a_s;
@@ -334,9 +306,7 @@ impl PlaybackBackend {
     }
 
     fn export_frame_dialog(&mut self) {
-        let Some(f) = self.frame_position().and_then(|p| self.data.frames.get(p)) else {
-            return;
-        };
+        let Some(f) = self.frame_position().and_then(|p| self.data.frames.get(p)) else { return };
         let file = rfd::FileDialog::new()
             .add_filter("Point cloud", &["pcd", "ply"])
             .set_file_name(format!("frame_{}.pcd", f.frame_index))
@@ -350,20 +320,10 @@ impl PlaybackBackend {
     }
 
     fn export_csv_dialog(&mut self) {
-        let Some(dir) = rfd::FileDialog::new().pick_folder() else {
-            return;
-        };
-        let (a, b) = if self.loop_on {
-            (self.loop_a_s, self.loop_b_s)
-        } else {
-            (0.0, self.data.duration_secs())
-        };
+        let Some(dir) = rfd::FileDialog::new().pick_folder() else { return };
+        let (a, b) = if self.loop_on { (self.loop_a_s, self.loop_b_s) } else { (0.0, self.data.duration_secs()) };
         let t = |s: f64| Timestamp::from_ns(self.data.start.as_ns() + (s * 1e9).round() as u64);
-        let stem = self
-            .data
-            .path
-            .file_stem()
-            .map_or("session".to_string(), |s| s.to_string_lossy().into_owned());
+        let stem = self.data.path.file_stem().map_or("session".to_string(), |s| s.to_string_lossy().into_owned());
         self.message = match dorsal_drivers::recording::SessionReader::open(&self.data.path)
             .map_err(anyhow::Error::from)
             .and_then(|r| crate::session::export::export_csv(&r, t(a), t(b), &dir, &stem))
@@ -391,8 +351,7 @@ impl Backend for PlaybackBackend {
             self.job = None;
             match r {
                 Ok(r) => {
-                    self.message =
-                        format!("re-run: {} of {} frames differ", r.differences, r.frames);
+                    self.message = format!("re-run: {} of {} frames differ", r.differences, r.frames);
                     self.report = Some(r);
                 }
                 Err(e) => self.message = e,
@@ -403,11 +362,7 @@ impl Backend for PlaybackBackend {
             self.advance(now);
             return Repaint::After(PLAY_REPAINT);
         }
-        if self.job.is_some() {
-            Repaint::After(PLAY_REPAINT * 6)
-        } else {
-            Repaint::OnInput
-        }
+        if self.job.is_some() { Repaint::After(PLAY_REPAINT * 6) } else { Repaint::OnInput }
     }
 
     fn scene(&self) -> &ViewportScene {
@@ -415,9 +370,7 @@ impl Backend for PlaybackBackend {
     }
 
     fn depth_image(&self) -> Option<DepthImageRef<'_>> {
-        let f = self
-            .frame_position()
-            .and_then(|p| self.data.frames.get(p))?;
+        let f = self.frame_position().and_then(|p| self.data.frames.get(p))?;
         Some(DepthImageRef {
             width_px: f.intrinsics.width_px as usize,
             height_px: f.intrinsics.height_px as usize,
@@ -427,13 +380,7 @@ impl Backend for PlaybackBackend {
     }
 
     fn panels(&self) -> Vec<PanelId> {
-        vec![
-            PanelId::Source,
-            PanelId::Perception,
-            PanelId::Decision,
-            PanelId::Hand,
-            PanelId::Experiment,
-        ]
+        vec![PanelId::Source, PanelId::Perception, PanelId::Decision, PanelId::Hand, PanelId::Experiment]
     }
 
     fn panel_ui(&mut self, ui: &mut egui::Ui, panel: PanelId) {
@@ -460,16 +407,8 @@ impl Backend for PlaybackBackend {
     }
 
     fn status(&self) -> String {
-        let frame = self
-            .frame_position()
-            .and_then(|p| self.data.frames.get(p))
-            .map(|f| f.frame_index);
-        let name = self
-            .data
-            .path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let frame = self.frame_position().and_then(|p| self.data.frames.get(p)).map(|f| f.frame_index);
+        let name = self.data.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let mut s = format!(
             "{name}: {:.3} / {:.3} s, frame {}",
             self.cursor_s,

@@ -22,11 +22,7 @@ pub struct WhatIfJob {
 impl WhatIfJob {
     /// Starts re-running `path` with `params` (the whole perception parameters, recorded seed
     /// included); `ctx` is asked to repaint as frames finish.
-    pub fn start(
-        path: PathBuf,
-        params: &PerceptionParams,
-        ctx: egui::Context,
-    ) -> Result<Self, String> {
+    pub fn start(path: PathBuf, params: &PerceptionParams, ctx: egui::Context) -> Result<Self, String> {
         let over = serde_json::to_value(params).map_err(|e| e.to_string())?;
         let done = Arc::new(AtomicUsize::new(0));
         let total = Arc::new(AtomicUsize::new(0));
@@ -36,35 +32,25 @@ impl WhatIfJob {
         std::thread::Builder::new()
             .name("dorsal-whatif".into())
             .spawn(move || {
-                let result = SessionReader::open(&path)
-                    .map_err(|e| e.to_string())
-                    .and_then(|r| {
-                        replay_with_progress(&r, &ReplayParams::Override(over), |i, n| {
-                            d.store(i, Ordering::Relaxed);
-                            t.store(n, Ordering::Relaxed);
-                            ctx.request_repaint();
-                            !c.load(Ordering::Relaxed)
-                        })
-                        .map_err(|e| format!("{e:#}"))
-                    });
+                let result = SessionReader::open(&path).map_err(|e| e.to_string()).and_then(|r| {
+                    replay_with_progress(&r, &ReplayParams::Override(over), |i, n| {
+                        d.store(i, Ordering::Relaxed);
+                        t.store(n, Ordering::Relaxed);
+                        ctx.request_repaint();
+                        !c.load(Ordering::Relaxed)
+                    })
+                    .map_err(|e| format!("{e:#}"))
+                });
                 let _ = tx.send(result);
                 ctx.request_repaint();
             })
             .map_err(|e| format!("cannot start the what-if thread: {e}"))?;
-        Ok(Self {
-            done,
-            total,
-            cancel,
-            rx,
-        })
+        Ok(Self { done, total, cancel, rx })
     }
 
     /// Frames done and to do.
     pub fn progress(&self) -> (usize, usize) {
-        (
-            self.done.load(Ordering::Relaxed),
-            self.total.load(Ordering::Relaxed),
-        )
+        (self.done.load(Ordering::Relaxed), self.total.load(Ordering::Relaxed))
     }
 
     /// Asks the worker to stop after the current frame.
@@ -83,9 +69,7 @@ impl WhatIfJob {
 
     /// Waits for the result (tests).
     pub fn wait(self) -> Result<ReplayReport, String> {
-        self.rx
-            .recv()
-            .map_err(|_| "the what-if thread stopped".to_string())?
+        self.rx.recv().map_err(|_| "the what-if thread stopped".to_string())?
     }
 }
 

@@ -50,12 +50,7 @@ pub struct RunnerState {
 
 /// The runner panel (see the module docs). Returns true when the timer stopped in this frame
 /// (the beep moment).
-pub fn runner_panel(
-    ui: &mut egui::Ui,
-    session: &mut TrialSession,
-    events: &mut dyn TrialEvents,
-    state: &mut RunnerState,
-) -> bool {
+pub fn runner_panel(ui: &mut egui::Ui, session: &mut TrialSession, events: &mut dyn TrialEvents, state: &mut RunnerState) -> bool {
     let now = events.now();
     let keys_free = !ui.ctx().egui_wants_keyboard_input();
     let (mut start, mut redo, mut abort, mut fail) = ui.input(|i| {
@@ -98,25 +93,12 @@ pub fn runner_panel(
     ui.label(large(format!("Subject {}", session.subject())));
     match session.current() {
         Some(p) => {
-            ui.label(large(format!(
-                "Phase {}  Block {}  Trial {}",
-                p.phase, p.block, p.trial
-            )));
-            let scene = p
-                .scene_letter
-                .as_deref()
-                .map(|l| format!(" (scene {l}{})", p.place))
-                .unwrap_or_default();
+            ui.label(large(format!("Phase {}  Block {}  Trial {}", p.phase, p.block, p.trial)));
+            let scene = p.scene_letter.as_deref().map(|l| format!(" (scene {l}{})", p.place)).unwrap_or_default();
             ui.label(large(format!("Target {}{scene}", p.object)));
             let side = dorsal_drivers::sim::table1::table1_entry(p.object.number())
                 .ok()
-                .and_then(|e| {
-                    if p.phase == 1 {
-                        e.phase1.map(|x| x.approach)
-                    } else {
-                        Some(e.phase2.approach)
-                    }
-                })
+                .and_then(|e| if p.phase == 1 { e.phase1.map(|x| x.approach) } else { Some(e.phase2.approach) })
                 .map_or_else(|| "-".to_string(), |a| format!("{a:?}").to_lowercase());
             ui.label(large(format!("Approach: {side}")));
             ui.label(large(format!("Grasp: {}", p.expected_grasp.name())));
@@ -134,24 +116,16 @@ pub fn runner_panel(
         ),
         SessionState::Finished => "Finished".to_string(),
     };
-    let flash = state
-        .stopped_at
-        .is_some_and(|t| now.secs_since(t) < FLASH_SECS);
+    let flash = state.stopped_at.is_some_and(|t| now.secs_since(t) < FLASH_SECS);
     let text = egui::RichText::new(status).size(LARGE_TEXT_PT);
-    ui.label(if flash {
-        text.background_color(egui::Color32::YELLOW)
-            .color(egui::Color32::BLACK)
-    } else {
-        text
-    });
+    ui.label(if flash { text.background_color(egui::Color32::YELLOW).color(egui::Color32::BLACK) } else { text });
     if let Some(last) = session.rows().last() {
         let r = &last.record;
         ui.label(format!(
             "Last: object {} TAT {:.2} s, takeover {}, grasp at takeover {}, {}",
             r.object,
             r.tat_s,
-            r.takeover_s
-                .map_or("-".to_string(), |t| format!("{t:.2} s")),
+            r.takeover_s.map_or("-".to_string(), |t| format!("{t:.2} s")),
             r.grasp_at_takeover.map_or("-", GraspType::name),
             if r.success { "success" } else { "failed" }
         ));
@@ -168,31 +142,18 @@ pub fn results_panel(ui: &mut egui::Ui, session: &TrialSession) {
     let boxes: Vec<BoxElem> = blocks
         .iter()
         .filter_map(|&b| {
-            let v: Vec<f64> = records
-                .iter()
-                .filter(|r| r.block == b && r.success)
-                .map(|r| r.tat_s)
-                .collect();
+            let v: Vec<f64> = records.iter().filter(|r| r.block == b && r.success).map(|r| r.tat_s).collect();
             let s = box_stats(&v)?;
             Some(
-                BoxElem::new(
-                    f64::from(b),
-                    BoxSpread::new(s.whisker_low, s.q1, s.median, s.q3, s.whisker_high),
-                )
-                .name(format!("Block {b}")),
+                BoxElem::new(f64::from(b), BoxSpread::new(s.whisker_low, s.q1, s.median, s.q3, s.whisker_high))
+                    .name(format!("Block {b}")),
             )
         })
         .collect();
-    ui.label(format!(
-        "{} trials recorded, {} in the analysis",
-        session.rows().len(),
-        records.len()
-    ));
+    ui.label(format!("{} trials recorded, {} in the analysis", session.rows().len(), records.len()));
     Plot::new("trial_results")
         .x_axis_label("Block")
         .y_axis_label("TAT (s)")
         .height(240.0)
-        .show(ui, |plot| {
-            plot.box_plot(BoxPlot::new("TAT per block", boxes))
-        });
+        .show(ui, |plot| plot.box_plot(BoxPlot::new("TAT per block", boxes)));
 }

@@ -127,8 +127,7 @@ impl OrbitCamera {
         if !delta_px.is_finite() {
             return;
         }
-        self.yaw_rad =
-            (self.yaw_rad - delta_px.x * params.orbit_rad_per_px).rem_euclid(std::f32::consts::TAU);
+        self.yaw_rad = (self.yaw_rad - delta_px.x * params.orbit_rad_per_px).rem_euclid(std::f32::consts::TAU);
         self.pitch_rad = (self.pitch_rad + delta_px.y * params.orbit_rad_per_px)
             .clamp(-params.pitch_limit_rad, params.pitch_limit_rad);
     }
@@ -139,8 +138,7 @@ impl OrbitCamera {
         if !(delta_px.is_finite() && viewport_height_px > 0.0) {
             return;
         }
-        let metres_per_px =
-            2.0 * self.distance_m * (params.fov_y_rad * 0.5).tan() / viewport_height_px;
+        let metres_per_px = 2.0 * self.distance_m * (params.fov_y_rad * 0.5).tan() / viewport_height_px;
         let forward = -self.back();
         let right = forward.cross(Vec3::Z).normalize_or_zero();
         let up = right.cross(forward);
@@ -152,8 +150,8 @@ impl OrbitCamera {
         if !scroll_px.is_finite() {
             return;
         }
-        self.distance_m = (self.distance_m * (-scroll_px * params.zoom_per_px).exp())
-            .clamp(params.min_distance_m, params.max_distance_m);
+        self.distance_m =
+            (self.distance_m * (-scroll_px * params.zoom_per_px).exp()).clamp(params.min_distance_m, params.max_distance_m);
     }
 
     /// Looks at `point_m`, keeping the direction and distance. Non-finite points are ignored.
@@ -179,37 +177,16 @@ impl OrbitCamera {
         let eye_m = self.eye();
         let view = glam::camera::rh::view::look_at_mat4(eye_m, self.target_m, Vec3::Z);
         let proj = perspective(params.fov_y_rad, aspect, params.near_m, params.far_m);
-        RenderView {
-            view,
-            proj,
-            eye_m,
-            image_rect: None,
-        }
+        RenderView { view, proj, eye_m, image_rect: None }
     }
 }
 
 /// A perspective matrix with its inputs made safe (glam asserts on degenerate values).
 fn perspective(fov_y_rad: f32, aspect: f32, near_m: f32, far_m: f32) -> Mat4 {
-    let fov = if fov_y_rad.is_finite() {
-        fov_y_rad.clamp(1e-3, std::f32::consts::PI - 1e-3)
-    } else {
-        1.0
-    };
-    let aspect = if aspect.is_finite() && aspect > 0.0 {
-        aspect
-    } else {
-        1.0
-    };
-    let near = if near_m.is_finite() && near_m > 0.0 {
-        near_m
-    } else {
-        1e-3
-    };
-    let far = if far_m.is_finite() && far_m > near {
-        far_m
-    } else {
-        near * 1e4
-    };
+    let fov = if fov_y_rad.is_finite() { fov_y_rad.clamp(1e-3, std::f32::consts::PI - 1e-3) } else { 1.0 };
+    let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
+    let near = if near_m.is_finite() && near_m > 0.0 { near_m } else { 1e-3 };
+    let far = if far_m.is_finite() && far_m > near { far_m } else { near * 1e4 };
     glam::camera::rh::proj::directx::perspective(fov, aspect, near, far)
 }
 
@@ -279,13 +256,7 @@ impl RenderView {
     /// to `to_px` in a viewport of `size`: both cursor rays meet the plane through the anchor
     /// facing the eye, and the translation is the difference of the two hits. `None` when a ray
     /// misses the plane (parallel, or the anchor is behind the eye).
-    pub fn drag_in_plane(
-        &self,
-        from_px: Vec2,
-        to_px: Vec2,
-        size: Vec2,
-        anchor_m: Vec3,
-    ) -> Option<Vec3> {
+    pub fn drag_in_plane(&self, from_px: Vec2, to_px: Vec2, size: Vec2, anchor_m: Vec3) -> Option<Vec3> {
         let normal = (anchor_m - self.eye_m).normalize_or_zero();
         if normal == Vec3::ZERO || !anchor_m.is_finite() {
             return None;
@@ -338,11 +309,7 @@ pub fn camera_view(
     let right = (w - 0.5 - intrinsics.ppx_px) / intrinsics.fx_px * near;
     let top = (intrinsics.ppy_px + 0.5) / intrinsics.fy_px * near;
     let bottom = -(h - 0.5 - intrinsics.ppy_px) / intrinsics.fy_px * near;
-    let aspect = if aspect.is_finite() && aspect > 0.0 {
-        aspect
-    } else {
-        w / h
-    };
+    let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { w / h };
     let (img_w, img_h) = (right - left, top - bottom);
     let (mut l, mut r, mut b, mut t) = (left, right, bottom, top);
     if img_w / img_h < aspect {
@@ -362,12 +329,7 @@ pub fn camera_view(
         min: Vec2::new((left - l) / (r - l), (t - top) / (t - b)),
         max: Vec2::new((right - l) / (r - l), (t - bottom) / (t - b)),
     };
-    Some(RenderView {
-        view,
-        proj,
-        eye_m: world_from_camera.translation_m,
-        image_rect: Some(image_rect),
-    })
+    Some(RenderView { view, proj, eye_m: world_from_camera.translation_m, image_rect: Some(image_rect) })
 }
 
 #[cfg(test)]
@@ -382,30 +344,20 @@ mod tests {
     #[test]
     fn a_point_dragged_in_the_plane_facing_the_eye_follows_the_cursor() {
         let params = CameraParams::default();
-        let cam = OrbitCamera {
-            target_m: Vec3::new(0.1, 0.2, 0.3),
-            yaw_rad: 0.7,
-            pitch_rad: 0.4,
-            distance_m: 0.8,
-        };
+        let cam = OrbitCamera { target_m: Vec3::new(0.1, 0.2, 0.3), yaw_rad: 0.7, pitch_rad: 0.4, distance_m: 0.8 };
         let size = Vec2::new(640.0, 480.0);
         let view = cam.render_view(size.x / size.y, &params);
         let anchor = Vec3::new(0.15, 0.18, 0.32);
         let from = view.project(anchor, size).expect("in view").pos;
         let to = from + Vec2::new(37.0, -21.0);
-        let moved = view
-            .drag_in_plane(from, to, size, anchor)
-            .expect("a translation");
+        let moved = view.drag_in_plane(from, to, size, anchor).expect("a translation");
         let landed = view.project(anchor + moved, size).expect("still in view");
         assert!((landed.pos - to).length() < 0.05, "{landed:?} vs {to}");
         // The move stays in the plane facing the eye: no change of distance along the view.
         let normal = (anchor - view.eye_m).normalize();
         assert!(moved.dot(normal).abs() < 1e-5, "{moved}");
         // No drag, no move; an anchor behind the eye has no plane in front of it.
-        assert!(
-            view.drag_in_plane(from, from, size, anchor)
-                .is_some_and(|m| m.length() < 1e-6)
-        );
+        assert!(view.drag_in_plane(from, from, size, anchor).is_some_and(|m| m.length() < 1e-6));
         let behind = view.eye_m + (view.eye_m - anchor);
         assert_eq!(view.drag_in_plane(from, to, size, behind), None);
     }
@@ -413,12 +365,7 @@ mod tests {
     #[test]
     fn orbit_camera_projects_known_points() {
         let params = CameraParams::default();
-        let cam = OrbitCamera {
-            target_m: Vec3::ZERO,
-            yaw_rad: 0.0,
-            pitch_rad: 0.0,
-            distance_m: 1.0,
-        };
+        let cam = OrbitCamera { target_m: Vec3::ZERO, yaw_rad: 0.0, pitch_rad: 0.0, distance_m: 1.0 };
         assert!((cam.eye() - Vec3::X).length() < 1e-6);
         let size = Vec2::new(400.0, 300.0);
         let view = cam.render_view(size.x / size.y, &params);
@@ -452,12 +399,7 @@ mod tests {
     #[test]
     fn orbit_pan_zoom_behave() {
         let params = CameraParams::default();
-        let mut cam = OrbitCamera {
-            target_m: Vec3::ZERO,
-            yaw_rad: 0.0,
-            pitch_rad: 0.0,
-            distance_m: 1.0,
-        };
+        let mut cam = OrbitCamera { target_m: Vec3::ZERO, yaw_rad: 0.0, pitch_rad: 0.0, distance_m: 1.0 };
         cam.orbit(Vec2::new(0.0, 1e6), &params);
         assert!(close(cam.pitch_rad, params.pitch_limit_rad, 1e-6));
         cam.pitch_rad = 0.0;
@@ -465,26 +407,13 @@ mod tests {
         assert!(close(cam.distance_m, params.min_distance_m, 1e-6));
         cam.distance_m = 1.0;
         cam.zoom(100.0, &params);
-        assert!(close(
-            cam.distance_m,
-            (-100.0 * params.zoom_per_px).exp(),
-            1e-5
-        ));
+        assert!(close(cam.distance_m, (-100.0 * params.zoom_per_px).exp(), 1e-5));
         // Panning right by the viewport height at distance 1 moves the target by the visible
         // height, towards the left of the screen (world -y from +x).
-        let mut cam = OrbitCamera {
-            target_m: Vec3::ZERO,
-            yaw_rad: 0.0,
-            pitch_rad: 0.0,
-            distance_m: 1.0,
-        };
+        let mut cam = OrbitCamera { target_m: Vec3::ZERO, yaw_rad: 0.0, pitch_rad: 0.0, distance_m: 1.0 };
         cam.pan(Vec2::new(300.0, 0.0), 300.0, &params);
         let visible = 2.0 * (params.fov_y_rad * 0.5).tan();
-        assert!(
-            (cam.target_m - Vec3::new(0.0, -visible, 0.0)).length() < 1e-5,
-            "{:?}",
-            cam.target_m
-        );
+        assert!((cam.target_m - Vec3::new(0.0, -visible, 0.0)).length() < 1e-5, "{:?}", cam.target_m);
         cam.orbit(Vec2::new(f32::NAN, 0.0), &params);
         assert!(cam.yaw_rad.is_finite());
     }
@@ -498,33 +427,17 @@ mod tests {
         let world_from_camera = Isometry3::new(rot, Vec3::new(0.0, 0.0, 1.0));
         let size = Vec2::new(intr.width_px as f32, intr.height_px as f32);
         let view = camera_view(&world_from_camera, &intr, size.x / size.y, &params).unwrap();
-        for p_cam in [
-            Vec3::new(0.0, 0.0, 0.3),
-            Vec3::new(0.05, -0.02, 0.25),
-            Vec3::new(-0.1, 0.04, 0.5),
-        ] {
+        for p_cam in [Vec3::new(0.0, 0.0, 0.3), Vec3::new(0.05, -0.02, 0.25), Vec3::new(-0.1, 0.04, 0.5)] {
             let (u, v) = intr.project(p_cam).unwrap();
-            let s = view
-                .project(world_from_camera.transform_point(p_cam), size)
-                .unwrap();
+            let s = view.project(world_from_camera.transform_point(p_cam), size).unwrap();
             // Screen position `u + 0.5` is pixel u's centre (pixel edges at -0.5 in the
             // librealsense convention; at 0 on the screen).
-            assert!(
-                close(s.pos.x, u + 0.5, 1e-2) && close(s.pos.y, v + 0.5, 1e-2),
-                "{p_cam} {s:?} {u} {v}"
-            );
+            assert!(close(s.pos.x, u + 0.5, 1e-2) && close(s.pos.y, v + 0.5, 1e-2), "{p_cam} {s:?} {u} {v}");
         }
         let rect = view.image_rect.unwrap();
         assert!(rect.min.length() < 1e-5 && (rect.max - Vec2::ONE).length() < 1e-5);
         // A square viewport letterboxes the wide image top and bottom.
-        let square = camera_view(&world_from_camera, &intr, 1.0, &params)
-            .unwrap()
-            .image_rect
-            .unwrap();
-        assert!(
-            close(square.min.x, 0.0, 1e-5)
-                && square.min.y > 0.1
-                && close(square.min.y + square.max.y, 1.0, 1e-4)
-        );
+        let square = camera_view(&world_from_camera, &intr, 1.0, &params).unwrap().image_rect.unwrap();
+        assert!(close(square.min.x, 0.0, 1e-5) && square.min.y > 0.1 && close(square.min.y + square.max.y, 1.0, 1e-4));
     }
 }

@@ -43,11 +43,7 @@ pub fn turbo_like(t: f32) -> [u8; 4] {
 /// Depth colour of a value in `[near, far]` (same units for all three). A degenerate range
 /// (`far <= near`) maps everything to the middle of the map.
 pub fn depth_color(depth: f32, near: f32, far: f32) -> [u8; 4] {
-    if far > near {
-        turbo_like((depth - near) / (far - near))
-    } else {
-        turbo_like(0.5)
-    }
+    if far > near { turbo_like((depth - near) / (far - near)) } else { turbo_like(0.5) }
 }
 
 /// Saturation of the segment palette (own choice: vivid but not neon on a dark background).
@@ -87,25 +83,11 @@ fn hsv_to_rgb(h: f32, s: f32, v: f32) -> [u8; 3] {
 /// Colours points by their depth along `direction` from `origin` (metres), mapping
 /// `[near_m, far_m]` onto the depth map. A zero or non-finite direction colours everything
 /// with the middle of the map.
-pub fn color_by_depth(
-    points: &mut [ScenePoint],
-    origin_m: Vec3,
-    direction: Vec3,
-    near_m: f32,
-    far_m: f32,
-) {
+pub fn color_by_depth(points: &mut [ScenePoint], origin_m: Vec3, direction: Vec3, near_m: f32, far_m: f32) {
     let dir = direction.normalize_or_zero();
     for p in points {
-        let depth = if dir == Vec3::ZERO {
-            f32::NAN
-        } else {
-            (p.position() - origin_m).dot(dir)
-        };
-        p.color = if depth.is_nan() {
-            turbo_like(0.5)
-        } else {
-            depth_color(depth, near_m, far_m)
-        };
+        let depth = if dir == Vec3::ZERO { f32::NAN } else { (p.position() - origin_m).dot(dir) };
+        p.color = if depth.is_nan() { turbo_like(0.5) } else { depth_color(depth, near_m, far_m) };
     }
 }
 
@@ -157,14 +139,8 @@ mod tests {
     #[test]
     fn colour_by_depth_uses_the_direction() {
         let mut pts = vec![
-            ScenePoint {
-                position_m: [0.0, 0.0, 0.1],
-                color: [0; 4],
-            },
-            ScenePoint {
-                position_m: [0.0, 0.0, 0.3],
-                color: [0; 4],
-            },
+            ScenePoint { position_m: [0.0, 0.0, 0.1], color: [0; 4] },
+            ScenePoint { position_m: [0.0, 0.0, 0.3], color: [0; 4] },
         ];
         color_by_depth(&mut pts, Vec3::ZERO, Vec3::Z, 0.1, 0.3);
         assert_eq!(pts[0].color, turbo_like(0.0));

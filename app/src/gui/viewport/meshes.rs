@@ -46,11 +46,7 @@ pub struct TriangleMesh {
 impl TriangleMesh {
     fn push(&mut self, p: Vec3, n: Vec3, color: [u8; 4]) -> u32 {
         let index = self.vertices.len() as u32;
-        self.vertices.push(MeshVertex {
-            position_m: p.to_array(),
-            normal: n.to_array(),
-            color,
-        });
+        self.vertices.push(MeshVertex { position_m: p.to_array(), normal: n.to_array(), color });
         index
     }
 
@@ -97,9 +93,7 @@ impl Default for MeshParams {
 /// (Gram-Schmidt on the first two; world axes stand in for degenerate input).
 fn orthonormal_axes(axes: [Vec3; 3]) -> [Vec3; 3] {
     let a0 = axes[0].try_normalize().unwrap_or(Vec3::X);
-    let a1 = (axes[1] - a0 * axes[1].dot(a0))
-        .try_normalize()
-        .unwrap_or_else(|| a0.any_orthonormal_vector());
+    let a1 = (axes[1] - a0 * axes[1].dot(a0)).try_normalize().unwrap_or_else(|| a0.any_orthonormal_vector());
     let a2 = a0.cross(a1);
     // Keep the caller's third direction if it was given the other way round.
     let a2 = if axes[2].dot(a2) < 0.0 { -a2 } else { a2 };
@@ -114,10 +108,7 @@ pub fn box_mesh(center_m: Vec3, axes: [Vec3; 3], dims_m: Vec3, color: [u8; 4]) -
     for k in 0..3 {
         for sign in [1.0f32, -1.0] {
             let n = ax[k] * sign;
-            let (u, v) = (
-                ax[(k + 1) % 3] * half[(k + 1) % 3],
-                ax[(k + 2) % 3] * half[(k + 2) % 3],
-            );
+            let (u, v) = (ax[(k + 1) % 3] * half[(k + 1) % 3], ax[(k + 2) % 3] * half[(k + 2) % 3]);
             let c = center_m + n * half[k];
             let i0 = mesh.push(c - u - v, n, color);
             let i1 = mesh.push(c + u - v, n, color);
@@ -168,8 +159,7 @@ pub fn cylinder_mesh(
             mesh.push(end + dir(i) * r, normal, color);
         }
         for i in 0..n {
-            mesh.indices
-                .extend([centre, first + i, first + (i + 1) % n]);
+            mesh.indices.extend([centre, first + i, first + (i + 1) % n]);
         }
     }
     mesh
@@ -177,13 +167,7 @@ pub fn cylinder_mesh(
 
 /// A UV sphere: `(rings + 1) * (segments + 1)` vertices, `6 * rings * segments` indices
 /// (the pole triangles are degenerate, which costs nothing visible).
-pub fn sphere_mesh(
-    center_m: Vec3,
-    radius_m: f32,
-    rings: u32,
-    segments: u32,
-    color: [u8; 4],
-) -> TriangleMesh {
+pub fn sphere_mesh(center_m: Vec3, radius_m: f32, rings: u32, segments: u32, color: [u8; 4]) -> TriangleMesh {
     let (rings, segments) = (rings.max(2), segments.max(3));
     let r = radius_m.abs();
     let mut mesh = TriangleMesh::default();
@@ -209,10 +193,7 @@ pub fn sphere_mesh(
 
 /// A planar quad: 4 vertices, 6 indices, the normal from its diagonals (`+z` if degenerate).
 pub fn quad_mesh(corners_m: [Vec3; 4], color: [u8; 4]) -> TriangleMesh {
-    let n = (corners_m[2] - corners_m[0])
-        .cross(corners_m[3] - corners_m[1])
-        .try_normalize()
-        .unwrap_or(Vec3::Z);
+    let n = (corners_m[2] - corners_m[0]).cross(corners_m[3] - corners_m[1]).try_normalize().unwrap_or(Vec3::Z);
     let mut mesh = TriangleMesh::default();
     for c in corners_m {
         mesh.push(c, n, color);
@@ -222,25 +203,11 @@ pub fn quad_mesh(corners_m: [Vec3; 4], color: [u8; 4]) -> TriangleMesh {
 }
 
 fn segment(out: &mut Vec<LineVertex>, a: Vec3, b: Vec3, color: [u8; 4]) {
-    out.push(LineVertex {
-        position_m: a.to_array(),
-        color,
-    });
-    out.push(LineVertex {
-        position_m: b.to_array(),
-        color,
-    });
+    out.push(LineVertex { position_m: a.to_array(), color });
+    out.push(LineVertex { position_m: b.to_array(), color });
 }
 
-fn circle(
-    out: &mut Vec<LineVertex>,
-    centre: Vec3,
-    u: Vec3,
-    v: Vec3,
-    r: f32,
-    n: u32,
-    color: [u8; 4],
-) {
+fn circle(out: &mut Vec<LineVertex>, centre: Vec3, u: Vec3, v: Vec3, r: f32, n: u32, color: [u8; 4]) {
     let at = |i: u32| {
         let t = i as f32 / n as f32 * std::f32::consts::TAU;
         centre + (u * t.cos() + v * t.sin()) * r
@@ -295,12 +262,7 @@ pub fn cylinder_edges(
 }
 
 /// A wireframe sphere: three orthogonal great circles of `segments` each.
-pub fn sphere_edges(
-    center_m: Vec3,
-    radius_m: f32,
-    segments: u32,
-    color: [u8; 4],
-) -> Vec<LineVertex> {
+pub fn sphere_edges(center_m: Vec3, radius_m: f32, segments: u32, color: [u8; 4]) -> Vec<LineVertex> {
     let n = segments.max(3);
     let r = radius_m.abs();
     let mut out = Vec::new();
@@ -322,31 +284,13 @@ pub fn quad_edges(corners_m: [Vec3; 4], color: [u8; 4]) -> Vec<LineVertex> {
 /// The filled mesh of a shape (its wireframe flag is not looked at).
 pub fn shape_triangles(shape: &SceneShape, params: &MeshParams) -> TriangleMesh {
     match shape.kind {
-        ShapeKind::Box {
-            center_m,
-            axes,
-            dims_m,
-        } => box_mesh(center_m, axes, dims_m, shape.color),
-        ShapeKind::Cylinder {
-            center_m,
-            axis,
-            radius_m,
-            length_m,
-        } => cylinder_mesh(
-            center_m,
-            axis,
-            radius_m,
-            length_m,
-            params.cylinder_segments,
-            shape.color,
-        ),
-        ShapeKind::Sphere { center_m, radius_m } => sphere_mesh(
-            center_m,
-            radius_m,
-            params.sphere_rings,
-            params.sphere_segments,
-            shape.color,
-        ),
+        ShapeKind::Box { center_m, axes, dims_m } => box_mesh(center_m, axes, dims_m, shape.color),
+        ShapeKind::Cylinder { center_m, axis, radius_m, length_m } => {
+            cylinder_mesh(center_m, axis, radius_m, length_m, params.cylinder_segments, shape.color)
+        }
+        ShapeKind::Sphere { center_m, radius_m } => {
+            sphere_mesh(center_m, radius_m, params.sphere_rings, params.sphere_segments, shape.color)
+        }
         ShapeKind::Quad { corners_m } => quad_mesh(corners_m, shape.color),
     }
 }
@@ -354,17 +298,8 @@ pub fn shape_triangles(shape: &SceneShape, params: &MeshParams) -> TriangleMesh 
 /// The wireframe of a shape (its wireframe flag is not looked at).
 pub fn shape_lines(shape: &SceneShape, params: &MeshParams) -> Vec<LineVertex> {
     match shape.kind {
-        ShapeKind::Box {
-            center_m,
-            axes,
-            dims_m,
-        } => box_edges(center_m, axes, dims_m, shape.color),
-        ShapeKind::Cylinder {
-            center_m,
-            axis,
-            radius_m,
-            length_m,
-        } => cylinder_edges(
+        ShapeKind::Box { center_m, axes, dims_m } => box_edges(center_m, axes, dims_m, shape.color),
+        ShapeKind::Cylinder { center_m, axis, radius_m, length_m } => cylinder_edges(
             center_m,
             axis,
             radius_m,
@@ -383,17 +318,10 @@ pub fn shape_lines(shape: &SceneShape, params: &MeshParams) -> Vec<LineVertex> {
 /// Whether a shape's vertices are all finite (non-finite shapes are skipped by the viewport).
 pub fn shape_is_finite(shape: &SceneShape) -> bool {
     match shape.kind {
-        ShapeKind::Box {
-            center_m,
-            axes,
-            dims_m,
-        } => center_m.is_finite() && dims_m.is_finite() && axes.iter().all(|a| a.is_finite()),
-        ShapeKind::Cylinder {
-            center_m,
-            axis,
-            radius_m,
-            length_m,
-        } => {
+        ShapeKind::Box { center_m, axes, dims_m } => {
+            center_m.is_finite() && dims_m.is_finite() && axes.iter().all(|a| a.is_finite())
+        }
+        ShapeKind::Cylinder { center_m, axis, radius_m, length_m } => {
             center_m.is_finite() && axis.is_finite() && radius_m.is_finite() && length_m.is_finite()
         }
         ShapeKind::Sphere { center_m, radius_m } => center_m.is_finite() && radius_m.is_finite(),
@@ -484,9 +412,7 @@ pub fn hand_model(
     let p = params;
     let aperture_m = aperture_mm.clamp(0.0, grasp.max_aperture_mm()) * 1e-3;
     let wrist = p.wrist_range.clamp(wrist_rad);
-    let socket_from_hand = Isometry3::from_rotation(Quat::from_rotation_z(
-        wrist - p.wrist_range.pronation_max_rad,
-    ));
+    let socket_from_hand = Isometry3::from_rotation(Quat::from_rotation_z(wrist - p.wrist_range.pronation_max_rad));
     let world_from_hand = *world_from_socket * socket_from_hand;
     let hand_box = |centre: Vec3, dims: Vec3, color: [u8; 4]| SceneShape {
         kind: ShapeKind::Box {
@@ -499,11 +425,7 @@ pub fn hand_model(
     };
     let mut shapes = vec![SceneShape {
         kind: ShapeKind::Cylinder {
-            center_m: world_from_socket.transform_point(Vec3::new(
-                0.0,
-                0.0,
-                -p.forearm_length_m * 0.5,
-            )),
+            center_m: world_from_socket.transform_point(Vec3::new(0.0, 0.0, -p.forearm_length_m * 0.5)),
             axis: world_from_socket.transform_vector(Vec3::Z),
             radius_m: p.forearm_radius_m,
             length_m: p.forearm_length_m,
@@ -528,11 +450,7 @@ pub fn hand_model(
             ));
             let thumb_y = p.finger_thickness_m * 0.5 + aperture_m + p.thumb_width_m * 0.5;
             let thumb_z = p.palm_length_m + p.finger_length_m - p.thumb_length_m * 0.5;
-            shapes.push(hand_box(
-                Vec3::new(0.0, thumb_y, thumb_z),
-                thumb_dims,
-                p.thumb_color,
-            ));
+            shapes.push(hand_box(Vec3::new(0.0, thumb_y, thumb_z), thumb_dims, p.thumb_color));
         }
         GraspType::Lateral => {
             // Fingers curled under the front of the palm (lying across x); the thumb beside the
@@ -541,20 +459,12 @@ pub fn hand_model(
             let finger_z = p.palm_length_m - p.finger_thickness_m * 0.5;
             shapes.push(hand_box(
                 Vec3::new(0.0, finger_y, finger_z),
-                Vec3::new(
-                    p.finger_width_m,
-                    p.finger_thickness_m,
-                    p.finger_thickness_m * 2.0,
-                ),
+                Vec3::new(p.finger_width_m, p.finger_thickness_m, p.finger_thickness_m * 2.0),
                 p.hand_color,
             ));
             let thumb_x = p.finger_width_m * 0.5 + aperture_m + p.thumb_width_m * 0.5;
             let thumb_z = p.palm_length_m - p.thumb_length_m * 0.5 + p.finger_thickness_m;
-            shapes.push(hand_box(
-                Vec3::new(thumb_x, finger_y, thumb_z),
-                thumb_dims,
-                p.thumb_color,
-            ));
+            shapes.push(hand_box(Vec3::new(thumb_x, finger_y, thumb_z), thumb_dims, p.thumb_color));
         }
     }
     shapes
@@ -571,11 +481,7 @@ mod tests {
             let n = Vec3::from_array(v.normal).length();
             assert!((n - 1.0).abs() < 1e-5, "normal length {n}");
         }
-        assert!(
-            mesh.indices
-                .iter()
-                .all(|&i| (i as usize) < mesh.vertices.len())
-        );
+        assert!(mesh.indices.iter().all(|&i| (i as usize) < mesh.vertices.len()));
         assert_eq!(mesh.indices.len() % 3, 0);
     }
 
@@ -585,11 +491,7 @@ mod tests {
         let m = box_mesh(Vec3::ONE, axes, Vec3::new(2.0, 4.0, 6.0), WHITE);
         assert_eq!((m.vertices.len(), m.indices.len()), (24, 36));
         assert_unit_normals(&m);
-        let max_x = m
-            .vertices
-            .iter()
-            .map(|v| v.position_m[0])
-            .fold(f32::MIN, f32::max);
+        let max_x = m.vertices.iter().map(|v| v.position_m[0]).fold(f32::MIN, f32::max);
         assert!((max_x - 2.0).abs() < 0.5, "{max_x}");
         // Each face's normal points away from the centre.
         for v in &m.vertices {
@@ -652,51 +554,20 @@ mod tests {
         let params = HandModelParams::default();
         let range = params.wrist_range;
         let socket = Isometry3::IDENTITY;
-        let closed = hand_model(
-            &socket,
-            range.pronation_max_rad,
-            0.0,
-            GraspType::Palmar,
-            &params,
-        );
-        let open = hand_model(
-            &socket,
-            range.pronation_max_rad,
-            80.0,
-            GraspType::Palmar,
-            &params,
-        );
+        let closed = hand_model(&socket, range.pronation_max_rad, 0.0, GraspType::Palmar, &params);
+        let open = hand_model(&socket, range.pronation_max_rad, 80.0, GraspType::Palmar, &params);
         assert_eq!(closed.len(), 4);
         // Palmar: the thumb moves down (+y) by the aperture.
         let d = thumb_centre(&open) - thumb_centre(&closed);
         assert!((d - Vec3::new(0.0, 0.080, 0.0)).length() < 1e-5, "{d}");
         // Clamped to the grasp's largest aperture.
-        let wide = hand_model(
-            &socket,
-            range.pronation_max_rad,
-            500.0,
-            GraspType::Lateral,
-            &params,
-        );
-        let shut = hand_model(
-            &socket,
-            range.pronation_max_rad,
-            0.0,
-            GraspType::Lateral,
-            &params,
-        );
+        let wide = hand_model(&socket, range.pronation_max_rad, 500.0, GraspType::Lateral, &params);
+        let shut = hand_model(&socket, range.pronation_max_rad, 0.0, GraspType::Lateral, &params);
         let d = thumb_centre(&wide) - thumb_centre(&shut);
-        assert!(
-            (d.x - GraspType::Lateral.max_aperture_mm() * 1e-3).abs() < 1e-5,
-            "{d}"
-        );
+        assert!((d.x - GraspType::Lateral.max_aperture_mm() * 1e-3).abs() < 1e-5, "{d}");
         // At neutral the hand is turned a quarter: the thumb is above the wrist axis (-y).
         let neutral = hand_model(&socket, 0.0, 50.0, GraspType::Lateral, &params);
-        assert!(
-            thumb_centre(&neutral).y < -0.04,
-            "{}",
-            thumb_centre(&neutral)
-        );
+        assert!(thumb_centre(&neutral).y < -0.04, "{}", thumb_centre(&neutral));
         assert!(hand_model(&socket, f32::NAN, 10.0, GraspType::Palmar, &params).is_empty());
     }
 }

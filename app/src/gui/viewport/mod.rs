@@ -33,16 +33,13 @@ use serde::{Deserialize, Serialize};
 
 pub use camera::{CameraParams, OrbitCamera, RenderView, ViewMode};
 pub use depth_inset::depth_inset_ui;
-pub use picking::{MeasureTool, Measurement, Pick, PickGrid, PickParams};
+pub use picking::{Measurement, MeasureTool, Pick, PickGrid, PickParams};
 pub use scene::{
-    SceneCamera, SceneFrame, SceneLine, SceneMarker, ScenePoint, SceneShape, ShapeKind,
-    ViewportScene,
+    SceneCamera, SceneFrame, SceneLine, SceneMarker, ScenePoint, SceneShape, ShapeKind, ViewportScene,
 };
 
 use meshes::{MeshParams, TriangleMesh};
-use renderer::{
-    FrameRequest, OverlayUpload, PointsUpload, Uniforms, ViewportCallback, ViewportResources,
-};
+use renderer::{FrameRequest, OverlayUpload, PointsUpload, Uniforms, ViewportCallback, ViewportResources};
 
 /// What the user can change and the app persists.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -149,10 +146,7 @@ pub struct HandMove {
 
 impl HandMove {
     /// `world_from_hand` moved.
-    pub fn apply(
-        &self,
-        world_from_hand: &dorsal_core::geometry::Isometry3,
-    ) -> dorsal_core::geometry::Isometry3 {
+    pub fn apply(&self, world_from_hand: &dorsal_core::geometry::Isometry3) -> dorsal_core::geometry::Isometry3 {
         dorsal_core::geometry::Isometry3::new(
             (self.rotation * world_from_hand.rotation).normalize(),
             world_from_hand.translation_m + self.translation_m,
@@ -206,11 +200,7 @@ struct GridKey {
 impl Drop for Viewport {
     fn drop(&mut self) {
         if let Some(rs) = &self.render_state
-            && let Some(res) = rs
-                .renderer
-                .write()
-                .callback_resources
-                .get_mut::<ViewportResources>()
+            && let Some(res) = rs.renderer.write().callback_resources.get_mut::<ViewportResources>()
         {
             res.remove_target(self.target_id);
         }
@@ -234,10 +224,7 @@ impl Viewport {
             measure: MeasureTool::default(),
             render_state: render_state.cloned(),
             target_id: NEXT_TARGET_ID.fetch_add(1, Ordering::Relaxed),
-            points: Arc::new(PointsUpload {
-                generation: u64::MAX,
-                points: Vec::new(),
-            }),
+            points: Arc::new(PointsUpload { generation: u64::MAX, points: Vec::new() }),
             point_index: Vec::new(),
             overlay: Arc::new(OverlayUpload::default()),
             overlay_source: None,
@@ -263,10 +250,7 @@ impl Viewport {
     pub fn passes_rendered(&self) -> Option<u64> {
         let rs = self.render_state.as_ref()?;
         let renderer = rs.renderer.read();
-        renderer
-            .callback_resources
-            .get::<ViewportResources>()
-            .map(|r| r.passes_rendered)
+        renderer.callback_resources.get::<ViewportResources>().map(|r| r.passes_rendered)
     }
 
     /// The camera used for a viewport of `size` (any unit) in the current mode. Falls back to
@@ -276,12 +260,8 @@ impl Viewport {
         match self.state.view_mode {
             ViewMode::CameraView => {
                 if let Some(cam) = &scene.depth_camera
-                    && let Some(view) = camera::camera_view(
-                        &cam.world_from_camera,
-                        &cam.intrinsics,
-                        aspect,
-                        &self.params.camera,
-                    )
+                    && let Some(view) =
+                        camera::camera_view(&cam.world_from_camera, &cam.intrinsics, aspect, &self.params.camera)
                 {
                     return view;
                 }
@@ -325,11 +305,7 @@ impl Viewport {
                     }
                 });
             let measuring = self.measure.enabled;
-            if ui
-                .selectable_label(measuring, "Measure")
-                .on_hover_text("Click two points to measure")
-                .clicked()
-            {
+            if ui.selectable_label(measuring, "Measure").on_hover_text("Click two points to measure").clicked() {
                 self.measure.enabled = !measuring;
                 self.measure.clear();
             }
@@ -337,11 +313,7 @@ impl Viewport {
                 ui.label(format!("{:.1} mm", m.distance_mm()));
             }
             let (lo, hi) = self.params.point_size_range_px;
-            ui.add(
-                egui::Slider::new(&mut self.state.point_size_px, lo..=hi)
-                    .text("point px")
-                    .max_decimals(1),
-            );
+            ui.add(egui::Slider::new(&mut self.state.point_size_px, lo..=hi).text("point px").max_decimals(1));
             if ui.button("Reset view").clicked() {
                 self.reset_camera(scene);
             }
@@ -360,10 +332,7 @@ impl Viewport {
                 self.point_index.push(i as u32);
             }
         }
-        self.points = Arc::new(PointsUpload {
-            generation: scene.generation,
-            points,
-        });
+        self.points = Arc::new(PointsUpload { generation: scene.generation, points });
         self.grid = None;
     }
 
@@ -372,22 +341,12 @@ impl Viewport {
             return;
         }
         self.overlay_counter += 1;
-        self.overlay = Arc::new(build_overlay(
-            scene,
-            &self.params.mesh,
-            self.overlay_counter,
-        ));
+        self.overlay = Arc::new(build_overlay(scene, &self.params.mesh, self.overlay_counter));
         self.overlay_source = Some(scene.overlay_generation);
     }
 
     /// A ctrl + drag of the hand (see the module docs), or `None`.
-    fn hand_drag(
-        &self,
-        ui: &egui::Ui,
-        response: &egui::Response,
-        scene: &ViewportScene,
-        size: Vec2,
-    ) -> Option<HandMove> {
+    fn hand_drag(&self, ui: &egui::Ui, response: &egui::Response, scene: &ViewportScene, size: Vec2) -> Option<HandMove> {
         if !ui.input(|i| i.modifiers.command) {
             return None;
         }
@@ -400,35 +359,22 @@ impl Viewport {
         if response.dragged_by(egui::PointerButton::Primary) {
             let to = to_vec2(response.interact_pointer_pos()? - response.rect.min);
             let translation_m = view.drag_in_plane(to - delta, to, size, hand.translation_m)?;
-            return Some(HandMove {
-                translation_m,
-                rotation: glam::Quat::IDENTITY,
-            });
+            return Some(HandMove { translation_m, rotation: glam::Quat::IDENTITY });
         }
         if response.dragged_by(egui::PointerButton::Secondary) {
             // The view's horizontal axis in the world: its first row of the view matrix.
-            let right = Vec3::new(view.view.x_axis.x, view.view.y_axis.x, view.view.z_axis.x)
-                .normalize_or_zero();
+            let right = Vec3::new(view.view.x_axis.x, view.view.y_axis.x, view.view.z_axis.x).normalize_or_zero();
             let rate = self.params.hand_turn_rad_per_px;
             let rotation = glam::Quat::from_axis_angle(right, delta.y * rate)
                 * glam::Quat::from_axis_angle(Vec3::Z, delta.x * rate);
-            return rotation.is_finite().then_some(HandMove {
-                translation_m: Vec3::ZERO,
-                rotation,
-            });
+            return rotation.is_finite().then_some(HandMove { translation_m: Vec3::ZERO, rotation });
         }
         None
     }
 
     /// Orbit, pan and zoom. `drag_moves_hand`: this frame's drag belongs to the hand (ctrl +
     /// drag), so it neither orbits nor pans; the wheel still zooms.
-    fn handle_input(
-        &mut self,
-        ui: &egui::Ui,
-        response: &egui::Response,
-        size: Vec2,
-        drag_moves_hand: bool,
-    ) -> bool {
+    fn handle_input(&mut self, ui: &egui::Ui, response: &egui::Response, size: Vec2, drag_moves_hand: bool) -> bool {
         let mode = self.state.view_mode;
         if mode == ViewMode::CameraView {
             return false;
@@ -453,36 +399,20 @@ impl Viewport {
             }
             // Pinch or ctrl + wheel: a factor, 1 = none.
             if zoom.is_finite() && zoom > 0.0 && (zoom - 1.0).abs() > f32::EPSILON {
-                self.state
-                    .camera
-                    .zoom(zoom.ln() / params.zoom_per_px, &params);
+                self.state.camera.zoom(zoom.ln() / params.zoom_per_px, &params);
             }
         }
         self.state.camera != before
     }
 
     fn pick_at(&mut self, view: &RenderView, size: Vec2, cursor: Vec2) -> Option<Pick> {
-        let key = GridKey {
-            generation: self.points.generation,
-            clip_from_world: view.view_proj(),
-            size,
-        };
+        let key = GridKey { generation: self.points.generation, clip_from_world: view.view_proj(), size };
         if self.grid.as_ref().is_none_or(|(k, _)| *k != key) {
-            let grid = PickGrid::build(
-                &self.points.points,
-                &key.clip_from_world,
-                size,
-                &self.params.pick,
-            );
+            let grid = PickGrid::build(&self.points.points, &key.clip_from_world, size, &self.params.pick);
             self.grid = Some((key, grid));
         }
         let (_, grid) = self.grid.as_ref()?;
-        let mut pick = grid.pick(
-            &self.points.points,
-            cursor,
-            self.state.point_size_px * 0.5,
-            &self.params.pick,
-        )?;
+        let mut pick = grid.pick(&self.points.points, cursor, self.state.point_size_px * 0.5, &self.params.pick)?;
         // Back to the scene's own index (non-finite points were dropped for the GPU).
         pick.index = *self.point_index.get(pick.index)? as usize;
         Some(pick)
@@ -497,16 +427,11 @@ impl Viewport {
         self.sync_points(scene);
         self.sync_overlay(scene);
         let hand_move = self.hand_drag(ui, &response, scene, size);
-        let drag_moves_hand = response.dragged()
-            && ui.input(|i| i.modifiers.command)
-            && scene.world_from_hand.is_some();
+        let drag_moves_hand =
+            response.dragged() && ui.input(|i| i.modifiers.command) && scene.world_from_hand.is_some();
         let camera_moved = self.handle_input(ui, &response, size, drag_moves_hand);
         let view = self.render_view(scene, size);
-        let mut out = ViewportResponse {
-            camera_moved,
-            hand_move,
-            ..Default::default()
-        };
+        let mut out = ViewportResponse { camera_moved, hand_move, ..Default::default() };
 
         // Hover and clicks (not while dragging: the view is changing).
         let cursor = response.hover_pos().map(|p| to_vec2(p - rect.min));
@@ -533,16 +458,9 @@ impl Viewport {
                 out.measured = self.measure.result;
             }
         }
-        out.hover = hover.map(|pick| Hover {
-            label: scene.label_of(pick.index).map(|l| scene.label_text(l)),
-            pick,
-        });
+        out.hover = hover.map(|pick| Hover { label: scene.label_of(pick.index).map(|l| scene.label_text(l)), pick });
         // The view may have changed (double click): recompute before drawing.
-        let view = if out.camera_moved {
-            self.render_view(scene, size)
-        } else {
-            view
-        };
+        let view = if out.camera_moved { self.render_view(scene, size) } else { view };
 
         if ui.is_rect_visible(rect) {
             self.paint_3d(ui, rect, &view);
@@ -566,10 +484,7 @@ impl Viewport {
             return;
         };
         let ppp = ui.ctx().pixels_per_point();
-        let size_px = [
-            (rect.width() * ppp).round().max(1.0) as u32,
-            (rect.height() * ppp).round().max(1.0) as u32,
-        ];
+        let size_px = [(rect.width() * ppp).round().max(1.0) as u32, (rect.height() * ppp).round().max(1.0) as u32];
         // Back-to-front order of the translucent shapes.
         let mut order: Vec<(f32, u32)> = self
             .overlay
@@ -600,10 +515,7 @@ impl Viewport {
             overlay: self.overlay.clone(),
             translucent_order: self.translucent_order.clone(),
         };
-        painter.add(egui_wgpu::Callback::new_paint_callback(
-            rect,
-            ViewportCallback { request },
-        ));
+        painter.add(egui_wgpu::Callback::new_paint_callback(rect, ViewportCallback { request }));
     }
 
     fn paint_overlays(
@@ -619,23 +531,14 @@ impl Viewport {
         let size = to_vec2(rect.size());
         let font = FontId::proportional(self.params.label_font_px);
         let text_color = ui.visuals().strong_text_color();
-        let to_screen = |p: Vec3| {
-            view.project(p, size)
-                .map(|s| rect.min + EVec2::new(s.pos.x, s.pos.y))
-        };
+        let to_screen = |p: Vec3| view.project(p, size).map(|s| rect.min + EVec2::new(s.pos.x, s.pos.y));
         if self.state.show_labels {
             for f in &scene.frames {
                 if f.label.is_empty() {
                     continue;
                 }
                 if let Some(pos) = to_screen(f.world_from_frame.translation_m) {
-                    painter.text(
-                        pos + EVec2::new(4.0, 2.0),
-                        Align2::LEFT_TOP,
-                        &f.label,
-                        font.clone(),
-                        text_color,
-                    );
+                    painter.text(pos + EVec2::new(4.0, 2.0), Align2::LEFT_TOP, &f.label, font.clone(), text_color);
                 }
             }
         }
@@ -644,12 +547,7 @@ impl Viewport {
                 rect.min + EVec2::new(img.min.x * size.x, img.min.y * size.y),
                 rect.min + EVec2::new(img.max.x * size.x, img.max.y * size.y),
             );
-            painter.rect_stroke(
-                r,
-                0.0,
-                Stroke::new(1.0, Color32::from_gray(140)),
-                egui::StrokeKind::Inside,
-            );
+            painter.rect_stroke(r, 0.0, Stroke::new(1.0, Color32::from_gray(140)), egui::StrokeKind::Inside);
         }
         // Measure tool: the picked ends, the segment and its length.
         let measure_color = Color32::from_rgb(255, 220, 0);
@@ -665,13 +563,7 @@ impl Viewport {
         if let (Some(m), [a, b]) = (self.measure.result, screen_ends.as_slice()) {
             painter.line_segment([*a, *b], Stroke::new(2.0, measure_color));
             let mid = a.lerp(*b, 0.5);
-            label_box(
-                &painter,
-                mid + EVec2::new(6.0, -6.0),
-                format!("{:.1} mm", m.distance_mm()),
-                &font,
-                measure_color,
-            );
+            label_box(&painter, mid + EVec2::new(6.0, -6.0), format!("{:.1} mm", m.distance_mm()), &font, measure_color);
         }
         if let (Some(a), Some(c)) = (screen_ends.first(), cursor)
             && self.measure.first_m.is_some()
@@ -682,24 +574,14 @@ impl Viewport {
         // Hovered point.
         if let Some(h) = hover {
             let p = rect.min + EVec2::new(h.pick.screen.x, h.pick.screen.y);
-            painter.circle_stroke(
-                p,
-                self.state.point_size_px * 0.5 + 3.0,
-                Stroke::new(1.5, Color32::WHITE),
-            );
+            painter.circle_stroke(p, self.state.point_size_px * 0.5 + 3.0, Stroke::new(1.5, Color32::WHITE));
             let mm = h.pick.position_m * 1e3;
             let mut text = format!("{:.1}, {:.1}, {:.1} mm", mm.x, mm.y, mm.z);
             if let Some(label) = &h.label {
                 text.push('\n');
                 text.push_str(label);
             }
-            label_box(
-                &painter,
-                p + EVec2::new(10.0, 10.0),
-                text,
-                &font,
-                text_color,
-            );
+            label_box(&painter, p + EVec2::new(10.0, 10.0), text, &font, text_color);
         }
         if self.state.show_axes {
             self.paint_axes(&painter, rect, view);
@@ -719,11 +601,7 @@ impl Viewport {
     }
 
     fn paint_axes(&self, painter: &egui::Painter, rect: Rect, view: &RenderView) {
-        let origin = rect.left_bottom()
-            + EVec2::new(
-                self.params.axes_len_px + 8.0,
-                -self.params.axes_len_px - 8.0,
-            );
+        let origin = rect.left_bottom() + EVec2::new(self.params.axes_len_px + 8.0, -self.params.axes_len_px - 8.0);
         let font = FontId::proportional(self.params.label_font_px * 0.9);
         for (axis, color, name) in [
             (Vec3::X, Color32::from_rgb(230, 70, 70), "x"),
@@ -758,20 +636,11 @@ fn ray_plane_z(o: Vec3, d: Vec3, z0: f32) -> Option<Vec3> {
 
 /// Turns the scene's lines, shapes, frames and markers into GPU lists.
 pub fn build_overlay(scene: &ViewportScene, mesh: &MeshParams, generation: u64) -> OverlayUpload {
-    let mut out = OverlayUpload {
-        generation,
-        ..Default::default()
-    };
+    let mut out = OverlayUpload { generation, ..Default::default() };
     for l in &scene.lines {
         if l.a_m.is_finite() && l.b_m.is_finite() {
-            out.lines.push(meshes::LineVertex {
-                position_m: l.a_m.to_array(),
-                color: l.color,
-            });
-            out.lines.push(meshes::LineVertex {
-                position_m: l.b_m.to_array(),
-                color: l.color,
-            });
+            out.lines.push(meshes::LineVertex { position_m: l.a_m.to_array(), color: l.color });
+            out.lines.push(meshes::LineVertex { position_m: l.b_m.to_array(), color: l.color });
         }
     }
     let axis_colors = [[230, 60, 60, 255], [70, 200, 70, 255], [70, 120, 255, 255]];
@@ -780,14 +649,8 @@ pub fn build_overlay(scene: &ViewportScene, mesh: &MeshParams, generation: u64) 
         for (axis, color) in [Vec3::X, Vec3::Y, Vec3::Z].into_iter().zip(axis_colors) {
             let tip = f.world_from_frame.transform_point(axis * f.size_m);
             if o.is_finite() && tip.is_finite() {
-                out.lines.push(meshes::LineVertex {
-                    position_m: o.to_array(),
-                    color,
-                });
-                out.lines.push(meshes::LineVertex {
-                    position_m: tip.to_array(),
-                    color,
-                });
+                out.lines.push(meshes::LineVertex { position_m: o.to_array(), color });
+                out.lines.push(meshes::LineVertex { position_m: tip.to_array(), color });
             }
         }
     }
@@ -801,8 +664,7 @@ pub fn build_overlay(scene: &ViewportScene, mesh: &MeshParams, generation: u64) 
             let centre = shape_centre(&m);
             let start = out.translucent.indices.len() as u32;
             out.translucent.append(&m);
-            out.translucent_shapes
-                .push((start..out.translucent.indices.len() as u32, centre));
+            out.translucent_shapes.push((start..out.translucent.indices.len() as u32, centre));
         }
     }
     for m in &scene.markers {
@@ -824,9 +686,5 @@ fn shape_centre(m: &TriangleMesh) -> Vec3 {
     if m.vertices.is_empty() {
         return Vec3::ZERO;
     }
-    m.vertices
-        .iter()
-        .map(|v| Vec3::from_array(v.position_m))
-        .sum::<Vec3>()
-        / m.vertices.len() as f32
+    m.vertices.iter().map(|v| Vec3::from_array(v.position_m)).sum::<Vec3>() / m.vertices.len() as f32
 }

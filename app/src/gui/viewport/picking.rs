@@ -28,10 +28,7 @@ pub struct PickParams {
 
 impl Default for PickParams {
     fn default() -> Self {
-        Self {
-            radius_px: 8.0,
-            cell_px: 16.0,
-        }
+        Self { radius_px: 8.0, cell_px: 16.0 }
     }
 }
 
@@ -70,17 +67,8 @@ pub struct PickGrid {
 impl PickGrid {
     /// Projects `points` with `clip_from_world` into a viewport of `size` and bins those that
     /// land inside it. Non-finite points and points outside the view are left out.
-    pub fn build(
-        points: &[ScenePoint],
-        clip_from_world: &Mat4,
-        size: Vec2,
-        params: &PickParams,
-    ) -> Self {
-        let cell_px = if params.cell_px.is_finite() && params.cell_px >= 1.0 {
-            params.cell_px
-        } else {
-            16.0
-        };
+    pub fn build(points: &[ScenePoint], clip_from_world: &Mat4, size: Vec2, params: &PickParams) -> Self {
+        let cell_px = if params.cell_px.is_finite() && params.cell_px >= 1.0 { params.cell_px } else { 16.0 };
         if !(size.x >= 1.0 && size.y >= 1.0 && size.is_finite()) {
             return Self::default();
         }
@@ -89,49 +77,26 @@ impl PickGrid {
         let mut projected: Vec<(u32, Entry)> = Vec::with_capacity(points.len());
         let mut counts = vec![0u32; cols * rows + 1];
         for (i, p) in points.iter().enumerate() {
-            let Some(s) = project_with(clip_from_world, p.position(), size) else {
-                continue;
-            };
+            let Some(s) = project_with(clip_from_world, p.position(), size) else { continue };
             if !(s.pos.x >= 0.0 && s.pos.y >= 0.0 && s.pos.x < size.x && s.pos.y < size.y) {
                 continue;
             }
             let cell = Self::cell_of(s.pos, cell_px, cols, rows);
             counts[cell + 1] += 1;
-            projected.push((
-                cell as u32,
-                Entry {
-                    index: i as u32,
-                    screen: s.pos,
-                    depth: s.depth,
-                },
-            ));
+            projected.push((cell as u32, Entry { index: i as u32, screen: s.pos, depth: s.depth }));
         }
         for c in 1..counts.len() {
             counts[c] += counts[c - 1];
         }
         let cell_start = counts.clone();
         let mut fill = counts;
-        let mut entries = vec![
-            Entry {
-                index: 0,
-                screen: Vec2::ZERO,
-                depth: 0.0
-            };
-            projected.len()
-        ];
+        let mut entries = vec![Entry { index: 0, screen: Vec2::ZERO, depth: 0.0 }; projected.len()];
         for (cell, e) in projected {
             let slot = &mut fill[cell as usize];
             entries[*slot as usize] = e;
             *slot += 1;
         }
-        Self {
-            size,
-            cell_px,
-            cols,
-            rows,
-            cell_start,
-            entries,
-        }
+        Self { size, cell_px, cols, rows, cell_start, entries }
     }
 
     fn cell_of(pos: Vec2, cell_px: f32, cols: usize, rows: usize) -> usize {
@@ -152,13 +117,7 @@ impl PickGrid {
 
     /// The point under `cursor` (see the module docs), with discs of `disc_radius_px` (half the
     /// drawn point size) and a pick radius of `params.radius_px`.
-    pub fn pick(
-        &self,
-        points: &[ScenePoint],
-        cursor: Vec2,
-        disc_radius_px: f32,
-        params: &PickParams,
-    ) -> Option<Pick> {
+    pub fn pick(&self, points: &[ScenePoint], cursor: Vec2, disc_radius_px: f32, params: &PickParams) -> Option<Pick> {
         if self.entries.is_empty() || !cursor.is_finite() {
             return None;
         }
@@ -169,10 +128,7 @@ impl PickGrid {
             return None;
         }
         let (x0, y0) = (lo.x.max(0.0) as usize, lo.y.max(0.0) as usize);
-        let (x1, y1) = (
-            (hi.x as usize).min(self.cols - 1),
-            (hi.y as usize).min(self.rows - 1),
-        );
+        let (x1, y1) = ((hi.x as usize).min(self.cols - 1), (hi.y as usize).min(self.rows - 1));
         // Best covering disc (by depth) and best nearby point (by screen distance, then depth).
         let mut covering: Option<&Entry> = None;
         let mut nearest: Option<(f32, &Entry)> = None;
@@ -182,15 +138,11 @@ impl PickGrid {
                 let range = self.cell_start[c] as usize..self.cell_start[c + 1] as usize;
                 for e in &self.entries[range] {
                     let d2 = e.screen.distance_squared(cursor);
-                    if d2 <= disc_radius_px * disc_radius_px
-                        && covering.is_none_or(|b| e.depth < b.depth)
-                    {
+                    if d2 <= disc_radius_px * disc_radius_px && covering.is_none_or(|b| e.depth < b.depth) {
                         covering = Some(e);
                     }
                     if d2 <= radius * radius
-                        && nearest.is_none_or(|(bd, b)| {
-                            d2.total_cmp(&bd).then(e.depth.total_cmp(&b.depth)).is_lt()
-                        })
+                        && nearest.is_none_or(|(bd, b)| d2.total_cmp(&bd).then(e.depth.total_cmp(&b.depth)).is_lt())
                     {
                         nearest = Some((d2, e));
                     }
@@ -199,12 +151,7 @@ impl PickGrid {
         }
         let e = covering.or(nearest.map(|(_, e)| e))?;
         let p = points.get(e.index as usize)?;
-        Some(Pick {
-            index: e.index as usize,
-            position_m: p.position(),
-            screen: e.screen,
-            depth: e.depth,
-        })
+        Some(Pick { index: e.index as usize, position_m: p.position(), screen: e.screen, depth: e.depth })
     }
 
     /// The viewport size the grid was built for.
@@ -269,25 +216,13 @@ mod tests {
     use crate::gui::viewport::camera::{CameraParams, OrbitCamera};
 
     fn pt(x: f32, y: f32, z: f32) -> ScenePoint {
-        ScenePoint {
-            position_m: [x, y, z],
-            color: [255; 4],
-        }
+        ScenePoint { position_m: [x, y, z], color: [255; 4] }
     }
 
     fn view() -> (Mat4, Vec2) {
-        let cam = OrbitCamera {
-            target_m: Vec3::ZERO,
-            yaw_rad: 0.0,
-            pitch_rad: 0.0,
-            distance_m: 1.0,
-        };
+        let cam = OrbitCamera { target_m: Vec3::ZERO, yaw_rad: 0.0, pitch_rad: 0.0, distance_m: 1.0 };
         let size = Vec2::new(400.0, 300.0);
-        (
-            cam.render_view(size.x / size.y, &CameraParams::default())
-                .view_proj(),
-            size,
-        )
+        (cam.render_view(size.x / size.y, &CameraParams::default()).view_proj(), size)
     }
 
     #[test]
@@ -300,16 +235,11 @@ mod tests {
         assert_eq!(grid.len(), points.len());
         for (i, p) in points.iter().enumerate() {
             let s = project_with(&m, p.position(), size).unwrap();
-            let pick = grid
-                .pick(&points, s.pos + Vec2::new(1.5, -1.0), 0.5, &params)
-                .unwrap();
+            let pick = grid.pick(&points, s.pos + Vec2::new(1.5, -1.0), 0.5, &params).unwrap();
             assert_eq!(pick.index, i);
         }
         // Far from every point: nothing.
-        assert!(
-            grid.pick(&points, Vec2::new(10.0, 10.0), 0.5, &params)
-                .is_none()
-        );
+        assert!(grid.pick(&points, Vec2::new(10.0, 10.0), 0.5, &params).is_none());
     }
 
     #[test]
@@ -328,11 +258,7 @@ mod tests {
     #[test]
     fn hidden_and_bad_points_are_skipped() {
         let (m, size) = view();
-        let points = vec![
-            pt(f32::NAN, 0.0, 0.0),
-            pt(5.0, 0.0, 0.0),
-            pt(0.0, 100.0, 0.0),
-        ];
+        let points = vec![pt(f32::NAN, 0.0, 0.0), pt(5.0, 0.0, 0.0), pt(0.0, 100.0, 0.0)];
         let grid = PickGrid::build(&points, &m, size, &PickParams::default());
         assert!(grid.is_empty());
         assert!(PickGrid::build(&points, &m, Vec2::ZERO, &PickParams::default()).is_empty());

@@ -363,11 +363,7 @@ fn pipeline(
             compilation_options: wgpu::PipelineCompilationOptions::default(),
             buffers: spec.buffers,
         },
-        primitive: wgpu::PrimitiveState {
-            topology: spec.topology,
-            cull_mode: None,
-            ..Default::default()
-        },
+        primitive: wgpu::PrimitiveState { topology: spec.topology, cull_mode: None, ..Default::default() },
         depth_stencil: spec.depth,
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
@@ -488,15 +484,7 @@ impl ViewportResources {
             device,
             &module,
             &scene_layout,
-            spec(
-                "dorsal_opaque",
-                "vs_mesh",
-                "fs_mesh",
-                &mesh_buffers,
-                tri,
-                depth_state(true),
-                None,
-            ),
+            spec("dorsal_opaque", "vs_mesh", "fs_mesh", &mesh_buffers, tri, depth_state(true), None),
         );
         let translucent = pipeline(
             device,
@@ -519,11 +507,7 @@ impl ViewportResources {
             PipelineSpec {
                 label: "dorsal_blit",
                 vs: "vs_blit",
-                fs: if target_format.is_srgb() {
-                    "fs_blit_srgb"
-                } else {
-                    "fs_blit"
-                },
+                fs: if target_format.is_srgb() { "fs_blit_srgb" } else { "fs_blit" },
                 buffers: &[],
                 topology: tri,
                 depth: None,
@@ -561,11 +545,7 @@ impl ViewportResources {
     }
 
     fn make_target(&self, device: &wgpu::Device, size_px: [u32; 2]) -> Target {
-        let size = wgpu::Extent3d {
-            width: size_px[0],
-            height: size_px[1],
-            depth_or_array_layers: 1,
-        };
+        let size = wgpu::Extent3d { width: size_px[0], height: size_px[1], depth_or_array_layers: 1 };
         let texture = |label, format, usage| {
             device
                 .create_texture(&wgpu::TextureDescriptor {
@@ -585,18 +565,11 @@ impl ViewportResources {
             COLOR_FORMAT,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
         );
-        let depth = texture(
-            "dorsal_viewport_depth",
-            DEPTH_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let depth = texture("dorsal_viewport_depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let blit_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("dorsal_viewport_blit"),
             layout: &self.blit_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: wgpu::BindingResource::TextureView(&color),
-            }],
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&color) }],
         });
         let uniform_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("dorsal_viewport_uniforms"),
@@ -607,10 +580,7 @@ impl ViewportResources {
         let uniform_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("dorsal_viewport_uniforms"),
             layout: &self.uniform_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniform_buffer.as_entire_binding(),
-            }],
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform_buffer.as_entire_binding() }],
         });
         Target {
             size_px,
@@ -641,10 +611,7 @@ impl ViewportResources {
     ) {
         let max = self.max_texture_px.max(1);
         let size_px = [req.size_px[0].clamp(1, max), req.size_px[1].clamp(1, max)];
-        let resized = self
-            .targets
-            .get(&req.target_id)
-            .is_none_or(|t| t.size_px != size_px);
+        let resized = self.targets.get(&req.target_id).is_none_or(|t| t.size_px != size_px);
         if resized {
             // Keep the buffers (the data did not change), replace the textures.
             let mut fresh = self.make_target(device, size_px);
@@ -661,9 +628,7 @@ impl ViewportResources {
             }
             self.targets.insert(req.target_id, fresh);
         }
-        let Some(target) = self.targets.get_mut(&req.target_id) else {
-            return;
-        };
+        let Some(target) = self.targets.get_mut(&req.target_id) else { return };
         let key = req.render_key();
         if target.last_key.as_ref() == Some(&key) {
             return;
@@ -671,45 +636,17 @@ impl ViewportResources {
         let vertex = wgpu::BufferUsages::VERTEX;
         let index = wgpu::BufferUsages::INDEX;
         if target.points_generation != Some(req.points.generation) {
-            target
-                .points
-                .write(device, queue, vertex, "dorsal_points", &req.points.points);
+            target.points.write(device, queue, vertex, "dorsal_points", &req.points.points);
             target.points_generation = Some(req.points.generation);
         }
         if target.overlay_generation != Some(req.overlay.generation) {
             let o = &req.overlay;
-            target
-                .lines
-                .write(device, queue, vertex, "dorsal_lines", &o.lines);
-            target.opaque_vertices.write(
-                device,
-                queue,
-                vertex,
-                "dorsal_opaque_v",
-                &o.opaque.vertices,
-            );
-            target
-                .opaque_indices
-                .write(device, queue, index, "dorsal_opaque_i", &o.opaque.indices);
-            target.translucent_vertices.write(
-                device,
-                queue,
-                vertex,
-                "dorsal_translucent_v",
-                &o.translucent.vertices,
-            );
-            target.translucent_indices.write(
-                device,
-                queue,
-                index,
-                "dorsal_translucent_i",
-                &o.translucent.indices,
-            );
-            target.translucent_ranges = o
-                .translucent_shapes
-                .iter()
-                .map(|(r, _)| r.clone())
-                .collect();
+            target.lines.write(device, queue, vertex, "dorsal_lines", &o.lines);
+            target.opaque_vertices.write(device, queue, vertex, "dorsal_opaque_v", &o.opaque.vertices);
+            target.opaque_indices.write(device, queue, index, "dorsal_opaque_i", &o.opaque.indices);
+            target.translucent_vertices.write(device, queue, vertex, "dorsal_translucent_v", &o.translucent.vertices);
+            target.translucent_indices.write(device, queue, index, "dorsal_translucent_i", &o.translucent.indices);
+            target.translucent_ranges = o.translucent_shapes.iter().map(|(r, _)| r.clone()).collect();
             target.overlay_generation = Some(o.generation);
         }
         let mut uniforms = req.uniforms;
@@ -730,10 +667,7 @@ impl ViewportResources {
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &target.depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -741,10 +675,7 @@ impl ViewportResources {
             multiview_mask: None,
         });
         pass.set_bind_group(0, &target.uniform_bind_group, &[]);
-        if let (Some((v, _)), Some((i, n))) = (
-            target.opaque_vertices.slice(),
-            target.opaque_indices.slice(),
-        ) {
+        if let (Some((v, _)), Some((i, n))) = (target.opaque_vertices.slice(), target.opaque_indices.slice()) {
             pass.set_pipeline(&self.opaque);
             pass.set_vertex_buffer(0, v);
             pass.set_index_buffer(i, wgpu::IndexFormat::Uint32);
@@ -760,10 +691,9 @@ impl ViewportResources {
             pass.set_vertex_buffer(0, v);
             pass.draw(0..n, 0..1);
         }
-        if let (Some((v, _)), Some((i, n))) = (
-            target.translucent_vertices.slice(),
-            target.translucent_indices.slice(),
-        ) {
+        if let (Some((v, _)), Some((i, n))) =
+            (target.translucent_vertices.slice(), target.translucent_indices.slice())
+        {
             pass.set_pipeline(&self.translucent);
             pass.set_vertex_buffer(0, v);
             pass.set_index_buffer(i, wgpu::IndexFormat::Uint32);
@@ -809,12 +739,8 @@ impl CallbackTrait for ViewportCallback {
         render_pass: &mut wgpu::RenderPass<'static>,
         callback_resources: &CallbackResources,
     ) {
-        let Some(resources) = callback_resources.get::<ViewportResources>() else {
-            return;
-        };
-        let Some(target) = resources.targets.get(&self.request.target_id) else {
-            return;
-        };
+        let Some(resources) = callback_resources.get::<ViewportResources>() else { return };
+        let Some(target) = resources.targets.get(&self.request.target_id) else { return };
         render_pass.set_pipeline(&resources.blit);
         render_pass.set_bind_group(0, &target.blit_bind_group, &[]);
         render_pass.draw(0..3, 0..1);

@@ -156,19 +156,12 @@ pub struct ViewportScene {
 impl ViewportScene {
     /// The label of point `index`, if labels are given for every point.
     pub fn label_of(&self, index: usize) -> Option<u32> {
-        if self.point_labels.len() == self.points.len() {
-            self.point_labels.get(index).copied()
-        } else {
-            None
-        }
+        if self.point_labels.len() == self.points.len() { self.point_labels.get(index).copied() } else { None }
     }
 
     /// Display text of a label: its name if given, else "segment N".
     pub fn label_text(&self, label: u32) -> String {
-        self.label_names
-            .get(&label)
-            .cloned()
-            .unwrap_or_else(|| format!("segment {label}"))
+        self.label_names.get(&label).cloned().unwrap_or_else(|| format!("segment {label}"))
     }
 
     /// Axis-aligned bounds of the finite points, markers and shape centres, metres; `None` if

@@ -27,12 +27,7 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     ui.horizontal(|ui| {
         ui.label("mode");
         match c {
-            Some(c) => ui.label(
-                RichText::new(c.mode.name())
-                    .color(mode_color(c.mode))
-                    .strong()
-                    .size(16.0),
-            ),
+            Some(c) => ui.label(RichText::new(c.mode.name()).color(mode_color(c.mode)).strong().size(16.0)),
             None => ui.label("—"),
         };
     });
@@ -45,81 +40,39 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
         if ui.add(stop).clicked() {
             b.set_stopped(true);
         }
-        if ui
-            .add_enabled(b.stopped, egui::Button::new("Resume"))
-            .clicked()
-        {
+        if ui.add_enabled(b.stopped, egui::Button::new("Resume")).clicked() {
             b.set_stopped(false);
         }
     });
     if b.stopped {
-        ui.label(
-            RichText::new("STOPPED: zero velocity")
-                .color(WARN_COLOR)
-                .strong(),
-        );
+        ui.label(RichText::new("STOPPED: zero velocity").color(WARN_COLOR).strong());
     }
 
     ui.add_space(4.0);
     let p = &mut b.settings.params.control.controller;
-    egui::Grid::new("controller_params")
-        .num_columns(1)
-        .show(ui, |ui| {
-            ui.add(
-                egui::Slider::new(&mut p.wrist_gain_per_s, 0.5..=20.0).text("K1 wrist gain 1/s"),
-            );
-            ui.end_row();
-            ui.add(
-                egui::Slider::new(&mut p.size_gain_per_s, 0.5..=20.0).text("K2 aperture gain 1/s"),
-            );
-            ui.end_row();
-            scaled_slider(
-                ui,
-                &mut p.wrist_speed_limit_rad_s,
-                RAD_S_TO_RPM,
-                1.0..=25.0,
-                "wrist speed limit rpm",
-            );
-            ui.end_row();
-            ui.add(
-                egui::Slider::new(&mut p.grip_speed_limit_mm_s, 10.0..=325.0)
-                    .text("grip speed limit mm/s"),
-            );
-            ui.end_row();
-            scaled_slider(
-                ui,
-                &mut p.wrist_deadband_rad,
-                1.0f32.to_degrees(),
-                0.0..=15.0,
-                "wrist deadband deg",
-            );
-            ui.end_row();
-            ui.add(
-                egui::Slider::new(&mut p.size_deadband_mm, 0.0..=15.0).text("aperture deadband mm"),
-            );
-            ui.end_row();
-            ui.add(
-                egui::Slider::new(&mut p.mode.hold_force_n, 1.0..=30.0)
-                    .text("holding force threshold N"),
-            );
-            ui.end_row();
-            ui.add(
-                egui::Slider::new(&mut p.emg.onset_threshold, 0.05..=0.9)
-                    .text("EMG takeover threshold (0-1)"),
-            );
-            ui.end_row();
-            ui.add(
-                egui::Slider::new(&mut p.emg.coactivation_threshold, 0.05..=0.9)
-                    .text("co-activation threshold (0-1)"),
-            );
-            ui.end_row();
-        });
+    egui::Grid::new("controller_params").num_columns(1).show(ui, |ui| {
+        ui.add(egui::Slider::new(&mut p.wrist_gain_per_s, 0.5..=20.0).text("K1 wrist gain 1/s"));
+        ui.end_row();
+        ui.add(egui::Slider::new(&mut p.size_gain_per_s, 0.5..=20.0).text("K2 aperture gain 1/s"));
+        ui.end_row();
+        scaled_slider(ui, &mut p.wrist_speed_limit_rad_s, RAD_S_TO_RPM, 1.0..=25.0, "wrist speed limit rpm");
+        ui.end_row();
+        ui.add(egui::Slider::new(&mut p.grip_speed_limit_mm_s, 10.0..=325.0).text("grip speed limit mm/s"));
+        ui.end_row();
+        scaled_slider(ui, &mut p.wrist_deadband_rad, 1.0f32.to_degrees(), 0.0..=15.0, "wrist deadband deg");
+        ui.end_row();
+        ui.add(egui::Slider::new(&mut p.size_deadband_mm, 0.0..=15.0).text("aperture deadband mm"));
+        ui.end_row();
+        ui.add(egui::Slider::new(&mut p.mode.hold_force_n, 1.0..=30.0).text("holding force threshold N"));
+        ui.end_row();
+        ui.add(egui::Slider::new(&mut p.emg.onset_threshold, 0.05..=0.9).text("EMG takeover threshold (0-1)"));
+        ui.end_row();
+        ui.add(egui::Slider::new(&mut p.emg.coactivation_threshold, 0.05..=0.9).text("co-activation threshold (0-1)"));
+        ui.end_row();
+    });
     let pending = b.restart_pending();
     ui.horizontal(|ui| {
-        if ui
-            .add_enabled(pending, egui::Button::new("Apply (restarts the loop)"))
-            .clicked()
-        {
+        if ui.add_enabled(pending, egui::Button::new("Apply (restarts the loop)")).clicked() {
             b.restart_in_place();
         }
         if ui.button("Defaults").clicked() {
@@ -131,14 +84,8 @@ pub fn ui(ui: &mut egui::Ui, b: &mut LiveBackend) {
     }
     if let Some(r) = &b.running {
         let k = r.params.control.controller;
-        egui::Grid::new("controller_running")
-            .num_columns(2)
-            .show(ui, |ui| {
-                row(
-                    ui,
-                    "running K1, K2 1/s",
-                    format!("{:.1}, {:.1}", k.wrist_gain_per_s, k.size_gain_per_s),
-                );
-            });
+        egui::Grid::new("controller_running").num_columns(2).show(ui, |ui| {
+            row(ui, "running K1, K2 1/s", format!("{:.1}, {:.1}", k.wrist_gain_per_s, k.size_gain_per_s));
+        });
     }
 }

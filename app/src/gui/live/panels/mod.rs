@@ -51,9 +51,7 @@ pub fn scaled_slider(
     text: &str,
 ) -> bool {
     let mut shown = *value_si * scale;
-    let changed = ui
-        .add(egui::Slider::new(&mut shown, range).text(text))
-        .changed();
+    let changed = ui.add(egui::Slider::new(&mut shown, range).text(text)).changed();
     if changed {
         *value_si = shown / scale;
     }
