@@ -1,9 +1,10 @@
 //! Segmentation benchmarks: each stage of `dorsal_core::perception::segmentation` on synthetic
 //! 424 x 240 D435 frames (ray-cast table scenes with 0.5 mm depth noise and 1 mm depth steps).
 //!
-//! Besides criterion's per-stage groups, the run first prints the median and 99th percentile of
-//! the whole `segment` call over many noisy frames of each scene (criterion reports means and
-//! medians only). Nothing here asserts a time.
+//! The crop is timed on the cloud and on the same frame as a depth image (deprojected whole and
+//! cropped, or cropped straight from its counts). Besides criterion's per-stage groups, the run
+//! first prints the median and 99th percentile of the whole `segment` call over many noisy frames
+//! of each scene (criterion reports means and medians only). Nothing here asserts a time.
 //!
 //! Run: `cargo bench -p dorsal-core --bench segmentation`.
 
@@ -11,7 +12,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dorsal_core::perception::crop::crop_box;
+use dorsal_core::perception::crop::{crop_box, crop_depth_points};
 use dorsal_core::perception::lccp::lccp;
 use dorsal_core::perception::normals::estimate_normals;
 use dorsal_core::perception::segmentation::{SegmentationParams, segment};
@@ -19,7 +20,7 @@ use dorsal_core::perception::supervoxel::{Supervoxels, plane_normals_of_points, 
 use dorsal_core::perception::voxel::{
     VoxelAdjacency, VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid,
 };
-use dorsal_core::{Intrinsics, PointCloud, rng::SeededRng};
+use dorsal_core::{DepthFrame, Intrinsics, PointCloud, Timestamp, rng::SeededRng};
 use glam::Vec3;
 
 // reason: the scene module is shared with the library's tests, which use more of it.
@@ -76,6 +77,20 @@ fn frames(scene: &Scene, pose: &CameraPose, count: u64) -> Vec<PointCloud> {
     (0..count)
         .map(|seed| render(scene, pose, &Intrinsics::D435_424X240, NOISE, &mut SeededRng::new(seed)).0)
         .collect()
+}
+
+/// The Z16 frame of a rendered cloud (1 mm counts; its points are on 1 mm depth steps already).
+fn depth_frame_of(cloud: &PointCloud) -> DepthFrame {
+    let counts = cloud
+        .points_m
+        .iter()
+        .map(|p| match p.z.is_finite() {
+            true => (p.z / DepthFrame::D435_DEPTH_UNIT_M).round().clamp(0.0, 65_535.0) as u16,
+            false => 0,
+        })
+        .collect();
+    DepthFrame::new(Intrinsics::D435_424X240, counts, DepthFrame::D435_DEPTH_UNIT_M, Timestamp::ZERO, 0)
+        .expect("a 424 x 240 frame")
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -265,6 +280,13 @@ fn bench_stages(c: &mut Criterion) {
         let mut group = c.benchmark_group(name);
         group.bench_function("segment_total", |b| b.iter(|| segment(black_box(&cloud), &params)));
         group.bench_function("1_crop", |b| b.iter(|| crop_box(black_box(&cloud), &params.crop)));
+        // From the camera's depth image: deprojecting it all then cropping the cloud, against
+        // cropping straight from the counts (the pipeline's way for camera frames).
+        let depth = depth_frame_of(&cloud);
+        group.bench_function("1_crop_depth_via_cloud", |b| {
+            b.iter(|| crop_box(&black_box(&depth).to_point_cloud(), &params.crop))
+        });
+        group.bench_function("1_crop_depth", |b| b.iter(|| crop_depth_points(black_box(&depth), &params.crop)));
         group.bench_function("2_voxel_grid", |b| b.iter(|| voxel_grid(black_box(&st.points_m), &params.voxel)));
         group.bench_function("2b_vccs_cells", |b| b.iter(|| coarse_grid(black_box(&st.grid), &st.cell_params)));
         group.bench_function("3_adjacency", |b| b.iter(|| voxel_adjacency(black_box(&st.cells))));

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use dorsal_core::depth::DepthFrame;
 use dorsal_core::frames::{CameraMount, WristRange, socket_from_camera};
 use dorsal_core::perception::pipeline::{PipelineParams, StageTimings, perceive};
 use dorsal_core::perception::segmentation::SegmentationParams;
@@ -76,6 +77,14 @@ pub fn apply_crop_and_aim(params: &mut PipelineParams, crop: Option<&str>, aim: 
     Ok(())
 }
 
+/// The frame `dorsal fit` runs on.
+enum FitInput {
+    /// A recording's depth frame.
+    Depth(DepthFrame),
+    /// A point-cloud file's cloud.
+    Cloud(PointCloud),
+}
+
 /// Runs the command.
 pub fn run(args: &FitArgs) -> Result<()> {
     if args.repeat == 0 {
@@ -84,18 +93,22 @@ pub fn run(args: &FitArgs) -> Result<()> {
     let mut params = load_params(args.params.as_ref())?;
     params.seed = args.seed;
     apply_crop_and_aim(&mut params, args.crop.as_deref(), args.aim.as_deref())?;
-    let cloud: PointCloud = if dorsal_app::session::source::is_recording(&args.file) {
+    // A recording's depth frame goes to the pipeline as it is (cropped without making the cloud).
+    let input = if dorsal_app::session::source::is_recording(&args.file) {
         let source = dorsal_app::session::DepthSource::open(&args.file)?;
-        source.frame(args.frame)?.to_point_cloud()
+        FitInput::Depth(source.frame(args.frame)?)
     } else {
-        dorsal_drivers::formats::read_cloud(&args.file)?.cloud
+        FitInput::Cloud(dorsal_drivers::formats::read_cloud(&args.file)?.cloud)
     };
     let range = WristRange::default();
     let socket_from_camera = socket_from_camera(args.wrist_deg.to_radians(), &range, &CameraMount::default());
 
     let mut runs = Vec::with_capacity(args.repeat);
     for _ in 0..args.repeat {
-        runs.push(perceive(&cloud, &socket_from_camera, &params));
+        runs.push(match &input {
+            FitInput::Depth(frame) => perceive(frame, &socket_from_camera, &params),
+            FitInput::Cloud(cloud) => perceive(cloud, &socket_from_camera, &params),
+        });
     }
     let pick = |f: fn(&StageTimings) -> f32| median(runs.iter().map(|r| f64::from(f(&r.timings))).collect());
     let timings = StageTimings {

@@ -162,14 +162,13 @@ pub fn run_target(
         let (world_from_camera, socket_from_camera) = view.camera(&pose);
         let timestamp = Timestamp::from_ns(k as u64 * 11_111_111);
         let (frame, ideal) = sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
-        let cloud = frame.to_point_cloud();
         let frame_params = PipelineParams { seed: params.seed.wrapping_add(k as u64), ..params.clone() };
         let cpu = cpu_time::ThreadTime::now();
-        let mut result = perceive(&cloud, &socket_from_camera, &frame_params);
+        let mut result = perceive(&frame, &socket_from_camera, &frame_params);
         let mut cpu_ms = cpu.elapsed().as_secs_f64() * 1e3;
         for _ in 1..repeat {
             let cpu = cpu_time::ThreadTime::now();
-            let again = perceive(&cloud, &socket_from_camera, &frame_params);
+            let again = perceive(&frame, &socket_from_camera, &frame_params);
             cpu_ms = cpu_ms.min(cpu.elapsed().as_secs_f64() * 1e3);
             if again.timings.total_ms < result.timings.total_ms {
                 result.timings = again.timings;

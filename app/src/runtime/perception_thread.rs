@@ -1,9 +1,9 @@
 //! Perception and decision after every camera frame (paper 2.3-2.4, Figure 1's vision branch).
 //!
-//! [`PerceptionStage::process`] turns one [`CameraFrame`] into a [`PerceptionOutput`]: the depth
-//! frame becomes a point cloud, [`perceive`] finds the target and its best primitive, [`decide`]
-//! turns it into a grasp type, size and wrist reference, and the [`DecisionFilter`] smooths the
-//! stream (moving averages of 20 samples, a majority vote of 10, paper 2.4). A frame without a
+//! [`PerceptionStage::process`] turns one [`CameraFrame`] into a [`PerceptionOutput`]: [`perceive`]
+//! crops the depth frame (straight from its counts, without making a cloud) and finds the target
+//! and its best primitive, [`decide`] turns it into a grasp type, size and wrist reference, and
+//! the [`DecisionFilter`] smooths the stream (moving averages of 20 samples, a majority vote of 10, paper 2.4). A frame without a
 //! primitive (nothing in the crop box, no target, no fit) or with a primitive the decision
 //! refuses adds nothing to the filters and yields no reference, so the controller's reference
 //! ages and autonomous motion stops after 100 ms without results.
@@ -142,10 +142,9 @@ impl PerceptionStage {
         self.frames += 1;
         let (primitive, face, detail) = match self.params.source {
             PerceptionSource::Pipeline => {
-                let cloud = frame.depth.to_point_cloud();
                 let mut p = self.params.pipeline.clone();
                 p.seed = SeededRng::new(self.params.pipeline.seed).fork(frame.depth.frame_index).next_u64();
-                let result = perceive(&cloud, &frame.socket_from_camera, &p);
+                let result = perceive(&frame.depth, &frame.socket_from_camera, &p);
                 (result.primitive().copied(), result.face, Some(Arc::new(result)))
             }
             PerceptionSource::GroundTruth => match frame.truth {

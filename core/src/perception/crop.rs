@@ -9,11 +9,23 @@
 //!
 //! The crop keeps, for every kept point, its index in the input cloud (for an organized cloud this
 //! is the pixel index `v * width + u`), so later stages can go back to the image grid.
+//!
+//! ## Straight from the depth image
+//! A camera frame need not become a cloud first: [`crop_depth_points`] deprojects only what can
+//! be inside the box and keeps the same points, bit for bit and in the same order, as cropping
+//! [`DepthFrame::to_point_cloud`]'s cloud. A depth count maps to `z = count * depth_unit_m`, which
+//! rises with the count, so the counts whose depth lies in `[min_z, max_z]` form one interval;
+//! blocks of pixels with no count in it (the background beyond the box, holes) are passed over,
+//! and the others are deprojected with the cloud's arithmetic and tested as cloud points are.
+//! It reads the 2-byte counts (0.2 MB at 424x240) instead of writing and reading back 12-byte
+//! points (1.2 MB each way).
 
 use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
+use crate::depth::DepthFrame;
 use crate::point_cloud::PointCloud;
+use crate::time::Timestamp;
 
 /// The axis-aligned crop box in the camera frame (x right, y down, z forward), metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -99,6 +111,46 @@ pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
 /// Points in [`crop_inner`]'s buffer (3 KiB, on the stack).
 const CROP_BUFFER: usize = 256;
 
+/// What the pipeline reads a frame from: a cloud (files, other sensors) or a depth image as the
+/// camera delivers it (cropped without making the cloud, see the module docs).
+#[derive(Clone, Copy, Debug)]
+pub enum FrameInput<'a> {
+    /// Points in the camera frame, metres.
+    Cloud(&'a PointCloud),
+    /// A Z16 depth image and its intrinsics.
+    Depth(&'a DepthFrame),
+}
+
+impl<'a> From<&'a PointCloud> for FrameInput<'a> {
+    fn from(cloud: &'a PointCloud) -> Self {
+        Self::Cloud(cloud)
+    }
+}
+
+impl<'a> From<&'a DepthFrame> for FrameInput<'a> {
+    fn from(frame: &'a DepthFrame) -> Self {
+        Self::Depth(frame)
+    }
+}
+
+impl FrameInput<'_> {
+    /// When the frame was captured.
+    pub fn timestamp(&self) -> Timestamp {
+        match self {
+            Self::Cloud(cloud) => cloud.timestamp,
+            Self::Depth(frame) => frame.timestamp,
+        }
+    }
+
+    /// The frame's points inside the box, in input (pixel) order; the same points either way.
+    pub fn crop_points(&self, params: &CropBoxParams) -> Vec<Vec3> {
+        match self {
+            Self::Cloud(cloud) => crop_points(cloud, params),
+            Self::Depth(frame) => crop_depth_points(frame, params),
+        }
+    }
+}
+
 /// The points of [`crop_box`] without their source indices (what the segmentation needs).
 /// Not inlined, so that profiles show the crop as a stage of its own.
 #[inline(never)]
@@ -148,6 +200,117 @@ fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -
         indices.extend_from_slice(&slot_indices[..slot]);
     }
     (points, indices)
+}
+
+/// Pixels per block whose depth counts are tested together before any is deprojected.
+const DEPTH_BLOCK_PX: usize = 16;
+
+/// The depth counts `lo ..= hi` (`lo >= 1`) whose depth `count * unit_m` lies in
+/// `[min_z_m, max_z_m]`; `None` when no count does. Exact: the depth rises with the count (a
+/// product rounded to nearest is monotonic in each factor), so both ends are binary searches.
+fn depth_count_range(unit_m: f32, min_z_m: f32, max_z_m: f32) -> Option<(u16, u16)> {
+    let z_of = |count: u32| count as f32 * unit_m;
+    // First count in 1 ..= u16::MAX whose depth satisfies `pred` (`pred` false then true).
+    let first = |pred: &dyn Fn(f32) -> bool| -> u32 {
+        let (mut lo, mut hi) = (1u32, u32::from(u16::MAX) + 1);
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if pred(z_of(mid)) { hi = mid } else { lo = mid + 1 }
+        }
+        lo
+    };
+    let lo = first(&|z| z >= min_z_m);
+    let hi = first(&|z| z > max_z_m) - 1;
+    (lo <= hi && hi <= u32::from(u16::MAX)).then_some((lo as u16, hi as u16))
+}
+
+/// The points of the depth image `frame` inside the box: bit for bit and in the same order the
+/// points `crop_points(&frame.to_point_cloud(), params)` keeps (see the module docs). An invalid
+/// box keeps nothing. Not inlined, so that profiles show the crop as a stage of its own.
+#[inline(never)]
+pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3> {
+    let k = &frame.intrinsics;
+    let width = k.width_px as usize;
+    let unit_m = frame.depth_unit_m;
+    if !params.is_valid() || width == 0 {
+        return Vec::new();
+    }
+    let Some((count_lo, count_hi)) = depth_count_range(unit_m, params.min_m.z, params.max_m.z) else {
+        return Vec::new();
+    };
+    let count_span = count_hi - count_lo;
+    // In the interval when `count - lo` (wrapping) is at most its span; 0 is below `lo`.
+    let in_depth_range = |count: u16| count.wrapping_sub(count_lo) <= count_span;
+    let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
+    // The ray factors of `to_point_cloud`, computed the same way, padded to whole blocks.
+    let blocks_per_row = width.div_ceil(DEPTH_BLOCK_PX);
+    let mut columns = vec![0.0f32; blocks_per_row * DEPTH_BLOCK_PX];
+    for (u, rx) in columns.iter_mut().take(width).enumerate() {
+        *rx = (u as f32 - k.ppx_px) / k.fx_px;
+    }
+    let mut points = Vec::with_capacity(frame.z16.len());
+    // The same write-always buffer as `crop_inner` (see there).
+    let mut buffer = CropBuffer { points: [Vec3::ZERO; CROP_BUFFER], slot: 0 };
+    for (v, row) in frame.z16.chunks(width).enumerate() {
+        let ry = (v as f32 - k.ppy_px) / k.fy_px;
+        let mut rays = columns.chunks_exact(DEPTH_BLOCK_PX);
+        for counts in row.chunks(DEPTH_BLOCK_PX) {
+            let Some(rays) = rays.next() else { break };
+            // The row's last block, when part, is padded with zero counts (no point).
+            let mut block = [0u16; DEPTH_BLOCK_PX];
+            block[..counts.len()].copy_from_slice(counts);
+            if !block.iter().fold(false, |any, &c| any | in_depth_range(c)) {
+                continue;
+            }
+            let mut xyz = [[0.0f32; DEPTH_BLOCK_PX]; 3];
+            let mut keep = [false; DEPTH_BLOCK_PX];
+            for i in 0..DEPTH_BLOCK_PX {
+                let z = f32::from(block[i]) * unit_m;
+                let (x, y) = (rays[i] * z, ry * z);
+                xyz[0][i] = x;
+                xyz[1][i] = y;
+                xyz[2][i] = z;
+                // A zero count is no point (NaN in the cloud), even when the box reaches z = 0.
+                keep[i] = (x >= lo.x) & (x <= hi.x) & (y >= lo.y) & (y <= hi.y) & (z >= lo.z) & (z <= hi.z)
+                    & (block[i] != 0);
+            }
+            if !keep.iter().fold(false, |any, &k| any | k) {
+                continue; // In the depth range, but beside or above the box.
+            }
+            buffer.make_room(DEPTH_BLOCK_PX, &mut points);
+            for i in 0..DEPTH_BLOCK_PX {
+                buffer.push(Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i]), keep[i]);
+            }
+        }
+    }
+    points.extend_from_slice(&buffer.points[..buffer.slot]);
+    points
+}
+
+/// [`crop_depth_points`]'s buffer: every point is written to the next slot, which is taken only
+/// when the point is kept; [`Self::make_room`] flushes the kept points to the output before a
+/// block that might not fit.
+struct CropBuffer {
+    points: [Vec3; CROP_BUFFER],
+    slot: usize,
+}
+
+impl CropBuffer {
+    /// Flushes the kept points to `out` unless `count` more slots are free.
+    #[inline(always)]
+    fn make_room(&mut self, count: usize, out: &mut Vec<Vec3>) {
+        if self.slot + count > CROP_BUFFER {
+            out.extend_from_slice(&self.points[..self.slot]);
+            self.slot = 0;
+        }
+    }
+
+    /// Writes `p` to the next slot and takes it when `keep` (after [`Self::make_room`]).
+    #[inline(always)]
+    fn push(&mut self, p: Vec3, keep: bool) {
+        self.points[self.slot] = p;
+        self.slot += usize::from(keep);
+    }
 }
 
 #[cfg(test)]
@@ -234,6 +397,73 @@ mod tests {
         assert_eq!(out.source_indices, vec![5, 11]);
     }
 
+    /// A D435-sized frame of random counts: holes, the background beyond the box, runs inside it.
+    fn random_depth_frame(seed: u64, width_px: u32, unit_m: f32) -> DepthFrame {
+        let mut rng = crate::rng::SeededRng::new(seed);
+        let k = crate::camera::Intrinsics { width_px, ..crate::camera::Intrinsics::D435_424X240 };
+        let mut count = 0u16;
+        let z16 = (0..k.pixel_count())
+            .map(|_| {
+                // Change the depth every few pixels, so that blocks are mixed and runs cross them.
+                if rng.below(5) == 0 {
+                    count = match rng.below(4) {
+                        0 => 0,
+                        1 => rng.below(usize::from(u16::MAX) + 1) as u16,
+                        _ => (rng.uniform_range(0.05, 0.45) / f64::from(unit_m)) as u16,
+                    };
+                }
+                count
+            })
+            .collect();
+        DepthFrame::new(k, z16, unit_m, Timestamp::from_ns(5), 0).expect("valid frame")
+    }
+
+    #[test]
+    fn depth_crop_keeps_exactly_the_points_of_the_cloud_crop() {
+        let d = CropBoxParams::default();
+        let boxes = [
+            d,
+            // Reaching z = 0 and behind the camera: a zero count is still no point.
+            CropBoxParams { min_m: Vec3::new(-0.2, -0.2, -0.1), max_m: Vec3::new(0.2, 0.2, 0.3) },
+            // Bounds on exact depth counts (1 mm units: 0.2 m is count 200).
+            CropBoxParams { min_m: Vec3::new(-1.0, -1.0, 0.2), max_m: Vec3::new(1.0, 1.0, 0.25) },
+            // Nearer than any count but zero reaches, and beyond every count.
+            CropBoxParams { min_m: Vec3::new(-1.0, -1.0, 0.0), max_m: Vec3::new(1.0, 1.0, 0.0005) },
+            CropBoxParams { min_m: Vec3::new(-1.0, -1.0, 70.0), max_m: Vec3::new(1.0, 1.0, 80.0) },
+        ];
+        // 424 px rows end in a part block; 416 do not.
+        for (seed, width_px, unit_m) in [(1, 424, 0.001), (2, 416, 0.001), (3, 424, 0.000_125), (4, 424, 0.0011)] {
+            let frame = random_depth_frame(seed, width_px, unit_m);
+            let cloud = frame.to_point_cloud();
+            for params in &boxes {
+                let from_cloud = crop_points(&cloud, params);
+                let from_depth = crop_depth_points(&frame, params);
+                assert_eq!(from_depth.len(), from_cloud.len(), "{params:?}, unit {unit_m}");
+                // Bit for bit, in the same order.
+                assert!(from_depth.iter().zip(&from_cloud).all(|(a, b)| a.to_array().map(f32::to_bits)
+                    == b.to_array().map(f32::to_bits)));
+                assert_eq!(FrameInput::from(&frame).crop_points(params), from_cloud);
+            }
+            assert!(crop_points(&cloud, &d).len() > 1_000, "the default box keeps points");
+            assert_eq!(FrameInput::from(&frame).timestamp(), Timestamp::from_ns(5));
+        }
+    }
+
+    #[test]
+    fn depth_count_range_brackets_the_counts_inside_the_depth_bounds() {
+        assert_eq!(depth_count_range(0.001, 0.115, 0.365), Some((115, 365)));
+        // Count 0 (no depth) is never in the range, even when the box reaches z = 0.
+        assert_eq!(depth_count_range(0.001, -1.0, 0.0015), Some((1, 1)));
+        assert_eq!(depth_count_range(0.001, -1.0, 0.0005), None);
+        assert_eq!(depth_count_range(0.001, 70.0, 80.0), None);
+        assert_eq!(depth_count_range(0.001, 0.0, 1e9), Some((1, u16::MAX)));
+        for (unit, lo, hi) in [(0.001f32, 0.2f32, 0.3f32), (0.0011, 0.1, 0.2), (0.000_125, 0.3, 0.31)] {
+            let (a, b) = depth_count_range(unit, lo, hi).expect("counts in range");
+            let z = |c: u16| f32::from(c) * unit;
+            assert!(z(a) >= lo && z(a - 1) < lo && z(b) <= hi && z(b + 1) > hi, "{unit} {lo} {hi}");
+        }
+    }
+
     #[test]
     fn empty_and_inverted_boxes_keep_nothing() {
         let cloud = PointCloud::unorganized(vec![Vec3::new(0.0, 0.0, 0.2)]);
@@ -241,5 +471,10 @@ mod tests {
         let inverted = CropBoxParams { min_m: d.max_m, max_m: d.min_m };
         assert!(crop_box(&cloud, &inverted).is_empty());
         assert!(crop_box(&PointCloud::unorganized(vec![]), &d).is_empty());
+        let frame = random_depth_frame(6, 424, 0.001);
+        assert!(crop_depth_points(&frame, &inverted).is_empty());
+        let intrinsics = crate::camera::Intrinsics { width_px: 0, ..frame.intrinsics };
+        let zero_width = DepthFrame { intrinsics, ..frame };
+        assert!(crop_depth_points(&zero_width, &d).is_empty());
     }
 }

@@ -13,13 +13,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Isometry3;
 use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
+use crate::perception::crop::FrameInput;
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
 use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, segment};
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::target::{TargetParams, select_target};
-use crate::point_cloud::PointCloud;
 use crate::shapes::Primitive;
 use crate::time::Timestamp;
 
@@ -146,12 +146,19 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
     map.iter().map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN)).collect()
 }
 
-/// Runs the pipeline on one cloud (camera frame, metres). `socket_from_camera` places the
-/// camera in the socket frame (from the wrist angle, see [`crate::frames::socket_from_camera`]);
-/// it is used for the aimed face's ray along the socket z axis.
-pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &PipelineParams) -> PerceptionResult {
+/// Runs the pipeline on one frame: a cloud (camera frame, metres) or a depth image, which gives
+/// the same result as its [`crate::depth::DepthFrame::to_point_cloud`] without making the cloud
+/// (see [`crate::perception::crop`]). `socket_from_camera` places the camera in the socket frame
+/// (from the wrist angle, see [`crate::frames::socket_from_camera`]); it is used for the aimed
+/// face's ray along the socket z axis.
+pub fn perceive<'a>(
+    frame: impl Into<FrameInput<'a>>,
+    socket_from_camera: &Isometry3,
+    params: &PipelineParams,
+) -> PerceptionResult {
     let start = Instant::now();
-    let mut segmentation = segment(cloud, &params.segmentation);
+    let frame = frame.into();
+    let mut segmentation = segment(frame, &params.segmentation);
     let t_target = Instant::now();
     let mut target = select_target(&segmentation, &params.segmentation.crop, &params.target);
     let mut target_ms = ms_since(t_target);
@@ -166,7 +173,7 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
         });
     if merged {
         let coarse_timings = segmentation.timings;
-        segmentation = segment(cloud, &SegmentationParams { vccs_voxel_m: seg_params.voxel.leaf_m, ..*seg_params });
+        segmentation = segment(frame, &SegmentationParams { vccs_voxel_m: seg_params.voxel.leaf_m, ..*seg_params });
         segmentation.fell_back_to_leaf = true;
         segmentation.timings.crop_ms += coarse_timings.crop_ms;
         segmentation.timings.voxel_ms += coarse_timings.voxel_ms;
@@ -222,7 +229,7 @@ pub fn perceive(cloud: &PointCloud, socket_from_camera: &Isometry3, params: &Pip
         total_ms: ms_since(start),
     };
     PerceptionResult {
-        timestamp: cloud.timestamp,
+        timestamp: frame.timestamp(),
         segmentation,
         segments,
         target: target_summary,

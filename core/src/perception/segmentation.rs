@@ -27,17 +27,15 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use super::crop::{CropBoxParams, crop_points};
+use super::crop::{CropBoxParams, FrameInput};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
 use super::voxel::{VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid};
-use crate::point_cloud::PointCloud;
-
 #[cfg(test)]
-use crate::{camera::Intrinsics, rng::SeededRng};
+use crate::{camera::Intrinsics, point_cloud::PointCloud, rng::SeededRng};
 
 #[cfg(test)]
 #[path = "synthetic_scene.rs"]
@@ -232,10 +230,11 @@ fn ms_since(t: Instant) -> f64 {
 /// 0.4 M instructions per frame (a median by selection, no sorts). Wall-clock figures: the README.
 pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.004;
 
-/// Segments one cloud (camera frame) into locally convex segments.
-pub fn segment(cloud: &PointCloud, params: &SegmentationParams) -> Segmentation {
+/// Segments one frame (a cloud in the camera frame, or a depth image) into locally convex
+/// segments.
+pub fn segment<'a>(frame: impl Into<FrameInput<'a>>, params: &SegmentationParams) -> Segmentation {
     let t0 = Instant::now();
-    let cropped = crop_points(cloud, &params.crop);
+    let cropped = frame.into().crop_points(&params.crop);
     let crop_ms = ms_since(t0);
     let t1 = Instant::now();
     let grid = voxel_grid(&cropped, &params.voxel);
