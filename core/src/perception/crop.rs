@@ -175,7 +175,9 @@ fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -
     // each axis: fewer instructions (callgrind), but more time. Criterion `1_crop` medians on the
     // 2-core machine, branching -> branch-free: ball_on_table 162 -> 129 us, cap_on_can 114 -> 128
     // us, clutter_4_objects 147 -> 129 us, table_oblique 152 -> 136 us; `dorsal bench --repeat 3`
-    // crop median 0.142-0.154 -> 0.119-0.123 ms.
+    // crop median 0.142-0.154 -> 0.119-0.123 ms. Blocks of 16 points passed over when none is
+    // inside, as the depth crop does, were slower on clouds (`1_crop` 137-176 us against 126-138),
+    // and so was a buffer per array instead of one shared slot (193-204 us against 130-157).
     let mut slot_points = [Vec3::ZERO; CROP_BUFFER];
     let mut slot_indices = [0u32; CROP_BUFFER];
     let mut slot = 0usize;
