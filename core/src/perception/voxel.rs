@@ -532,6 +532,9 @@ fn key_order(keys: &[VoxelKey]) -> KeyOrder {
 // --repeat 3` voxel stage median 0.305-0.334 -> 0.274-0.287 ms with the radix sort, alternated
 // runs on the 2-core machine; criterion `2_voxel_grid` table_oblique 503-539 -> 419-467 us.)
 
+/// Copies of [`radix_sort_high`]'s histograms (see there).
+const HISTOGRAM_COPIES: usize = 4;
+
 /// Stable LSD radix sort of `v` by bits `32 .. 32 + key_bits` (the payload in the low 32 bits
 /// keeps its order among equal keys).
 fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
@@ -542,12 +545,22 @@ fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
     let digit_bits = key_bits.div_ceil(passes as u32);
     let buckets = 1usize << digit_bits;
     let mask = (buckets - 1) as u64;
-    // All digits' histograms in one pass.
-    let mut counts = vec![0usize; buckets * passes];
-    for &x in v.iter() {
+    // All digits' histograms in one pass, in HISTOGRAM_COPIES copies taken in turn: neighbouring
+    // keys often share their high digit, and one counter incremented item after item is a chain
+    // of loads and stores through memory.
+    let size = buckets * passes;
+    let mut copies = vec![0usize; size * HISTOGRAM_COPIES];
+    for (chunk, &x) in v.iter().enumerate() {
+        let copy = &mut copies[(chunk % HISTOGRAM_COPIES) * size..][..size];
         for pass in 0..passes {
             let shift = 32 + pass as u32 * digit_bits;
-            counts[pass * buckets + ((x >> shift) & mask) as usize] += 1;
+            copy[pass * buckets + ((x >> shift) & mask) as usize] += 1;
+        }
+    }
+    let mut counts = copies[..size].to_vec();
+    for copy in copies.chunks_exact(size).skip(1) {
+        for (c, n) in counts.iter_mut().zip(copy) {
+            *c += n;
         }
     }
     let mut scratch = vec![0u64; v.len()];
