@@ -146,12 +146,17 @@ pub fn is_convex_connection(
         }
     }
     if params.use_sanity_criterion && s_len > SANITY_MIN_CROSS {
-        let beta = cos_beta.acos();
         let theta = (d.dot(cross) / s_len).abs().min(1.0).acos();
-        let thresh = params.sanity_max_angle_rad
-            / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
-        if theta < thresh {
-            return false;
+        // The threshold is at most `sanity_max_angle_rad` (it is divided by `1 + exp(..) >= 1`),
+        // so an angle at or above that passes without it (the same decision, without its acos
+        // and exp).
+        if theta < params.sanity_max_angle_rad {
+            let beta = cos_beta.acos();
+            let thresh = params.sanity_max_angle_rad
+                / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+            if theta < thresh {
+                return false;
+            }
         }
     }
     true
