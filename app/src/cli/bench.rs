@@ -1,5 +1,7 @@
 //! `dorsal bench`: per-stage timings of the perception pipeline over the simulated test set,
-//! on one core (a one-thread pool; the fits run serially). Measures and prints; asserts nothing.
+//! on one core (a one-thread pool; the fits run serially). Each frame goes in as the camera
+//! delivers it, a Z16 depth image, so the crop stage includes the deprojection. Measures and
+//! prints; asserts nothing.
 
 use anyhow::Result;
 use clap::Args;
@@ -106,6 +108,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     for (name, med, p99, max) in rows {
         println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }
-    println!("(crop .. total: wall clock per frame; total_cpu: the thread's CPU time per frame)");
+    println!("(crop .. total: wall clock per frame, from the Z16 depth image, deprojection in the crop;");
+    println!(" total_cpu: the thread's CPU time per frame)");
     Ok(())
 }
