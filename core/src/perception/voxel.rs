@@ -550,8 +550,8 @@ fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
     // of loads and stores through memory.
     let size = buckets * passes;
     let mut copies = vec![0usize; size * HISTOGRAM_COPIES];
-    for (chunk, &x) in v.iter().enumerate() {
-        let copy = &mut copies[(chunk % HISTOGRAM_COPIES) * size..][..size];
+    for (item, &x) in v.iter().enumerate() {
+        let copy = &mut copies[(item % HISTOGRAM_COPIES) * size..][..size];
         for pass in 0..passes {
             let shift = 32 + pass as u32 * digit_bits;
             copy[pass * buckets + ((x >> shift) & mask) as usize] += 1;
