@@ -35,7 +35,21 @@ impl Intrinsics {
     /// convention is *not* used: `(0, 0)` is the first pixel's centre, as librealsense does) and
     /// depth `z_m`.
     pub fn deproject(&self, u_px: f32, v_px: f32, z_m: f32) -> Vec3 {
-        Vec3::new((u_px - self.ppx_px) / self.fx_px * z_m, (v_px - self.ppy_px) / self.fy_px * z_m, z_m)
+        Vec3::new(self.ray_x(u_px) * z_m, self.ray_y(v_px) * z_m, z_m)
+    }
+
+    /// `x / z` of the points seen at column `u_px`: `(u - ppx) / fx`. Deprojection multiplies it
+    /// by the depth; every deprojection here takes it from this one function, so that points
+    /// deprojected in different places (a whole cloud, the crop) are equal bit for bit.
+    #[inline]
+    pub fn ray_x(&self, u_px: f32) -> f32 {
+        (u_px - self.ppx_px) / self.fx_px
+    }
+
+    /// `y / z` of the points seen at row `v_px`: `(v - ppy) / fy` (see [`Self::ray_x`]).
+    #[inline]
+    pub fn ray_y(&self, v_px: f32) -> f32 {
+        (v_px - self.ppy_px) / self.fy_px
     }
 
     /// The pixel coordinates of a camera-frame point; `None` behind or on the image plane.

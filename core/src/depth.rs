@@ -84,12 +84,12 @@ impl DepthFrame {
         let k = &self.intrinsics;
         let w = (k.width_px as usize).max(1);
         let mut points = Vec::with_capacity(self.z16.len());
-        // `deproject` is `((u - ppx) / fx) * z`: the factor in brackets depends on the column
-        // only (and likewise for rows), so it is computed once per column and row, which gives
-        // the same points as calling `deproject` per pixel without a division per pixel.
-        let columns: Vec<f32> = (0..w).map(|u| (u as f32 - k.ppx_px) / k.fx_px).collect();
+        // `deproject` is `ray_x(u) * z`: the ray factor depends on the column only (and likewise
+        // for rows), so it is computed once per column and row, which gives the same points as
+        // calling `deproject` per pixel without a division per pixel.
+        let columns: Vec<f32> = (0..w).map(|u| k.ray_x(u as f32)).collect();
         for (v, row) in self.z16.chunks(w).enumerate() {
-            let ry = (v as f32 - k.ppy_px) / k.fy_px;
+            let ry = k.ray_y(v as f32);
             points.extend(row.iter().zip(&columns).map(|(&raw, &rx)| {
                 if raw == 0 {
                     glam::Vec3::NAN

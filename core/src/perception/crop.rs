@@ -244,17 +244,17 @@ pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3
     // In the interval when `count - lo` (wrapping) is at most its span; 0 is below `lo`.
     let in_depth_range = |count: u16| count.wrapping_sub(count_lo) <= count_span;
     let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
-    // The ray factors of `to_point_cloud`, computed the same way, padded to whole blocks.
+    // The ray factors of `to_point_cloud` (`Intrinsics::ray_x`), padded to whole blocks.
     let blocks_per_row = width.div_ceil(DEPTH_BLOCK_PX);
     let mut columns = vec![0.0f32; blocks_per_row * DEPTH_BLOCK_PX];
     for (u, rx) in columns.iter_mut().take(width).enumerate() {
-        *rx = (u as f32 - k.ppx_px) / k.fx_px;
+        *rx = k.ray_x(u as f32);
     }
     let mut points = Vec::with_capacity(frame.z16.len());
     // The same write-always buffer as `crop_inner` (see there).
     let mut buffer = CropBuffer { points: [Vec3::ZERO; CROP_BUFFER], slot: 0 };
     for (v, row) in frame.z16.chunks(width).enumerate() {
-        let ry = (v as f32 - k.ppy_px) / k.fy_px;
+        let ry = k.ray_y(v as f32);
         let mut rays = columns.chunks_exact(DEPTH_BLOCK_PX);
         for counts in row.chunks(DEPTH_BLOCK_PX) {
             let Some(rays) = rays.next() else { break };

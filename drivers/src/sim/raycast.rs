@@ -165,8 +165,8 @@ impl FramePlan {
     /// nothing.
     pub(crate) fn new(k: &Intrinsics, scene: &Scene, world_from_camera: &Isometry3) -> Self {
         let width = k.width_px as usize;
-        let xn = (0..k.width_px).map(|u| (u as f32 - k.ppx_px) / k.fx_px).collect();
-        let yn = (0..k.height_px).map(|v| (v as f32 - k.ppy_px) / k.fy_px).collect();
+        let xn = (0..k.width_px).map(|u| k.ray_x(u as f32)).collect();
+        let yn = (0..k.height_px).map(|v| k.ray_y(v as f32)).collect();
         let pose_ok = world_from_camera.translation_m.is_finite() && world_from_camera.rotation.is_finite();
         if !pose_ok {
             return Self { width, xn, yn, parts: Vec::new(), table: None };
