@@ -146,27 +146,57 @@ const NEWTON_TOLERANCE: f64 = 1e-13;
 /// product of two rows of `C - l_min I`. When Newton has not converged (a near multiple root)
 /// [`plane_fit`] decides.
 pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
-    let tr = c[0] + c[3] + c[5];
-    if !(tr.is_finite() && tr > 0.0) {
-        return plane_fit(c).map(|f| f.normal);
-    }
-    let [a, b, cc, d, e, f] = c.map(|v| v / tr);
-    let c1 = a * d - b * b + a * f - cc * cc + d * f - e * e;
-    let c0 = a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc);
-    let poly = |l: f64| ((1.0 - l) * l - c1) * l + c0;
-    let mut l = 0.0f64;
+    let [v] = smallest_eigenvectors(&[c]);
+    v
+}
+
+/// [`smallest_eigenvector`] of `N` matrices at once, each result exactly the single one's.
+///
+/// Newton's steps are a chain of divisions, each waiting for the last, and the step count varies
+/// (2 to 4), so its loop exit is mispredicted about once per matrix, and one matrix's chain
+/// cannot overlap the next one's. Here the `N` chains advance in lockstep: a lane that has
+/// stopped keeps its root while the others step on, so its arithmetic is the single run's.
+pub fn smallest_eigenvectors<const N: usize>(cs: &[[f64; 6]; N]) -> [Option<DVec3>; N] {
+    let tr: [f64; N] = std::array::from_fn(|i| cs[i][0] + cs[i][3] + cs[i][5]);
+    let usable: [bool; N] = tr.map(|t| t.is_finite() && t > 0.0);
+    // Unusable lanes compute garbage here, never used.
+    let scaled: [[f64; 6]; N] = std::array::from_fn(|i| cs[i].map(|v| v / tr[i]));
+    let c1: [f64; N] = std::array::from_fn(|i| {
+        let [a, b, cc, d, e, f] = scaled[i];
+        a * d - b * b + a * f - cc * cc + d * f - e * e
+    });
+    let c0: [f64; N] = std::array::from_fn(|i| {
+        let [a, b, cc, d, e, f] = scaled[i];
+        a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc)
+    });
+    let poly = |i: usize, l: f64| ((1.0 - l) * l - c1[i]) * l + c0[i];
+    let mut l = [0.0f64; N];
+    let mut stepping = usable;
     for _ in 0..NEWTON_MAX_STEPS {
-        let dp = (2.0 - 3.0 * l) * l - c1;
-        if dp >= 0.0 {
+        if !stepping.iter().any(|&s| s) {
             break;
         }
-        let step = poly(l) / dp;
-        l -= step;
-        if step.abs() <= NEWTON_TOLERANCE {
-            break;
+        for i in 0..N {
+            // One Newton step unless the slope is not negative; a NaN slope steps on (to NaN).
+            let dp = (2.0 - 3.0 * l[i]) * l[i] - c1[i];
+            let step = poly(i, l[i]) / dp;
+            let moves = stepping[i] && (dp < 0.0 || dp.is_nan());
+            if moves {
+                l[i] -= step;
+            }
+            stepping[i] = moves && (step.abs() > NEWTON_TOLERANCE || step.is_nan());
         }
     }
-    let residual = poly(l).abs();
+    std::array::from_fn(|i| match usable[i] {
+        true => eigenvector_at_root(cs[i], scaled[i], c1[i], l[i], poly(i, l[i])),
+        false => plane_fit(cs[i]).map(|f| f.normal),
+    })
+}
+
+/// The end of [`smallest_eigenvector`]: from Newton's root `l` of the trace-scaled matrix
+/// `scaled` (of `c`), whose polynomial there is `residual`, and its `c1`.
+fn eigenvector_at_root(c: [f64; 6], scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> Option<DVec3> {
+    let residual = residual.abs();
     if residual.is_nan() || residual > NEWTON_TOLERANCE {
         return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
     }
@@ -178,6 +208,7 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
     if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
         return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
     }
+    let [a, b, cc, d, e, f] = scaled;
     let r0 = DVec3::new(a - l, b, cc);
     let r1 = DVec3::new(b, d - l, e);
     let r2 = DVec3::new(cc, e, f - l);
@@ -256,21 +287,31 @@ fn cube_normals(grid: &VoxelGrid, r: u32, params: &NormalParams) -> Vec<Vec3> {
 /// The normal from summed moments `(n, x, y, z, xx, xy, xz, yy, yz, zz)`: NaN when `n` is below
 /// `min_voxels` or the covariance has no unique smallest axis.
 fn normal_from_moments(s: &[f64; MOMENTS], at_m: Vec3, params: &NormalParams) -> Vec3 {
+    covariance_of_moments(s, params).map_or(Vec3::NAN, |cov| facing(smallest_eigenvector(cov), at_m, params))
+}
+
+/// The covariance `[xx, xy, xz, yy, yz, zz]` of summed moments (see [`normal_from_moments`]);
+/// `None` when `n` is below `min_voxels`.
+fn covariance_of_moments(s: &[f64; MOMENTS], params: &NormalParams) -> Option<[f64; 6]> {
     let count = s[0];
     if count < f64::from(params.min_voxels.max(3)) {
-        return Vec3::NAN;
+        return None;
     }
     let inv = 1.0 / count;
     let (mx, my, mz) = (s[1] * inv, s[2] * inv, s[3] * inv);
-    let cov = [
+    Some([
         s[4] * inv - mx * mx,
         s[5] * inv - mx * my,
         s[6] * inv - mx * mz,
         s[7] * inv - my * my,
         s[8] * inv - my * mz,
         s[9] * inv - mz * mz,
-    ];
-    match smallest_eigenvector(cov) {
+    ])
+}
+
+/// The unit normal `nrm` of the voxel at `at_m` turned to face the viewpoint; NaN for `None`.
+fn facing(nrm: Option<DVec3>, at_m: Vec3, params: &NormalParams) -> Vec3 {
+    match nrm {
         Some(nrm) => {
             let nrm = nrm.as_vec3();
             if nrm.dot(params.viewpoint_m - at_m) < 0.0 { -nrm } else { nrm }
@@ -348,8 +389,34 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
     // machine: ball_on_table 230 -> 209 us, cap_on_can 95 -> 88 us, clutter_4_objects 282 ->
     // 265 us, table_oblique 306 -> 280 us).
     let s2: Vec<Moments4> = moments.iter().zip(lists).map(|(m, list)| ring_sum(&s1, list, m)).collect();
-    s2.iter().zip(&grid.centroids_m).map(|(s, &c)| normal_from_moments(&s.to_f64(), c, params)).collect()
+    // The covariances of the voxels with enough neighbours, then their eigenvectors in lockstep
+    // groups ([`smallest_eigenvectors`]).
+    let covariances: Vec<(usize, [f64; 6])> =
+        s2.iter().enumerate().filter_map(|(v, s)| covariance_of_moments(&s.to_f64(), params).map(|c| (v, c))).collect();
+    let mut normals = vec![Vec3::NAN; n];
+    let mut set = |v: usize, nrm: Option<DVec3>| {
+        if let (Some(out), Some(&at)) = (normals.get_mut(v), grid.centroids_m.get(v)) {
+            *out = facing(nrm, at, params);
+        }
+    };
+    let mut groups = covariances.chunks_exact(EIGEN_LANES);
+    for group in groups.by_ref() {
+        let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k].1);
+        for (&(v, _), nrm) in group.iter().zip(smallest_eigenvectors(&cs)) {
+            set(v, nrm);
+        }
+    }
+    for &(v, c) in groups.remainder() {
+        set(v, smallest_eigenvector(c));
+    }
+    normals
 }
+
+/// Covariances whose eigenvectors [`two_ring_normals`] computes in lockstep. Criterion
+/// `4_normals` on 4 mm cells (2-core machine, alternated runs), one at a time -> 2 -> 4:
+/// ball_on_table 213-216 -> 177-183 -> 157-208 us, clutter_4_objects 306-332 -> 223-309 ->
+/// 196-203 us, table_oblique 296-322 -> 224-241 -> 206-236 us.
+const EIGEN_LANES: usize = 4;
 
 /// Moments per voxel in the prefix sums: count, x, y, z, xx, xy, xz, yy, yz, zz.
 const MOMENTS: usize = 10;
@@ -400,6 +467,42 @@ mod tests {
         // plane_fit still reports its spectrum.
         let line = plane_fit([1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6]).expect("line");
         assert!((line.values[2] - 1.0).abs() < 1e-9 && line.normal.x.abs() < 1e-9);
+    }
+
+    #[test]
+    fn lockstep_eigenvectors_equal_the_single_ones() {
+        // Plane-like, line-like, isotropic, near-multiple, zero and non-finite matrices, paired
+        // every way, so that lanes stop after different step counts or take the fallbacks.
+        let mut rng = SeededRng::new(11);
+        let mut cases: Vec<[f64; 6]> = vec![
+            [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [0.0; 6],
+            [f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [f64::INFINITY, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6],
+            [1.0, 0.0, 0.0, 1.0, 0.0, 1e-12],
+            [-1.0, 0.0, 0.0, 0.5, 0.0, 0.2],
+        ];
+        for _ in 0..300 {
+            let r = DMat3::from_quat(glam::DQuat::from_euler(
+                glam::EulerRot::XYZ,
+                rng.uniform_range(-3.0, 3.0),
+                rng.uniform_range(-3.0, 3.0),
+                rng.uniform_range(-3.0, 3.0),
+            ));
+            let small = 10f64.powf(rng.uniform_range(-12.0, 0.0));
+            let mid = if rng.uniform_range(0.0, 1.0) < 0.2 { small * 1.000_001 } else { rng.uniform_range(0.01, 1.0) };
+            let m = r * DMat3::from_diagonal(DVec3::new(small, mid, rng.uniform_range(0.01, 1.0))) * r.transpose();
+            cases.push([m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z]);
+        }
+        let bits = |v: Option<DVec3>| v.map(|v| v.to_array().map(f64::to_bits));
+        for (i, &a) in cases.iter().enumerate() {
+            for &b in cases.iter().skip(i).take(12) {
+                let [pa, pb] = smallest_eigenvectors(&[a, b]);
+                assert_eq!(bits(pa), bits(smallest_eigenvector(a)), "{a:?} beside {b:?}");
+                assert_eq!(bits(pb), bits(smallest_eigenvector(b)), "{b:?} beside {a:?}");
+            }
+        }
     }
 
     /// Points on the plane through `p0` spanned by `u`, `w` with Gaussian noise along the normal.
