@@ -16,7 +16,9 @@
 //! [`DepthFrame::to_point_cloud`]'s cloud. A depth count maps to `z = count * depth_unit_m`, which
 //! rises with the count, so the counts whose depth lies in `[min_z, max_z]` form one interval;
 //! blocks of pixels with no count in it (the background beyond the box, holes) are passed over,
-//! and the others are deprojected with the cloud's arithmetic and tested as cloud points are.
+//! and so are the rows and blocks of columns whose rays pass beside the box at every depth of
+//! that interval; the others are deprojected with the cloud's arithmetic and tested as cloud
+//! points are.
 //! It reads the 2-byte counts (0.2 MB at 424x240) instead of writing and reading back 12-byte
 //! points (1.2 MB each way).
 
@@ -244,20 +246,32 @@ pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3
     // In the interval when `count - lo` (wrapping) is at most its span; 0 is below `lo`.
     let in_depth_range = |count: u16| count.wrapping_sub(count_lo) <= count_span;
     let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
+    let depths_m = (f32::from(count_lo) * unit_m, f32::from(count_hi) * unit_m);
     // The ray factors of `to_point_cloud` (`Intrinsics::ray_x`), padded to whole blocks.
     let blocks_per_row = width.div_ceil(DEPTH_BLOCK_PX);
     let mut columns = vec![0.0f32; blocks_per_row * DEPTH_BLOCK_PX];
     for (u, rx) in columns.iter_mut().take(width).enumerate() {
         *rx = k.ray_x(u as f32);
     }
+    // Blocks of columns that can reach the box's x range (the padding's factor 0 may say yes).
+    let live_blocks: Vec<bool> = columns
+        .chunks_exact(DEPTH_BLOCK_PX)
+        .map(|rays| rays.iter().any(|&r| ray_may_reach(r, depths_m, lo.x, hi.x)))
+        .collect();
     let mut points = Vec::with_capacity(frame.z16.len());
     // The same write-always buffer as `crop_inner` (see there).
     let mut buffer = CropBuffer { points: [Vec3::ZERO; CROP_BUFFER], slot: 0 };
     for (v, row) in frame.z16.chunks(width).enumerate() {
         let ry = k.ray_y(v as f32);
-        let mut rays = columns.chunks_exact(DEPTH_BLOCK_PX);
+        if !ray_may_reach(ry, depths_m, lo.y, hi.y) {
+            continue; // The row passes above or below the box.
+        }
+        let mut rays = columns.chunks_exact(DEPTH_BLOCK_PX).zip(&live_blocks);
         for counts in row.chunks(DEPTH_BLOCK_PX) {
-            let Some(rays) = rays.next() else { break };
+            let Some((rays, &live)) = rays.next() else { break };
+            if !live {
+                continue; // Beside the box at every depth in range.
+            }
             // The row's last block, when part, is padded with zero counts (no point).
             let mut block = [0u16; DEPTH_BLOCK_PX];
             block[..counts.len()].copy_from_slice(counts);
@@ -287,6 +301,17 @@ pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3
     }
     points.extend_from_slice(&buffer.points[..buffer.slot]);
     points
+}
+
+/// Whether a pixel row or column of ray factor `ray` (`y / z` or `x / z`) can give a coordinate
+/// `ray * z` in `[lo, hi]` at a depth `z` of the box's depth counts, whose depths run from
+/// `depths_m.0` to `depths_m.1`. Exact for the rounded products `to_point_cloud` computes: a
+/// product rounded to nearest is monotonic in each factor, so over those depths `ray * z` lies
+/// between its values at the two ends (for either sign of `ray`). A NaN factor reaches nothing,
+/// as its NaN coordinates are never inside.
+fn ray_may_reach(ray: f32, depths_m: (f32, f32), lo: f32, hi: f32) -> bool {
+    let (a, b) = (ray * depths_m.0, ray * depths_m.1);
+    a.min(b) <= hi && a.max(b) >= lo
 }
 
 /// [`crop_depth_points`]'s buffer: every point is written to the next slot, which is taken only
@@ -432,6 +457,10 @@ mod tests {
             // Nearer than any count but zero reaches, and beyond every count.
             CropBoxParams { min_m: Vec3::new(-1.0, -1.0, 0.0), max_m: Vec3::new(1.0, 1.0, 0.0005) },
             CropBoxParams { min_m: Vec3::new(-1.0, -1.0, 70.0), max_m: Vec3::new(1.0, 1.0, 80.0) },
+            // Narrow and off the optical axis, so that whole rows and blocks of columns miss it.
+            CropBoxParams { min_m: Vec3::new(0.02, -0.06, 0.15), max_m: Vec3::new(0.05, -0.03, 0.3) },
+            CropBoxParams { min_m: Vec3::new(-0.09, 0.01, 0.2), max_m: Vec3::new(-0.07, 0.011, 0.25) },
+            CropBoxParams { min_m: Vec3::new(-0.001, -0.3, 0.1), max_m: Vec3::new(0.001, 0.3, 0.4) },
         ];
         // 424 px rows end in a part block; 416 do not.
         for (seed, width_px, unit_m) in [(1, 424, 0.001), (2, 416, 0.001), (3, 424, 0.000_125), (4, 424, 0.0011)] {
@@ -449,6 +478,41 @@ mod tests {
             assert!(crop_points(&cloud, &d).len() > 1_000, "the default box keeps points");
             assert_eq!(FrameInput::from(&frame).timestamp(), Timestamp::from_ns(5));
         }
+    }
+
+    #[test]
+    fn rays_said_to_miss_the_box_miss_it_at_every_depth_count() {
+        let mut rng = crate::rng::SeededRng::new(12);
+        let (mut said_miss, mut said_reach) = (0, 0);
+        for _ in 0..200 {
+            let unit_m = [0.001f32, 0.000_125, 0.0011][rng.below(3)];
+            let z0 = rng.uniform_range(0.05, 0.4) as f32;
+            let Some((c0, c1)) = depth_count_range(unit_m, z0, z0 + rng.uniform_range(0.001, 0.3) as f32) else {
+                continue;
+            };
+            let depths = (f32::from(c0) * unit_m, f32::from(c1) * unit_m);
+            let lo = rng.uniform_range(-0.1, 0.1) as f32;
+            let hi = lo + rng.uniform_range(0.0, 0.05) as f32;
+            for _ in 0..20 {
+                // Half the rays land next to a bound at some depth of the range (one ulp either side).
+                let ray = if rng.below(2) == 0 {
+                    rng.uniform_range(-1.2, 1.2) as f32
+                } else {
+                    let z = f32::from(c0 + rng.below(usize::from(c1 - c0) + 1) as u16) * unit_m;
+                    let r = if rng.below(2) == 0 { lo / z } else { hi / z };
+                    f32::from_bits((r.to_bits() as i64 + rng.below(3) as i64 - 1) as u32)
+                };
+                let reached = (c0..=c1).any(|c| (lo..=hi).contains(&(ray * (f32::from(c) * unit_m))));
+                if ray_may_reach(ray, depths, lo, hi) {
+                    said_reach += 1;
+                } else {
+                    assert!(!reached, "ray {ray} reaches [{lo}, {hi}] at counts {c0}..={c1}, unit {unit_m}");
+                    said_miss += 1;
+                }
+            }
+        }
+        assert!(said_miss > 100 && said_reach > 100, "{said_miss} misses, {said_reach} reaches");
+        assert!(!ray_may_reach(f32::NAN, (0.1, 0.2), -1.0, 1.0));
     }
 
     #[test]
