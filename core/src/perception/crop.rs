@@ -308,7 +308,10 @@ pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3
 /// `depths_m.0` to `depths_m.1`. Exact for the rounded products `to_point_cloud` computes: a
 /// product rounded to nearest is monotonic in each factor, so over those depths `ray * z` lies
 /// between its values at the two ends (for either sign of `ray`). A NaN factor reaches nothing,
-/// as its NaN coordinates are never inside.
+/// as its NaN coordinates are never inside. Skipping those rows and blocks, criterion
+/// `1_crop_depth` (2-core machine, alternated runs): ball_on_table 111-136 -> 89-99 us,
+/// cap_on_can 63-70 -> 45-49 us, clutter_4_objects 106-140 -> 75-86 us, table_oblique 130-136
+/// -> 91-93 us.
 fn ray_may_reach(ray: f32, depths_m: (f32, f32), lo: f32, hi: f32) -> bool {
     let (a, b) = (ray * depths_m.0, ray * depths_m.1);
     a.min(b) <= hi && a.max(b) >= lo
