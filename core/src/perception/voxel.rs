@@ -70,14 +70,14 @@ const RADIX_MAX_DIGIT_BITS: u32 = 11;
 /// Down-samples the finite points of `points_m` to one centroid per occupied voxel. A non-finite
 /// or non-positive leaf, or more than `u32::MAX` points, gives an empty grid.
 pub fn voxel_grid(points_m: &[Vec3], params: &VoxelGridParams) -> VoxelGrid {
-    build_grid(points_m, params, false).0
+    build_grid::<false>(points_m, params).0
 }
 
 /// [`voxel_grid`] and, for each input point, the index of its voxel in the grid (`u32::MAX` for
 /// a non-finite point, and for every point when the grid is empty). Used to bin a fine grid's
 /// centroids into a coarse grid and carry the coarse grid's results back to the fine voxels.
 pub fn voxel_grid_indexed(points_m: &[Vec3], params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
-    build_grid(points_m, params, true)
+    build_grid::<true>(points_m, params)
 }
 
 /// Most cells of [`coarse_grid`]'s per-slab table (256 KiB): a wider x-y key range takes the
@@ -145,7 +145,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     if dx.checked_mul(dy)? > COARSE_SLAB_MAX_CELLS {
         // A wide x-y range: the fine voxels sorted by their parent keys, each a run of one.
         let runs: Vec<(Vec3, u32)> = fine.centroids_m.iter().map(|&c| (c, 1)).collect();
-        return Some(runs_by_sort(&keys, &runs, leaf, true));
+        return Some(runs_by_sort::<true>(&keys, &runs, leaf));
     }
     let cell_of = |k: &VoxelKey| {
         let (i, j) = ((i64::from(k[0]) - i64::from(lo[0])) as u64, (i64::from(k[1]) - i64::from(lo[1])) as u64);
@@ -222,19 +222,21 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
 /// Slots of the run buffer of [`point_runs`] (4 KiB of floors, 8 KiB of sums: on the stack, in L1).
 const RUN_BUFFER: usize = 256;
 
-/// The grid, and the point-to-voxel map when `want_map` (else an empty map).
-fn build_grid(points_m: &[Vec3], params: &VoxelGridParams, want_map: bool) -> (VoxelGrid, Vec<u32>) {
+/// The grid, and the point-to-voxel map when `WANT_MAP` (else an empty map). A constant, so
+/// that the per-point loops of the grid without a map carry no test of it.
+fn build_grid<const WANT_MAP: bool>(points_m: &[Vec3], params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
+    let want_map = WANT_MAP;
     let leaf = params.leaf_m;
     let empty = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
     let empty_map = || if want_map { vec![u32::MAX; points_m.len()] } else { Vec::new() };
     if !(leaf.is_finite() && leaf > 0.0) || u32::try_from(points_m.len()).is_err() {
         return (empty, empty_map());
     }
-    let runs = point_runs(points_m, 1.0 / leaf, want_map);
+    let runs = point_runs::<WANT_MAP>(points_m, 1.0 / leaf);
     if runs.keys.is_empty() {
         return (empty, empty_map());
     }
-    let (grid, voxel_of_run) = runs_by_sort(&runs.keys, &runs.sums, leaf, want_map);
+    let (grid, voxel_of_run) = runs_by_sort::<WANT_MAP>(&runs.keys, &runs.sums, leaf);
     let map = runs
         .run_of_point
         .iter()
@@ -281,7 +283,8 @@ impl PointRuns {
 /// branched on a new run and made the key per point (after: two runs): ball_on_table
 /// 349 -> 322-339 us, cap_on_can 107 -> 91-106 us, clutter_4_objects 302 -> 279-308 us,
 /// table_oblique 656 -> 461-480 us.
-fn point_runs(points_m: &[Vec3], inv_leaf: f32, want_map: bool) -> PointRuns {
+fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRuns {
+    let want_map = WANT_MAP;
     let inv3 = Vec3A::splat(inv_leaf);
     let mut out = PointRuns::with_capacity(points_m.len(), want_map);
     let mut rest = points_m.iter();
@@ -345,9 +348,10 @@ fn point_runs(points_m: &[Vec3], inv_leaf: f32, want_map: bool) -> PointRuns {
 
 /// The grid of the runs (keys and sums) by sorting them ([`sort_by_key3`]), and with `want_map`
 /// the voxel of each run.
-fn runs_by_sort(keys: &[VoxelKey], sums: &[(Vec3, u32)], leaf: f32, want_map: bool) -> (VoxelGrid, Vec<u32>) {
+fn runs_by_sort<const WANT_MAP: bool>(keys: &[VoxelKey], sums: &[(Vec3, u32)], leaf: f32) -> (VoxelGrid, Vec<u32>) {
+    let want_map = WANT_MAP;
     let order = match key_order(keys) {
-        KeyOrder::Linear(packed) => return merge_sorted_runs(&packed, keys, sums, leaf, want_map),
+        KeyOrder::Linear(packed) => return merge_sorted_runs::<WANT_MAP>(&packed, keys, sums, leaf),
         KeyOrder::Indices(order) => order,
     };
     let mut grid = VoxelGrid {
@@ -395,13 +399,13 @@ fn runs_by_sort(keys: &[VoxelKey], sums: &[(Vec3, u32)], leaf: f32, want_map: bo
 /// from zero, so the grid is the same as the branching loop's. `dorsal bench --repeat 3` voxel
 /// stage median, branching -> branch-free, alternated runs on the 2-core machine: 0.274-0.294 ->
 /// 0.266-0.271 ms.
-fn merge_sorted_runs(
+fn merge_sorted_runs<const WANT_MAP: bool>(
     packed: &[u64],
     keys: &[VoxelKey],
     sums: &[(Vec3, u32)],
     leaf: f32,
-    want_map: bool,
 ) -> (VoxelGrid, Vec<u32>) {
+    let want_map = WANT_MAP;
     let mut grid = VoxelGrid {
         leaf_m: leaf,
         keys: Vec::with_capacity(keys.len()),
