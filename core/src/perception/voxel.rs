@@ -225,10 +225,9 @@ const RUN_BUFFER: usize = 256;
 /// The grid, and the point-to-voxel map when `WANT_MAP` (else an empty map). A constant, so
 /// that the per-point loops of the grid without a map carry no test of it.
 fn build_grid<const WANT_MAP: bool>(points_m: &[Vec3], params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
-    let want_map = WANT_MAP;
     let leaf = params.leaf_m;
     let empty = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
-    let empty_map = || if want_map { vec![u32::MAX; points_m.len()] } else { Vec::new() };
+    let empty_map = || if WANT_MAP { vec![u32::MAX; points_m.len()] } else { Vec::new() };
     if !(leaf.is_finite() && leaf > 0.0) || u32::try_from(points_m.len()).is_err() {
         return (empty, empty_map());
     }
@@ -253,7 +252,7 @@ struct PointRuns {
     keys: Vec<VoxelKey>,
     /// Each run's sum of points and their number.
     sums: Vec<(Vec3, u32)>,
-    /// With `want_map`: the run of each input point (`u32::MAX` when not finite); else empty.
+    /// With the map (`WANT_MAP`): the run of each input point (`u32::MAX` when not finite); else empty.
     run_of_point: Vec<u32>,
 }
 
@@ -284,13 +283,12 @@ impl PointRuns {
 /// 349 -> 322-339 us, cap_on_can 107 -> 91-106 us, clutter_4_objects 302 -> 279-308 us,
 /// table_oblique 656 -> 461-480 us.
 fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRuns {
-    let want_map = WANT_MAP;
     let inv3 = Vec3A::splat(inv_leaf);
-    let mut out = PointRuns::with_capacity(points_m.len(), want_map);
+    let mut out = PointRuns::with_capacity(points_m.len(), WANT_MAP);
     let mut rest = points_m.iter();
     let Some(first) = rest.by_ref().map(|p| Vec3A::from(*p)).find(|q| {
         let finite = q.is_finite();
-        if want_map && !finite {
+        if WANT_MAP && !finite {
             out.run_of_point.push(u32::MAX);
         }
         finite
@@ -306,7 +304,7 @@ fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRu
     slot_floors[0] = run_floor;
     // Runs flushed before the buffer's first slot.
     let mut flushed = 0u32;
-    if want_map {
+    if WANT_MAP {
         out.run_of_point.push(0);
     }
     let flush = |out: &mut PointRuns, floors: &[Vec3A], sums: &[(Vec3A, u32)]| {
@@ -317,7 +315,7 @@ fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRu
     for p in rest {
         let q = Vec3A::from(*p);
         if !q.is_finite() {
-            if want_map {
+            if WANT_MAP {
                 out.run_of_point.push(u32::MAX);
             }
             continue;
@@ -330,7 +328,7 @@ fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRu
         run_sum = Vec3A::select(glam::BVec3A::splat(same), run_sum + q, q);
         run_len = u32::from(same) * run_len + 1;
         slot_floors[slot] = f;
-        if want_map {
+        if WANT_MAP {
             out.run_of_point.push(flushed + slot as u32);
         }
         if slot == RUN_BUFFER - 1 {
@@ -346,10 +344,9 @@ fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRu
     out
 }
 
-/// The grid of the runs (keys and sums) by sorting them ([`sort_by_key3`]), and with `want_map`
+/// The grid of the runs (keys and sums) by sorting them ([`sort_by_key3`]), and with `WANT_MAP`
 /// the voxel of each run.
 fn runs_by_sort<const WANT_MAP: bool>(keys: &[VoxelKey], sums: &[(Vec3, u32)], leaf: f32) -> (VoxelGrid, Vec<u32>) {
-    let want_map = WANT_MAP;
     let order = match key_order(keys) {
         KeyOrder::Linear(packed) => return merge_sorted_runs::<WANT_MAP>(&packed, keys, sums, leaf),
         KeyOrder::Indices(order) => order,
@@ -360,7 +357,7 @@ fn runs_by_sort<const WANT_MAP: bool>(keys: &[VoxelKey], sums: &[(Vec3, u32)], l
         centroids_m: Vec::with_capacity(keys.len()),
         point_counts: Vec::with_capacity(keys.len()),
     };
-    let mut voxel_of_run: Vec<u32> = vec![0; if want_map { keys.len() } else { 0 }];
+    let mut voxel_of_run: Vec<u32> = vec![0; if WANT_MAP { keys.len() } else { 0 }];
     let mut run_key: Option<VoxelKey> = None;
     let mut sum = Vec3::ZERO;
     let mut count = 0u32;
@@ -405,14 +402,13 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
     sums: &[(Vec3, u32)],
     leaf: f32,
 ) -> (VoxelGrid, Vec<u32>) {
-    let want_map = WANT_MAP;
     let mut grid = VoxelGrid {
         leaf_m: leaf,
         keys: Vec::with_capacity(keys.len()),
         centroids_m: Vec::with_capacity(keys.len()),
         point_counts: Vec::with_capacity(keys.len()),
     };
-    let mut voxel_of_run: Vec<u32> = vec![0; if want_map { keys.len() } else { 0 }];
+    let mut voxel_of_run: Vec<u32> = vec![0; if WANT_MAP { keys.len() } else { 0 }];
     let Some((&first, rest)) = packed.split_first() else {
         return (grid, voxel_of_run);
     };
@@ -446,7 +442,7 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
         sum = Vec3A::select(glam::BVec3A::splat(same), sum + s, Vec3A::ZERO + s);
         count = u32::from(same) * count + c;
         slot_keys[slot] = keys[t];
-        if want_map {
+        if WANT_MAP {
             voxel_of_run[t] = flushed + slot as u32;
         }
         if slot == RUN_BUFFER - 1 {
