@@ -383,8 +383,8 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
     };
     let s1: Vec<Moments4> =
         moments.iter().zip(lists.clone()).map(|(m, list)| ring_sum(&moments, list, m)).collect();
-    // The 2-ring sums of all voxels first, then the eigenvectors in a loop of their own: its
-    // iterations are short, independent chains of divisions that the processor overlaps (the same
+    // The 2-ring sums of all voxels first, then the eigenvectors in a loop of their own (now in
+    // lockstep groups, see below): its iterations are short chains of divisions (the same
     // arithmetic; criterion `4_normals` on 4 mm cells, best of three alternated runs on the 2-core
     // machine: ball_on_table 230 -> 209 us, cap_on_can 95 -> 88 us, clutter_4_objects 282 ->
     // 265 us, table_oblique 306 -> 280 us).
@@ -436,21 +436,26 @@ mod tests {
         ]
     }
 
+    fn random_rotation(rng: &mut SeededRng) -> DMat3 {
+        let mut angle = || rng.uniform_range(-3.0, 3.0);
+        DMat3::from_quat(glam::DQuat::from_euler(glam::EulerRot::XYZ, angle(), angle(), angle()))
+    }
+
+    /// The `[xx, xy, xz, yy, yz, zz]` entries of a symmetric matrix.
+    fn entries(m: DMat3) -> [f64; 6] {
+        [m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z]
+    }
+
     #[test]
     fn fast_eigenvector_matches_jacobi() {
         let mut rng = SeededRng::new(5);
         for _ in 0..2000 {
-            let r = DMat3::from_quat(glam::DQuat::from_euler(
-                glam::EulerRot::XYZ,
-                rng.uniform_range(-3.0, 3.0),
-                rng.uniform_range(-3.0, 3.0),
-                rng.uniform_range(-3.0, 3.0),
-            ));
+            let r = random_rotation(&mut rng);
             // Plane-like spectra as in normal estimation: one small eigenvalue.
             let small = rng.uniform_range(1e-9, 1e-3);
             let d = DMat3::from_diagonal(DVec3::new(small, rng.uniform_range(0.01, 1.0), rng.uniform_range(0.01, 1.0)));
             let m = r * d * r.transpose();
-            let c = [m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z];
+            let c = entries(m);
             let fast = smallest_eigenvector(c).expect("well conditioned");
             let reference = symmetric_eigen3(m);
             assert!(fast.dot(reference.vectors[0]).abs() > 1.0 - 1e-9, "fast {fast} reference {reference:?}");
@@ -484,16 +489,11 @@ mod tests {
             [-1.0, 0.0, 0.0, 0.5, 0.0, 0.2],
         ];
         for _ in 0..300 {
-            let r = DMat3::from_quat(glam::DQuat::from_euler(
-                glam::EulerRot::XYZ,
-                rng.uniform_range(-3.0, 3.0),
-                rng.uniform_range(-3.0, 3.0),
-                rng.uniform_range(-3.0, 3.0),
-            ));
+            let r = random_rotation(&mut rng);
             let small = 10f64.powf(rng.uniform_range(-12.0, 0.0));
             let mid = if rng.uniform_range(0.0, 1.0) < 0.2 { small * 1.000_001 } else { rng.uniform_range(0.01, 1.0) };
             let m = r * DMat3::from_diagonal(DVec3::new(small, mid, rng.uniform_range(0.01, 1.0))) * r.transpose();
-            cases.push([m.x_axis.x, m.y_axis.x, m.z_axis.x, m.y_axis.y, m.z_axis.y, m.z_axis.z]);
+            cases.push(entries(m));
         }
         let bits = |v: Option<DVec3>| v.map(|v| v.to_array().map(f64::to_bits));
         for (i, &a) in cases.iter().enumerate() {
@@ -501,6 +501,13 @@ mod tests {
                 let [pa, pb] = smallest_eigenvectors(&[a, b]);
                 assert_eq!(bits(pa), bits(smallest_eigenvector(a)), "{a:?} beside {b:?}");
                 assert_eq!(bits(pb), bits(smallest_eigenvector(b)), "{b:?} beside {a:?}");
+            }
+        }
+        // The width two_ring_normals uses, every run of consecutive cases.
+        for group in cases.windows(EIGEN_LANES) {
+            let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k]);
+            for (c, got) in cs.iter().zip(smallest_eigenvectors(&cs)) {
+                assert_eq!(bits(got), bits(smallest_eigenvector(*c)), "{c:?} in {cs:?}");
             }
         }
     }
