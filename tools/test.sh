@@ -29,6 +29,12 @@ if [ -f /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ]; then
   export VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json
 fi
 export CARGO_TERM_COLOR=never
+# A fresh clone (CI) gains nothing from incremental caches, and they double the debug build's
+# size on disk: a CI run once failed with "No space left on device". Kept for local re-runs.
+if [ ! -d target ] && [ -z "${CARGO_TARGET_DIR:-}" ] && [ -z "${CARGO_INCREMENTAL:-}" ]; then
+  export CARGO_INCREMENTAL=0
+fi
+echo "== disk: $(df -h --output=avail . | tail -1 | tr -d ' ') free where the build goes"
 # winit and wgpu want a private runtime directory; CI has none.
 if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "${XDG_RUNTIME_DIR}" ]; then
   XDG_RUNTIME_DIR="$(mktemp -d)"; chmod 700 "$XDG_RUNTIME_DIR"; export XDG_RUNTIME_DIR
