@@ -1,6 +1,8 @@
 //! Robust extents of points along a direction, for the cylinder's length and the cuboid's
 //! edges: the densest run of a histogram, cut at gaps and at stretches of low density.
 
+use super::collect_reserved;
+
 /// Most histogram bins [`dense_run`] uses; beyond, the bins are widened.
 const MAX_RUN_BINS: usize = 4096;
 
@@ -35,7 +37,7 @@ pub fn dense_run(values: &[f32], max_gap: f32, min_density_fraction: f32) -> Opt
     }
     // The typical count: that of the bin holding the median value (counts sorted ascending,
     // weighted by their points).
-    let mut sorted: Vec<usize> = counts.iter().copied().filter(|&c| c > 0).collect();
+    let mut sorted: Vec<usize> = collect_reserved(counts.iter().copied().filter(|&c| c > 0));
     sorted.sort_unstable();
     let total: usize = sorted.iter().sum();
     let mut seen = 0usize;
@@ -70,12 +72,8 @@ pub fn dense_run(values: &[f32], max_gap: f32, min_density_fraction: f32) -> Opt
             best = (start.unwrap_or(b), b);
         }
     }
-    let mut run: Vec<f32> = values
-        .iter()
-        .zip(&value_bins)
-        .filter(|&(_, b)| (best.0..=best.1).contains(b))
-        .map(|(&v, _)| v)
-        .collect();
+    let mut run: Vec<f32> =
+        collect_reserved(values.iter().zip(&value_bins).filter(|&(_, b)| (best.0..=best.1).contains(b)).map(|(&v, _)| v));
     // The ends: the values EDGE_TRIM from each extreme, so that a stray or two in an end bin (up
     // to a bin width past the true end) do not set it. On a surface the end bin holds a whole row
     // of points, so this costs a fraction of the point spacing.

@@ -40,6 +40,7 @@
 use glam::{DMat3, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::collect_reserved;
 use super::extent::dense_run;
 use super::fit_plane::{PlaneEstimator, PlaneSample, spread_in_two_directions};
 use super::ransac::{PointSet, RansacParams, run_with_params};
@@ -274,12 +275,12 @@ fn one_face_axes(data: &PointSet<'_>, face: &Face, params: &CuboidParams) -> Opt
     // extents), so that a strip of table in the plane does not turn the axes (a 1 deg turn
     // widens a 141 mm tall face by 2.5 mm).
     let min_cos = params.extent_normal_tolerance_rad.cos();
-    let own: Vec<Vec3> = face
-        .inliers
-        .iter()
-        .filter(|&&i| data.normal(i).is_none_or(|n| n.dot(nrm).abs() >= min_cos))
-        .map(|&i| data.point(i))
-        .collect();
+    let own: Vec<Vec3> = collect_reserved(
+        face.inliers
+            .iter()
+            .filter(|&&i| data.normal(i).is_none_or(|n| n.dot(nrm).abs() >= min_cos))
+            .map(|&i| data.point(i)),
+    );
     let (_, cov) = covariance_of(own.iter().copied())?;
     let eig = symmetric_eigen3(cov);
     // In-plane basis from PCA (the largest principal component), made exactly perpendicular to
@@ -429,7 +430,9 @@ const FACE_ON_AXIS_COS: f32 = 0.9;
 fn axis_interval(data: &PointSet<'_>, faces: &[Face], axis: Vec3, params: &CuboidParams) -> (f32, f32) {
     let owner = faces.iter().position(|f| f.plane.normal.get().dot(axis).abs() > FACE_ON_AXIS_COS);
     let min_cos = params.extent_normal_tolerance_rad.cos();
-    let mut ts: Vec<f32> = Vec::new();
+    // Reserved for every inlier of the faces that are not the owner (the pushes never reallocate).
+    let most = faces.iter().enumerate().filter(|&(k, _)| Some(k) != owner).map(|(_, f)| f.inliers.len()).sum();
+    let mut ts: Vec<f32> = Vec::with_capacity(most);
     for (k, face) in faces.iter().enumerate() {
         if Some(k) == owner {
             continue;

@@ -27,6 +27,7 @@
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::collect_reserved;
 use super::extent::dense_run;
 use super::least_squares::{NormalEquations, levenberg_marquardt};
 use super::ransac::{
@@ -194,17 +195,18 @@ pub fn finite_cylinder(
     let a = model.axis.get();
     let along = |p: Vec3| (p - model.axis_point_m).dot(a);
     let min_cos = params.length_normal_tolerance_rad.cos();
-    let hs: Vec<f32> = lateral_inliers
-        .iter()
-        .filter(|&&i| {
-            // A known normal must be radial: table points along the side are not the can.
-            let p = data.point(i);
-            let w = p - model.axis_point_m;
-            let radial = (w - a * w.dot(a)).normalize_or_zero();
-            data.normal(i).is_none_or(|n| n.dot(radial).abs() >= min_cos)
-        })
-        .map(|&i| along(data.point(i)))
-        .collect();
+    let hs: Vec<f32> = collect_reserved(
+        lateral_inliers
+            .iter()
+            .filter(|&&i| {
+                // A known normal must be radial: table points along the side are not the can.
+                let p = data.point(i);
+                let w = p - model.axis_point_m;
+                let radial = (w - a * w.dot(a)).normalize_or_zero();
+                data.normal(i).is_none_or(|n| n.dot(radial).abs() >= min_cos)
+            })
+            .map(|&i| along(data.point(i))),
+    );
     let (lo, hi) = dense_run(&hs, params.max_axis_gap_m, params.min_axis_density_fraction)?;
     let mut ends = [lo, hi];
     // Axis positions of the points inside the radius near each end.

@@ -29,6 +29,7 @@
 use glam::{DMat3, DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::collect_reserved;
 use super::voxel::{GridRows, Stencil, VoxelAdjacency, VoxelGrid, for_each_window};
 use crate::geometry::symmetric_eigen3;
 
@@ -391,8 +392,9 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
     let s2: Vec<Moments4> = moments.iter().zip(lists).map(|(m, list)| ring_sum(&s1, list, m)).collect();
     // The covariances of the voxels with enough neighbours, then their eigenvectors in lockstep
     // groups ([`smallest_eigenvectors`]).
-    let covariances: Vec<(usize, [f64; 6])> =
-        s2.iter().enumerate().filter_map(|(v, s)| covariance_of_moments(&s.to_f64(), params).map(|c| (v, c))).collect();
+    let covariances: Vec<(usize, [f64; 6])> = collect_reserved(
+        s2.iter().enumerate().filter_map(|(v, s)| covariance_of_moments(&s.to_f64(), params).map(|c| (v, c))),
+    );
     let mut normals = vec![Vec3::NAN; n];
     let mut set = |v: usize, nrm: Option<DVec3>| {
         if let (Some(out), Some(&at)) = (normals.get_mut(v), grid.centroids_m.get(v)) {

@@ -35,6 +35,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::collect_reserved;
 use crate::rng::SeededRng;
 
 /// Largest minimal sample any estimator may ask for.
@@ -606,17 +607,18 @@ pub fn normal_consistent_points(
     surface_normal: impl Fn(Vec3) -> Option<Vec3>,
 ) -> Vec<Vec3> {
     let min_cos = tolerance_rad.cos();
-    let kept: Vec<Vec3> = inliers
-        .iter()
-        .filter(|&&i| {
-            let p = data.point(i);
-            match (data.normal(i), surface_normal(p)) {
-                (Some(n), Some(s)) => n.dot(s).abs() >= min_cos,
-                _ => true,
-            }
-        })
-        .map(|&i| data.point(i))
-        .collect();
+    let kept: Vec<Vec3> = collect_reserved(
+        inliers
+            .iter()
+            .filter(|&&i| {
+                let p = data.point(i);
+                match (data.normal(i), surface_normal(p)) {
+                    (Some(n), Some(s)) => n.dot(s).abs() >= min_cos,
+                    _ => true,
+                }
+            })
+            .map(|&i| data.point(i)),
+    );
     if 2 * kept.len() >= inliers.len() { kept } else { inliers.iter().map(|&i| data.point(i)).collect() }
 }
 

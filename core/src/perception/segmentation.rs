@@ -27,6 +27,7 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::collect_reserved;
 use super::crop::{CropBoxParams, FrameInput};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
@@ -282,7 +283,7 @@ pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParam
     if n < 3 || crop.faces_reached(points(), params.crop_face_tolerance_m) < params.min_crop_faces {
         return false;
     }
-    let pts: Vec<glam::DVec3> = points().map(|p| p.as_dvec3()).collect();
+    let pts: Vec<glam::DVec3> = collect_reserved(points().map(|p| p.as_dvec3()));
     // A plane of the segment, fitted to the points nearer it than the median, `trim_iterations`
     // times from the PCA plane of all: it converges to the support's plane when the support
     // holds most of the points. (The median by selection, not a sort; the last plane needs no

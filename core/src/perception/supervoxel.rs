@@ -59,6 +59,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::collect_reserved;
 use super::normals::plane_fit;
 use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelKey, sort_by_key3};
 
@@ -322,7 +323,8 @@ fn select_seeds(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Supervoxe
     }
     let dims: [u64; 3] = std::array::from_fn(|a| (i64::from(hi[a]) - i64::from(lo[a]) + 1).max(0) as u64);
     let total = dims[0].checked_mul(dims[1]).and_then(|d| d.checked_mul(dims[2]));
-    let mut best: Vec<u64> = Vec::new();
+    // One candidate per occupied cell, so at most one per voxel (reserved: no reallocation).
+    let mut best: Vec<u64> = Vec::with_capacity(grid.len());
     match total {
         Some(t) if t <= DENSE_CELLS_PER_VOXEL * grid.len() as u64 + 4096 => {
             let mut table = vec![u64::MAX; t as usize];
@@ -347,10 +349,11 @@ fn select_seeds(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Supervoxe
             }
         }
     }
-    best.into_iter()
-        .map(|b| b as u32)
-        .filter(|&v| adjacency.of(v as usize).len() >= params.min_seed_neighbours as usize)
-        .collect()
+    collect_reserved(
+        best.into_iter()
+            .map(|b| b as u32)
+            .filter(|&v| adjacency.of(v as usize).len() >= params.min_seed_neighbours as usize),
+    )
 }
 
 /// Sums over a supervoxel's voxels: positions, normals (finite ones) and count.
@@ -420,7 +423,13 @@ fn finish(
         }
     }
     let mut remap = vec![u32::MAX; centres.len()];
-    let mut out = Supervoxels { voxel_resolution_m: leaf, seed_resolution_m: seed_m, ..Supervoxels::default() };
+    let mut out = Supervoxels {
+        voxel_resolution_m: leaf,
+        seed_resolution_m: seed_m,
+        centroids_m: Vec::with_capacity(centres.len()),
+        normals: Vec::with_capacity(centres.len()),
+        ..Supervoxels::default()
+    };
     for (s, &size) in sizes.iter().enumerate() {
         if size > 0 {
             remap[s] = out.centroids_m.len() as u32;

@@ -153,7 +153,13 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     };
     // Per (J, I) cell of the current slab: 0, or the open cell's slot + 1.
     let mut table = vec![0u32; (dx * dy) as usize];
-    let mut grid = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
+    // At most one cell per fine voxel: reserved so that the pushes below never reallocate.
+    let mut grid = VoxelGrid {
+        leaf_m: leaf,
+        keys: Vec::with_capacity(n),
+        centroids_m: Vec::with_capacity(n),
+        point_counts: Vec::with_capacity(n),
+    };
     let mut map = vec![0u32; n];
     // The current slab's open cells: table cell, sum, count, key; and the slot of each fine
     // voxel. (The key is kept rather than made from the table cell again, which takes an
