@@ -2,15 +2,20 @@
 //! on one core (a one-thread pool; the fits run serially). Each frame goes in as the camera
 //! delivers it, a Z16 depth image, so the crop stage includes the deprojection. Measures and
 //! prints; asserts nothing.
+//!
+//! `--reference` also runs the pipeline, after every frame, on one fixed frame (the first
+//! target's first frame): the same work every time, so the spread of its times is the machine's
+//! own, taken in the same minutes as the frames'. On a shared or virtual machine, whose host can
+//! stop the core for milliseconds, it tells the frames' p99 apart from the host's.
 
 use anyhow::Result;
 use clap::Args;
-use dorsal_core::perception::pipeline::StageTimings;
+use dorsal_core::perception::pipeline::{PipelineParams, StageTimings, perceive};
 use serde_json::{Value, json};
 
 use super::fit::load_params;
 use super::summary::{median, quantile};
-use super::sweep::{JitterParams, run_target, targets};
+use super::sweep::{JitterParams, first_frame, run_target, targets};
 
 /// Options of `dorsal bench`.
 #[derive(Debug, Args)]
@@ -29,6 +34,9 @@ pub struct BenchArgs {
     /// include; the p99 then shows the pipeline's own heavy frames.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
+    /// After every frame, also time one fixed frame (module docs) and report it as `reference`.
+    #[arg(long)]
+    pub reference: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -37,14 +45,22 @@ pub struct BenchArgs {
 /// Reads one stage's time from a result.
 type StageGetter = fn(&StageTimings) -> f32;
 
-/// A one-line description of the machine: CPU model and core count.
+/// A one-line description of the machine: CPU model, its cores, and how many this process may
+/// use when fewer (`taskset` pins the bench to one).
 pub fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned()))
-        .unwrap_or_else(|| "unknown CPU".to_owned());
-    let cores = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
-    format!("{cpu}, {cores} cores")
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let cpu = cpuinfo
+        .lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split(':').nth(1))
+        .map_or_else(|| "unknown CPU".to_owned(), |m| m.trim().to_owned());
+    let online = cpuinfo.lines().filter(|l| l.starts_with("processor")).count();
+    let usable = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
+    match online {
+        0 => format!("{cpu}, {usable} cores"),
+        n if usable < n => format!("{cpu}, {n} cores ({usable} available to this process)"),
+        n => format!("{cpu}, {n} cores"),
+    }
 }
 
 /// Runs the command.
@@ -63,12 +79,27 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let jitter = JitterParams::default();
     let mut timings: Vec<StageTimings> = Vec::new();
     let mut cpu_ms: Vec<f64> = Vec::new();
+    // The fixed frame of `--reference`, with the seed of the bench's own first frame.
+    let reference = match (args.reference, list.first()) {
+        (true, Some((scene, place))) => {
+            let f = first_frame(scene, *place, args.seed, &jitter)?;
+            Some((f.frame, f.socket_from_camera, PipelineParams { seed: params.seed, ..params.clone() }))
+        }
+        _ => None,
+    };
+    let mut reference_ms: Vec<f64> = Vec::new();
+    let mut time_reference = || {
+        if let Some((frame, socket_from_camera, frame_params)) = &reference {
+            reference_ms.push(f64::from(perceive(frame, socket_from_camera, frame_params).timings.total_ms));
+        }
+    };
     for (i, (scene, place)) in list.iter().enumerate() {
         if !args.json {
             eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
         }
-        let outcomes =
-            pool.install(|| run_target(scene, *place, args.frames, args.seed, &params, &jitter, args.repeat))?;
+        let outcomes = pool.install(|| {
+            run_target(scene, *place, args.frames, args.seed, &params, &jitter, args.repeat, &mut time_reference)
+        })?;
         timings.extend(outcomes.iter().map(|o| o.result.timings));
         cpu_ms.extend(outcomes.iter().map(|o| o.cpu_ms));
     }
@@ -88,17 +119,22 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     };
     let mut rows: Vec<(&str, f64, f64, f64)> =
         stages.iter().map(|(name, get)| row(*name, timings.iter().map(|t| f64::from(get(t))).collect())).collect();
-    // The same total as thread CPU time: what the pipeline costs one core, without the time the
-    // scheduler kept the thread waiting (which the wall-clock p99 of a shared machine includes).
+    // The same total as thread CPU time: without the time the guest's scheduler kept the thread
+    // waiting, but with the time a virtual machine's host stopped the core (the guest cannot see it).
     rows.push(row("total_cpu", cpu_ms));
+    let reference_runs = reference_ms.len();
+    let reference_row = (reference_runs > 0).then(|| row("reference", reference_ms));
     let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
     if args.json {
         let mut stages_json = serde_json::Map::new();
         for (name, med, p99, max) in &rows {
             stages_json.insert((*name).to_owned(), json!({"median_ms": med, "p99_ms": p99, "max_ms": max}));
         }
-        let out = json!({"frames": timings.len(), "repeat": args.repeat, "machine": machine(), "threads": 1,
-                         "build": profile, "stages": Value::Object(stages_json)});
+        let mut out = json!({"frames": timings.len(), "repeat": args.repeat, "machine": machine(), "threads": 1,
+                             "build": profile, "stages": Value::Object(stages_json)});
+        if let Some((_, med, p99, max)) = reference_row {
+            out["reference"] = json!({"runs": reference_runs, "median_ms": med, "p99_ms": p99, "max_ms": max});
+        }
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
@@ -108,7 +144,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     for (name, med, p99, max) in rows {
         println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }
+    if let Some((name, med, p99, max)) = reference_row {
+        println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
+    }
     println!("(crop .. total: wall clock per frame, from the Z16 depth image, deprojection in the crop;");
-    println!(" total_cpu: the thread's CPU time per frame)");
+    println!(" total_cpu: the thread's CPU time per frame, which a virtual machine's host stops count in");
+    if reference_runs > 0 {
+        println!(" too; reference: total of one fixed frame, run {reference_runs} times between the frames,");
+        println!(" whose spread is the machine's own)");
+    } else {
+        println!(" too)");
+    }
     Ok(())
 }

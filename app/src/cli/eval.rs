@@ -115,7 +115,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         if !args.json {
             eprint!("\r[{:>2}/{}] {scene} place {place}   ", i + 1, list.len());
         }
-        let outcomes = run_target(scene, *place, args.frames, args.seed, &params, &jitter, 1)?;
+        let outcomes = run_target(scene, *place, args.frames, args.seed, &params, &jitter, 1, &mut || {})?;
         per_target.push((scene.clone(), *place, outcomes.len()));
         all.extend(outcomes);
     }

@@ -25,6 +25,7 @@ use dorsal_core::perception::pipeline::{PerceptionResult, PipelineParams, percei
 use dorsal_core::rng::SeededRng;
 use dorsal_core::shapes::{ModelKind, Primitive};
 use dorsal_core::time::Timestamp;
+use dorsal_core::DepthFrame;
 use dorsal_drivers::sim::{D435Sim, D435SimParams, GroundTruth, PixelLabel, RayCastImage, ScenePart, scene_ids};
 use glam::Vec3;
 
@@ -130,27 +131,39 @@ fn target_hit(result: &PerceptionResult, ideal: &RayCastImage, view: &SimView, k
     2 * on_part > points.len()
 }
 
-/// Runs `frames` frames of one target. Each frame runs through the pipeline `repeat` times (at
-/// least once): the result is the same every time (the pipeline is deterministic), and the frame
-/// keeps the stage timings of its fastest run and the smallest CPU time, which filters out the
-/// stalls a shared machine adds to single runs.
-pub fn run_target(
-    scene: &str,
-    place: u8,
-    frames: usize,
-    seed: u64,
-    params: &PipelineParams,
-    jitter: &JitterParams,
-    repeat: usize,
-) -> Result<Vec<FrameOutcome>> {
-    let view = SimView::new(scene, Some(place))?;
-    let sim = D435Sim::new(D435SimParams::default(), seed)?;
-    let mut rng = SeededRng::new(seed).fork(u64::from(place) + 16 * scene.bytes().map(u64::from).sum::<u64>());
-    let dir = view.target().approach_dir.get();
-    let side = dir.any_orthonormal_vector();
-    let up = dir.cross(side);
-    let mut out = Vec::with_capacity(frames);
-    for k in 0..frames {
+/// The simulated frames of one target, in order (module docs): the same seed gives the same frames.
+struct TargetFrames {
+    view: SimView,
+    sim: D435Sim,
+    rng: SeededRng,
+}
+
+/// One rendered frame of a target.
+pub struct TargetFrame {
+    /// The depth frame, as the camera delivers it.
+    pub frame: DepthFrame,
+    /// The noiseless labelled image (which part each pixel sees).
+    pub ideal: RayCastImage,
+    /// The camera pose in the world.
+    pub world_from_camera: Isometry3,
+    /// The camera pose on the socket (the wrist's rotation included).
+    pub socket_from_camera: Isometry3,
+}
+
+impl TargetFrames {
+    fn new(scene: &str, place: u8, seed: u64) -> Result<Self> {
+        let view = SimView::new(scene, Some(place))?;
+        let sim = D435Sim::new(D435SimParams::default(), seed)?;
+        let rng = SeededRng::new(seed).fork(u64::from(place) + 16 * scene.bytes().map(u64::from).sum::<u64>());
+        Ok(Self { view, sim, rng })
+    }
+
+    /// Frame `k` (frames are rendered in order: each draws its jitter from the RNG).
+    fn render(&mut self, k: usize, jitter: &JitterParams) -> TargetFrame {
+        let (view, rng) = (&self.view, &mut self.rng);
+        let dir = view.target().approach_dir.get();
+        let side = dir.any_orthonormal_vector();
+        let up = dir.cross(side);
         let distance = view.path.end_distance_m()
             + rng.uniform_range(f64::from(jitter.distance_min_m), f64::from(jitter.distance_max_m)) as f32;
         let wrist = view.range.denormalise(rng.uniform() as f32);
@@ -161,7 +174,36 @@ pub fn run_target(
         pose.world_from_socket = Isometry3::from_translation(offset) * pose.world_from_socket;
         let (world_from_camera, socket_from_camera) = view.camera(&pose);
         let timestamp = Timestamp::from_ns(k as u64 * 11_111_111);
-        let (frame, ideal) = sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
+        let (frame, ideal) = self.sim.render_with_labels(&view.scene, &world_from_camera, timestamp, k as u64);
+        TargetFrame { frame, ideal, world_from_camera, socket_from_camera }
+    }
+}
+
+/// The first frame of `scene`/`place`, exactly as [`run_target`] renders it.
+pub fn first_frame(scene: &str, place: u8, seed: u64, jitter: &JitterParams) -> Result<TargetFrame> {
+    Ok(TargetFrames::new(scene, place, seed)?.render(0, jitter))
+}
+
+/// Runs `frames` frames of one target. Each frame runs through the pipeline `repeat` times (at
+/// least once): the result is the same every time (the pipeline is deterministic), and the frame
+/// keeps the stage timings of its fastest run and the smallest CPU time, which filters out the
+/// stalls a shared machine adds to single runs. `between_frames` runs after each frame's
+/// pipeline runs, outside their timings (`dorsal bench --reference` times its fixed frame there).
+pub fn run_target(
+    scene: &str,
+    place: u8,
+    frames: usize,
+    seed: u64,
+    params: &PipelineParams,
+    jitter: &JitterParams,
+    repeat: usize,
+    between_frames: &mut dyn FnMut(),
+) -> Result<Vec<FrameOutcome>> {
+    let mut frames_of = TargetFrames::new(scene, place, seed)?;
+    let mut out = Vec::with_capacity(frames);
+    for k in 0..frames {
+        let TargetFrame { frame, ideal, world_from_camera, socket_from_camera } = frames_of.render(k, jitter);
+        let view = &frames_of.view;
         let frame_params = PipelineParams { seed: params.seed.wrapping_add(k as u64), ..params.clone() };
         let cpu = cpu_time::ThreadTime::now();
         let mut result = perceive(&frame, &socket_from_camera, &frame_params);
@@ -174,7 +216,8 @@ pub fn run_target(
                 result.timings = again.timings;
             }
         }
-        let hit = target_hit(&result, &ideal, &view, &frame.intrinsics);
+        between_frames();
+        let hit = target_hit(&result, &ideal, view, &frame.intrinsics);
         let truth = &view.target().ground_truth;
         let part = &view.scene.parts[view.target().part];
         out.push(FrameOutcome {
