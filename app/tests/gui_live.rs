@@ -237,10 +237,12 @@ fn ctrl_dragging_in_the_viewport_moves_and_turns_the_hand() {
     assert_eq!(moved.rotation, start.rotation);
     let shift = moved.translation_m - start.translation_m;
     assert!(shift.length() > 0.005, "moved {shift} m");
-    // In the plane through the hand facing the eye: across the view, not towards it (each
-    // frame's step faces the eye from where the hand then was, so the sum bends a little).
+    // In the plane through the hand facing the eye: across the view, not towards it. Each
+    // frame's step faces the eye from where the hand then was, so the sum bends a little; taken
+    // against the direction to the path's middle the bend cancels to first order. (Against the
+    // start the test failed under load: steps of uneven size, 7.7 % along the view.)
     let hand = live(&mut h).scene().world_from_hand.expect("the hand in the scene").translation_m;
-    let towards = (hand - shift - camera.eye()).normalize();
+    let towards = (hand - 0.5 * shift - camera.eye()).normalize();
     assert!(shift.dot(towards).abs() < 0.05 * shift.length(), "{shift} against {towards}");
     ctrl_drag(&mut h, egui::PointerButton::Secondary, centre, egui::vec2(0.0, 40.0));
     let turned = live(&mut h).pose();

@@ -56,9 +56,25 @@ fn edited_parameters_change_exactly_the_frames_with_decisions() {
     let edit = ReplayParams::Override(serde_json::json!({ "decision": { "size_offset_mm": 5.0 } }));
     let report = replay(&r, &edit).expect("replays");
     assert!((report.params.decision.size_offset_mm - 5.0).abs() < 1e-6);
-    let with_decision: Vec<u64> =
-        report.comparisons.iter().filter(|c| c.recorded.raw.is_some()).map(|c| c.frame_index).collect();
-    assert_eq!(report.differing_frames, with_decision, "a size change shows on every decided frame");
+    // Every decided frame changes whose size is not held at the grasp type's largest aperture
+    // (its grasping dimension plus the 5 mm offset at or over it: the end of the sample, where
+    // the closed hand sees a 140 mm plane).
+    let offset_mm = report.params.decision.size_offset_mm;
+    let below_limit =
+        |d: &dorsal_core::decision::GraspDecision| d.grasp_dim_m * 1e3 + offset_mm < d.grasp_type.max_aperture_mm();
+    let with_decision: Vec<u64> = report
+        .comparisons
+        .iter()
+        .filter(|c| c.recorded.raw.as_ref().is_some_and(below_limit))
+        .map(|c| c.frame_index)
+        .collect();
+    assert!(with_decision.len() > 20, "{} decided frames below the limit", with_decision.len());
+    let changed: Vec<u64> =
+        with_decision.iter().copied().filter(|f| report.differing_frames.contains(f)).collect();
+    assert_eq!(changed, with_decision, "a size change shows on every decided frame below the limit");
+    // and nothing changes where there is no decision.
+    let undecided = report.comparisons.iter().filter(|c| c.recorded.raw.is_none()).map(|c| c.frame_index);
+    assert!(undecided.clone().all(|f| !report.differing_frames.contains(&f)));
     let c = report.comparisons.iter().find(|c| c.recorded.raw.is_some()).expect("a decision");
     let (a, b) = (c.recorded.raw.as_ref().expect("raw"), c.replayed.raw.as_ref().expect("raw"));
     assert_eq!(a.grasp_type, b.grasp_type, "the tree does not depend on the offset");

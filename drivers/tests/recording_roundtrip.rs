@@ -80,6 +80,7 @@ fn perception(t: Timestamp) -> PerceptionRecord {
         inlier_fraction: score,
         inliers: 900,
         rms_m: 0.0007,
+        cuboid_faces: 0,
     };
     PerceptionRecord {
         timestamp: t,

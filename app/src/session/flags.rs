@@ -263,6 +263,7 @@ mod tests {
             inlier_fraction: score,
             inliers: 100,
             rms_m: 0.001,
+            cuboid_faces: 0,
         });
         PerceptionRecord {
             timestamp: Timestamp::from_ns(i * 10_000_000),

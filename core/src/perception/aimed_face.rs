@@ -15,6 +15,9 @@
 //!
 //! Then the longer in-plane edge is the length `l`, the shorter the width `w`.
 //!
+//! The paper casts the ray when two or three faces of the box are seen. A box fitted from one
+//! plane shows only that plane, which is then the aimed face ([`aimed_face_of_fit`]).
+//!
 //! Fallback (not in the paper): when no face survives (the ray misses the box, as when the user
 //! aims beside it, which the paper's target selection allows, or every hit is too near), the
 //! closest face whose normal is most aligned with the ray, `max |n . dir|`, is taken: it is the
@@ -79,21 +82,18 @@ fn cuboid_is_valid(c: &Cuboid) -> bool {
     c.center_m.is_finite() && c.dims_m.iter().all(|d| d.is_finite() && *d > 0.0)
 }
 
-/// The face of `cuboid` (camera frame) aimed at by the socket Z axis (module docs). `None` only
-/// for an invalid cuboid (non-finite centre, non-positive sizes) or a non-finite transform.
-pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &AimedFaceParams) -> Option<AimedFace> {
-    if !cuboid_is_valid(cuboid) {
-        return None;
-    }
+/// The aiming ray in the camera frame: its origin (the socket origin) and unit direction (socket
+/// `+z`); `None` for a non-finite transform.
+fn aiming_ray(socket_from_camera: &Isometry3) -> Option<(Vec3, Vec3)> {
     let camera_from_socket = socket_from_camera.inverse();
     let origin = camera_from_socket.transform_point(Vec3::ZERO);
     let dir = camera_from_socket.transform_vector(Vec3::Z).try_normalize()?;
-    if !origin.is_finite() {
-        return None;
-    }
+    origin.is_finite().then_some((origin, dir))
+}
 
-    // Step 1: the closest face of each opposite pair, and its centre.
-    let faces: [CandidateFace; 3] = std::array::from_fn(|k| {
+/// Step 1: the face of each opposite pair on the side of `origin`, and its centre.
+fn closest_faces(cuboid: &Cuboid, origin: Vec3) -> [CandidateFace; 3] {
+    std::array::from_fn(|k| {
         let axis = cuboid.axes[k];
         let side = if (origin - cuboid.center_m).dot(axis.get()) >= 0.0 { 1.0 } else { -1.0 };
         CandidateFace {
@@ -101,7 +101,47 @@ pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &Aime
             center_m: cuboid.center_m + axis.get() * (side * 0.5 * cuboid.dims_m[k]),
             normal: if side > 0.0 { axis } else { axis.flipped() },
         }
-    });
+    })
+}
+
+/// The face of a cuboid fitted from `cuboid_faces` planes
+/// ([`super::model_select::ModelFit::cuboid_faces`]) that the socket Z axis aims at. The paper
+/// casts the ray "if two or three faces of the cuboid primitive can be seen from the aiming
+/// perspective" (section 2.4). A cuboid from one plane (the paper's "thin" object, whose depth
+/// is the 5 mm placeholder `thin_depth_m`) shows one face, the plane itself (`axes[2]`, on the
+/// ray's side): that face is the aimed one, wherever the ray meets its plane (`hit_m`; the face
+/// centre when the ray is parallel to it). Casting on such a box, a ray passing beside the plane
+/// met the placeholder's side and reported a 5 mm width (the 25 mm pill box from 0.30 m, the
+/// 17 mm matchbox from 0.34 m). Any other count (0: unknown) is [`aimed_face`].
+pub fn aimed_face_of_fit(
+    cuboid: &Cuboid,
+    cuboid_faces: u32,
+    socket_from_camera: &Isometry3,
+    params: &AimedFaceParams,
+) -> Option<AimedFace> {
+    if cuboid_faces != 1 {
+        return aimed_face(cuboid, socket_from_camera, params);
+    }
+    if !cuboid_is_valid(cuboid) {
+        return None;
+    }
+    let (origin, dir) = aiming_ray(socket_from_camera)?;
+    let face = closest_faces(cuboid, origin)[2];
+    let plane = Plane::through(face.center_m, face.normal);
+    let hit = plane.ray_parameter(origin, dir).filter(|t| t.is_finite()).map_or(face.center_m, |t| origin + dir * t);
+    Some(face_record(cuboid, face, hit))
+}
+
+/// The face of `cuboid` (camera frame) aimed at by the socket Z axis (module docs). `None` only
+/// for an invalid cuboid (non-finite centre, non-positive sizes) or a non-finite transform.
+pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &AimedFaceParams) -> Option<AimedFace> {
+    if !cuboid_is_valid(cuboid) {
+        return None;
+    }
+    let (origin, dir) = aiming_ray(socket_from_camera)?;
+
+    // Step 1: the closest face of each opposite pair, and its centre.
+    let faces = closest_faces(cuboid, origin);
 
     // Steps 2-5.
     let mut best: Option<(f32, CandidateFace, Vec3)> = None;
@@ -140,14 +180,18 @@ pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &Aime
             (face, hit)
         }
     };
+    Some(face_record(cuboid, face, hit))
+}
 
+/// The chosen face with its edges: the longer in-plane edge is the length, the shorter the width.
+fn face_record(cuboid: &Cuboid, face: CandidateFace, hit: Vec3) -> AimedFace {
     let [j, l] = match face.axis {
         0 => [1, 2],
         1 => [0, 2],
         _ => [0, 1],
     };
     let (long, short) = if cuboid.dims_m[j] >= cuboid.dims_m[l] { (j, l) } else { (l, j) };
-    Some(AimedFace {
+    AimedFace {
         normal_axis: face.axis,
         center_m: face.center_m,
         normal: face.normal,
@@ -156,7 +200,7 @@ pub fn aimed_face(cuboid: &Cuboid, socket_from_camera: &Isometry3, params: &Aime
         length_m: cuboid.dims_m[long],
         width_m: cuboid.dims_m[short],
         hit_m: hit,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -255,6 +299,34 @@ mod tests {
         assert_eq!(missed.normal_axis, 2);
         let off = missed.hit_m - missed.center_m;
         assert!(off.dot(missed_box.axes[0].get()).abs() > 0.5 * missed_box.dims_m[0]);
+    }
+
+    #[test]
+    fn a_box_from_one_plane_is_aimed_at_that_plane_wherever_the_ray_meets_it() {
+        let t = full_pronation();
+        let p = AimedFaceParams::default();
+        // A 61 x 27 mm plane with the 5 mm placeholder depth behind it, turned so that its edge
+        // faces the ray, and shifted until the ray passes beside the plane and meets the
+        // placeholder's side: cast on all faces, that 5 mm side is the aimed face.
+        let rot = Quat::from_rotation_y(0.9);
+        let thin = box_on_ray([0.061, 0.027, 0.005], rot, 0.25, Vec3::new(-0.045, 0.0, 0.0), &t);
+        let cast = aimed_face(&thin, &t, &p).unwrap();
+        assert_ne!(cast.normal_axis, 2, "the ray meets a side of the placeholder");
+        assert!((mm(cast.width_m) - 5.0).abs() < 0.01, "width {} mm", mm(cast.width_m));
+        // From one fitted plane the face is the plane (axis 2) on the ray's side.
+        let f = aimed_face_of_fit(&thin, 1, &t, &p).unwrap();
+        assert_eq!(f.normal_axis, 2);
+        assert!((mm(f.length_m) - 61.0).abs() < 0.01 && (mm(f.width_m) - 27.0).abs() < 0.01);
+        let origin = t.inverse().transform_point(Vec3::ZERO);
+        assert!(f.normal.get().dot(origin - f.center_m) > 0.0, "the side towards the ray's origin");
+        let off_plane = (f.hit_m - f.center_m).dot(f.normal.get());
+        assert!(off_plane.abs() < 1e-5, "hit {:?} lies in the plane", f.hit_m);
+        // Two or more planes (and 0, unknown): the paper's ray casting.
+        for faces in [0, 2, 3] {
+            assert_eq!(aimed_face_of_fit(&thin, faces, &t, &p), Some(cast));
+        }
+        let nan = Cuboid { center_m: Vec3::NAN, ..thin };
+        assert!(aimed_face_of_fit(&nan, 1, &t, &p).is_none());
     }
 
     #[test]

@@ -95,6 +95,7 @@ pub fn rng_for(seed: u64, kind: ModelKind) -> SeededRng {
 fn fit_kind(kind: ModelKind, data: &PointSet<'_>, params: &FitParams, seed: u64) -> Option<ModelFit> {
     let mut rng = rng_for(seed, kind);
     let threshold = params.ransac.distance_threshold_m;
+    let mut cuboid_faces = 0;
     let primitive = match kind {
         ModelKind::Sphere => Primitive::Sphere(fit_sphere(data, &params.sphere, &params.ransac, &mut rng)?.model),
         ModelKind::Cylinder => {
@@ -107,9 +108,13 @@ fn fit_kind(kind: ModelKind, data: &PointSet<'_>, params: &FitParams, seed: u64)
                 &params.cylinder,
             )?)
         }
-        ModelKind::Cuboid => Primitive::Cuboid(fit_cuboid(data, &params.cuboid, &params.ransac, &mut rng)?.cuboid),
+        ModelKind::Cuboid => {
+            let fit = fit_cuboid(data, &params.cuboid, &params.ransac, &mut rng)?;
+            cuboid_faces = fit.faces.len() as u32;
+            Primitive::Cuboid(fit.cuboid)
+        }
     };
-    Some(evaluate(primitive, data, threshold, &params.select))
+    Some(ModelFit { cuboid_faces, ..evaluate(primitive, data, threshold, &params.select) })
 }
 
 /// Fits the three primitives to the target and chooses the best (module docs). Degenerate

@@ -103,6 +103,11 @@ pub struct ModelFit {
     pub inliers: usize,
     /// RMS distance of the inliers to the surface, metres.
     pub rms_m: f32,
+    /// Planes a cuboid was fitted from (1 to 3; one plane is the paper's "thin" object, see
+    /// [`super::aimed_face::aimed_face_of_fit`]); 0 for a sphere or cylinder, and in results
+    /// recorded before this field.
+    #[serde(default)]
+    pub cuboid_faces: u32,
 }
 
 /// What the selection looks at for one model.
@@ -300,6 +305,7 @@ pub fn evaluate(primitive: Primitive, data: &PointSet<'_>, threshold_m: f32, par
         inlier_fraction: evidence.inlier_fraction(),
         inliers: evidence.inliers,
         rms_m: evidence.rms_m,
+        cuboid_faces: 0,
     }
 }
 
@@ -337,7 +343,7 @@ mod tests {
                 dims_m: [0.01, 0.02, 0.03],
             }),
         };
-        ModelFit { primitive, score, inlier_fraction: score, inliers: 0, rms_m: 0.0 }
+        ModelFit { primitive, score, inlier_fraction: score, inliers: 0, rms_m: 0.0, cuboid_faces: 0 }
     }
 
     #[test]

@@ -12,7 +12,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Isometry3;
-use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face};
+use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face_of_fit};
 use crate::perception::crop::FrameInput;
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
@@ -211,8 +211,10 @@ pub fn perceive<'a>(
                     .collect()
             };
             let report = fit_primitives(&points, &normals, &params.fit, params.seed, params.parallel_fit);
-            let face = match report.best.and_then(|i| report.fits.get(i)).map(|f| f.primitive) {
-                Some(Primitive::Cuboid(cuboid)) => aimed_face(&cuboid, socket_from_camera, &params.face),
+            let face = match report.best.and_then(|i| report.fits.get(i)) {
+                Some(ModelFit { primitive: Primitive::Cuboid(cuboid), cuboid_faces, .. }) => {
+                    aimed_face_of_fit(cuboid, *cuboid_faces, socket_from_camera, &params.face)
+                }
                 _ => None,
             };
             (report.fits, report.best, face)

@@ -843,6 +843,7 @@ fn perception_schema() -> Value {
                 "inlier_fraction": num("fraction of points within the inlier distance"),
                 "inliers": int("number of inliers"),
                 "rms_m": num("RMS inlier distance, metres"),
+                "cuboid_faces": int("planes a cuboid was fitted from (1-3; 1 = thin object); 0 otherwise"),
             })) },
             "chosen": { "type": ["string", "null"], "enum": ["sphere", "cylinder", "cuboid", null] },
             "face": aimed_face_schema(),
