@@ -65,6 +65,7 @@ impl Reference {
 
 /// Gains, deadbands, speeds and timeouts of the controller.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ControllerParams {
     /// `K1`, wrist gain, 1/s (normalised units per second per unit of error). Default 4/s:
     /// the closed loop `x' = K (x_REF - x)` has time constant `1/K` = 0.25 s and is within 2 %

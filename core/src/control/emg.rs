@@ -58,6 +58,7 @@ pub struct EmgNormalised {
 
 /// Calibration protocol and checks.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct EmgCalibrationParams {
     /// Length of the rest recording, seconds. Default 3 s (robin).
     pub rest_secs: f64,
@@ -253,6 +254,7 @@ impl EmgProcessor {
 
 /// Thresholds of onset and co-contraction detection.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct EmgParams {
     /// Contraction threshold on the normalised signal. Default 0.15 (robin).
     pub onset_threshold: f32,

@@ -160,6 +160,7 @@ pub struct ModeEvent {
 
 /// Thresholds of the mode machine.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ModeParams {
     /// Grip force that means an object is held, newtons. Default 5 N (robin).
     pub hold_force_n: f32,

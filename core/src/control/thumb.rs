@@ -25,6 +25,7 @@ use crate::time::Timestamp;
 
 /// Tolerances of the thumb transition.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ThumbParams {
     /// How close to the grip's maximum aperture counts as fully open, millimetres. Default
     /// 3 mm: about two main-drive counts (facts.md: palmar spans 110 mm over 95 counts, lateral

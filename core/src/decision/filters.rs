@@ -29,6 +29,7 @@ use crate::time::Timestamp;
 
 /// Window sizes of the decision filters. A window of 0 is treated as 1 (no smoothing).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct FilterParams {
     /// Moving-average window of the wrist reference, samples. Default 20 (paper 2.4).
     pub wrist_window: usize,

@@ -35,6 +35,7 @@ use crate::shapes::{ModelKind, Primitive};
 
 /// Thresholds and offsets of the decision.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct DecisionParams {
     /// Length threshold `l`, metres. Default 80 mm (robin `control_simple.cpp`,
     /// `length_threshold = 0.080`; facts.md "Decision").

@@ -31,6 +31,7 @@ use crate::time::Timestamp;
 
 /// The axis-aligned crop box in the camera frame (x right, y down, z forward), metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct CropBoxParams {
     /// Lower corner, metres.
     pub min_m: Vec3,

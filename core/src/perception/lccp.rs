@@ -41,6 +41,7 @@ use super::supervoxel::Supervoxels;
 
 /// Parameters of LCCP.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct LccpParams {
     /// Concavity tolerance `beta_thresh`, radians.
     pub concavity_tolerance_rad: f32,

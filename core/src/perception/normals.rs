@@ -47,6 +47,7 @@ pub enum NormalNeighbourhood {
 
 /// Parameters of the normal estimation.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct NormalParams {
     /// The neighbourhood.
     pub neighbourhood: NormalNeighbourhood,

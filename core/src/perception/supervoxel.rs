@@ -65,6 +65,7 @@ use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelKey, sort_by_key3};
 
 /// Parameters of VCCS.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct SupervoxelParams {
     /// Seed spacing `R_seed`, metres.
     pub seed_resolution_m: f32,

@@ -49,6 +49,7 @@ use super::segmentation::Segmentation;
 
 /// Parameters of target selection.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct TargetParams {
     /// The aim point on the camera X'Y' plane, metres.
     pub aim_m: Vec2,

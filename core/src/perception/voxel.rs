@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 /// Parameters of the voxel grid.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct VoxelGridParams {
     /// Voxel edge, metres.
     pub leaf_m: f32,

@@ -32,6 +32,7 @@ use super::wilcoxon::{WilcoxonParams, wilcoxon_paired};
 
 /// Settings of the analysis: those of its tests.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct AnalysisParams {
     /// Wilcoxon signed-rank p-value rules (default: SciPy 1.17 `method="auto"`).
     pub wilcoxon: WilcoxonParams,

@@ -33,6 +33,7 @@ use super::{StatsError, check_finite};
 /// it converges geometrically in `1/step` (Trefethen & Weideman, SIAM Review 56, 2014), and with
 /// a uniform `z` grid `Φ(z_i)` and `φ(z_i)` are computed once per call.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct StudentizedRangeParams {
     /// Half-width `Z` of the inner interval; `φ(8.5) ≈ 5e-17`, so the integrand is negligible
     /// beyond (own reasoning).

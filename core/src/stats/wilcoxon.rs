@@ -31,6 +31,7 @@ const MAX_EXACT_N: usize = 120;
 
 /// How the p-value is computed; defaults are SciPy 1.17's `method="auto"` rules.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct WilcoxonParams {
     /// Largest number of pairs for an exact p-value (SciPy 1.17 `_wilcoxon_iv`: `n > 50` means
     /// "asymptotic"). At most 120.

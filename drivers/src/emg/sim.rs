@@ -35,6 +35,7 @@ const MEAN_ABS_STANDARD_NORMAL: f64 = 0.797_884_560_802_865_4;
 
 /// Parameters of [`EmgSimulator`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct EmgSimParams {
     /// Internal (raw signal) sample rate, Hz. Default 1000 Hz: above twice the 20-450 Hz
     /// surface-EMG band's bulk, so the shaping filter has room, and a whole multiple of 100 Hz.

@@ -76,6 +76,7 @@ impl Segment {
 
 /// Parameters of [`ScriptedUser`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ScriptedUserParams {
     /// Rise and fall time of each segment, seconds. Default 0.05 s: voluntary contractions reach
     /// their plateau in some tens of milliseconds (muscle activation dynamics); short against the
@@ -148,6 +149,7 @@ pub struct HeldKeys {
 
 /// Parameters of [`KeyDrive`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct KeyDriveParams {
     /// Activation of a single held key. Default 0.6: a moderate contraction, well above robin's
     /// 0.15 threshold, leaving room below the maximum.

@@ -130,6 +130,7 @@ pub(crate) fn check_timeout(field: &'static str, secs: f64) -> Result<(), LinkEr
 
 /// Parameters of [`SimHandLink`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct SimHandLinkParams {
     /// No state for this long is a link loss, seconds. Default
     /// [`DEFAULT_LINK_TIMEOUT_SECS`] (100 ms).

@@ -67,6 +67,7 @@ const STOPPED_SPEED: f32 = 1e-3;
 
 /// Parameters of [`SimHand`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct SimHandParams {
     /// Integration tick and state period, seconds. Default 0.01 s (paper 2.1: 100 Hz).
     pub tick_secs: f64,

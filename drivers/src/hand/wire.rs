@@ -234,6 +234,7 @@ impl Default for StateLayout {
 
 /// How raw wire values map to physical units.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct WireParams {
     /// The wrist angle at +100 % on byte 7, radians. Default 160 deg (robin maps +-100 % to
     /// +-160 deg).

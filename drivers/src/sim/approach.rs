@@ -22,6 +22,7 @@ use super::scene::{Approach, TargetSpec};
 
 /// Parameters of an approach.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct ApproachParams {
     /// Camera to aim point at the start, metres. Default 0.6: the hand comes from rest beside
     /// the body to an object about 0.4 m across the table (paper 2.6; own estimate of reach).

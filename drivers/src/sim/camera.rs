@@ -35,6 +35,7 @@ pub enum MinDepthBehaviour {
 /// Parameters of the simulated D435. Every artefact can be switched off (a probability of 0,
 /// `false`, or [`MinDepthBehaviour::Off`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct D435SimParams {
     /// Depth-stream intrinsics. Default [`Intrinsics::D435_424X240`] (facts.md: one D435i at
     /// 424 x 240, librealsense #3474).

@@ -42,6 +42,7 @@ impl ViewMode {
 
 /// Camera constants.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct CameraParams {
     /// Vertical field of view of the orbit camera. Default 50 deg: a normal lens, wide enough to
     /// see a table top from half a metre (own choice).
