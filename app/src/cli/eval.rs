@@ -25,6 +25,14 @@ pub struct EvalArgs {
     /// Pipeline parameters (JSON); defaults otherwise.
     #[arg(long)]
     pub params: Option<std::path::PathBuf>,
+    /// Camera distance range around each approach's grasping distance, millimetres, as
+    /// `NEAR,FAR` (uniform per frame). The default, -30,50, is a user pre-shaping on the way in;
+    /// other ranges test poses the defaults never show (e.g. 50,120: from further out).
+    #[arg(long, default_value = "-30,50", allow_hyphen_values = true)]
+    pub distance_mm: String,
+    /// Largest sideways displacement of the camera from the aim line, millimetres.
+    #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
+    pub lateral_mm: f32,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -108,7 +116,19 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let mut params = load_params(args.params.as_ref())?;
     params.seed = args.seed;
     let list = targets()?;
-    let jitter = JitterParams::default();
+    let distance = super::args::parse_numbers("--distance-mm", &args.distance_mm, 2).map_err(anyhow::Error::msg)?;
+    let (near_mm, far_mm) = (distance[0], distance[1]);
+    if !(near_mm.is_finite() && far_mm.is_finite() && near_mm <= far_mm) {
+        anyhow::bail!("--distance-mm: NEAR,FAR must be finite with NEAR <= FAR, got \"{}\"", args.distance_mm);
+    }
+    if !(args.lateral_mm.is_finite() && args.lateral_mm >= 0.0) {
+        anyhow::bail!("--lateral-mm must be a finite number >= 0, got {}", args.lateral_mm);
+    }
+    let jitter = JitterParams {
+        distance_min_m: near_mm * 1e-3,
+        distance_max_m: far_mm * 1e-3,
+        lateral_max_m: args.lateral_mm * 1e-3,
+    };
     let mut all: Vec<FrameOutcome> = Vec::new();
     let mut per_target = Vec::new();
     for (i, (scene, place)) in list.iter().enumerate() {
@@ -152,8 +172,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 v
             })
             .collect();
-        let out = json!({"seed": args.seed, "frames_per_target": args.frames, "targets": objects,
-                         "overall": accuracy_json(&overall)});
+        let out = json!({"seed": args.seed, "frames_per_target": args.frames,
+                         "distance_mm": [near_mm, far_mm], "lateral_mm": args.lateral_mm,
+                         "targets": objects, "overall": accuracy_json(&overall)});
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
