@@ -73,8 +73,8 @@ fn edited_parameters_change_exactly_the_frames_with_decisions() {
         with_decision.iter().copied().filter(|f| report.differing_frames.contains(f)).collect();
     assert_eq!(changed, with_decision, "a size change shows on every decided frame below the limit");
     // and nothing changes where there is no decision.
-    let undecided = report.comparisons.iter().filter(|c| c.recorded.raw.is_none()).map(|c| c.frame_index);
-    assert!(undecided.clone().all(|f| !report.differing_frames.contains(&f)));
+    let mut undecided = report.comparisons.iter().filter(|c| c.recorded.raw.is_none()).map(|c| c.frame_index);
+    assert!(undecided.all(|f| !report.differing_frames.contains(&f)));
     let c = report.comparisons.iter().find(|c| c.recorded.raw.is_some()).expect("a decision");
     let (a, b) = (c.recorded.raw.as_ref().expect("raw"), c.replayed.raw.as_ref().expect("raw"));
     assert_eq!(a.grasp_type, b.grasp_type, "the tree does not depend on the offset");

@@ -10,7 +10,7 @@
 
 use anyhow::Result;
 use clap::Args;
-use dorsal_core::perception::pipeline::{PipelineParams, StageTimings, perceive};
+use dorsal_core::perception::pipeline::{StageTimings, perceive};
 use serde_json::{Value, json};
 
 use super::fit::load_params;
@@ -83,7 +83,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let reference = match (args.reference, list.first()) {
         (true, Some((scene, place))) => {
             let f = first_frame(scene, *place, args.seed, &jitter)?;
-            Some((f.frame, f.socket_from_camera, PipelineParams { seed: params.seed, ..params.clone() }))
+            Some((f.frame, f.socket_from_camera, params.clone()))
         }
         _ => None,
     };
@@ -141,10 +141,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let runs = if args.repeat > 1 { format!(", each the fastest of {} runs", args.repeat) } else { String::new() };
     println!("{} frames{runs}, one thread, {profile} build, on {}", timings.len(), machine());
     println!("{:<9} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
-    for (name, med, p99, max) in rows {
-        println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
-    }
-    if let Some((name, med, p99, max)) = reference_row {
+    for (name, med, p99, max) in rows.into_iter().chain(reference_row) {
         println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }
     println!("(crop .. total: wall clock per frame, from the Z16 depth image, deprojection in the crop;");

@@ -136,6 +136,9 @@ struct TargetFrames {
     view: SimView,
     sim: D435Sim,
     rng: SeededRng,
+    /// Two directions across the target's approach, for the sideways jitter.
+    side: Vec3,
+    up: Vec3,
 }
 
 /// One rendered frame of a target.
@@ -155,15 +158,15 @@ impl TargetFrames {
         let view = SimView::new(scene, Some(place))?;
         let sim = D435Sim::new(D435SimParams::default(), seed)?;
         let rng = SeededRng::new(seed).fork(u64::from(place) + 16 * scene.bytes().map(u64::from).sum::<u64>());
-        Ok(Self { view, sim, rng })
+        let dir = view.target().approach_dir.get();
+        let side = dir.any_orthonormal_vector();
+        let up = dir.cross(side);
+        Ok(Self { view, sim, rng, side, up })
     }
 
     /// Frame `k` (frames are rendered in order: each draws its jitter from the RNG).
     fn render(&mut self, k: usize, jitter: &JitterParams) -> TargetFrame {
-        let (view, rng) = (&self.view, &mut self.rng);
-        let dir = view.target().approach_dir.get();
-        let side = dir.any_orthonormal_vector();
-        let up = dir.cross(side);
+        let (view, rng, side, up) = (&self.view, &mut self.rng, self.side, self.up);
         let distance = view.path.end_distance_m()
             + rng.uniform_range(f64::from(jitter.distance_min_m), f64::from(jitter.distance_max_m)) as f32;
         let wrist = view.range.denormalise(rng.uniform() as f32);

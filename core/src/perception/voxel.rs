@@ -54,6 +54,17 @@ pub struct VoxelGrid {
 }
 
 impl VoxelGrid {
+    /// An empty grid of voxel edge `leaf_m` with room for `voxels` voxels (the builders push
+    /// at most that many, so they never reallocate).
+    fn with_capacity(leaf_m: f32, voxels: usize) -> Self {
+        Self {
+            leaf_m,
+            keys: Vec::with_capacity(voxels),
+            centroids_m: Vec::with_capacity(voxels),
+            point_counts: Vec::with_capacity(voxels),
+        }
+    }
+
     /// Number of occupied voxels.
     pub fn len(&self) -> usize {
         self.keys.len()
@@ -154,13 +165,8 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     };
     // Per (J, I) cell of the current slab: 0, or the open cell's slot + 1.
     let mut table = vec![0u32; (dx * dy) as usize];
-    // At most one cell per fine voxel: reserved so that the pushes below never reallocate.
-    let mut grid = VoxelGrid {
-        leaf_m: leaf,
-        keys: Vec::with_capacity(n),
-        centroids_m: Vec::with_capacity(n),
-        point_counts: Vec::with_capacity(n),
-    };
+    // At most one cell per fine voxel.
+    let mut grid = VoxelGrid::with_capacity(leaf, n);
     let mut map = vec![0u32; n];
     // The current slab's open cells: table cell, sum, count, key; and the slot of each fine
     // voxel. (The key is kept rather than made from the table cell again, which takes an
@@ -358,12 +364,7 @@ fn runs_by_sort<const WANT_MAP: bool>(keys: &[VoxelKey], sums: &[(Vec3, u32)], l
         KeyOrder::Linear(packed) => return merge_sorted_runs::<WANT_MAP>(&packed, keys, sums, leaf),
         KeyOrder::Indices(order) => order,
     };
-    let mut grid = VoxelGrid {
-        leaf_m: leaf,
-        keys: Vec::with_capacity(keys.len()),
-        centroids_m: Vec::with_capacity(keys.len()),
-        point_counts: Vec::with_capacity(keys.len()),
-    };
+    let mut grid = VoxelGrid::with_capacity(leaf, keys.len());
     let mut voxel_of_run: Vec<u32> = vec![0; if WANT_MAP { keys.len() } else { 0 }];
     let mut run_key: Option<VoxelKey> = None;
     let mut sum = Vec3::ZERO;
@@ -409,12 +410,7 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
     sums: &[(Vec3, u32)],
     leaf: f32,
 ) -> (VoxelGrid, Vec<u32>) {
-    let mut grid = VoxelGrid {
-        leaf_m: leaf,
-        keys: Vec::with_capacity(keys.len()),
-        centroids_m: Vec::with_capacity(keys.len()),
-        point_counts: Vec::with_capacity(keys.len()),
-    };
+    let mut grid = VoxelGrid::with_capacity(leaf, keys.len());
     let mut voxel_of_run: Vec<u32> = vec![0; if WANT_MAP { keys.len() } else { 0 }];
     let Some((&first, rest)) = packed.split_first() else {
         return (grid, voxel_of_run);
