@@ -1,7 +1,10 @@
-//! `dorsal render` and `dorsal fit` together: a simulated view of a Table 1 box that the fit
-//! sees as one plane is measured by that plane (paper 2.4 casts the aiming ray only when two or
-//! three faces are seen). Before, the ray passed beside the plane, met the side of the one-plane
-//! box's 5 mm placeholder depth and reported a 5 mm grasping width.
+//! `dorsal render` and `dorsal fit` together on simulated views of Table 1 objects:
+//! - a box that the fit sees as one plane is measured by that plane (paper 2.4 casts the aiming
+//!   ray only when two or three faces are seen). Before, the ray passed beside the plane, met the
+//!   side of the one-plane box's 5 mm placeholder depth and reported a 5 mm grasping width;
+//! - views where LCCP merges the object with the table: the finer retry keeps a grazing top face
+//!   with its box, and the support split takes objects off the table (before, the target was
+//!   the table, a 150 mm "cuboid" the size of the crop box).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -18,13 +21,16 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
-/// The `dorsal fit --json` report of `scene` / `target` rendered from `distance_m`.
-fn fit_view(scene: &str, target: &str, distance_m: &str) -> Value {
-    let pcd = tmp(&format!("{}_{target}_{distance_m}.pcd", scene.replace('/', "_")));
+/// The `dorsal fit --json` report of `scene` / `target` rendered from `distance_m` at wrist
+/// angle `wrist_deg`.
+fn fit_view(scene: &str, target: &str, distance_m: &str, wrist_deg: &str) -> Value {
+    let pcd = tmp(&format!("{}_{target}_{distance_m}_{wrist_deg}.pcd", scene.replace('/', "_")));
     let pcd = pcd.to_str().expect("utf-8 path");
-    let out = dorsal(&["render", "--scene", scene, "--target", target, "--distance-m", distance_m, "--out", pcd]);
+    let wrist = format!("--wrist-deg={wrist_deg}");
+    let view = ["render", "--scene", scene, "--target", target, "--distance-m", distance_m, &wrist, "--out", pcd];
+    let out = dorsal(&view);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = dorsal(&["fit", pcd, "--json"]);
+    let out = dorsal(&["fit", pcd, &wrist, "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
@@ -33,11 +39,43 @@ fn fit_view(scene: &str, target: &str, distance_m: &str) -> Value {
 fn a_box_seen_as_one_plane_is_measured_by_that_plane() {
     // Object 13, the 25 x 65 x 101 mm pill box, from its end at 0.30 m (Phase II scene B place 1):
     // the target is the part of its top face the camera sees, fitted as one plane.
-    let v = fit_view("phase2/B", "1", "0.30");
+    let v = fit_view("phase2/B", "1", "0.30", "0");
     let model = &v["model"];
     assert_eq!(model["kind"], "cuboid", "{model}");
     let dims: Vec<f64> = model["dims_m"].as_array().expect("dims").iter().filter_map(Value::as_f64).collect();
     assert!(dims.iter().any(|d| (d - 0.005).abs() < 1e-4), "one plane: the 5 mm placeholder depth in {dims:?}");
     let width_mm = model["face"]["width_m"].as_f64().expect("a face") * 1e3;
     assert!((width_mm - 25.0).abs() <= 5.0, "aimed face {width_mm} mm wide, the box is 25 mm");
+}
+
+/// The aimed face's width of a cuboid model, mm.
+fn face_width_mm(v: &Value) -> f64 {
+    assert_eq!(v["model"]["kind"], "cuboid", "{}", v["model"]);
+    v["model"]["face"]["width_m"].as_f64().expect("a face") * 1e3
+}
+
+#[test]
+fn a_grazing_top_face_stays_with_its_box_on_the_finer_retry() {
+    // The pill box from 0.28 m at wrist -45 deg: 4 mm cells merge it with the table, 2 mm voxels
+    // leave its grazing top face as a 7 mm strip apart from the end face, and the strip was the
+    // target. 3 mm cells keep both faces in one segment.
+    let v = fit_view("phase2/B", "1", "0.28", "-45");
+    let cells_m = v["refined_vccs_voxel_m"].as_f64().expect("segmented again");
+    assert!((cells_m - 0.003).abs() < 1e-6, "retried on {cells_m} m cells");
+    let width_mm = face_width_mm(&v);
+    assert!((width_mm - 25.0).abs() <= 5.0, "aimed face {width_mm} mm wide, the box is 25 mm");
+}
+
+#[test]
+fn objects_merged_with_the_table_are_split_off_it() {
+    // (scene, place, distance, wrist, Table 1 grasping dimension in mm): the matches box (15)
+    // from 0.34 m and the mini milk carton (11) from 0.32 m at full pronation.
+    for (scene, place, distance_m, wrist_deg, grasp_mm) in
+        [("phase2/C", "2", "0.34", "0", 17.0), ("phase2/A", "1", "0.32", "90", 55.0)]
+    {
+        let v = fit_view(scene, place, distance_m, wrist_deg);
+        assert_eq!(v["support_split"], true, "{scene} {place}: {}", v["segments"]);
+        let width_mm = face_width_mm(&v);
+        assert!((width_mm - grasp_mm).abs() <= 5.0, "{scene} {place}: aimed face {width_mm} mm, Table 1 {grasp_mm} mm");
+    }
 }

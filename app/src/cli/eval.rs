@@ -3,7 +3,8 @@
 //! Columns: `dim` is Table 1's grasping dimension; `err_med` / `err_p90` the absolute error of
 //! the measured grasping dimension against each frame's true one (for a box, the width of the true
 //! box's aimed face from that frame, see [`super::sweep`]); `t1_p90` the p90 against Table 1's;
-//! `fb%` the share of frames whose coarse-grid segmentation was redone on the voxel grid.
+//! `fb%` the share of frames whose coarse-grid segmentation was redone on finer cells; `sp%` the
+//! share whose target was a support with objects on it, split (`perception::support_split`).
 
 use anyhow::Result;
 use clap::Args;
@@ -49,9 +50,12 @@ pub struct Accuracy {
     pub target_hit_rate: f64,
     /// Fraction of frames with no model at all.
     pub no_model_rate: f64,
-    /// Fraction of frames whose coarse-grid segmentation was redone on the voxel grid (the
+    /// Fraction of frames whose coarse-grid segmentation was redone on finer cells (the
     /// merged-support check, `SegmentationParams::fallback`).
     pub fallback_rate: f64,
+    /// Fraction of frames whose target was a support with objects on it, split
+    /// (`dorsal_core::perception::support_split`).
+    pub support_split_rate: f64,
     /// Median absolute grasping-dimension error over frames with the right kind, against each
     /// frame's true grasping dimension ([`super::sweep`]), mm.
     pub size_error_median_mm: f64,
@@ -85,7 +89,8 @@ pub fn accuracy(frames: &[&FrameOutcome]) -> Accuracy {
         kind_accuracy: right.len() as f64 / n,
         target_hit_rate: frames.iter().filter(|f| f.target_hit).count() as f64 / n,
         no_model_rate: frames.iter().filter(|f| f.result.primitive().is_none()).count() as f64 / n,
-        fallback_rate: frames.iter().filter(|f| f.result.segmentation.fell_back_to_leaf).count() as f64 / n,
+        fallback_rate: frames.iter().filter(|f| f.result.segmentation.refined_vccs_voxel_m.is_some()).count() as f64 / n,
+        support_split_rate: frames.iter().filter(|f| f.result.segmentation.support_split).count() as f64 / n,
         size_error_median_mm: median(abs.clone()),
         size_error_p90_mm: quantile(abs, 0.9),
         table1_error_median_mm: median(table1.clone()),
@@ -101,6 +106,7 @@ fn accuracy_json(a: &Accuracy) -> Value {
     json!({
         "frames": a.frames, "kind_accuracy": a.kind_accuracy, "target_hit_rate": a.target_hit_rate,
         "no_model_rate": a.no_model_rate, "fallback_rate": a.fallback_rate,
+        "support_split_rate": a.support_split_rate,
         "size_error_mm": {"median": num(a.size_error_median_mm), "p90": num(a.size_error_p90_mm),
                           "bias_median": num(a.size_bias_mm)},
         "table1_error_mm": {"median": num(a.table1_error_median_mm), "p90": num(a.table1_error_p90_mm)},
@@ -179,12 +185,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>8} {:>7} {:>5}  models",
-        "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t1_p90", "t_med", "fb%"
+        "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>8} {:>7} {:>5} {:>5}  models",
+        "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t1_p90", "t_med", "fb%", "sp%"
     );
     for (scene, place, t, a, kinds) in &rows {
         println!(
-            "{:<10} {:>2} {:02} {:<17} {:<8} {:>5.0} {:>7.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>7.3} {:>5.0}  {}",
+            "{:<10} {:>2} {:02} {:<17} {:<8} {:>5.0} {:>7.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>7.3} {:>5.0} {:>5.0}  {}",
             scene,
             place,
             t.object_id,
@@ -198,15 +204,17 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             a.table1_error_p90_mm,
             a.total_median_ms,
             a.fallback_rate * 100.0,
+            a.support_split_rate * 100.0,
             kinds.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
         );
     }
     println!(
-        "overall: {} frames, model kind right {:.1} %, target hit {:.1} %, redone on the voxel grid {:.1} %, grasping dimension error median {:.2} mm, p90 {:.2} mm (bias {:+.2} mm; against Table 1: median {:.2} mm, p90 {:.2} mm), total time median {:.3} ms, p99 {:.3} ms",
+        "overall: {} frames, model kind right {:.1} %, target hit {:.1} %, redone on finer cells {:.1} %, support split {:.1} %, grasping dimension error median {:.2} mm, p90 {:.2} mm (bias {:+.2} mm; against Table 1: median {:.2} mm, p90 {:.2} mm), total time median {:.3} ms, p99 {:.3} ms",
         overall.frames,
         overall.kind_accuracy * 100.0,
         overall.target_hit_rate * 100.0,
         overall.fallback_rate * 100.0,
+        overall.support_split_rate * 100.0,
         overall.size_error_median_mm,
         overall.size_error_p90_mm,
         overall.size_bias_mm,

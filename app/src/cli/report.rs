@@ -59,6 +59,8 @@ pub fn result_json(file: &str, result: &PerceptionResult, timings: &StageTimings
             "kind": f.primitive.kind().name(), "score": f.score, "inlier_fraction": f.inlier_fraction}))
             .collect::<Vec<_>>(),
         "model": model_json(result),
+        "refined_vccs_voxel_m": result.segmentation.refined_vccs_voxel_m,
+        "support_split": result.segmentation.support_split,
         "timings_ms": timings_json(timings),
     })
 }
@@ -71,6 +73,15 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
         result.segmentation.voxels_m.len(),
         result.segments.len()
     );
+    if let Some(cells_m) = result.segmentation.refined_vccs_voxel_m {
+        s += &format!(
+            "segmented again on {:.1} mm cells: the first target looked like a support merged with an object\n",
+            cells_m * 1e3
+        );
+    }
+    if result.segmentation.support_split {
+        s += "the target was a support with objects on it: split into the support and the objects\n";
+    }
     match result.target {
         Some(t) => s += &format!(
             "target: segment {} ({} points) at ({:.1}, {:.1}, {:.1}) mm, {:.1} mm from the aim point\n",

@@ -18,6 +18,7 @@ pub mod pipeline;
 pub mod ransac;
 pub mod segmentation;
 pub mod supervoxel;
+pub mod support_split;
 pub mod target;
 pub mod voxel;
 

@@ -19,7 +19,9 @@ use crate::perception::model_select::ModelFit;
 use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, segment};
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
+use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, split_merged_support};
 use crate::perception::target::{TargetParams, select_target};
+use crate::rng::SeededRng;
 use crate::shapes::Primitive;
 use crate::time::Timestamp;
 
@@ -163,24 +165,57 @@ pub fn perceive<'a>(
     let mut target = select_target(&segmentation, &params.segmentation.crop, &params.target);
     let mut target_ms = ms_since(t_target);
     // A coarse VCCS grid whose target looks like a support merged with an object: redo the
-    // segmentation on the voxel grid and choose again (see `FallbackParams`).
+    // segmentation on finer cells, then on the voxel grid, and choose again (see `FallbackParams`).
     let seg_params = &params.segmentation;
-    // Checked only where it can act: the check costs about 0.4 M instructions per frame.
-    let merged = seg_params.segments_on_cells()
-        && seg_params.fallback.enabled
-        && target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
-            is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
-        });
-    if merged {
-        let coarse_timings = segmentation.timings;
-        segmentation = segment(frame, &SegmentationParams { vccs_voxel_m: seg_params.voxel.leaf_m, ..*seg_params });
-        segmentation.fell_back_to_leaf = true;
-        segmentation.timings.crop_ms += coarse_timings.crop_ms;
-        segmentation.timings.voxel_ms += coarse_timings.voxel_ms;
-        segmentation.timings.segment_ms += coarse_timings.segment_ms;
-        let t_again = Instant::now();
-        target = select_target(&segmentation, &seg_params.crop, &params.target);
-        target_ms += ms_since(t_again);
+    if seg_params.fallback.enabled {
+        let mut cells_m = seg_params.vccs_voxel_m;
+        for retry_m in [seg_params.fallback.retry_vccs_voxel_m, seg_params.voxel.leaf_m] {
+            // Only a rung finer than the cells just used and not finer than the voxels.
+            let on_cells = SegmentationParams { vccs_voxel_m: cells_m, ..*seg_params };
+            if !(on_cells.segments_on_cells() && retry_m < cells_m && retry_m >= seg_params.voxel.leaf_m) {
+                continue;
+            }
+            // Checked only where it can act: the check costs about 0.4 M instructions per frame.
+            let merged = target.and_then(|t| segmentation.segments.get(t.segment)).is_some_and(|s| {
+                is_merged_support(&segmentation.voxels_m, &s.indices, &seg_params.crop, &seg_params.fallback)
+            });
+            if !merged {
+                break;
+            }
+            let before = segmentation.timings;
+            segmentation = segment(frame, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
+            segmentation.refined_vccs_voxel_m = Some(retry_m);
+            segmentation.timings.crop_ms += before.crop_ms;
+            segmentation.timings.voxel_ms += before.voxel_ms;
+            segmentation.timings.segment_ms += before.segment_ms;
+            let t_again = Instant::now();
+            target = select_target(&segmentation, &seg_params.crop, &params.target);
+            target_ms += ms_since(t_again);
+            cells_m = retry_m;
+        }
+    }
+    // A target that is still a support with objects on it: split them off (`support_split`).
+    if let Some(t) = target.filter(|_| seg_params.fallback.enabled && seg_params.fallback.split_support) {
+        let t_split = Instant::now();
+        let mut rng = SeededRng::new(params.seed).fork(SUPPORT_SPLIT_STREAM);
+        let split = split_merged_support(
+            &segmentation,
+            t.segment,
+            &seg_params.crop,
+            &seg_params.fallback,
+            seg_params.voxel.leaf_m,
+            seg_params.lccp.min_segment_voxels,
+            &mut rng,
+        );
+        if let Some(split) = split {
+            segmentation = split;
+            segmentation.timings.segment_ms += f64::from(ms_since(t_split));
+            let t_again = Instant::now();
+            target = select_target(&segmentation, &seg_params.crop, &params.target);
+            target_ms += ms_since(t_again);
+        } else {
+            target_ms += ms_since(t_split);
+        }
     }
     let segments: Vec<SegmentSummary> = segmentation
         .segments

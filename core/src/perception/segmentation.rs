@@ -95,6 +95,13 @@ pub struct FallbackParams {
     pub max_object_crop_faces: u32,
     /// Trimmed refits of the support plane (see the module docs).
     pub trim_iterations: u32,
+    /// VCCS cell edge of the first retry, metres: a merged target is segmented again on these
+    /// cells, and only when that target still looks merged on the voxel grid itself. Skipped
+    /// unless between the voxel leaf and `vccs_voxel_m`.
+    pub retry_vccs_voxel_m: f32,
+    /// Split a target that is still a support with objects on it ([`super::support_split`]),
+    /// with the geometry above; on any grid.
+    pub split_support: bool,
 }
 
 impl Default for FallbackParams {
@@ -119,6 +126,8 @@ impl Default for FallbackParams {
             min_object_voxels: 100,
             max_object_crop_faces: 1,
             trim_iterations: 3,
+            retry_vccs_voxel_m: 0.003,
+            split_support: true,
         }
     }
 }
@@ -184,10 +193,14 @@ pub struct Segmentation {
     pub segments: Vec<Segment>,
     /// Number of supervoxels.
     pub supervoxel_count: usize,
-    /// True when a coarse-grid segmentation was redone on the voxel grid because its target
-    /// looked like a support merged with an object ([`FallbackParams`], set by
+    /// The VCCS cell edge (metres) of the finer grid a coarse-grid segmentation was last redone
+    /// on because its target looked like a support merged with an object ([`FallbackParams`],
+    /// set by [`super::pipeline::perceive`]); `None` when the first segmentation was kept.
+    pub refined_vccs_voxel_m: Option<f32>,
+    /// True when the target segment was a support with objects on it, split into the support
+    /// and the clusters in front of it ([`super::support_split`], set by
     /// [`super::pipeline::perceive`]).
-    pub fell_back_to_leaf: bool,
+    pub support_split: bool,
     /// Stage times.
     pub timings: SegmentationTimings,
 }
@@ -591,9 +604,9 @@ pub(crate) mod tests {
                 if vccs_voxel_m > d.voxel.leaf_m {
                     let coverage = on_box as f32 / box_total as f32;
                     assert!(coverage >= 0.65, "{what}: coverage {coverage}");
-                    fell_back += result.segmentation.fell_back_to_leaf as u32;
+                    fell_back += result.segmentation.refined_vccs_voxel_m.is_some() as u32;
                 } else {
-                    assert!(!result.segmentation.fell_back_to_leaf, "{what}: fallback on the voxel grid");
+                    assert!(result.segmentation.refined_vccs_voxel_m.is_none(), "{what}: fallback on the voxel grid");
                 }
             }
         }
