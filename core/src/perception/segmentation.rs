@@ -67,11 +67,25 @@ pub struct SegmentationParams {
 /// The check that guards a coarse VCCS grid, applied by [`super::pipeline::perceive`] to the
 /// chosen target when `vccs_voxel_m > voxel.leaf_m`: when the target looks like a support
 /// surface merged with an object standing on it ([`is_merged_support`]), the segmentation is
-/// redone on the voxel grid itself (`vccs_voxel_m = voxel.leaf_m`) and the target chosen again
-/// ([`Segmentation::fell_back_to_leaf`]). A coarse cell can bridge the concave crease where a
+/// redone on cells of `retry_vccs_voxel_m` and, when that target still looks merged, on the
+/// voxel grid itself (`vccs_voxel_m = voxel.leaf_m`), the target chosen again each time
+/// ([`Segmentation::refined_vccs_voxel_m`]). A coarse cell can bridge the concave crease where a
 /// thin object meets the table (the 25 mm pill box seen from 20 deg elevation), and LCCP then
-/// merges both; the voxel grid resolves the crease. Measured effect: see
-/// [`DEFAULT_VCCS_VOXEL_M`].
+/// merges both; finer cells resolve the crease. Measured effect: see [`DEFAULT_VCCS_VOXEL_M`].
+///
+/// Why 3 mm before 2 mm: a face seen at a grazing angle is sampled in depth steps of several
+/// millimetres (one pixel is 1 mm across at 0.23 m, and a face at 10-15 deg to the rays moves
+/// 4-6 mm in depth per pixel), which 2 mm voxels no longer join to the face beside it. Seen from
+/// 0.28 m at wrist -45 deg the pill box's top face came out of the 2 mm segmentation as a strip
+/// of 69 voxels apart from the end face, and the strip (a 7 mm "face") was the target; 3 mm
+/// cells keep the box whole (a 64 x 25 mm face). Over `dorsal render` + `dorsal fit` views of
+/// the 26 Table 1 targets at 0.16-0.36 m and wrist -90..90 deg (1430 views) the retry fires on 2
+/// and mends both, and changes no `dorsal eval` frame.
+///
+/// `split_support` applies [`super::support_split`] to a target that is still a support with
+/// objects on it after the retries (on any grid): 3 of those 1430 views (the matches box from
+/// 0.34 m, the mini milk carton from 0.32 m at full pronation, the pill box from 0.20 m), where
+/// the target had been the table (a 150 mm cuboid); 1 of the 520 `dorsal eval` frames.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FallbackParams {
@@ -238,9 +252,10 @@ fn ms_since(t: Instant) -> f64 {
 /// against each frame's true box face (`dorsal eval`'s ground truth) 4 mm is the more accurate
 /// (p90 2.3 mm against 6.0 mm: 2 mm often takes only an end-face fragment). A coarse grid can merge a
 /// thin box with the table (the pill box from 20 deg elevation in the tests); the check catches
-/// that and segments again on 2 mm voxels, and since it requires the object part to stand inside
-/// the crop box it no longer fires on long targets lying across it (it did on every frame of the
-/// paper tube and the wallet): 0 of the 520 `dorsal eval` frames are redone. The check costs
+/// that and segments again on finer cells (3 mm, then the 2 mm voxels, [`FallbackParams`]), and
+/// since it requires the object part to stand inside the crop box it no longer fires on long
+/// targets lying across it (it did on every frame of the paper tube and the wallet): 0 of the
+/// 520 `dorsal eval` frames are redone. The check costs
 /// 0.4 M instructions per frame (a median by selection, no sorts). Wall-clock figures: the README.
 pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.004;
 
