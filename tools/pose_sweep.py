@@ -8,7 +8,7 @@ dimension (diameter, or the aimed face's width) is within --tolerance-mm of Tabl
 
     tools/pose_sweep.py --dorsal target/release/dorsal \
         --distances-m 0.16,0.18,0.20,0.22,0.24,0.26,0.28,0.30,0.32,0.34,0.36 \
-        --wrists-deg=-90,-45,0,45,90 [--params P.json] [--json OUT.json]
+        --wrists-deg=-90,-45,0,45,90 [--seed S] [--params P.json] [--json OUT.json]
 
 Prints the count of right views, how many were segmented again on finer cells or split off a
 support, and one line per wrong view. Uses only the Python standard library.
@@ -38,6 +38,7 @@ def main():
     ap.add_argument("--distances-m", type=floats, default=floats("0.18,0.22,0.26,0.30,0.34"))
     ap.add_argument("--wrists-deg", type=floats, default=floats("0,45"))
     ap.add_argument("--tolerance-mm", type=float, default=10.0)
+    ap.add_argument("--seed", type=int, default=7, help="dorsal render's noise seed")
     ap.add_argument("--params", help="a PipelineParams JSON file passed to dorsal fit")
     ap.add_argument("--jobs", type=int, default=2, help="views run at once")
     ap.add_argument("--json", help="write every view's result to this file")
@@ -55,7 +56,7 @@ def main():
         pcd = scratch / f"{scene.replace('/', '_')}_{place}_{distance_m}_{wrist_deg}.pcd"
         wrist = f"--wrist-deg={wrist_deg}"
         render = subprocess.run([args.dorsal, "render", "--scene", scene, "--target", str(place),
-                                 "--distance-m", str(distance_m), wrist, "--out", str(pcd)],
+                                 "--distance-m", str(distance_m), wrist, "--seed", str(args.seed), "--out", str(pcd)],
                                 capture_output=True, text=True)
         found = re.search(r"\((\d+) ", render.stdout + render.stderr)
         if render.returncode != 0 or not found:
