@@ -8,7 +8,7 @@
 
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Isometry3;
@@ -194,21 +194,37 @@ pub fn perceive<'a>(
             cells_m = retry_m;
         }
     }
-    // A target that is still a support with objects on it: split them off (`support_split`).
+    // Supports with objects on them, the target or under the aim: split the objects off
+    // (`support_split`), and choose again.
     if let Some(t) = target.filter(|_| seg_params.fallback.enabled && seg_params.fallback.split_support) {
         let t_split = Instant::now();
         let mut rng = SeededRng::new(params.seed).fork(SUPPORT_SPLIT_STREAM);
-        let split = split_merged_support(
-            &segmentation,
-            t.segment,
-            &seg_params.crop,
-            &seg_params.fallback,
-            seg_params.voxel.leaf_m,
-            seg_params.lccp.min_segment_voxels,
-            &mut rng,
-        );
-        if let Some(split) = split {
-            segmentation = split;
+        let mut any = false;
+        let aim = params.target.aim_m;
+        for s in 0..segmentation.segments.len() {
+            let under_aim = || {
+                let indices = segmentation.segments[s].indices.iter();
+                let voxels = indices.filter_map(|&v| segmentation.voxels_m.get(v as usize));
+                voxels.map(|p| (Vec2::new(p.x, p.y) - aim).length()).any(|d| d <= params.target.aim_margin_m)
+            };
+            if s != t.segment && !under_aim() {
+                continue;
+            }
+            let split = split_merged_support(
+                &segmentation,
+                s,
+                &seg_params.crop,
+                &seg_params.fallback,
+                seg_params.vccs_voxel_m.max(seg_params.voxel.leaf_m),
+                seg_params.lccp.min_segment_voxels,
+                &mut rng,
+            );
+            if let Some(split) = split {
+                segmentation = split;
+                any = true;
+            }
+        }
+        if any {
             segmentation.timings.segment_ms += f64::from(ms_since(t_split));
             let t_again = Instant::now();
             target = select_target(&segmentation, &seg_params.crop, &params.target);
@@ -274,5 +290,159 @@ pub fn perceive<'a>(
         best,
         face,
         timings,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::segmentation::synthetic_scene::{Noise, Scene, Solid, nearest_surface, orbit, render};
+    use crate::camera::Intrinsics;
+    use crate::rng::SeededRng;
+    use crate::shapes::ModelKind;
+
+    /// One random object on a table, as `dorsal eval` never shows: a ball, an upright or lying
+    /// cylinder or a box of sizes drawn from the ranges of graspable household objects (20-110 mm
+    /// across), its true kind and the dimensions a fit should find (diameter; box edges).
+    fn random_object(k: u64, rng: &mut SeededRng) -> (Solid, ModelKind, Vec<f32>) {
+        let yaw = rng.uniform_range(0.0, std::f64::consts::PI) as f32;
+        let mm = |rng: &mut SeededRng, lo: f64, hi: f64| rng.uniform_range(lo, hi) as f32 * 1e-3;
+        match k % 4 {
+            0 => {
+                let d = mm(rng, 30.0, 100.0);
+                (Solid::ball_on_table(0.0, 0.0, 0.0, d), ModelKind::Sphere, vec![d])
+            }
+            1 => {
+                let (d, h) = (mm(rng, 30.0, 90.0), mm(rng, 80.0, 200.0));
+                (Solid::upright_cylinder(0.0, 0.0, 0.0, d, h), ModelKind::Cylinder, vec![d])
+            }
+            2 => {
+                let (d, h) = (mm(rng, 25.0, 80.0), mm(rng, 100.0, 200.0));
+                let axis = Vec3::new(yaw.cos(), yaw.sin(), 0.0);
+                let base_m = Vec3::new(0.0, 0.0, d / 2.0) - axis * (h / 2.0);
+                (Solid::Cylinder { base_m, axis, radius_m: d / 2.0, height_m: h }, ModelKind::Cylinder, vec![d])
+            }
+            _ => {
+                let size = Vec3::new(mm(rng, 25.0, 110.0), mm(rng, 25.0, 110.0), mm(rng, 20.0, 110.0));
+                (Solid::box_on_table(0.0, 0.0, 0.0, size, yaw), ModelKind::Cuboid, size.to_array().to_vec())
+            }
+        }
+    }
+
+    struct View {
+        what: String,
+        pure_target: bool,
+        right_kind: bool,
+        size_error_mm: Option<f32>,
+    }
+
+    fn random_view(i: u64) -> View {
+        let mut rng = SeededRng::new(5000 + i);
+        let (solid, kind, dims_m) = random_object(i, &mut rng);
+        let centre = match solid {
+            Solid::Sphere { centre_m, .. } | Solid::Cuboid { centre_m, .. } => centre_m,
+            Solid::Cylinder { base_m, axis, height_m, .. } => {
+                let c = base_m + axis * (height_m / 2.0);
+                if axis.z > 0.5 { Vec3::new(c.x, c.y, c.z.min(0.05)) } else { c }
+            }
+        };
+        let elevation = rng.uniform_range(20.0, 70.0).to_radians() as f32;
+        let azimuth = rng.uniform_range(-3.0, 3.0) as f32;
+        let distance = rng.uniform_range(0.2, 0.3) as f32;
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![solid] };
+        let pose = orbit(centre, distance, elevation, azimuth);
+        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        let (cloud, _) = render(&scene, &pose, &Intrinsics::D435_424X240, noise, &mut rng);
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams::default());
+        let points = result.target_points_m();
+        let on_object = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+        let pure_target = !points.is_empty() && on_object as f32 >= 0.9 * points.len() as f32;
+        let right_kind = result.primitive().map(|p| p.kind()) == Some(kind);
+        // Diameters against the truth; a box's fitted edges (not the 5 mm one-plane depth) each
+        // against the nearest true edge, the worst of them.
+        let size_error_mm = match result.primitive().filter(|_| right_kind) {
+            Some(Primitive::Sphere(s)) => Some((s.diameter_m() - dims_m[0]).abs() * 1e3),
+            Some(Primitive::Cylinder(c)) => Some((c.diameter_m() - dims_m[0]).abs() * 1e3),
+            Some(Primitive::Cuboid(b)) => {
+                let one_plane = result.model().is_some_and(|m| m.cuboid_faces == 1);
+                b.dims_m
+                    .iter()
+                    .enumerate()
+                    .filter(|&(k, _)| !(one_plane && k == 2))
+                    .map(|(_, &d)| dims_m.iter().map(|&t| (d - t).abs() * 1e3).fold(f32::INFINITY, f32::min))
+                    .reduce(f32::max)
+            }
+            _ => None,
+        };
+        let what = format!(
+            "view {i}: {kind:?} {:?} mm from {:.0} mm at {:.0} deg elevation: target {} voxels, {on_object} on \
+             the object, model {:?}, error {size_error_mm:?} mm",
+            dims_m.iter().map(|d| (d * 1e3).round()).collect::<Vec<_>>(),
+            distance * 1e3,
+            elevation.to_degrees(),
+            points.len(),
+            result.primitive().map(|p| p.kind())
+        );
+        View { what, pure_target, right_kind, size_error_mm }
+    }
+
+    /// Shares of views with a pure target and the right kind, the sorted size errors, and the
+    /// views that went wrong (impure target, wrong kind or a size error above 5 mm), over `n`.
+    fn sweep(n: u64) -> (f32, f32, Vec<f32>, Vec<String>) {
+        let views: Vec<View> = (0..n).map(random_view).collect();
+        let share = |f: &dyn Fn(&View) -> bool| views.iter().filter(|v| f(v)).count() as f32 / n as f32;
+        let wrong = views
+            .iter()
+            .filter(|v| !(v.pure_target && v.right_kind && v.size_error_mm.is_some_and(|e| e <= 5.0)))
+            .map(|v| v.what.clone())
+            .collect();
+        let mut errors: Vec<f32> = views.iter().filter_map(|v| v.size_error_mm).collect();
+        errors.sort_by(f32::total_cmp);
+        (share(&|v| v.pure_target), share(&|v| v.right_kind), errors, wrong)
+    }
+
+    #[test]
+    fn random_objects_on_a_table_are_segmented_and_fitted() {
+        // 200 views: 99.0 % pure targets, 100 % right kind, size error median 0.14 mm, p90
+        // 0.59 mm when written (97.2 % and 97.9 % over 1200 views before the support split).
+        let (pure, kind, errors, wrong) = sweep(200);
+        let median = errors.get(errors.len() / 2).copied().unwrap_or(f32::INFINITY);
+        let p90 = errors.get(errors.len() * 9 / 10).copied().unwrap_or(f32::INFINITY);
+        assert!(pure >= 0.98, "pure targets in {pure} of the views: {wrong:#?}");
+        assert!(kind >= 0.98, "right kind in {kind} of the views: {wrong:#?}");
+        assert!(median <= 1.0 && p90 <= 2.0, "size error median {median} mm, p90 {p90} mm");
+    }
+
+    #[test]
+    fn thin_tubes_lying_on_the_table_are_the_targets() {
+        // 26-34 mm tubes lying on the table seen from 21-29 deg elevation (views of the sweep):
+        // LCCP merges each with the table, and a far piece of the table, cut off behind the
+        // tube, has the centroid nearest the axis; the split of segments under the aim takes
+        // them off the table.
+        for i in [82, 410, 470, 766] {
+            let v = random_view(i);
+            assert!(v.pure_target && v.right_kind, "{}", v.what);
+            assert!(v.size_error_mm.is_some_and(|e| e <= 2.0), "{}", v.what);
+        }
+    }
+
+    /// `cargo test --release -p dorsal-core random_object_sweep -- --ignored --nocapture`, with
+    /// `SWEEP_N` views (default 400): the figures the README quotes.
+    #[test]
+    #[ignore]
+    fn random_object_sweep() {
+        let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
+        let (pure, kind, errors, wrong) = sweep(n);
+        for w in &wrong {
+            println!("  {w}");
+        }
+        let q = |f: f32| errors.get(((errors.len() as f32 * f) as usize).min(errors.len().saturating_sub(1))).copied();
+        println!(
+            "{n} views: pure target {:.1} %, right kind {:.1} %, size error median {:?} mm, p90 {:?} mm",
+            pure * 100.0,
+            kind * 100.0,
+            q(0.5),
+            q(0.9)
+        );
     }
 }

@@ -82,10 +82,15 @@ pub struct SegmentationParams {
 /// the 26 Table 1 targets at 0.16-0.36 m and wrist -90..90 deg (1430 views) the retry fires on 2
 /// and mends both, and changes no `dorsal eval` frame.
 ///
-/// `split_support` applies [`super::support_split`] to a target that is still a support with
-/// objects on it after the retries (on any grid): 3 of those 1430 views (the matches box from
-/// 0.34 m, the mini milk carton from 0.32 m at full pronation, the pill box from 0.20 m), where
-/// the target had been the table (a 150 mm cuboid); 1 of the 520 `dorsal eval` frames.
+/// `split_support` applies [`super::support_split`] after the retries (on any grid) to the
+/// target and to every segment within the target rule's aim margin of the aim point, where one
+/// is a support with objects on it. On those 1430 views it splits 31 (2 %), mends 4 (the matches
+/// box from 0.34 m, the mini milk carton from 0.32 m at full pronation, the pill box from 0.20 m,
+/// where the target had been the table, a 150 mm cuboid) and breaks none (with the retry, over
+/// the render seeds 7, 8 and 9: 1412 -> 1416, 1418 -> 1419, 1415 -> 1419); on `dorsal eval` it splits 17 of 520 frames (3 %)
+/// and changes one result (a target hit on the mini milk carton). On random objects on a table
+/// it raises pure targets from 97.2 % to 99.6 % (`random_object_sweep` in `pipeline.rs`).
+/// Splitting only the target gave 1416, 1418 and 1418 of the 1430 views.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FallbackParams {

@@ -12,16 +12,22 @@
 //! point cloud maps for mobile manipulation in domestic environments", IROS 2009, section IV).
 //!
 //! ## The rule
-//! For the target segment `S` (its 2 mm voxels):
+//! For a segment `S` (its 2 mm voxels; [`super::pipeline::perceive`] tries the target and every
+//! segment within the target rule's aim margin of the aim point, as a support that holds the
+//! aimed object need not be the target: a far piece of the table may have the nearer centroid):
 //! 1. `S` must reach at least `min_crop_faces` faces of the crop box (it extends across the
-//!    scene); otherwise nothing is done. This is the cheap test every frame pays.
+//!    scene), and some voxel must lie farther than `min_clearance_m` from its least-squares
+//!    plane (a flat segment, the table alone, has nothing on it); otherwise nothing is done.
+//!    These are the cheap tests every frame pays.
 //! 2. RANSAC fits the dominant plane `P` of `S` (default [`RansacParams`], the seeded stream
 //!    [`SUPPORT_SPLIT_STREAM`] of the frame's seed), its normal turned towards the camera.
 //! 3. `S` is a support with objects on it when the voxels within `max_planar_thickness_m` of
 //!    `P` hold at least `min_support_fraction` of `S` and reach `min_crop_faces` crop faces, and
 //!    at least `min_object_voxels` voxels lie more than `min_clearance_m` in front of `P`.
-//! 4. The voxels in front are grouped into 26-connected clusters of the 2 mm grid; each cluster
-//!    of at least the minimum segment size becomes a new segment. The voxels within
+//! 4. The voxels in front are grouped into 26-connected clusters on cells of the VCCS grid (4 mm,
+//!    [`super::segmentation::DEFAULT_VCCS_VOXEL_M`]: a face seen at a grazing angle is sampled
+//!    in depth steps of several millimetres, which 2 mm cells would cut into strips); each
+//!    cluster of at least the minimum segment size becomes a new segment. The voxels within
 //!    `min_clearance_m` of `P` stay in `S` (now the support alone, planar, which target selection
 //!    recognises as a background surface); the rest of `S` (behind `P`, or in smaller clusters)
 //!    is left out of every segment, as LCCP's small regions are.
@@ -37,7 +43,7 @@
 use glam::Vec3;
 
 use super::crop::CropBoxParams;
-use super::fit_plane::{PlaneEstimator, fit_plane, plane_sample_for};
+use super::fit_plane::{PlaneEstimator, fit_plane, pca_plane, plane_sample_for};
 use super::ransac::{PointSet, RansacParams};
 use super::segmentation::{FallbackParams, Segment, Segmentation};
 use super::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid_indexed};
@@ -48,14 +54,15 @@ use crate::rng::SeededRng;
 pub const SUPPORT_SPLIT_STREAM: u64 = 16;
 
 /// `seg` with its segment `segment` split into the support and the clusters in front of it
-/// (module docs), or `None` when that segment is not a support with objects on it. `leaf_m` is
-/// the voxel edge of `seg`'s voxels and `min_segment_voxels` the smallest cluster kept.
+/// (module docs), or `None` when that segment is not a support with objects on it. The clusters
+/// are 26-connected on a grid of cells of `cluster_cell_m`, and the smallest kept has
+/// `min_segment_voxels` voxels.
 pub fn split_merged_support(
     seg: &Segmentation,
     segment: usize,
     crop: &CropBoxParams,
     params: &FallbackParams,
-    leaf_m: f32,
+    cluster_cell_m: f32,
     min_segment_voxels: u32,
     rng: &mut SeededRng,
 ) -> Option<Segmentation> {
@@ -66,10 +73,18 @@ pub fn split_merged_support(
     {
         return None;
     }
-    let indices: Vec<u32> = target.indices.iter().copied().filter(|&i| voxel(i).is_some_and(|p| p.is_finite())).collect();
+    let indices: Vec<u32> =
+        target.indices.iter().copied().filter(|&i| voxel(i).is_some_and(|p| p.is_finite())).collect();
     let points: Vec<Vec3> = indices.iter().filter_map(|&i| voxel(i)).collect();
     let normals: Vec<Vec3> =
         indices.iter().map(|&i| seg.normals.get(i as usize).copied().unwrap_or(Vec3::NAN)).collect();
+    // A segment within `min_clearance_m` of its least-squares plane has nothing standing on it
+    // (the table alone, every frame it is a segment of its own): no RANSAC needed.
+    let flat = pca_plane(points.iter().copied())
+        .is_none_or(|p| points.iter().all(|&q| p.signed_distance_m(q).abs() <= params.min_clearance_m));
+    if flat {
+        return None;
+    }
     let data = PointSet::new(&points, &normals)?;
     let pool: Vec<usize> = (0..points.len()).collect();
     let estimator = PlaneEstimator { sample: plane_sample_for(&data, &pool), ..PlaneEstimator::free() };
@@ -91,7 +106,8 @@ pub fn split_merged_support(
     if (front.len() as u32) < params.min_object_voxels {
         return None;
     }
-    let clusters = clusters_of(&front.iter().map(|&k| points[k]).collect::<Vec<_>>(), leaf_m, min_segment_voxels);
+    let clusters =
+        clusters_of(&front.iter().map(|&k| points[k]).collect::<Vec<_>>(), cluster_cell_m, min_segment_voxels);
     if clusters.is_empty() {
         return None;
     }
@@ -122,10 +138,10 @@ pub fn split_merged_support(
     Some(out)
 }
 
-/// The 26-connected clusters (on the grid of edge `leaf_m`) of `points_m` with at least
+/// The 26-connected clusters (on the grid of edge `cell_m`) of `points_m` with at least
 /// `min_points` points, each as indices into `points_m`, in order of their first point.
-fn clusters_of(points_m: &[Vec3], leaf_m: f32, min_points: u32) -> Vec<Vec<u32>> {
-    let (grid, voxel_of) = voxel_grid_indexed(points_m, &VoxelGridParams { leaf_m });
+fn clusters_of(points_m: &[Vec3], cell_m: f32, min_points: u32) -> Vec<Vec<u32>> {
+    let (grid, voxel_of) = voxel_grid_indexed(points_m, &VoxelGridParams { leaf_m: cell_m });
     let adjacency = voxel_adjacency(&grid);
     let mut cluster_of_voxel = vec![u32::MAX; grid.len()];
     let mut count = 0u32;
@@ -156,7 +172,11 @@ fn clusters_of(points_m: &[Vec3], leaf_m: f32, min_points: u32) -> Vec<Vec<u32>>
             members[c as usize].push(p as u32);
         }
     }
-    order.into_iter().map(|c| std::mem::take(&mut members[c as usize])).filter(|m| m.len() as u32 >= min_points).collect()
+    order
+        .into_iter()
+        .map(|c| std::mem::take(&mut members[c as usize]))
+        .filter(|m| m.len() as u32 >= min_points)
+        .collect()
 }
 
 fn segment_of(label: u32, indices: Vec<u32>, voxels_m: &[Vec3]) -> Segment {
@@ -169,7 +189,9 @@ fn segment_of(label: u32, indices: Vec<u32>, voxels_m: &[Vec3]) -> Segment {
 mod tests {
     use super::*;
     use crate::perception::lccp::LccpParams;
-    use crate::perception::segmentation::synthetic_scene::{CameraPose, GAUSSIAN_HALF_MM, Scene, Solid, nearest_surface, orbit};
+    use crate::perception::segmentation::synthetic_scene::{
+        CameraPose, GAUSSIAN_HALF_MM, Scene, Solid, nearest_surface, orbit,
+    };
     use crate::perception::segmentation::tests::seeded_render;
     use crate::perception::segmentation::{SegmentationParams, segment};
     use crate::perception::target::{TargetParams, select_target};
@@ -191,7 +213,7 @@ mod tests {
     fn split(seg: &Segmentation, segment: usize, seed: u64) -> Option<Segmentation> {
         let p = SegmentationParams::default();
         let mut rng = SeededRng::new(seed).fork(SUPPORT_SPLIT_STREAM);
-        split_merged_support(seg, segment, &p.crop, &p.fallback, p.voxel.leaf_m, p.lccp.min_segment_voxels, &mut rng)
+        split_merged_support(seg, segment, &p.crop, &p.fallback, p.vccs_voxel_m, p.lccp.min_segment_voxels, &mut rng)
     }
 
     /// Voxels of segment `s` on surface `id` (0 = table, k + 1 = solid k), and `id`'s voxels.
@@ -222,8 +244,14 @@ mod tests {
             let target = select_target(&out, &crop, &TargetParams::default()).expect("a target").segment;
             let (box_in_target, _) = on_surface(&scene, &pose, &out, target, 1);
             let n = out.segments[target].indices.len();
-            assert!(box_in_target as f32 >= 0.95 * n as f32, "{elevation_deg} deg: target {box_in_target} of {n} on the box");
-            assert!(box_in_target as f32 >= 0.7 * box_total as f32, "{elevation_deg} deg: {box_in_target} of {box_total} box voxels");
+            assert!(
+                box_in_target as f32 >= 0.95 * n as f32,
+                "{elevation_deg} deg: target {box_in_target} of {n} on the box"
+            );
+            assert!(
+                box_in_target as f32 >= 0.7 * box_total as f32,
+                "{elevation_deg} deg: {box_in_target} of {box_total} box voxels"
+            );
             // Labels stay unique and increasing, and every voxel's label names its segment.
             assert!(out.segments.windows(2).all(|w| w[0].label < w[1].label));
             for s in &out.segments {
@@ -241,12 +269,18 @@ mod tests {
         let views = [
             // A 300 x 300 x 100 mm box seen from above at 0.2 m: its top face fills the crop box.
             (
-                Scene { table_z_m: None, solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.3, 0.3, 0.1), 0.3)] },
+                Scene {
+                    table_z_m: None,
+                    solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.3, 0.3, 0.1), 0.3)],
+                },
                 orbit(Vec3::new(0.0, 0.0, 0.1), 0.2, 75f32.to_radians(), 0.0),
             ),
             // The same box aimed at its top front edge from 35 deg: two faces, across the crop box.
             (
-                Scene { table_z_m: None, solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.3, 0.3, 0.1), 0.0)] },
+                Scene {
+                    table_z_m: None,
+                    solids: vec![Solid::box_on_table(0.0, 0.0, 0.0, Vec3::new(0.3, 0.3, 0.1), 0.0)],
+                },
                 orbit(Vec3::new(0.0, -0.15, 0.1), 0.2, 35f32.to_radians(), 0.0),
             ),
             // A 60 mm tube lying across the crop box.
@@ -268,7 +302,8 @@ mod tests {
         for (k, (scene, pose)) in views.iter().enumerate() {
             let seg = segment(&seeded_render(scene, pose, GAUSSIAN_HALF_MM, 70 + k as u64), &params);
             let target = select_target(&seg, &crop, &TargetParams::default()).expect("a target").segment;
-            let faces = crop.faces_reached(seg.segments[target].indices.iter().map(|&i| seg.voxels_m[i as usize]), 0.004);
+            let faces =
+                crop.faces_reached(seg.segments[target].indices.iter().map(|&i| seg.voxels_m[i as usize]), 0.004);
             assert!(faces >= 2, "view {k}: the target reaches {faces} crop faces, the test needs 2");
             assert!(split(&seg, target, 1).is_none(), "view {k} was split");
         }
