@@ -84,17 +84,18 @@ pub struct SegmentationParams {
 ///
 /// `split_support` applies [`super::support_split`] after the retries (on any grid) to the
 /// target and to every segment within the target rule's aim margin of the aim point, where one
-/// is a support with objects on it. On those 1430 views it splits 31 (2 %), mends 4 (the matches
+/// is a support with objects on it. On those 1430 views it splits 31 (2 %), mends 3 (the matches
 /// box from 0.34 m, the mini milk carton from 0.32 m at full pronation, the pill box from 0.20 m,
 /// where the target had been the table, a 150 mm cuboid) and breaks none (with the retry, over
-/// the render seeds 7, 8 and 9: 1412 -> 1416, 1418 -> 1419, 1415 -> 1419); on `dorsal eval` it splits 17 of 520 frames (3 %)
-/// and changes one result (a target hit on the mini milk carton). On random objects on a table
-/// it raises pure targets from 97.2 % to 99.6 % (`random_object_sweep` in `pipeline.rs`).
-/// Splitting only the target gave 1416, 1418 and 1418 of the 1430 views.
+/// the render seeds 7, 8 and 9: 1412 -> 1416, 1418 -> 1419, 1415 -> 1419); on `dorsal eval` it
+/// splits 17 of 520 frames (3 %) and changes one result (a target hit on the mini milk carton).
+/// On random objects on a table it raises pure targets from 97.2 % to 99.6 % (the retry with
+/// it; `random_object_sweep` in `pipeline.rs`). Splitting only the target gave 1416, 1418 and
+/// 1418 of the 1430 views.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FallbackParams {
-    /// Check at all (only on a coarse grid).
+    /// Check at all (the retries only on a coarse grid, the split on any).
     pub enabled: bool,
     /// Fewest crop-box faces a merged support reaches.
     pub min_crop_faces: u32,
@@ -118,8 +119,8 @@ pub struct FallbackParams {
     /// cells, and only when that target still looks merged on the voxel grid itself. Skipped
     /// unless between the voxel leaf and `vccs_voxel_m`.
     pub retry_vccs_voxel_m: f32,
-    /// Split a target that is still a support with objects on it ([`super::support_split`]),
-    /// with the geometry above; on any grid.
+    /// Split the target, or a segment under the aim, that is a support with objects on it
+    /// ([`super::support_split`]), with the geometry above; on any grid.
     pub split_support: bool,
 }
 
