@@ -16,8 +16,9 @@
 //! segment within the target rule's aim margin of the aim point, as a support that holds the
 //! aimed object need not be the target: a far piece of the table may have the nearer centroid):
 //! 1. `S` must reach at least `min_crop_faces` faces of the crop box (it extends across the
-//!    scene), and some voxel must lie farther than `min_clearance_m` from its least-squares
-//!    plane (a flat segment, the table alone, has nothing on it); otherwise nothing is done.
+//!    scene), and at least `min_object_voxels` voxels must lie farther than `min_clearance_m`
+//!    from its least-squares plane (a flat segment, the table alone, has nothing on it);
+//!    otherwise nothing is done.
 //!    These are the cheap tests every frame pays.
 //! 2. RANSAC fits the dominant plane `P` of `S` (default [`RansacParams`], the seeded stream
 //!    [`SUPPORT_SPLIT_STREAM`] of the frame's seed), its normal turned towards the camera.
@@ -76,15 +77,19 @@ pub fn split_merged_support(
     let indices: Vec<u32> =
         target.indices.iter().copied().filter(|&i| voxel(i).is_some_and(|p| p.is_finite())).collect();
     let points: Vec<Vec3> = indices.iter().filter_map(|&i| voxel(i)).collect();
-    let normals: Vec<Vec3> =
-        indices.iter().map(|&i| seg.normals.get(i as usize).copied().unwrap_or(Vec3::NAN)).collect();
-    // A segment within `min_clearance_m` of its least-squares plane has nothing standing on it
-    // (the table alone, every frame it is a segment of its own): no RANSAC needed.
-    let flat = pca_plane(points.iter().copied())
-        .is_none_or(|p| points.iter().all(|&q| p.signed_distance_m(q).abs() <= params.min_clearance_m));
+    // A segment with fewer than `min_object_voxels` voxels farther than `min_clearance_m` from
+    // its least-squares plane has no object on it (the table alone, every frame it is a segment
+    // of its own; the count, not the farthest voxel, as noise tails reach the clearance): no
+    // RANSAC needed.
+    let flat = pca_plane(points.iter().copied()).is_none_or(|p| {
+        let off = points.iter().filter(|&&q| p.signed_distance_m(q).abs() > params.min_clearance_m).count();
+        (off as u32) < params.min_object_voxels
+    });
     if flat {
         return None;
     }
+    let normals: Vec<Vec3> =
+        indices.iter().map(|&i| seg.normals.get(i as usize).copied().unwrap_or(Vec3::NAN)).collect();
     let data = PointSet::new(&points, &normals)?;
     let pool: Vec<usize> = (0..points.len()).collect();
     let estimator = PlaneEstimator { sample: plane_sample_for(&data, &pool), ..PlaneEstimator::free() };
