@@ -19,8 +19,8 @@ use crate::perception::model_select::ModelFit;
 use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, segment};
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
-use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, split_merged_support};
-use crate::perception::target::{TargetParams, select_target};
+use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, find_support_split};
+use crate::perception::target::{Target, TargetParams, select_target};
 use crate::rng::SeededRng;
 use crate::shapes::Primitive;
 use crate::time::Timestamp;
@@ -194,9 +194,18 @@ pub fn perceive<'a>(
             cells_m = retry_m;
         }
     }
-    // Supports with objects on them, the target or under the aim: split the objects off
-    // (`support_split`), and choose again.
-    if let Some(t) = target.filter(|_| seg_params.fallback.enabled && seg_params.fallback.split_support) {
+    // A target that may be a support (it reaches the crop box's faces): split the objects off it,
+    // or off a support under the aim, and choose again (`support_split`). A target inside the
+    // crop box is an object already, and nothing is tried.
+    let may_be_support = |t: &Target| {
+        let seg = &segmentation;
+        let voxels = seg.segments.get(t.segment).into_iter().flat_map(|s| s.indices.iter());
+        let points = voxels.filter_map(|&v| seg.voxels_m.get(v as usize).copied());
+        let faces = seg_params.crop.faces_reached(points, seg_params.fallback.crop_face_tolerance_m);
+        faces >= seg_params.fallback.min_crop_faces
+    };
+    let split_on = seg_params.fallback.enabled && seg_params.fallback.split_support;
+    if let Some(t) = target.filter(|t| split_on && may_be_support(t)) {
         let t_split = Instant::now();
         let mut rng = SeededRng::new(params.seed).fork(SUPPORT_SPLIT_STREAM);
         let mut any = false;
@@ -210,7 +219,7 @@ pub fn perceive<'a>(
             if s != t.segment && !under_aim() {
                 continue;
             }
-            let split = split_merged_support(
+            let split = find_support_split(
                 &segmentation,
                 s,
                 &seg_params.crop,
@@ -220,7 +229,7 @@ pub fn perceive<'a>(
                 &mut rng,
             );
             if let Some(split) = split {
-                segmentation = split;
+                segmentation = split.apply(segmentation);
                 any = true;
             }
         }

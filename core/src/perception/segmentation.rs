@@ -82,16 +82,21 @@ pub struct SegmentationParams {
 /// the 26 Table 1 targets at 0.16-0.36 m and wrist -90..90 deg (1430 views) the retry fires on 2
 /// and mends both, and changes no `dorsal eval` frame.
 ///
-/// `split_support` applies [`super::support_split`] after the retries (on any grid) to the
-/// target and to every segment within the target rule's aim margin of the aim point, where one
-/// is a support with objects on it. On those 1430 views it splits 31 (2 %), mends 3 (the matches
-/// box from 0.34 m, the mini milk carton from 0.32 m at full pronation, the pill box from 0.20 m,
-/// where the target had been the table, a 150 mm cuboid) and breaks none (with the retry, over
-/// the render seeds 7, 8 and 9: 1412 -> 1416, 1418 -> 1419, 1415 -> 1419); on `dorsal eval` it
-/// splits 17 of 520 frames (3 %) and changes one result (a target hit on the mini milk carton).
-/// On random objects on a table it raises pure targets from 97.2 % to 99.6 % (the retry with
-/// it; `random_object_sweep` in `pipeline.rs`). Splitting only the target gave 1416, 1418 and
-/// 1418 of the 1430 views.
+/// `split_support` applies [`super::support_split`] after the retries (on any grid) when the
+/// target reaches `min_crop_faces` crop faces (it may be a support): to the target and to every
+/// segment within the target rule's aim margin of the aim point. On those 1430 views it splits
+/// 3 and mends 3 (the matches box from 0.34 m, the mini milk carton from 0.32 m at full
+/// pronation, the pill box from 0.20 m, where the target had been the table, a 150 mm cuboid)
+/// and breaks none (with the retry, over the render seeds 7, 8 and 9: 1412 -> 1416, 1418 ->
+/// 1418, 1415 -> 1418); on `dorsal eval` it splits 2 of 520 frames and mends one (a frame of the
+/// mini milk carton whose target had been the table). On random objects on a table the retry and
+/// the split raise pure targets from 97.2 % to 99.6 % (`random_object_sweep` in `pipeline.rs`):
+/// there a far piece of the table, cut off behind a thin tube merged into the near table, has
+/// the centroid nearest the axis, which is why segments under the aim are tried too.
+/// Measured and not kept: trying the segments under the aim whatever the target (1416, 1419
+/// and 1419 of the 1430 views, but splits on 2 % of them and on 3 % of the `dorsal eval` frames,
+/// each 0.1-0.5 ms, and the single-run `dorsal bench` p99 then passed 6 ms in 11 of 28 runs
+/// against 2 of 28), and splitting only the target (1416, 1418, 1418; the tubes stay merged).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FallbackParams {
@@ -119,8 +124,8 @@ pub struct FallbackParams {
     /// cells, and only when that target still looks merged on the voxel grid itself. Skipped
     /// unless between the voxel leaf and `vccs_voxel_m`.
     pub retry_vccs_voxel_m: f32,
-    /// Split the target, or a segment under the aim, that is a support with objects on it
-    /// ([`super::support_split`]), with the geometry above; on any grid.
+    /// When the target reaches the crop box's faces, split it, or a segment under the aim, where
+    /// one is a support with objects on it ([`super::support_split`]); on any grid.
     pub split_support: bool,
 }
 

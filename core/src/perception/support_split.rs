@@ -12,14 +12,14 @@
 //! point cloud maps for mobile manipulation in domestic environments", IROS 2009, section IV).
 //!
 //! ## The rule
-//! For a segment `S` (its 2 mm voxels; [`super::pipeline::perceive`] tries the target and every
-//! segment within the target rule's aim margin of the aim point, as a support that holds the
-//! aimed object need not be the target: a far piece of the table may have the nearer centroid):
+//! For a segment `S` (its 2 mm voxels; when the target reaches the crop box's faces,
+//! [`super::pipeline::perceive`] tries the target and every segment within the target rule's aim
+//! margin of the aim point, as the support that holds the aimed object need not be the target: a
+//! far piece of the table may have the nearer centroid):
 //! 1. `S` must reach at least `min_crop_faces` faces of the crop box (it extends across the
 //!    scene), and at least `min_object_voxels` voxels must lie farther than `min_clearance_m`
 //!    from its least-squares plane (a flat segment, the table alone, has nothing on it);
 //!    otherwise nothing is done.
-//!    These are the cheap tests every frame pays.
 //! 2. RANSAC fits the dominant plane `P` of `S` (default [`RansacParams`], the seeded stream
 //!    [`SUPPORT_SPLIT_STREAM`] of the frame's seed), its normal turned towards the camera.
 //! 3. `S` is a support with objects on it when the voxels within `max_planar_thickness_m` of
@@ -54,11 +54,23 @@ use crate::rng::SeededRng;
 /// three primitive fits use streams 0-2.
 pub const SUPPORT_SPLIT_STREAM: u64 = 16;
 
-/// `seg` with its segment `segment` split into the support and the clusters in front of it
+/// How to split one segment into its support and the objects in front of it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SupportSplit {
+    /// Index of the split segment in [`Segmentation::segments`].
+    pub segment: usize,
+    /// Its voxels that stay the support (indices into [`Segmentation::voxels_m`]; never empty:
+    /// the support plane holds at least `min_support_fraction` of the segment).
+    pub support: Vec<u32>,
+    /// The voxels of each cluster in front of the support, each a new segment (never empty).
+    pub objects: Vec<Vec<u32>>,
+}
+
+/// The split of segment `segment` of `seg` into the support and the clusters in front of it
 /// (module docs), or `None` when that segment is not a support with objects on it. The clusters
 /// are 26-connected on a grid of cells of `cluster_cell_m`, and the smallest kept has
 /// `min_segment_voxels` voxels.
-pub fn split_merged_support(
+pub fn find_support_split(
     seg: &Segmentation,
     segment: usize,
     crop: &CropBoxParams,
@@ -66,7 +78,7 @@ pub fn split_merged_support(
     cluster_cell_m: f32,
     min_segment_voxels: u32,
     rng: &mut SeededRng,
-) -> Option<Segmentation> {
+) -> Option<SupportSplit> {
     let target = seg.segments.get(segment)?;
     let voxel = |i: u32| seg.voxels_m.get(i as usize).copied();
     if crop.faces_reached(target.indices.iter().filter_map(|&i| voxel(i)), params.crop_face_tolerance_m)
@@ -116,31 +128,44 @@ pub fn split_merged_support(
     if clusters.is_empty() {
         return None;
     }
-    let mut out = seg.clone();
-    for &i in &target.indices {
-        if let Some(l) = out.voxel_labels.get_mut(i as usize) {
-            *l = u32::MAX;
-        }
-    }
     let support: Vec<u32> =
         indices.iter().zip(&height_m).filter(|(_, h)| h.abs() <= params.min_clearance_m).map(|(&i, _)| i).collect();
-    out.segments[segment] = segment_of(target.label, support, &seg.voxels_m);
-    let mut next_label = seg.segments.iter().map(|s| s.label).max().map_or(0, |l| l.saturating_add(1));
-    for cluster in clusters {
-        let members: Vec<u32> = cluster.iter().map(|&c| indices[front[c as usize]]).collect();
-        out.segments.push(segment_of(next_label, members, &seg.voxels_m));
-        next_label = next_label.saturating_add(1);
-    }
-    out.segments.retain(|s| !s.indices.is_empty());
-    for s in &out.segments {
-        for &i in &s.indices {
-            if let Some(l) = out.voxel_labels.get_mut(i as usize) {
-                *l = s.label;
+    let objects = clusters.iter().map(|c| c.iter().map(|&k| indices[front[k as usize]]).collect()).collect();
+    Some(SupportSplit { segment, support, objects })
+}
+
+impl SupportSplit {
+    /// `seg` with the split applied (taken and given back, not copied): the segment keeps its
+    /// label and holds the support, each object becomes a segment with the next free label (so
+    /// labels stay increasing), the segment's other voxels are in no segment, and
+    /// [`Segmentation::support_split`] is set. A split naming a segment `seg` does not have
+    /// leaves it unchanged.
+    pub fn apply(self, mut seg: Segmentation) -> Segmentation {
+        let Some(old) = seg.segments.get(self.segment) else { return seg };
+        let label = old.label;
+        for &i in &old.indices {
+            if let Some(l) = seg.voxel_labels.get_mut(i as usize) {
+                *l = u32::MAX;
             }
         }
+        let mut next_label = seg.segments.iter().map(|s| s.label).max().map_or(0, |l| l.saturating_add(1));
+        seg.segments[self.segment] = segment_of(label, self.support, &seg.voxels_m);
+        for object in self.objects {
+            let s = segment_of(next_label, object, &seg.voxels_m);
+            seg.segments.push(s);
+            next_label = next_label.saturating_add(1);
+        }
+        let Segmentation { segments, voxel_labels, .. } = &mut seg;
+        for s in segments.iter() {
+            for &i in &s.indices {
+                if let Some(l) = voxel_labels.get_mut(i as usize) {
+                    *l = s.label;
+                }
+            }
+        }
+        seg.support_split = true;
+        seg
     }
-    out.support_split = true;
-    Some(out)
 }
 
 /// The 26-connected clusters (on the grid of edge `cell_m`) of `points_m` with at least
@@ -218,7 +243,8 @@ mod tests {
     fn split(seg: &Segmentation, segment: usize, seed: u64) -> Option<Segmentation> {
         let p = SegmentationParams::default();
         let mut rng = SeededRng::new(seed).fork(SUPPORT_SPLIT_STREAM);
-        split_merged_support(seg, segment, &p.crop, &p.fallback, p.vccs_voxel_m, p.lccp.min_segment_voxels, &mut rng)
+        find_support_split(seg, segment, &p.crop, &p.fallback, p.vccs_voxel_m, p.lccp.min_segment_voxels, &mut rng)
+            .map(|plan| plan.apply(seg.clone()))
     }
 
     /// Voxels of segment `s` on surface `id` (0 = table, k + 1 = solid k), and `id`'s voxels.
