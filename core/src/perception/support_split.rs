@@ -130,6 +130,11 @@ pub fn find_support_split(
     }
     let support: Vec<u32> =
         indices.iter().zip(&height_m).filter(|(_, h)| h.abs() <= params.min_clearance_m).map(|(&i, _)| i).collect();
+    if support.is_empty() {
+        // Only with `min_support_fraction = 0`: an empty segment would have its centroid at the
+        // origin, on the camera axis.
+        return None;
+    }
     let objects = clusters.iter().map(|c| c.iter().map(|&k| indices[front[k as usize]]).collect()).collect();
     Some(SupportSplit { segment, support, objects })
 }
@@ -138,8 +143,8 @@ impl SupportSplit {
     /// `seg` with the split applied (taken and given back, not copied): the segment keeps its
     /// label and holds the support, each object becomes a segment with the next free label (so
     /// labels stay increasing), the segment's other voxels are in no segment, and
-    /// [`Segmentation::support_split`] is set. A split naming a segment `seg` does not have
-    /// leaves it unchanged.
+    /// [`Segmentation::support_split`] is set. A split of a segment that `seg` does not have
+    /// leaves `seg` unchanged.
     pub fn apply(self, mut seg: Segmentation) -> Segmentation {
         let Some(old) = seg.segments.get(self.segment) else { return seg };
         let label = old.label;
@@ -149,6 +154,7 @@ impl SupportSplit {
             }
         }
         let mut next_label = seg.segments.iter().map(|s| s.label).max().map_or(0, |l| l.saturating_add(1));
+        let first_new = seg.segments.len();
         seg.segments[self.segment] = segment_of(label, self.support, &seg.voxels_m);
         for object in self.objects {
             let s = segment_of(next_label, object, &seg.voxels_m);
@@ -156,7 +162,7 @@ impl SupportSplit {
             next_label = next_label.saturating_add(1);
         }
         let Segmentation { segments, voxel_labels, .. } = &mut seg;
-        for s in segments.iter() {
+        for s in std::iter::once(&segments[self.segment]).chain(&segments[first_new..]) {
             for &i in &s.indices {
                 if let Some(l) = voxel_labels.get_mut(i as usize) {
                     *l = s.label;
