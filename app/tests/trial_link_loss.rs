@@ -75,8 +75,11 @@ fn killing_the_hand_sim_mid_trial_stops_motion_and_reports_link_loss() {
     assert_eq!(v["failure"], "hand link lost");
     assert_eq!(v["link_stats"]["lost"], true);
     assert_eq!(v["link_stats"]["moving_while_down"], 0, "no motion commanded after the loss");
+    // Mid-trial: the kill comes 1.8 s after the trial process starts, and the trial's clock starts
+    // once the process is up, which took up to 1.2 s on a loaded 2-core machine (a clean-clone CI
+    // run next to two benchmark processes reported 0.63 s).
     let lost_at = v["link_stats"]["lost_at_s"].as_f64().expect("when");
-    assert!(lost_at > 1.0 && lost_at < 4.0, "lost at {lost_at} s");
+    assert!(lost_at > 0.2 && lost_at < 4.0, "lost at {lost_at} s");
     let kinds: Vec<&str> =
         v["events"].as_array().expect("events").iter().filter_map(|e| e["kind"].as_str()).collect();
     assert!(kinds.contains(&"link_lost") && kinds.contains(&"aborted_link_lost"), "{kinds:?}");
