@@ -8,7 +8,7 @@
 
 use std::time::Instant;
 
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Isometry3;
@@ -20,7 +20,7 @@ use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merge
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, find_support_split};
-use crate::perception::target::{Target, TargetParams, select_target};
+use crate::perception::target::{Target, TargetParams, footprint_distance_m, select_target};
 use crate::rng::SeededRng;
 use crate::shapes::Primitive;
 use crate::time::Timestamp;
@@ -170,9 +170,8 @@ pub fn perceive<'a>(
     if seg_params.fallback.enabled {
         let mut cells_m = seg_params.vccs_voxel_m;
         for retry_m in [seg_params.fallback.retry_vccs_voxel_m, seg_params.voxel.leaf_m] {
-            // Only a rung finer than the cells just used and not finer than the voxels.
-            let on_cells = SegmentationParams { vccs_voxel_m: cells_m, ..*seg_params };
-            if !(on_cells.segments_on_cells() && retry_m < cells_m && retry_m >= seg_params.voxel.leaf_m) {
+            // Only a rung finer than the (finite) cells just used and not finer than the voxels.
+            if !(cells_m.is_finite() && seg_params.voxel.leaf_m <= retry_m && retry_m < cells_m) {
                 continue;
             }
             // Checked only where it can act: the check costs about 0.4 M instructions per frame.
@@ -209,12 +208,10 @@ pub fn perceive<'a>(
         let t_split = Instant::now();
         let mut rng = SeededRng::new(params.seed).fork(SUPPORT_SPLIT_STREAM);
         let mut any = false;
-        let aim = params.target.aim_m;
         for s in 0..segmentation.segments.len() {
             let under_aim = || {
-                let indices = segmentation.segments[s].indices.iter();
-                let voxels = indices.filter_map(|&v| segmentation.voxels_m.get(v as usize));
-                voxels.map(|p| (Vec2::new(p.x, p.y) - aim).length()).any(|d| d <= params.target.aim_margin_m)
+                let indices = &segmentation.segments[s].indices;
+                footprint_distance_m(&segmentation, indices, params.target.aim_m) <= params.target.aim_margin_m
             };
             if s != t.segment && !under_aim() {
                 continue;

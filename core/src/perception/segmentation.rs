@@ -203,6 +203,19 @@ pub struct Segment {
     pub centroid_m: Vec3,
 }
 
+impl Segment {
+    /// The segment `label` of the voxels `indices` (into `voxels_m`), with their mean as centroid.
+    pub fn new(label: u32, indices: Vec<u32>, voxels_m: &[Vec3]) -> Self {
+        Self { label, centroid_m: Self::centroid_of(&indices, voxels_m), indices }
+    }
+
+    /// Mean of the voxels `indices` of `voxels_m` (zero for none), metres.
+    pub fn centroid_of(indices: &[u32], voxels_m: &[Vec3]) -> Vec3 {
+        let sum: Vec3 = indices.iter().filter_map(|&i| voxels_m.get(i as usize)).copied().sum();
+        sum / indices.len().max(1) as f32
+    }
+}
+
 /// The result of [`segment`].
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Segmentation {
@@ -428,8 +441,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
         }
     }
     for s in &mut segments {
-        let sum: Vec3 = s.indices.iter().map(|&v| grid.centroids_m[v as usize]).sum();
-        s.centroid_m = sum / s.indices.len().max(1) as f32;
+        s.centroid_m = Segment::centroid_of(&s.indices, &grid.centroids_m);
     }
     Labelled { voxel_labels, segments, normals, supervoxel_count: sv.len() }
 }

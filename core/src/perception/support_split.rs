@@ -155,9 +155,9 @@ impl SupportSplit {
         }
         let mut next_label = seg.segments.iter().map(|s| s.label).max().map_or(0, |l| l.saturating_add(1));
         let first_new = seg.segments.len();
-        seg.segments[self.segment] = segment_of(label, self.support, &seg.voxels_m);
+        seg.segments[self.segment] = Segment::new(label, self.support, &seg.voxels_m);
         for object in self.objects {
-            let s = segment_of(next_label, object, &seg.voxels_m);
+            let s = Segment::new(next_label, object, &seg.voxels_m);
             seg.segments.push(s);
             next_label = next_label.saturating_add(1);
         }
@@ -213,12 +213,6 @@ fn clusters_of(points_m: &[Vec3], cell_m: f32, min_points: u32) -> Vec<Vec<u32>>
         .map(|c| std::mem::take(&mut members[c as usize]))
         .filter(|m| m.len() as u32 >= min_points)
         .collect()
-}
-
-fn segment_of(label: u32, indices: Vec<u32>, voxels_m: &[Vec3]) -> Segment {
-    let sum: Vec3 = indices.iter().filter_map(|&i| voxels_m.get(i as usize)).copied().sum();
-    let centroid_m = sum / indices.len().max(1) as f32;
-    Segment { label, indices, centroid_m }
 }
 
 #[cfg(test)]

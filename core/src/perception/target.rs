@@ -144,7 +144,7 @@ fn background_plane(
 }
 
 /// Distance on the X'Y' plane from `aim` to the nearest voxel of `indices`, metres.
-fn footprint_distance_m(seg: &Segmentation, indices: &[u32], aim: Vec2) -> f32 {
+pub(crate) fn footprint_distance_m(seg: &Segmentation, indices: &[u32], aim: Vec2) -> f32 {
     indices
         .iter()
         .filter_map(|&v| seg.voxels_m.get(v as usize))
