@@ -335,38 +335,11 @@ mod tests {
         }
     }
 
-    struct View {
-        what: String,
-        pure_target: bool,
-        right_kind: bool,
-        size_error_mm: Option<f32>,
-    }
-
-    fn random_view(i: u64) -> View {
-        let mut rng = SeededRng::new(5000 + i);
-        let (solid, kind, dims_m) = random_object(i, &mut rng);
-        let centre = match solid {
-            Solid::Sphere { centre_m, .. } | Solid::Cuboid { centre_m, .. } => centre_m,
-            Solid::Cylinder { base_m, axis, height_m, .. } => {
-                let c = base_m + axis * (height_m / 2.0);
-                if axis.z > 0.5 { Vec3::new(c.x, c.y, c.z.min(0.05)) } else { c }
-            }
-        };
-        let elevation = rng.uniform_range(20.0, 70.0).to_radians() as f32;
-        let azimuth = rng.uniform_range(-3.0, 3.0) as f32;
-        let distance = rng.uniform_range(0.2, 0.3) as f32;
-        let scene = Scene { table_z_m: Some(0.0), solids: vec![solid] };
-        let pose = orbit(centre, distance, elevation, azimuth);
-        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
-        let (cloud, _) = render(&scene, &pose, &Intrinsics::D435_424X240, noise, &mut rng);
-        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams::default());
-        let points = result.target_points_m();
-        let on_object = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
-        let pure_target = !points.is_empty() && on_object as f32 >= 0.9 * points.len() as f32;
-        let right_kind = result.primitive().map(|p| p.kind()) == Some(kind);
-        // Diameters against the truth; a box's fitted edges (not the 5 mm one-plane depth) each
-        // against the nearest true edge, the worst of them.
-        let size_error_mm = match result.primitive().filter(|_| right_kind) {
+    /// The size error of the model of `result` against the true dimensions `dims_m`, mm: a
+    /// diameter against the truth; a box's fitted edges (not the 5 mm one-plane depth) each
+    /// against the nearest true edge, the worst of them. `None` for a wrong kind or no model.
+    fn size_error_mm(result: &PerceptionResult, right_kind: bool, dims_m: &[f32]) -> Option<f32> {
+        match result.primitive().filter(|_| right_kind) {
             Some(Primitive::Sphere(s)) => Some((s.diameter_m() - dims_m[0]).abs() * 1e3),
             Some(Primitive::Cylinder(c)) => Some((c.diameter_m() - dims_m[0]).abs() * 1e3),
             Some(Primitive::Cuboid(b)) => {
@@ -379,7 +352,33 @@ mod tests {
                     .reduce(f32::max)
             }
             _ => None,
-        };
+        }
+    }
+
+    struct View {
+        what: String,
+        pure_target: bool,
+        right_kind: bool,
+        size_error_mm: Option<f32>,
+    }
+
+    fn random_view(i: u64) -> View {
+        let mut rng = SeededRng::new(5000 + i);
+        let (solid, kind, dims_m) = random_object(i, &mut rng);
+        let centre = aim_point(&solid);
+        let elevation = rng.uniform_range(20.0, 70.0).to_radians() as f32;
+        let azimuth = rng.uniform_range(-3.0, 3.0) as f32;
+        let distance = rng.uniform_range(0.2, 0.3) as f32;
+        let scene = Scene { table_z_m: Some(0.0), solids: vec![solid] };
+        let pose = orbit(centre, distance, elevation, azimuth);
+        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        let (cloud, _) = render(&scene, &pose, &Intrinsics::D435_424X240, noise, &mut rng);
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams::default());
+        let points = result.target_points_m();
+        let on_object = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
+        let pure_target = !points.is_empty() && on_object as f32 >= 0.9 * points.len() as f32;
+        let right_kind = result.primitive().map(|p| p.kind()) == Some(kind);
+        let size_error_mm = size_error_mm(&result, right_kind, &dims_m);
         let what = format!(
             "view {i}: {kind:?} {:?} mm from {:.0} mm at {:.0} deg elevation: target {} voxels, {on_object} on \
              the object, model {:?}, error {size_error_mm:?} mm",
@@ -395,7 +394,12 @@ mod tests {
     /// Shares of views with a pure target and the right kind, the sorted size errors, and the
     /// views that went wrong (impure target, wrong kind or a size error above 5 mm), over `n`.
     fn sweep(n: u64) -> (f32, f32, Vec<f32>, Vec<String>) {
-        let views: Vec<View> = (0..n).map(random_view).collect();
+        summarise(&(0..n).map(random_view).collect::<Vec<_>>())
+    }
+
+    /// [`sweep`]'s figures of `views`.
+    fn summarise(views: &[View]) -> (f32, f32, Vec<f32>, Vec<String>) {
+        let n = views.len().max(1);
         let share = |f: &dyn Fn(&View) -> bool| views.iter().filter(|v| f(v)).count() as f32 / n as f32;
         let wrong = views
             .iter()
@@ -432,13 +436,147 @@ mod tests {
         }
     }
 
+    /// `solid` moved by `offset_m`.
+    fn moved(solid: Solid, offset_m: Vec3) -> Solid {
+        match solid {
+            Solid::Sphere { centre_m, radius_m } => Solid::Sphere { centre_m: centre_m + offset_m, radius_m },
+            Solid::Cuboid { centre_m, half_m, yaw_rad } => {
+                Solid::Cuboid { centre_m: centre_m + offset_m, half_m, yaw_rad }
+            }
+            Solid::Cylinder { base_m, axis, radius_m, height_m } => {
+                Solid::Cylinder { base_m: base_m + offset_m, axis, radius_m, height_m }
+            }
+        }
+    }
+
+    /// Radius of the circle about the origin that holds `solid`'s footprint (solids of
+    /// [`random_object`], centred on the origin), metres.
+    fn footprint_radius_m(solid: &Solid) -> f32 {
+        match *solid {
+            Solid::Sphere { radius_m, .. } => radius_m,
+            Solid::Cuboid { half_m, .. } => half_m.truncate().length(),
+            Solid::Cylinder { axis, radius_m, .. } if axis.z > 0.5 => radius_m,
+            Solid::Cylinder { radius_m, height_m, .. } => (0.5 * height_m).hypot(radius_m),
+        }
+    }
+
+    /// The point a view of `solid` (of [`random_object`]) aims at: its centre, but low on a tall
+    /// upright cylinder (the user aims at what the hand will grasp, not at the top of a bottle).
+    fn aim_point(solid: &Solid) -> Vec3 {
+        match *solid {
+            Solid::Sphere { centre_m, .. } | Solid::Cuboid { centre_m, .. } => centre_m,
+            Solid::Cylinder { base_m, axis, height_m, .. } => {
+                let c = base_m + axis * (height_m / 2.0);
+                if axis.z > 0.5 { Vec3::new(c.x, c.y, c.z.min(base_m.z + 0.05)) } else { c }
+            }
+        }
+    }
+
+    /// One random object among one to three others, as `dorsal eval`'s fixed scenes never show:
+    /// the others stand around it at 0-25 mm from its footprint (so some touch it), in random
+    /// directions (two of them may overlap, which the renderer takes as their union); in a quarter of the views the aimed object stands on a box larger than its
+    /// footprint (a cap on a can, a cup on a book). The camera looks at the aimed object from a
+    /// random side; a view where the others hide more than 40 % of its pixels is skipped (`None`:
+    /// the user would aim elsewhere). Judged as [`random_view`].
+    fn clutter_view(i: u64) -> Option<View> {
+        let mut rng = SeededRng::new(90_000 + i);
+        let (target, kind, dims_m) = random_object(i, &mut rng);
+        let target_r = footprint_radius_m(&target);
+        let mut solids = Vec::new();
+        let mut lift_m = 0.0;
+        if rng.uniform_range(0.0, 1.0) < 0.25 {
+            let side = |rng: &mut SeededRng| 2.0 * target_r + rng.uniform_range(0.01, 0.06) as f32;
+            let size = Vec3::new(side(&mut rng), side(&mut rng), rng.uniform_range(0.03, 0.12) as f32);
+            lift_m = size.z;
+            solids.push(Solid::box_on_table(0.0, 0.0, 0.0, size, rng.uniform_range(0.0, 3.2) as f32));
+        }
+        let target = moved(target, Vec3::new(0.0, 0.0, lift_m));
+        let others = 1 + (rng.uniform_range(0.0, 3.0) as usize).min(2);
+        let lifted = solids.len();
+        for k in 0..others as u64 {
+            let (other, _, _) = random_object(i + 1 + k, &mut rng);
+            let r = footprint_radius_m(&other);
+            let base_r = if lifted > 0 { footprint_radius_m(&solids[0]) } else { target_r };
+            let at = base_r + r + rng.uniform_range(0.0, 0.025) as f32;
+            let phi = rng.uniform_range(0.0, std::f64::consts::TAU) as f32;
+            solids.push(moved(other, Vec3::new(at * phi.cos(), at * phi.sin(), 0.0)));
+        }
+        // The aimed object is solid `target_id - 1`.
+        solids.push(target);
+        let target_id = solids.len() as i32;
+        let elevation = rng.uniform_range(20.0, 70.0).to_radians() as f32;
+        let azimuth = rng.uniform_range(-3.0, 3.0) as f32;
+        let distance = rng.uniform_range(0.2, 0.3) as f32;
+        let scene = Scene { table_z_m: Some(0.0), solids };
+        let pose = orbit(aim_point(&target), distance, elevation, azimuth);
+        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        let alone = Scene { table_z_m: Some(0.0), solids: vec![target] };
+        let visible = |scene: &Scene, id: i32, rng: &mut SeededRng| {
+            render(scene, &pose, &Intrinsics::D435_424X240, noise, rng).1.iter().filter(|&&h| h == id).count()
+        };
+        let unhidden = visible(&alone, 1, &mut SeededRng::new(1));
+        let (cloud, hits) = render(&scene, &pose, &Intrinsics::D435_424X240, noise, &mut rng);
+        let seen = hits.iter().filter(|&&h| h == target_id).count();
+        if (seen as f32) < 0.6 * unhidden as f32 {
+            return None;
+        }
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams::default());
+        let points = result.target_points_m();
+        let on_object = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == target_id).count();
+        let pure_target = !points.is_empty() && on_object as f32 >= 0.9 * points.len() as f32;
+        let right_kind = result.primitive().map(|p| p.kind()) == Some(kind);
+        let size_error_mm = size_error_mm(&result, right_kind, &dims_m);
+        let what = format!(
+            "clutter view {i}: {kind:?} {:?} mm{} among {others} from {:.0} mm at {:.0} deg elevation: target {} \
+             voxels, {on_object} on the object, model {:?}, error {size_error_mm:?} mm",
+            dims_m.iter().map(|d| (d * 1e3).round()).collect::<Vec<_>>(),
+            if lifted > 0 { format!(" on a {:.0} mm box", lift_m * 1e3) } else { String::new() },
+            distance * 1e3,
+            elevation.to_degrees(),
+            points.len(),
+            result.primitive().map(|p| p.kind())
+        );
+        Some(View { what, pure_target, right_kind, size_error_mm })
+    }
+
+    #[test]
+    fn random_objects_in_clutter_are_segmented_and_fitted() {
+        // 150 views tried, 146 not hidden: 98.6 % pure targets, 99.3 % right kind, size error median
+        // 0.13 mm, p90 0.58 mm when written (98.7 % pure and 99.3 % right kind over the 1146
+        // views of 1200 that are not hidden; 98.5 % pure with the split's support share at half).
+        let views: Vec<View> = (0..150).filter_map(clutter_view).collect();
+        let (pure, kind, errors, wrong) = summarise(&views);
+        let median = errors.get(errors.len() / 2).copied().unwrap_or(f32::INFINITY);
+        let p90 = errors.get(errors.len() * 9 / 10).copied().unwrap_or(f32::INFINITY);
+        assert!(views.len() >= 140, "{} of 150 views not hidden", views.len());
+        assert!(pure >= 0.97, "pure targets in {pure} of the views: {wrong:#?}");
+        assert!(kind >= 0.97, "right kind in {kind} of the views: {wrong:#?}");
+        assert!(median <= 1.0 && p90 <= 2.0, "size error median {median} mm, p90 {p90} mm");
+    }
+
+    /// `cargo test --release -p dorsal-core clutter_sweep -- --ignored --nocapture`, with
+    /// `SWEEP_N` views tried (default 400; the heavily occluded ones are skipped).
+    #[test]
+    #[ignore]
+    fn clutter_sweep() {
+        let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
+        let views: Vec<View> = (0..n).filter_map(clutter_view).collect();
+        report_sweep(&views);
+    }
+
     /// `cargo test --release -p dorsal-core random_object_sweep -- --ignored --nocapture`, with
     /// `SWEEP_N` views (default 400): the figures the README quotes.
     #[test]
     #[ignore]
     fn random_object_sweep() {
         let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
-        let (pure, kind, errors, wrong) = sweep(n);
+        report_sweep(&(0..n).map(random_view).collect::<Vec<_>>());
+    }
+
+    /// Prints the views that went wrong and [`summarise`]'s figures.
+    fn report_sweep(views: &[View]) {
+        let n = views.len();
+        let (pure, kind, errors, wrong) = summarise(views);
         for w in &wrong {
             println!("  {w}");
         }

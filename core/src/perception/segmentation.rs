@@ -127,6 +127,9 @@ pub struct FallbackParams {
     /// When the target reaches the crop box's faces, split it, or a segment under the aim, where
     /// one is a support with objects on it ([`super::support_split`]); on any grid.
     pub split_support: bool,
+    /// Least share of a split segment's voxels on its support plane (the split's own
+    /// `min_support_fraction`; see the default).
+    pub split_min_support_fraction: f32,
 }
 
 impl Default for FallbackParams {
@@ -140,6 +143,12 @@ impl Default for FallbackParams {
     /// counts as an object; 3 trimmed refits (they catch the 20 deg merge of the tests);
     /// `max_object_crop_faces = 1`, one fewer than a support reaches (without it the check fired
     /// on every frame of paper tube 05 and wallet 14: see [`DEFAULT_VCCS_VOXEL_M`]).
+    /// `split_min_support_fraction = 0.25`: the split has its own test that a convex object
+    /// passes (nothing of it lies in front of its plane, [`super::support_split`]), so the support
+    /// may hold less than half of the segment, as when two objects are merged with a strip of
+    /// table (a quarter of the voxels) between them. Against a half: random objects 99.6 -> 99.8 %
+    /// pure targets over 1200 views, in clutter 98.5 -> 98.7 % over 1146; `dorsal eval` and the
+    /// 1430-view pose sweeps (seeds 7-9) identical.
     fn default() -> Self {
         Self {
             enabled: true,
@@ -153,6 +162,7 @@ impl Default for FallbackParams {
             trim_iterations: 3,
             retry_vccs_voxel_m: 0.003,
             split_support: true,
+            split_min_support_fraction: 0.25,
         }
     }
 }

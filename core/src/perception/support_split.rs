@@ -23,7 +23,7 @@
 //! 2. RANSAC fits the dominant plane `P` of `S` (default [`RansacParams`], the seeded stream
 //!    [`SUPPORT_SPLIT_STREAM`] of the frame's seed), its normal turned towards the camera.
 //! 3. `S` is a support with objects on it when the voxels within `max_planar_thickness_m` of
-//!    `P` hold at least `min_support_fraction` of `S` and reach `min_crop_faces` crop faces, and
+//!    `P` hold at least `split_min_support_fraction` of `S` and reach `min_crop_faces` crop faces, and
 //!    at least `min_object_voxels` voxels lie more than `min_clearance_m` in front of `P`.
 //! 4. The voxels in front are grouped into 26-connected clusters on cells of the VCCS grid (4 mm,
 //!    [`super::segmentation::DEFAULT_VCCS_VOXEL_M`]: a face seen at a grazing angle is sampled
@@ -37,9 +37,10 @@
 //! of the plane of any of its faces, so a box (whose face may well reach two crop faces when seen
 //! close up) has no voxel in front of its dominant plane beyond the noise. On a curved solid the
 //! plane with the most voxels within 3 mm is tangent to it (a plane through it keeps only the
-//! thin strips where it crosses the surface), again with the solid behind it; the half-share
-//! test stops most such planes first (the best plane of a 60 mm tube lying across the crop box
-//! holds 46 % of its voxels, `convex_objects_and_supports_alone_are_not_split`).
+//! thin strips where it crosses the surface), again with the solid behind it
+//! (`convex_objects_and_supports_alone_are_not_split`: the best plane of a 60 mm tube lying
+//! across the crop box holds 46 % of its voxels, above the default share of a quarter, and
+//! nothing lies in front of it).
 
 use glam::Vec3;
 
@@ -60,7 +61,7 @@ pub struct SupportSplit {
     /// Index of the split segment in [`Segmentation::segments`].
     pub segment: usize,
     /// Its voxels that stay the support (indices into [`Segmentation::voxels_m`]; never empty:
-    /// the support plane holds at least `min_support_fraction` of the segment).
+    /// the support plane holds at least `split_min_support_fraction` of the segment).
     pub support: Vec<u32>,
     /// The voxels of each cluster in front of the support, each a new segment (never empty).
     pub objects: Vec<Vec<u32>>,
@@ -111,7 +112,7 @@ pub fn find_support_split(
     let height_m: Vec<f32> = points.iter().map(|&p| side * plane.signed_distance_m(p)).collect();
     let on_plane = |h: f32| h.abs() <= params.max_planar_thickness_m;
     let on = height_m.iter().filter(|&&h| on_plane(h)).count();
-    if (on as f32) < params.min_support_fraction * points.len() as f32
+    if (on as f32) < params.split_min_support_fraction * points.len() as f32
         || crop.faces_reached(
             points.iter().zip(&height_m).filter(|(_, h)| on_plane(**h)).map(|(p, _)| *p),
             params.crop_face_tolerance_m,
@@ -131,7 +132,7 @@ pub fn find_support_split(
     let support: Vec<u32> =
         indices.iter().zip(&height_m).filter(|(_, h)| h.abs() <= params.min_clearance_m).map(|(&i, _)| i).collect();
     if support.is_empty() {
-        // Only with `min_support_fraction = 0`: an empty segment would have its centroid at the
+        // Only with `split_min_support_fraction = 0`: an empty segment would have its centroid at the
         // origin, on the camera axis.
         return None;
     }
