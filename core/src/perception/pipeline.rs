@@ -554,6 +554,16 @@ mod tests {
         assert!(median <= 1.0 && p90 <= 2.0, "size error median {median} mm, p90 {p90} mm");
     }
 
+    #[test]
+    fn objects_merged_with_less_than_half_a_segment_of_table_are_split_off_it() {
+        // A 78 mm can seen from 34 deg elevation, and a box among two others from 25 deg: the
+        // table holds between a quarter and a half of the merged target (the split's share).
+        let views = [random_view(46), clutter_view(135).expect("the aimed box is not hidden")];
+        for v in views {
+            assert!(v.pure_target && v.right_kind, "{}", v.what);
+        }
+    }
+
     /// `cargo test --release -p dorsal-core clutter_sweep -- --ignored --nocapture`, with
     /// `SWEEP_N` views tried (default 400; the heavily occluded ones are skipped).
     #[test]

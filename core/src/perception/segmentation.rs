@@ -110,7 +110,8 @@ pub struct FallbackParams {
     pub max_planar_thickness_m: f32,
     /// A voxel farther than this from the support plane (metres) is on an object.
     pub min_clearance_m: f32,
-    /// Least share of the segment's voxels on the support plane.
+    /// Least share of the segment's voxels on the support plane (the retry's test; the split has
+    /// its own, `split_min_support_fraction`).
     pub min_support_fraction: f32,
     /// Fewest voxels off the support plane.
     pub min_object_voxels: u32,
@@ -145,8 +146,8 @@ impl Default for FallbackParams {
     /// on every frame of paper tube 05 and wallet 14: see [`DEFAULT_VCCS_VOXEL_M`]).
     /// `split_min_support_fraction = 0.25`: the split has its own test that a convex object
     /// passes (nothing of it lies in front of its plane, [`super::support_split`]), so the support
-    /// may hold less than half of the segment, as when two objects are merged with a strip of
-    /// table (a quarter of the voxels) between them. Against a half: random objects 99.6 -> 99.8 %
+    /// may hold less than half of the segment, as when objects in clutter are merged with the
+    /// table between them (27 % of one such target of the clutter sweep). Against a half: random objects 99.6 -> 99.8 %
     /// pure targets over 1200 views, in clutter 98.5 -> 98.7 % over 1146; `dorsal eval` and the
     /// 1430-view pose sweeps (seeds 7-9) identical.
     fn default() -> Self {
