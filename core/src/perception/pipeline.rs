@@ -474,10 +474,11 @@ mod tests {
 
     /// One random object among one to three others, as `dorsal eval`'s fixed scenes never show:
     /// the others stand around it at 0-25 mm from its footprint (so some touch it), in random
-    /// directions (two of them may overlap, which the renderer takes as their union); in a quarter of the views the aimed object stands on a box larger than its
-    /// footprint (a cap on a can, a cup on a book). The camera looks at the aimed object from a
-    /// random side; a view where the others hide more than 40 % of its pixels is skipped (`None`:
-    /// the user would aim elsewhere). Judged as [`random_view`].
+    /// directions (two of them may overlap, which the renderer takes as their union); in a
+    /// quarter of the views the aimed object stands on a box larger than its footprint (a cap on
+    /// a can, a cup on a book). The camera looks at the aimed object from a random side; a view
+    /// where the others hide more than 40 % of its pixels is skipped (`None`: the user would aim
+    /// elsewhere). Judged as [`random_view`].
     fn clutter_view(i: u64) -> Option<View> {
         let mut rng = SeededRng::new(90_000 + i);
         let (target, kind, dims_m) = random_object(i, &mut rng);
