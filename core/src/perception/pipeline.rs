@@ -493,12 +493,11 @@ mod tests {
         }
         let target = moved(target, Vec3::new(0.0, 0.0, lift_m));
         let others = 1 + (rng.uniform_range(0.0, 3.0) as usize).min(2);
-        let lifted = solids.len();
+        // The others stand around what the aimed object stands on, if anything.
+        let base_r = solids.first().map_or(target_r, footprint_radius_m);
         for k in 0..others as u64 {
             let (other, _, _) = random_object(i + 1 + k, &mut rng);
-            let r = footprint_radius_m(&other);
-            let base_r = if lifted > 0 { footprint_radius_m(&solids[0]) } else { target_r };
-            let at = base_r + r + rng.uniform_range(0.0, 0.025) as f32;
+            let at = base_r + footprint_radius_m(&other) + rng.uniform_range(0.0, 0.025) as f32;
             let phi = rng.uniform_range(0.0, std::f64::consts::TAU) as f32;
             solids.push(moved(other, Vec3::new(at * phi.cos(), at * phi.sin(), 0.0)));
         }
@@ -512,10 +511,8 @@ mod tests {
         let pose = orbit(aim_point(&target), distance, elevation, azimuth);
         let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
         let alone = Scene { table_z_m: Some(0.0), solids: vec![target] };
-        let visible = |scene: &Scene, id: i32, rng: &mut SeededRng| {
-            render(scene, &pose, &Intrinsics::D435_424X240, noise, rng).1.iter().filter(|&&h| h == id).count()
-        };
-        let unhidden = visible(&alone, 1, &mut SeededRng::new(1));
+        let (_, alone_hits) = render(&alone, &pose, &Intrinsics::D435_424X240, noise, &mut SeededRng::new(1));
+        let unhidden = alone_hits.iter().filter(|&&h| h == 1).count();
         let (cloud, hits) = render(&scene, &pose, &Intrinsics::D435_424X240, noise, &mut rng);
         let seen = hits.iter().filter(|&&h| h == target_id).count();
         if (seen as f32) < 0.6 * unhidden as f32 {
@@ -531,7 +528,7 @@ mod tests {
             "clutter view {i}: {kind:?} {:?} mm{} among {others} from {:.0} mm at {:.0} deg elevation: target {} \
              voxels, {on_object} on the object, model {:?}, error {size_error_mm:?} mm",
             dims_m.iter().map(|d| (d * 1e3).round()).collect::<Vec<_>>(),
-            if lifted > 0 { format!(" on a {:.0} mm box", lift_m * 1e3) } else { String::new() },
+            if lift_m > 0.0 { format!(" on a {:.0} mm box", lift_m * 1e3) } else { String::new() },
             distance * 1e3,
             elevation.to_degrees(),
             points.len(),

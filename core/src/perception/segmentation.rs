@@ -90,9 +90,10 @@ pub struct SegmentationParams {
 /// and breaks none (with the retry, over the render seeds 7, 8 and 9: 1412 -> 1416, 1418 ->
 /// 1418, 1415 -> 1418); on `dorsal eval` it splits 2 of 520 frames and mends one (a frame of the
 /// mini milk carton whose target had been the table). On random objects on a table the retry and
-/// the split raise pure targets from 97.2 % to 99.6 % (`random_object_sweep` in `pipeline.rs`):
-/// there a far piece of the table, cut off behind a thin tube merged into the near table, has
-/// the centroid nearest the axis, which is why segments under the aim are tried too.
+/// the split raise pure targets from 97.2 % to 99.6 %, 99.8 % with the split's support share of a
+/// quarter (`random_object_sweep` in `pipeline.rs`): there a far piece of the table, cut off
+/// behind a thin tube merged into the near table, has the centroid nearest the axis, which is
+/// why segments under the aim are tried too.
 /// Measured and not kept: trying the segments under the aim whatever the target (1416, 1419
 /// and 1419 of the 1430 views, but splits on 2 % of them and on 3 % of the `dorsal eval` frames,
 /// each 0.1-0.5 ms, and the single-run `dorsal bench` p99 then passed 6 ms in 11 of 28 runs
@@ -147,9 +148,9 @@ impl Default for FallbackParams {
     /// `split_min_support_fraction = 0.25`: the split has its own test that a convex object
     /// passes (nothing of it lies in front of its plane, [`super::support_split`]), so the support
     /// may hold less than half of the segment, as when objects in clutter are merged with the
-    /// table between them (27 % of one such target of the clutter sweep). Against a half: random objects 99.6 -> 99.8 %
-    /// pure targets over 1200 views, in clutter 98.5 -> 98.7 % over 1146; `dorsal eval` and the
-    /// 1430-view pose sweeps (seeds 7-9) identical.
+    /// table between them (27 % of one such target of the clutter sweep). Against a half: random
+    /// objects 99.6 -> 99.8 % pure targets over 1200 views, in clutter 98.5 -> 98.7 % over 1146;
+    /// `dorsal eval` and the 1430-view pose sweeps (seeds 7-9) identical.
     fn default() -> Self {
         Self {
             enabled: true,

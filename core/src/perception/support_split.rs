@@ -23,8 +23,9 @@
 //! 2. RANSAC fits the dominant plane `P` of `S` (default [`RansacParams`], the seeded stream
 //!    [`SUPPORT_SPLIT_STREAM`] of the frame's seed), its normal turned towards the camera.
 //! 3. `S` is a support with objects on it when the voxels within `max_planar_thickness_m` of
-//!    `P` hold at least `split_min_support_fraction` of `S` and reach `min_crop_faces` crop faces, and
-//!    at least `min_object_voxels` voxels lie more than `min_clearance_m` in front of `P`.
+//!    `P` hold at least `split_min_support_fraction` of `S` and reach `min_crop_faces` crop
+//!    faces, and at least `min_object_voxels` voxels lie more than `min_clearance_m` in front of
+//!    `P`.
 //! 4. The voxels in front are grouped into 26-connected clusters on cells of the VCCS grid (4 mm,
 //!    [`super::segmentation::DEFAULT_VCCS_VOXEL_M`]: a face seen at a grazing angle is sampled
 //!    in depth steps of several millimetres, which 2 mm cells would cut into strips); each
@@ -132,8 +133,8 @@ pub fn find_support_split(
     let support: Vec<u32> =
         indices.iter().zip(&height_m).filter(|(_, h)| h.abs() <= params.min_clearance_m).map(|(&i, _)| i).collect();
     if support.is_empty() {
-        // Only with `split_min_support_fraction = 0`: an empty segment would have its centroid at the
-        // origin, on the camera axis.
+        // Only with `split_min_support_fraction = 0`: an empty segment would have its centroid at
+        // the origin, on the camera axis.
         return None;
     }
     let objects = clusters.iter().map(|c| c.iter().map(|&k| indices[front[k as usize]]).collect()).collect();
