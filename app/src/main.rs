@@ -59,6 +59,7 @@ fn main() -> std::process::ExitCode {
         None => dorsal_app::gui::run(),
     };
     match result {
+        Ok(()) if cli::stdout_failed() => std::process::ExitCode::FAILURE,
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("dorsal: {e:#}");

@@ -79,3 +79,48 @@ fn objects_merged_with_the_table_are_split_off_it() {
         assert!((width_mm - grasp_mm).abs() <= 5.0, "{scene} {place}: aimed face {width_mm} mm, Table 1 {grasp_mm} mm");
     }
 }
+
+/// A rendered view of the can of Phase I place 3, for the output tests below.
+fn can_view(name: &str) -> String {
+    let pcd = tmp(name);
+    let pcd = pcd.to_str().expect("utf-8 path").to_owned();
+    let out = dorsal(&["render", "--scene", "phase1/03", "--out", &pcd]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    pcd
+}
+
+#[test]
+fn a_reader_that_closes_the_pipe_early_ends_fit_without_a_panic() {
+    // `dorsal fit --json | head -1`: the reader is gone before the report is written. `println!`
+    // panicked there; the output is now dropped and the command succeeds.
+    let pcd = can_view("closed_pipe.pcd");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["fit", &pcd, "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("dorsal runs");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("dorsal ends");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn a_stdout_that_cannot_be_written_fails_fit_with_a_message() {
+    // A full disk (Linux's /dev/full): not a closed pipe, so the user is told and the status fails.
+    let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
+        return; // No /dev/full on this system.
+    };
+    let pcd = can_view("full_stdout.pcd");
+    let out = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["fit", &pcd])
+        .stdout(full)
+        .output()
+        .expect("dorsal runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("cannot write to stdout"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

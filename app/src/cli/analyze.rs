@@ -29,9 +29,9 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     let analysis = analyse(&trials, &AnalysisParams::default());
     let written = write_results(&args.out, &analysis, &[], &ResultsParams::default())?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&analysis)?);
+        outln!("{}", serde_json::to_string_pretty(&analysis)?);
     } else {
-        println!(
+        outln!(
             "{} trials, {} used; {} phase(s); wrote {} files to {}",
             analysis.trials_total,
             analysis.trials_used,

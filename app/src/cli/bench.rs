@@ -135,22 +135,22 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         if let Some((_, med, p99, max)) = reference_row {
             out["reference"] = json!({"runs": reference_runs, "median_ms": med, "p99_ms": p99, "max_ms": max});
         }
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
     let runs = if args.repeat > 1 { format!(", each the fastest of {} runs", args.repeat) } else { String::new() };
-    println!("{} frames{runs}, one thread, {profile} build, on {}", timings.len(), machine());
-    println!("{:<9} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
+    outln!("{} frames{runs}, one thread, {profile} build, on {}", timings.len(), machine());
+    outln!("{:<9} {:>10} {:>10} {:>10}", "stage", "median ms", "p99 ms", "max ms");
     for (name, med, p99, max) in rows.into_iter().chain(reference_row) {
-        println!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
+        outln!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }
-    println!("(crop .. total: wall clock per frame, from the Z16 depth image, deprojection in the crop;");
-    println!(" total_cpu: the thread's CPU time per frame, which a virtual machine's host stops count in");
+    outln!("(crop .. total: wall clock per frame, from the Z16 depth image, deprojection in the crop;");
+    outln!(" total_cpu: the thread's CPU time per frame, which a virtual machine's host stops count in");
     if reference_runs > 0 {
-        println!(" too; reference: total of one fixed frame, run {reference_runs} times between the frames,");
-        println!(" whose spread is the machine's own)");
+        outln!(" too; reference: total of one fixed frame, run {reference_runs} times between the frames,");
+        outln!(" whose spread is the machine's own)");
     } else {
-        println!(" too)");
+        outln!(" too)");
     }
     Ok(())
 }

@@ -181,15 +181,15 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let out = json!({"seed": args.seed, "frames_per_target": args.frames,
                          "distance_mm": [near_mm, far_mm], "lateral_mm": args.lateral_mm,
                          "targets": objects, "overall": accuracy_json(&overall)});
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!(
+    outln!(
         "{:<10} {:>2} {:<20} {:<8} {:>5} {:>7} {:>7} {:>8} {:>8} {:>8} {:>7} {:>5} {:>5}  models",
         "scene", "pl", "object", "kind", "dim", "kind%", "hit%", "err_med", "err_p90", "t1_p90", "t_med", "fb%", "sp%"
     );
     for (scene, place, t, a, kinds) in &rows {
-        println!(
+        outln!(
             "{:<10} {:>2} {:02} {:<17} {:<8} {:>5.0} {:>7.1} {:>7.1} {:>8.2} {:>8.2} {:>8.2} {:>7.3} {:>5.0} {:>5.0}  {}",
             scene,
             place,
@@ -208,7 +208,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             kinds.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
         );
     }
-    println!(
+    outln!(
         "overall: {} frames, model kind right {:.1} %, target hit {:.1} %, redone on finer cells {:.1} %, support split {:.1} %, grasping dimension error median {:.2} mm, p90 {:.2} mm (bias {:+.2} mm; against Table 1: median {:.2} mm, p90 {:.2} mm), total time median {:.3} ms, p99 {:.3} ms",
         overall.frames,
         overall.kind_accuracy * 100.0,

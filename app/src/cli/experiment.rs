@@ -225,7 +225,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     std::fs::write(args.out.join("experiment.json"), serde_json::to_string_pretty(&file)?)
         .context("cannot write experiment.json")?;
 
-    println!(
+    outln!(
         "{} subjects, {} trials ({} successful) in {:.1} s on {} threads; wrote {} and {} result files to {}",
         args.subjects,
         records.len(),
@@ -238,10 +238,10 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     );
     for p in &analysis.phases {
         let blocks: Vec<String> = p.blocks.iter().map(|b| format!("{}{{{:.2}}}", format_args!("{:.2}", b.median_s), b.iqr_s)).collect();
-        println!("phase {}: block median TAT {{IQR}} s: {}", p.phase, blocks.join(", "));
+        outln!("phase {}: block median TAT {{IQR}} s: {}", p.phase, blocks.join(", "));
     }
     if let Some((phase, object, rate)) = facts.worst_grasp_rate() {
-        println!(
+        outln!(
             "held with the Table 1 grasp type: {:.1} % of all trials; lowest object: phase {phase} object {object} {:.1} %",
             100.0 * facts.held_with_expected_grasp as f64 / facts.trials.max(1) as f64,
             100.0 * rate

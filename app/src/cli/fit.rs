@@ -130,14 +130,14 @@ pub fn run(args: &FitArgs) -> Result<()> {
         args.file.display().to_string()
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result_json(&name, &result, &timings))?);
+        outln!("{}", serde_json::to_string_pretty(&result_json(&name, &result, &timings))?);
     } else {
-        print!("{}", result_text(&name, &result, &timings));
+        out!("{}", result_text(&name, &result, &timings));
         if args.repeat > 1 {
-            println!("(timings are medians over {} runs)", args.repeat);
+            outln!("(timings are medians over {} runs)", args.repeat);
         }
         if let Some(path) = &args.save_target {
-            println!("target points written to {}", path.display());
+            outln!("target points written to {}", path.display());
         }
     }
     Ok(())

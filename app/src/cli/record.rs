@@ -189,14 +189,14 @@ fn print_summary(s: &RecordSummary, json: bool) -> Result<()> {
             "mb_per_minute": s.mb_per_minute,
             "user": s.user_state,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    println!("recorded {} ({:.1} s)", s.path.display(), s.seconds);
+    outln!("recorded {} ({:.1} s)", s.path.display(), s.seconds);
     for (topic, n) in &s.counts {
-        println!("  {topic:<30} {n:>7}");
+        outln!("  {topic:<30} {n:>7}");
     }
-    println!(
+    outln!(
         "dropped = {} (queue full {}, after stop {}, encode errors {}, write errors {}); largest queue {}/{}",
         s.lost(),
         s.stats.dropped_full,
@@ -206,9 +206,9 @@ fn print_summary(s: &RecordSummary, json: bool) -> Result<()> {
         s.stats.max_queue_depth,
         s.stats.queue_capacity
     );
-    println!("{:.2} MB, {:.1} MB/min", s.file_bytes as f64 / 1e6, s.mb_per_minute);
+    outln!("{:.2} MB, {:.1} MB/min", s.file_bytes as f64 / 1e6, s.mb_per_minute);
     if let Some(u) = &s.user_state {
-        println!("scripted user: {u}");
+        outln!("scripted user: {u}");
     }
     Ok(())
 }

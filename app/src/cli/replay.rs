@@ -75,21 +75,21 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     let report = replay(&reader, &mode)?;
     let flags = find_flags(&reader, &FlagParams::default())?;
     if args.json {
-        println!("{}", serde_json::to_string(&json(&report, &flags))?);
+        outln!("{}", serde_json::to_string(&json(&report, &flags))?);
         return Ok(());
     }
     let start = report.comparisons.first().map(|c| c.timestamp);
     for c in &report.comparisons {
         let t = start.map_or(0.0, |s| c.timestamp.secs_since(s));
         if c.differs() {
-            println!("{:>6} {t:7.3} s DIFF [{}]", c.frame_index, c.differences.join(", "));
-            println!("         recorded: {}", describe(&c.recorded));
-            println!("         replayed: {}", describe(&c.replayed));
+            outln!("{:>6} {t:7.3} s DIFF [{}]", c.frame_index, c.differences.join(", "));
+            outln!("         recorded: {}", describe(&c.recorded));
+            outln!("         replayed: {}", describe(&c.replayed));
         } else {
-            println!("{:>6} {t:7.3} s same  {}", c.frame_index, describe(&c.replayed));
+            outln!("{:>6} {t:7.3} s same  {}", c.frame_index, describe(&c.replayed));
         }
     }
-    println!(
+    outln!(
         "{} frames replayed, {} differ{}",
         report.frames,
         report.differences,
@@ -100,16 +100,16 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         }
     );
     if !report.missing_frames.is_empty() {
-        println!("{} processed frames have no depth frame in the file: {:?}", report.missing_frames.len(), report.missing_frames);
+        outln!("{} processed frames have no depth frame in the file: {:?}", report.missing_frames.len(), report.missing_frames);
     }
     if report.missing_updates > 0 {
-        println!("{} recorded parameter updates are missing from the file", report.missing_updates);
+        outln!("{} recorded parameter updates are missing from the file", report.missing_updates);
     }
-    println!("{} flags in the recording", flags.len());
+    outln!("{} flags in the recording", flags.len());
     for f in &flags {
         let t = start.map_or(0.0, |s| f.timestamp.secs_since(s));
         let frame = f.frame_index.map_or(String::new(), |i| format!(" frame {i}"));
-        println!("  {t:7.3} s{frame}: {}: {}", f.kind.name(), f.detail);
+        outln!("  {t:7.3} s{frame}: {}: {}", f.kind.name(), f.detail);
     }
     Ok(())
 }

@@ -28,11 +28,11 @@ pub fn run(args: &SceneArgs) -> Result<()> {
         SceneCommand::List { json } => {
             let scenes = describe_scenes()?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&scenes)?);
+                outln!("{}", serde_json::to_string_pretty(&scenes)?);
                 return Ok(());
             }
             for s in &scenes {
-                println!("{}", s.id);
+                outln!("{}", s.id);
                 for p in &s.parts {
                     let c = p.center_m;
                     let mut line = format!(
@@ -51,10 +51,10 @@ pub fn run(args: &SceneArgs) -> Result<()> {
                             gt.kind, gt.approach, gt.grasp_dim_mm, gt.grasp
                         );
                     }
-                    println!("{line}");
+                    outln!("{line}");
                 }
                 for t in &s.targets {
-                    println!(
+                    outln!(
                         "  target place {}: part {} ({:02} {}), approach {}",
                         t.place, t.part, t.object_id, t.tag, t.approach
                     );

@@ -195,7 +195,7 @@ pub fn run(args: &TrialArgs) -> Result<()> {
         LinkArg::Udp => run_udp(&spec, args)?,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_text(&report)?;
     }
