@@ -20,7 +20,10 @@
 //!      `cylinder_min_span_rad` around the axis; for 2-D unit radial directions the mean resultant
 //!      length of a uniform arc of span `phi` is `sin(phi/2) / (phi/2)`, inverted by bisection. A
 //!      camera sees up to half the circumference (180 deg); a narrow flat strip fitted by a
-//!      large-radius cylinder spans about 20 deg.
+//!      large-radius cylinder spans about 20 deg. A narrower arc still passes when it is deep:
+//!      when its sagitta `r (1 - cos(phi / 2))` (how far the arc's middle lies below its chord,
+//!      for radius `r`) is at least `cylinder_min_arc_depth_m`, far more than a flat strip can
+//!      bend within the inlier band. A neighbour that hides part of a wide can leaves such an arc.
 //!    - all kinds: among inliers with a known normal, at least `min_normal_agreement` must have a
 //!      normal within `normal_tolerance_rad` of the primitive's surface normal there (sign
 //!      ignored). This is a loose sanity check (a sphere's inlier normals point at its centre),
@@ -73,6 +76,12 @@ pub struct SelectParams {
     /// sees up to 180 deg of a can (about 140-160 deg after grazing-angle losses); the widest
     /// flat strip a 60 mm radius cylinder fits within 1 mm spans 21 deg.
     pub cylinder_min_span_rad: f32,
+    /// Sagitta of its inlier arc with which a cylinder narrower than `cylinder_min_span_rad`
+    /// still passes, metres (module docs). Default 5 mm, five times the 1 mm inlier threshold: a
+    /// flat strip's false cylinder bends at most twice the threshold within the inlier band. A
+    /// cylinder needs a radius of at least 17 mm for it (at 90 deg); a 76 mm can seen over 70 deg
+    /// of its side has 7 mm.
+    pub cylinder_min_arc_depth_m: f32,
 }
 
 impl Default for SelectParams {
@@ -86,6 +95,7 @@ impl Default for SelectParams {
             min_normals_checked: 10,
             sphere_min_cap_half_angle_rad: 35f32.to_radians(),
             cylinder_min_span_rad: 90f32.to_radians(),
+            cylinder_min_arc_depth_m: 0.005,
         }
     }
 }
@@ -124,6 +134,8 @@ pub struct FitEvidence {
     pub normal_agreement: Option<f32>,
     /// Sphere: equivalent cap half-angle; cylinder: equivalent arc span (radians); cuboid: `None`.
     pub coverage_rad: Option<f32>,
+    /// Cylinder: the sagitta `r (1 - cos(span / 2))` of the equivalent arc, metres; else `None`.
+    pub arc_depth_m: Option<f32>,
 }
 
 impl FitEvidence {
@@ -270,12 +282,15 @@ impl EvidenceSums {
             (self.with_normal >= self.min_normals).then(|| self.agreeing as f32 / self.with_normal as f32);
         let mean_resultant =
             if self.radial_count == 0 { 1.0 } else { (self.resultant.length() / self.radial_count as f64) as f32 };
-        let coverage_rad = match primitive {
-            Primitive::Sphere(_) => Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()),
-            Primitive::Cylinder(_) => Some(2.0 * inverse_sinc(mean_resultant)),
-            Primitive::Cuboid(_) => None,
+        let (coverage_rad, arc_depth_m) = match primitive {
+            Primitive::Sphere(_) => (Some((2.0 * mean_resultant - 1.0).clamp(-1.0, 1.0).acos()), None),
+            Primitive::Cylinder(c) => {
+                let span_rad = 2.0 * inverse_sinc(mean_resultant);
+                (Some(span_rad), Some(c.radius_m * (1.0 - (0.5 * span_rad).cos())))
+            }
+            Primitive::Cuboid(_) => (None, None),
         };
-        FitEvidence { inliers: self.inliers, total: self.total, rms_m, normal_agreement, coverage_rad }
+        FitEvidence { inliers: self.inliers, total: self.total, rms_m, normal_agreement, coverage_rad, arc_depth_m }
     }
 }
 
@@ -290,7 +305,10 @@ pub fn score(kind: ModelKind, evidence: &FitEvidence, params: &SelectParams) -> 
     }
     let coverage_ok = match kind {
         ModelKind::Sphere => evidence.coverage_rad.is_some_and(|c| c >= params.sphere_min_cap_half_angle_rad),
-        ModelKind::Cylinder => evidence.coverage_rad.is_some_and(|c| c >= params.cylinder_min_span_rad),
+        ModelKind::Cylinder => {
+            evidence.coverage_rad.is_some_and(|c| c >= params.cylinder_min_span_rad)
+                || evidence.arc_depth_m.is_some_and(|d| d >= params.cylinder_min_arc_depth_m)
+        }
         ModelKind::Cuboid => true,
     };
     if coverage_ok { fraction } else { 0.0 }
@@ -397,15 +415,26 @@ mod tests {
         assert!((e.coverage_rad.unwrap().to_degrees() - 180.0).abs() < 1.0, "{:?}", e.coverage_rad);
         assert!(e.normal_agreement.is_none());
         assert!(score(ModelKind::Cylinder, &e, &SelectParams::default()) > 0.99);
-        // The same points scored as a narrow arc fail the span gate.
-        let narrow = FitEvidence { coverage_rad: Some(0.3), ..e };
-        assert!(score(ModelKind::Cylinder, &narrow, &SelectParams::default()) < 1e-6);
+        // The same points scored as a narrow, shallow arc (a 60 mm radius over 17 deg) fail the
+        // span gate; as a narrow arc of a 1 m radius, 11 mm deep below its chord, they pass.
+        let shallow = FitEvidence { coverage_rad: Some(0.3), arc_depth_m: Some(0.06 * (1.0 - 0.15f32.cos())), ..e };
+        assert!(score(ModelKind::Cylinder, &shallow, &SelectParams::default()) < 1e-6);
+        let deep = FitEvidence { coverage_rad: Some(0.3), arc_depth_m: Some(1.0 - 0.15f32.cos()), ..e };
+        assert!(score(ModelKind::Cylinder, &deep, &SelectParams::default()) > 0.99);
+        assert!((e.arc_depth_m.unwrap() - 1.0).abs() < 0.02, "a half cylinder is one radius deep: {:?}", e.arc_depth_m);
     }
 
     #[test]
     fn disagreeing_normals_and_low_fractions_score_zero() {
         let p = SelectParams::default();
-        let base = FitEvidence { inliers: 80, total: 100, rms_m: 3e-4, normal_agreement: Some(0.9), coverage_rad: None };
+        let base = FitEvidence {
+            inliers: 80,
+            total: 100,
+            rms_m: 3e-4,
+            normal_agreement: Some(0.9),
+            coverage_rad: None,
+            arc_depth_m: None,
+        };
         assert!((score(ModelKind::Cuboid, &base, &p) - 0.8).abs() < 1e-6);
         let bad_normals = FitEvidence { normal_agreement: Some(0.3), ..base };
         assert!(score(ModelKind::Cuboid, &bad_normals, &p) < 1e-6);

@@ -562,6 +562,16 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_wide_can_whose_arc_a_neighbour_narrows_is_still_a_cylinder() {
+        // A 76 mm can among neighbours that hide part of its side: the cylinder's inliers span an
+        // 81 deg arc, below the 90 deg span gate, but 9 mm deep below its chord (the arc-depth
+        // rule of `model_select`), far from flat; the cylinder explains most of the target and
+        // wins. With the span gate alone, a cuboid explaining two thirds of it did.
+        let v = clutter_view(258).expect("the aimed can is not hidden");
+        assert!(v.pure_target && v.right_kind, "{}", v.what);
+    }
+
     /// `cargo test --release -p dorsal-core clutter_sweep -- --ignored --nocapture`, with
     /// `SWEEP_N` views tried (default 400; the heavily occluded ones are skipped).
     #[test]
