@@ -124,3 +124,43 @@ fn a_stdout_that_cannot_be_written_fails_fit_with_a_message() {
     assert!(stderr.contains("cannot write to stdout"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn a_cap_merged_with_its_can_is_segmented_again_under_the_aim() {
+    // The 34 mm spray cap on its 53 mm can from 0.28 m at full pronation: 4 mm cells merge them
+    // (the step at the can's shoulder), and the merged target's centroid lies 34 mm below the aim.
+    // The off-aim retry segments it again on 3 mm cells, where the cap is a segment of its own.
+    let v = fit_view("phase1/02", "1", "0.28", "90");
+    assert_eq!(v["model"]["kind"], "cylinder", "{}", v["model"]);
+    let diameter_mm = v["model"]["diameter_m"].as_f64().expect("a diameter") * 1e3;
+    assert!((diameter_mm - 34.0).abs() <= 3.0, "the cap is 34 mm across, the fit {diameter_mm} mm");
+    assert!((v["refined_vccs_voxel_m"].as_f64().expect("segmented again") - 0.003).abs() < 1e-6);
+    assert!(v["target"]["aim_distance_m"].as_f64().expect("a target") < 0.01, "{}", v["target"]);
+}
+
+#[test]
+fn an_off_aim_retry_that_finds_nothing_nearer_changes_nothing() {
+    // Box 01 aimed 30 mm beside its centre: the retry fires (the centroid is 35 mm from the aim),
+    // finds the same box on 3 mm cells, and the 4 mm result stays, the same as with the check off.
+    let pcd = tmp("off_aim_box.pcd");
+    let pcd = pcd.to_str().expect("utf-8 path");
+    let out = dorsal(&["render", "--scene", "phase1/01", "--out", pcd]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let off = tmp("off_aim_off.json");
+    std::fs::write(&off, r#"{"segmentation": {"fallback": {"off_aim_retry_distance_m": 1e9}}}"#).expect("params");
+    let fit = |extra: &[&str]| -> Value {
+        let mut args = vec!["fit", pcd, "--aim=0.03,0", "--json"];
+        args.extend_from_slice(extra);
+        let out = dorsal(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).expect("one JSON object")
+    };
+    let with_check = fit(&[]);
+    let without = fit(&["--params", off.to_str().expect("utf-8 path")]);
+    assert!(with_check["target"]["aim_distance_m"].as_f64().expect("a target") > 0.02, "{}", with_check["target"]);
+    assert!(with_check["refined_vccs_voxel_m"].is_null());
+    assert_eq!(with_check["model"]["kind"], "cuboid");
+    for key in ["segments", "target", "fits", "model"] {
+        assert_eq!(with_check[key], without[key], "{key}");
+    }
+}

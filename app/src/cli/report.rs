@@ -75,7 +75,8 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
     );
     if let Some(cells_m) = result.segmentation.refined_vccs_voxel_m {
         s += &format!(
-            "segmented again on {:.1} mm cells: the first target looked like a support merged with an object\n",
+            "segmented again on {:.1} mm cells: the first target looked like parts merged (a support and \
+             an object, or a part under the aim and one beside it)\n",
             cells_m * 1e3
         );
     }

@@ -148,6 +148,14 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
     map.iter().map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN)).collect()
 }
 
+/// True when the target reaches at least `min_crop_faces` faces of the crop box: it may be a
+/// support (a table) with objects on it ([`super::support_split`]).
+fn may_be_support(seg: &Segmentation, t: &Target, params: &SegmentationParams) -> bool {
+    let voxels = seg.segments.get(t.segment).into_iter().flat_map(|s| s.indices.iter());
+    let points = voxels.filter_map(|&v| seg.voxels_m.get(v as usize).copied());
+    params.crop.faces_reached(points, params.fallback.crop_face_tolerance_m) >= params.fallback.min_crop_faces
+}
+
 /// Runs the pipeline on one frame: a cloud (camera frame, metres) or a depth image, which gives
 /// the same result as its [`crate::depth::DepthFrame::to_point_cloud`] without making the cloud
 /// (see [`crate::perception::crop`]). `socket_from_camera` places the camera in the socket frame
@@ -196,15 +204,8 @@ pub fn perceive<'a>(
     // A target that may be a support (it reaches the crop box's faces): split the objects off it,
     // or off a support under the aim, and choose again (`support_split`). A target inside the
     // crop box is an object already, and nothing is tried.
-    let may_be_support = |t: &Target| {
-        let seg = &segmentation;
-        let voxels = seg.segments.get(t.segment).into_iter().flat_map(|s| s.indices.iter());
-        let points = voxels.filter_map(|&v| seg.voxels_m.get(v as usize).copied());
-        let faces = seg_params.crop.faces_reached(points, seg_params.fallback.crop_face_tolerance_m);
-        faces >= seg_params.fallback.min_crop_faces
-    };
     let split_on = seg_params.fallback.enabled && seg_params.fallback.split_support;
-    if let Some(t) = target.filter(|t| split_on && may_be_support(t)) {
+    if let Some(t) = target.filter(|t| split_on && may_be_support(&segmentation, t, seg_params)) {
         let t_split = Instant::now();
         let mut rng = SeededRng::new(params.seed).fork(SUPPORT_SPLIT_STREAM);
         let mut any = false;
@@ -237,6 +238,38 @@ pub fn perceive<'a>(
             target_ms += ms_since(t_again);
         } else {
             target_ms += ms_since(t_split);
+        }
+    }
+    // A target on coarse cells whose centroid lies far from the aim although the aim passes over
+    // it: segment again on the retry's finer cells, and keep that when its target is nearer the aim.
+    let fallback = &seg_params.fallback;
+    let retry_m = fallback.retry_vccs_voxel_m;
+    let finer_rung = seg_params.voxel.leaf_m <= retry_m && retry_m < seg_params.vccs_voxel_m;
+    // (After the split, and only when it split nothing: a support merged with objects is its case.)
+    let off_aim = target.filter(|t| {
+        t.aim_distance_m > fallback.off_aim_retry_distance_m
+            && !segmentation.support_split
+            && segmentation.segments.get(t.segment).is_some_and(|s| {
+                footprint_distance_m(&segmentation, &s.indices, params.target.aim_m) <= params.target.aim_margin_m
+            })
+    });
+    if let Some(t) = off_aim.filter(|_| fallback.enabled && finer_rung && segmentation.refined_vccs_voxel_m.is_none()) {
+        let mut finer = segment(frame, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
+        let t_again = Instant::now();
+        let finer_target = select_target(&finer, &seg_params.crop, &params.target);
+        target_ms += ms_since(t_again);
+        let before = segmentation.timings;
+        if finer_target.is_some_and(|f| f.aim_distance_m + fallback.off_aim_min_gain_m <= t.aim_distance_m) {
+            finer.refined_vccs_voxel_m = Some(retry_m);
+            finer.timings.crop_ms += before.crop_ms;
+            finer.timings.voxel_ms += before.voxel_ms;
+            finer.timings.segment_ms += before.segment_ms;
+            segmentation = finer;
+            target = finer_target;
+        } else {
+            segmentation.timings.crop_ms += finer.timings.crop_ms;
+            segmentation.timings.voxel_ms += finer.timings.voxel_ms;
+            segmentation.timings.segment_ms += finer.timings.segment_ms;
         }
     }
     let segments: Vec<SegmentSummary> = segmentation
@@ -540,8 +573,9 @@ mod tests {
     #[test]
     fn random_objects_in_clutter_are_segmented_and_fitted() {
         // 150 views tried, 146 not hidden: 98.6 % pure targets, 99.3 % right kind, size error median
-        // 0.13 mm, p90 0.58 mm when written (98.7 % pure and 99.3 % right kind over the 1146
-        // views of 1200 that are not hidden; 98.5 % pure with the split's support share at half).
+        // 0.13 mm, p90 0.58 mm when written (98.7 % pure and 99.4 % right kind over the 1146
+        // views of 1200 that are not hidden; 98.5 % pure with the split's support share at half,
+        // 99.3 % right kind without the cylinder's arc-depth rule).
         let views: Vec<View> = (0..150).filter_map(clutter_view).collect();
         let (pure, kind, errors, wrong) = summarise(&views);
         let median = errors.get(errors.len() / 2).copied().unwrap_or(f32::INFINITY);

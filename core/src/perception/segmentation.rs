@@ -132,6 +132,14 @@ pub struct FallbackParams {
     /// Least share of a split segment's voxels on its support plane (the split's own
     /// `min_support_fraction`; see the default).
     pub split_min_support_fraction: f32,
+    /// A target on coarse cells whose centroid lies farther than this from the aim point (on the
+    /// camera X'Y' plane, metres) while the aim passes over it (within the target rule's aim
+    /// margin of its footprint) is segmented again on `retry_vccs_voxel_m` cells: it may be two
+    /// parts merged across a step, as a cap on its can is. `INFINITY` turns the check off.
+    pub off_aim_retry_distance_m: f32,
+    /// The finer segmentation of an off-aim target is kept only when its target lies at least
+    /// this much nearer the aim point, metres (a part was split off); else the coarse one stays.
+    pub off_aim_min_gain_m: f32,
 }
 
 impl Default for FallbackParams {
@@ -151,6 +159,11 @@ impl Default for FallbackParams {
     /// table between them (27 % of one such target of the clutter sweep). Against a half: random
     /// objects 99.6 -> 99.8 % pure targets over 1200 views, in clutter 98.5 -> 98.7 % over 1146;
     /// `dorsal eval` and the 1430-view pose sweeps (seeds 7-9) identical.
+    /// `off_aim_retry_distance_m = 0.02`, `off_aim_min_gain_m = 0.01`: a 34 mm spray cap merged
+    /// with its 53 mm can has its target's centroid 34 mm from the aim at the cap, the cap alone
+    /// 1-2 mm; every `dorsal eval` target lies within 7 mm of the aim, so the check costs nothing
+    /// there. A large object aimed off its centre fires it to no gain: the 3 mm segmentation
+    /// (about 1-2 ms) is spent and dropped.
     fn default() -> Self {
         Self {
             enabled: true,
@@ -165,6 +178,8 @@ impl Default for FallbackParams {
             retry_vccs_voxel_m: 0.003,
             split_support: true,
             split_min_support_fraction: 0.25,
+            off_aim_retry_distance_m: 0.02,
+            off_aim_min_gain_m: 0.01,
         }
     }
 }
@@ -244,8 +259,9 @@ pub struct Segmentation {
     /// Number of supervoxels.
     pub supervoxel_count: usize,
     /// The VCCS cell edge (metres) of the finer grid a coarse-grid segmentation was last redone
-    /// on because its target looked like a support merged with an object ([`FallbackParams`],
-    /// set by [`super::pipeline::perceive`]); `None` when the first segmentation was kept.
+    /// on, and kept, because its target looked like a support merged with an object or like parts
+    /// merged off the aim ([`FallbackParams`], set by [`super::pipeline::perceive`]); `None` when
+    /// the first segmentation was kept.
     pub refined_vccs_voxel_m: Option<f32>,
     /// True when the target segment was a support with objects on it, split into the support
     /// and the clusters in front of it ([`super::support_split`], set by
