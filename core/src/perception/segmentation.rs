@@ -94,6 +94,16 @@ pub struct SegmentationParams {
 /// quarter (`random_object_sweep` in `pipeline.rs`): there a far piece of the table, cut off
 /// behind a thin tube merged into the near table, has the centroid nearest the axis, which is
 /// why segments under the aim are tried too.
+/// The off-aim retry (`off_aim_retry_distance_m`, after the split and only when it split
+/// nothing) catches a merge that is no support: a target whose centroid lies far from the aim
+/// while the aim passes over it, as a spray cap merged with its can across the step at the can's
+/// shoulder. On the 1430 views it fires on 9-14 per seed and lifts them from 1416, 1418 and 1418
+/// to 1423, 1427 and 1425 (5 of the cap's 7 merges of seed 7 mended, nothing broken); on
+/// `dorsal eval` it fires on 1 of 520 frames and raises target hits from 99.6 to 99.8 %; in the
+/// clutter sweep of `pipeline.rs` pure targets from 98.7 to 99.0 % (99.6 % right kinds); random
+/// objects and the real captures are unchanged. Run before the split instead (and never on a
+/// target that may be a support) it caught fewer caps (1421, 1424, 1424: the far ones reach two
+/// crop faces); run on supports too it took a fragment of the matchbox instead of splitting it.
 /// Measured and not kept: trying the segments under the aim whatever the target (1416, 1419
 /// and 1419 of the 1430 views, but splits on 2 % of them and on 3 % of the `dorsal eval` frames,
 /// each 0.1-0.5 ms, and the single-run `dorsal bench` p99 then passed 6 ms in 11 of 28 runs
@@ -134,8 +144,9 @@ pub struct FallbackParams {
     pub split_min_support_fraction: f32,
     /// A target on coarse cells whose centroid lies farther than this from the aim point (on the
     /// camera X'Y' plane, metres) while the aim passes over it (within the target rule's aim
-    /// margin of its footprint) is segmented again on `retry_vccs_voxel_m` cells: it may be two
-    /// parts merged across a step, as a cap on its can is. `INFINITY` turns the check off.
+    /// margin of its footprint), and which the support split left whole, is segmented again on
+    /// `retry_vccs_voxel_m` cells: it may be two parts merged across a step, as a cap on its can
+    /// is. A very large value (`1e9`) turns the check off.
     pub off_aim_retry_distance_m: f32,
     /// The finer segmentation of an off-aim target is kept only when its target lies at least
     /// this much nearer the aim point, metres (a part was split off); else the coarse one stays.
