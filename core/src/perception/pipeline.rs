@@ -245,15 +245,19 @@ pub fn perceive<'a>(
     let fallback = &seg_params.fallback;
     let retry_m = fallback.retry_vccs_voxel_m;
     let finer_rung = seg_params.voxel.leaf_m <= retry_m && retry_m < seg_params.vccs_voxel_m;
-    // (After the split, and only when it split nothing: a support merged with objects is its case.)
+    // Only on the first segmentation, after the split and when it split nothing (a support merged
+    // with objects is the split's case).
+    let first = segmentation.refined_vccs_voxel_m.is_none() && !segmentation.support_split;
     let off_aim = target.filter(|t| {
-        t.aim_distance_m > fallback.off_aim_retry_distance_m
-            && !segmentation.support_split
+        fallback.enabled
+            && finer_rung
+            && first
+            && t.aim_distance_m > fallback.off_aim_retry_distance_m
             && segmentation.segments.get(t.segment).is_some_and(|s| {
                 footprint_distance_m(&segmentation, &s.indices, params.target.aim_m) <= params.target.aim_margin_m
             })
     });
-    if let Some(t) = off_aim.filter(|_| fallback.enabled && finer_rung && segmentation.refined_vccs_voxel_m.is_none()) {
+    if let Some(t) = off_aim {
         let mut finer = segment(frame, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
         let t_again = Instant::now();
         let finer_target = select_target(&finer, &seg_params.crop, &params.target);
@@ -573,9 +577,9 @@ mod tests {
     #[test]
     fn random_objects_in_clutter_are_segmented_and_fitted() {
         // 150 views tried, 146 not hidden: 98.6 % pure targets, 99.3 % right kind, size error median
-        // 0.13 mm, p90 0.58 mm when written (98.7 % pure and 99.4 % right kind over the 1146
-        // views of 1200 that are not hidden; 98.5 % pure with the split's support share at half,
-        // 99.3 % right kind without the cylinder's arc-depth rule).
+        // 0.13 mm, p90 0.58 mm when written (99.0 % pure and 99.6 % right kind over the 1146
+        // views of 1200 that are not hidden; 98.7 % and 99.3 % before the off-aim retry and the
+        // cylinder's arc-depth rule, 98.5 % pure with the split's support share at a half).
         let views: Vec<View> = (0..150).filter_map(clutter_view).collect();
         let (pure, kind, errors, wrong) = summarise(&views);
         let median = errors.get(errors.len() / 2).copied().unwrap_or(f32::INFINITY);
