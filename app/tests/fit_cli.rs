@@ -21,15 +21,21 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// Renders a simulated view to the PCD file `out` with `dorsal render` and the scene options
+/// `args`.
+fn render(args: &[&str], out: &str) {
+    let args: Vec<&str> = ["render"].iter().chain(args).chain(&["--out", out]).copied().collect();
+    let out = dorsal(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
 /// The `dorsal fit --json` report of `scene` / `target` rendered from `distance_m` at wrist
 /// angle `wrist_deg`.
 fn fit_view(scene: &str, target: &str, distance_m: &str, wrist_deg: &str) -> Value {
     let pcd = tmp(&format!("{}_{target}_{distance_m}_{wrist_deg}.pcd", scene.replace('/', "_")));
     let pcd = pcd.to_str().expect("utf-8 path");
     let wrist = format!("--wrist-deg={wrist_deg}");
-    let view = ["render", "--scene", scene, "--target", target, "--distance-m", distance_m, &wrist, "--out", pcd];
-    let out = dorsal(&view);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    render(&["--scene", scene, "--target", target, "--distance-m", distance_m, &wrist], pcd);
     let out = dorsal(&["fit", pcd, &wrist, "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).expect("one JSON object")
@@ -84,8 +90,7 @@ fn objects_merged_with_the_table_are_split_off_it() {
 fn can_view(name: &str) -> String {
     let pcd = tmp(name);
     let pcd = pcd.to_str().expect("utf-8 path").to_owned();
-    let out = dorsal(&["render", "--scene", "phase1/03", "--out", &pcd]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    render(&["--scene", "phase1/03"], &pcd);
     pcd
 }
 
@@ -144,8 +149,7 @@ fn an_off_aim_retry_that_finds_nothing_nearer_changes_nothing() {
     // finds the same box on 3 mm cells, and the 4 mm result stays, the same as with the check off.
     let pcd = tmp("off_aim_box.pcd");
     let pcd = pcd.to_str().expect("utf-8 path");
-    let out = dorsal(&["render", "--scene", "phase1/01", "--out", pcd]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    render(&["--scene", "phase1/01"], pcd);
     let off = tmp("off_aim_off.json");
     std::fs::write(&off, r#"{"segmentation": {"fallback": {"off_aim_retry_distance_m": 1e9}}}"#).expect("params");
     let fit = |extra: &[&str]| -> Value {

@@ -20,7 +20,7 @@ use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merge
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, find_support_split};
-use crate::perception::target::{Target, TargetParams, footprint_distance_m, select_target};
+use crate::perception::target::{Target, TargetParams, aim_is_near, select_target};
 use crate::rng::SeededRng;
 use crate::shapes::Primitive;
 use crate::time::Timestamp;
@@ -192,9 +192,7 @@ pub fn perceive<'a>(
             let before = segmentation.timings;
             segmentation = segment(frame, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
             segmentation.refined_vccs_voxel_m = Some(retry_m);
-            segmentation.timings.crop_ms += before.crop_ms;
-            segmentation.timings.voxel_ms += before.voxel_ms;
-            segmentation.timings.segment_ms += before.segment_ms;
+            segmentation.timings += before;
             let t_again = Instant::now();
             target = select_target(&segmentation, &seg_params.crop, &params.target);
             target_ms += ms_since(t_again);
@@ -210,11 +208,7 @@ pub fn perceive<'a>(
         let mut rng = SeededRng::new(params.seed).fork(SUPPORT_SPLIT_STREAM);
         let mut any = false;
         for s in 0..segmentation.segments.len() {
-            let under_aim = || {
-                let indices = &segmentation.segments[s].indices;
-                footprint_distance_m(&segmentation, indices, params.target.aim_m) <= params.target.aim_margin_m
-            };
-            if s != t.segment && !under_aim() {
+            if s != t.segment && !aim_is_near(&segmentation, &segmentation.segments[s].indices, &params.target) {
                 continue;
             }
             let split = find_support_split(
@@ -254,7 +248,7 @@ pub fn perceive<'a>(
             && first
             && t.aim_distance_m > fallback.off_aim_retry_distance_m
             && segmentation.segments.get(t.segment).is_some_and(|s| {
-                footprint_distance_m(&segmentation, &s.indices, params.target.aim_m) <= params.target.aim_margin_m
+                aim_is_near(&segmentation, &s.indices, &params.target)
             })
     });
     if let Some(t) = off_aim {
@@ -262,18 +256,13 @@ pub fn perceive<'a>(
         let t_again = Instant::now();
         let finer_target = select_target(&finer, &seg_params.crop, &params.target);
         target_ms += ms_since(t_again);
-        let before = segmentation.timings;
         if finer_target.is_some_and(|f| f.aim_distance_m + fallback.off_aim_min_gain_m <= t.aim_distance_m) {
             finer.refined_vccs_voxel_m = Some(retry_m);
-            finer.timings.crop_ms += before.crop_ms;
-            finer.timings.voxel_ms += before.voxel_ms;
-            finer.timings.segment_ms += before.segment_ms;
+            finer.timings += segmentation.timings;
             segmentation = finer;
             target = finer_target;
         } else {
-            segmentation.timings.crop_ms += finer.timings.crop_ms;
-            segmentation.timings.voxel_ms += finer.timings.voxel_ms;
-            segmentation.timings.segment_ms += finer.timings.segment_ms;
+            segmentation.timings += finer.timings;
         }
     }
     let segments: Vec<SegmentSummary> = segmentation

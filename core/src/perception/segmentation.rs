@@ -229,6 +229,15 @@ pub struct SegmentationTimings {
     pub segment_ms: f64,
 }
 
+impl std::ops::AddAssign for SegmentationTimings {
+    /// Stage by stage: the time of a segmentation redone on finer cells adds to the first's.
+    fn add_assign(&mut self, other: Self) {
+        self.crop_ms += other.crop_ms;
+        self.voxel_ms += other.voxel_ms;
+        self.segment_ms += other.segment_ms;
+    }
+}
+
 /// One kept LCCP segment.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Segment {

@@ -144,12 +144,18 @@ fn background_plane(
 }
 
 /// Distance on the X'Y' plane from `aim` to the nearest voxel of `indices`, metres.
-pub(crate) fn footprint_distance_m(seg: &Segmentation, indices: &[u32], aim: Vec2) -> f32 {
+fn footprint_distance_m(seg: &Segmentation, indices: &[u32], aim: Vec2) -> f32 {
     indices
         .iter()
         .filter_map(|&v| seg.voxels_m.get(v as usize))
         .map(|p| (Vec2::new(p.x, p.y) - aim).length())
         .fold(f32::INFINITY, f32::min)
+}
+
+/// True when the aim is near the segment of voxels `indices`: the aim point lies within
+/// `aim_margin_m` of its footprint on the X'Y' plane (rule 3 of the module docs).
+pub(crate) fn aim_is_near(seg: &Segmentation, indices: &[u32], params: &TargetParams) -> bool {
+    footprint_distance_m(seg, indices, params.aim_m) <= params.aim_margin_m
 }
 
 /// Selects the aimed segment of `seg` (segmented with the crop box `crop`); `None` when there
@@ -174,7 +180,7 @@ pub fn select_target(seg: &Segmentation, crop: &CropBoxParams, params: &TargetPa
                 let other = &seg.segments[s];
                 s != paper
                     && (other.centroid_m - bg.point_m).dot(bg.normal) >= params.min_clearance_m
-                    && footprint_distance_m(seg, &other.indices, aim) <= params.aim_margin_m
+                    && aim_is_near(seg, &other.indices, params)
             });
             nearest(&mut in_front).unwrap_or(paper)
         }
