@@ -16,7 +16,7 @@ use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face_of_fi
 use crate::perception::crop::FrameInput;
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
-use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, segment};
+use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, resegment, segment};
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, find_support_split};
@@ -190,7 +190,7 @@ pub fn perceive<'a>(
                 break;
             }
             let before = segmentation.timings;
-            segmentation = segment(frame, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
+            segmentation = resegment(&segmentation, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
             segmentation.refined_vccs_voxel_m = Some(retry_m);
             segmentation.timings += before;
             let t_again = Instant::now();
@@ -252,7 +252,7 @@ pub fn perceive<'a>(
             })
     });
     if let Some(t) = off_aim {
-        let mut finer = segment(frame, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
+        let mut finer = resegment(&segmentation, &SegmentationParams { vccs_voxel_m: retry_m, ..*seg_params });
         let t_again = Instant::now();
         let finer_target = select_target(&finer, &seg_params.crop, &params.target);
         target_ms += ms_since(t_again);

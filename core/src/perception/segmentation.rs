@@ -34,7 +34,7 @@ use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
-use super::voxel::{VoxelGrid, VoxelGridParams, coarse_grid, voxel_adjacency, voxel_grid};
+use super::voxel::{VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
 #[cfg(test)]
 use crate::{camera::Intrinsics, point_cloud::PointCloud, rng::SeededRng};
 
@@ -174,7 +174,8 @@ impl Default for FallbackParams {
     /// with its 53 mm can has its target's centroid 34 mm from the aim at the cap, the cap alone
     /// 1-2 mm; every `dorsal eval` target lies within 7 mm of the aim, so the check costs nothing
     /// there. A large object aimed off its centre fires it to no gain: the 3 mm segmentation
-    /// (about 1-2 ms) is spent and dropped.
+    /// (about 1.3 ms on the 2-core machine for box 01; the crop and the 2 mm grid are not redone,
+    /// `resegment`) is spent and dropped.
     fn default() -> Self {
         Self {
             enabled: true,
@@ -270,6 +271,15 @@ pub struct Segmentation {
     pub points_in_crop: usize,
     /// Voxel centroids, metres (camera frame), sorted by voxel key.
     pub voxels_m: Vec<Vec3>,
+    /// The rest of the voxel grid beside `voxels_m`: each voxel's key and point count, kept so
+    /// that [`resegment`] runs VCCS and LCCP again on other cells without cropping and
+    /// voxelising the frame again. Not serialised (a recording carries the centroids only); a
+    /// deserialised segmentation cannot be segmented again.
+    #[serde(skip)]
+    pub(crate) voxel_keys: Vec<VoxelKey>,
+    /// See `voxel_keys`.
+    #[serde(skip)]
+    pub(crate) voxel_point_counts: Vec<u32>,
     /// Voxel normals, unit and facing the camera, or NaN.
     pub normals: Vec<Vec3>,
     /// Segment label of each voxel (`u32::MAX` = in no kept segment).
@@ -340,11 +350,35 @@ pub fn segment<'a>(frame: impl Into<FrameInput<'a>>, params: &SegmentationParams
     let t1 = Instant::now();
     let grid = voxel_grid(&cropped, &params.voxel);
     let voxel_ms = ms_since(t1);
-    let mut out = Segmentation {
-        points_in_crop: cropped.len(),
-        timings: SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 },
-        ..Segmentation::default()
+    segment_grid(grid, cropped.len(), SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 }, params)
+}
+
+/// The segmentation of the voxel grid `seg` was made on, again with `params` (the same crop and
+/// voxel parameters, other VCCS cells): the same result as [`segment`] of the frame with
+/// `params`, without the crop and the voxel grid, whose times are then zero. The fallbacks of
+/// [`super::pipeline::perceive`] redo their segmentations so: the crop and the 2 mm grid took
+/// about 0.5 ms of each. A segmentation without a grid (deserialised, or of too few voxels)
+/// gives an empty one.
+pub(crate) fn resegment(seg: &Segmentation, params: &SegmentationParams) -> Segmentation {
+    let grid = VoxelGrid {
+        leaf_m: params.voxel.leaf_m,
+        keys: seg.voxel_keys.clone(),
+        centroids_m: seg.voxels_m.clone(),
+        point_counts: seg.voxel_point_counts.clone(),
     };
+    let complete = grid.keys.len() == grid.centroids_m.len() && grid.keys.len() == grid.point_counts.len();
+    let grid = if complete { grid } else { VoxelGrid { leaf_m: params.voxel.leaf_m, ..VoxelGrid::default() } };
+    segment_grid(grid, seg.points_in_crop, SegmentationTimings::default(), params)
+}
+
+/// VCCS and LCCP on `grid` (see [`segment`]); `timings` carries the crop and voxel times.
+fn segment_grid(
+    grid: VoxelGrid,
+    points_in_crop: usize,
+    timings: SegmentationTimings,
+    params: &SegmentationParams,
+) -> Segmentation {
+    let mut out = Segmentation { points_in_crop, timings, ..Segmentation::default() };
     let min_voxels = params.lccp.min_segment_voxels;
     if grid.is_empty() || grid.len() < min_voxels.max(1) as usize {
         return out;
@@ -356,6 +390,8 @@ pub fn segment<'a>(frame: impl Into<FrameInput<'a>>, params: &SegmentationParams
     out.segments = labelled.segments;
     out.normals = labelled.normals;
     out.voxels_m = grid.centroids_m;
+    out.voxel_keys = grid.keys;
+    out.voxel_point_counts = grid.point_counts;
     out.timings.segment_ms = ms_since(t2);
     out
 }
@@ -760,6 +796,32 @@ pub(crate) mod tests {
         assert!(a == b, "segmentations differ");
     }
 
+
+    #[test]
+    fn segmenting_the_kept_grid_again_equals_segmenting_the_frame_again() {
+        let (scene, pose) = cap_on_can_scene();
+        let cloud = seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 7);
+        let first = segment(&cloud, &SegmentationParams::default());
+        let bits = |s: &Segmentation| s.normals.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+        // Each rung of the fallbacks (3 mm cells, the 2 mm voxels) and the first cells again.
+        for cells_m in [0.003, 0.002, DEFAULT_VCCS_VOXEL_M] {
+            let params = SegmentationParams { vccs_voxel_m: cells_m, ..SegmentationParams::default() };
+            let mut again = resegment(&first, &params);
+            let mut fresh = segment(&cloud, &params);
+            assert!(!again.segments.is_empty(), "{cells_m} m cells: no segments");
+            assert_eq!((again.timings.crop_ms, again.timings.voxel_ms), (0.0, 0.0), "{cells_m} m cells");
+            assert_eq!(bits(&again), bits(&fresh), "{cells_m} m cells: normals differ");
+            for s in [&mut again, &mut fresh] {
+                s.timings = SegmentationTimings::default();
+                s.normals.clear();
+            }
+            assert!(again == fresh, "{cells_m} m cells: segmentations differ");
+        }
+        // Without the grid (as deserialised): an empty segmentation, not a panic.
+        let bare = Segmentation { voxel_keys: Vec::new(), ..first.clone() };
+        let again = resegment(&bare, &SegmentationParams::default());
+        assert!(again.segments.is_empty() && again.voxels_m.is_empty());
+    }
     #[test]
     fn output_is_consistent() {
         let (scene, pose) = ball_scene();
