@@ -31,7 +31,7 @@ use super::collect_reserved;
 use super::crop::{CropBoxParams, FrameInput};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
-use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels};
+use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels, supervoxels_with_mean_normals};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
 use super::voxel::{VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
@@ -476,13 +476,16 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     let vccs_grid = cells.as_ref().unwrap_or(grid);
     let adjacency = voxel_adjacency(vccs_grid);
     let cell_normals = estimate_normals(vccs_grid, &adjacency, &params.normals);
-    let mut sv = supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
-    if coarse {
+    let sv = if coarse {
         // A supervoxel spans only a few cells, too few for its plane: fit it to its voxels.
+        let mut sv = supervoxels_with_mean_normals(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
         let voxel_sv: Vec<u32> =
             cell_of.iter().map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX)).collect();
         sv.normals = plane_normals_of_points(&sv, &grid.centroids_m, &voxel_sv, grid.leaf_m);
-    }
+        sv
+    } else {
+        supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel)
+    };
     // The minimum size counts voxels of the voxel grid, so it is applied below, after the
     // labels are carried back to them.
     let seg = lccp(&sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });

@@ -182,6 +182,18 @@ pub fn supervoxels(
     normals: &[Vec3],
     params: &SupervoxelParams,
 ) -> Supervoxels {
+    with_member_planes(supervoxels_with_mean_normals(grid, adjacency, normals, params), grid)
+}
+
+/// [`supervoxels`] whose normals are the normalised means of their voxels' normals (NaN when no
+/// voxel has one), not yet their planes: for a caller that fits the planes to finer points
+/// ([`plane_normals_of_points`]), where the planes of the grid's own voxels would be replaced.
+pub fn supervoxels_with_mean_normals(
+    grid: &VoxelGrid,
+    adjacency: &VoxelAdjacency,
+    normals: &[Vec3],
+    params: &SupervoxelParams,
+) -> Supervoxels {
     let n = grid.len();
     let leaf = grid.leaf_m;
     let seed_m = params.seed_resolution_m;
@@ -490,15 +502,20 @@ fn finish(
         out.adjacent.extend_from_slice(new);
         out.adjacent_offsets.push(out.adjacent.len() as u32);
     }
-    // Plane normals from the members (see the module docs).
-    for s in 0..m {
-        if let Some(nrm) = member_plane_normal(grid, csr_row(&out.member_offsets, &out.members, s), out.centroids_m[s]) {
-            let reference = if out.normals[s].is_finite() { out.normals[s] } else { -out.centroids_m[s] };
-            out.normals[s] = if nrm.dot(reference) < 0.0 { -nrm } else { nrm };
-        }
-    }
     debug_assert_eq!(out.voxel_labels.len(), n);
     out
+}
+
+/// `sv` with the plane normals of its members in `grid` (see the module docs), where they make
+/// a plane; the mean normals elsewhere.
+fn with_member_planes(mut sv: Supervoxels, grid: &VoxelGrid) -> Supervoxels {
+    for s in 0..sv.len() {
+        if let Some(nrm) = member_plane_normal(grid, csr_row(&sv.member_offsets, &sv.members, s), sv.centroids_m[s]) {
+            let reference = if sv.normals[s].is_finite() { sv.normals[s] } else { -sv.centroids_m[s] };
+            sv.normals[s] = if nrm.dot(reference) < 0.0 { -nrm } else { nrm };
+        }
+    }
+    sv
 }
 
 /// The smallest principal axis of the member voxels' centroids (see [`plane_normal`]).
