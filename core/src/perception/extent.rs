@@ -72,18 +72,39 @@ pub fn dense_run(values: &[f32], max_gap: f32, min_density_fraction: f32) -> Opt
             best = (start.unwrap_or(b), b);
         }
     }
-    let mut run: Vec<f32> =
-        collect_reserved(values.iter().zip(&value_bins).filter(|&(_, b)| (best.0..=best.1).contains(b)).map(|(&v, _)| v));
     // The ends: the values EDGE_TRIM from each extreme, so that a stray or two in an end bin (up
     // to a bin width past the true end) do not set it. On a surface the end bin holds a whole row
-    // of points, so this costs a fraction of the point spacing.
-    let k = EDGE_TRIM.min(run.len().saturating_sub(1) / 2);
-    let last = run.len().checked_sub(1)?;
-    let (_, lo_v, _) = run.select_nth_unstable_by(k, f32::total_cmp);
-    let run_lo = *lo_v;
-    let (_, hi_v, _) = run.select_nth_unstable_by(last - k, f32::total_cmp);
-    let run_hi = *hi_v;
+    // of points, so this costs a fraction of the point spacing. They are the k-th smallest and
+    // largest of the run's values in `f32::total_cmp` order, kept in one pass as the k + 1
+    // smallest and largest so far (callgrind: a third of the instructions of two selections).
+    let len: usize = counts[best.0..=best.1].iter().sum();
+    let k = EDGE_TRIM.min(len.checked_sub(1)? / 2);
+    let mut smallest = [f32::INFINITY; EDGE_TRIM + 1];
+    let mut largest = [f32::NEG_INFINITY; EDGE_TRIM + 1];
+    for (&v, &b) in values.iter().zip(&value_bins) {
+        if (best.0..=best.1).contains(&b) {
+            keep_extreme(&mut smallest, v, std::cmp::Ordering::Less);
+            keep_extreme(&mut largest, v, std::cmp::Ordering::Greater);
+        }
+    }
+    let (run_lo, run_hi) = (smallest[k], largest[k]);
     (run_lo.is_finite() && run_hi.is_finite()).then_some((run_lo, run_hi))
+}
+
+/// Inserts `v` into `kept`, the values that come first in `f32::total_cmp` order when `first` is
+/// `Less` (the smallest, ascending) or last when `Greater` (the largest, descending), keeping
+/// its length: the last one drops out.
+fn keep_extreme(kept: &mut [f32], v: f32, first: std::cmp::Ordering) {
+    let Some(&last) = kept.last() else { return };
+    if v.total_cmp(&last) != first {
+        return;
+    }
+    let mut i = kept.len() - 1;
+    while i > 0 && v.total_cmp(&kept[i - 1]) == first {
+        kept[i] = kept[i - 1];
+        i -= 1;
+    }
+    kept[i] = v;
 }
 
 /// Lanes of [`finite_range`]'s running minima and maxima.
@@ -167,5 +188,32 @@ mod tests {
         // Without the density test the tail is kept (but for its last two values).
         let (_, hi) = dense_run(&v, 0.008, 0.0).unwrap();
         assert!((hi - 0.067).abs() < 1e-6, "hi {hi}");
+    }
+
+    #[test]
+    fn the_kept_extremes_are_those_of_a_sort() {
+        let mut rng = crate::rng::SeededRng::new(5);
+        for len in 0..12usize {
+            let v: Vec<f32> = (0..len).map(|_| rng.uniform_range(-1.0, 1.0) as f32).collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f32::total_cmp);
+            let mut smallest = [f32::INFINITY; EDGE_TRIM + 1];
+            let mut largest = [f32::NEG_INFINITY; EDGE_TRIM + 1];
+            for &x in &v {
+                keep_extreme(&mut smallest, x, std::cmp::Ordering::Less);
+                keep_extreme(&mut largest, x, std::cmp::Ordering::Greater);
+            }
+            for k in 0..(EDGE_TRIM + 1).min(len) {
+                assert_eq!(smallest[k].to_bits(), sorted[k].to_bits(), "{len} values, {k}-th smallest");
+                assert_eq!(largest[k].to_bits(), sorted[len - 1 - k].to_bits(), "{len} values, {k}-th largest");
+            }
+        }
+        // Runs of one to five values: the ends move in from the extremes as the run grows.
+        // (A gap of 1.5 mm: the 1 mm steps take the histogram path, in one run.)
+        let ends = |n: usize| dense_run(&(0..n).map(|i| i as f32 * 0.001).collect::<Vec<_>>(), 0.0015, 0.0);
+        assert_eq!(ends(1), Some((0.0, 0.0)));
+        assert_eq!(ends(2), Some((0.0, 0.001)));
+        assert_eq!(ends(3), Some((0.001, 0.001)));
+        assert_eq!(ends(5), Some((0.002, 0.002)));
     }
 }
