@@ -18,7 +18,13 @@
 //! 2. The number of iterations adapts to the best preview inlier ratio `w`:
 //!    `N = log(1 - p) / log(1 - w^s)` (Hartley & Zisserman 2004, eq. 4.18), `p` =
 //!    [`RansacParams::confidence`], `s` = sample size, clamped to
-//!    `[min_iterations, max_iterations]`.
+//!    `[min_iterations, max_iterations]`. The count is of the draws that gave a model: a sample
+//!    the estimator rejects as degenerate (its pre-tests: parallel normals, a radius out of range)
+//!    is drawn again, as in OpenCV's RANSAC, and only the cap `max_iterations` counts every draw.
+//!    A rejected sample is not an all-inlier sample the formula could count on: where most draws
+//!    are rejected (a small cap seen from 0.16 m, whose top disc's normals lie along the axis),
+//!    counting them stopped the cylinder search after 15 draws with a model of 52 % inliers; the
+//!    right one explains 99 %.
 //!    A hypothesis is also dropped from the preview once its inlier count falls more than three
 //!    standard deviations (binomial) below the best inlier rate so far, checked every 16 points
 //!    (the statistical bail-out of Capel 2005).
@@ -505,10 +511,17 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
     let max_iterations = params.max_iterations.max(1);
     let mut needed = max_iterations;
     let mut iterations = 0usize;
-    while iterations < needed.min(max_iterations) {
+    // Draws that gave a model: the adaptive count is of these (a degenerate sample is drawn again,
+    // as in OpenCV's RANSAC), the cap of all draws.
+    let mut hypotheses = 0usize;
+    while iterations < max_iterations && hypotheses < needed {
         iterations += 1;
         let Some(drawn) = sampler.draw_n(rng, sample_size) else { continue };
         let candidates = estimator.estimate(data, &drawn[..sample_size]);
+        if candidates.iter().next().is_none() {
+            continue;
+        }
+        hypotheses += 1;
         let best_rate = finalists.best_inliers() as f64 / preview_len as f64;
         for model in candidates.iter() {
             let bar = finalists.bar() * preview_len as f32;
@@ -731,6 +744,53 @@ mod tests {
         assert_eq!(out, again);
         assert_eq!(out.inlier_indices.len(), out.inliers);
         assert!(out.inlier_indices.iter().all(|&i| (pts[i].x - out.model).abs() < params.distance_threshold_m));
+    }
+
+    /// [`XLine`] whose samples are degenerate unless the point's y is 0: a stand-in for the
+    /// pre-tests of the primitive estimators (parallel normals, a radius out of range).
+    struct PickyXLine;
+
+    impl Estimator for PickyXLine {
+        type Model = f32;
+        fn sample_size(&self) -> usize {
+            1
+        }
+        fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<f32> {
+            let p = data.point(sample[0]);
+            if p.y == 0.0 { Candidates::one(p.x) } else { Candidates::none() }
+        }
+        fn residual_m(&self, model: &f32, p: Vec3) -> f32 {
+            XLine.residual_m(model, p)
+        }
+        fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &f32) -> Option<f32> {
+            XLine.refine(data, inliers, model)
+        }
+    }
+
+    #[test]
+    fn degenerate_samples_are_drawn_again_and_do_not_count_towards_the_adaptive_count() {
+        // 60 points on x = 1 and 40 on x = 2, all inliers of their line; only 3 points of the
+        // x = 1 line and 10 of the x = 2 line give a model. Counting every draw, the first model
+        // (from x = 2, most likely) would stop the search after `min_iterations` draws, before a
+        // sample of x = 1 (3 % of the draws) came up; counting models, the search goes on until
+        // `min_iterations` models have been scored and finds the larger line.
+        let mut pts = Vec::new();
+        for k in 0..60 {
+            pts.push(Vec3::new(1.0, if k < 3 { 0.0 } else { 1.0 }, 0.0));
+        }
+        for k in 0..40 {
+            pts.push(Vec3::new(2.0, if k < 10 { 0.0 } else { 1.0 }, 0.0));
+        }
+        let normals = vec![Vec3::NAN; pts.len()];
+        let data = PointSet::new(&pts, &normals).unwrap();
+        let all: Vec<usize> = (0..pts.len()).collect();
+        let params = RansacParams::default();
+        for seed in 0..20 {
+            let out = run_with_params(&PickyXLine, &data, &all, &all, &params, &mut SeededRng::new(seed)).unwrap();
+            assert!((out.model - 1.0).abs() < 1e-6, "seed {seed}: {out:?}");
+            // Draws count the degenerate ones too: far more than the models scored.
+            assert!(out.iterations > 3 * params.min_iterations, "seed {seed}: {} draws", out.iterations);
+        }
     }
 
     #[test]
