@@ -153,7 +153,7 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
 fn may_be_support(seg: &Segmentation, t: &Target, params: &SegmentationParams) -> bool {
     let voxels = seg.segments.get(t.segment).into_iter().flat_map(|s| s.indices.iter());
     let points = voxels.filter_map(|&v| seg.voxels_m.get(v as usize).copied());
-    params.crop.faces_reached(points, params.fallback.crop_face_tolerance_m) >= params.fallback.min_crop_faces
+    params.fallback.spans_crop(&params.crop, points)
 }
 
 /// Runs the pipeline on one frame: a cloud (camera frame, metres) or a depth image, which gives

@@ -196,6 +196,14 @@ impl Default for FallbackParams {
     }
 }
 
+impl FallbackParams {
+    /// True when `points_m` reach at least `min_crop_faces` faces of `crop` (within
+    /// `crop_face_tolerance_m`): they extend across the scene, as a support does.
+    pub fn spans_crop(&self, crop: &CropBoxParams, points_m: impl IntoIterator<Item = Vec3>) -> bool {
+        crop.faces_reached(points_m, self.crop_face_tolerance_m) >= self.min_crop_faces
+    }
+}
+
 impl SegmentationParams {
     /// True when adjacency, normals, supervoxels and LCCP run on cells coarser than the voxel
     /// grid (`vccs_voxel_m` finite and above `voxel.leaf_m`), false when on the voxels themselves.
@@ -416,7 +424,7 @@ struct Labelled {
 pub fn is_merged_support(points_m: &[Vec3], indices: &[u32], crop: &CropBoxParams, params: &FallbackParams) -> bool {
     let points = || indices.iter().filter_map(|&v| points_m.get(v as usize).copied());
     let n = points().count();
-    if n < 3 || crop.faces_reached(points(), params.crop_face_tolerance_m) < params.min_crop_faces {
+    if n < 3 || !params.spans_crop(crop, points()) {
         return false;
     }
     let pts: Vec<glam::DVec3> = collect_reserved(points().map(|p| p.as_dvec3()));

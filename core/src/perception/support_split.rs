@@ -83,9 +83,7 @@ pub fn find_support_split(
 ) -> Option<SupportSplit> {
     let target = seg.segments.get(segment)?;
     let voxel = |i: u32| seg.voxels_m.get(i as usize).copied();
-    if crop.faces_reached(target.indices.iter().filter_map(|&i| voxel(i)), params.crop_face_tolerance_m)
-        < params.min_crop_faces
-    {
+    if !params.spans_crop(crop, target.indices.iter().filter_map(|&i| voxel(i))) {
         return None;
     }
     let indices: Vec<u32> =
@@ -114,10 +112,7 @@ pub fn find_support_split(
     let on_plane = |h: f32| h.abs() <= params.max_planar_thickness_m;
     let on = height_m.iter().filter(|&&h| on_plane(h)).count();
     if (on as f32) < params.split_min_support_fraction * points.len() as f32
-        || crop.faces_reached(
-            points.iter().zip(&height_m).filter(|(_, h)| on_plane(**h)).map(|(p, _)| *p),
-            params.crop_face_tolerance_m,
-        ) < params.min_crop_faces
+        || !params.spans_crop(crop, points.iter().zip(&height_m).filter(|(_, h)| on_plane(**h)).map(|(p, _)| *p))
     {
         return None;
     }
