@@ -168,3 +168,30 @@ fn an_off_aim_retry_that_finds_nothing_nearer_changes_nothing() {
         assert_eq!(with_check[key], without[key], "{key}");
     }
 }
+
+/// `dorsal fit --json` of the real capture `data/pcl/<file>` with the crop box and aim point.
+fn fit_capture(file: &str, crop: &str, aim: &str) -> Value {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pcl/").to_owned() + file;
+    let out = dorsal(&["fit", &path, &format!("--crop={crop}"), &format!("--aim={aim}"), "--json"]);
+    assert!(out.status.success(), "{file}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+#[test]
+fn the_real_captures_give_a_cuboid_carton_and_a_cylinder_mug_through_the_whole_pipeline() {
+    // The crop boxes and aim points of data/pcl/README.md (issue 3's acceptance), and the mug
+    // aimed 14 mm beside the README's point, still over the mug: there a 124-voxel segment at
+    // the mug's right edge (by its handle) has its centroid nearer the aim than the mug's (18
+    // against 41 mm), and before rule 5 of target selection it became the target, a
+    // 17.9 x 15.8 mm "cuboid".
+    let carton = fit_capture("milk_cartoon_all_small_clorox.pcd", "-0.14,-0.26,0.68,0.02,-0.01,0.93", "-0.06,-0.135");
+    assert_eq!(carton["model"]["kind"], "cuboid", "{}", carton["model"]);
+    let dims: Vec<f64> = carton["model"]["dims_m"].as_array().expect("dims").iter().filter_map(Value::as_f64).collect();
+    assert!(dims.iter().any(|d| (d - 0.2).abs() < 0.01), "the carton is about 200 mm tall: {dims:?}");
+    for aim in ["0.07,0.07", "0.08,0.06"] {
+        let mug = fit_capture("table_scene_mug_stereo_textured.pcd", "-0.01,-0.01,0.69,0.17,0.15,0.94", aim);
+        assert_eq!(mug["model"]["kind"], "cylinder", "aim {aim}: {}", mug["model"]);
+        let d_mm = mug["model"]["diameter_m"].as_f64().expect("a diameter") * 1e3;
+        assert!((70.0..=90.0).contains(&d_mm), "aim {aim}: mug diameter {d_mm} mm");
+    }
+}

@@ -389,17 +389,66 @@ mod tests {
     }
 
     fn random_view(i: u64) -> View {
+        random_view_in(i, &SweepSetup::default())
+    }
+
+    /// How the sweeps render and perceive their views: the tests use [`Default`]; the ignored
+    /// sweeps read [`SweepSetup::from_env`].
+    struct SweepSetup {
+        /// Depth noise, metres (the D435's RMS at 0.25-0.30 m, facts.md).
+        sigma_m: f64,
+        /// Camera distances to the aim point, metres.
+        distance_m: (f64, f64),
+        params: PipelineParams,
+    }
+
+    impl Default for SweepSetup {
+        fn default() -> Self {
+            Self { sigma_m: 0.0005, distance_m: (0.2, 0.3), params: PipelineParams::default() }
+        }
+    }
+
+    impl SweepSetup {
+        /// The defaults, changed by `SWEEP_SIGMA_M` (noise, metres), `SWEEP_DISTANCE_M=lo,hi`
+        /// (metres) and `SWEEP_PARAMS` (a `PipelineParams` JSON file, as `dorsal fit --params`);
+        /// a value that does not parse stops the sweep with its name.
+        fn from_env() -> Self {
+            let mut setup = Self::default();
+            let var = |name: &str| std::env::var(name).ok();
+            if let Some(v) = var("SWEEP_SIGMA_M") {
+                setup.sigma_m = v.parse().unwrap_or_else(|e| panic!("SWEEP_SIGMA_M={v}: {e}"));
+            }
+            if let Some(v) = var("SWEEP_DISTANCE_M") {
+                let ends: Vec<f64> = v.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+                match ends[..] {
+                    [lo, hi] if lo > 0.0 && lo <= hi => setup.distance_m = (lo, hi),
+                    _ => panic!("SWEEP_DISTANCE_M={v}: want lo,hi in metres, 0 < lo <= hi"),
+                }
+            }
+            if let Some(path) = var("SWEEP_PARAMS") {
+                let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("SWEEP_PARAMS={path}: {e}"));
+                setup.params = serde_json::from_str(&text).unwrap_or_else(|e| panic!("SWEEP_PARAMS={path}: {e}"));
+            }
+            setup
+        }
+
+        fn noise(&self) -> Noise {
+            Noise { sigma_m: self.sigma_m, quantum_m: Some(0.001) }
+        }
+    }
+
+    /// View `i` of [`random_object`] alone on a table, rendered and perceived as `setup` says.
+    fn random_view_in(i: u64, setup: &SweepSetup) -> View {
         let mut rng = SeededRng::new(5000 + i);
         let (solid, kind, dims_m) = random_object(i, &mut rng);
         let centre = aim_point(&solid);
         let elevation = rng.uniform_range(20.0, 70.0).to_radians() as f32;
         let azimuth = rng.uniform_range(-3.0, 3.0) as f32;
-        let distance = rng.uniform_range(0.2, 0.3) as f32;
+        let distance = rng.uniform_range(setup.distance_m.0, setup.distance_m.1) as f32;
         let scene = Scene { table_z_m: Some(0.0), solids: vec![solid] };
         let pose = orbit(centre, distance, elevation, azimuth);
-        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
-        let (cloud, _) = render(&scene, &pose, &Intrinsics::D435_424X240, noise, &mut rng);
-        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams::default());
+        let (cloud, _) = render(&scene, &pose, &Intrinsics::D435_424X240, setup.noise(), &mut rng);
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &setup.params);
         let points = result.target_points_m();
         let on_object = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == 1).count();
         let pure_target = !points.is_empty() && on_object as f32 >= 0.9 * points.len() as f32;
@@ -506,6 +555,11 @@ mod tests {
     /// where the others hide more than 40 % of its pixels is skipped (`None`: the user would aim
     /// elsewhere). Judged as [`random_view`].
     fn clutter_view(i: u64) -> Option<View> {
+        clutter_view_in(i, &SweepSetup::default())
+    }
+
+    /// [`clutter_view`] rendered and perceived as `setup` says.
+    fn clutter_view_in(i: u64, setup: &SweepSetup) -> Option<View> {
         let mut rng = SeededRng::new(90_000 + i);
         let (target, kind, dims_m) = random_object(i, &mut rng);
         let target_r = footprint_radius_m(&target);
@@ -532,10 +586,10 @@ mod tests {
         let target_id = solids.len() as i32;
         let elevation = rng.uniform_range(20.0, 70.0).to_radians() as f32;
         let azimuth = rng.uniform_range(-3.0, 3.0) as f32;
-        let distance = rng.uniform_range(0.2, 0.3) as f32;
+        let distance = rng.uniform_range(setup.distance_m.0, setup.distance_m.1) as f32;
         let scene = Scene { table_z_m: Some(0.0), solids };
         let pose = orbit(aim_point(&target), distance, elevation, azimuth);
-        let noise = Noise { sigma_m: 0.0005, quantum_m: Some(0.001) };
+        let noise = setup.noise();
         let alone = Scene { table_z_m: Some(0.0), solids: vec![target] };
         let (_, alone_hits) = render(&alone, &pose, &Intrinsics::D435_424X240, noise, &mut SeededRng::new(1));
         let unhidden = alone_hits.iter().filter(|&&h| h == 1).count();
@@ -544,7 +598,7 @@ mod tests {
         if (seen as f32) < 0.6 * unhidden as f32 {
             return None;
         }
-        let result = perceive(&cloud, &Isometry3::IDENTITY, &PipelineParams::default());
+        let result = perceive(&cloud, &Isometry3::IDENTITY, &setup.params);
         let points = result.target_points_m();
         let on_object = points.iter().filter(|&&p| nearest_surface(&scene, &pose, p) == target_id).count();
         let pure_target = !points.is_empty() && on_object as f32 >= 0.9 * points.len() as f32;
@@ -600,22 +654,26 @@ mod tests {
     }
 
     /// `cargo test --release -p dorsal-core clutter_sweep -- --ignored --nocapture`, with
-    /// `SWEEP_N` views tried (default 400; the heavily occluded ones are skipped).
+    /// `SWEEP_N` views tried (default 400; the heavily occluded ones are skipped), and the
+    /// noise, distances and parameters of [`SweepSetup::from_env`].
     #[test]
     #[ignore]
     fn clutter_sweep() {
         let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
-        let views: Vec<View> = (0..n).filter_map(clutter_view).collect();
+        let setup = SweepSetup::from_env();
+        let views: Vec<View> = (0..n).filter_map(|i| clutter_view_in(i, &setup)).collect();
         report_sweep(&views);
     }
 
     /// `cargo test --release -p dorsal-core random_object_sweep -- --ignored --nocapture`, with
-    /// `SWEEP_N` views (default 400): the figures the README quotes.
+    /// `SWEEP_N` views (default 400): the figures the README quotes; the noise, distances and
+    /// parameters of [`SweepSetup::from_env`].
     #[test]
     #[ignore]
     fn random_object_sweep() {
         let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
-        report_sweep(&(0..n).map(random_view).collect::<Vec<_>>());
+        let setup = SweepSetup::from_env();
+        report_sweep(&(0..n).map(|i| random_view_in(i, &setup)).collect::<Vec<_>>());
     }
 
     /// Prints the views that went wrong and [`summarise`]'s figures.

@@ -28,6 +28,12 @@
 //! 4. If `P` is a background surface and some segments stand in front of it with the aim near
 //!    them, the target is the one among those whose centroid is nearest the aim (the paper's
 //!    metric); otherwise it is `P`.
+//! 5. If the aim point lies off the footprint of the segment so chosen (farther than
+//!    `on_aim_tolerance_m` from its voxels) but on the footprints of other segments that are not
+//!    background surfaces, the target is the one among those whose centroid is nearest the aim.
+//!    The aim ray then meets those segments and passes beside the chosen one: a small piece of
+//!    the table seen above a mug's rim, whose centroid lies nearer the aim than the mug's, is not
+//!    what the user points at.
 //!
 //! So aiming at a small object on a table selects the object even when the table's centroid is
 //! nearer the axis; aiming at empty table selects the table (the paper's choice, as the table's
@@ -63,6 +69,9 @@ pub struct TargetParams {
     pub min_clearance_m: f32,
     /// The aim is near a segment when it is within this distance of its footprint, metres.
     pub aim_margin_m: f32,
+    /// The aim is on a segment's footprint when it is within this distance of its voxels on the
+    /// X'Y' plane, metres (rule 5).
+    pub on_aim_tolerance_m: f32,
 }
 
 impl Default for TargetParams {
@@ -80,6 +89,8 @@ impl Default for TargetParams {
     ///   matches box, 15) is 8 mm above the table; surface noise stays within about 1 mm.
     /// - `aim_margin_m = 30 mm`: robin opens the hand 30 mm wider than the object (facts.md
     ///   "Decision"), so an aim off by up to that still brings the object into the grasp.
+    /// - `on_aim_tolerance_m = 4 mm`: two 2 mm voxels; the voxel centroids of a surface the aim
+    ///   ray meets lie within one voxel diagonal of it, and more where depth is missing.
     fn default() -> Self {
         Self {
             aim_m: Vec2::ZERO,
@@ -88,6 +99,7 @@ impl Default for TargetParams {
             crop_face_tolerance_m: 0.004,
             min_clearance_m: 0.005,
             aim_margin_m: 0.03,
+            on_aim_tolerance_m: 0.004,
         }
     }
 }
@@ -185,6 +197,16 @@ pub fn select_target(seg: &Segmentation, crop: &CropBoxParams, params: &TargetPa
             nearest(&mut in_front).unwrap_or(paper)
         }
     };
+    let on_aim = |s: usize| footprint_distance_m(seg, &seg.segments[s].indices, aim) <= params.on_aim_tolerance_m;
+    let chosen = if on_aim(chosen) {
+        chosen
+    } else {
+        let mut under_aim = (0..seg.segments.len()).filter(|&s| {
+            let other = &seg.segments[s];
+            s != chosen && on_aim(s) && background_plane(seg, &other.indices, other.centroid_m, crop, params).is_none()
+        });
+        nearest(&mut under_aim).unwrap_or(chosen)
+    };
     Some(Target { segment: chosen, label: seg.segments[chosen].label, aim_distance_m: projected(chosen) })
 }
 
@@ -193,7 +215,7 @@ mod tests {
     use super::*;
     use crate::perception::segmentation::synthetic_scene::{CameraPose, GAUSSIAN_HALF_MM, Scene, Solid, orbit};
     use crate::perception::segmentation::tests::{matches, seeded_render};
-    use crate::perception::segmentation::{SegmentationParams, segment};
+    use crate::perception::segmentation::{Segment, SegmentationParams, segment};
 
     /// A ball of 33 mm (object 04) on a table, seen from above; the camera is moved so that the
     /// ball sits `offset_m` to the side of the optical axis (in the world x direction).
@@ -299,6 +321,69 @@ mod tests {
             let c = seg.segments[m[id].segment.expect("object")].centroid_m;
             assert!((c - table.point_m).dot(table.normal) > params.min_clearance_m);
         }
+    }
+
+    /// Voxel centroids on a 2 mm grid filling the square of side `side_m` centred on `centre_m`
+    /// (in x and y, at its depth z).
+    fn square_patch(centre_m: Vec3, side_m: f32) -> Vec<Vec3> {
+        let n = (side_m / 0.002).round() as i32;
+        let start = centre_m - Vec3::new(side_m / 2.0, side_m / 2.0, 0.0);
+        (0..n)
+            .flat_map(|i| (0..n).map(move |j| start + Vec3::new(i as f32 * 0.002 + 0.001, j as f32 * 0.002 + 0.001, 0.0)))
+            .collect()
+    }
+
+    #[test]
+    fn a_segment_beside_the_aim_loses_to_the_one_under_it_though_its_centroid_is_nearer() {
+        // The mug of the stereo capture: the aim passes over a 60 mm object whose centroid lies
+        // 27 mm from it, and beside a 10 mm piece of the table behind, whose centroid lies 23 mm
+        // from it (the paper's choice).
+        let object = square_patch(Vec3::new(0.0, 0.027, 0.25), 0.06);
+        let piece = square_patch(Vec3::new(0.02, -0.012, 0.30), 0.01);
+        let voxels_m: Vec<Vec3> = object.iter().chain(&piece).copied().collect();
+        let n_object = object.len() as u32;
+        let segments = vec![
+            Segment::new(0, (n_object..voxels_m.len() as u32).collect(), &voxels_m),
+            Segment::new(1, (0..n_object).collect(), &voxels_m),
+        ];
+        let seg = Segmentation { voxels_m, segments, ..Segmentation::default() };
+        let params = TargetParams::default();
+        let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
+        assert!(d(0) < d(1), "the paper's rule picks the piece: {} vs {} m", d(0), d(1));
+        assert!(footprint_distance_m(&seg, &seg.segments[0].indices, params.aim_m) > params.on_aim_tolerance_m);
+        let t = select_target(&seg, &CropBoxParams::default(), &params).expect("segments");
+        assert_eq!(t.segment, 1, "{t:?}");
+        assert!((t.aim_distance_m - d(1)).abs() < 1e-6);
+        // Aimed at the piece itself, the piece.
+        let c = seg.segments[0].centroid_m;
+        let at_piece = TargetParams { aim_m: Vec2::new(c.x, c.y), ..params };
+        assert_eq!(select_target(&seg, &CropBoxParams::default(), &at_piece).expect("segments").segment, 0);
+        // Aimed where neither lies (off both footprints), the paper's choice again.
+        let beside = TargetParams { aim_m: Vec2::new(0.04, -0.012), ..params };
+        let paper = if Vec2::new(seg.segments[0].centroid_m.x, seg.segments[0].centroid_m.y).distance(beside.aim_m)
+            < Vec2::new(seg.segments[1].centroid_m.x, seg.segments[1].centroid_m.y).distance(beside.aim_m)
+        {
+            0
+        } else {
+            1
+        };
+        assert_eq!(select_target(&seg, &CropBoxParams::default(), &beside).expect("segments").segment, paper);
+    }
+
+    #[test]
+    fn a_background_surface_under_the_aim_does_not_take_the_target_from_an_object_beside_it() {
+        // Aiming 10 mm beside the ball, onto the table: the ball, as before rule 5 (the table is a
+        // background surface, and the aim is near the ball).
+        let (scene, pose) = ball_scene(0.0);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 52), &SegmentationParams::default());
+        let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
+        let ball_c = seg.segments[ball].centroid_m;
+        let radius_m = 0.0165;
+        let aim = Vec2::new(ball_c.x, ball_c.y) + Vec2::new(radius_m + 0.01, 0.0);
+        let params = TargetParams { aim_m: aim, ..TargetParams::default() };
+        assert!(footprint_distance_m(&seg, &seg.segments[table].indices, aim) <= params.on_aim_tolerance_m);
+        assert!(footprint_distance_m(&seg, &seg.segments[ball].indices, aim) > params.on_aim_tolerance_m);
+        assert_eq!(select_target(&seg, &CropBoxParams::default(), &params).expect("segments").segment, ball);
     }
 
     #[test]
