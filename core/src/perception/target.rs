@@ -31,9 +31,12 @@
 //! 5. If the aim point lies off the footprint of the segment so chosen (farther than
 //!    `on_aim_tolerance_m` from its voxels) but on the footprints of other segments that are not
 //!    background surfaces, the target is the one among those whose centroid is nearest the aim.
-//!    The aim ray then meets those segments and passes beside the chosen one: a small piece of
-//!    the table seen above a mug's rim, whose centroid lies nearer the aim than the mug's, is not
-//!    what the user points at.
+//!    The aim ray then meets those segments and passes beside the chosen one, which the user
+//!    does not point at: the 7 mm strip of a box's top face seen at a grazing angle beside the
+//!    end face under the aim, or a small segment by a mug's handle (the PCL mug aimed at
+//!    `(0.08, 0.06)` m), whose centroids lie nearer the aim than those of the face or the mug.
+//!    Measured on the pose sweeps (3 pill-box views mended of 4290, none worse) and the clutter
+//!    sweep (1 of 1146, none worse); `dorsal eval` and the random objects are unchanged.
 //!
 //! So aiming at a small object on a table selects the object even when the table's centroid is
 //! nearer the axis; aiming at empty table selects the table (the paper's choice, as the table's
