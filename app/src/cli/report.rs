@@ -60,6 +60,8 @@ pub fn result_json(file: &str, result: &PerceptionResult, timings: &StageTimings
             .collect::<Vec<_>>(),
         "model": model_json(result),
         "refined_vccs_voxel_m": result.segmentation.refined_vccs_voxel_m,
+        "plane_residual_m": result.segmentation.plane_residual_m,
+        "noisy_seed_resolution_m": result.segmentation.noisy_seed_resolution_m,
         "support_split": result.segmentation.support_split,
         "timings_ms": timings_json(timings),
     })
@@ -73,6 +75,13 @@ pub fn result_text(file: &str, result: &PerceptionResult, timings: &StageTimings
         result.segmentation.voxels_m.len(),
         result.segments.len()
     );
+    if let Some(seed_m) = result.segmentation.noisy_seed_resolution_m {
+        s += &format!(
+            "noisy depth (median supervoxel plane residual {:.2} mm): segmented with {:.0} mm supervoxel seeds\n",
+            result.segmentation.plane_residual_m.unwrap_or(f32::NAN) * 1e3,
+            seed_m * 1e3
+        );
+    }
     if let Some(cells_m) = result.segmentation.refined_vccs_voxel_m {
         s += &format!(
             "segmented again on {:.1} mm cells: the first target looked like parts merged (a support and \

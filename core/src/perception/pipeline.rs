@@ -17,6 +17,7 @@ use crate::perception::crop::FrameInput;
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
 use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, resegment, segment};
+use crate::perception::supervoxel::SupervoxelParams;
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, find_support_split};
@@ -150,6 +151,21 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
 
 /// True when the target reaches at least `min_crop_faces` faces of the crop box: it may be a
 /// support (a table) with objects on it ([`super::support_split`]).
+/// The segmentation parameters with `noisy_seed_resolution_m` seeds when the first segmentation
+/// `seg` (made with `params`) looks noisy: its plane residual exceeds
+/// `noisy_plane_residual_m`, the fallbacks are on and the noisy seeds are larger than the
+/// configured ones. `None` otherwise.
+fn noisy_params(seg: &Segmentation, params: &SegmentationParams) -> Option<SegmentationParams> {
+    let f = &params.fallback;
+    let noisy = f.enabled
+        && f.noisy_seed_resolution_m > params.supervoxel.seed_resolution_m
+        && seg.plane_residual_m.is_some_and(|r| r > f.noisy_plane_residual_m);
+    noisy.then_some(SegmentationParams {
+        supervoxel: SupervoxelParams { seed_resolution_m: f.noisy_seed_resolution_m, ..params.supervoxel },
+        ..*params
+    })
+}
+
 fn may_be_support(seg: &Segmentation, t: &Target, params: &SegmentationParams) -> bool {
     let voxels = seg.segments.get(t.segment).into_iter().flat_map(|s| s.indices.iter());
     let points = voxels.filter_map(|&v| seg.voxels_m.get(v as usize).copied());
@@ -169,12 +185,21 @@ pub fn perceive<'a>(
     let start = Instant::now();
     let frame = frame.into();
     let mut segmentation = segment(frame, &params.segmentation);
+    // Depth noisier than the D435's: the segmentation again with larger seeds, and everything
+    // after it with them (see `FallbackParams::noisy_plane_residual_m`).
+    let first_residual_m = segmentation.plane_residual_m;
+    let noisy = noisy_params(&segmentation, &params.segmentation);
+    if let Some(noisy) = &noisy {
+        let before = segmentation.timings;
+        segmentation = resegment(&segmentation, noisy);
+        segmentation.timings += before;
+    }
+    let seg_params = noisy.as_ref().unwrap_or(&params.segmentation);
     let t_target = Instant::now();
-    let mut target = select_target(&segmentation, &params.segmentation.crop, &params.target);
+    let mut target = select_target(&segmentation, &seg_params.crop, &params.target);
     let mut target_ms = ms_since(t_target);
     // A coarse VCCS grid whose target looks like a support merged with an object: redo the
     // segmentation on finer cells, then on the voxel grid, and choose again (see `FallbackParams`).
-    let seg_params = &params.segmentation;
     if seg_params.fallback.enabled {
         let mut cells_m = seg_params.vccs_voxel_m;
         for retry_m in [seg_params.fallback.retry_vccs_voxel_m, seg_params.voxel.leaf_m] {
@@ -265,6 +290,9 @@ pub fn perceive<'a>(
             segmentation.timings += finer.timings;
         }
     }
+    // The retries above replaced the segmentation; what the first one measured stays on record.
+    segmentation.plane_residual_m = first_residual_m;
+    segmentation.noisy_seed_resolution_m = noisy.map(|n| n.supervoxel.seed_resolution_m);
     let segments: Vec<SegmentSummary> = segmentation
         .segments
         .iter()
@@ -386,6 +414,8 @@ mod tests {
         pure_target: bool,
         right_kind: bool,
         size_error_mm: Option<f32>,
+        /// The segmentation was redone with the seeds for noisy depth.
+        noisy_seeds: bool,
     }
 
     fn random_view(i: u64) -> View {
@@ -463,7 +493,8 @@ mod tests {
             points.len(),
             result.primitive().map(|p| p.kind())
         );
-        View { what, pure_target, right_kind, size_error_mm }
+        let noisy_seeds = result.segmentation.noisy_seed_resolution_m.is_some();
+        View { what, pure_target, right_kind, size_error_mm, noisy_seeds }
     }
 
     /// Shares of views with a pure target and the right kind, the sorted size errors, and the
@@ -496,6 +527,27 @@ mod tests {
         assert!(pure >= 0.98, "pure targets in {pure} of the views: {wrong:#?}");
         assert!(kind >= 0.98, "right kind in {kind} of the views: {wrong:#?}");
         assert!(median <= 1.0 && p90 <= 2.0, "size error median {median} mm, p90 {p90} mm");
+    }
+
+    #[test]
+    fn noisy_depth_is_segmented_with_larger_seeds_and_clean_depth_is_not() {
+        // Two views of the random-object sweep with 2 mm of depth noise, twice the D435's worst in
+        // the crop box: with robin's 8 mm seeds the target of a 36 mm ball holds as much table as
+        // ball (431 of 789 voxels on it), and that of a 58 mm can is a 186-voxel fragment, fitted
+        // as a cuboid.
+        let noisy = SweepSetup { sigma_m: 0.002, ..SweepSetup::default() };
+        let mut off = SweepSetup { sigma_m: 0.002, ..SweepSetup::default() };
+        off.params.segmentation.fallback.noisy_plane_residual_m = 1e9;
+        for i in [32, 34] {
+            let v = random_view_in(i, &noisy);
+            assert!(v.noisy_seeds && v.pure_target && v.right_kind, "{}", v.what);
+            assert!(v.size_error_mm.is_some_and(|e| e <= 5.0), "{}", v.what);
+            let without = random_view_in(i, &off);
+            let right = without.pure_target && without.right_kind;
+            assert!(!without.noisy_seeds && !right, "without the check: {}", without.what);
+            // The D435's noise: the configured seeds.
+            assert!(!random_view(i).noisy_seeds, "{}", random_view(i).what);
+        }
     }
 
     #[test]
@@ -614,7 +666,8 @@ mod tests {
             points.len(),
             result.primitive().map(|p| p.kind())
         );
-        Some(View { what, pure_target, right_kind, size_error_mm })
+        let noisy_seeds = result.segmentation.noisy_seed_resolution_m.is_some();
+        Some(View { what, pure_target, right_kind, size_error_mm, noisy_seeds })
     }
 
     #[test]

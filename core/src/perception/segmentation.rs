@@ -31,7 +31,7 @@ use super::collect_reserved;
 use super::crop::{CropBoxParams, FrameInput};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
-use super::supervoxel::{SupervoxelParams, plane_normals_of_points, supervoxels, supervoxels_with_mean_normals};
+use super::supervoxel::{SupervoxelParams, plane_normals_and_residual_of_points, supervoxels, supervoxels_with_mean_normals};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
 use super::voxel::{VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
@@ -151,6 +151,13 @@ pub struct FallbackParams {
     /// The finer segmentation of an off-aim target is kept only when its target lies at least
     /// this much nearer the aim point, metres (a part was split off); else the coarse one stays.
     pub off_aim_min_gain_m: f32,
+    /// A first segmentation whose [`Segmentation::plane_residual_m`] exceeds this, metres, is
+    /// redone with supervoxel seeds of `noisy_seed_resolution_m` before anything else (the depth
+    /// is noisier than the D435's, and the configured seeds break objects into fragments). A very
+    /// large value (`1e9`) turns it off.
+    pub noisy_plane_residual_m: f32,
+    /// The seed resolution for noisy depth, metres (used only when above the configured one).
+    pub noisy_seed_resolution_m: f32,
 }
 
 impl Default for FallbackParams {
@@ -176,6 +183,14 @@ impl Default for FallbackParams {
     /// there. A large object aimed off its centre fires it to no gain: the 3 mm segmentation
     /// (about 1.3 ms on the 2-core machine for box 01; the crop and the 2 mm grid are not redone,
     /// `resegment`) is spent and dropped.
+    /// `noisy_plane_residual_m = 0.8 mm`, `noisy_seed_resolution_m = 12 mm`, measured in session 13
+    /// (the sweeps of `pipeline.rs` with `SWEEP_SIGMA_M`): the median plane residual of a frame is
+    /// at most 0.52 mm on the 520 `dorsal eval` frames, 0.16-0.72 mm on Table 1 scenes from
+    /// 0.16-0.36 m (the D435's 0.2-1.0 mm of noise), 0.18-0.39 mm on the real captures, and
+    /// 0.41-0.82 / 0.62-1.02 / 0.78-1.17 mm on random objects with 1.0 / 1.5 / 2.0 mm of noise.
+    /// With 12 mm seeds at 2 mm of noise, 97.9 % of those targets are pure and 98.4 % of the
+    /// kinds right, against 89.6 % and 95.8 % with robin's 8 mm; at the D435's noise 8 mm stays
+    /// better on the smallest boxes (the 25 mm pill box's face splits into strips with 12 mm).
     fn default() -> Self {
         Self {
             enabled: true,
@@ -192,6 +207,8 @@ impl Default for FallbackParams {
             split_min_support_fraction: 0.25,
             off_aim_retry_distance_m: 0.02,
             off_aim_min_gain_m: 0.01,
+            noisy_plane_residual_m: 0.0008,
+            noisy_seed_resolution_m: 0.012,
         }
     }
 }
@@ -296,6 +313,18 @@ pub struct Segmentation {
     pub segments: Vec<Segment>,
     /// Number of supervoxels.
     pub supervoxel_count: usize,
+    /// The median over the supervoxels of the RMS distance of their 2 mm voxels to their plane,
+    /// metres: a measure of the depth noise
+    /// ([`super::supervoxel::plane_normals_and_residual_of_points`]). Only on coarse VCCS cells
+    /// (the default), else `None`. [`super::pipeline::perceive`] reports the first
+    /// segmentation's, the one with the configured seeds.
+    #[serde(default)]
+    pub plane_residual_m: Option<f32>,
+    /// The seed resolution (metres) the segmentation was redone with because the depth looked
+    /// noisy ([`FallbackParams::noisy_plane_residual_m`], set by [`super::pipeline::perceive`]);
+    /// `None` when the configured seeds were kept.
+    #[serde(default)]
+    pub noisy_seed_resolution_m: Option<f32>,
     /// The VCCS cell edge (metres) of the finer grid a coarse-grid segmentation was last redone
     /// on, and kept, because its target looked like a support merged with an object or like parts
     /// merged off the aim ([`FallbackParams`], set by [`super::pipeline::perceive`]); `None` when
@@ -394,6 +423,7 @@ fn segment_grid(
     let t2 = Instant::now();
     let labelled = label_voxels(&grid, params);
     out.supervoxel_count = labelled.supervoxel_count;
+    out.plane_residual_m = labelled.plane_residual_m;
     out.voxel_labels = labelled.voxel_labels;
     out.segments = labelled.segments;
     out.normals = labelled.normals;
@@ -410,6 +440,7 @@ struct Labelled {
     segments: Vec<Segment>,
     normals: Vec<Vec3>,
     supervoxel_count: usize,
+    plane_residual_m: Option<f32>,
 }
 
 /// Whether segment `indices` (into `points_m`) looks like a support surface merged with what
@@ -489,11 +520,13 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
         let mut sv = supervoxels_with_mean_normals(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
         let voxel_sv: Vec<u32> =
             cell_of.iter().map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX)).collect();
-        sv.normals = plane_normals_of_points(&sv, &grid.centroids_m, &voxel_sv, grid.leaf_m);
-        sv
+        let (normals, residual_m) = plane_normals_and_residual_of_points(&sv, &grid.centroids_m, &voxel_sv, grid.leaf_m);
+        sv.normals = normals;
+        (sv, residual_m)
     } else {
-        supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel)
+        (supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel), None)
     };
+    let (sv, plane_residual_m) = sv;
     // The minimum size counts voxels of the voxel grid, so it is applied below, after the
     // labels are carried back to them.
     let seg = lccp(&sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });
@@ -538,7 +571,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     for s in &mut segments {
         s.centroid_m = Segment::centroid_of(&s.indices, &grid.centroids_m);
     }
-    Labelled { voxel_labels, segments, normals, supervoxel_count: sv.len() }
+    Labelled { voxel_labels, segments, normals, supervoxel_count: sv.len(), plane_residual_m }
 }
 
 #[cfg(test)]

@@ -552,13 +552,18 @@ impl PlaneSums {
     /// `leaf_m` (a patch, not a strip). The origin must be the points' mean (the covariance is
     /// the second moments about it).
     fn plane_normal(&self, leaf_m: f32) -> Option<Vec3> {
+        self.plane(leaf_m).map(|(normal, _)| normal)
+    }
+
+    /// [`Self::plane_normal`] and the RMS distance of the points to that plane, metres.
+    fn plane(&self, leaf_m: f32) -> Option<(Vec3, f32)> {
         if self.count < PLANE_MIN_VOXELS {
             return None;
         }
         let inv = 1.0 / self.count as f64;
         let fit = plane_fit(self.second.map(|x| x * inv))?;
         let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * leaf_m);
-        (fit.values[1] >= min_spread * min_spread).then(|| fit.normal.as_vec3())
+        (fit.values[1] >= min_spread * min_spread).then(|| (fit.normal.as_vec3(), fit.values[0].max(0.0).sqrt() as f32))
     }
 }
 
@@ -569,8 +574,22 @@ impl PlaneSums {
 /// origin when it has none); a supervoxel whose points make no plane keeps its current normal.
 /// Mismatched lengths return the current normals.
 pub fn plane_normals_of_points(sv: &Supervoxels, points_m: &[Vec3], labels: &[u32], leaf_m: f32) -> Vec<Vec3> {
+    plane_normals_and_residual_of_points(sv, points_m, labels, leaf_m).0
+}
+
+/// [`plane_normals_of_points`], and the median over the supervoxels with a plane of the RMS
+/// distance of their points to it, metres (`None` when no supervoxel has a plane). On smooth
+/// surfaces that RMS is the noise of the points (voxel centroids) about the surface, plus the
+/// surface's bend across one supervoxel; the median over a frame's supervoxels is a measure of
+/// its depth noise that the segmentation uses ([`super::segmentation::FallbackParams::noisy_plane_residual_m`]).
+pub fn plane_normals_and_residual_of_points(
+    sv: &Supervoxels,
+    points_m: &[Vec3],
+    labels: &[u32],
+    leaf_m: f32,
+) -> (Vec<Vec3>, Option<f32>) {
     if points_m.len() != labels.len() {
-        return sv.normals.clone();
+        return (sv.normals.clone(), None);
     }
     // The points' mean per supervoxel, then their second moments about it.
     let mut means = vec![(glam::DVec3::ZERO, 0u32); sv.len()];
@@ -587,16 +606,22 @@ pub fn plane_normals_of_points(sv: &Supervoxels, points_m: &[Vec3], labels: &[u3
             acc.add(*p - c);
         }
     }
-    sums.iter()
+    let mut residuals_m: Vec<f32> = Vec::with_capacity(sums.len());
+    let normals = sums
+        .iter()
         .zip(sv.normals.iter().zip(&sv.centroids_m))
-        .map(|(acc, (&current, &c))| match acc.plane_normal(leaf_m) {
-            Some(nrm) => {
+        .map(|(acc, (&current, &c))| match acc.plane(leaf_m) {
+            Some((nrm, residual_m)) => {
+                residuals_m.push(residual_m);
                 let reference = if current.is_finite() { current } else { -c };
                 if nrm.dot(reference) < 0.0 { -nrm } else { nrm }
             }
             None => current,
         })
-        .collect()
+        .collect();
+    let middle = residuals_m.len() / 2;
+    let median = (!residuals_m.is_empty()).then(|| *residuals_m.select_nth_unstable_by(middle, f32::total_cmp).1);
+    (normals, median)
 }
 
 #[cfg(test)]
@@ -618,6 +643,35 @@ mod tests {
             }
         }
         voxel_grid(&points, &VoxelGridParams::default())
+    }
+
+    #[test]
+    fn the_median_plane_residual_follows_the_noise_of_the_points() {
+        // A tilted plane sampled every 0.7 mm with Gaussian depth noise: the voxel centroids
+        // average a few samples, so their RMS distance to the plane is a fraction of the noise,
+        // and grows with it.
+        let residual_mm = |sigma_m: f64| {
+            let mut rng = SeededRng::new(9);
+            let mut points = Vec::new();
+            for i in 0..=85 {
+                for j in 0..=85 {
+                    let (x, y) = (-0.03 + i as f32 * 0.0007, -0.03 + j as f32 * 0.0007);
+                    points.push(Vec3::new(x, y, 0.25 + 0.2 * y + (rng.gaussian() * sigma_m) as f32));
+                }
+            }
+            let grid = voxel_grid(&points, &VoxelGridParams::default());
+            let sv = run(&grid, &SupervoxelParams::default());
+            let labels = sv.voxel_labels.clone();
+            let (_, residual_m) = plane_normals_and_residual_of_points(&sv, &grid.centroids_m, &labels, grid.leaf_m);
+            residual_m.expect("plane supervoxels") * 1e3
+        };
+        let (low, high) = (residual_mm(0.0003), residual_mm(0.002));
+        println!("median plane residual: {low} mm at 0.3 mm of noise, {high} mm at 2 mm");
+        assert!(low > 0.0 && low < 0.3, "0.3 mm of noise: {low} mm");
+        assert!(high > 3.0 * low && high < 2.0, "2 mm of noise: {high} mm (0.3 mm: {low} mm)");
+        // Mismatched labels: no residual.
+        let sv = Supervoxels::default();
+        assert_eq!(plane_normals_and_residual_of_points(&sv, &[Vec3::ZERO], &[], 0.002).1, None);
     }
 
     fn run(grid: &VoxelGrid, params: &SupervoxelParams) -> Supervoxels {
