@@ -149,8 +149,6 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
     map.iter().map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN)).collect()
 }
 
-/// True when the target reaches at least `min_crop_faces` faces of the crop box: it may be a
-/// support (a table) with objects on it ([`super::support_split`]).
 /// The segmentation parameters with `noisy_seed_resolution_m` seeds when the first segmentation
 /// `seg` (made with `params`) looks noisy: its plane residual exceeds
 /// `noisy_plane_residual_m`, the fallbacks are on and the noisy seeds are larger than the
@@ -166,6 +164,8 @@ fn noisy_params(seg: &Segmentation, params: &SegmentationParams) -> Option<Segme
     })
 }
 
+/// True when the target reaches at least `min_crop_faces` faces of the crop box: it may be a
+/// support (a table) with objects on it ([`super::support_split`]).
 fn may_be_support(seg: &Segmentation, t: &Target, params: &SegmentationParams) -> bool {
     let voxels = seg.segments.get(t.segment).into_iter().flat_map(|s| s.indices.iter());
     let points = voxels.filter_map(|&v| seg.voxels_m.get(v as usize).copied());
