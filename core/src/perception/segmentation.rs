@@ -188,9 +188,10 @@ impl Default for FallbackParams {
     /// at most 0.52 mm on the 520 `dorsal eval` frames, 0.16-0.72 mm on Table 1 scenes from
     /// 0.16-0.36 m (the D435's 0.2-1.0 mm of noise), 0.18-0.39 mm on the real captures, and
     /// 0.41-0.82 / 0.62-1.02 / 0.78-1.17 mm on random objects with 1.0 / 1.5 / 2.0 mm of noise.
-    /// With 12 mm seeds at 2 mm of noise, 97.9 % of those targets are pure and 98.4 % of the
-    /// kinds right, against 89.6 % and 95.8 % with robin's 8 mm; at the D435's noise 8 mm stays
-    /// better on the smallest boxes (the 25 mm pill box's face splits into strips with 12 mm).
+    /// With the check, at 2 mm of noise 98.0 % of those targets are pure and 98.8 % of the kinds
+    /// right (clutter: 97.3 % and 98.5 %), against 89.6 % and 95.8 % (87.3 %, 95.5 %) with robin's
+    /// 8 mm seeds alone; at the D435's noise nothing fires, where 8 mm stays better on the
+    /// smallest boxes (the 25 mm pill box's face splits into strips with 12 mm, see the README).
     fn default() -> Self {
         Self {
             enabled: true,
@@ -515,7 +516,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     let vccs_grid = cells.as_ref().unwrap_or(grid);
     let adjacency = voxel_adjacency(vccs_grid);
     let cell_normals = estimate_normals(vccs_grid, &adjacency, &params.normals);
-    let sv = if coarse {
+    let (sv, plane_residual_m) = if coarse {
         // A supervoxel spans only a few cells, too few for its plane: fit it to its voxels.
         let mut sv = supervoxels_with_mean_normals(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
         let voxel_sv: Vec<u32> =
@@ -526,7 +527,6 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     } else {
         (supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel), None)
     };
-    let (sv, plane_residual_m) = sv;
     // The minimum size counts voxels of the voxel grid, so it is applied below, after the
     // labels are carried back to them.
     let seg = lccp(&sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });
