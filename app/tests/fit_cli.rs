@@ -193,5 +193,10 @@ fn the_real_captures_give_a_cuboid_carton_and_a_cylinder_mug_through_the_whole_p
         assert_eq!(mug["model"]["kind"], "cylinder", "aim {aim}: {}", mug["model"]);
         let d_mm = mug["model"]["diameter_m"].as_f64().expect("a diameter") * 1e3;
         assert!((70.0..=90.0).contains(&d_mm), "aim {aim}: mug diameter {d_mm} mm");
+        // The noise check measured the capture and kept robin's seeds (0.18 mm here; it re-seeds
+        // above 0.8 mm).
+        let residual_mm = mug["plane_residual_m"].as_f64().expect("a plane residual") * 1e3;
+        assert!(residual_mm > 0.0 && residual_mm < 0.8, "aim {aim}: plane residual {residual_mm} mm");
+        assert!(mug["noisy_seed_resolution_m"].is_null(), "aim {aim}: {}", mug["noisy_seed_resolution_m"]);
     }
 }
