@@ -425,6 +425,8 @@ mod tests {
     /// How the sweeps render and perceive their views: the tests use [`Default`]; the ignored
     /// sweeps read [`SweepSetup::from_env`].
     struct SweepSetup {
+        /// Views the ignored sweeps try.
+        views: u64,
         /// Depth noise, metres (the D435's RMS at 0.25-0.30 m, facts.md).
         sigma_m: f64,
         /// Camera distances to the aim point, metres.
@@ -434,17 +436,20 @@ mod tests {
 
     impl Default for SweepSetup {
         fn default() -> Self {
-            Self { sigma_m: 0.0005, distance_m: (0.2, 0.3), params: PipelineParams::default() }
+            Self { views: 400, sigma_m: 0.0005, distance_m: (0.2, 0.3), params: PipelineParams::default() }
         }
     }
 
     impl SweepSetup {
-        /// The defaults, changed by `SWEEP_SIGMA_M` (noise, metres), `SWEEP_DISTANCE_M=lo,hi`
-        /// (metres) and `SWEEP_PARAMS` (a `PipelineParams` JSON file, as `dorsal fit --params`);
-        /// a value that does not parse stops the sweep with its name.
+        /// The defaults, changed by `SWEEP_N` (views), `SWEEP_SIGMA_M` (noise, metres),
+        /// `SWEEP_DISTANCE_M=lo,hi` (metres) and `SWEEP_PARAMS` (a `PipelineParams` JSON file, as
+        /// `dorsal fit --params`); a value that does not parse stops the sweep with its name.
         fn from_env() -> Self {
             let mut setup = Self::default();
             let var = |name: &str| std::env::var(name).ok();
+            if let Some(v) = var("SWEEP_N") {
+                setup.views = v.parse().unwrap_or_else(|e| panic!("SWEEP_N={v}: {e}"));
+            }
             if let Some(v) = var("SWEEP_SIGMA_M") {
                 setup.sigma_m = v.parse().unwrap_or_else(|e| panic!("SWEEP_SIGMA_M={v}: {e}"));
             }
@@ -546,7 +551,8 @@ mod tests {
             let right = without.pure_target && without.right_kind;
             assert!(!without.noisy_seeds && !right, "without the check: {}", without.what);
             // The D435's noise: the configured seeds.
-            assert!(!random_view(i).noisy_seeds, "{}", random_view(i).what);
+            let clean = random_view(i);
+            assert!(!clean.noisy_seeds, "{}", clean.what);
         }
     }
 
@@ -707,26 +713,24 @@ mod tests {
     }
 
     /// `cargo test --release -p dorsal-core clutter_sweep -- --ignored --nocapture`, with
-    /// `SWEEP_N` views tried (default 400; the heavily occluded ones are skipped), and the
-    /// noise, distances and parameters of [`SweepSetup::from_env`].
+    /// [`SweepSetup::from_env`]'s views (the heavily occluded ones are skipped), noise,
+    /// distances and parameters.
     #[test]
     #[ignore]
     fn clutter_sweep() {
-        let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
         let setup = SweepSetup::from_env();
-        let views: Vec<View> = (0..n).filter_map(|i| clutter_view_in(i, &setup)).collect();
+        let views: Vec<View> = (0..setup.views).filter_map(|i| clutter_view_in(i, &setup)).collect();
         report_sweep(&views);
     }
 
     /// `cargo test --release -p dorsal-core random_object_sweep -- --ignored --nocapture`, with
-    /// `SWEEP_N` views (default 400): the figures the README quotes; the noise, distances and
-    /// parameters of [`SweepSetup::from_env`].
+    /// [`SweepSetup::from_env`]'s views, noise, distances and parameters: the figures the
+    /// README quotes.
     #[test]
     #[ignore]
     fn random_object_sweep() {
-        let n = std::env::var("SWEEP_N").ok().and_then(|s| s.parse().ok()).unwrap_or(400);
         let setup = SweepSetup::from_env();
-        report_sweep(&(0..n).map(|i| random_view_in(i, &setup)).collect::<Vec<_>>());
+        report_sweep(&(0..setup.views).map(|i| random_view_in(i, &setup)).collect::<Vec<_>>());
     }
 
     /// Prints the views that went wrong and [`summarise`]'s figures.

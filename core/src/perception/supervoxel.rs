@@ -631,7 +631,9 @@ mod tests {
     use crate::perception::voxel::{VoxelGridParams, voxel_adjacency, voxel_grid};
     use crate::rng::SeededRng;
 
-    fn plane_grid(half_m: f32, rng: &mut SeededRng) -> VoxelGrid {
+    /// The 2 mm grid of a plane tilted by 0.2 in y, sampled every 0.7 mm over a square of half
+    /// side `half_m` with Gaussian depth noise of `sigma_m`.
+    fn plane_grid(half_m: f32, sigma_m: f64, rng: &mut SeededRng) -> VoxelGrid {
         let mut points = Vec::new();
         let step = 0.0007;
         let steps = (2.0 * half_m / step) as i32;
@@ -639,7 +641,7 @@ mod tests {
             for j in 0..=steps {
                 let x = -half_m + i as f32 * step;
                 let y = -half_m + j as f32 * step;
-                points.push(Vec3::new(x, y, 0.25 + 0.2 * y + (rng.gaussian() * 0.0003) as f32));
+                points.push(Vec3::new(x, y, 0.25 + 0.2 * y + (rng.gaussian() * sigma_m) as f32));
             }
         }
         voxel_grid(&points, &VoxelGridParams::default())
@@ -651,15 +653,7 @@ mod tests {
         // average a few samples, so their RMS distance to the plane is a fraction of the noise,
         // and grows with it.
         let residual_mm = |sigma_m: f64| {
-            let mut rng = SeededRng::new(9);
-            let mut points = Vec::new();
-            for i in 0..=85 {
-                for j in 0..=85 {
-                    let (x, y) = (-0.03 + i as f32 * 0.0007, -0.03 + j as f32 * 0.0007);
-                    points.push(Vec3::new(x, y, 0.25 + 0.2 * y + (rng.gaussian() * sigma_m) as f32));
-                }
-            }
-            let grid = voxel_grid(&points, &VoxelGridParams::default());
+            let grid = plane_grid(0.03, sigma_m, &mut SeededRng::new(9));
             let sv = run(&grid, &SupervoxelParams::default());
             let labels = sv.voxel_labels.clone();
             let (_, residual_m) = plane_normals_and_residual_of_points(&sv, &grid.centroids_m, &labels, grid.leaf_m);
@@ -683,7 +677,7 @@ mod tests {
     #[test]
     fn plane_supervoxels_are_about_seed_sized_connected_and_adjacent() {
         let mut rng = SeededRng::new(4);
-        let grid = plane_grid(0.05, &mut rng);
+        let grid = plane_grid(0.05, 0.0003, &mut rng);
         let params = SupervoxelParams::default();
         let sv = run(&grid, &params);
         assert_eq!(sv.voxel_labels.len(), grid.len());
@@ -744,7 +738,7 @@ mod tests {
     #[test]
     fn refinement_keeps_a_valid_partition_and_is_deterministic() {
         let mut rng = SeededRng::new(8);
-        let grid = plane_grid(0.03, &mut rng);
+        let grid = plane_grid(0.03, 0.0003, &mut rng);
         let params = SupervoxelParams { refine_iterations: 2, ..SupervoxelParams::default() };
         let a = run(&grid, &params);
         let b = run(&grid, &params);

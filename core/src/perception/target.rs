@@ -232,6 +232,15 @@ mod tests {
         (m[0].segment.expect("table segment"), m[1].segment.expect("ball segment"))
     }
 
+    /// [`ball_scene`] on the axis rendered with noise seed `seed` and segmented, with its table
+    /// and ball segments.
+    fn segmented_ball(seed: u64) -> (Segmentation, usize, usize) {
+        let (scene, pose) = ball_scene(0.0);
+        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, seed), &SegmentationParams::default());
+        let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
+        (seg, table, ball)
+    }
+
     #[test]
     fn aiming_near_a_small_ball_picks_it_over_the_table() {
         let crop = CropBoxParams::default();
@@ -255,9 +264,7 @@ mod tests {
 
     #[test]
     fn aiming_at_empty_table_picks_the_table() {
-        let (scene, pose) = ball_scene(0.0);
-        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 50), &SegmentationParams::default());
-        let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
+        let (seg, table, ball) = segmented_ball(50);
         // Aim 60 mm to the side of the ball, over the table (camera frame), on the side of the
         // table's centroid (which the crop box puts near the ball: aiming the other way could
         // leave the ball's centroid the nearer one, which the paper's rule rightly picks).
@@ -338,9 +345,9 @@ mod tests {
 
     #[test]
     fn a_segment_beside_the_aim_loses_to_the_one_under_it_though_its_centroid_is_nearer() {
-        // The mug of the stereo capture: the aim passes over a 60 mm object whose centroid lies
-        // 27 mm from it, and beside a 10 mm piece of the table behind, whose centroid lies 23 mm
-        // from it (the paper's choice).
+        // As the PCL mug aimed at (0.08, 0.06) m: the aim passes over a 60 mm object whose
+        // centroid lies 27 mm from it, and beside a 10 mm segment whose centroid lies 23 mm from
+        // it (the paper's choice).
         let object = square_patch(Vec3::new(0.0, 0.027, 0.25), 0.06);
         let piece = square_patch(Vec3::new(0.02, -0.012, 0.30), 0.01);
         let voxels_m: Vec<Vec3> = object.iter().chain(&piece).copied().collect();
@@ -351,25 +358,20 @@ mod tests {
         ];
         let seg = Segmentation { voxels_m, segments, ..Segmentation::default() };
         let params = TargetParams::default();
-        let d = |s: usize| Vec2::new(seg.segments[s].centroid_m.x, seg.segments[s].centroid_m.y).length();
+        // Centroid on the X'Y' plane.
+        let xy = |s: usize| seg.segments[s].centroid_m.truncate();
+        let d = |s: usize| xy(s).length();
         assert!(d(0) < d(1), "the paper's rule picks the piece: {} vs {} m", d(0), d(1));
         assert!(footprint_distance_m(&seg, &seg.segments[0].indices, params.aim_m) > params.on_aim_tolerance_m);
         let t = select_target(&seg, &CropBoxParams::default(), &params).expect("segments");
         assert_eq!(t.segment, 1, "{t:?}");
         assert!((t.aim_distance_m - d(1)).abs() < 1e-6);
         // Aimed at the piece itself, the piece.
-        let c = seg.segments[0].centroid_m;
-        let at_piece = TargetParams { aim_m: Vec2::new(c.x, c.y), ..params };
+        let at_piece = TargetParams { aim_m: xy(0), ..params };
         assert_eq!(select_target(&seg, &CropBoxParams::default(), &at_piece).expect("segments").segment, 0);
         // Aimed where neither lies (off both footprints), the paper's choice again.
         let beside = TargetParams { aim_m: Vec2::new(0.04, -0.012), ..params };
-        let paper = if Vec2::new(seg.segments[0].centroid_m.x, seg.segments[0].centroid_m.y).distance(beside.aim_m)
-            < Vec2::new(seg.segments[1].centroid_m.x, seg.segments[1].centroid_m.y).distance(beside.aim_m)
-        {
-            0
-        } else {
-            1
-        };
+        let paper = if xy(0).distance(beside.aim_m) < xy(1).distance(beside.aim_m) { 0 } else { 1 };
         assert_eq!(select_target(&seg, &CropBoxParams::default(), &beside).expect("segments").segment, paper);
     }
 
@@ -377,9 +379,7 @@ mod tests {
     fn a_background_surface_under_the_aim_does_not_take_the_target_from_an_object_beside_it() {
         // Aiming 10 mm beside the ball, onto the table: the ball, as before rule 5 (the table is a
         // background surface, and the aim is near the ball).
-        let (scene, pose) = ball_scene(0.0);
-        let seg = segment(&seeded_render(&scene, &pose, GAUSSIAN_HALF_MM, 52), &SegmentationParams::default());
-        let (table, ball) = table_and_ball_segments(&scene, &pose, &seg);
+        let (seg, table, ball) = segmented_ball(52);
         let ball_c = seg.segments[ball].centroid_m;
         let radius_m = 0.0165;
         let aim = Vec2::new(ball_c.x, ball_c.y) + Vec2::new(radius_m + 0.01, 0.0);
