@@ -16,8 +16,7 @@ use crate::perception::aimed_face::{AimedFace, AimedFaceParams, aimed_face_of_fi
 use crate::perception::crop::FrameInput;
 use crate::perception::fit::{FitParams, fit_primitives};
 use crate::perception::model_select::ModelFit;
-use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, resegment, segment};
-use crate::perception::supervoxel::SupervoxelParams;
+use crate::perception::segmentation::{Segmentation, SegmentationParams, is_merged_support, resegment, segment_checking_noise};
 use crate::perception::normals::estimate_normals;
 use crate::perception::voxel::{voxel_adjacency, voxel_grid_indexed};
 use crate::perception::support_split::{SUPPORT_SPLIT_STREAM, find_support_split};
@@ -149,21 +148,6 @@ fn fine_normals(points_m: &[Vec3], params: &SegmentationParams) -> Vec<Vec3> {
     map.iter().map(|&v| normals.get(v as usize).copied().unwrap_or(Vec3::NAN)).collect()
 }
 
-/// The segmentation parameters with `noisy_seed_resolution_m` seeds when the first segmentation
-/// `seg` (made with `params`) looks noisy: its plane residual exceeds
-/// `noisy_plane_residual_m`, the fallbacks are on and the noisy seeds are larger than the
-/// configured ones. `None` otherwise.
-fn noisy_params(seg: &Segmentation, params: &SegmentationParams) -> Option<SegmentationParams> {
-    let f = &params.fallback;
-    let noisy = f.enabled
-        && f.noisy_seed_resolution_m > params.supervoxel.seed_resolution_m
-        && seg.plane_residual_m.is_some_and(|r| r > f.noisy_plane_residual_m);
-    noisy.then_some(SegmentationParams {
-        supervoxel: SupervoxelParams { seed_resolution_m: f.noisy_seed_resolution_m, ..params.supervoxel },
-        ..*params
-    })
-}
-
 /// True when the target reaches at least `min_crop_faces` faces of the crop box: it may be a
 /// support (a table) with objects on it ([`super::support_split`]).
 fn may_be_support(seg: &Segmentation, t: &Target, params: &SegmentationParams) -> bool {
@@ -184,16 +168,10 @@ pub fn perceive<'a>(
 ) -> PerceptionResult {
     let start = Instant::now();
     let frame = frame.into();
-    let mut segmentation = segment(frame, &params.segmentation);
-    // Depth noisier than the D435's: the segmentation again with larger seeds, and everything
-    // after it with them (see `FallbackParams::noisy_plane_residual_m`).
+    // Depth noisier than the D435's: the supervoxels and LCCP again with larger seeds, and
+    // everything after them with those (see `FallbackParams::noisy_plane_residual_m`).
+    let (mut segmentation, noisy) = segment_checking_noise(frame, &params.segmentation);
     let first_residual_m = segmentation.plane_residual_m;
-    let noisy = noisy_params(&segmentation, &params.segmentation);
-    if let Some(noisy) = &noisy {
-        let before = segmentation.timings;
-        segmentation = resegment(&segmentation, noisy);
-        segmentation.timings += before;
-    }
     let seg_params = noisy.as_ref().unwrap_or(&params.segmentation);
     let t_target = Instant::now();
     let mut target = select_target(&segmentation, &seg_params.crop, &params.target);

@@ -34,7 +34,7 @@ use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, plane_normals_and_residual_of_points, supervoxels, supervoxels_with_mean_normals};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
-use super::voxel::{VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
+use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
 #[cfg(test)]
 use crate::{camera::Intrinsics, point_cloud::PointCloud, rng::SeededRng};
 
@@ -151,10 +151,11 @@ pub struct FallbackParams {
     /// The finer segmentation of an off-aim target is kept only when its target lies at least
     /// this much nearer the aim point, metres (a part was split off); else the coarse one stays.
     pub off_aim_min_gain_m: f32,
-    /// A first segmentation whose [`Segmentation::plane_residual_m`] exceeds this, metres, is
-    /// redone with supervoxel seeds of `noisy_seed_resolution_m` before anything else (the depth
-    /// is noisier than the D435's, and the configured seeds break objects into fragments). A very
-    /// large value (`1e9`) turns it off.
+    /// A first segmentation whose [`Segmentation::plane_residual_m`] exceeds this, metres, has its
+    /// supervoxels and LCCP redone with seeds of `noisy_seed_resolution_m` before anything else
+    /// (the depth is noisier than the D435's, and the configured seeds break objects into
+    /// fragments); the cells, adjacency and normals are shared ([`segment_checking_noise`]). A
+    /// very large value (`1e9`) turns it off.
     pub noisy_plane_residual_m: f32,
     /// The seed resolution for noisy depth, metres (used only when above the configured one).
     pub noisy_seed_resolution_m: f32,
@@ -391,6 +392,39 @@ pub fn segment<'a>(frame: impl Into<FrameInput<'a>>, params: &SegmentationParams
     segment_grid(grid, cropped.len(), SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 }, params)
 }
 
+/// [`segment`] with the noise check of [`super::pipeline::perceive`]: when the segmentation's
+/// plane residual says the depth is noisier than the D435's ([`noisy_params`]), its supervoxels
+/// and LCCP again with the seeds for noisy depth, on the same cells, adjacency and normals
+/// ([`segment_grid_reseeded`]). Returns the parameters everything after must use when the check
+/// fired (`None`: `params`). The segmentation keeps the first labelling's plane residual.
+pub(crate) fn segment_checking_noise<'a>(
+    frame: impl Into<FrameInput<'a>>,
+    params: &SegmentationParams,
+) -> (Segmentation, Option<SegmentationParams>) {
+    let t0 = Instant::now();
+    let cropped = frame.into().crop_points(&params.crop);
+    let crop_ms = ms_since(t0);
+    let t1 = Instant::now();
+    let grid = voxel_grid(&cropped, &params.voxel);
+    let voxel_ms = ms_since(t1);
+    let timings = SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 };
+    segment_grid_reseeded(grid, cropped.len(), timings, params, |residual_m| noisy_params(residual_m, params))
+}
+
+/// The segmentation parameters with `noisy_seed_resolution_m` seeds when a segmentation made with
+/// `params` looks noisy: its plane residual exceeds `noisy_plane_residual_m`, the fallbacks are on
+/// and the noisy seeds are larger than the configured ones. `None` otherwise.
+pub(crate) fn noisy_params(plane_residual_m: Option<f32>, params: &SegmentationParams) -> Option<SegmentationParams> {
+    let f = &params.fallback;
+    let noisy = f.enabled
+        && f.noisy_seed_resolution_m > params.supervoxel.seed_resolution_m
+        && plane_residual_m.is_some_and(|r| r > f.noisy_plane_residual_m);
+    noisy.then_some(SegmentationParams {
+        supervoxel: SupervoxelParams { seed_resolution_m: f.noisy_seed_resolution_m, ..params.supervoxel },
+        ..*params
+    })
+}
+
 /// The segmentation of the voxel grid `seg` was made on, again with `params` (the same crop and
 /// voxel parameters, other VCCS cells): the same result as [`segment`] of the frame with
 /// `params`, without the crop and the voxel grid, whose times are then zero. The fallbacks of
@@ -416,13 +450,36 @@ fn segment_grid(
     timings: SegmentationTimings,
     params: &SegmentationParams,
 ) -> Segmentation {
+    segment_grid_reseeded(grid, points_in_crop, timings, params, |_| None).0
+}
+
+/// [`segment_grid`], and when `reseed` gives other parameters for its plane residual (perceive's
+/// noise check, [`noisy_params`]), the supervoxels and LCCP again with those on the same VCCS
+/// cells, adjacency and normals. They differ from `params` only in the supervoxel seeds, so the
+/// result is the one [`resegment`] with them would give, without making the cells, the adjacency
+/// and the normals again (about 40 % of a segmentation's time). The segmentation keeps the first
+/// labelling's plane residual; the parameters used are returned when `reseed` fired. The
+/// segmentation time counts both labellings.
+fn segment_grid_reseeded(
+    grid: VoxelGrid,
+    points_in_crop: usize,
+    timings: SegmentationTimings,
+    params: &SegmentationParams,
+    reseed: impl FnOnce(Option<f32>) -> Option<SegmentationParams>,
+) -> (Segmentation, Option<SegmentationParams>) {
     let mut out = Segmentation { points_in_crop, timings, ..Segmentation::default() };
     let min_voxels = params.lccp.min_segment_voxels;
     if grid.is_empty() || grid.len() < min_voxels.max(1) as usize {
-        return out;
+        return (out, None);
     }
     let t2 = Instant::now();
-    let labelled = label_voxels(&grid, params);
+    let vccs = VccsGrid::new(&grid, params);
+    let first = label_voxels(&grid, &vccs, params);
+    let reseeded = reseed(first.plane_residual_m);
+    let labelled = match &reseeded {
+        Some(again) => Labelled { plane_residual_m: first.plane_residual_m, ..label_voxels(&grid, &vccs, again) },
+        None => first,
+    };
     out.supervoxel_count = labelled.supervoxel_count;
     out.plane_residual_m = labelled.plane_residual_m;
     out.voxel_labels = labelled.voxel_labels;
@@ -432,7 +489,7 @@ fn segment_grid(
     out.voxel_keys = grid.keys;
     out.voxel_point_counts = grid.point_counts;
     out.timings.segment_ms = ms_since(t2);
-    out
+    (out, reseeded)
 }
 
 /// Labels, segments, normals and supervoxel count of one VCCS + LCCP run.
@@ -500,32 +557,53 @@ fn pca_plane(pts: &[glam::DVec3]) -> Option<(glam::DVec3, glam::DVec3)> {
     plane_fit(c.map(|x| x / pts.len() as f64)).map(|f| (mean, f.normal))
 }
 
-/// Adjacency, normals, supervoxels and LCCP on the VCCS grid of cell `vccs_voxel_m` (the voxel
-/// grid itself when at most its leaf), labels carried back to the voxels, small segments dropped.
-fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
+/// The grid VCCS runs on, with its adjacency graph and normals: the voxel grid itself, or the
+/// coarser cells of `vccs_voxel_m` with each voxel's cell. A function of the voxel grid,
+/// `vccs_voxel_m` and the normal parameters only, so labellings with other supervoxel or LCCP
+/// parameters can share it.
+struct VccsGrid {
+    /// The cells (`None`: the voxel grid itself).
+    cells: Option<VoxelGrid>,
+    /// The cell of each voxel (empty without cells).
+    cell_of: Vec<u32>,
+    /// Adjacency of the cells (or voxels).
+    adjacency: VoxelAdjacency,
+    /// Normal of each cell (or voxel), unit or NaN.
+    normals: Vec<Vec3>,
+}
+
+impl VccsGrid {
+    fn new(grid: &VoxelGrid, params: &SegmentationParams) -> Self {
+        let (cells, cell_of) = if params.segments_on_cells() {
+            let (cells, map) = coarse_grid(grid, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
+            (Some(cells), map)
+        } else {
+            (None, Vec::new())
+        };
+        let on = cells.as_ref().unwrap_or(grid);
+        let adjacency = voxel_adjacency(on);
+        let normals = estimate_normals(on, &adjacency, &params.normals);
+        Self { cells, cell_of, adjacency, normals }
+    }
+}
+
+/// Supervoxels and LCCP on `vccs` (made from `grid` with `params`' cells and normals), labels
+/// carried back to the voxels, small segments dropped.
+fn label_voxels(grid: &VoxelGrid, vccs: &VccsGrid, params: &SegmentationParams) -> Labelled {
     let min_voxels = params.lccp.min_segment_voxels;
-    // The VCCS grid: the voxel grid itself, or a coarser grid of its centroids with the map
-    // from each voxel to its cell.
-    let coarse = params.segments_on_cells();
-    let (cells, cell_of) = if coarse {
-        let (cells, map) = coarse_grid(grid, &VoxelGridParams { leaf_m: params.vccs_voxel_m });
-        (Some(cells), map)
-    } else {
-        (None, Vec::new())
-    };
+    let VccsGrid { cells, cell_of, adjacency, normals: cell_normals } = vccs;
+    let coarse = cells.is_some();
     let vccs_grid = cells.as_ref().unwrap_or(grid);
-    let adjacency = voxel_adjacency(vccs_grid);
-    let cell_normals = estimate_normals(vccs_grid, &adjacency, &params.normals);
     let (sv, plane_residual_m) = if coarse {
         // A supervoxel spans only a few cells, too few for its plane: fit it to its voxels.
-        let mut sv = supervoxels_with_mean_normals(vccs_grid, &adjacency, &cell_normals, &params.supervoxel);
+        let mut sv = supervoxels_with_mean_normals(vccs_grid, adjacency, cell_normals, &params.supervoxel);
         let voxel_sv: Vec<u32> =
             cell_of.iter().map(|&c| sv.voxel_labels.get(c as usize).copied().unwrap_or(u32::MAX)).collect();
         let (normals, residual_m) = plane_normals_and_residual_of_points(&sv, &grid.centroids_m, &voxel_sv, grid.leaf_m);
         sv.normals = normals;
         (sv, residual_m)
     } else {
-        (supervoxels(vccs_grid, &adjacency, &cell_normals, &params.supervoxel), None)
+        (supervoxels(vccs_grid, adjacency, cell_normals, &params.supervoxel), None)
     };
     // The minimum size counts voxels of the voxel grid, so it is applied below, after the
     // labels are carried back to them.
@@ -545,7 +623,7 @@ fn label_voxels(grid: &VoxelGrid, params: &SegmentationParams) -> Labelled {
     let normals: Vec<Vec3> = if coarse {
         cell_of.iter().map(|&c| cell_normals.get(c as usize).copied().unwrap_or(Vec3::NAN)).collect()
     } else {
-        cell_normals
+        cell_normals.clone()
     };
     // Regions are numbered 0 .. labels.len() (LCCP keeps them all at size 0).
     let mut sizes = vec![0u32; seg.labels.len()];
@@ -866,6 +944,40 @@ pub(crate) mod tests {
         let again = resegment(&bare, &SegmentationParams::default());
         assert!(again.segments.is_empty() && again.voxels_m.is_empty());
     }
+
+    #[test]
+    fn reseeding_on_the_shared_cells_equals_segmenting_again_with_the_noisy_seeds() {
+        let (scene, pose) = cap_on_can_scene();
+        let noisy_depth = Noise { sigma_m: 0.002, quantum_m: None };
+        let params = SegmentationParams::default();
+        let bits = |s: &Segmentation| s.normals.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+        let mut fired = 0;
+        for (seed, noise) in [(7, GAUSSIAN_HALF_MM), (8, noisy_depth), (9, noisy_depth)] {
+            let cloud = seeded_render(&scene, &pose, noise, seed);
+            let first = segment(&cloud, &params);
+            let (mut checked, used) = segment_checking_noise(&cloud, &params);
+            assert_eq!(used, noisy_params(first.plane_residual_m, &params), "seed {seed}");
+            // The first labelling's residual is kept either way.
+            assert_eq!(checked.plane_residual_m, first.plane_residual_m, "seed {seed}");
+            let mut expected = match &used {
+                Some(noisy) => {
+                    fired += 1;
+                    assert!(noisy.supervoxel.seed_resolution_m > params.supervoxel.seed_resolution_m);
+                    Segmentation { plane_residual_m: first.plane_residual_m, ..resegment(&first, noisy) }
+                }
+                None => first,
+            };
+            assert_eq!(bits(&checked), bits(&expected), "seed {seed}: normals differ");
+            for s in [&mut checked, &mut expected] {
+                s.timings = SegmentationTimings::default();
+                s.normals.clear();
+            }
+            assert!(checked == expected, "seed {seed}: segmentations differ");
+        }
+        // 2 mm of noise fires the check and the D435's 0.5 mm does not.
+        assert_eq!(fired, 2);
+    }
+
     #[test]
     fn output_is_consistent() {
         let (scene, pose) = ball_scene();
