@@ -31,7 +31,7 @@ use super::collect_reserved;
 use super::crop::{CropBoxParams, FrameInput};
 use super::lccp::{LccpParams, lccp};
 use super::normals::{NormalParams, estimate_normals};
-use super::supervoxel::{SupervoxelParams, plane_normals_and_residual_of_points, supervoxels, supervoxels_with_mean_normals};
+use super::supervoxel::{SupervoxelParams, Supervoxels, plane_normals_and_residual_of_points, supervoxels, supervoxels_with_mean_normals};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
 use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
@@ -457,7 +457,8 @@ fn segment_grid(
 /// noise check, [`noisy_params`]), the supervoxels and LCCP again with those on the same VCCS
 /// cells, adjacency and normals. They differ from `params` only in the supervoxel seeds, so the
 /// result is the one [`resegment`] with them would give, without making the cells, the adjacency
-/// and the normals again (about 40 % of a segmentation's time). The segmentation keeps the first
+/// and the normals again (about 40 % of a segmentation's time), and the first supervoxels get no
+/// LCCP. The segmentation keeps the first
 /// labelling's plane residual; the parameters used are returned when `reseed` fired. The
 /// segmentation time counts both labellings.
 fn segment_grid_reseeded(
@@ -474,11 +475,12 @@ fn segment_grid_reseeded(
     }
     let t2 = Instant::now();
     let vccs = VccsGrid::new(&grid, params);
-    let first = label_voxels(&grid, &vccs, params);
-    let reseeded = reseed(first.plane_residual_m);
+    let (sv, residual_m) = supervoxels_on(&grid, &vccs, params);
+    let reseeded = reseed(residual_m);
     let labelled = match &reseeded {
-        Some(again) => Labelled { plane_residual_m: first.plane_residual_m, ..label_voxels(&grid, &vccs, again) },
-        None => first,
+        // The first supervoxels go no further than their residual: no LCCP on them.
+        Some(again) => label_supervoxels(&grid, &vccs, &supervoxels_on(&grid, &vccs, again).0, residual_m, again),
+        None => label_supervoxels(&grid, &vccs, &sv, residual_m, params),
     };
     out.supervoxel_count = labelled.supervoxel_count;
     out.plane_residual_m = labelled.plane_residual_m;
@@ -587,14 +589,12 @@ impl VccsGrid {
     }
 }
 
-/// Supervoxels and LCCP on `vccs` (made from `grid` with `params`' cells and normals), labels
-/// carried back to the voxels, small segments dropped.
-fn label_voxels(grid: &VoxelGrid, vccs: &VccsGrid, params: &SegmentationParams) -> Labelled {
-    let min_voxels = params.lccp.min_segment_voxels;
+/// The supervoxels of `vccs` (made from `grid` with `params`' cells and normals) and, on cells,
+/// their planes fitted to the voxels and the residual ([`plane_normals_and_residual_of_points`]).
+fn supervoxels_on(grid: &VoxelGrid, vccs: &VccsGrid, params: &SegmentationParams) -> (Supervoxels, Option<f32>) {
     let VccsGrid { cells, cell_of, adjacency, normals: cell_normals } = vccs;
-    let coarse = cells.is_some();
     let vccs_grid = cells.as_ref().unwrap_or(grid);
-    let (sv, plane_residual_m) = if coarse {
+    if cells.is_some() {
         // A supervoxel spans only a few cells, too few for its plane: fit it to its voxels.
         let mut sv = supervoxels_with_mean_normals(vccs_grid, adjacency, cell_normals, &params.supervoxel);
         let voxel_sv: Vec<u32> =
@@ -604,10 +604,24 @@ fn label_voxels(grid: &VoxelGrid, vccs: &VccsGrid, params: &SegmentationParams) 
         (sv, residual_m)
     } else {
         (supervoxels(vccs_grid, adjacency, cell_normals, &params.supervoxel), None)
-    };
+    }
+}
+
+/// LCCP on the supervoxels `sv` of `vccs` ([`supervoxels_on`]), labels carried back to the
+/// voxels, small segments dropped; `plane_residual_m` is passed through.
+fn label_supervoxels(
+    grid: &VoxelGrid,
+    vccs: &VccsGrid,
+    sv: &Supervoxels,
+    plane_residual_m: Option<f32>,
+    params: &SegmentationParams,
+) -> Labelled {
+    let min_voxels = params.lccp.min_segment_voxels;
+    let VccsGrid { cells, cell_of, normals: cell_normals, .. } = vccs;
+    let coarse = cells.is_some();
     // The minimum size counts voxels of the voxel grid, so it is applied below, after the
     // labels are carried back to them.
-    let seg = lccp(&sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });
+    let seg = lccp(sv, &LccpParams { min_segment_voxels: 0, ..params.lccp });
     // LCCP region of each voxel.
     let region_of_cell = |c: u32| -> u32 {
         match sv.voxel_labels.get(c as usize) {
