@@ -383,32 +383,32 @@ pub const DEFAULT_VCCS_VOXEL_M: f32 = 0.004;
 /// Segments one frame (a cloud in the camera frame, or a depth image) into locally convex
 /// segments.
 pub fn segment<'a>(frame: impl Into<FrameInput<'a>>, params: &SegmentationParams) -> Segmentation {
+    let (grid, points_in_crop, timings) = crop_and_voxelise(frame.into(), params);
+    segment_grid(grid, points_in_crop, timings, params)
+}
+
+/// The voxel grid of the frame's points in the crop box, their number, and the two stages' times.
+fn crop_and_voxelise(frame: FrameInput<'_>, params: &SegmentationParams) -> (VoxelGrid, usize, SegmentationTimings) {
     let t0 = Instant::now();
-    let cropped = frame.into().crop_points(&params.crop);
+    let cropped = frame.crop_points(&params.crop);
     let crop_ms = ms_since(t0);
     let t1 = Instant::now();
     let grid = voxel_grid(&cropped, &params.voxel);
     let voxel_ms = ms_since(t1);
-    segment_grid(grid, cropped.len(), SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 }, params)
+    (grid, cropped.len(), SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 })
 }
 
 /// [`segment`] with the noise check of [`super::pipeline::perceive`]: when the segmentation's
 /// plane residual says the depth is noisier than the D435's ([`noisy_params`]), its supervoxels
 /// and LCCP again with the seeds for noisy depth, on the same cells, adjacency and normals
 /// ([`segment_grid_reseeded`]). Returns the parameters everything after must use when the check
-/// fired (`None`: `params`). The segmentation keeps the first labelling's plane residual.
+/// fired (`None`: `params`). The segmentation keeps the first supervoxels' plane residual.
 pub(crate) fn segment_checking_noise<'a>(
     frame: impl Into<FrameInput<'a>>,
     params: &SegmentationParams,
 ) -> (Segmentation, Option<SegmentationParams>) {
-    let t0 = Instant::now();
-    let cropped = frame.into().crop_points(&params.crop);
-    let crop_ms = ms_since(t0);
-    let t1 = Instant::now();
-    let grid = voxel_grid(&cropped, &params.voxel);
-    let voxel_ms = ms_since(t1);
-    let timings = SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 };
-    segment_grid_reseeded(grid, cropped.len(), timings, params, |residual_m| noisy_params(residual_m, params))
+    let (grid, points_in_crop, timings) = crop_and_voxelise(frame.into(), params);
+    segment_grid_reseeded(grid, points_in_crop, timings, params, |residual_m| noisy_params(residual_m, params))
 }
 
 /// The segmentation parameters with `noisy_seed_resolution_m` seeds when a segmentation made with
@@ -458,9 +458,8 @@ fn segment_grid(
 /// cells, adjacency and normals. They differ from `params` only in the supervoxel seeds, so the
 /// result is the one [`resegment`] with them would give, without making the cells, the adjacency
 /// and the normals again (about 40 % of a segmentation's time), and the first supervoxels get no
-/// LCCP. The segmentation keeps the first
-/// labelling's plane residual; the parameters used are returned when `reseed` fired. The
-/// segmentation time counts both labellings.
+/// LCCP. The segmentation keeps the first supervoxels' plane residual; the parameters used are
+/// returned when `reseed` fired. The segmentation time counts both.
 fn segment_grid_reseeded(
     grid: VoxelGrid,
     points_in_crop: usize,
@@ -971,7 +970,7 @@ pub(crate) mod tests {
             let first = segment(&cloud, &params);
             let (mut checked, used) = segment_checking_noise(&cloud, &params);
             assert_eq!(used, noisy_params(first.plane_residual_m, &params), "seed {seed}");
-            // The first labelling's residual is kept either way.
+            // The first supervoxels' residual is kept either way.
             assert_eq!(checked.plane_residual_m, first.plane_residual_m, "seed {seed}");
             let mut expected = match &used {
                 Some(noisy) => {
