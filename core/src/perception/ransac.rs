@@ -33,7 +33,8 @@
 //!    inliers ([`Estimator::refine`], LO-RANSAC, Chum, Matas & Kittler 2003) for up to
 //!    [`RansacParams::local_optimisation_rounds`] rounds with a shrinking inlier threshold (until
 //!    the cost stops falling), keeping a refinement only when it lowers the cost there; the
-//!    final model is scored once on all points.
+//!    final model is scored once on all points. The residuals on the verification subset are
+//!    kept from each scoring for the next round's inlier selection (one pass per round, not two).
 //!
 //! The hot loop does not allocate: the preview, the finalists and the sample live in buffers
 //! made before it.
@@ -436,10 +437,36 @@ fn score_all<E: Estimator, C: Scoring>(
     model: &E::Model,
     inliers_out: &mut [usize],
 ) -> (f32, usize) {
+    score_residuals(scoring, eval, eval.iter().map(|&i| estimator.residual_m(model, data.point(i))), inliers_out)
+}
+
+/// [`score_all`] on `verify`, keeping each point's residual in `residuals_out` (in `verify`
+/// order) for the local optimisation's next inlier selection, which then needs no second pass.
+fn score_all_keeping_residuals<E: Estimator, C: Scoring>(
+    estimator: &E,
+    scoring: &C,
+    data: &PointSet<'_>,
+    verify: &[usize],
+    model: &E::Model,
+    inliers_out: &mut [usize],
+    residuals_out: &mut Vec<f32>,
+) -> (f32, usize) {
+    residuals_out.clear();
+    residuals_out.extend(verify.iter().map(|&i| estimator.residual_m(model, data.point(i))));
+    score_residuals(scoring, verify, residuals_out.iter().copied(), inliers_out)
+}
+
+/// Mean cost and inlier count of the points `eval` at `residuals_m` (one each, in order); the
+/// inliers' indices go to the front of `inliers_out`.
+fn score_residuals<C: Scoring>(
+    scoring: &C,
+    eval: &[usize],
+    residuals_m: impl Iterator<Item = f32>,
+    inliers_out: &mut [usize],
+) -> (f32, usize) {
     let mut cost = 0.0f64;
     let mut count = 0usize;
-    for (&i, slot) in eval.iter().zip(0..inliers_out.len()) {
-        let r = estimator.residual_m(model, data.point(i));
+    for ((&i, r), slot) in eval.iter().zip(residuals_m).zip(0..inliers_out.len()) {
         cost += f64::from(scoring.cost(r));
         // Branch-free collection: write every index, advance only on inliers.
         inliers_out[count.min(slot)] = i;
@@ -557,12 +584,18 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
     }
 
     // Finalists scored on the verification subset (`scratch` receives inlier indices).
+    // The residuals on the verification subset of the best model so far (`residuals`), and of the
+    // one being scored (`trial`).
     let mut scratch = vec![0usize; eval.len()];
+    let mut residuals: Vec<f32> = Vec::with_capacity(verify.len());
+    let mut trial: Vec<f32> = Vec::with_capacity(verify.len());
     let mut best: Option<(f32, usize, E::Model)> = None;
     for f in finalists.items.iter().flatten() {
-        let (cost, count) = score_all(estimator, scoring, data, verify, &f.model, &mut scratch);
+        let (cost, count) =
+            score_all_keeping_residuals(estimator, scoring, data, verify, &f.model, &mut scratch, &mut trial);
         if best.is_none_or(|(c, _, _)| cost < c) {
             best = Some((cost, count, f.model));
+            std::mem::swap(&mut residuals, &mut trial);
         }
     }
     let (mut cost, mut count, mut model) = best?;
@@ -579,7 +612,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         let factor = widest - (widest - 1.0) * shrink;
         let wide = factor * scoring.threshold_m();
         refine_set.clear();
-        refine_set.extend(verify.iter().copied().filter(|&i| estimator.residual_m(&model, data.point(i)) < wide));
+        refine_set.extend(verify.iter().zip(&residuals).filter(|&(_, &r)| r < wide).map(|(&i, _)| i));
         let len = refine_set.len();
         if len > cap {
             for k in 0..cap {
@@ -588,12 +621,14 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             refine_set.truncate(cap);
         }
         let Some(refined) = estimator.refine(data, &refine_set, &model) else { continue };
-        let (refined_cost, refined_count) = score_all(estimator, scoring, data, verify, &refined, &mut scratch);
+        let (refined_cost, refined_count) =
+            score_all_keeping_residuals(estimator, scoring, data, verify, &refined, &mut scratch, &mut trial);
         let gain = (cost - refined_cost) / cost.max(f32::MIN_POSITIVE);
         if refined_cost < cost {
             cost = refined_cost;
             count = refined_count;
             model = refined;
+            std::mem::swap(&mut residuals, &mut trial);
         }
         let fraction = count as f32 / verify.len() as f32;
         if shrink >= 1.0 && (gain < LO_MIN_RELATIVE_GAIN || fraction < params.local_optimisation_min_inlier_fraction) {
