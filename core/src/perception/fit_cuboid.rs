@@ -16,7 +16,10 @@
 //!    rejects a strip of table in front of the box, which is perpendicular but in front; such a
 //!    plane's points are set aside and the search goes on (`max_rejected_planes`). Fitting
 //!    stops once the faces explain more than `coverage_stop_fraction` of the points (the paper's
-//!    70 %; the default is higher, see the field), or after `max_planes`.
+//!    70 %; the default is higher, see the field), or after `max_planes`. A later plane that the
+//!    point-normal samples do not find (fewer than the minimum inliers) is searched for again
+//!    with three-point samples: the normals of a face seen at a grazing angle can all lean the
+//!    same way.
 //! 2. Axes. One face: the face normal and two in-plane axes. The paper takes the first two
 //!    principal components; they are ill-defined for a square face (any in-plane direction is a
 //!    principal direction) and then the extents come out up to 41 % too large, so the in-plane
@@ -213,9 +216,21 @@ pub fn fit_cuboid(
             perpendicular_tolerance_rad: params.perpendicular_tolerance_rad,
             sample_normal_tolerance_rad: Some(params.sample_normal_tolerance_rad),
         };
-        let Some(outcome) = run_with_params(&estimator, data, pool, &remaining, ransac, rng) else { break };
-        let inliers = outcome.inlier_indices;
         let needed = if faces.is_empty() { params.min_face_points.max(3) } else { min_later };
+        let mut outcome = run_with_params(&estimator, data, pool, &remaining, ransac, rng);
+        // A later face seen at a grazing angle: the depth steps can tilt its point normals all
+        // the same way, so that no point-normal plane gathers the face, and the best "plane" is
+        // one through the camera along an image row (a 136 x 59 mm face seen 80 deg from its
+        // normal, `tests/fit_cuboid.rs`). Three-point samples do not rest on the normals.
+        if !faces.is_empty()
+            && sample == PlaneSample::PointNormal
+            && outcome.as_ref().is_none_or(|o| o.inlier_indices.len() < needed)
+        {
+            let three_points = PlaneEstimator { sample: PlaneSample::ThreePoints, ..estimator };
+            outcome = run_with_params(&three_points, data, &remaining, &remaining, ransac, rng);
+        }
+        let Some(outcome) = outcome else { break };
+        let inliers = outcome.inlier_indices;
         if inliers.len() < needed {
             break;
         }
