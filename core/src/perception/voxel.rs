@@ -325,26 +325,38 @@ fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRu
         out.sums
             .extend(sums.iter().map(|&(s, n)| (Vec3::from(s), n)));
     };
-    for p in rest {
-        let q = Vec3A::from(*p);
-        if !q.is_finite() {
-            if WANT_MAP {
-                out.run_of_point.push(u32::MAX);
+    // Chunks of points that cannot fill the buffer (each point takes at most one slot), so the
+    // per-point loop holds no call, and the run's sum stays in a register instead of going
+    // through the stack around a flush. The buffer is flushed between chunks once half full.
+    // `dorsal bench --frames 4 --repeat 10` voxel stage median, alternated runs on the 2-core
+    // machine (loaded): 0.444-0.492 -> 0.392-0.436 ms (3.5 M more instructions over 52 frames).
+    let rest = rest.as_slice();
+    let mut pos = 0;
+    while pos < rest.len() {
+        let room = RUN_BUFFER - 1 - slot;
+        let chunk = &rest[pos..rest.len().min(pos + room)];
+        pos += chunk.len();
+        for p in chunk {
+            let q = Vec3A::from(*p);
+            if !q.is_finite() {
+                if WANT_MAP {
+                    out.run_of_point.push(u32::MAX);
+                }
+                continue;
             }
-            continue;
+            let f = (q * inv3).floor();
+            let same = f.cmpeq(run_floor).all();
+            slot_sums[slot] = (run_sum, run_len);
+            slot += usize::from(!same);
+            run_floor = f;
+            run_sum = Vec3A::select(glam::BVec3A::splat(same), run_sum + q, q);
+            run_len = u32::from(same) * run_len + 1;
+            slot_floors[slot] = f;
+            if WANT_MAP {
+                out.run_of_point.push(flushed + slot as u32);
+            }
         }
-        let f = (q * inv3).floor();
-        let same = f.cmpeq(run_floor).all();
-        slot_sums[slot] = (run_sum, run_len);
-        slot += usize::from(!same);
-        run_floor = f;
-        run_sum = Vec3A::select(glam::BVec3A::splat(same), run_sum + q, q);
-        run_len = u32::from(same) * run_len + 1;
-        slot_floors[slot] = f;
-        if WANT_MAP {
-            out.run_of_point.push(flushed + slot as u32);
-        }
-        if slot == RUN_BUFFER - 1 {
+        if slot >= RUN_BUFFER / 2 {
             // Flush the finished runs; the open one moves to slot 0.
             flush(&mut out, &slot_floors[..slot], &slot_sums[..slot]);
             flushed += slot as u32;
@@ -544,42 +556,56 @@ fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
     if key_bits == 0 || v.len() < 2 {
         return;
     }
-    let passes = key_bits.div_ceil(RADIX_MAX_DIGIT_BITS) as usize;
-    let digit_bits = key_bits.div_ceil(passes as u32);
-    let buckets = 1usize << digit_bits;
-    let mask = (buckets - 1) as u64;
-    // All digits' histograms in one pass, in HISTOGRAM_COPIES copies taken in turn: neighbouring
-    // keys often share their high digit, and one counter incremented item after item is a chain
-    // of loads and stores through memory.
-    let size = buckets * passes;
-    let mut copies = vec![0usize; size * HISTOGRAM_COPIES];
-    for (item, &x) in v.iter().enumerate() {
-        let copy = &mut copies[(item % HISTOGRAM_COPIES) * size..][..size];
-        for pass in 0..passes {
-            let shift = 32 + pass as u32 * digit_bits;
-            copy[pass * buckets + ((x >> shift) & mask) as usize] += 1;
+    let passes = key_bits.div_ceil(RADIX_MAX_DIGIT_BITS);
+    let digit_bits = key_bits.div_ceil(passes);
+    // Histograms of a fixed size, the smallest that holds the digit (so that a masked digit
+    // indexes them without a bounds check, and only that many counters are cleared).
+    match digit_bits {
+        0..=8 => radix_passes::<256>(v, passes as usize, digit_bits),
+        9..=10 => radix_passes::<1024>(v, passes as usize, digit_bits),
+        _ => radix_passes::<{ 1 << RADIX_MAX_DIGIT_BITS }>(v, passes as usize, digit_bits),
+    }
+}
+
+/// [`radix_sort_high`]'s passes with `B >= 2^digit_bits` buckets per digit (`v.len()` fits in
+/// `u32`: the callers' keys are indexed by `u32`).
+///
+/// All digits' histograms are counted in one pass, in [`HISTOGRAM_COPIES`] copies taken in turn:
+/// neighbouring keys often share their high digit, and one counter incremented item after item
+/// is a chain of loads and stores through memory. (The counting loop indexed one flat table
+/// of `usize` through a slice per item, with bounds checks: about 27 instructions per item for
+/// two digits. With fixed-size `u32` tables, [`key_order`]'s instructions fell 74.2 -> 48.4 M and
+/// perceive's 923.0 -> 897.2 M; callgrind, `dorsal bench --frames 2`, 52 frames.)
+fn radix_passes<const B: usize>(v: &mut Vec<u64>, passes: usize, digit_bits: u32) {
+    let mask = (1u64 << digit_bits) - 1;
+    let digit = |x: u64, pass: usize| ((x >> (32 + pass as u32 * digit_bits)) & mask) as usize % B;
+    let mut copies = vec![[[0u32; B]; HISTOGRAM_COPIES]; passes];
+    let mut chunks = v.chunks_exact(HISTOGRAM_COPIES);
+    for chunk in chunks.by_ref() {
+        for (pass, tables) in copies.iter_mut().enumerate() {
+            for (table, &x) in tables.iter_mut().zip(chunk) {
+                table[digit(x, pass)] += 1;
+            }
         }
     }
-    let mut counts = copies[..size].to_vec();
-    for copy in copies.chunks_exact(size).skip(1) {
-        for (c, n) in counts.iter_mut().zip(copy) {
-            *c += n;
+    for (pass, tables) in copies.iter_mut().enumerate() {
+        for &x in chunks.remainder() {
+            tables[0][digit(x, pass)] += 1;
         }
     }
     let mut scratch = vec![0u64; v.len()];
-    for pass in 0..passes {
-        let shift = 32 + pass as u32 * digit_bits;
-        let hist = &mut counts[pass * buckets..(pass + 1) * buckets];
-        let mut total = 0;
-        for c in hist.iter_mut() {
-            let n = *c;
-            *c = total;
-            total += n;
+    for (pass, tables) in copies.iter().enumerate() {
+        // Exclusive prefix sums of the copies' totals: each digit's first slot.
+        let mut next = [0u32; B];
+        let mut total = 0u32;
+        for (d, slot) in next.iter_mut().enumerate() {
+            *slot = total;
+            total += tables.iter().map(|t| t[d]).sum::<u32>();
         }
         for &x in v.iter() {
-            let d = ((x >> shift) & mask) as usize;
-            scratch[hist[d]] = x;
-            hist[d] += 1;
+            let d = digit(x, pass);
+            scratch[next[d] as usize] = x;
+            next[d] += 1;
         }
         std::mem::swap(v, &mut scratch);
     }
@@ -1107,6 +1133,33 @@ mod tests {
             (k[2], k[1], k[0], t)
         });
         assert_eq!(sort_by_key3(&sparse), expected);
+    }
+
+    #[test]
+    fn radix_sort_is_stable_for_every_key_width_and_length() {
+        // Every key width from 1 to 32 bits (1-3 passes, each table size), lengths that do and
+        // do not fill whole histogram copies, keys that fill the top digit and many ties.
+        let mut rng = SeededRng::new(77);
+        for key_bits in 1..=32u32 {
+            for len in [2usize, 3, 5, 257, 1_003] {
+                let top = if key_bits == 32 { u64::from(u32::MAX) } else { (1u64 << key_bits) - 1 };
+                let v: Vec<u64> = (0..len)
+                    .map(|t| {
+                        let key = match t % 3 {
+                            0 => top,
+                            1 => rng.below(4) as u64 & top,
+                            _ => rng.next_u64() & top,
+                        };
+                        (key << 32) | t as u64
+                    })
+                    .collect();
+                let mut expected = v.clone();
+                expected.sort_by_key(|&x| (x >> 32, x & u64::from(u32::MAX)));
+                let mut got = v;
+                radix_sort_high(&mut got, key_bits);
+                assert_eq!(got, expected, "{key_bits} bits, {len} items");
+            }
+        }
     }
 
     #[test]
