@@ -294,8 +294,10 @@ fn refine_geometric(points: &[Vec3], model: &CylinderModel, iterations: usize) -
             if rho <= 0.0 {
                 return None;
             }
-            let e = perp / rho;
-            let (eu, ev) = (e.dot(u), e.dot(v));
+            // The unit radial direction's components along `u` and `v`: one division per point
+            // instead of the three of normalising `perp`.
+            let inv_rho = rho.recip();
+            let (eu, ev) = (perp.dot(u) * inv_rho, perp.dot(v) * inv_rho);
             ne.add([-h * eu, -h * ev, -eu, -ev, -1.0], rho - r);
         }
         Some(ne)

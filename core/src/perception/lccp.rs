@@ -123,44 +123,80 @@ pub fn is_convex_connection(
     seed_resolution_m: f32,
     params: &LccpParams,
 ) -> bool {
-    if !(n_i.is_finite() && n_j.is_finite() && x_i.is_finite() && x_j.is_finite()) {
-        return false;
-    }
-    let delta = x_i - x_j;
-    let len = delta.length();
-    if len <= 0.0 {
-        return false;
-    }
-    let d = delta / len;
-    let cos_beta = n_i.dot(n_j).clamp(-1.0, 1.0);
-    let convex = (n_i - n_j).dot(d) > 0.0 || cos_beta > params.concavity_tolerance_rad.cos();
-    if !convex {
-        return false;
-    }
-    let cross = n_i.cross(n_j);
-    let s_len = cross.length();
-    if params.smoothness_check {
-        let expected = s_len * seed_resolution_m;
-        let gap = delta.dot(n_i).abs().min(delta.dot(n_j).abs());
-        if gap > expected + params.smoothness_threshold * voxel_resolution_m {
-            return false;
+    ConvexityTest::new(voxel_resolution_m, seed_resolution_m, params).is_convex(x_i, n_i, x_j, n_j)
+}
+
+/// [`is_convex_connection`] with the cosines of its fixed angles taken once, for all the
+/// connections of one set of supervoxels.
+///
+/// The sanity criterion's `theta < theta_max` is tested as `cos theta > cos theta_max` (`acos`
+/// falls), so a connection whose `theta` is at or above `theta_max`, which passes whatever the
+/// threshold, costs neither an `acos` nor an `exp`, and `cos beta_thresh` is not taken again per
+/// connection: [`lccp`]'s instructions 43.0 -> 39.6 M (callgrind, `dorsal bench --frames 2`, 52
+/// frames), the same segments on `dorsal eval`, both replays and the pose sweeps.
+#[derive(Clone, Copy, Debug)]
+struct ConvexityTest<'a> {
+    params: &'a LccpParams,
+    voxel_resolution_m: f32,
+    seed_resolution_m: f32,
+    /// `cos beta_thresh`.
+    cos_concavity_tolerance: f32,
+    /// `cos theta_max`.
+    cos_sanity_max_angle: f32,
+}
+
+impl<'a> ConvexityTest<'a> {
+    fn new(voxel_resolution_m: f32, seed_resolution_m: f32, params: &'a LccpParams) -> Self {
+        Self {
+            params,
+            voxel_resolution_m,
+            seed_resolution_m,
+            cos_concavity_tolerance: params.concavity_tolerance_rad.cos(),
+            cos_sanity_max_angle: params.sanity_max_angle_rad.cos(),
         }
     }
-    if params.use_sanity_criterion && s_len > SANITY_MIN_CROSS {
-        let theta = (d.dot(cross) / s_len).abs().min(1.0).acos();
-        // The threshold is at most `sanity_max_angle_rad` (it is divided by `1 + exp(..) >= 1`),
-        // so an angle at or above that passes without it (the same decision, without its acos
-        // and exp).
-        if theta < params.sanity_max_angle_rad {
-            let beta = cos_beta.acos();
-            let thresh = params.sanity_max_angle_rad
-                / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
-            if theta < thresh {
+
+    fn is_convex(&self, x_i: Vec3, n_i: Vec3, x_j: Vec3, n_j: Vec3) -> bool {
+        let params = self.params;
+        if !(n_i.is_finite() && n_j.is_finite() && x_i.is_finite() && x_j.is_finite()) {
+            return false;
+        }
+        let delta = x_i - x_j;
+        let len = delta.length();
+        if len <= 0.0 {
+            return false;
+        }
+        let d = delta / len;
+        let cos_beta = n_i.dot(n_j).clamp(-1.0, 1.0);
+        let convex = (n_i - n_j).dot(d) > 0.0 || cos_beta > self.cos_concavity_tolerance;
+        if !convex {
+            return false;
+        }
+        let cross = n_i.cross(n_j);
+        let s_len = cross.length();
+        if params.smoothness_check {
+            let expected = s_len * self.seed_resolution_m;
+            let gap = delta.dot(n_i).abs().min(delta.dot(n_j).abs());
+            if gap > expected + params.smoothness_threshold * self.voxel_resolution_m {
                 return false;
             }
         }
+        if params.use_sanity_criterion && s_len > SANITY_MIN_CROSS {
+            let cos_theta = (d.dot(cross) / s_len).abs().min(1.0);
+            // The threshold is at most `sanity_max_angle_rad` (it is divided by `1 + exp(..) >= 1`),
+            // so an angle at or above that passes without it.
+            if cos_theta > self.cos_sanity_max_angle {
+                let theta = cos_theta.acos();
+                let beta = cos_beta.acos();
+                let thresh = params.sanity_max_angle_rad
+                    / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+                if theta < thresh {
+                    return false;
+                }
+            }
+        }
+        true
     }
-    true
 }
 
 /// `|n_i x n_j|` below which the normals count as parallel and the sanity criterion passes
@@ -176,6 +212,7 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
     // Basic convexity (with sanity and smoothness) per edge, evaluated once for i < j and
     // copied to the entry (j, i): the criteria are symmetric.
     let mut convex0 = vec![false; sv.adjacent.len()];
+    let test = ConvexityTest::new(sv.voxel_resolution_m, sv.seed_resolution_m, params);
     for i in 0..m {
         let (a, b) = (sv.adjacent_offsets[i] as usize, sv.adjacent_offsets[i + 1] as usize);
         for e in a..b {
@@ -183,15 +220,7 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
             if j < i {
                 continue;
             }
-            let c = is_convex_connection(
-                sv.centroids_m[i],
-                sv.normals[i],
-                sv.centroids_m[j],
-                sv.normals[j],
-                sv.voxel_resolution_m,
-                sv.seed_resolution_m,
-                params,
-            );
+            let c = test.is_convex(sv.centroids_m[i], sv.normals[i], sv.centroids_m[j], sv.normals[j]);
             convex0[e] = c;
             if let Ok(k) = sv.neighbours_of(j).binary_search(&(i as u32)) {
                 convex0[sv.adjacent_offsets[j] as usize + k] = c;

@@ -160,18 +160,12 @@ fn sphere_normal(s: &Sphere, p: Vec3) -> SurfaceNormal {
     SurfaceNormal { normal: (p - s.center_m).try_normalize(), radial: true }
 }
 
-/// Distance from `p` to the closed cylinder (side and end discs,
-/// [`closed_cylinder_distance_m`]).
+/// The normal of the closed cylinder's nearest part to `p`: an end disc when `disc` (as
+/// [`closed_cylinder_distance_m`] found), else the side.
 #[inline]
-fn cylinder_distance(c: &Cylinder, p: Vec3) -> f32 {
-    closed_cylinder_distance_m(c, p).0
-}
-
-/// The normal of the closed cylinder's nearest part to `p`.
-#[inline]
-fn cylinder_normal(c: &Cylinder, p: Vec3) -> SurfaceNormal {
+fn cylinder_normal(c: &Cylinder, p: Vec3, disc: bool) -> SurfaceNormal {
     let a = c.axis.get();
-    if closed_cylinder_distance_m(c, p).1 {
+    if disc {
         SurfaceNormal { normal: Some(a), radial: false }
     } else {
         let w = p - c.center_m;
@@ -218,23 +212,24 @@ pub fn gather_evidence(
     // One monomorphic loop per kind (the match stays out of the per-point loop).
     match primitive {
         Primitive::Sphere(s) => {
-            evidence_with(|p| s.surface_distance_m(p), |p| sphere_normal(s, p), data, threshold_m, params)
+            evidence_with(|p| (s.surface_distance_m(p), ()), |p, ()| sphere_normal(s, p), data, threshold_m, params)
         }
         Primitive::Cylinder(c) => {
-            evidence_with(|p| cylinder_distance(c, p), |p| cylinder_normal(c, p), data, threshold_m, params)
+            evidence_with(|p| closed_cylinder_distance_m(c, p), |p, disc| cylinder_normal(c, p, disc), data, threshold_m, params)
         }
         Primitive::Cuboid(b) => {
-            evidence_with(|p| b.surface_distance_m(p), |p| cuboid_normal(b, p), data, threshold_m, params)
+            evidence_with(|p| (b.surface_distance_m(p), ()), |p, ()| cuboid_normal(b, p), data, threshold_m, params)
         }
     }
     .with_coverage(primitive)
 }
 
 /// The sums behind [`FitEvidence`], over the points of `data` against a surface given by its
-/// distance and (for inliers only) its normal.
-fn evidence_with(
-    distance: impl Fn(Vec3) -> f32,
-    surface_normal: impl Fn(Vec3) -> SurfaceNormal,
+/// distance (with what the distance found out about the nearest part, `T`) and, for inliers
+/// only, its normal there.
+fn evidence_with<T>(
+    distance: impl Fn(Vec3) -> (f32, T),
+    surface_normal: impl Fn(Vec3, T) -> SurfaceNormal,
     data: &PointSet<'_>,
     threshold_m: f32,
     params: &SelectParams,
@@ -242,11 +237,11 @@ fn evidence_with(
     let min_cos = params.normal_tolerance_rad.cos();
     let mut sums = EvidenceSums { total: data.len(), ..EvidenceSums::default() };
     for (i, &p) in data.points_m().iter().enumerate() {
-        let r = distance(p);
+        let (r, part) = distance(p);
         if r.is_nan() || r >= threshold_m {
             continue;
         }
-        let sp = surface_normal(p);
+        let sp = surface_normal(p, part);
         sums.inliers += 1;
         sums.sum_sq += f64::from(r) * f64::from(r);
         if let (Some(n), Some(s)) = (data.normal(i), sp.normal) {
