@@ -168,11 +168,10 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     // At most one cell per fine voxel.
     let mut grid = VoxelGrid::with_capacity(leaf, n);
     let mut map = vec![0u32; n];
-    // The current slab's open cells: table cell, sum, count, key; and the slot of each fine
-    // voxel. (The key is kept rather than made from the table cell again, which takes an
-    // integer division and remainder per cell.)
-    let mut open: Vec<(u32, Vec3, u32, VoxelKey)> = Vec::new();
-    let mut slot_of: Vec<u32> = Vec::new();
+    // The current slab's open cells: table cell, sum, count, key. (The key is kept rather than
+    // made from the table cell again, which takes an integer division and remainder per cell.)
+    // Until the slab's cells are ranked, `map` holds each fine voxel's slot in `open`.
+    let mut open: Vec<(u32, Vec3, u32, VoxelKey)> = Vec::with_capacity(n);
     let mut order: Vec<u64> = Vec::new();
     let mut rank_of_slot: Vec<u32> = Vec::new();
     let mut start = 0;
@@ -180,7 +179,6 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
         let slab = keys[start][2];
         let mut end = start;
         open.clear();
-        slot_of.clear();
         // Runs of consecutive voxels with the same parent are summed first: one table look-up each.
         while end < n && keys[end][2] == slab {
             let k = keys[end];
@@ -206,7 +204,7 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
                     t as usize - 1
                 }
             };
-            slot_of.extend(std::iter::repeat_n(slot as u32, next - end));
+            map[end..next].fill(slot as u32);
             end = next;
         }
         order.clear();
@@ -224,8 +222,8 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
             grid.point_counts.push(count);
             rank_of_slot[slot] = base + rank as u32;
         }
-        for (v, &slot) in (start..end).zip(&slot_of) {
-            map[v] = rank_of_slot[slot as usize];
+        for v in &mut map[start..end] {
+            *v = rank_of_slot[*v as usize];
         }
         start = end;
     }
@@ -446,21 +444,28 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
             .extend(sums.iter().map(|&(s, n)| Vec3::from(s / n as f32)));
         grid.point_counts.extend(sums.iter().map(|&(_, n)| n));
     };
-    for &x in rest {
-        let t = run(x);
-        let same = x >> 32 == voxel_lin;
-        slot_sums[slot] = (sum, count);
-        slot += usize::from(!same);
-        voxel_lin = x >> 32;
-        let (s, c) = sums[t];
-        let s = Vec3A::from(s);
-        sum = Vec3A::select(glam::BVec3A::splat(same), sum + s, Vec3A::ZERO + s);
-        count = u32::from(same) * count + c;
-        slot_keys[slot] = keys[t];
-        if WANT_MAP {
-            voxel_of_run[t] = flushed + slot as u32;
+    // In chunks that cannot fill the buffer, as in `point_runs` (no call in the per-run loop).
+    let mut pos = 0;
+    while pos < rest.len() {
+        let room = RUN_BUFFER - 1 - slot;
+        let chunk = &rest[pos..rest.len().min(pos + room)];
+        pos += chunk.len();
+        for &x in chunk {
+            let t = run(x);
+            let same = x >> 32 == voxel_lin;
+            slot_sums[slot] = (sum, count);
+            slot += usize::from(!same);
+            voxel_lin = x >> 32;
+            let (s, c) = sums[t];
+            let s = Vec3A::from(s);
+            sum = Vec3A::select(glam::BVec3A::splat(same), sum + s, Vec3A::ZERO + s);
+            count = u32::from(same) * count + c;
+            slot_keys[slot] = keys[t];
+            if WANT_MAP {
+                voxel_of_run[t] = flushed + slot as u32;
+            }
         }
-        if slot == RUN_BUFFER - 1 {
+        if slot >= RUN_BUFFER / 2 {
             flush(&mut grid, &slot_keys[..slot], &slot_sums[..slot]);
             flushed += slot as u32;
             slot_keys[0] = slot_keys[slot];
