@@ -166,9 +166,10 @@ impl<'a> ConvexityTest<'a> {
         if len <= 0.0 {
             return false;
         }
-        let d = delta / len;
+        // The unit direction `d = delta / len` enters only through signs and one cosine, so
+        // `delta` is used and the cosine divided by `len` once.
         let cos_beta = n_i.dot(n_j).clamp(-1.0, 1.0);
-        let convex = (n_i - n_j).dot(d) > 0.0 || cos_beta > self.cos_concavity_tolerance;
+        let convex = (n_i - n_j).dot(delta) > 0.0 || cos_beta > self.cos_concavity_tolerance;
         if !convex {
             return false;
         }
@@ -182,7 +183,7 @@ impl<'a> ConvexityTest<'a> {
             }
         }
         if params.use_sanity_criterion && s_len > SANITY_MIN_CROSS {
-            let cos_theta = (d.dot(cross) / s_len).abs().min(1.0);
+            let cos_theta = (delta.dot(cross) / (len * s_len)).abs().min(1.0);
             // The threshold is at most `sanity_max_angle_rad` (it is divided by `1 + exp(..) >= 1`),
             // so an angle at or above that passes without it.
             if cos_theta > self.cos_sanity_max_angle {
