@@ -159,57 +159,94 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
 /// cannot overlap the next one's. Here the `N` chains advance in lockstep: a lane that has
 /// stopped keeps its root while the others step on, so its arithmetic is the single run's.
 pub fn smallest_eigenvectors<const N: usize>(cs: &[[f64; 6]; N]) -> [Option<DVec3>; N] {
-    let tr: [f64; N] = std::array::from_fn(|i| cs[i][0] + cs[i][3] + cs[i][5]);
-    let usable: [bool; N] = tr.map(|t| t.is_finite() && t > 0.0);
-    // Unusable lanes compute garbage here, never used.
-    let scaled: [[f64; 6]; N] = std::array::from_fn(|i| cs[i].map(|v| v / tr[i]));
-    let c1: [f64; N] = std::array::from_fn(|i| {
-        let [a, b, cc, d, e, f] = scaled[i];
-        a * d - b * b + a * f - cc * cc + d * f - e * e
-    });
-    let c0: [f64; N] = std::array::from_fn(|i| {
-        let [a, b, cc, d, e, f] = scaled[i];
-        a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc)
-    });
-    let poly = |i: usize, l: f64| ((1.0 - l) * l - c1[i]) * l + c0[i];
-    let mut l = [0.0f64; N];
-    let mut stepping = usable;
-    for _ in 0..NEWTON_MAX_STEPS {
-        if !stepping.iter().any(|&s| s) {
-            break;
-        }
-        for i in 0..N {
-            // One Newton step unless the slope is not negative; a NaN slope steps on (to NaN).
-            let dp = (2.0 - 3.0 * l[i]) * l[i] - c1[i];
-            let step = poly(i, l[i]) / dp;
-            let moves = stepping[i] && (dp < 0.0 || dp.is_nan());
-            if moves {
-                l[i] -= step;
-            }
-            stepping[i] = moves && (step.abs() > NEWTON_TOLERANCE || step.is_nan());
-        }
-    }
-    std::array::from_fn(|i| match usable[i] {
-        true => eigenvector_at_root(cs[i], scaled[i], c1[i], l[i], poly(i, l[i])),
+    let roots = NewtonRoots::of(cs);
+    std::array::from_fn(|i| match roots.usable[i] {
+        true => eigenvector_at_root(cs[i], roots.scaled[i], roots.c1[i], roots.l[i], roots.residual[i]),
         false => plane_fit(cs[i]).map(|f| f.normal),
     })
 }
 
-/// The end of [`smallest_eigenvector`]: from Newton's root `l` of the trace-scaled matrix
-/// `scaled` (of `c`), whose polynomial there is `residual`, and its `c1`.
-fn eigenvector_at_root(c: [f64; 6], scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> Option<DVec3> {
-    let residual = residual.abs();
-    if residual.is_nan() || residual > NEWTON_TOLERANCE {
-        return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
+/// [`plane_fit`] of `N` matrices at once, from the smallest eigenvalue by the lockstep Newton
+/// iteration of [`smallest_eigenvectors`] instead of the trigonometric solution of the cubic
+/// (an `acos` and two `cos` per matrix): the eigenvalues are `l` and the two roots of
+/// `m + M = 1 - l`, `m M = c1 - l (1 - l)`, times the trace, and the normal is the largest cross
+/// product of two rows of `C - l I`. Where that fails (Newton not converged, two nearly equal
+/// smallest eigenvalues, a small cross product, a zero trace) the matrix goes to [`plane_fit`],
+/// so the results are [`plane_fit`]'s up to rounding. The supervoxel plane refits use it: in
+/// `perf record` of `dorsal bench --frames 10 --repeat 8` (2-core machine), the normals, the
+/// plane fits and their `acos` / `cos` took 9.9 % of the samples before and 9.1 % after, with
+/// `dorsal eval`, both replays and the pose sweeps identical.
+pub fn plane_fits<const N: usize>(cs: &[[f64; 6]; N]) -> [Option<PlaneFit>; N] {
+    let roots = NewtonRoots::of(cs);
+    std::array::from_fn(|i| {
+        let fast = roots.usable[i]
+            .then(|| plane_fit_at_root(roots.scaled[i], roots.c1[i], roots.l[i], roots.residual[i], roots.trace[i]))
+            .flatten();
+        fast.or_else(|| plane_fit(cs[i]))
+    })
+}
+
+/// The smallest eigenvalues of `N` trace-scaled matrices by Newton's method in lockstep (see
+/// [`smallest_eigenvectors`]).
+struct NewtonRoots<const N: usize> {
+    trace: [f64; N],
+    /// Trace finite and positive (the other lanes hold garbage, never used).
+    usable: [bool; N],
+    scaled: [[f64; 6]; N],
+    c1: [f64; N],
+    /// The root reached.
+    l: [f64; N],
+    /// The characteristic polynomial at `l`.
+    residual: [f64; N],
+}
+
+impl<const N: usize> NewtonRoots<N> {
+    fn of(cs: &[[f64; 6]; N]) -> Self {
+        let trace: [f64; N] = std::array::from_fn(|i| cs[i][0] + cs[i][3] + cs[i][5]);
+        let usable: [bool; N] = trace.map(|t| t.is_finite() && t > 0.0);
+        let scaled: [[f64; 6]; N] = std::array::from_fn(|i| cs[i].map(|v| v / trace[i]));
+        let c1: [f64; N] = std::array::from_fn(|i| {
+            let [a, b, cc, d, e, f] = scaled[i];
+            a * d - b * b + a * f - cc * cc + d * f - e * e
+        });
+        let c0: [f64; N] = std::array::from_fn(|i| {
+            let [a, b, cc, d, e, f] = scaled[i];
+            a * (d * f - e * e) - b * (b * f - e * cc) + cc * (b * e - d * cc)
+        });
+        let poly = |i: usize, l: f64| ((1.0 - l) * l - c1[i]) * l + c0[i];
+        let mut l = [0.0f64; N];
+        let mut stepping = usable;
+        for _ in 0..NEWTON_MAX_STEPS {
+            if !stepping.iter().any(|&s| s) {
+                break;
+            }
+            for i in 0..N {
+                // One Newton step unless the slope is not negative; a NaN slope steps on (to NaN).
+                let dp = (2.0 - 3.0 * l[i]) * l[i] - c1[i];
+                let step = poly(i, l[i]) / dp;
+                let moves = stepping[i] && (dp < 0.0 || dp.is_nan());
+                if moves {
+                    l[i] -= step;
+                }
+                stepping[i] = moves && (step.abs() > NEWTON_TOLERANCE || step.is_nan());
+            }
+        }
+        let residual = std::array::from_fn(|i| poly(i, l[i]));
+        Self { trace, usable, scaled, c1, l, residual }
     }
-    // The other two eigenvalues m <= M satisfy m + M = 1 - l and m M = c1 - l (1 - l).
+}
+
+/// The other two eigenvalues `m <= M` of a trace-scaled matrix with smallest eigenvalue `l`:
+/// `m + M = 1 - l`, `m M = c1 - l (1 - l)`.
+fn other_eigenvalues(c1: f64, l: f64) -> (f64, f64) {
     let sum = 1.0 - l;
-    let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
-    let second = 0.5 * (sum - disc.sqrt());
-    let gap = second - l;
-    if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
-        return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
-    }
+    let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0).sqrt();
+    (0.5 * (sum - disc), 0.5 * (sum + disc))
+}
+
+/// The unit vector along the largest cross product of two rows of `scaled - l I`, when it is
+/// large enough to trust ([`FAST_EIGEN_MIN_CROSS`]).
+fn null_vector(scaled: [f64; 6], l: f64) -> Option<DVec3> {
     let [a, b, cc, d, e, f] = scaled;
     let r0 = DVec3::new(a - l, b, cc);
     let r1 = DVec3::new(b, d - l, e);
@@ -225,11 +262,37 @@ fn eigenvector_at_root(c: [f64; 6], scaled: [f64; 6], c1: f64, l: f64, residual:
     } else {
         (z, lz)
     };
-    if lv > FAST_EIGEN_MIN_CROSS && lv.is_finite() {
-        Some(v / lv.sqrt())
-    } else {
-        plane_fit(c).map(|f| f.normal)
+    (lv > FAST_EIGEN_MIN_CROSS && lv.is_finite()).then(|| v / lv.sqrt())
+}
+
+/// The end of [`plane_fits`] for one matrix; `None` sends it to [`plane_fit`].
+fn plane_fit_at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64, trace: f64) -> Option<PlaneFit> {
+    let residual = residual.abs();
+    if residual.is_nan() || residual > NEWTON_TOLERANCE {
+        return None;
     }
+    let (second, largest) = other_eigenvalues(c1, l);
+    let gap = second - l;
+    if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
+        return None;
+    }
+    let normal = null_vector(scaled, l)?;
+    Some(PlaneFit { normal, values: [l * trace, second * trace, largest * trace] })
+}
+
+/// The end of [`smallest_eigenvector`]: from Newton's root `l` of the trace-scaled matrix
+/// `scaled` (of `c`), whose polynomial there is `residual`, and its `c1`.
+fn eigenvector_at_root(c: [f64; 6], scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> Option<DVec3> {
+    let residual = residual.abs();
+    if residual.is_nan() || residual > NEWTON_TOLERANCE {
+        return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
+    }
+    let (second, _) = other_eigenvalues(c1, l);
+    let gap = second - l;
+    if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
+        return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
+    }
+    null_vector(scaled, l).or_else(|| plane_fit(c).map(|f| f.normal))
 }
 
 /// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where the
@@ -419,7 +482,7 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
 /// `4_normals` on 4 mm cells (2-core machine, alternated runs), one at a time -> 2 -> 4:
 /// ball_on_table 213-216 -> 177-183 -> 157-208 us, clutter_4_objects 306-332 -> 223-309 ->
 /// 196-203 us, table_oblique 296-322 -> 224-241 -> 206-236 us.
-const EIGEN_LANES: usize = 4;
+pub(crate) const EIGEN_LANES: usize = 4;
 
 /// Moments per voxel in the prefix sums: count, x, y, z, xx, xy, xz, yy, yz, zz.
 const MOMENTS: usize = 10;
@@ -511,6 +574,56 @@ mod tests {
             let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k]);
             for (c, got) in cs.iter().zip(smallest_eigenvectors(&cs)) {
                 assert_eq!(bits(got), bits(smallest_eigenvector(*c)), "{c:?} in {cs:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn lockstep_plane_fits_agree_with_plane_fit() {
+        // Plane-like spectra of every scale (the supervoxel patches), line-like and isotropic
+        // ones (which go to plane_fit), zero and non-finite matrices; in lockstep groups of every
+        // offset, each lane equal to its own single run.
+        let mut rng = SeededRng::new(23);
+        let mut cases: Vec<[f64; 6]> = vec![
+            [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [0.0; 6],
+            [f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6],
+            [1.0, 0.0, 0.0, 1.0, 0.0, 1e-12],
+        ];
+        for _ in 0..2000 {
+            let r = random_rotation(&mut rng);
+            let scale = 10f64.powf(rng.uniform_range(-10.0, 0.0));
+            let small = scale * 10f64.powf(rng.uniform_range(-9.0, -1.0));
+            let mid = scale * rng.uniform_range(0.05, 1.0);
+            let m = r * DMat3::from_diagonal(DVec3::new(small, mid, scale * rng.uniform_range(0.05, 1.0))) * r.transpose();
+            cases.push(entries(m));
+        }
+        let bits = |f: Option<PlaneFit>| f.map(|f| (f.normal.to_array().map(f64::to_bits), f.values.map(f64::to_bits)));
+        for group in cases.windows(EIGEN_LANES) {
+            let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k]);
+            for (c, got) in cs.iter().zip(plane_fits(&cs)) {
+                assert_eq!(bits(got), bits(plane_fits(&[*c])[0]), "{c:?} in {cs:?}");
+            }
+        }
+        // Against plane_fit (which gives up on the same matrices) and the Jacobi solver: the
+        // eigenvalues to 1e-9 of the trace (plane_fit's trigonometry is itself only that close
+        // for a double root), the smallest one, the patch's squared residual, to 1e-6 of itself,
+        // and the normal where the smallest eigenvalue is well separated.
+        for c in &cases {
+            let [fast] = plane_fits(&[*c]);
+            assert_eq!(fast.is_some(), plane_fit(*c).is_some(), "{c:?}");
+            let Some(fast) = fast else { continue };
+            let m = DMat3::from_cols(DVec3::new(c[0], c[1], c[2]), DVec3::new(c[1], c[3], c[4]), DVec3::new(c[2], c[4], c[5]));
+            let reference = symmetric_eigen3(m);
+            let trace = c[0] + c[3] + c[5];
+            for (v, r) in fast.values.iter().zip(reference.values) {
+                assert!((v - r).abs() <= 1e-9 * trace, "{fast:?} against {reference:?}");
+            }
+            let smallest = reference.values[0];
+            assert!((fast.values[0] - smallest).abs() <= 1e-6 * smallest.abs() + 1e-14 * trace, "{fast:?} against {reference:?}");
+            if reference.values[1] - smallest > 1e-3 * trace {
+                assert!(fast.normal.dot(reference.vectors[0]).abs() > 1.0 - 1e-9, "{fast:?} against {reference:?}");
             }
         }
     }

@@ -60,7 +60,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::collect_reserved;
-use super::normals::plane_fit;
+use super::normals::{EIGEN_LANES, PlaneFit, plane_fits};
 use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelKey, sort_by_key3};
 
 /// Parameters of VCCS.
@@ -557,14 +557,24 @@ impl PlaneSums {
 
     /// [`Self::plane_normal`] and the RMS distance of the points to that plane, metres.
     fn plane(&self, leaf_m: f32) -> Option<(Vec3, f32)> {
-        if self.count < PLANE_MIN_VOXELS {
-            return None;
-        }
-        let inv = 1.0 / self.count as f64;
-        let fit = plane_fit(self.second.map(|x| x * inv))?;
-        let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * leaf_m);
-        (fit.values[1] >= min_spread * min_spread).then(|| (fit.normal.as_vec3(), fit.values[0].max(0.0).sqrt() as f32))
+        let [fit] = plane_fits(&[self.covariance()?]);
+        plane_of_fit(fit?, leaf_m)
     }
+
+    /// The points' covariance (second moments about their mean over their number) when there
+    /// are at least [`PLANE_MIN_VOXELS`].
+    fn covariance(&self) -> Option<[f64; 6]> {
+        let inv = 1.0 / self.count as f64;
+        (self.count >= PLANE_MIN_VOXELS).then(|| self.second.map(|x| x * inv))
+    }
+}
+
+/// The plane normal and RMS residual of a patch's principal axes (see [`PlaneSums::plane`]):
+/// `None` for a strip, whose second principal spread is under [`PLANE_MIN_SECOND_SPREAD_VOXELS`]
+/// edges of `leaf_m`.
+fn plane_of_fit(fit: PlaneFit, leaf_m: f32) -> Option<(Vec3, f32)> {
+    let min_spread = f64::from(PLANE_MIN_SECOND_SPREAD_VOXELS * leaf_m);
+    (fit.values[1] >= min_spread * min_spread).then(|| (fit.normal.as_vec3(), fit.values[0].max(0.0).sqrt() as f32))
 }
 
 /// Supervoxel normals from finer points than the grid the supervoxels were built on: point `p`
@@ -606,11 +616,26 @@ pub fn plane_normals_and_residual_of_points(
             acc.add(*p - c);
         }
     }
+    // The planes in lockstep groups ([`plane_fits`]: no trigonometry, Newton chains overlapped).
+    let covariances: Vec<(usize, [f64; 6])> =
+        sums.iter().enumerate().filter_map(|(s, acc)| acc.covariance().map(|c| (s, c))).collect();
+    let mut planes: Vec<Option<(Vec3, f32)>> = vec![None; sums.len()];
+    let mut groups = covariances.chunks_exact(EIGEN_LANES);
+    for group in groups.by_ref() {
+        let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k].1);
+        for (&(s, _), fit) in group.iter().zip(plane_fits(&cs)) {
+            planes[s] = fit.and_then(|f| plane_of_fit(f, leaf_m));
+        }
+    }
+    for &(s, c) in groups.remainder() {
+        let [fit] = plane_fits(&[c]);
+        planes[s] = fit.and_then(|f| plane_of_fit(f, leaf_m));
+    }
     let mut residuals_m: Vec<f32> = Vec::with_capacity(sums.len());
-    let normals = sums
+    let normals = planes
         .iter()
         .zip(sv.normals.iter().zip(&sv.centroids_m))
-        .map(|(acc, (&current, &c))| match acc.plane(leaf_m) {
+        .map(|(&plane, (&current, &c))| match plane {
             Some((nrm, residual_m)) => {
                 residuals_m.push(residual_m);
                 let reference = if current.is_finite() { current } else { -c };
