@@ -113,6 +113,20 @@ fn a_reader_that_closes_the_pipe_early_ends_fit_without_a_panic() {
 }
 
 #[test]
+fn a_missing_file_is_named_with_its_os_error_once() {
+    let missing = std::env::temp_dir().join("dorsal_no_such_capture.pcd");
+    let out = Command::new(env!("CARGO_BIN_EXE_dorsal"))
+        .args(["fit", &missing.display().to_string()])
+        .output()
+        .expect("dorsal runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("dorsal_no_such_capture.pcd: cannot read"), "{stderr}");
+    assert_eq!(stderr.matches("os error 2").count(), 1, "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
 fn a_stdout_that_cannot_be_written_fails_fit_with_a_message() {
     // A full disk (Linux's /dev/full): not a closed pipe, so the user is told and the status fails.
     let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
