@@ -284,7 +284,7 @@ impl PointRuns {
 /// implementation has one: each point writes its key and the run's running sum into the current
 /// slot of a small buffer, and the slot advances by one when the point starts a run; a slot's
 /// last write is its run's whole sum, added in point order (the same sums as one add per point).
-/// Full buffers are flushed.
+/// The buffer is flushed between chunks of points that cannot fill it (see the loop).
 ///
 /// A point continues the run when its floor (glam's SIMD floor) equals the run's, one SIMD
 /// compare; the buffer holds the floors, and the integer keys are made once per run, at the
@@ -410,7 +410,7 @@ fn runs_by_sort<const WANT_MAP: bool>(keys: &[VoxelKey], sums: &[(Vec3, u32)], l
 /// voxel before it when its linear key is the same. Most voxels hold one or two runs, so that
 /// test is close to a coin toss, and the loop has no branch on it: each run writes its key and
 /// the voxel's running sum into the current slot of a small buffer, which advances by one at a
-/// new key, and full buffers are flushed. The sums are added in the same order as one add per run
+/// new key, and the buffer is flushed once half full. The sums are added in the same order as one add per run
 /// from zero, so the grid is the same as the branching loop's. `dorsal bench --repeat 3` voxel
 /// stage median, branching -> branch-free, alternated runs on the 2-core machine: 0.274-0.294 ->
 /// 0.266-0.271 ms.
