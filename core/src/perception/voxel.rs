@@ -410,10 +410,10 @@ fn runs_by_sort<const WANT_MAP: bool>(keys: &[VoxelKey], sums: &[(Vec3, u32)], l
 /// voxel before it when its linear key is the same. Most voxels hold one or two runs, so that
 /// test is close to a coin toss, and the loop has no branch on it: each run writes its key and
 /// the voxel's running sum into the current slot of a small buffer, which advances by one at a
-/// new key, and the buffer is flushed once half full. The sums are added in the same order as one add per run
-/// from zero, so the grid is the same as the branching loop's. `dorsal bench --repeat 3` voxel
-/// stage median, branching -> branch-free, alternated runs on the 2-core machine: 0.274-0.294 ->
-/// 0.266-0.271 ms.
+/// new key, and the buffer is flushed once half full. The sums are added in the same order as
+/// one add per run from zero, so the grid is the same as the branching loop's. `dorsal bench
+/// --repeat 3` voxel stage median, branching -> branch-free, alternated runs on the 2-core
+/// machine: 0.274-0.294 -> 0.266-0.271 ms.
 fn merge_sorted_runs<const WANT_MAP: bool>(
     packed: &[u64],
     keys: &[VoxelKey],
