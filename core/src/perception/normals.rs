@@ -265,34 +265,74 @@ fn null_vector(scaled: [f64; 6], l: f64) -> Option<DVec3> {
     (lv > FAST_EIGEN_MIN_CROSS && lv.is_finite()).then(|| v / lv.sqrt())
 }
 
-/// The end of [`plane_fits`] for one matrix; `None` sends it to [`plane_fit`].
-fn plane_fit_at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64, trace: f64) -> Option<PlaneFit> {
+/// What Newton's root `l` of the trace-scaled matrix `scaled` (with its `c1`, and its
+/// polynomial `residual` there) gives.
+enum AtRoot {
+    /// The other two eigenvalues (scaled) and the unit eigenvector of `l`.
+    Found { second: f64, largest: f64, normal: DVec3 },
+    /// Two (nearly) equal smallest eigenvalues: a line or a blob, no unique normal.
+    NoUniqueNormal,
+    /// Newton did not converge (a near multiple root) or the cross product is too small to
+    /// trust: [`plane_fit`] decides.
+    Unresolved,
+}
+
+fn at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> AtRoot {
     let residual = residual.abs();
     if residual.is_nan() || residual > NEWTON_TOLERANCE {
-        return None;
+        return AtRoot::Unresolved;
     }
     let (second, largest) = other_eigenvalues(c1, l);
     let gap = second - l;
     if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
-        return None;
+        return AtRoot::NoUniqueNormal;
     }
-    let normal = null_vector(scaled, l)?;
-    Some(PlaneFit { normal, values: [l * trace, second * trace, largest * trace] })
+    match null_vector(scaled, l) {
+        Some(normal) => AtRoot::Found { second, largest, normal },
+        None => AtRoot::Unresolved,
+    }
+}
+
+/// The end of [`plane_fits`] for one matrix; `None` sends it to [`plane_fit`].
+fn plane_fit_at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64, trace: f64) -> Option<PlaneFit> {
+    match at_root(scaled, c1, l, residual) {
+        AtRoot::Found { second, largest, normal } => {
+            Some(PlaneFit { normal, values: [l * trace, second * trace, largest * trace] })
+        }
+        AtRoot::NoUniqueNormal | AtRoot::Unresolved => None,
+    }
 }
 
 /// The end of [`smallest_eigenvector`]: from Newton's root `l` of the trace-scaled matrix
 /// `scaled` (of `c`), whose polynomial there is `residual`, and its `c1`.
 fn eigenvector_at_root(c: [f64; 6], scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> Option<DVec3> {
-    let residual = residual.abs();
-    if residual.is_nan() || residual > NEWTON_TOLERANCE {
-        return plane_fit(c).map(|f| f.normal); // Not converged: a (near) multiple root.
+    match at_root(scaled, c1, l, residual) {
+        AtRoot::Found { normal, .. } => Some(normal),
+        AtRoot::NoUniqueNormal => None,
+        AtRoot::Unresolved => plane_fit(c).map(|f| f.normal),
     }
-    let (second, _) = other_eigenvalues(c1, l);
-    let gap = second - l;
-    if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
-        return None; // Two (nearly) equal smallest eigenvalues: a line or a blob, no normal.
+}
+
+/// `solve` on the matrices of `items` (each with the index it belongs to) in lockstep groups of
+/// [`EIGEN_LANES`] (`solve_group`), the remainder one at a time (`solve_one`; both the same
+/// function at two widths, whose lanes equal single runs), and `set(index, result)` for each.
+pub(crate) fn in_lockstep<R>(
+    items: &[(usize, [f64; 6])],
+    solve_group: impl Fn(&[[f64; 6]; EIGEN_LANES]) -> [R; EIGEN_LANES],
+    solve_one: impl Fn(&[[f64; 6]; 1]) -> [R; 1],
+    mut set: impl FnMut(usize, R),
+) {
+    let mut groups = items.chunks_exact(EIGEN_LANES);
+    for group in groups.by_ref() {
+        let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k].1);
+        for (&(index, _), result) in group.iter().zip(solve_group(&cs)) {
+            set(index, result);
+        }
     }
-    null_vector(scaled, l).or_else(|| plane_fit(c).map(|f| f.normal))
+    for &(index, c) in groups.remainder() {
+        let [result] = solve_one(&[c]);
+        set(index, result);
+    }
 }
 
 /// The normal of every voxel of `grid` (unit, facing `viewpoint_m`), NaN where the
@@ -460,21 +500,11 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
         s2.iter().enumerate().filter_map(|(v, s)| covariance_of_moments(&s.to_f64(), params).map(|c| (v, c))),
     );
     let mut normals = vec![Vec3::NAN; n];
-    let mut set = |v: usize, nrm: Option<DVec3>| {
+    in_lockstep(&covariances, smallest_eigenvectors, smallest_eigenvectors, |v, nrm| {
         if let (Some(out), Some(&at)) = (normals.get_mut(v), grid.centroids_m.get(v)) {
             *out = facing(nrm, at, params);
         }
-    };
-    let mut groups = covariances.chunks_exact(EIGEN_LANES);
-    for group in groups.by_ref() {
-        let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k].1);
-        for (&(v, _), nrm) in group.iter().zip(smallest_eigenvectors(&cs)) {
-            set(v, nrm);
-        }
-    }
-    for &(v, c) in groups.remainder() {
-        set(v, smallest_eigenvector(c));
-    }
+    });
     normals
 }
 
@@ -482,7 +512,7 @@ fn two_ring_normals(grid: &VoxelGrid, adjacency: &VoxelAdjacency, params: &Norma
 /// `4_normals` on 4 mm cells (2-core machine, alternated runs), one at a time -> 2 -> 4:
 /// ball_on_table 213-216 -> 177-183 -> 157-208 us, clutter_4_objects 306-332 -> 223-309 ->
 /// 196-203 us, table_oblique 296-322 -> 224-241 -> 206-236 us.
-pub(crate) const EIGEN_LANES: usize = 4;
+const EIGEN_LANES: usize = 4;
 
 /// Moments per voxel in the prefix sums: count, x, y, z, xx, xy, xz, yy, yz, zz.
 const MOMENTS: usize = 10;

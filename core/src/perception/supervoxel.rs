@@ -60,7 +60,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::collect_reserved;
-use super::normals::{EIGEN_LANES, PlaneFit, plane_fits};
+use super::normals::{PlaneFit, in_lockstep, plane_fits};
 use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelKey, sort_by_key3};
 
 /// Parameters of VCCS.
@@ -620,17 +620,7 @@ pub fn plane_normals_and_residual_of_points(
     let covariances: Vec<(usize, [f64; 6])> =
         sums.iter().enumerate().filter_map(|(s, acc)| acc.covariance().map(|c| (s, c))).collect();
     let mut planes: Vec<Option<(Vec3, f32)>> = vec![None; sums.len()];
-    let mut groups = covariances.chunks_exact(EIGEN_LANES);
-    for group in groups.by_ref() {
-        let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k].1);
-        for (&(s, _), fit) in group.iter().zip(plane_fits(&cs)) {
-            planes[s] = fit.and_then(|f| plane_of_fit(f, leaf_m));
-        }
-    }
-    for &(s, c) in groups.remainder() {
-        let [fit] = plane_fits(&[c]);
-        planes[s] = fit.and_then(|f| plane_of_fit(f, leaf_m));
-    }
+    in_lockstep(&covariances, plane_fits, plane_fits, |s, fit| planes[s] = fit.and_then(|f| plane_of_fit(f, leaf_m)));
     let mut residuals_m: Vec<f32> = Vec::with_capacity(sums.len());
     let normals = planes
         .iter()
