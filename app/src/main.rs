@@ -62,7 +62,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) if cli::stdout_failed() => std::process::ExitCode::FAILURE,
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("dorsal: {}", cli::error_report(&e));
+            eprintln!("dorsal: {}", dorsal_app::error_report(&e));
             std::process::ExitCode::FAILURE
         }
     }

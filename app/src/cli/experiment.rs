@@ -152,7 +152,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     };
     let runner = |spec: &dorsal_app::runtime::trial::TrialSpec, sink| {
         let hand = udp.as_ref().ok_or_else(|| TrialError("no UDP hand".into()))?;
-        let backend = hand.backend(&clock).map_err(|e| TrialError(format!("{e:#}")))?;
+        let backend = hand.backend(&clock).map_err(|e| TrialError(dorsal_app::error_report(&e)))?;
         run_realtime_trial_recorded(spec, backend, Arc::clone(&clock), LinkArg::Udp.name(), sink)
     };
     let runner: &TrialRunner<'_> = &runner;

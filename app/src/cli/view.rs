@@ -22,7 +22,7 @@ pub fn open(path: &Path) -> Result<()> {
     dorsal_app::gui::run_with(move |ctx| match dorsal_app::gui::playback::open_recording(&path, ctx) {
         Ok(b) => b,
         Err(e) => {
-            eprintln!("dorsal view: {}", super::error_report(&e));
+            eprintln!("dorsal view: {}", dorsal_app::error_report(&e));
             Box::new(dorsal_app::gui::DemoBackend::new(Default::default()))
         }
     })

@@ -196,7 +196,7 @@ impl LiveBackend {
                 }));
                 self.replacement = Some(Box::new(playback));
             }
-            Err(e) => self.error = Some(format!("{}: {e:#}", path.display())),
+            Err(e) => self.error = Some(format!("{}: {}", path.display(), crate::error_report(&e))),
         }
     }
 }

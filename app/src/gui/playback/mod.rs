@@ -128,7 +128,7 @@ impl PlaybackBackend {
         if !self.pending.is_empty()
             && let Err(e) = self.save_bookmarks()
         {
-            self.message = format!("bookmarks not saved, recording kept open: {e:#}");
+            self.message = format!("bookmarks not saved, recording kept open: {}", crate::error_report(&e));
             return;
         }
         self.stop();
@@ -314,7 +314,7 @@ impl PlaybackBackend {
         if let Some(path) = file {
             self.message = match crate::session::export::export_frame(f, &path) {
                 Ok(()) => format!("frame {} written to {}", f.frame_index, path.display()),
-                Err(e) => format!("{e:#}"),
+                Err(e) => crate::error_report(&e),
             };
         }
     }
@@ -335,7 +335,7 @@ impl PlaybackBackend {
                 c.emg,
                 dir.display()
             ),
-            Err(e) => format!("{e:#}"),
+            Err(e) => crate::error_report(&e),
         };
     }
 

@@ -231,7 +231,7 @@ fn source_ui(b: &mut PlaybackBackend, ui: &mut egui::Ui) {
     if !b.pending.is_empty() && ui.button(format!("Save {} bookmarks into the file", b.pending.len())).clicked() {
         b.message = match b.save_bookmarks() {
             Ok(n) => format!("{n} bookmarks in the file"),
-            Err(e) => format!("{e:#}"),
+            Err(e) => crate::error_report(&e),
         };
     }
     ui.separator();

@@ -39,7 +39,7 @@ impl WhatIfJob {
                         ctx.request_repaint();
                         !c.load(Ordering::Relaxed)
                     })
-                    .map_err(|e| format!("{e:#}"))
+                    .map_err(|e| crate::error_report(&e))
                 });
                 let _ = tx.send(result);
                 ctx.request_repaint();
