@@ -1,7 +1,8 @@
 //! `dorsal bench`: per-stage timings of the perception pipeline over the simulated test set,
 //! on one core (a one-thread pool; the fits run serially). Each frame goes in as the camera
-//! delivers it, a Z16 depth image, so the crop stage includes the deprojection. Measures and
-//! prints; asserts nothing.
+//! delivers it, a Z16 depth image, so the crop stage includes the deprojection; it also sums the
+//! kept points into the voxel grid's runs as it goes, and the voxel stage sorts those runs into
+//! the grid. Measures and prints; asserts nothing.
 //!
 //! `--reference` also runs the pipeline, after every frame, on one fixed frame (the first
 //! target's first frame): the same work every time, so the spread of its times is the machine's
@@ -144,7 +145,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     for (name, med, p99, max) in rows.into_iter().chain(reference_row) {
         outln!("{name:<9} {med:>10.3} {p99:>10.3} {max:>10.3}");
     }
-    outln!("(crop .. total: wall clock per frame, from the Z16 depth image, deprojection in the crop;");
+    outln!("(crop .. total: wall clock per frame, from the Z16 depth image; the crop deprojects and sums");
+    outln!(" the kept points into the voxel grid's runs, the voxel stage sorts the runs into the grid;");
     outln!(" total_cpu: the thread's CPU time per frame, which a virtual machine's host stops count in");
     if reference_runs > 0 {
         outln!(" too; reference: total of one fixed frame, run {reference_runs} times between the frames,");

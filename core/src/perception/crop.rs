@@ -25,6 +25,7 @@
 use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
+use super::voxel::PointRunBuilder;
 use crate::depth::DepthFrame;
 use crate::point_cloud::PointCloud;
 use crate::time::Timestamp;
@@ -52,15 +53,23 @@ impl Default for CropBoxParams {
 impl CropBoxParams {
     /// How many of the box's six faces the points reach, each within `tolerance_m` (a segment
     /// that reaches several extends across the scene, as a support surface does).
+    ///
+    /// A face is reached when the points' least (greatest) coordinate on its axis is within the
+    /// tolerance of it: a running minimum and maximum of the points, compared with the faces once
+    /// at the end, instead of six comparisons per point (the target's background test asks this
+    /// of every segment; callgrind on `dorsal bench --frames 2`, 52 frames: `perceive` 889.7 ->
+    /// 886.3 M instructions). A NaN coordinate reaches no face: it never replaces the minimum or
+    /// the maximum.
     pub fn faces_reached(&self, points_m: impl IntoIterator<Item = Vec3>, tolerance_m: f32) -> u32 {
-        let mut faces = [false; 6];
+        let (mut least, mut greatest) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
         for p in points_m {
-            for a in 0..3 {
-                faces[2 * a] |= p[a] <= self.min_m[a] + tolerance_m;
-                faces[2 * a + 1] |= p[a] >= self.max_m[a] - tolerance_m;
-            }
+            let q = Vec3A::from(p);
+            least = Vec3A::select(q.cmplt(least), q, least);
+            greatest = Vec3A::select(q.cmpgt(greatest), q, greatest);
         }
-        faces.iter().filter(|&&f| f).count() as u32
+        let near_min = least.cmple(Vec3A::from(self.min_m) + tolerance_m).bitmask();
+        let near_max = greatest.cmpge(Vec3A::from(self.max_m) - tolerance_m).bitmask();
+        near_min.count_ones() + near_max.count_ones()
     }
 }
 
@@ -145,12 +154,57 @@ impl FrameInput<'_> {
         }
     }
 
+    /// Points (pixels of a depth image) in the frame, kept or not.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Cloud(cloud) => cloud.len(),
+            Self::Depth(frame) => frame.z16.len(),
+        }
+    }
+
+    /// True when the frame has no points at all.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// The frame's points inside the box, in input (pixel) order; the same points either way.
     pub fn crop_points(&self, params: &CropBoxParams) -> Vec<Vec3> {
         match self {
             Self::Cloud(cloud) => crop_points(cloud, params),
             Self::Depth(frame) => crop_depth_points(frame, params),
         }
+    }
+
+    /// [`Self::crop_points`] handed to `kept` a buffer's worth at a time, in order, instead of
+    /// collected; returns how many were kept. Not inlined, so that profiles show the crop as a
+    /// stage of its own.
+    #[inline(never)]
+    pub(crate) fn crop_into(&self, params: &CropBoxParams, kept: &mut impl KeptPoints) -> usize {
+        match self {
+            Self::Cloud(cloud) => crop_cloud_into::<false>(cloud, params, kept).0,
+            Self::Depth(frame) => crop_depth_into(frame, params, kept),
+        }
+    }
+}
+
+/// Where the crop puts the points it keeps: a buffer's worth at a time, in input order.
+pub(crate) trait KeptPoints {
+    /// Takes the next kept points.
+    fn keep(&mut self, points_m: &[Vec3]);
+}
+
+impl KeptPoints for Vec<Vec3> {
+    fn keep(&mut self, points_m: &[Vec3]) {
+        self.extend_from_slice(points_m);
+    }
+}
+
+/// The segmentation's crop goes straight into the voxel grid's runs
+/// ([`super::segmentation`]): the 12-byte points of a frame's crop (0.2 MB for the paper's box)
+/// are then neither written out nor read back.
+impl KeptPoints for PointRunBuilder<false> {
+    fn keep(&mut self, points_m: &[Vec3]) {
+        self.feed(points_m);
     }
 }
 
@@ -163,12 +217,24 @@ pub(crate) fn crop_points(cloud: &PointCloud, params: &CropBoxParams) -> Vec<Vec
 
 /// The kept points and, with `INDICES`, their source indices (else an empty vector).
 fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -> (Vec<Vec3>, Vec<u32>) {
-    if !params.is_valid() || u32::try_from(cloud.len()).is_err() {
-        return (Vec::new(), Vec::new());
-    }
     // Room for every point: no regrowth in the loop (untouched capacity costs no page faults).
-    let mut points = Vec::with_capacity(cloud.len());
+    let mut points = Vec::with_capacity(if params.is_valid() { cloud.len() } else { 0 });
+    let (_, indices) = crop_cloud_into::<INDICES>(cloud, params, &mut points);
+    (points, indices)
+}
+
+/// The points of `cloud` in the box handed to `kept` (see [`KeptPoints`]), their number and,
+/// with `INDICES`, their source indices (else an empty vector).
+fn crop_cloud_into<const INDICES: bool>(
+    cloud: &PointCloud,
+    params: &CropBoxParams,
+    kept: &mut impl KeptPoints,
+) -> (usize, Vec<u32>) {
+    if !params.is_valid() || u32::try_from(cloud.len()).is_err() {
+        return (0, Vec::new());
+    }
     let mut indices = Vec::with_capacity(if INDICES { cloud.len() } else { 0 });
+    let mut count = 0usize;
     let (lo, hi) = (Vec3A::from(params.min_m), Vec3A::from(params.max_m));
     // Whether a pixel is kept changes along a row wherever depth noise moves it across a face of
     // the box, so a branch on it is often mispredicted. The loop has none: each point is written
@@ -193,18 +259,19 @@ fn crop_inner<const INDICES: bool>(cloud: &PointCloud, params: &CropBoxParams) -
         }
         slot += usize::from(inside);
         if slot == CROP_BUFFER {
-            points.extend_from_slice(&slot_points);
+            kept.keep(&slot_points);
             if INDICES {
                 indices.extend_from_slice(&slot_indices);
             }
+            count += slot;
             slot = 0;
         }
     }
-    points.extend_from_slice(&slot_points[..slot]);
+    kept.keep(&slot_points[..slot]);
     if INDICES {
         indices.extend_from_slice(&slot_indices[..slot]);
     }
-    (points, indices)
+    (count + slot, indices)
 }
 
 /// Pixels per block whose depth counts are tested together before any is deprojected.
@@ -234,14 +301,21 @@ fn depth_count_range(unit_m: f32, min_z_m: f32, max_z_m: f32) -> Option<(u16, u1
 /// box keeps nothing. Not inlined, so that profiles show the crop as a stage of its own.
 #[inline(never)]
 pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3> {
+    let mut points = Vec::with_capacity(if params.is_valid() { frame.z16.len() } else { 0 });
+    crop_depth_into(frame, params, &mut points);
+    points
+}
+
+/// The points of [`crop_depth_points`] handed to `kept` (see [`KeptPoints`]); their number.
+fn crop_depth_into(frame: &DepthFrame, params: &CropBoxParams, kept: &mut impl KeptPoints) -> usize {
     let k = &frame.intrinsics;
     let width = k.width_px as usize;
     let unit_m = frame.depth_unit_m;
     if !params.is_valid() || width == 0 {
-        return Vec::new();
+        return 0;
     }
     let Some((count_lo, count_hi)) = depth_count_range(unit_m, params.min_m.z, params.max_m.z) else {
-        return Vec::new();
+        return 0;
     };
     let count_span = count_hi - count_lo;
     // In the interval when `count - lo` (wrapping) is at most its span; 0 is below `lo`.
@@ -259,9 +333,8 @@ pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3
         .chunks_exact(DEPTH_BLOCK_PX)
         .map(|rays| rays.iter().any(|&r| ray_may_reach(r, depths_m, lo.x, hi.x)))
         .collect();
-    let mut points = Vec::with_capacity(frame.z16.len());
     // The same write-always buffer as `crop_inner` (see there).
-    let mut buffer = CropBuffer { points: [Vec3::ZERO; CROP_BUFFER], slot: 0 };
+    let mut buffer = CropBuffer { points: [Vec3::ZERO; CROP_BUFFER], slot: 0, flushed: 0 };
     for (v, row) in frame.z16.chunks(width).enumerate() {
         let ry = k.ray_y(v as f32);
         if !ray_may_reach(ry, depths_m, lo.y, hi.y) {
@@ -294,14 +367,14 @@ pub fn crop_depth_points(frame: &DepthFrame, params: &CropBoxParams) -> Vec<Vec3
             if !keep.iter().fold(false, |any, &k| any | k) {
                 continue; // In the depth range, but beside or above the box.
             }
-            buffer.make_room(DEPTH_BLOCK_PX, &mut points);
+            buffer.make_room(DEPTH_BLOCK_PX, kept);
             for i in 0..DEPTH_BLOCK_PX {
                 buffer.push(Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i]), keep[i]);
             }
         }
     }
-    points.extend_from_slice(&buffer.points[..buffer.slot]);
-    points
+    kept.keep(&buffer.points[..buffer.slot]);
+    buffer.flushed + buffer.slot
 }
 
 /// Whether a pixel row or column of ray factor `ray` (`y / z` or `x / z`) can give a coordinate
@@ -324,14 +397,17 @@ fn ray_may_reach(ray: f32, depths_m: (f32, f32), lo: f32, hi: f32) -> bool {
 struct CropBuffer {
     points: [Vec3; CROP_BUFFER],
     slot: usize,
+    /// Points flushed so far.
+    flushed: usize,
 }
 
 impl CropBuffer {
     /// Flushes the kept points to `out` unless `count` more slots are free.
     #[inline(always)]
-    fn make_room(&mut self, count: usize, out: &mut Vec<Vec3>) {
+    fn make_room(&mut self, count: usize, out: &mut impl KeptPoints) {
         if self.slot + count > CROP_BUFFER {
-            out.extend_from_slice(&self.points[..self.slot]);
+            out.keep(&self.points[..self.slot]);
+            self.flushed += self.slot;
             self.slot = 0;
         }
     }
@@ -478,6 +554,14 @@ mod tests {
                 assert!(from_depth.iter().zip(&from_cloud).all(|(a, b)| a.to_array().map(f32::to_bits)
                     == b.to_array().map(f32::to_bits)));
                 assert_eq!(FrameInput::from(&frame).crop_points(params), from_cloud);
+                // Cropped into the voxel grid's runs as the segmentation does: the grid of the
+                // kept points, from either input.
+                let grid = crate::perception::voxel::voxel_grid(&from_cloud, &Default::default());
+                for input in [FrameInput::from(&frame), FrameInput::from(&cloud)] {
+                    let mut runs = PointRunBuilder::<false>::new(&Default::default(), input.len());
+                    assert_eq!(input.crop_into(params, &mut runs), from_cloud.len());
+                    assert_eq!(runs.finish(), grid, "{params:?}, unit {unit_m}");
+                }
             }
             assert!(crop_points(&cloud, &d).len() > 1_000, "the default box keeps points");
             assert_eq!(FrameInput::from(&frame).timestamp(), Timestamp::from_ns(5));
@@ -532,6 +616,49 @@ mod tests {
             let z = |c: u16| f32::from(c) * unit;
             assert!(z(a) >= lo && z(a - 1) < lo && z(b) <= hi && z(b + 1) > hi, "{unit} {lo} {hi}");
         }
+    }
+
+    #[test]
+    fn faces_reached_counts_the_faces_some_point_comes_within_the_tolerance_of() {
+        // The definition, one point and one face at a time.
+        let by_point = |crop: &CropBoxParams, pts: &[Vec3], tol: f32| -> u32 {
+            (0..3)
+                .map(|a| {
+                    u32::from(pts.iter().any(|p| p[a] <= crop.min_m[a] + tol))
+                        + u32::from(pts.iter().any(|p| p[a] >= crop.max_m[a] - tol))
+                })
+                .sum()
+        };
+        let crop = CropBoxParams::default();
+        let mut rng = crate::rng::SeededRng::new(11);
+        let mut seen = [false; 7];
+        for case in 0..400 {
+            let n = rng.below(12);
+            let pts: Vec<Vec3> = (0..n)
+                .map(|_| {
+                    let mut p = Vec3::from_array(std::array::from_fn(|a| {
+                        let (lo, hi) = (crop.min_m[a], crop.max_m[a]);
+                        // Mostly near the faces, so that the tolerance decides.
+                        let t = rng.uniform_range(-0.05, 1.05) as f32;
+                        lo + t * (hi - lo)
+                    }));
+                    match rng.below(12) {
+                        0 => p[rng.below(3)] = f32::NAN,
+                        1 => p[rng.below(3)] = f32::INFINITY,
+                        2 => p[rng.below(3)] = f32::NEG_INFINITY,
+                        3 => p = crop.min_m + 0.004, // Exactly at the tolerance of three faces.
+                        _ => {}
+                    }
+                    p
+                })
+                .collect();
+            let tol = [0.0, 0.004, 0.02][case % 3];
+            let faces = crop.faces_reached(pts.iter().copied(), tol);
+            assert_eq!(faces, by_point(&crop, &pts, tol), "case {case}: {pts:?}, tolerance {tol}");
+            seen[faces as usize] = true;
+        }
+        assert!(seen[0] && seen[2] && seen[4], "the cases cover few and many faces: {seen:?}");
+        assert_eq!(crop.faces_reached([Vec3::NAN; 3], 1.0), 0);
     }
 
     #[test]

@@ -81,9 +81,10 @@ pub struct TargetSummary {
 /// Wall time per stage, milliseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
-    /// Crop box.
+    /// Crop box, with the kept points summed into the voxel grid's runs of consecutive points
+    /// as they are kept (they are never collected; [`crate::perception::voxel`]).
     pub crop_ms: f32,
-    /// Voxel grid.
+    /// Voxel grid: the sort of those runs into voxels.
     pub voxel_ms: f32,
     /// Normals, supervoxels, LCCP.
     pub segment_ms: f32,

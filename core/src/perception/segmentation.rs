@@ -34,7 +34,7 @@ use super::normals::{NormalParams, estimate_normals};
 use super::supervoxel::{SupervoxelParams, Supervoxels, plane_normals_and_residual_of_points, supervoxels, supervoxels_with_mean_normals};
 use super::normals::plane_fit;
 use crate::geometry::outer_product_sums;
-use super::voxel::{VoxelAdjacency, VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency, voxel_grid};
+use super::voxel::{PointRunBuilder, VoxelAdjacency, VoxelGrid, VoxelGridParams, VoxelKey, coarse_grid, voxel_adjacency};
 #[cfg(test)]
 use crate::{camera::Intrinsics, point_cloud::PointCloud, rng::SeededRng};
 
@@ -249,9 +249,10 @@ impl Default for SegmentationParams {
 /// Wall-clock time of the stages of one [`segment`] call, milliseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SegmentationTimings {
-    /// Crop box.
+    /// Crop box, with the kept points summed into the voxel grid's runs (see
+    /// [`super::pipeline::StageTimings::crop_ms`]).
     pub crop_ms: f64,
-    /// Voxel grid.
+    /// Voxel grid: the sort of the runs into voxels.
     pub voxel_ms: f64,
     /// Adjacency, normals, supervoxels and LCCP.
     pub segment_ms: f64,
@@ -389,13 +390,16 @@ pub fn segment<'a>(frame: impl Into<FrameInput<'a>>, params: &SegmentationParams
 
 /// The voxel grid of the frame's points in the crop box, their number, and the two stages' times.
 fn crop_and_voxelise(frame: FrameInput<'_>, params: &SegmentationParams) -> (VoxelGrid, usize, SegmentationTimings) {
+    // The kept points go straight into the voxel grid's runs (`PointRunBuilder`), so the crop's
+    // time includes summing them into runs, and the voxel grid's is the sort of the runs.
     let t0 = Instant::now();
-    let cropped = frame.crop_points(&params.crop);
+    let mut runs = PointRunBuilder::<false>::new(&params.voxel, frame.len());
+    let points_in_crop = frame.crop_into(&params.crop, &mut runs);
     let crop_ms = ms_since(t0);
     let t1 = Instant::now();
-    let grid = voxel_grid(&cropped, &params.voxel);
+    let grid = runs.finish();
     let voxel_ms = ms_since(t1);
-    (grid, cropped.len(), SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 })
+    (grid, points_in_crop, SegmentationTimings { crop_ms, voxel_ms, segment_ms: 0.0 })
 }
 
 /// [`segment`] with the noise check of [`super::pipeline::perceive`]: when the segmentation's

@@ -230,29 +230,15 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
     Some((grid, map))
 }
 
-/// Slots of the run buffer of [`point_runs`] (4 KiB of floors, 8 KiB of sums: on the stack, in L1).
+/// Slots of the run buffer of [`PointRunBuilder`] (4 KiB of floors, 8 KiB of sums: in L1).
 const RUN_BUFFER: usize = 256;
 
 /// The grid, and the point-to-voxel map when `WANT_MAP` (else an empty map). A constant, so
 /// that the per-point loops of the grid without a map carry no test of it.
 fn build_grid<const WANT_MAP: bool>(points_m: &[Vec3], params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
-    let leaf = params.leaf_m;
-    let empty = VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() };
-    let empty_map = || if WANT_MAP { vec![u32::MAX; points_m.len()] } else { Vec::new() };
-    if !(leaf.is_finite() && leaf > 0.0) || u32::try_from(points_m.len()).is_err() {
-        return (empty, empty_map());
-    }
-    let runs = point_runs::<WANT_MAP>(points_m, 1.0 / leaf);
-    if runs.keys.is_empty() {
-        return (empty, empty_map());
-    }
-    let (grid, voxel_of_run) = runs_by_sort::<WANT_MAP>(&runs.keys, &runs.sums, leaf);
-    let map = runs
-        .run_of_point
-        .iter()
-        .map(|&r| if r == u32::MAX { u32::MAX } else { voxel_of_run[r as usize] })
-        .collect();
-    (grid, map)
+    let mut builder = PointRunBuilder::<WANT_MAP>::new(params, points_m.len());
+    builder.feed(points_m);
+    builder.finish_with_map()
 }
 
 /// Runs of consecutive points in the same voxel (neighbouring pixels of an organized cloud often
@@ -267,24 +253,19 @@ struct PointRuns {
     run_of_point: Vec<u32>,
 }
 
-impl PointRuns {
-    fn with_capacity(points: usize, want_map: bool) -> Self {
-        Self {
-            keys: Vec::with_capacity(points),
-            sums: Vec::with_capacity(points),
-            run_of_point: Vec::with_capacity(if want_map { points } else { 0 }),
-        }
-    }
-}
-
-/// The runs of the finite points of `points_m` scaled by `inv_leaf` (keys `floor(p * inv_leaf)`).
+/// The voxel grid of points handed over in pieces, in order ([`Self::feed`]): the same grid as
+/// [`voxel_grid`] of all of them at once. The crop feeds it the points it keeps as it goes
+/// ([`super::crop::FrameInput::crop_into_grid`]), so the cropped points are never written out
+/// and read back.
 ///
-/// Runs are short (about two points on the paper's crop box), so whether a point starts a new one
-/// is close to a coin toss, and a branch on it is mispredicted about every other point. Neither
-/// implementation has one: each point writes its key and the run's running sum into the current
-/// slot of a small buffer, and the slot advances by one when the point starts a run; a slot's
-/// last write is its run's whole sum, added in point order (the same sums as one add per point).
-/// The buffer is flushed between chunks of points that cannot fill it (see the loop).
+/// The points are summed into runs of consecutive points in one voxel as they come; [`Self::finish`]
+/// sorts the runs into the grid. Runs are short (about two points on the paper's crop box), so
+/// whether a point starts a new one is close to a coin toss, and a branch on it is mispredicted
+/// about every other point. Neither implementation has one: each point writes its key and the
+/// run's running sum into the current slot of a small buffer, and the slot advances by one when
+/// the point starts a run; a slot's last write is its run's whole sum, added in point order (the
+/// same sums as one add per point). The buffer is flushed between chunks of points that cannot
+/// fill it (see [`Self::feed`]).
 ///
 /// A point continues the run when its floor (glam's SIMD floor) equals the run's, one SIMD
 /// compare; the buffer holds the floors, and the integer keys are made once per run, at the
@@ -293,78 +274,168 @@ impl PointRuns {
 /// branched on a new run and made the key per point (after: two runs): ball_on_table
 /// 349 -> 322-339 us, cap_on_can 107 -> 91-106 us, clutter_4_objects 302 -> 279-308 us,
 /// table_oblique 656 -> 461-480 us.
-fn point_runs<const WANT_MAP: bool>(points_m: &[Vec3], inv_leaf: f32) -> PointRuns {
-    let inv3 = Vec3A::splat(inv_leaf);
-    let mut out = PointRuns::with_capacity(points_m.len(), WANT_MAP);
-    let mut rest = points_m.iter();
-    let Some(first) = rest.by_ref().map(|p| Vec3A::from(*p)).find(|q| {
-        let finite = q.is_finite();
-        if WANT_MAP && !finite {
-            out.run_of_point.push(u32::MAX);
+pub(crate) struct PointRunBuilder<const WANT_MAP: bool> {
+    /// `1 / leaf` per axis; NaN when the leaf is unusable (every point is then dropped).
+    inv3: Vec3A,
+    leaf_m: f32,
+    /// False when the grid is empty whatever is fed: an unusable leaf, or too many points.
+    usable: bool,
+    /// Points fed so far.
+    fed: usize,
+    out: PointRuns,
+    /// Whether a finite point has come (the open run exists).
+    started: bool,
+    run_floor: Vec3A,
+    run_sum: Vec3A,
+    run_len: u32,
+    slot_floors: [Vec3A; RUN_BUFFER],
+    slot_sums: [(Vec3A, u32); RUN_BUFFER],
+    slot: usize,
+    /// Runs flushed before the buffer's first slot.
+    flushed: u32,
+}
+
+impl<const WANT_MAP: bool> PointRunBuilder<WANT_MAP> {
+    /// A builder for the grid of `params`, with room for `points` points (it grows past them).
+    pub(crate) fn new(params: &VoxelGridParams, points: usize) -> Self {
+        let leaf = params.leaf_m;
+        let usable = leaf.is_finite() && leaf > 0.0;
+        Self {
+            inv3: Vec3A::splat(1.0 / leaf),
+            leaf_m: leaf,
+            usable,
+            fed: 0,
+            out: PointRuns {
+                keys: Vec::with_capacity(if usable { points } else { 0 }),
+                sums: Vec::with_capacity(if usable { points } else { 0 }),
+                run_of_point: Vec::with_capacity(if WANT_MAP && usable { points } else { 0 }),
+            },
+            started: false,
+            run_floor: Vec3A::ZERO,
+            run_sum: Vec3A::ZERO,
+            run_len: 0,
+            slot_floors: [Vec3A::ZERO; RUN_BUFFER],
+            slot_sums: [(Vec3A::ZERO, 0); RUN_BUFFER],
+            slot: 0,
+            flushed: 0,
         }
-        finite
-    }) else {
-        return out;
-    };
-    let mut run_floor = (first * inv3).floor();
-    let mut run_sum = first;
-    let mut run_len = 1u32;
-    let mut slot_floors = [Vec3A::ZERO; RUN_BUFFER];
-    let mut slot_sums = [(Vec3A::ZERO, 0u32); RUN_BUFFER];
-    let mut slot = 0usize;
-    slot_floors[0] = run_floor;
-    // Runs flushed before the buffer's first slot.
-    let mut flushed = 0u32;
-    if WANT_MAP {
-        out.run_of_point.push(0);
     }
-    let flush = |out: &mut PointRuns, floors: &[Vec3A], sums: &[(Vec3A, u32)]| {
-        out.keys.extend(floors.iter().map(|&f| key_of_floor(f)));
-        out.sums
-            .extend(sums.iter().map(|&(s, n)| (Vec3::from(s), n)));
-    };
-    // Chunks of points that cannot fill the buffer (each point takes at most one slot), so the
-    // per-point loop holds no call, and the run's sum stays in a register instead of going
-    // through the stack around a flush. The buffer is flushed between chunks once half full.
-    // `dorsal bench --frames 4 --repeat 10` voxel stage median, alternated runs on the 2-core
-    // machine (loaded): 0.444-0.492 -> 0.392-0.436 ms (3.5 M more instructions over 52 frames).
-    let rest = rest.as_slice();
-    let mut pos = 0;
-    while pos < rest.len() {
-        let room = RUN_BUFFER - 1 - slot;
-        let chunk = &rest[pos..rest.len().min(pos + room)];
-        pos += chunk.len();
-        for p in chunk {
-            let q = Vec3A::from(*p);
-            if !q.is_finite() {
+
+    /// Adds the next points, in order; non-finite points are passed over.
+    pub(crate) fn feed(&mut self, points_m: &[Vec3]) {
+        self.fed = self.fed.saturating_add(points_m.len());
+        if !self.usable || u32::try_from(self.fed).is_err() {
+            self.usable = false;
+            return;
+        }
+        let mut rest = points_m;
+        if !self.started {
+            let Some(first) = rest.iter().position(|p| Vec3A::from(*p).is_finite()) else {
                 if WANT_MAP {
-                    out.run_of_point.push(u32::MAX);
+                    self.out.run_of_point.extend(std::iter::repeat_n(u32::MAX, rest.len()));
                 }
-                continue;
-            }
-            let f = (q * inv3).floor();
-            let same = f.cmpeq(run_floor).all();
-            slot_sums[slot] = (run_sum, run_len);
-            slot += usize::from(!same);
-            run_floor = f;
-            run_sum = Vec3A::select(glam::BVec3A::splat(same), run_sum + q, q);
-            run_len = u32::from(same) * run_len + 1;
-            slot_floors[slot] = f;
+                return;
+            };
             if WANT_MAP {
-                out.run_of_point.push(flushed + slot as u32);
+                self.out.run_of_point.extend(std::iter::repeat_n(u32::MAX, first));
+                self.out.run_of_point.push(0);
+            }
+            let q = Vec3A::from(rest[first]);
+            self.run_floor = (q * self.inv3).floor();
+            self.run_sum = q;
+            self.run_len = 1;
+            self.slot_floors[0] = self.run_floor;
+            self.started = true;
+            rest = &rest[first + 1..];
+        }
+        let inv3 = self.inv3;
+        let (mut run_floor, mut run_sum, mut run_len, mut slot) = (self.run_floor, self.run_sum, self.run_len, self.slot);
+        // Chunks of points that cannot fill the buffer (each point takes at most one slot), so the
+        // per-point loop holds no call, and the run's sum stays in a register instead of going
+        // through the stack around a flush. The buffer is flushed between chunks once half full.
+        // `dorsal bench --frames 4 --repeat 10` voxel stage median, alternated runs on the 2-core
+        // machine (loaded): 0.444-0.492 -> 0.392-0.436 ms (3.5 M more instructions over 52 frames).
+        let mut pos = 0;
+        while pos < rest.len() {
+            let room = RUN_BUFFER - 1 - slot;
+            let chunk = &rest[pos..rest.len().min(pos + room)];
+            pos += chunk.len();
+            for p in chunk {
+                let q = Vec3A::from(*p);
+                if !q.is_finite() {
+                    if WANT_MAP {
+                        self.out.run_of_point.push(u32::MAX);
+                    }
+                    continue;
+                }
+                let f = (q * inv3).floor();
+                let same = f.cmpeq(run_floor).all();
+                self.slot_sums[slot] = (run_sum, run_len);
+                slot += usize::from(!same);
+                run_floor = f;
+                run_sum = Vec3A::select(glam::BVec3A::splat(same), run_sum + q, q);
+                run_len = u32::from(same) * run_len + 1;
+                self.slot_floors[slot] = f;
+                if WANT_MAP {
+                    self.out.run_of_point.push(self.flushed + slot as u32);
+                }
+            }
+            if slot >= RUN_BUFFER / 2 {
+                // Flush the finished runs; the open one moves to slot 0.
+                self.flush(slot);
+                self.flushed += slot as u32;
+                self.slot_floors[0] = self.slot_floors[slot];
+                slot = 0;
             }
         }
-        if slot >= RUN_BUFFER / 2 {
-            // Flush the finished runs; the open one moves to slot 0.
-            flush(&mut out, &slot_floors[..slot], &slot_sums[..slot]);
-            flushed += slot as u32;
-            slot_floors[0] = slot_floors[slot];
-            slot = 0;
-        }
+        (self.run_floor, self.run_sum, self.run_len, self.slot) = (run_floor, run_sum, run_len, slot);
     }
-    slot_sums[slot] = (run_sum, run_len);
-    flush(&mut out, &slot_floors[..=slot], &slot_sums[..=slot]);
-    out
+
+    /// Moves the runs of the buffer's first `count` slots to the output.
+    fn flush(&mut self, count: usize) {
+        self.out.keys.extend(self.slot_floors[..count].iter().map(|&f| key_of_floor(f)));
+        self.out.sums.extend(self.slot_sums[..count].iter().map(|&(s, n)| (Vec3::from(s), n)));
+    }
+
+    /// The runs of all the points fed (the open run closed).
+    fn into_runs(mut self) -> PointRuns {
+        if self.started {
+            self.slot_sums[self.slot] = (self.run_sum, self.run_len);
+            self.flush(self.slot + 1);
+        }
+        self.out
+    }
+
+    /// The grid of all the points fed, and with `WANT_MAP` the voxel of each point (`u32::MAX`
+    /// for a non-finite point, and for every point when the grid is empty).
+    fn finish_with_map(self) -> (VoxelGrid, Vec<u32>) {
+        let (leaf, fed, usable) = (self.leaf_m, self.fed, self.usable);
+        let empty = || {
+            let map = if WANT_MAP { vec![u32::MAX; fed] } else { Vec::new() };
+            (VoxelGrid { leaf_m: leaf, ..VoxelGrid::default() }, map)
+        };
+        if !usable {
+            return empty();
+        }
+        let runs = self.into_runs();
+        if runs.keys.is_empty() {
+            return empty();
+        }
+        let (grid, voxel_of_run) = runs_by_sort::<WANT_MAP>(&runs.keys, &runs.sums, leaf);
+        let map = runs
+            .run_of_point
+            .iter()
+            .map(|&r| if r == u32::MAX { u32::MAX } else { voxel_of_run[r as usize] })
+            .collect();
+        (grid, map)
+    }
+}
+
+impl PointRunBuilder<false> {
+    /// The grid of all the points fed: [`voxel_grid`] of them.
+    pub(crate) fn finish(self) -> VoxelGrid {
+        self.finish_with_map().0
+    }
 }
 
 /// The grid of the runs (keys and sums) by sorting them ([`sort_by_key3`]), and with `WANT_MAP`
@@ -444,7 +515,8 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
             .extend(sums.iter().map(|&(s, n)| Vec3::from(s / n as f32)));
         grid.point_counts.extend(sums.iter().map(|&(_, n)| n));
     };
-    // In chunks that cannot fill the buffer, as in `point_runs` (no call in the per-run loop).
+    // In chunks that cannot fill the buffer, as in `PointRunBuilder::feed` (no call in the
+    // per-run loop).
     let mut pos = 0;
     while pos < rest.len() {
         let room = RUN_BUFFER - 1 - slot;
@@ -1032,13 +1104,10 @@ mod tests {
         assert!(empty.0.is_empty() && empty.1.is_empty());
     }
 
-    #[test]
-    fn runs_of_points_across_buffer_flushes_give_the_exact_grid_and_map() {
-        // Consecutive points in the same voxel, as an organized cloud's neighbouring pixels are:
-        // runs of 1 to 7 points, thousands of them (many buffer flushes, runs across them),
-        // with non-finite points before, inside and between runs.
-        let mut rng = SeededRng::new(21);
-        let leaf = 0.002f32;
+    /// Consecutive points in the same voxel, as an organized cloud's neighbouring pixels are:
+    /// runs of 1 to 7 points, thousands of them (many buffer flushes, runs across them), with
+    /// non-finite points before, inside and between runs.
+    fn runs_with_gaps(rng: &mut SeededRng, leaf: f32) -> Vec<Vec3> {
         let mut points = vec![Vec3::NAN, Vec3::INFINITY];
         for r in 0..3_000 {
             let cell = Vec3::new(
@@ -1054,6 +1123,14 @@ mod tests {
                 }
             }
         }
+        points
+    }
+
+    #[test]
+    fn runs_of_points_across_buffer_flushes_give_the_exact_grid_and_map() {
+        let mut rng = SeededRng::new(21);
+        let leaf = 0.002f32;
+        let points = runs_with_gaps(&mut rng, leaf);
         let params = VoxelGridParams { leaf_m: leaf };
         let (grid, map) = voxel_grid_indexed(&points, &params);
         assert_eq!(grid, voxel_grid(&points, &params));
@@ -1088,6 +1165,49 @@ mod tests {
         let g = voxel_grid(&same, &params);
         assert_eq!((g.len(), g.point_counts[0]), (1, 1_000));
         assert!((g.centroids_m[0] - same[0]).length() < 1e-6);
+    }
+
+    #[test]
+    fn points_fed_in_pieces_give_the_grid_and_map_of_all_at_once() {
+        // The crop hands its points over a buffer at a time; any split must give the same grid,
+        // bit for bit, and the same point-to-voxel map. Pieces of 0 to 600 points, so runs and
+        // buffer flushes cross piece boundaries, and leading pieces with no finite point.
+        let mut rng = SeededRng::new(22);
+        let leaf = 0.002f32;
+        let params = VoxelGridParams { leaf_m: leaf };
+        let mut points = vec![Vec3::NAN; 300];
+        points.extend(runs_with_gaps(&mut rng, leaf));
+        let whole = voxel_grid_indexed(&points, &params);
+        assert!(whole.0.len() > 2_000);
+        for split in 0..6 {
+            let mut fine = PointRunBuilder::<false>::new(&params, 16);
+            let mut mapped = PointRunBuilder::<true>::new(&params, 16);
+            let mut rest = points.as_slice();
+            while !rest.is_empty() {
+                let n = match split {
+                    0 => 1,
+                    1 => 255,
+                    _ => rng.below(601),
+                }
+                .min(rest.len());
+                fine.feed(&rest[..n]);
+                mapped.feed(&rest[..n]);
+                rest = &rest[n..];
+            }
+            assert_eq!(fine.finish(), whole.0, "split {split}");
+            assert_eq!(mapped.finish_with_map(), whole, "split {split}");
+        }
+        // Nothing finite, nothing at all, or an unusable leaf: an empty grid, the map all `MAX`.
+        let mut none = PointRunBuilder::<true>::new(&params, 4);
+        none.feed(&[Vec3::NAN; 5]);
+        none.feed(&[]);
+        let (grid, map) = none.finish_with_map();
+        assert!(grid.is_empty() && map == vec![u32::MAX; 5]);
+        assert!(PointRunBuilder::<false>::new(&params, 0).finish().is_empty());
+        let mut bad_leaf = PointRunBuilder::<true>::new(&VoxelGridParams { leaf_m: f32::NAN }, 4);
+        bad_leaf.feed(&points[300..400]);
+        let (grid, map) = bad_leaf.finish_with_map();
+        assert!(grid.is_empty() && grid.leaf_m.is_nan() && map == vec![u32::MAX; 100]);
     }
 
     #[test]
