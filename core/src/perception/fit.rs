@@ -144,6 +144,53 @@ pub fn fit_primitives(points_m: &[Vec3], normals: &[Vec3], params: &FitParams, s
 mod tests {
     use super::*;
 
+    /// Every estimator's block residuals against its point residual: equal bit for bit, for
+    /// points near and far from random models, so that scoring a block at a time changes no
+    /// score.
+    #[test]
+    fn block_residuals_are_the_point_residuals_bit_for_bit() {
+        use super::super::fit_cylinder::{CylinderEstimator, CylinderModel};
+        use super::super::fit_plane::PlaneEstimator;
+        use super::super::fit_sphere::{SphereEstimator, SphereSample};
+        use super::super::ransac::{Block, Estimator};
+        use crate::geometry::UnitVec3;
+        use crate::shapes::{Plane, Sphere};
+
+        fn check<E: Estimator>(e: &E, model: &E::Model, rng: &mut SeededRng) {
+            let mut coordinate = || {
+                let scale = [1e-4, 0.01, 0.3, 5.0][rng.below(4)];
+                rng.uniform_range(-scale, scale) as f32
+            };
+            let block = Block {
+                x: std::array::from_fn(|_| coordinate()),
+                y: std::array::from_fn(|_| coordinate()),
+                z: std::array::from_fn(|_| coordinate()),
+            };
+            let lanes = e.block_residuals_m(model, &block);
+            for (k, lane) in lanes.iter().enumerate() {
+                let one = e.residual_m(model, Vec3::new(block.x[k], block.y[k], block.z[k]));
+                assert_eq!(lane.to_bits(), one.to_bits(), "lane {k}: {lane} against {one}");
+            }
+        }
+        let mut rng = SeededRng::new(31);
+        let unit = |rng: &mut SeededRng| loop {
+            let v = Vec3::new(rng.uniform_range(-1.0, 1.0) as f32, rng.uniform_range(-1.0, 1.0) as f32, 0.3);
+            if let Some(u) = UnitVec3::new(v) {
+                return u;
+            }
+        };
+        let sphere_estimator = SphereEstimator { params: SphereParams::default(), sample: SphereSample::FourPoints };
+        let cylinder_estimator = CylinderEstimator { params: CylinderParams::default() };
+        for _ in 0..500 {
+            let at = Vec3::new(rng.uniform_range(-0.1, 0.1) as f32, rng.uniform_range(-0.1, 0.1) as f32, 0.25);
+            let radius_m = rng.uniform_range(0.005, 0.06) as f32;
+            check(&PlaneEstimator::free(), &Plane::through(at, unit(&mut rng)), &mut rng);
+            check(&sphere_estimator, &Sphere { center_m: at, radius_m }, &mut rng);
+            let cylinder = CylinderModel { axis_point_m: at, axis: unit(&mut rng), radius_m };
+            check(&cylinder_estimator, &cylinder, &mut rng);
+        }
+    }
+
     #[test]
     fn degenerate_inputs_give_empty_reports() {
         let p = FitParams::default();

@@ -31,7 +31,7 @@ use super::collect_reserved;
 use super::extent::dense_run;
 use super::least_squares::{NormalEquations, levenberg_marquardt};
 use super::ransac::{
-    Candidates, Estimator, PointSet, RansacOutcome, RansacParams, normal_consistent_points, run_with_params,
+    Block, Candidates, Estimator, LANES, PointSet, RansacOutcome, RansacParams, normal_consistent_points, run_with_params,
 };
 use crate::geometry::UnitVec3;
 use crate::rng::SeededRng;
@@ -337,6 +337,21 @@ impl Estimator for CylinderEstimator {
     #[inline]
     fn residual_m(&self, model: &CylinderModel, p: Vec3) -> f32 {
         (model.axis_distance_m(p) - model.radius_m).abs()
+    }
+
+    /// `residual_m` lane by lane, in its order of operations, which the compiler does in SIMD
+    /// registers.
+    #[inline]
+    fn block_residuals_m(&self, model: &CylinderModel, block: &Block) -> [f32; LANES] {
+        let (q, a) = (model.axis_point_m, model.axis.get());
+        let mut out = [0.0f32; LANES];
+        for (k, r) in out.iter_mut().enumerate() {
+            let (wx, wy, wz) = (block.x[k] - q.x, block.y[k] - q.y, block.z[k] - q.z);
+            let h = wx * a.x + wy * a.y + wz * a.z;
+            let (px, py, pz) = (wx - a.x * h, wy - a.y * h, wz - a.z * h);
+            *r = ((px * px + py * py + pz * pz).sqrt() - model.radius_m).abs();
+        }
+        out
     }
 
     fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &CylinderModel) -> Option<CylinderModel> {

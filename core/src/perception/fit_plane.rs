@@ -15,7 +15,7 @@
 
 use glam::Vec3;
 
-use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
+use super::ransac::{Block, Candidates, Estimator, LANES, PointSet, RansacOutcome, RansacParams, run_with_params};
 use crate::geometry::{UnitVec3, covariance_of, symmetric_eigen3};
 use crate::rng::SeededRng;
 use crate::shapes::Plane;
@@ -116,6 +116,18 @@ impl Estimator for PlaneEstimator {
     #[inline]
     fn residual_m(&self, model: &Plane, p: Vec3) -> f32 {
         model.signed_distance_m(p).abs()
+    }
+
+    /// `residual_m` lane by lane, in its order of operations (`|(n_x x + n_y y) + n_z z + d|`),
+    /// which the compiler does in SIMD registers.
+    #[inline]
+    fn block_residuals_m(&self, model: &Plane, block: &Block) -> [f32; LANES] {
+        let n = model.normal.get();
+        let mut out = [0.0f32; LANES];
+        for (k, r) in out.iter_mut().enumerate() {
+            *r = ((n.x * block.x[k] + n.y * block.y[k] + n.z * block.z[k]) + model.offset_m).abs();
+        }
+        out
     }
 
     fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &Plane) -> Option<Plane> {

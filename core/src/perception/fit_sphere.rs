@@ -34,7 +34,7 @@ use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::least_squares::{NormalEquations, levenberg_marquardt};
-use super::ransac::{Candidates, Estimator, PointSet, RansacOutcome, RansacParams, run_with_params};
+use super::ransac::{Block, Candidates, Estimator, LANES, PointSet, RansacOutcome, RansacParams, run_with_params};
 use crate::rng::SeededRng;
 use crate::shapes::Sphere;
 
@@ -265,6 +265,19 @@ impl Estimator for SphereEstimator {
     #[inline]
     fn residual_m(&self, model: &Sphere, p: Vec3) -> f32 {
         ((p - model.center_m).length() - model.radius_m).abs()
+    }
+
+    /// `residual_m` lane by lane, in its order of operations, which the compiler does in SIMD
+    /// registers.
+    #[inline]
+    fn block_residuals_m(&self, model: &Sphere, block: &Block) -> [f32; LANES] {
+        let c = model.center_m;
+        let mut out = [0.0f32; LANES];
+        for (k, r) in out.iter_mut().enumerate() {
+            let (dx, dy, dz) = (block.x[k] - c.x, block.y[k] - c.y, block.z[k] - c.z);
+            *r = ((dx * dx + dy * dy + dz * dz).sqrt() - model.radius_m).abs();
+        }
+        out
     }
 
     fn refine(&self, data: &PointSet<'_>, inliers: &[usize], model: &Sphere) -> Option<Sphere> {

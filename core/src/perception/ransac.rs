@@ -37,7 +37,16 @@
 //!    kept from each scoring for the next round's inlier selection (one pass per round, not two).
 //!
 //! The hot loop does not allocate: the preview, the finalists and the sample live in buffers
-//! made before it.
+//! made before it. The verification subset's points (the preview is its start) are copied once
+//! into blocks of [`LANES`] points, one array per axis, and every hypothesis and finalist gets its
+//! residuals there a block at a time ([`Estimator::block_residuals_m`], the same values as one
+//! [`Estimator::residual_m`] per point), which the estimators' arithmetic does in SIMD registers;
+//! the costs are still summed point by point, in order, with the bail-out tests after each point.
+//! `dorsal bench --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine: fit stage
+//! median 0.719-0.725 -> 0.681-0.685 ms; `perceive` 881.1 -> 867.0 M instructions (callgrind,
+//! `dorsal bench --frames 2`, 52 frames), the same models. The costs a block at a time as well
+//! (preview, and the verification subset) took 2.6 M instructions fewer but more time: fit
+//! 0.687-0.698 ms.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -101,6 +110,58 @@ impl<'a> PointSet<'a> {
     }
 }
 
+/// Points per [`Block`].
+pub const LANES: usize = 8;
+
+/// [`LANES`] points, one coordinate array per axis (metres): what
+/// [`Estimator::block_residuals_m`] works on.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Block {
+    /// The points' x coordinates.
+    pub x: [f32; LANES],
+    /// The points' y coordinates.
+    pub y: [f32; LANES],
+    /// The points' z coordinates.
+    pub z: [f32; LANES],
+}
+
+/// A subset of a [`PointSet`] (its indices in order) copied into [`Block`]s: the preview and the
+/// verification subset of [`run_ransac`], which every hypothesis or finalist is scored on. The
+/// last block is padded with copies of the subset's first point, whose residuals are never read.
+#[derive(Clone, Debug)]
+struct SubsetBlocks<'a> {
+    /// The subset: indices into the point set.
+    indices: &'a [usize],
+    blocks: Vec<Block>,
+}
+
+impl<'a> SubsetBlocks<'a> {
+    fn new(data: &PointSet<'_>, indices: &'a [usize]) -> Self {
+        let pad = indices.first().map_or(Vec3::ZERO, |&i| data.point(i));
+        let blocks = indices
+            .chunks(LANES)
+            .map(|chunk| {
+                let p = |k: usize| chunk.get(k).map_or(pad, |&i| data.point(i));
+                Block {
+                    x: std::array::from_fn(|k| p(k).x),
+                    y: std::array::from_fn(|k| p(k).y),
+                    z: std::array::from_fn(|k| p(k).z),
+                }
+            })
+            .collect();
+        Self { indices, blocks }
+    }
+
+    /// The residuals of `model` at the subset's points, in order, into `out` (cleared first).
+    fn residuals_m_into<E: Estimator>(&self, estimator: &E, model: &E::Model, out: &mut Vec<f32>) {
+        out.clear();
+        for b in &self.blocks {
+            out.extend_from_slice(&estimator.block_residuals_m(model, b));
+        }
+        out.truncate(self.indices.len());
+    }
+}
+
 /// Up to [`MAX_CANDIDATES`] models from one minimal sample (the estimators here give at most
 /// one; the type leaves room for multi-solution minimal problems).
 #[derive(Clone, Copy, Debug)]
@@ -141,6 +202,16 @@ pub trait Estimator {
 
     /// Unsigned distance from `p` to the model's surface, metres.
     fn residual_m(&self, model: &Self::Model, p: Vec3) -> f32;
+
+    /// [`Self::residual_m`] of a block of [`LANES`] points, one coordinate array per axis: the
+    /// same value for each point, bit for bit. The scoring loops take the residuals of the
+    /// preview and verification subsets a block at a time ([`SubsetBlocks`]), so an estimator
+    /// whose distance is the same arithmetic in every lane can have it done in SIMD registers;
+    /// this default is one [`Self::residual_m`] per point.
+    #[inline]
+    fn block_residuals_m(&self, model: &Self::Model, block: &Block) -> [f32; LANES] {
+        std::array::from_fn(|k| self.residual_m(model, Vec3::new(block.x[k], block.y[k], block.z[k])))
+    }
 
     /// A better model from the inliers of `model` (least squares); `None` when the fit fails or
     /// leaves the estimator's limits.
@@ -440,20 +511,19 @@ fn score_all<E: Estimator, C: Scoring>(
     score_residuals(scoring, eval, eval.iter().map(|&i| estimator.residual_m(model, data.point(i))), inliers_out)
 }
 
-/// [`score_all`] on `verify`, keeping each point's residual in `residuals_out` (in `verify`
-/// order) for the local optimisation's next inlier selection, which then needs no second pass.
+/// [`score_all`] on the subset `verify`, keeping each point's residual in `residuals_out` (in
+/// subset order) for the local optimisation's next inlier selection, which then needs no second
+/// pass.
 fn score_all_keeping_residuals<E: Estimator, C: Scoring>(
     estimator: &E,
     scoring: &C,
-    data: &PointSet<'_>,
-    verify: &[usize],
+    verify: &SubsetBlocks<'_>,
     model: &E::Model,
     inliers_out: &mut [usize],
     residuals_out: &mut Vec<f32>,
 ) -> (f32, usize) {
-    residuals_out.clear();
-    residuals_out.extend(verify.iter().map(|&i| estimator.residual_m(model, data.point(i))));
-    score_residuals(scoring, verify, residuals_out.iter().copied(), inliers_out)
+    verify.residuals_m_into(estimator, model, residuals_out);
+    score_residuals(scoring, verify.indices, residuals_out.iter().copied(), inliers_out)
 }
 
 /// Mean cost and inlier count of the points `eval` at `residuals_m` (one each, in order); the
@@ -531,8 +601,9 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         let j = k + rng.below(shuffled.len() - k);
         shuffled.swap(k, j);
     }
-    let preview = &shuffled[..preview_len];
     let verify = &shuffled[..verify_len];
+    // Their points, a block at a time (the preview is the verification subset's start).
+    let verify_blocks = SubsetBlocks::new(data, verify);
 
     let mut finalists = Finalists::new(params.finalists);
     let max_iterations = params.max_iterations.max(1);
@@ -555,21 +626,28 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             let mut cost = 0.0f32;
             let mut inliers = 0usize;
             let mut bailed = false;
-            for (n, &i) in preview.iter().enumerate() {
-                let r = estimator.residual_m(model, data.point(i));
-                cost += scoring.cost(r);
-                inliers += usize::from(scoring.is_inlier(r));
-                if cost >= bar {
-                    bailed = true;
+            // The preview's residuals a block at a time; the sum and its tests point by point.
+            'preview: for (b, block) in verify_blocks.blocks.iter().enumerate() {
+                let start = b * LANES;
+                if start >= preview_len {
                     break;
                 }
-                let seen = n + 1;
-                if seen % BAIL_OUT_CHECK_EVERY == 0 && best_rate > 0.0 {
-                    let expected = seen as f64 * best_rate;
-                    let spread = (expected * (1.0 - best_rate)).sqrt();
-                    if (inliers as f64) < expected - BAIL_OUT_SIGMAS * spread {
+                let residuals = estimator.block_residuals_m(model, block);
+                for (k, &r) in residuals.iter().enumerate().take(preview_len - start) {
+                    cost += scoring.cost(r);
+                    inliers += usize::from(scoring.is_inlier(r));
+                    if cost >= bar {
                         bailed = true;
-                        break;
+                        break 'preview;
+                    }
+                    let seen = start + k + 1;
+                    if seen.is_multiple_of(BAIL_OUT_CHECK_EVERY) && best_rate > 0.0 {
+                        let expected = seen as f64 * best_rate;
+                        let spread = (expected * (1.0 - best_rate)).sqrt();
+                        if (inliers as f64) < expected - BAIL_OUT_SIGMAS * spread {
+                            bailed = true;
+                            break 'preview;
+                        }
                     }
                 }
             }
@@ -592,7 +670,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
     let mut best: Option<(f32, usize, E::Model)> = None;
     for f in finalists.items.iter().flatten() {
         let (cost, count) =
-            score_all_keeping_residuals(estimator, scoring, data, verify, &f.model, &mut scratch, &mut trial);
+            score_all_keeping_residuals(estimator, scoring, &verify_blocks, &f.model, &mut scratch, &mut trial);
         if best.is_none_or(|(c, _, _)| cost < c) {
             best = Some((cost, count, f.model));
             std::mem::swap(&mut residuals, &mut trial);
@@ -622,7 +700,7 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
         }
         let Some(refined) = estimator.refine(data, &refine_set, &model) else { continue };
         let (refined_cost, refined_count) =
-            score_all_keeping_residuals(estimator, scoring, data, verify, &refined, &mut scratch, &mut trial);
+            score_all_keeping_residuals(estimator, scoring, &verify_blocks, &refined, &mut scratch, &mut trial);
         let gain = (cost - refined_cost) / cost.max(f32::MIN_POSITIVE);
         if refined_cost < cost {
             cost = refined_cost;
