@@ -268,6 +268,78 @@ pub fn cylinder_through(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -
     Some((model, t.abs() as f32, s.abs() as f32))
 }
 
+/// Points per block of [`radial_terms`].
+const RADIAL_LANES: usize = 4;
+
+/// [`radial_terms`] of `L` points.
+struct RadialTerms<const L: usize> {
+    /// Distance along the axis from the axis point, metres.
+    h: [f64; L],
+    /// Distance from the axis, metres.
+    rho: [f64; L],
+    /// The unit radial direction's components along the basis vectors `u` and `v`.
+    eu: [f64; L],
+    ev: [f64; L],
+}
+
+/// For each of `points`, with `w = p - q`: `h = w . a`, the radial vector `perp = w - a h`, its
+/// length `rho` and the unit radial direction's components along `u` and `v` (one division per
+/// point instead of the three of normalising `perp`), in the order of operations of glam's
+/// `DVec3` arithmetic. Lane by lane, so that a block of points is done in SIMD registers (the
+/// square roots and divisions two at a time): the Levenberg-Marquardt of
+/// [`refine_geometric`] spent most of its time on them one point at a time. `dorsal bench --frames
+/// 4 --repeat 10`, 3 alternated pairs on the 2-core machine: fit stage median 0.682-0.688 ->
+/// 0.629-0.638 ms (4.5 M more instructions over 52 frames, callgrind), the same models; 8 points
+/// per block gave the same times.
+#[inline(always)]
+fn radial_terms<const L: usize>(points: &[Vec3; L], q: DVec3, a: DVec3, u: DVec3, v: DVec3) -> RadialTerms<L> {
+    let mut t = RadialTerms { h: [0.0; L], rho: [0.0; L], eu: [0.0; L], ev: [0.0; L] };
+    for (k, p) in points.iter().enumerate() {
+        let (wx, wy, wz) = (f64::from(p.x) - q.x, f64::from(p.y) - q.y, f64::from(p.z) - q.z);
+        let h = wx * a.x + wy * a.y + wz * a.z;
+        let (px, py, pz) = (wx - a.x * h, wy - a.y * h, wz - a.z * h);
+        let rho = (px * px + py * py + pz * pz).sqrt();
+        let inv_rho = 1.0 / rho;
+        t.h[k] = h;
+        t.rho[k] = rho;
+        t.eu[k] = (px * u.x + py * u.y + pz * u.z) * inv_rho;
+        t.ev[k] = (px * v.x + py * v.y + pz * v.z) * inv_rho;
+    }
+    t
+}
+
+/// The Gauss-Newton normal equations of the radial residuals `rho - r` of `points` about the
+/// axis through `q` along `a` (unit; `u`, `v` an orthonormal basis across it), in the parameters
+/// (axis tilt along `u` and `v`, axis shift along `u` and `v`, radius); `None` when a point lies
+/// on the axis. The geometry a block of points at a time ([`radial_terms`]), the sums point by
+/// point, in order.
+fn cylinder_equations(points: &[Vec3], q: DVec3, a: DVec3, r: f64, u: DVec3, v: DVec3) -> Option<NormalEquations<5>> {
+    let mut ne = NormalEquations::<5>::new();
+    let mut add = |t: &[f64], rho: &[f64], eu: &[f64], ev: &[f64]| {
+        for k in 0..t.len() {
+            if rho[k] <= 0.0 {
+                return false;
+            }
+            ne.add([-t[k] * eu[k], -t[k] * ev[k], -eu[k], -ev[k], -1.0], rho[k] - r);
+        }
+        true
+    };
+    let (blocks, rest) = points.as_chunks::<RADIAL_LANES>();
+    for block in blocks {
+        let t = radial_terms(block, q, a, u, v);
+        if !add(&t.h, &t.rho, &t.eu, &t.ev) {
+            return None;
+        }
+    }
+    for p in rest {
+        let t = radial_terms(&[*p], q, a, u, v);
+        if !add(&t.h, &t.rho, &t.eu, &t.ev) {
+            return None;
+        }
+    }
+    Some(ne)
+}
+
 /// Geometric refinement of `model` on `points` (module docs).
 fn refine_geometric(points: &[Vec3], model: &CylinderModel, iterations: usize) -> Option<CylinderModel> {
     if points.len() < 5 {
@@ -285,22 +357,7 @@ fn refine_geometric(points: &[Vec3], model: &CylinderModel, iterations: usize) -
     };
     let equations = |(q, a, r): &Params| {
         let (u, v) = basis(*a);
-        let mut ne = NormalEquations::<5>::new();
-        for p in points {
-            let w = p.as_dvec3() - *q;
-            let h = w.dot(*a);
-            let perp = w - *a * h;
-            let rho = perp.length();
-            if rho <= 0.0 {
-                return None;
-            }
-            // The unit radial direction's components along `u` and `v`: one division per point
-            // instead of the three of normalising `perp`.
-            let inv_rho = rho.recip();
-            let (eu, ev) = (perp.dot(u) * inv_rho, perp.dot(v) * inv_rho);
-            ne.add([-h * eu, -h * ev, -eu, -ev, -1.0], rho - r);
-        }
-        Some(ne)
+        cylinder_equations(points, *q, *a, *r, u, v)
     };
     let apply = |(q, a, r): &Params, d: [f64; 5]| {
         let (u, v) = basis(*a);
@@ -384,6 +441,53 @@ pub fn fit_cylinder(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blocked_normal_equations_are_the_point_by_point_ones() {
+        // The arithmetic before the blocks, one point at a time with glam's `DVec3`.
+        let reference = |points: &[Vec3], q: DVec3, a: DVec3, r: f64, u: DVec3, v: DVec3| {
+            let mut ne = NormalEquations::<5>::new();
+            for p in points {
+                let w = p.as_dvec3() - q;
+                let h = w.dot(a);
+                let perp = w - a * h;
+                let rho = perp.length();
+                if rho <= 0.0 {
+                    return None;
+                }
+                let inv_rho = rho.recip();
+                let (eu, ev) = (perp.dot(u) * inv_rho, perp.dot(v) * inv_rho);
+                ne.add([-h * eu, -h * ev, -eu, -ev, -1.0], rho - r);
+            }
+            Some(ne)
+        };
+        let mut rng = SeededRng::new(41);
+        for n in [0, 1, 3, 4, 5, 8, 13, 192] {
+            let a = DVec3::new(0.2, -0.3, 0.9).normalize();
+            let u = a.any_orthonormal_vector();
+            let v = a.cross(u);
+            // An axis point a point can sit on exactly.
+            let q = Vec3::new(0.01, -0.02, 0.25).as_dvec3();
+            let mut points: Vec<Vec3> = (0..n)
+                .map(|_| {
+                    let t = rng.uniform_range(-0.05, 0.05);
+                    let phi = rng.uniform_range(0.0, std::f64::consts::TAU);
+                    let rho = 0.03 + rng.uniform_range(-0.002, 0.002);
+                    (q + a * t + (u * phi.cos() + v * phi.sin()) * rho).as_vec3()
+                })
+                .collect();
+            let blocked = cylinder_equations(&points, q, a, 0.03, u, v);
+            assert!(blocked.is_some() || n == 0);
+            assert_eq!(blocked, reference(&points, q, a, 0.03, u, v), "{n} points");
+            // A point on the axis gives no equations, in a block or in the remainder.
+            if n > 0 {
+                points[n - 1] = q.as_vec3();
+                let on_axis = cylinder_equations(&points, q, a, 0.03, u, v);
+                assert!(on_axis.is_none(), "{n} points, one on the axis");
+                assert_eq!(on_axis, reference(&points, q, a, 0.03, u, v));
+            }
+        }
+    }
 
     /// The camera-facing half of a cylinder (camera at the origin) with exact outward normals.
     fn visible_half(

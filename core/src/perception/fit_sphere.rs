@@ -185,25 +185,64 @@ pub fn algebraic_sphere(points: impl Iterator<Item = Vec3> + Clone) -> Option<(V
 }
 
 /// Geometric refinement: minimises `sum (|p - c| - r)^2` from `(center, radius)`.
+/// Points per block of [`radial_units`].
+const RADIAL_LANES: usize = 4;
+
+/// For each of `points`: its distance from the centre `c` and the unit direction from `c` to it,
+/// in the order of operations of glam's `DVec3` arithmetic (`w / |w|`: three divisions). Lane by
+/// lane, so that a block of points is done in SIMD registers (the square roots and divisions two
+/// at a time), as the cylinder's `radial_terms`. Fit stage median 0.629-0.635 -> 0.623-0.627 ms
+/// (`dorsal bench --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine).
+#[inline(always)]
+fn radial_units<const L: usize>(points: &[Vec3; L], c: DVec3) -> ([f64; L], [[f64; 3]; L]) {
+    let mut dist = [0.0f64; L];
+    let mut u = [[0.0f64; 3]; L];
+    for (k, p) in points.iter().enumerate() {
+        let (wx, wy, wz) = (f64::from(p.x) - c.x, f64::from(p.y) - c.y, f64::from(p.z) - c.z);
+        let d = (wx * wx + wy * wy + wz * wz).sqrt();
+        dist[k] = d;
+        u[k] = [wx / d, wy / d, wz / d];
+    }
+    (dist, u)
+}
+
+/// The Gauss-Newton normal equations of the residuals `|p - c| - r` of `points` in the
+/// parameters (centre, radius); `None` when a point lies at the centre. The geometry a block of
+/// points at a time ([`radial_units`]), the sums point by point, in order.
+fn sphere_equations(points: &[Vec3], c: DVec3, r: f64) -> Option<NormalEquations<4>> {
+    let mut ne = NormalEquations::<4>::new();
+    let mut add = |dist: &[f64], u: &[[f64; 3]]| {
+        for (&d, u) in dist.iter().zip(u) {
+            if d <= 0.0 {
+                return false;
+            }
+            ne.add([-u[0], -u[1], -u[2], -1.0], d - r);
+        }
+        true
+    };
+    let (blocks, rest) = points.as_chunks::<RADIAL_LANES>();
+    for block in blocks {
+        let (dist, u) = radial_units(block, c);
+        if !add(&dist, &u) {
+            return None;
+        }
+    }
+    for p in rest {
+        let (dist, u) = radial_units(&[*p], c);
+        if !add(&dist, &u) {
+            return None;
+        }
+    }
+    Some(ne)
+}
+
 fn refine_geometric(
     points: &[Vec3],
     center: DVec3,
     radius: f64,
     iterations: usize,
 ) -> Option<(DVec3, f64)> {
-    let equations = |(c, r): &(DVec3, f64)| {
-        let mut ne = NormalEquations::<4>::new();
-        for p in points {
-            let w = p.as_dvec3() - *c;
-            let dist = w.length();
-            if dist <= 0.0 {
-                return None;
-            }
-            let u = w / dist;
-            ne.add([-u.x, -u.y, -u.z, -1.0], dist - r);
-        }
-        Some(ne)
-    };
+    let equations = |(c, r): &(DVec3, f64)| sphere_equations(points, *c, *r);
     let apply = |(c, r): &(DVec3, f64), d: [f64; 4]| Some((*c + DVec3::new(d[0], d[1], d[2]), r + d[3]));
     levenberg_marquardt((center, radius), iterations, equations, apply)
 }
@@ -317,6 +356,42 @@ pub fn fit_sphere(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blocked_normal_equations_are_the_point_by_point_ones() {
+        // The arithmetic before the blocks, one point at a time with glam's `DVec3`.
+        let reference = |points: &[Vec3], c: DVec3, r: f64| {
+            let mut ne = NormalEquations::<4>::new();
+            for p in points {
+                let w = p.as_dvec3() - c;
+                let dist = w.length();
+                if dist <= 0.0 {
+                    return None;
+                }
+                let u = w / dist;
+                ne.add([-u.x, -u.y, -u.z, -1.0], dist - r);
+            }
+            Some(ne)
+        };
+        let mut rng = SeededRng::new(43);
+        // A centre a point can sit on exactly.
+        let c = Vec3::new(0.01, -0.02, 0.25).as_dvec3();
+        for n in [0, 1, 3, 4, 5, 8, 13, 192] {
+            let mut points: Vec<Vec3> = (0..n)
+                .map(|_| {
+                    let d = DVec3::new(rng.uniform_range(-1.0, 1.0), rng.uniform_range(-1.0, 1.0), -1.0);
+                    (c + d.normalize() * (0.04 + rng.uniform_range(-0.002, 0.002))).as_vec3()
+                })
+                .collect();
+            assert_eq!(sphere_equations(&points, c, 0.04), reference(&points, c, 0.04), "{n} points");
+            if n > 0 {
+                // A point at the centre gives no equations.
+                points[0] = c.as_vec3();
+                assert!(sphere_equations(&points, c, 0.04).is_none());
+                assert_eq!(sphere_equations(&points, c, 0.04), reference(&points, c, 0.04));
+            }
+        }
+    }
 
     /// Points on the camera-facing half of a sphere (camera at the origin), with normal noise.
     fn visible_cap(center: Vec3, radius: f32, n: usize, noise_m: f32, rng: &mut SeededRng) -> Vec<Vec3> {

@@ -46,7 +46,7 @@ pub(crate) fn solve<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Op
 }
 
 /// Gauss-Newton normal equations `J^T J` and `J^T r`, accumulated one residual at a time.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct NormalEquations<const N: usize> {
     jtj: [[f64; N]; N],
     jtr: [f64; N],
