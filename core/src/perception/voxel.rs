@@ -554,9 +554,30 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
 /// and corrects down, and passes larger values, which are integers already); then saturating
 /// casts. The same keys as a scalar `t as i32` corrected by one below a negative fraction, in
 /// about half the instructions.
+///
+/// Whole numbers below `2^22` in magnitude (every coordinate within 8 km of the camera at 2 mm
+/// voxels) skip the casts, whose range and NaN tests took most of the run buffer's flush
+/// (`perf annotate`): `f + 1.5 * 2^23` is then exact and lies in `[2^23, 2^24)`, where the
+/// float's low bits are `f + 2^22` (one SIMD add for the three lanes, and an integer subtraction
+/// per lane). Larger values take the saturating casts. `dorsal bench --frames 4 --repeat 10`, 3
+/// alternated pairs on the 2-core machine: crop stage (which sums the runs and flushes them)
+/// 0.299-0.301 -> 0.262-0.264 ms.
 #[inline]
 fn key_of_floor(f: Vec3A) -> VoxelKey {
-    [f.x as i32, f.y as i32, f.z as i32]
+    /// `1.5 * 2^23`.
+    const MAGIC: f32 = 12_582_912.0;
+    /// The bits of `MAGIC`, whose mantissa holds `2^22`.
+    const MAGIC_BITS: i32 = 0x4B40_0000;
+    /// `2^22`: below it in magnitude, `f + MAGIC` is exact.
+    const EXACT_BELOW: f32 = 4_194_304.0;
+    if f.abs().cmplt(Vec3A::splat(EXACT_BELOW)).all() {
+        let m = f + Vec3A::splat(MAGIC);
+        // Reinterpreting as `i32` is exact: the bits lie in `[0x4B00_0000, 0x4B80_0000)`.
+        let key = |v: f32| v.to_bits() as i32 - MAGIC_BITS;
+        [key(m.x), key(m.y), key(m.z)]
+    } else {
+        [f.x as i32, f.y as i32, f.z as i32]
+    }
 }
 
 /// The order of keys in `(k, j, i)` order, equal keys in index order.
@@ -1308,11 +1329,23 @@ mod tests {
             0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 0.999_999_9, -0.999_999_9, 1e-30, -1e-30, 123.456, -123.456,
             8_388_607.5, -8_388_607.5, 8_388_608.0, -8_388_609.0, 3e9, -3e9, f32::MAX, f32::MIN, 2_147_483_520.0,
             -2_147_483_648.0,
+            // Around the end of the exact range of `key_of_floor`'s fast path (2^22).
+            4_194_303.0, 4_194_303.5, -4_194_303.0, -4_194_303.5, 4_194_304.0, -4_194_304.0, 4_194_305.0, -4_194_305.0,
+            2_097_151.5, -2_097_152.5, 123_456.75, -123_456.75,
         ];
         let floor_sat = |t: f32| (t.floor() as i64).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
         for &x in &values {
             let k = key_of_floor(Vec3A::new(x, -x, x * 0.5).floor());
             assert_eq!(k, [floor_sat(x), floor_sat(-x), floor_sat(x * 0.5)], "{x}");
+        }
+        // Random values on either side of the fast path's range, at every scale.
+        let mut rng = SeededRng::new(23);
+        for _ in 0..100_000 {
+            let v = Vec3A::from_array(std::array::from_fn(|_| {
+                let scale = 2f64.powi(rng.below(26) as i32 - 2);
+                rng.uniform_range(-scale, scale) as f32
+            }));
+            assert_eq!(key_of_floor(v.floor()), v.to_array().map(floor_sat), "{v}");
         }
     }
 
