@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use super::collect_reserved;
 use super::extent::dense_run;
-use super::least_squares::{NormalEquations, levenberg_marquardt};
+use super::least_squares::{EQUATION_BLOCK, NormalEquations, for_each_block, levenberg_marquardt};
 use super::ransac::{
     Block, Candidates, Estimator, LANES, PointSet, RansacOutcome, RansacParams, normal_consistent_points, run_with_params,
 };
@@ -268,32 +268,34 @@ pub fn cylinder_through(p1: Vec3, n1: Vec3, p2: Vec3, n2: Vec3, min_sine: f32) -
     Some((model, t.abs() as f32, s.abs() as f32))
 }
 
-/// Points per block of [`radial_terms`].
-const RADIAL_LANES: usize = 4;
-
-/// [`radial_terms`] of `L` points.
-struct RadialTerms<const L: usize> {
+/// [`radial_terms`] of a block of points.
+struct RadialTerms {
     /// Distance along the axis from the axis point, metres.
-    h: [f64; L],
+    h: [f64; EQUATION_BLOCK],
     /// Distance from the axis, metres.
-    rho: [f64; L],
+    rho: [f64; EQUATION_BLOCK],
     /// The unit radial direction's components along the basis vectors `u` and `v`.
-    eu: [f64; L],
-    ev: [f64; L],
+    eu: [f64; EQUATION_BLOCK],
+    ev: [f64; EQUATION_BLOCK],
 }
 
 /// For each of `points`, with `w = p - q`: `h = w . a`, the radial vector `perp = w - a h`, its
 /// length `rho` and the unit radial direction's components along `u` and `v` (one division per
 /// point instead of the three of normalising `perp`), in the order of operations of glam's
 /// `DVec3` arithmetic. Lane by lane, so that a block of points is done in SIMD registers (the
-/// square roots and divisions two at a time): the Levenberg-Marquardt of
-/// [`refine_geometric`] spent most of its time on them one point at a time. `dorsal bench --frames
-/// 4 --repeat 10`, 3 alternated pairs on the 2-core machine: fit stage median 0.682-0.688 ->
-/// 0.629-0.638 ms (4.5 M more instructions over 52 frames, callgrind), the same models; 8 points
-/// per block gave the same times.
+/// square roots and divisions two at a time, [`for_each_block`]): the
+/// Levenberg-Marquardt of [`refine_geometric`] spent most of its time on them one point at a
+/// time. `dorsal bench --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine: fit
+/// stage median 0.682-0.688 -> 0.629-0.638 ms (4.5 M more instructions over 52 frames,
+/// callgrind), the same models; 8 points per block gave the same times.
 #[inline(always)]
-fn radial_terms<const L: usize>(points: &[Vec3; L], q: DVec3, a: DVec3, u: DVec3, v: DVec3) -> RadialTerms<L> {
-    let mut t = RadialTerms { h: [0.0; L], rho: [0.0; L], eu: [0.0; L], ev: [0.0; L] };
+fn radial_terms(points: &[Vec3; EQUATION_BLOCK], q: DVec3, a: DVec3, u: DVec3, v: DVec3) -> RadialTerms {
+    let mut t = RadialTerms {
+        h: [0.0; EQUATION_BLOCK],
+        rho: [0.0; EQUATION_BLOCK],
+        eu: [0.0; EQUATION_BLOCK],
+        ev: [0.0; EQUATION_BLOCK],
+    };
     for (k, p) in points.iter().enumerate() {
         let (wx, wy, wz) = (f64::from(p.x) - q.x, f64::from(p.y) - q.y, f64::from(p.z) - q.z);
         let h = wx * a.x + wy * a.y + wz * a.z;
@@ -311,33 +313,20 @@ fn radial_terms<const L: usize>(points: &[Vec3; L], q: DVec3, a: DVec3, u: DVec3
 /// The Gauss-Newton normal equations of the radial residuals `rho - r` of `points` about the
 /// axis through `q` along `a` (unit; `u`, `v` an orthonormal basis across it), in the parameters
 /// (axis tilt along `u` and `v`, axis shift along `u` and `v`, radius); `None` when a point lies
-/// on the axis. The geometry a block of points at a time ([`radial_terms`]), the sums point by
-/// point, in order.
+/// on the axis.
 fn cylinder_equations(points: &[Vec3], q: DVec3, a: DVec3, r: f64, u: DVec3, v: DVec3) -> Option<NormalEquations<5>> {
     let mut ne = NormalEquations::<5>::new();
-    let mut add = |t: &[f64], rho: &[f64], eu: &[f64], ev: &[f64]| {
-        for k in 0..t.len() {
-            if rho[k] <= 0.0 {
+    let all = for_each_block(points, |block, len| {
+        let t = radial_terms(block, q, a, u, v);
+        for k in 0..len {
+            if t.rho[k] <= 0.0 {
                 return false;
             }
-            ne.add([-t[k] * eu[k], -t[k] * ev[k], -eu[k], -ev[k], -1.0], rho[k] - r);
+            ne.add([-t.h[k] * t.eu[k], -t.h[k] * t.ev[k], -t.eu[k], -t.ev[k], -1.0], t.rho[k] - r);
         }
         true
-    };
-    let (blocks, rest) = points.as_chunks::<RADIAL_LANES>();
-    for block in blocks {
-        let t = radial_terms(block, q, a, u, v);
-        if !add(&t.h, &t.rho, &t.eu, &t.ev) {
-            return None;
-        }
-    }
-    for p in rest {
-        let t = radial_terms(&[*p], q, a, u, v);
-        if !add(&t.h, &t.rho, &t.eu, &t.ev) {
-            return None;
-        }
-    }
-    Some(ne)
+    });
+    all.then_some(ne)
 }
 
 /// Geometric refinement of `model` on `points` (module docs).

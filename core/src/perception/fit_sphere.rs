@@ -33,7 +33,7 @@
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::least_squares::{NormalEquations, levenberg_marquardt};
+use super::least_squares::{EQUATION_BLOCK, NormalEquations, for_each_block, levenberg_marquardt};
 use super::ransac::{Block, Candidates, Estimator, LANES, PointSet, RansacOutcome, RansacParams, run_with_params};
 use crate::rng::SeededRng;
 use crate::shapes::Sphere;
@@ -185,18 +185,16 @@ pub fn algebraic_sphere(points: impl Iterator<Item = Vec3> + Clone) -> Option<(V
 }
 
 /// Geometric refinement: minimises `sum (|p - c| - r)^2` from `(center, radius)`.
-/// Points per block of [`radial_units`].
-const RADIAL_LANES: usize = 4;
-
 /// For each of `points`: its distance from the centre `c` and the unit direction from `c` to it,
 /// in the order of operations of glam's `DVec3` arithmetic (`w / |w|`: three divisions). Lane by
 /// lane, so that a block of points is done in SIMD registers (the square roots and divisions two
-/// at a time), as the cylinder's `radial_terms`. Fit stage median 0.629-0.635 -> 0.623-0.627 ms
-/// (`dorsal bench --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine).
+/// at a time, [`for_each_block`]), as the cylinder's `radial_terms`. Fit stage median
+/// 0.629-0.635 -> 0.623-0.627 ms (`dorsal bench --frames 4 --repeat 10`, 3 alternated pairs on
+/// the 2-core machine).
 #[inline(always)]
-fn radial_units<const L: usize>(points: &[Vec3; L], c: DVec3) -> ([f64; L], [[f64; 3]; L]) {
-    let mut dist = [0.0f64; L];
-    let mut u = [[0.0f64; 3]; L];
+fn radial_units(points: &[Vec3; EQUATION_BLOCK], c: DVec3) -> ([f64; EQUATION_BLOCK], [[f64; 3]; EQUATION_BLOCK]) {
+    let mut dist = [0.0f64; EQUATION_BLOCK];
+    let mut u = [[0.0f64; 3]; EQUATION_BLOCK];
     for (k, p) in points.iter().enumerate() {
         let (wx, wy, wz) = (f64::from(p.x) - c.x, f64::from(p.y) - c.y, f64::from(p.z) - c.z);
         let d = (wx * wx + wy * wy + wz * wz).sqrt();
@@ -207,33 +205,20 @@ fn radial_units<const L: usize>(points: &[Vec3; L], c: DVec3) -> ([f64; L], [[f6
 }
 
 /// The Gauss-Newton normal equations of the residuals `|p - c| - r` of `points` in the
-/// parameters (centre, radius); `None` when a point lies at the centre. The geometry a block of
-/// points at a time ([`radial_units`]), the sums point by point, in order.
+/// parameters (centre, radius); `None` when a point lies at the centre.
 fn sphere_equations(points: &[Vec3], c: DVec3, r: f64) -> Option<NormalEquations<4>> {
     let mut ne = NormalEquations::<4>::new();
-    let mut add = |dist: &[f64], u: &[[f64; 3]]| {
-        for (&d, u) in dist.iter().zip(u) {
+    let all = for_each_block(points, |block, len| {
+        let (dist, u) = radial_units(block, c);
+        for (&d, u) in dist.iter().zip(&u).take(len) {
             if d <= 0.0 {
                 return false;
             }
             ne.add([-u[0], -u[1], -u[2], -1.0], d - r);
         }
         true
-    };
-    let (blocks, rest) = points.as_chunks::<RADIAL_LANES>();
-    for block in blocks {
-        let (dist, u) = radial_units(block, c);
-        if !add(&dist, &u) {
-            return None;
-        }
-    }
-    for p in rest {
-        let (dist, u) = radial_units(&[*p], c);
-        if !add(&dist, &u) {
-            return None;
-        }
-    }
-    Some(ne)
+    });
+    all.then_some(ne)
 }
 
 fn refine_geometric(

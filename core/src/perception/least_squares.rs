@@ -98,6 +98,29 @@ impl<const N: usize> NormalEquations<N> {
     }
 }
 
+/// Points per block of [`for_each_block`].
+pub(crate) const EQUATION_BLOCK: usize = 4;
+
+/// Calls `block(points, len)` on `points` a block of [`EQUATION_BLOCK`] at a time, in order,
+/// for the normal equations of the sphere's and cylinder's refinements: their geometry written
+/// lane by lane over a block is done in SIMD registers, so the square roots and divisions go two
+/// to an SSE2 register, and `block` adds its first `len` points' rows point by point. The last
+/// block is padded with copies of its first point (`len` counts only the real ones). Stops at,
+/// and returns, the first `false` (a point without a row).
+pub(crate) fn for_each_block(
+    points: &[glam::Vec3],
+    mut block: impl FnMut(&[glam::Vec3; EQUATION_BLOCK], usize) -> bool,
+) -> bool {
+    let (whole, rest) = points.as_chunks::<EQUATION_BLOCK>();
+    if !whole.iter().all(|b| block(b, EQUATION_BLOCK)) {
+        return false;
+    }
+    let Some(&first) = rest.first() else { return true };
+    let mut last = [first; EQUATION_BLOCK];
+    last[..rest.len()].copy_from_slice(rest);
+    block(&last, rest.len())
+}
+
 /// Largest number of damping increases tried per Levenberg-Marquardt iteration before giving up.
 const MAX_DAMPING_TRIES: usize = 6;
 

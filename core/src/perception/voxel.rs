@@ -255,7 +255,7 @@ struct PointRuns {
 
 /// The voxel grid of points handed over in pieces, in order ([`Self::feed`]): the same grid as
 /// [`voxel_grid`] of all of them at once. The crop feeds it the points it keeps as it goes
-/// ([`super::crop::FrameInput::crop_into_grid`]), so the cropped points are never written out
+/// ([`super::crop::FrameInput::crop_into`]), so the cropped points are never written out
 /// and read back.
 ///
 /// The points are summed into runs of consecutive points in one voxel as they come; [`Self::finish`]
@@ -275,7 +275,7 @@ struct PointRuns {
 /// 349 -> 322-339 us, cap_on_can 107 -> 91-106 us, clutter_4_objects 302 -> 279-308 us,
 /// table_oblique 656 -> 461-480 us.
 pub(crate) struct PointRunBuilder<const WANT_MAP: bool> {
-    /// `1 / leaf` per axis; NaN when the leaf is unusable (every point is then dropped).
+    /// `1 / leaf` per axis (unused when the leaf is unusable).
     inv3: Vec3A,
     leaf_m: f32,
     /// False when the grid is empty whatever is fed: an unusable leaf, or too many points.
