@@ -160,9 +160,11 @@ pub fn smallest_eigenvector(c: [f64; 6]) -> Option<DVec3> {
 /// stopped keeps its root while the others step on, so its arithmetic is the single run's.
 pub fn smallest_eigenvectors<const N: usize>(cs: &[[f64; 6]; N]) -> [Option<DVec3>; N] {
     let roots = NewtonRoots::of(cs);
-    std::array::from_fn(|i| match roots.usable[i] {
-        true => eigenvector_at_root(cs[i], roots.scaled[i], roots.c1[i], roots.l[i], roots.residual[i]),
-        false => plane_fit(cs[i]).map(|f| f.normal),
+    let ends = roots.at_roots();
+    std::array::from_fn(|i| match (roots.usable[i], ends[i]) {
+        (true, AtRoot::Found { normal, .. }) => Some(normal),
+        (true, AtRoot::NoUniqueNormal) => None,
+        (true, AtRoot::Unresolved) | (false, _) => plane_fit(cs[i]).map(|f| f.normal),
     })
 }
 
@@ -178,11 +180,13 @@ pub fn smallest_eigenvectors<const N: usize>(cs: &[[f64; 6]; N]) -> [Option<DVec
 /// `dorsal eval`, both replays and the pose sweeps identical.
 pub fn plane_fits<const N: usize>(cs: &[[f64; 6]; N]) -> [Option<PlaneFit>; N] {
     let roots = NewtonRoots::of(cs);
-    std::array::from_fn(|i| {
-        let fast = roots.usable[i]
-            .then(|| plane_fit_at_root(roots.scaled[i], roots.c1[i], roots.l[i], roots.residual[i], roots.trace[i]))
-            .flatten();
-        fast.or_else(|| plane_fit(cs[i]))
+    let ends = roots.at_roots();
+    std::array::from_fn(|i| match (roots.usable[i], ends[i]) {
+        (true, AtRoot::Found { second, largest, normal }) => {
+            let t = roots.trace[i];
+            Some(PlaneFit { normal, values: [roots.l[i] * t, second * t, largest * t] })
+        }
+        _ => plane_fit(cs[i]),
     })
 }
 
@@ -234,39 +238,84 @@ impl<const N: usize> NewtonRoots<N> {
         let residual = std::array::from_fn(|i| poly(i, l[i]));
         Self { trace, usable, scaled, c1, l, residual }
     }
+    /// What each lane's root gives, in lockstep: each lane's arithmetic is the one-matrix
+    /// form's (the tests' `at_root`, which they hold every lane to bit for bit), all of it done
+    /// for every lane and the tests applied at the end, so that the four lanes' square roots and
+    /// divisions overlap instead of each waiting behind a mispredicted exit. (The compiler keeps
+    /// the square roots scalar, and pairs the divisions within a lane.) `dorsal bench --frames 4
+    /// --repeat 10`, 3 alternated pairs on the 2-core machine: segment stage median 1.000-1.011
+    /// -> 0.995-0.998 ms, the same normals. The lanes of an unusable trace hold garbage, as in
+    /// [`Self::of`].
+    fn at_roots(&self) -> [AtRoot; N] {
+        // Per lane: the other two eigenvalues `m <= M` (`m + M = 1 - l`, `m M = c1 - l (1 - l)`),
+        // and the largest cross product of two rows of `scaled - l I` with its squared length
+        // (glam's `cross` and `length_squared`, written out per component so that each is an
+        // array the compiler can pack).
+        let mut second = [0.0f64; N];
+        let mut largest = [0.0f64; N];
+        let (mut vx, mut vy, mut vz, mut lv) = ([0.0f64; N], [0.0f64; N], [0.0f64; N], [0.0f64; N]);
+        // One loop per step, on whole arrays: the compiler packs such loops across lanes, not
+        // loops that also gather the matrices' entries.
+        let mut disc = [0.0f64; N];
+        for (i, d) in disc.iter_mut().enumerate() {
+            let (c1, l) = (self.c1[i], self.l[i]);
+            let sum = 1.0 - l;
+            *d = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0);
+        }
+        for d in &mut disc {
+            *d = d.sqrt();
+        }
+        for i in 0..N {
+            let sum = 1.0 - self.l[i];
+            second[i] = 0.5 * (sum - disc[i]);
+            largest[i] = 0.5 * (sum + disc[i]);
+        }
+        for i in 0..N {
+            let l = self.l[i];
+            let [a, b, cc, d, e, f] = self.scaled[i];
+            let (r0, r1, r2) = ([a - l, b, cc], [b, d - l, e], [cc, e, f - l]);
+            let cross = |p: [f64; 3], q: [f64; 3]| {
+                [p[1] * q[2] - q[1] * p[2], p[2] * q[0] - q[2] * p[0], p[0] * q[1] - q[0] * p[1]]
+            };
+            let (x, y, z) = (cross(r0, r1), cross(r0, r2), cross(r1, r2));
+            let len2 = |v: [f64; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            let (lx, ly, lz) = (len2(x), len2(y), len2(z));
+            let take_x = lx >= ly && lx >= lz;
+            let take_y = ly >= lz;
+            let pick = |k: usize| if take_x { x[k] } else if take_y { y[k] } else { z[k] };
+            (vx[i], vy[i], vz[i]) = (pick(0), pick(1), pick(2));
+            lv[i] = if take_x { lx } else if take_y { ly } else { lz };
+        }
+        let mut root = lv;
+        for r in &mut root {
+            *r = r.sqrt();
+        }
+        let unit = |v: [f64; N]| -> [f64; N] {
+            let mut u = v;
+            for (u, r) in u.iter_mut().zip(&root) {
+                *u /= r;
+            }
+            u
+        };
+        let (ux, uy, uz) = (unit(vx), unit(vy), unit(vz));
+        std::array::from_fn(|i| {
+            let residual = self.residual[i].abs();
+            let gap = second[i] - self.l[i];
+            if residual.is_nan() || residual > NEWTON_TOLERANCE {
+                AtRoot::Unresolved
+            } else if gap.is_nan() || gap <= FAST_EIGEN_MIN_GAP {
+                AtRoot::NoUniqueNormal
+            } else if lv[i] > FAST_EIGEN_MIN_CROSS && lv[i].is_finite() {
+                AtRoot::Found { second: second[i], largest: largest[i], normal: DVec3::new(ux[i], uy[i], uz[i]) }
+            } else {
+                AtRoot::Unresolved
+            }
+        })
+    }
 }
 
-/// The other two eigenvalues `m <= M` of a trace-scaled matrix with smallest eigenvalue `l`:
-/// `m + M = 1 - l`, `m M = c1 - l (1 - l)`.
-fn other_eigenvalues(c1: f64, l: f64) -> (f64, f64) {
-    let sum = 1.0 - l;
-    let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0).sqrt();
-    (0.5 * (sum - disc), 0.5 * (sum + disc))
-}
-
-/// The unit vector along the largest cross product of two rows of `scaled - l I`, when it is
-/// large enough to trust ([`FAST_EIGEN_MIN_CROSS`]).
-fn null_vector(scaled: [f64; 6], l: f64) -> Option<DVec3> {
-    let [a, b, cc, d, e, f] = scaled;
-    let r0 = DVec3::new(a - l, b, cc);
-    let r1 = DVec3::new(b, d - l, e);
-    let r2 = DVec3::new(cc, e, f - l);
-    let x = r0.cross(r1);
-    let y = r0.cross(r2);
-    let z = r1.cross(r2);
-    let (lx, ly, lz) = (x.length_squared(), y.length_squared(), z.length_squared());
-    let (v, lv) = if lx >= ly && lx >= lz {
-        (x, lx)
-    } else if ly >= lz {
-        (y, ly)
-    } else {
-        (z, lz)
-    };
-    (lv > FAST_EIGEN_MIN_CROSS && lv.is_finite()).then(|| v / lv.sqrt())
-}
-
-/// What Newton's root `l` of the trace-scaled matrix `scaled` (with its `c1`, and its
-/// polynomial `residual` there) gives.
+/// What Newton's root `l` of a trace-scaled matrix gives ([`NewtonRoots::at_roots`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum AtRoot {
     /// The other two eigenvalues (scaled) and the unit eigenvector of `l`.
     Found { second: f64, largest: f64, normal: DVec3 },
@@ -277,7 +326,36 @@ enum AtRoot {
     Unresolved,
 }
 
+/// The one-matrix form of [`NewtonRoots::at_roots`], as it was before the lockstep; the tests
+/// hold every lane to it bit for bit.
+#[cfg(test)]
 fn at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> AtRoot {
+    // The other two eigenvalues `m <= M`: `m + M = 1 - l`, `m M = c1 - l (1 - l)`.
+    let other_eigenvalues = |c1: f64, l: f64| {
+        let sum = 1.0 - l;
+        let disc = (sum * sum - 4.0 * (c1 - l * sum)).max(0.0).sqrt();
+        (0.5 * (sum - disc), 0.5 * (sum + disc))
+    };
+    // The unit vector along the largest cross product of two rows of `scaled - l I`, when it is
+    // large enough to trust.
+    let null_vector = |scaled: [f64; 6], l: f64| {
+        let [a, b, cc, d, e, f] = scaled;
+        let r0 = DVec3::new(a - l, b, cc);
+        let r1 = DVec3::new(b, d - l, e);
+        let r2 = DVec3::new(cc, e, f - l);
+        let x = r0.cross(r1);
+        let y = r0.cross(r2);
+        let z = r1.cross(r2);
+        let (lx, ly, lz) = (x.length_squared(), y.length_squared(), z.length_squared());
+        let (v, lv) = if lx >= ly && lx >= lz {
+            (x, lx)
+        } else if ly >= lz {
+            (y, ly)
+        } else {
+            (z, lz)
+        };
+        (lv > FAST_EIGEN_MIN_CROSS && lv.is_finite()).then(|| v / lv.sqrt())
+    };
     let residual = residual.abs();
     if residual.is_nan() || residual > NEWTON_TOLERANCE {
         return AtRoot::Unresolved;
@@ -290,26 +368,6 @@ fn at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> AtRoot {
     match null_vector(scaled, l) {
         Some(normal) => AtRoot::Found { second, largest, normal },
         None => AtRoot::Unresolved,
-    }
-}
-
-/// The end of [`plane_fits`] for one matrix; `None` sends it to [`plane_fit`].
-fn plane_fit_at_root(scaled: [f64; 6], c1: f64, l: f64, residual: f64, trace: f64) -> Option<PlaneFit> {
-    match at_root(scaled, c1, l, residual) {
-        AtRoot::Found { second, largest, normal } => {
-            Some(PlaneFit { normal, values: [l * trace, second * trace, largest * trace] })
-        }
-        AtRoot::NoUniqueNormal | AtRoot::Unresolved => None,
-    }
-}
-
-/// The end of [`smallest_eigenvector`]: from Newton's root `l` of the trace-scaled matrix
-/// `scaled` (of `c`), whose polynomial there is `residual`, and its `c1`.
-fn eigenvector_at_root(c: [f64; 6], scaled: [f64; 6], c1: f64, l: f64, residual: f64) -> Option<DVec3> {
-    match at_root(scaled, c1, l, residual) {
-        AtRoot::Found { normal, .. } => Some(normal),
-        AtRoot::NoUniqueNormal => None,
-        AtRoot::Unresolved => plane_fit(c).map(|f| f.normal),
     }
 }
 
@@ -606,6 +664,57 @@ mod tests {
                 assert_eq!(bits(got), bits(smallest_eigenvector(*c)), "{c:?} in {cs:?}");
             }
         }
+    }
+
+    #[test]
+    fn lockstep_root_ends_are_the_single_ones_bit_for_bit() {
+        // Every lane of `at_roots` against the one-matrix `at_root`, over spectra that take each
+        // of its exits: plane-like, near-double smallest eigenvalues, line-like, isotropic, zero,
+        // negative and non-finite matrices, at every offset in a group.
+        let mut rng = SeededRng::new(31);
+        let mut cases: Vec<[f64; 6]> = vec![
+            [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [0.0; 6],
+            [f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [f64::INFINITY, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6],
+            [1.0, 0.0, 0.0, 1.0, 0.0, 1e-12],
+            [-1.0, 0.0, 0.0, 0.5, 0.0, 0.2],
+        ];
+        for _ in 0..3000 {
+            let r = random_rotation(&mut rng);
+            let scale = 10f64.powf(rng.uniform_range(-10.0, 0.0));
+            let small = scale * 10f64.powf(rng.uniform_range(-12.0, 0.0));
+            let mid = match rng.below(4) {
+                0 => small * (1.0 + 10f64.powf(rng.uniform_range(-9.0, -3.0))),
+                _ => scale * rng.uniform_range(0.01, 1.0),
+            };
+            let m = r * DMat3::from_diagonal(DVec3::new(small, mid, scale * rng.uniform_range(0.01, 1.0))) * r.transpose();
+            cases.push(entries(m));
+        }
+        let bits = |a: AtRoot| match a {
+            AtRoot::Found { second, largest, normal } => {
+                Some([second, largest, normal.x, normal.y, normal.z].map(f64::to_bits))
+            }
+            AtRoot::NoUniqueNormal => Some([0; 5]),
+            AtRoot::Unresolved => None,
+        };
+        let mut exits = [0usize; 3];
+        for group in cases.windows(EIGEN_LANES) {
+            let cs: [[f64; 6]; EIGEN_LANES] = std::array::from_fn(|k| group[k]);
+            let roots = NewtonRoots::of(&cs);
+            for (i, got) in roots.at_roots().into_iter().enumerate() {
+                let want = at_root(roots.scaled[i], roots.c1[i], roots.l[i], roots.residual[i]);
+                assert_eq!(bits(got), bits(want), "{:?} in {cs:?}", cs[i]);
+                exits[match want {
+                    AtRoot::Found { .. } => 0,
+                    AtRoot::NoUniqueNormal => 1,
+                    AtRoot::Unresolved => 2,
+                }] += 1;
+            }
+        }
+        // Each exit was taken.
+        assert!(exits.iter().all(|&e| e > 0), "exits {exits:?}");
     }
 
     #[test]
