@@ -143,6 +143,74 @@ struct ConvexityTest<'a> {
     cos_concavity_tolerance: f32,
     /// `cos theta_max`.
     cos_sanity_max_angle: f32,
+    /// The sanity test's sure passes (see [`SanityBound`]); empty when the threshold is not
+    /// increasing in `beta` (a negative slope or a non-finite parameter).
+    sure_passes: [SanityBound; SANITY_BOUNDS],
+}
+
+/// Upper ends of the `beta` ranges of [`ConvexityTest`]'s sure passes, degrees: a connection's
+/// range is the first that holds its `beta`. 55 % of the connections of `dorsal bench --frames 2`
+/// (52 frames) reach the sanity test's `acos`, 60 % of those with `beta` under 5 deg and 91 %
+/// under 15 deg, and 95 % of them pass whatever their exact threshold within a 2.5 deg range.
+const SANITY_BOUND_BETAS_DEG: [f32; SANITY_BOUNDS] = [2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 25.0];
+
+/// Number of `beta` ranges with a sure pass.
+const SANITY_BOUNDS: usize = 8;
+
+/// One `beta` range of the sanity test's sure passes: when `cos beta >= cos_beta_at_least`
+/// (`beta` at most the range's end) the threshold `theta_thresh(beta)` is at most its value at
+/// the range's end, so `cos theta <= cos_theta_at_most` (a `theta` beyond that value) passes the
+/// test without an `acos` or an `exp`. Both bounds are widened past the rounding of `acos`,
+/// `exp` and `cos` (a few units in the last place of `f32`) by [`SANITY_BOUND_MARGIN`], so a sure
+/// pass is one the exact test passes too; the other connections take the exact test.
+#[derive(Clone, Copy, Debug)]
+struct SanityBound {
+    cos_beta_at_least: f32,
+    cos_theta_at_most: f32,
+}
+
+/// Relative widening of the sure passes' bounds (see [`SanityBound`]), far beyond `f32`
+/// rounding (`6e-8`) and far below the bounds' spacing.
+const SANITY_BOUND_MARGIN: f64 = 1e-4;
+
+impl SanityBound {
+    /// A bound that never holds (`cos beta >= 2` is false).
+    const NEVER: Self = Self { cos_beta_at_least: 2.0, cos_theta_at_most: -2.0 };
+
+    /// The sure passes of `params`' sanity threshold, computed in `f64`.
+    fn table(params: &LccpParams) -> [Self; SANITY_BOUNDS] {
+        let (max, off, slope) = (
+            f64::from(params.sanity_max_angle_rad),
+            f64::from(params.sanity_offset_rad),
+            f64::from(params.sanity_slope_per_rad),
+        );
+        if !(max.is_finite() && off.is_finite() && slope.is_finite() && max >= 0.0 && slope >= 0.0) {
+            return [Self::NEVER; SANITY_BOUNDS];
+        }
+        SANITY_BOUND_BETAS_DEG.map(|beta_deg| {
+            let beta = f64::from(beta_deg).to_radians();
+            // Rounded towards the conservative side: a larger cos beta, a larger threshold.
+            let beta_up = beta * (1.0 + SANITY_BOUND_MARGIN) + SANITY_BOUND_MARGIN;
+            let thresh_up = max / (1.0 + (-slope * (beta_up - off)).exp()) * (1.0 + SANITY_BOUND_MARGIN);
+            let theta_down = thresh_up * (1.0 + SANITY_BOUND_MARGIN) + SANITY_BOUND_MARGIN;
+            if theta_down >= std::f64::consts::FRAC_PI_2 {
+                return Self::NEVER;
+            }
+            Self { cos_beta_at_least: f32_at_least(beta.cos()), cos_theta_at_most: f32_at_most(theta_down.cos()) }
+        })
+    }
+}
+
+/// The smallest `f32` at least `x` (finite, in range).
+fn f32_at_least(x: f64) -> f32 {
+    let f = x as f32;
+    if f64::from(f) < x { f.next_up() } else { f }
+}
+
+/// The largest `f32` at most `x` (finite, in range).
+fn f32_at_most(x: f64) -> f32 {
+    let f = x as f32;
+    if f64::from(f) > x { f.next_down() } else { f }
 }
 
 impl<'a> ConvexityTest<'a> {
@@ -153,7 +221,31 @@ impl<'a> ConvexityTest<'a> {
             seed_resolution_m,
             cos_concavity_tolerance: params.concavity_tolerance_rad.cos(),
             cos_sanity_max_angle: params.sanity_max_angle_rad.cos(),
+            sure_passes: SanityBound::table(params),
         }
+    }
+
+    /// The sanity criterion of a connection whose `|cos theta|` exceeds `cos theta_max`: it
+    /// passes unless `theta < theta_thresh(beta)`. A sure pass ([`SanityBound`]) skips the
+    /// `acos`es and the `exp`; the result is [`Self::sanity_passes_exactly`]'s. `dorsal bench
+    /// --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine: segment stage median
+    /// 0.996-1.014 -> 0.972-0.973 ms, the same segments (`dorsal eval`, both replays).
+    fn sanity_passes(&self, cos_theta: f32, cos_beta: f32) -> bool {
+        let range = self.sure_passes.iter().find(|b| cos_beta >= b.cos_beta_at_least);
+        if range.is_some_and(|b| cos_theta <= b.cos_theta_at_most) {
+            return true;
+        }
+        self.sanity_passes_exactly(cos_theta, cos_beta)
+    }
+
+    /// [`Self::sanity_passes`] by its definition.
+    fn sanity_passes_exactly(&self, cos_theta: f32, cos_beta: f32) -> bool {
+        let params = self.params;
+        let theta = cos_theta.acos();
+        let beta = cos_beta.acos();
+        let thresh =
+            params.sanity_max_angle_rad / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+        theta >= thresh || thresh.is_nan() || theta.is_nan()
     }
 
     fn is_convex(&self, x_i: Vec3, n_i: Vec3, x_j: Vec3, n_j: Vec3) -> bool {
@@ -186,14 +278,8 @@ impl<'a> ConvexityTest<'a> {
             let cos_theta = (delta.dot(cross) / (len * s_len)).abs().min(1.0);
             // The threshold is at most `sanity_max_angle_rad` (it is divided by `1 + exp(..) >= 1`),
             // so an angle at or above that passes without it.
-            if cos_theta > self.cos_sanity_max_angle {
-                let theta = cos_theta.acos();
-                let beta = cos_beta.acos();
-                let thresh = params.sanity_max_angle_rad
-                    / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
-                if theta < thresh {
-                    return false;
-                }
+            if cos_theta > self.cos_sanity_max_angle && !self.sanity_passes(cos_theta, cos_beta) {
+                return false;
             }
         }
         true
@@ -307,6 +393,74 @@ mod tests {
         let b = is_convex_connection(xj, nj.normalize(), xi, ni.normalize(), VOXEL, SEED, p);
         assert_eq!(a, b, "symmetric");
         a
+    }
+
+    #[test]
+    fn sure_sanity_passes_agree_with_the_exact_test() {
+        // Connections on a fine grid of (theta, beta), and on both sides of the threshold curve
+        // and of every range's end, for the default threshold and others (steeper, shallower,
+        // shifted, flat, decreasing, NaN): the sure passes never pass a connection the exact
+        // test fails, and most connections of small beta are sure passes.
+        let d = LccpParams::default();
+        let variants = [
+            d,
+            LccpParams { sanity_slope_per_rad: 2.0 * d.sanity_slope_per_rad, ..d },
+            LccpParams { sanity_slope_per_rad: 0.3 * d.sanity_slope_per_rad, ..d },
+            LccpParams { sanity_offset_rad: 5f32.to_radians(), ..d },
+            LccpParams { sanity_max_angle_rad: 80f32.to_radians(), ..d },
+            LccpParams { sanity_slope_per_rad: 0.0, ..d },
+            LccpParams { sanity_slope_per_rad: -d.sanity_slope_per_rad, ..d },
+            LccpParams { sanity_offset_rad: f32::NAN, ..d },
+        ];
+        let mut rng = crate::rng::SeededRng::new(3);
+        for (v, params) in variants.iter().enumerate() {
+            let test = ConvexityTest::new(VOXEL, SEED, params);
+            let mut cases: Vec<(f32, f32)> = Vec::new();
+            for i in 0..=400 {
+                for j in 0..=200 {
+                    let theta = i as f32 * 0.25f32.to_radians();
+                    let beta = j as f32 * 0.25f32.to_radians();
+                    cases.push((theta.cos(), beta.cos()));
+                }
+            }
+            for _ in 0..20_000 {
+                // On the threshold curve and at the ranges' ends, a few units in the last place off.
+                let beta = if rng.below(2) == 0 {
+                    SANITY_BOUND_BETAS_DEG[rng.below(SANITY_BOUNDS)].to_radians()
+                } else {
+                    rng.uniform_range(0.0, 0.6) as f32
+                };
+                let thresh = params.sanity_max_angle_rad
+                    / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+                let nudge = |x: f32, rng: &mut crate::rng::SeededRng| {
+                    let mut x = x;
+                    for _ in 0..rng.below(6) {
+                        x = if rng.below(2) == 0 { x.next_up() } else { x.next_down() };
+                    }
+                    x
+                };
+                let (ct, cb) = (nudge(thresh.cos(), &mut rng), nudge(beta.cos(), &mut rng));
+                cases.push((ct.min(1.0), cb.clamp(-1.0, 1.0)));
+            }
+            let mut sure = 0usize;
+            let mut small_beta = 0usize;
+            for &(cos_theta, cos_beta) in &cases {
+                let exact = test.sanity_passes_exactly(cos_theta, cos_beta);
+                assert_eq!(test.sanity_passes(cos_theta, cos_beta), exact, "variant {v}: cos theta {cos_theta}, cos beta {cos_beta}");
+                let is_sure = test.sure_passes.iter().find(|b| cos_beta >= b.cos_beta_at_least).is_some_and(|b| cos_theta <= b.cos_theta_at_most);
+                assert!(!is_sure || exact, "variant {v}: a sure pass the exact test fails");
+                if cos_beta >= 5f32.to_radians().cos() && cos_theta <= 10f32.to_radians().cos() {
+                    small_beta += 1;
+                    sure += usize::from(is_sure);
+                }
+            }
+            if v == 0 {
+                // The default threshold is under 0.4 deg for beta up to 5 deg.
+                assert!(sure * 10 >= small_beta * 9, "{sure} sure passes of {small_beta}");
+            } else if v >= 6 {
+                assert_eq!(sure, 0, "variant {v}: a threshold not increasing in beta has no sure passes");
+            }
+        }
     }
 
     #[test]
