@@ -297,9 +297,12 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
         return LccpSegments { supervoxel_labels: vec![u32::MAX; m], ..LccpSegments::default() };
     }
     // Basic convexity (with sanity and smoothness) per edge, evaluated once for i < j and
-    // copied to the entry (j, i): the criteria are symmetric.
+    // copied to the entry (j, i): the criteria are symmetric. The `i` that reach a `j` come in
+    // increasing order, as does `j`'s sorted list, so the entry `(j, i)` is found by a cursor that
+    // only moves forward through `j`'s list (`next[j]`) instead of a binary search per edge.
     let mut convex0 = vec![false; sv.adjacent.len()];
     let test = ConvexityTest::new(sv.voxel_resolution_m, sv.seed_resolution_m, params);
+    let mut next: Vec<usize> = sv.adjacent_offsets[..m].iter().map(|&o| o as usize).collect();
     for i in 0..m {
         let (a, b) = (sv.adjacent_offsets[i] as usize, sv.adjacent_offsets[i + 1] as usize);
         for e in a..b {
@@ -309,9 +312,16 @@ pub fn lccp(sv: &Supervoxels, params: &LccpParams) -> LccpSegments {
             }
             let c = test.is_convex(sv.centroids_m[i], sv.normals[i], sv.centroids_m[j], sv.normals[j]);
             convex0[e] = c;
-            if let Ok(k) = sv.neighbours_of(j).binary_search(&(i as u32)) {
-                convex0[sv.adjacent_offsets[j] as usize + k] = c;
+            let end = sv.adjacent_offsets[j + 1] as usize;
+            let mut k = next[j];
+            while k < end && (sv.adjacent[k] as usize) < i {
+                k += 1;
             }
+            if k < end && sv.adjacent[k] as usize == i {
+                convex0[k] = c;
+                k += 1;
+            }
+            next[j] = k;
         }
     }
     let convex = if params.k_factor == 0 { convex0 } else { k_convexity(sv, &convex0, params.k_factor) };
@@ -555,6 +565,54 @@ mod tests {
         // With k = 1 the lone convex edge 0-1 has no convex triangle, so it is cut.
         let seg = lccp(&sv, &LccpParams { k_factor: 1, ..LccpParams::default() });
         assert_eq!(seg.supervoxel_labels, vec![u32::MAX, u32::MAX, 2, u32::MAX]);
+    }
+
+    #[test]
+    fn every_entry_of_an_edge_gets_its_convexity() {
+        // Random patches with random edges: both entries of every edge hold the connection's
+        // convexity (the entry (j, i) is found from the entry (i, j)).
+        let mut rng = crate::rng::SeededRng::new(17);
+        let unit = |rng: &mut crate::rng::SeededRng| {
+            Vec3::new(rng.uniform_range(-1.0, 1.0) as f32, rng.uniform_range(-1.0, 1.0) as f32, -1.0)
+        };
+        let mut kinds = [0usize; 2];
+        for _ in 0..20 {
+            let m = 2 + rng.below(40);
+            let points: Vec<(Vec3, Vec3, u32)> = (0..m)
+                .map(|_| {
+                    let x = Vec3::new(rng.uniform_range(-0.02, 0.02) as f32, rng.uniform_range(-0.02, 0.02) as f32, 0.2);
+                    (x, unit(&mut rng), 10)
+                })
+                .collect();
+            let mut edges = Vec::new();
+            for a in 0..m as u32 {
+                for b in a + 1..m as u32 {
+                    if rng.below(3) == 0 {
+                        edges.push((a, b));
+                    }
+                }
+            }
+            let sv = graph(&points, &edges);
+            let p = LccpParams { smoothness_check: false, ..LccpParams::default() };
+            let seg = lccp(&sv, &p);
+            for i in 0..m {
+                for (k, &j) in sv.neighbours_of(i).iter().enumerate() {
+                    let j = j as usize;
+                    let want = is_convex_connection(
+                        sv.centroids_m[i.min(j)],
+                        sv.normals[i.min(j)],
+                        sv.centroids_m[i.max(j)],
+                        sv.normals[i.max(j)],
+                        VOXEL,
+                        SEED,
+                        &p,
+                    );
+                    assert_eq!(seg.convex[sv.adjacent_offsets[i] as usize + k], want, "edge {i}-{j} of {m}");
+                    kinds[usize::from(want)] += 1;
+                }
+            }
+        }
+        assert!(kinds.iter().all(|&n| n > 100), "convex and concave entries {kinds:?}");
     }
 
     #[test]
