@@ -122,6 +122,7 @@ pub fn crop_box(cloud: &PointCloud, params: &CropBoxParams) -> CroppedCloud {
 
 /// Points in [`crop_inner`]'s buffer (3 KiB, on the stack).
 const CROP_BUFFER: usize = 256;
+const _: () = assert!(CROP_BUFFER.is_power_of_two());
 
 /// What the pipeline reads a frame from: a cloud (files, other sensors) or a depth image as the
 /// camera delivers it (cropped without making the cloud, see the module docs).
@@ -415,7 +416,9 @@ impl CropBuffer {
     /// Writes `p` to the next slot and takes it when `keep` (after [`Self::make_room`]).
     #[inline(always)]
     fn push(&mut self, p: Vec3, keep: bool) {
-        self.points[self.slot] = p;
+        // `slot < CROP_BUFFER` (`make_room` came first): the mask, a no-op, spares the compiler's
+        // bounds check of every write.
+        self.points[self.slot & (CROP_BUFFER - 1)] = p;
         self.slot += usize::from(keep);
     }
 }

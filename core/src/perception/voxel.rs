@@ -233,6 +233,12 @@ fn coarse_by_slabs(fine: &VoxelGrid, params: &VoxelGridParams) -> Option<(VoxelG
 /// Slots of the run buffer of [`PointRunBuilder`] (4 KiB of floors, 8 KiB of sums: in L1).
 const RUN_BUFFER: usize = 256;
 
+/// The run buffer's slot of a slot number already below [`RUN_BUFFER`] (the chunks cannot fill
+/// the buffer): the mask, a no-op, lets the compiler drop the per-point bounds checks of the
+/// buffer writes.
+const RUN_SLOT_MASK: usize = RUN_BUFFER - 1;
+const _: () = assert!(RUN_BUFFER.is_power_of_two());
+
 /// The grid, and the point-to-voxel map when `WANT_MAP` (else an empty map). A constant, so
 /// that the per-point loops of the grid without a map carry no test of it.
 fn build_grid<const WANT_MAP: bool>(points_m: &[Vec3], params: &VoxelGridParams) -> (VoxelGrid, Vec<u32>) {
@@ -370,12 +376,12 @@ impl<const WANT_MAP: bool> PointRunBuilder<WANT_MAP> {
                 }
                 let f = (q * inv3).floor();
                 let same = f.cmpeq(run_floor).all();
-                self.slot_sums[slot] = (run_sum, run_len);
+                self.slot_sums[slot & RUN_SLOT_MASK] = (run_sum, run_len);
                 slot += usize::from(!same);
                 run_floor = f;
                 run_sum = Vec3A::select(glam::BVec3A::splat(same), run_sum + q, q);
                 run_len = u32::from(same) * run_len + 1;
-                self.slot_floors[slot] = f;
+                self.slot_floors[slot & RUN_SLOT_MASK] = f;
                 if WANT_MAP {
                     self.out.run_of_point.push(self.flushed + slot as u32);
                 }
@@ -525,14 +531,14 @@ fn merge_sorted_runs<const WANT_MAP: bool>(
         for &x in chunk {
             let t = run(x);
             let same = x >> 32 == voxel_lin;
-            slot_sums[slot] = (sum, count);
+            slot_sums[slot & RUN_SLOT_MASK] = (sum, count);
             slot += usize::from(!same);
             voxel_lin = x >> 32;
             let (s, c) = sums[t];
             let s = Vec3A::from(s);
             sum = Vec3A::select(glam::BVec3A::splat(same), sum + s, Vec3A::ZERO + s);
             count = u32::from(same) * count + c;
-            slot_keys[slot] = keys[t];
+            slot_keys[slot & RUN_SLOT_MASK] = keys[t];
             if WANT_MAP {
                 voxel_of_run[t] = flushed + slot as u32;
             }
