@@ -13,7 +13,7 @@
 //! The loop ([`run_ransac`]):
 //! 1. A fixed random *preview* subset of at most [`RansacParams::preview_points`] points is drawn
 //!    once. Every hypothesis is scored on it first, with the bail-out test of Capel (2005): the
-//!    sum stops as soon as it exceeds the worst of the kept finalists. This is the "score on a
+//!    sum stops with the block of points in which it exceeds the worst of the kept finalists. This is the "score on a
 //!    random subset first" idea of preemptive RANSAC (Nister 2005) with a fixed subset size.
 //! 2. The number of iterations adapts to the best preview inlier ratio `w`:
 //!    `N = log(1 - p) / log(1 - w^s)` (Hartley & Zisserman 2004, eq. 4.18), `p` =
@@ -41,12 +41,16 @@
 //! into blocks of [`LANES`] points, one array per axis, and every hypothesis and finalist gets its
 //! residuals there a block at a time ([`Estimator::block_residuals_m`], the same values as one
 //! [`Estimator::residual_m`] per point), which the estimators' arithmetic does in SIMD registers;
-//! the costs are still summed point by point, in order, with the bail-out tests after each point.
-//! `dorsal bench --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine: fit stage
-//! median 0.719-0.725 -> 0.681-0.685 ms; `perceive` 881.1 -> 867.0 M instructions (callgrind,
-//! `dorsal bench --frames 2`, 52 frames), the same models. The costs a block at a time as well
-//! (preview, and the verification subset) took 2.6 M instructions fewer but more time: fit
-//! 0.687-0.698 ms.
+//! the costs are still summed point by point, in order. `dorsal bench --frames 4 --repeat 10`, 3
+//! alternated pairs on the 2-core machine: fit stage median 0.719-0.725 -> 0.681-0.685 ms;
+//! `perceive` 881.1 -> 867.0 M instructions (callgrind, `dorsal bench --frames 2`, 52 frames),
+//! the same models. The preview's costs are made a block at a time too (MSAC's division four to a
+//! register), and its two bail-out tests are applied at the end of each block instead of after
+//! each point: costs are never negative, so the sum passes the bar within a block exactly when
+//! it has passed it at the block's end, and the statistical checks fall on block ends; the same
+//! hypotheses bail out. Fit stage 0.628-0.638 -> 0.607-0.612 ms (`--frames 4 --repeat 10`, 3
+//! pairs; session 17, loops aligned). (Costs a block at a time with the tests still after each
+//! point, preview and verification subset, had been slower: fit 0.687-0.698 ms, session 16.)
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -556,6 +560,7 @@ const LO_MIN_RELATIVE_GAIN: f32 = 0.02;
 
 /// Points between two checks of the statistical bail-out.
 const BAIL_OUT_CHECK_EVERY: usize = 16;
+const _: () = assert!(BAIL_OUT_CHECK_EVERY.is_multiple_of(LANES));
 
 /// Standard deviations below the best inlier rate at which a hypothesis is dropped (Capel 2005's
 /// bail-out with a normal approximation of the binomial): a hypothesis as good as the best falls
@@ -626,28 +631,34 @@ pub fn run_ransac<E: Estimator, S: Sampler, C: Scoring>(
             let mut cost = 0.0f32;
             let mut inliers = 0usize;
             let mut bailed = false;
-            // The preview's residuals a block at a time; the sum and its tests point by point.
+            // The preview's residuals and costs a block at a time (lane by lane, in SIMD
+            // registers), the sum point by point, in order, and the tests at the block's end:
+            // costs are never negative, so the sum reaches the bar within a block exactly when
+            // it has reached it at the block's end, and the statistical checks fall on block ends
+            // (`BAIL_OUT_CHECK_EVERY` is a multiple of `LANES`). The same hypotheses bail out.
             'preview: for (b, block) in verify_blocks.blocks.iter().enumerate() {
                 let start = b * LANES;
                 if start >= preview_len {
                     break;
                 }
                 let residuals = estimator.block_residuals_m(model, block);
-                for (k, &r) in residuals.iter().enumerate().take(preview_len - start) {
-                    cost += scoring.cost(r);
+                let costs = residuals.map(|r| scoring.cost(r));
+                let len = (preview_len - start).min(LANES);
+                for (&c, &r) in costs.iter().zip(&residuals).take(len) {
+                    cost += c;
                     inliers += usize::from(scoring.is_inlier(r));
-                    if cost >= bar {
+                }
+                if cost >= bar {
+                    bailed = true;
+                    break 'preview;
+                }
+                let seen = start + len;
+                if seen.is_multiple_of(BAIL_OUT_CHECK_EVERY) && best_rate > 0.0 {
+                    let expected = seen as f64 * best_rate;
+                    let spread = (expected * (1.0 - best_rate)).sqrt();
+                    if (inliers as f64) < expected - BAIL_OUT_SIGMAS * spread {
                         bailed = true;
                         break 'preview;
-                    }
-                    let seen = start + k + 1;
-                    if seen.is_multiple_of(BAIL_OUT_CHECK_EVERY) && best_rate > 0.0 {
-                        let expected = seen as f64 * best_rate;
-                        let spread = (expected * (1.0 - best_rate)).sqrt();
-                        if (inliers as f64) < expected - BAIL_OUT_SIGMAS * spread {
-                            bailed = true;
-                            break 'preview;
-                        }
                     }
                 }
             }
@@ -813,6 +824,19 @@ mod tests {
         let c = InlierCount { threshold_m: 0.002 };
         assert!(c.cost(0.001) < 0.5 && c.cost(0.003) > 0.5);
         assert!(c.is_inlier(0.0019) && !c.is_inlier(0.002));
+    }
+
+    #[test]
+    fn costs_are_never_negative() {
+        // The preview's block-end bail-out rests on this: a running sum of costs only grows.
+        let residuals = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0, -1e-9, 0.0, 1e-9, 5e-4, 1e-3, 2e-3, 1.0];
+        for t in [1e-4f32, 1e-3, 1.0] {
+            for &r in &residuals {
+                for c in [Msac { threshold_m: t }.cost(r), InlierCount { threshold_m: t }.cost(r)] {
+                    assert!(c >= 0.0, "cost {c} at residual {r}, threshold {t}");
+                }
+            }
+        }
     }
 
     #[test]
