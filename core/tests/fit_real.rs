@@ -41,12 +41,12 @@ fn remove_support(points: Vec<Vec3>, band_m: f32) -> Vec<Vec3> {
     // Normal near SUPPORT_UP = perpendicular (within 30 deg) to two directions across it.
     let across = Vec3::X;
     let forward = SUPPORT_UP.cross(across).normalize();
-    let e = PlaneEstimator {
-        sample: PlaneSample::ThreePoints,
-        perpendicular_to: [UnitVec3::new(across), UnitVec3::new(forward)],
-        perpendicular_tolerance_rad: 30f32.to_radians(),
-        sample_normal_tolerance_rad: None,
-    };
+    let e = PlaneEstimator::new(
+        PlaneSample::ThreePoints,
+        [UnitVec3::new(across), UnitVec3::new(forward)],
+        30f32.to_radians(),
+        None,
+    );
     let out = fit_plane(&data, &pool, &e, &ransac, &mut SeededRng::new(1)).expect("a support plane");
     let plane = out.model;
     println!("support plane normal {:?} inliers {} of {}", plane.normal.get(), out.inliers, points.len());

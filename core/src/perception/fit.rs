@@ -179,8 +179,8 @@ mod tests {
                 return u;
             }
         };
-        let sphere_estimator = SphereEstimator { params: SphereParams::default(), sample: SphereSample::FourPoints };
-        let cylinder_estimator = CylinderEstimator { params: CylinderParams::default() };
+        let sphere_estimator = SphereEstimator::new(SphereParams::default(), SphereSample::FourPoints);
+        let cylinder_estimator = CylinderEstimator::new(CylinderParams::default());
         for _ in 0..500 {
             let at = Vec3::new(rng.uniform_range(-0.1, 0.1) as f32, rng.uniform_range(-0.1, 0.1) as f32, 0.25);
             let radius_m = rng.uniform_range(0.005, 0.06) as f32;

@@ -210,12 +210,12 @@ pub fn fit_cuboid(
         } else {
             (PlaneSample::ThreePoints, &remaining)
         };
-        let estimator = PlaneEstimator {
+        let estimator = PlaneEstimator::new(
             sample,
-            perpendicular_to: [faces.first().map(|f| f.plane.normal), faces.get(1).map(|f| f.plane.normal)],
-            perpendicular_tolerance_rad: params.perpendicular_tolerance_rad,
-            sample_normal_tolerance_rad: Some(params.sample_normal_tolerance_rad),
-        };
+            [faces.first().map(|f| f.plane.normal), faces.get(1).map(|f| f.plane.normal)],
+            params.perpendicular_tolerance_rad,
+            Some(params.sample_normal_tolerance_rad),
+        );
         let needed = if faces.is_empty() { params.min_face_points.max(3) } else { min_later };
         let mut outcome = run_with_params(&estimator, data, pool, &remaining, ransac, rng);
         // A later face seen at a grazing angle: the depth steps can tilt its point normals all
@@ -226,7 +226,7 @@ pub fn fit_cuboid(
             && sample == PlaneSample::PointNormal
             && outcome.as_ref().is_none_or(|o| o.inlier_indices.len() < needed)
         {
-            let three_points = PlaneEstimator { sample: PlaneSample::ThreePoints, ..estimator };
+            let three_points = estimator.with_sample(PlaneSample::ThreePoints);
             outcome = run_with_params(&three_points, data, &remaining, &remaining, ransac, rng);
         }
         let Some(outcome) = outcome else { break };

@@ -238,11 +238,19 @@ pub fn finite_cylinder(
 /// The cylinder estimator.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CylinderEstimator {
-    /// Settings.
-    pub params: CylinderParams,
+    params: CylinderParams,
+    /// `sin(params.min_sample_normal_angle_rad)`, taken once here rather than for every minimal
+    /// sample (see `SphereEstimator`: on a box most draws fail this test).
+    min_sample_sine: f32,
 }
 
 impl CylinderEstimator {
+    /// The estimator with `params`.
+    pub fn new(params: CylinderParams) -> Self {
+        let min_sample_sine = params.min_sample_normal_angle_rad.sin();
+        Self { params, min_sample_sine }
+    }
+
     fn radius_ok(&self, r: f64) -> bool {
         r.is_finite() && r >= f64::from(self.params.min_radius_m) && r <= f64::from(self.params.max_radius_m)
     }
@@ -368,8 +376,7 @@ impl Estimator for CylinderEstimator {
     fn estimate(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<CylinderModel> {
         let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else { return Candidates::none() };
         let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else { return Candidates::none() };
-        let min_sine = self.params.min_sample_normal_angle_rad.sin();
-        let Some((model, t, s)) = cylinder_through(data.point(i), n1, data.point(j), n2, min_sine) else {
+        let Some((model, t, s)) = cylinder_through(data.point(i), n1, data.point(j), n2, self.min_sample_sine) else {
             return Candidates::none();
         };
         let mean = 0.5 * (t + s);
@@ -423,7 +430,7 @@ pub fn fit_cylinder(
     let all: Vec<usize> = (0..data.len()).collect();
     let mut with_normals: Vec<usize> = Vec::with_capacity(all.len());
     with_normals.extend(all.iter().copied().filter(|&i| data.normal(i).is_some()));
-    let estimator = CylinderEstimator { params: params.clone() };
+    let estimator = CylinderEstimator::new(params.clone());
     run_with_params(&estimator, data, &with_normals, &all, ransac, rng)
 }
 
@@ -554,7 +561,7 @@ mod tests {
 
     #[test]
     fn samples_outside_the_limits_or_parallel_give_no_model() {
-        let e = CylinderEstimator { params: CylinderParams::default() };
+        let e = CylinderEstimator::new(CylinderParams::default());
         // Radius 0.1 m: beyond the 60 mm limit.
         let pts = [Vec3::new(0.1, 0.0, 0.3), Vec3::new(0.0, 0.0, 0.2)];
         let nrm = [Vec3::X, -Vec3::Z];

@@ -34,42 +34,64 @@ pub enum PlaneSample {
     ThreePoints,
 }
 
-/// A plane estimator, optionally perpendicular to given directions.
+/// A plane estimator, optionally perpendicular to given directions. The angle tests compare
+/// cosines taken once at construction ([`Self::new`]), not for every minimal sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlaneEstimator {
     /// Minimal sample kind.
-    pub sample: PlaneSample,
-    /// Normals the plane must be perpendicular to (the plane's normal is then within
-    /// `perpendicular_tolerance_rad` of 90 deg from each).
-    pub perpendicular_to: [Option<UnitVec3>; 2],
-    /// Allowed deviation from perpendicular, radians.
-    pub perpendicular_tolerance_rad: f32,
-    /// When set, a sample gives no plane if a sampled point's known normal is further than this
-    /// from the plane's normal (radians, sign ignored): a cheap pre-test that spares the scoring
-    /// of planes across edges or through curved surfaces.
-    pub sample_normal_tolerance_rad: Option<f32>,
+    sample: PlaneSample,
+    /// Normals the plane must be perpendicular to (the plane's normal is then within the
+    /// perpendicular tolerance of 90 deg from each).
+    perpendicular_to: [Option<UnitVec3>; 2],
+    /// `|sin|` of the allowed deviation from perpendicular: the largest `|n . m|` admitted.
+    max_perpendicular_cos: f32,
+    /// When set, the cosine of the sample normal tolerance (see [`Self::new`]).
+    sample_normal_min_cos: Option<f32>,
 }
 
 impl PlaneEstimator {
+    /// An estimator drawing `sample`s whose planes are perpendicular to each of
+    /// `perpendicular_to` within `perpendicular_tolerance_rad`. With
+    /// `sample_normal_tolerance_rad`, a sample gives no plane if a sampled point's known normal
+    /// is further than that from the plane's normal (radians, sign ignored): a cheap pre-test
+    /// that spares the scoring of planes across edges or through curved surfaces.
+    pub fn new(
+        sample: PlaneSample,
+        perpendicular_to: [Option<UnitVec3>; 2],
+        perpendicular_tolerance_rad: f32,
+        sample_normal_tolerance_rad: Option<f32>,
+    ) -> Self {
+        Self {
+            sample,
+            perpendicular_to,
+            max_perpendicular_cos: perpendicular_tolerance_rad.sin().abs(),
+            sample_normal_min_cos: sample_normal_tolerance_rad.map(f32::cos),
+        }
+    }
+
     /// An unconstrained 3-point plane without the normal pre-test.
     pub fn free() -> Self {
-        Self {
-            sample: PlaneSample::ThreePoints,
-            perpendicular_to: [None, None],
-            perpendicular_tolerance_rad: 0.0,
-            sample_normal_tolerance_rad: None,
-        }
+        Self::new(PlaneSample::ThreePoints, [None, None], 0.0, None)
     }
 
     /// A 3-point plane perpendicular to `normals` within `tolerance_rad`.
     pub fn perpendicular(normals: [Option<UnitVec3>; 2], tolerance_rad: f32) -> Self {
-        Self { perpendicular_to: normals, perpendicular_tolerance_rad: tolerance_rad, ..Self::free() }
+        Self::new(PlaneSample::ThreePoints, normals, tolerance_rad, None)
+    }
+
+    /// The same estimator drawing `sample`s.
+    pub fn with_sample(self, sample: PlaneSample) -> Self {
+        Self { sample, ..self }
+    }
+
+    /// The minimal sample kind.
+    pub fn sample(&self) -> PlaneSample {
+        self.sample
     }
 
     /// True when `normal` meets the perpendicularity constraints.
     pub fn admits(&self, normal: Vec3) -> bool {
-        let max_cos = self.perpendicular_tolerance_rad.sin().abs();
-        self.perpendicular_to.iter().flatten().all(|m| normal.dot(m.get()).abs() <= max_cos)
+        self.perpendicular_to.iter().flatten().all(|m| normal.dot(m.get()).abs() <= self.max_perpendicular_cos)
     }
 }
 
@@ -104,11 +126,10 @@ impl Estimator for PlaneEstimator {
             return Candidates::none();
         }
         let Some(normal) = UnitVec3::new(n).filter(|u| self.admits(u.get())) else { return Candidates::none() };
-        if let Some(tol) = self.sample_normal_tolerance_rad {
-            let min_cos = tol.cos();
-            if [i, j, k].iter().any(|&s| data.normal(s).is_some_and(|m| m.dot(normal.get()).abs() < min_cos)) {
-                return Candidates::none();
-            }
+        if let Some(min_cos) = self.sample_normal_min_cos
+            && [i, j, k].iter().any(|&s| data.normal(s).is_some_and(|m| m.dot(normal.get()).abs() < min_cos))
+        {
+            return Candidates::none();
         }
         Candidates::one(Plane::through(a, normal))
     }
@@ -248,7 +269,7 @@ mod tests {
         let data = PointSet::new(&pts, &nrm).unwrap();
         let pool: Vec<usize> = (0..pts.len()).collect();
         assert_eq!(plane_sample_for(&data, &pool), PlaneSample::PointNormal);
-        let e = PlaneEstimator { sample: PlaneSample::PointNormal, ..PlaneEstimator::free() };
+        let e = PlaneEstimator::free().with_sample(PlaneSample::PointNormal);
         let out = fit_plane(&data, &pool, &e, &RansacParams::default(), &mut rng).unwrap();
         let angle = out.model.normal.get().dot(normal).abs().min(1.0).acos().to_degrees();
         assert!(angle < 0.2, "normal off by {angle} deg");

@@ -94,13 +94,24 @@ pub enum SphereSample {
 /// The sphere estimator.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SphereEstimator {
-    /// Settings.
-    pub params: SphereParams,
-    /// Minimal sample kind.
-    pub sample: SphereSample,
+    params: SphereParams,
+    sample: SphereSample,
+    /// `sin(params.min_sample_normal_angle_rad)` and `cos(params.sample_normal_tolerance_rad)`,
+    /// taken once here rather than for every minimal sample (on a box, most of the 1000 draws of
+    /// 2-point samples are rejected by the normal-angle test, and a sine each was 0.1 % of a run
+    /// of `dorsal bench`, `perf record`).
+    min_sample_sine: f32,
+    min_sample_normal_cos: f32,
 }
 
 impl SphereEstimator {
+    /// The estimator with `params`, drawing `sample`s.
+    pub fn new(params: SphereParams, sample: SphereSample) -> Self {
+        let min_sample_sine = params.min_sample_normal_angle_rad.sin();
+        let min_sample_normal_cos = params.sample_normal_tolerance_rad.cos();
+        Self { params, sample, min_sample_sine, min_sample_normal_cos }
+    }
+
     fn radius_ok(&self, r: f64) -> bool {
         r.is_finite() && r >= f64::from(self.params.min_radius_m) && r <= f64::from(self.params.max_radius_m)
     }
@@ -236,8 +247,7 @@ impl SphereEstimator {
     fn estimate_two(&self, data: &PointSet<'_>, sample: &[usize]) -> Candidates<Sphere> {
         let [Some(&i), Some(&j)] = [sample.first(), sample.get(1)] else { return Candidates::none() };
         let (Some(n1), Some(n2)) = (data.normal(i), data.normal(j)) else { return Candidates::none() };
-        let min_sine = self.params.min_sample_normal_angle_rad.sin();
-        let Some((center, r, t, s, gap)) = sphere_through_normals(data.point(i), n1, data.point(j), n2, min_sine)
+        let Some((center, r, t, s, gap)) = sphere_through_normals(data.point(i), n1, data.point(j), n2, self.min_sample_sine)
         else {
             return Candidates::none();
         };
@@ -274,11 +284,10 @@ impl Estimator for SphereEstimator {
         let Some(sphere) = self.make(center.as_dvec3(), f64::from(radius)) else {
             return Candidates::none();
         };
-        let min_cos = self.params.sample_normal_tolerance_rad.cos();
         for (k, &i) in sample.iter().enumerate().take(4) {
             if let Some(n) = data.normal(i) {
                 let radial = (pts[k] - center) / radius;
-                if n.dot(radial).abs() < min_cos {
+                if n.dot(radial).abs() < self.min_sample_normal_cos {
                     return Candidates::none();
                 }
             }
@@ -334,7 +343,7 @@ pub fn fit_sphere(
     } else {
         (SphereSample::FourPoints, &all)
     };
-    let estimator = SphereEstimator { params: params.clone(), sample };
+    let estimator = SphereEstimator::new(params.clone(), sample);
     run_with_params(&estimator, data, pool, &all, ransac, rng)
 }
 
@@ -446,7 +455,7 @@ mod tests {
         let r = 0.02;
         let pts = vec![c + Vec3::X * r, c + Vec3::Y * r, c - Vec3::Z * r, c + Vec3::new(-1.0, 1.0, -1.0).normalize() * r];
         let radial: Vec<Vec3> = pts.iter().map(|p| (*p - c).normalize()).collect();
-        let e = SphereEstimator { params: SphereParams::default(), sample: SphereSample::FourPoints };
+        let e = SphereEstimator::new(SphereParams::default(), SphereSample::FourPoints);
         let good = PointSet::new(&pts, &radial).unwrap();
         assert_eq!(e.estimate(&good, &[0, 1, 2, 3]).iter().count(), 1);
         let mut wrong = radial.clone();
@@ -464,7 +473,7 @@ mod tests {
         let pts = [c + u1 * r, c + u2 * r];
         // Normals towards the camera (outwards) and one flipped: the lines are the same.
         let nrm = [u1, -u2];
-        let e = SphereEstimator { params: SphereParams::default(), sample: SphereSample::TwoWithNormals };
+        let e = SphereEstimator::new(SphereParams::default(), SphereSample::TwoWithNormals);
         let data = PointSet::new(&pts, &nrm).unwrap();
         let got: Vec<Sphere> = e.estimate(&data, &[0, 1]).iter().copied().collect();
         assert_eq!(got.len(), 1);

@@ -104,7 +104,7 @@ pub fn find_support_split(
         indices.iter().map(|&i| seg.normals.get(i as usize).copied().unwrap_or(Vec3::NAN)).collect();
     let data = PointSet::new(&points, &normals)?;
     let pool: Vec<usize> = (0..points.len()).collect();
-    let estimator = PlaneEstimator { sample: plane_sample_for(&data, &pool), ..PlaneEstimator::free() };
+    let estimator = PlaneEstimator::free().with_sample(plane_sample_for(&data, &pool));
     let plane = fit_plane(&data, &pool, &estimator, &RansacParams::default(), rng)?.model;
     // Positive towards the camera at the origin (whose signed distance is the offset).
     let side = if plane.offset_m >= 0.0 { 1.0 } else { -1.0 };
