@@ -262,32 +262,10 @@ pub fn supervoxels_with_mean_normals(
                 frontier.push((s as u32, v));
             }
         }
+        let weights = Weights { spatial_scale, normal: wn };
         for _ in 0..layers {
             next.clear();
-            for &(s, v) in &frontier {
-                if owner[v as usize].0 != s {
-                    continue; // Taken over by a nearer supervoxel since it was reached.
-                }
-                let c = centres[s as usize];
-                for &w in adjacency.of(v as usize) {
-                    let w = w as usize;
-                    let (old, old_d) = owner[w];
-                    if old == s {
-                        continue;
-                    }
-                    let (p, nrm) = data[w];
-                    let dn = 1.0 - nrm.dot(c.normal).abs();
-                    let d = spatial_scale * (p - c.xyz_m).length_squared() + wn * dn * dn;
-                    if d < old_d {
-                        if old != u32::MAX {
-                            sums[old as usize].remove(p, nrm);
-                        }
-                        sums[s as usize].add(p, nrm);
-                        owner[w] = (s, d);
-                        next.push((s, w as u32));
-                    }
-                }
-            }
+            grow_layer(&frontier, &mut next, &mut owner, &mut sums, &centres, &data, adjacency, weights);
             std::mem::swap(&mut frontier, &mut next);
             for (c, x) in centres.iter_mut().zip(&sums) {
                 x.update(c);
@@ -299,6 +277,55 @@ pub fn supervoxels_with_mean_normals(
     }
     let owners: Vec<u32> = owner.iter().map(|o| o.0).collect();
     finish(grid, adjacency, &owners, &centres, leaf, seed_m)
+}
+
+/// The weights of VCCS's distance (module docs): `w_s / (3 R_seed^2)` and `w_n`.
+#[derive(Clone, Copy, Debug)]
+struct Weights {
+    spatial_scale: f32,
+    normal: f32,
+}
+
+/// One layer of the flow-constrained growth (module docs): every supervoxel of `frontier` (in
+/// order) evaluates the neighbours of its frontier voxels and claims those it is nearer than
+/// their owners; the claimed voxels go to `next`. A function of its own, so that the loop's
+/// constants stay in registers (inlined in the caller, they went through the stack).
+#[inline(never)]
+fn grow_layer(
+    frontier: &[(u32, u32)],
+    next: &mut Vec<(u32, u32)>,
+    owner: &mut [(u32, f32)],
+    sums: &mut [Sums],
+    centres: &[Centre],
+    data: &[(Vec3, Vec3)],
+    adjacency: &VoxelAdjacency,
+    weights: Weights,
+) {
+    let Weights { spatial_scale, normal: wn } = weights;
+    for &(s, v) in frontier {
+        if owner[v as usize].0 != s {
+            continue; // Taken over by a nearer supervoxel since it was reached.
+        }
+        let c = centres[s as usize];
+        for &w in adjacency.of(v as usize) {
+            let w = w as usize;
+            let (old, old_d) = owner[w];
+            if old == s {
+                continue;
+            }
+            let (p, nrm) = data[w];
+            let dn = 1.0 - nrm.dot(c.normal).abs();
+            let d = spatial_scale * (p - c.xyz_m).length_squared() + wn * dn * dn;
+            if d < old_d {
+                if old != u32::MAX {
+                    sums[old as usize].remove(p, nrm);
+                }
+                sums[s as usize].add(p, nrm);
+                owner[w] = (s, d);
+                next.push((s, w as u32));
+            }
+        }
+    }
 }
 
 /// Most cells of the dense seed-cell table, relative to the voxel count (plus a constant): past
