@@ -749,10 +749,20 @@ mod tests {
             std::thread::sleep(Duration::from_millis(10));
         }
         let out = decided.expect("perception decided on the can within 20 s");
-        let snap = handle.latest();
+        // The control and world threads publish their snapshots on their own ticks, which a
+        // loaded machine may hold back behind the perception that used the frame: wait for them
+        // (a fixed order between the threads is not part of the contract).
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut snap = handle.latest();
+        while Instant::now() < deadline
+            && !(snap.control.as_ref().is_some_and(|c| c.link_up) && snap.world.as_ref().is_some_and(|w| w.frames > 0))
+        {
+            std::thread::sleep(Duration::from_millis(10));
+            snap = handle.latest();
+        }
         let control = snap.control.expect("control ticks");
         assert!(control.link_up);
-        assert!(snap.world.is_some_and(|w| w.frames > 0));
+        assert!(snap.world.is_some_and(|w| w.frames > 0), "the world counts the rendered frames within 20 s");
         assert!(out.produced_at >= out.frame_timestamp);
         assert!(handle.update_params(ParamUpdate::ResetFilters));
         let deadline = Instant::now() + Duration::from_secs(20);
