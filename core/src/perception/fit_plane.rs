@@ -84,11 +84,6 @@ impl PlaneEstimator {
         Self { sample, ..self }
     }
 
-    /// The minimal sample kind.
-    pub fn sample(&self) -> PlaneSample {
-        self.sample
-    }
-
     /// True when `normal` meets the perpendicularity constraints.
     pub fn admits(&self, normal: Vec3) -> bool {
         self.perpendicular_to.iter().flatten().all(|m| normal.dot(m.get()).abs() <= self.max_perpendicular_cos)

@@ -143,8 +143,8 @@ struct ConvexityTest<'a> {
     cos_concavity_tolerance: f32,
     /// `cos theta_max`.
     cos_sanity_max_angle: f32,
-    /// The sanity test's sure passes (see [`SanityBound`]); empty when the threshold is not
-    /// increasing in `beta` (a negative slope or a non-finite parameter).
+    /// The sanity test's sure passes (see [`SanityBound`]); all [`SanityBound::NEVER`] when the
+    /// threshold is not increasing in `beta` (a negative slope or a non-finite parameter).
     sure_passes: [SanityBound; SANITY_BOUNDS],
 }
 
@@ -231,21 +231,27 @@ impl<'a> ConvexityTest<'a> {
     /// --frames 4 --repeat 10`, 3 alternated pairs on the 2-core machine: segment stage median
     /// 0.996-1.014 -> 0.972-0.973 ms, the same segments (`dorsal eval`, both replays).
     fn sanity_passes(&self, cos_theta: f32, cos_beta: f32) -> bool {
+        self.is_sure_pass(cos_theta, cos_beta) || self.sanity_passes_exactly(cos_theta, cos_beta)
+    }
+
+    /// Whether the connection is a sure pass: the first `beta` range holding `cos_beta` puts
+    /// `theta` beyond the range's largest threshold ([`SanityBound`]).
+    fn is_sure_pass(&self, cos_theta: f32, cos_beta: f32) -> bool {
         let range = self.sure_passes.iter().find(|b| cos_beta >= b.cos_beta_at_least);
-        if range.is_some_and(|b| cos_theta <= b.cos_theta_at_most) {
-            return true;
-        }
-        self.sanity_passes_exactly(cos_theta, cos_beta)
+        range.is_some_and(|b| cos_theta <= b.cos_theta_at_most)
     }
 
     /// [`Self::sanity_passes`] by its definition.
     fn sanity_passes_exactly(&self, cos_theta: f32, cos_beta: f32) -> bool {
-        let params = self.params;
         let theta = cos_theta.acos();
-        let beta = cos_beta.acos();
-        let thresh =
-            params.sanity_max_angle_rad / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+        let thresh = self.sanity_threshold_rad(cos_beta.acos());
         theta >= thresh || thresh.is_nan() || theta.is_nan()
+    }
+
+    /// The sanity criterion's threshold `theta_thresh(beta)` (Stein section 3.2), radians.
+    fn sanity_threshold_rad(&self, beta_rad: f32) -> f32 {
+        let params = self.params;
+        params.sanity_max_angle_rad / (1.0 + (-params.sanity_slope_per_rad * (beta_rad - params.sanity_offset_rad)).exp())
     }
 
     fn is_convex(&self, x_i: Vec3, n_i: Vec3, x_j: Vec3, n_j: Vec3) -> bool {
@@ -440,8 +446,7 @@ mod tests {
                 } else {
                     rng.uniform_range(0.0, 0.6) as f32
                 };
-                let thresh = params.sanity_max_angle_rad
-                    / (1.0 + (-params.sanity_slope_per_rad * (beta - params.sanity_offset_rad)).exp());
+                let thresh = test.sanity_threshold_rad(beta);
                 let nudge = |x: f32, rng: &mut crate::rng::SeededRng| {
                     let mut x = x;
                     for _ in 0..rng.below(6) {
@@ -457,7 +462,7 @@ mod tests {
             for &(cos_theta, cos_beta) in &cases {
                 let exact = test.sanity_passes_exactly(cos_theta, cos_beta);
                 assert_eq!(test.sanity_passes(cos_theta, cos_beta), exact, "variant {v}: cos theta {cos_theta}, cos beta {cos_beta}");
-                let is_sure = test.sure_passes.iter().find(|b| cos_beta >= b.cos_beta_at_least).is_some_and(|b| cos_theta <= b.cos_theta_at_most);
+                let is_sure = test.is_sure_pass(cos_theta, cos_beta);
                 assert!(!is_sure || exact, "variant {v}: a sure pass the exact test fails");
                 if cos_beta >= 5f32.to_radians().cos() && cos_theta <= 10f32.to_radians().cos() {
                     small_beta += 1;

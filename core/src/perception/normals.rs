@@ -628,12 +628,10 @@ mod tests {
         assert!((line.values[2] - 1.0).abs() < 1e-9 && line.normal.x.abs() < 1e-9);
     }
 
-    #[test]
-    fn lockstep_eigenvectors_equal_the_single_ones() {
-        // Plane-like, line-like, isotropic, near-multiple, zero and non-finite matrices, paired
-        // every way, so that lanes stop after different step counts or take the fallbacks.
-        let mut rng = SeededRng::new(11);
-        let mut cases: Vec<[f64; 6]> = vec![
+    /// Covariances that take the eigen solvers' fallbacks: isotropic, zero, non-finite,
+    /// line-like, with a (near-)zero eigenvalue, and negative.
+    fn awkward_covariances() -> Vec<[f64; 6]> {
+        vec![
             [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
             [0.0; 6],
             [f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0],
@@ -641,7 +639,15 @@ mod tests {
             [1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6],
             [1.0, 0.0, 0.0, 1.0, 0.0, 1e-12],
             [-1.0, 0.0, 0.0, 0.5, 0.0, 0.2],
-        ];
+        ]
+    }
+
+    #[test]
+    fn lockstep_eigenvectors_equal_the_single_ones() {
+        // Plane-like, line-like, isotropic, near-multiple, zero and non-finite matrices, paired
+        // every way, so that lanes stop after different step counts or take the fallbacks.
+        let mut rng = SeededRng::new(11);
+        let mut cases = awkward_covariances();
         for _ in 0..300 {
             let r = random_rotation(&mut rng);
             let small = 10f64.powf(rng.uniform_range(-12.0, 0.0));
@@ -672,15 +678,7 @@ mod tests {
         // of its exits: plane-like, near-double smallest eigenvalues, line-like, isotropic, zero,
         // negative and non-finite matrices, at every offset in a group.
         let mut rng = SeededRng::new(31);
-        let mut cases: Vec<[f64; 6]> = vec![
-            [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
-            [0.0; 6],
-            [f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0],
-            [f64::INFINITY, 0.0, 0.0, 1.0, 0.0, 1.0],
-            [1.0, 0.0, 0.0, 1e-6, 0.0, 1e-6],
-            [1.0, 0.0, 0.0, 1.0, 0.0, 1e-12],
-            [-1.0, 0.0, 0.0, 0.5, 0.0, 0.2],
-        ];
+        let mut cases = awkward_covariances();
         for _ in 0..3000 {
             let r = random_rotation(&mut rng);
             let scale = 10f64.powf(rng.uniform_range(-10.0, 0.0));

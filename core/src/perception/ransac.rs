@@ -13,8 +13,9 @@
 //! The loop ([`run_ransac`]):
 //! 1. A fixed random *preview* subset of at most [`RansacParams::preview_points`] points is drawn
 //!    once. Every hypothesis is scored on it first, with the bail-out test of Capel (2005): the
-//!    sum stops with the block of points in which it exceeds the worst of the kept finalists. This is the "score on a
-//!    random subset first" idea of preemptive RANSAC (Nister 2005) with a fixed subset size.
+//!    sum stops with the block of points in which it exceeds the worst of the kept finalists.
+//!    This is the "score on a random subset first" idea of preemptive RANSAC (Nister 2005) with
+//!    a fixed subset size.
 //! 2. The number of iterations adapts to the best preview inlier ratio `w`:
 //!    `N = log(1 - p) / log(1 - w^s)` (Hartley & Zisserman 2004, eq. 4.18), `p` =
 //!    [`RansacParams::confidence`], `s` = sample size, clamped to
